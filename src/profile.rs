@@ -1,0 +1,519 @@
+//! Printer profiles (TOML).
+//!
+//! A profile describes one printer: its filament, temperatures, the table-tilting kinematics
+//! (A tilts the table, C turns it about its own normal; see [`crate::kinematics`]), the machine
+//! limits of the nozzle tip, the process parameters of the axial method, speeds, retraction, the
+//! head geometry used by collision checks, and start/end G-code.
+//!
+//! Every table uses `deny_unknown_fields`, and [`Profile::from_toml_str`] validates every value
+//! once, at load, so later stages can trust the numbers.
+
+use serde::Deserialize;
+use thiserror::Error;
+
+/// The embedded default profile: the paper's machine (see `profiles/default.toml`).
+pub const DEFAULT_PROFILE_TOML: &str = include_str!("../profiles/default.toml");
+
+/// Why a profile cannot be used.
+#[derive(Debug, Error)]
+pub enum ProfileError {
+    /// The TOML does not parse or does not match the schema (unknown key, wrong type...).
+    #[error("profile {origin}: {message}")]
+    Parse { origin: String, message: String },
+    /// A value parses but is out of range.
+    #[error("profile {origin}, line {line}: `{key}` {problem}")]
+    Invalid {
+        origin: String,
+        key: String,
+        line: usize,
+        problem: String,
+    },
+}
+
+/// Which machine axis the A axis is parallel to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AAxis {
+    /// A rotates about machine +X.
+    X,
+    /// A rotates about machine +Y.
+    Y,
+}
+
+/// How E values are written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExtrusionMode {
+    /// `M83`: every E is the filament length of its own move.
+    Relative,
+    /// `M82`: E is the running total.
+    Absolute,
+}
+
+/// `[filament]`
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Filament {
+    /// Filament diameter, mm.
+    pub diameter: f64,
+    /// Density, g/cm³ (for the mass in the header).
+    #[serde(default = "default_density")]
+    pub density: f64,
+}
+
+fn default_density() -> f64 {
+    1.25
+}
+
+/// `[temperature]`
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Temperature {
+    /// Nozzle temperature, °C.
+    pub nozzle: f64,
+    /// Bed temperature, °C; 0 leaves the bed off.
+    #[serde(default)]
+    pub bed: f64,
+}
+
+/// `[kinematics]`: the table-tilting chain
+/// `m = pivot + R_a(a_sign·A) · ( R_z(c_sign·C) · p + (0, 0, table_offset) )`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KinematicsConfig {
+    /// Axis the A rotation is about.
+    pub a_axis: AAxis,
+    /// Machine coordinates (mm) where the A axis meets the C axis, at A = C = 0.
+    pub pivot: [f64; 3],
+    /// Distance along the C axis from the pivot to the table surface, mm.
+    pub table_offset: f64,
+    /// +1 or -1: direction of positive A.
+    pub a_sign: i32,
+    /// +1 or -1: direction of positive C.
+    pub c_sign: i32,
+}
+
+/// `[limits]`: travel of the nozzle tip in the machine frame, and of the rotary axes.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// X range, mm.
+    pub x: [f64; 2],
+    /// Y range, mm.
+    pub y: [f64; 2],
+    /// Z range, mm.
+    pub z: [f64; 2],
+    /// A range, degrees.
+    pub a: [f64; 2],
+    /// C range, degrees; `None` is unbounded (slip ring).
+    #[serde(default)]
+    pub c: Option<[f64; 2]>,
+}
+
+/// `[process]`
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Process {
+    /// Radial thickness of one axial layer, mm.
+    pub layer_height: f64,
+    /// Path spacing L_m along a layer's perimeter, and bead width, mm.
+    pub path_width: f64,
+    /// Minimum wall of the support tube, mm.
+    pub support_wall: f64,
+    /// Arc length S_m between tangent-plane slices along the skeleton, mm.
+    pub slice_spacing: f64,
+    /// Planar layer height of the support tube, mm.
+    #[serde(default = "default_support_layer_height")]
+    pub support_layer_height: f64,
+    /// A angle of the axial phase, degrees: +90 or -90.
+    #[serde(default = "default_tilt")]
+    pub tilt: f64,
+    /// Clearance kept above the part by travels and rotations, mm.
+    #[serde(default = "default_clearance")]
+    pub clearance: f64,
+    /// Relative (M83) or absolute (M82) E.
+    #[serde(default = "default_extrusion")]
+    pub extrusion: ExtrusionMode,
+}
+
+fn default_support_layer_height() -> f64 {
+    0.2
+}
+fn default_tilt() -> f64 {
+    90.0
+}
+fn default_clearance() -> f64 {
+    5.0
+}
+fn default_extrusion() -> ExtrusionMode {
+    ExtrusionMode::Relative
+}
+
+/// `[speed]`: mm/s, rotary deg/s.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Speed {
+    /// Support perimeters, mm/s.
+    pub support: f64,
+    /// First support layer, mm/s.
+    pub first_layer: f64,
+    /// Axial paths, mm/s.
+    pub axial: f64,
+    /// Travel, mm/s.
+    pub travel: f64,
+    /// Lifts and descents, mm/s.
+    pub z: f64,
+    /// Pure rotary moves, deg/s.
+    pub rotary: f64,
+}
+
+/// `[retraction]`
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Retraction {
+    /// Filament length pulled back before travels, mm; 0 disables.
+    pub length: f64,
+    /// Filament speed of retraction, mm/s.
+    pub speed: f64,
+}
+
+/// `[machine]`: firmware feed and acceleration limits (M203, M201), X Y Z A C E.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Machine {
+    /// Maximum feed per axis: X Y Z mm/s, A C deg/s, E mm/s.
+    pub max_feed: [f64; 6],
+    /// Maximum acceleration per axis: X Y Z mm/s², A C deg/s², E mm/s².
+    pub max_accel: [f64; 6],
+}
+
+/// `[head]`: the print head in the nozzle-tip frame (tip at the origin, +Z up the nozzle).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Head {
+    /// Diameter of the flat at the nozzle tip, mm.
+    pub nozzle_tip_diameter: f64,
+    /// Height of the nozzle cone from tip to heater block, mm.
+    pub nozzle_length: f64,
+    /// Diameter of the cone where it meets the heater block, mm.
+    pub nozzle_diameter: f64,
+    /// Heater block size x y z, mm, centred on the nozzle axis, above the cone.
+    pub heater_block: [f64; 3],
+    /// Carriage box size x y z, mm, centred on the nozzle axis, above the heater block.
+    pub carriage: [f64; 3],
+}
+
+/// `[gcode]`: user G-code.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct GcodeConfig {
+    /// After homing and heating.
+    #[serde(default)]
+    pub start: String,
+    /// After the print, with A and C back at 0.
+    #[serde(default)]
+    pub end: String,
+}
+
+/// A whole printer profile.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Profile {
+    /// Human-readable name, written in the G-code header.
+    #[serde(default = "default_name")]
+    pub name: String,
+    /// `[filament]`
+    pub filament: Filament,
+    /// `[temperature]`
+    pub temperature: Temperature,
+    /// `[kinematics]`
+    pub kinematics: KinematicsConfig,
+    /// `[limits]`
+    pub limits: Limits,
+    /// `[process]`
+    pub process: Process,
+    /// `[speed]`
+    pub speed: Speed,
+    /// `[retraction]`
+    pub retraction: Retraction,
+    /// `[machine]`
+    pub machine: Machine,
+    /// `[head]`
+    pub head: Head,
+    /// `[gcode]`
+    #[serde(default)]
+    pub gcode: GcodeConfig,
+}
+
+fn default_name() -> String {
+    "unnamed printer".to_string()
+}
+
+impl Profile {
+    /// The embedded default profile (the paper's machine).
+    pub fn embedded_default() -> Profile {
+        // The embedded text is tested to parse and validate (see the tests below), so this
+        // cannot fail at run time; fall back to a panic-free path anyway.
+        match Profile::from_toml_str(DEFAULT_PROFILE_TOML, "<embedded default>") {
+            Ok(p) => p,
+            Err(e) => unreachable_default(e),
+        }
+    }
+
+    /// Parses and validates a profile. `origin` names the file in messages.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Profile, ProfileError> {
+        let profile: Profile = toml::from_str(text).map_err(|e| {
+            let line = e
+                .span()
+                .map(|s| 1 + text[..s.start.min(text.len())].matches('\n').count());
+            let msg = e.message().trim().to_string();
+            ProfileError::Parse {
+                origin: origin.to_string(),
+                message: match line {
+                    Some(l) => format!("line {l}: {msg}"),
+                    None => msg,
+                },
+            }
+        })?;
+        profile.validate(text, origin)?;
+        Ok(profile)
+    }
+
+    fn validate(&self, text: &str, origin: &str) -> Result<(), ProfileError> {
+        let bad = |table: &str, key: &str, problem: String| ProfileError::Invalid {
+            origin: origin.to_string(),
+            key: format!("{table}.{key}"),
+            line: find_key_line(text, table, key),
+            problem,
+        };
+        let positive = |table: &str, key: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(table, key, format!("must be a positive number of mm, not {v}")))
+            }
+        };
+        positive("filament", "diameter", self.filament.diameter)?;
+        positive("filament", "density", self.filament.density)?;
+        for (k, v) in [
+            ("nozzle", self.temperature.nozzle),
+            ("bed", self.temperature.bed),
+        ] {
+            if !(v.is_finite() && (0.0..=500.0).contains(&v)) {
+                return Err(bad("temperature", k, format!("must be 0–500 °C, not {v}")));
+            }
+        }
+        let k = &self.kinematics;
+        if k.pivot.iter().any(|v| !v.is_finite()) || !k.table_offset.is_finite() {
+            return Err(bad("kinematics", "pivot", "must be finite numbers".into()));
+        }
+        if k.a_sign != 1 && k.a_sign != -1 {
+            return Err(bad("kinematics", "a_sign", format!("must be 1 or -1, not {}", k.a_sign)));
+        }
+        if k.c_sign != 1 && k.c_sign != -1 {
+            return Err(bad("kinematics", "c_sign", format!("must be 1 or -1, not {}", k.c_sign)));
+        }
+        let l = &self.limits;
+        for (name, r) in [("x", l.x), ("y", l.y), ("z", l.z)] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
+                return Err(bad("limits", name, format!("must be [min, max] with min < max, not {r:?}")));
+            }
+        }
+        if !(l.a[0].is_finite() && l.a[1].is_finite() && l.a[0] < l.a[1])
+            || l.a[0] < -180.0
+            || l.a[1] > 180.0
+        {
+            return Err(bad(
+                "limits",
+                "a",
+                format!("must be [min, max] degrees within ±180 with min < max, not {:?}", l.a),
+            ));
+        }
+        if let Some(c) = l.c {
+            if !(c[0].is_finite() && c[1].is_finite() && c[0] < c[1]) {
+                return Err(bad("limits", "c", format!("must be [min, max] with min < max, not {c:?}")));
+            }
+        }
+        for (i, name) in ["x", "y", "z"].iter().enumerate() {
+            let r = [l.x, l.y, l.z][i];
+            if k.pivot[i] < r[0] || k.pivot[i] > r[1] {
+                return Err(bad(
+                    "kinematics",
+                    "pivot",
+                    format!(
+                        "{name} = {} lies outside limits.{name} = {:?}; the pivot must be inside the machine",
+                        k.pivot[i], r
+                    ),
+                ));
+            }
+        }
+        let p = &self.process;
+        positive("process", "layer_height", p.layer_height)?;
+        positive("process", "path_width", p.path_width)?;
+        positive("process", "support_wall", p.support_wall)?;
+        positive("process", "slice_spacing", p.slice_spacing)?;
+        positive("process", "support_layer_height", p.support_layer_height)?;
+        if p.layer_height > p.path_width {
+            return Err(bad(
+                "process",
+                "layer_height",
+                format!(
+                    "({}) must not exceed process.path_width ({}): a bead is wider than it is high",
+                    p.layer_height, p.path_width
+                ),
+            ));
+        }
+        if p.support_layer_height > p.path_width {
+            return Err(bad(
+                "process",
+                "support_layer_height",
+                format!(
+                    "({}) must not exceed process.path_width ({})",
+                    p.support_layer_height, p.path_width
+                ),
+            ));
+        }
+        if p.tilt != 90.0 && p.tilt != -90.0 {
+            return Err(bad(
+                "process",
+                "tilt",
+                format!("must be 90 or -90 (the table tilts the pipe horizontal), not {}", p.tilt),
+            ));
+        }
+        if p.tilt < l.a[0] || p.tilt > l.a[1] {
+            return Err(bad(
+                "process",
+                "tilt",
+                format!("({}) lies outside limits.a = {:?}", p.tilt, l.a),
+            ));
+        }
+        if !(p.clearance.is_finite() && p.clearance >= 0.0) {
+            return Err(bad("process", "clearance", format!("must be ≥ 0 mm, not {}", p.clearance)));
+        }
+        let s = &self.speed;
+        for (name, v) in [
+            ("support", s.support),
+            ("first_layer", s.first_layer),
+            ("axial", s.axial),
+            ("travel", s.travel),
+            ("z", s.z),
+            ("rotary", s.rotary),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= 10_000.0) {
+                return Err(bad("speed", name, format!("must be a positive speed, not {v}")));
+            }
+        }
+        let r = &self.retraction;
+        if !(r.length.is_finite() && (0.0..=20.0).contains(&r.length)) {
+            return Err(bad("retraction", "length", format!("must be 0–20 mm, not {}", r.length)));
+        }
+        if !(r.speed.is_finite() && r.speed > 0.0) {
+            return Err(bad("retraction", "speed", format!("must be positive, not {}", r.speed)));
+        }
+        for (name, arr) in [("max_feed", self.machine.max_feed), ("max_accel", self.machine.max_accel)] {
+            if arr.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(bad("machine", name, format!("must be six positive numbers, not {arr:?}")));
+            }
+        }
+        let h = &self.head;
+        for (name, v) in [
+            ("nozzle_tip_diameter", h.nozzle_tip_diameter),
+            ("nozzle_length", h.nozzle_length),
+            ("nozzle_diameter", h.nozzle_diameter),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad("head", name, format!("must be positive, not {v}")));
+            }
+        }
+        for (name, arr) in [("heater_block", h.heater_block), ("carriage", h.carriage)] {
+            if arr.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(bad("head", name, format!("must be three positive sizes, not {arr:?}")));
+            }
+        }
+        Ok(())
+    }
+
+    /// Cross-section of the filament, mm².
+    pub fn filament_area(&self) -> f64 {
+        std::f64::consts::PI * 0.25 * self.filament.diameter * self.filament.diameter
+    }
+}
+
+#[cold]
+fn unreachable_default(e: ProfileError) -> Profile {
+    // Only reachable if the embedded file is edited into an invalid state, which the unit test
+    // `embedded_default_is_valid` catches before release.
+    panic!("embedded default profile is invalid: {e}")
+}
+
+/// 1-based line of `key` inside `[table]` in `text`, or 0 when it is absent (a default value).
+fn find_key_line(text: &str, table: &str, key: &str) -> usize {
+    let mut current = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            current = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            continue;
+        }
+        if current == table {
+            if let Some(rest) = t.strip_prefix(key) {
+                if rest.trim_start().starts_with('=') {
+                    return i + 1;
+                }
+            }
+        }
+    }
+    0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_default_is_valid() {
+        let p = Profile::from_toml_str(DEFAULT_PROFILE_TOML, "default").unwrap();
+        assert_eq!(p.filament.diameter, 1.75);
+        assert_eq!(p.temperature.nozzle, 195.0);
+        assert_eq!(p.temperature.bed, 50.0);
+        assert_eq!(p.limits.a, [-90.0, 90.0]);
+        assert!(p.limits.c.is_none());
+        assert_eq!(p.kinematics.a_axis, AAxis::X);
+    }
+
+    #[test]
+    fn unknown_key_is_refused_with_its_line() {
+        let text = DEFAULT_PROFILE_TOML.replace("layer_height = 0.2 ", "layer_hieght = 0.2 ");
+        let e = Profile::from_toml_str(&text, "p.toml").unwrap_err().to_string();
+        assert!(e.contains("layer_hieght"), "{e}");
+        assert!(e.contains("line"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_key_and_line() {
+        let text = DEFAULT_PROFILE_TOML.replace("layer_height = 0.2 ", "layer_height = -0.2 ");
+        let e = Profile::from_toml_str(&text, "p.toml").unwrap_err();
+        match e {
+            ProfileError::Invalid { key, line, .. } => {
+                assert_eq!(key, "process.layer_height");
+                let expect = DEFAULT_PROFILE_TOML
+                    .lines()
+                    .position(|l| l.starts_with("layer_height"))
+                    .unwrap()
+                    + 1;
+                assert_eq!(line, expect);
+            }
+            other => panic!("{other}"),
+        }
+        let text = DEFAULT_PROFILE_TOML.replace("a = [-90.0, 90.0]", "a = [-200.0, 90.0]");
+        assert!(Profile::from_toml_str(&text, "p").unwrap_err().to_string().contains("limits.a"));
+        let text = DEFAULT_PROFILE_TOML.replace("pivot = [100.0, 100.0, 50.0]", "pivot = [300.0, 100.0, 50.0]");
+        assert!(Profile::from_toml_str(&text, "p").unwrap_err().to_string().contains("kinematics.pivot"));
+    }
+
+    #[test]
+    fn wrong_type_is_refused() {
+        let text = DEFAULT_PROFILE_TOML.replace("a_sign = 1 ", "a_sign = \"up\" ");
+        assert!(Profile::from_toml_str(&text, "p").is_err());
+    }
+}

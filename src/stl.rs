@@ -1,0 +1,61 @@
+//! STL reading (binary and ASCII) into a plain triangle soup. No geometry, no welding.
+//! OWNER: helper "stl+mesh" — replace this placeholder.
+
+use nalgebra::Point3;
+use thiserror::Error;
+
+/// One triangle as stored in the file.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Triangle {
+    /// The three corners, file units, file order.
+    pub vertices: [Point3<f64>; 3],
+}
+
+/// Binary or ASCII.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StlFormat {
+    /// 80-byte header, u32 count, 50 bytes a triangle.
+    Binary,
+    /// `solid ... endsolid`.
+    Ascii,
+}
+
+/// What the reader found.
+#[derive(Debug, Clone)]
+pub struct StlData {
+    /// All triangles of all solids, in file order.
+    pub triangles: Vec<Triangle>,
+    /// The format decided from the file's size and content.
+    pub format: StlFormat,
+    /// One line per oddity tolerated (trailing bytes, several solids...).
+    pub warnings: Vec<String>,
+}
+
+/// Why a file cannot be read as STL.
+#[derive(Debug, Error)]
+pub enum StlError {
+    /// Reading failed.
+    #[error("cannot read the STL file: {0}")]
+    Io(#[from] std::io::Error),
+    /// The file holds no triangle.
+    #[error("the STL file has no triangles; export the model again")]
+    Empty,
+}
+
+/// Reads binary or ASCII STL from any reader.
+pub fn read_stl(mut r: impl std::io::Read) -> Result<StlData, StlError> {
+    let mut bytes = Vec::new();
+    r.read_to_end(&mut bytes)?;
+    let _ = bytes;
+    todo!("stl reader")
+}
+
+/// Writes a binary STL (header text, triangles with their computed unit normals).
+pub fn write_binary_stl(
+    mut w: impl std::io::Write,
+    header: &str,
+    triangles: &[[Point3<f64>; 3]],
+) -> std::io::Result<()> {
+    let _ = (&mut w, header, triangles);
+    todo!("stl writer")
+}
