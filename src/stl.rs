@@ -50,12 +50,35 @@ pub fn read_stl(mut r: impl std::io::Read) -> Result<StlData, StlError> {
     todo!("stl reader")
 }
 
-/// Writes a binary STL (header text, triangles with their computed unit normals).
+/// Writes a binary STL (80-byte header from `header`, triangles with their unit normals).
 pub fn write_binary_stl(
     mut w: impl std::io::Write,
     header: &str,
     triangles: &[[Point3<f64>; 3]],
 ) -> std::io::Result<()> {
-    let _ = (&mut w, header, triangles);
-    todo!("stl writer")
+    let mut head = [b' '; 80];
+    for (d, s) in head.iter_mut().zip(header.bytes()) {
+        *d = s;
+    }
+    w.write_all(&head)?;
+    let count = u32::try_from(triangles.len())
+        .map_err(|_| std::io::Error::new(std::io::ErrorKind::InvalidInput, "too many triangles"))?;
+    w.write_all(&count.to_le_bytes())?;
+    let mut buf = Vec::with_capacity(50);
+    for t in triangles {
+        let n = (t[1] - t[0]).cross(&(t[2] - t[0]));
+        let n = if n.norm() > 0.0 { n.normalize() } else { n };
+        buf.clear();
+        for v in [n.x, n.y, n.z] {
+            buf.extend_from_slice(&(v as f32).to_le_bytes());
+        }
+        for p in t {
+            for v in [p.x, p.y, p.z] {
+                buf.extend_from_slice(&(v as f32).to_le_bytes());
+            }
+        }
+        buf.extend_from_slice(&[0, 0]);
+        w.write_all(&buf)?;
+    }
+    Ok(())
 }
