@@ -1,1 +1,291 @@
-//! kinematics
+//! Machine coordinates: the table-tilting A/C kinematics (the physical form of eq. 15–16), and
+//! the machine program (moves in machine coordinates) that the G-code writer prints.
+//!
+//! A part point `p` (part frame: bottom end face on z = 0, centred at the origin) at rotary
+//! positions A, C is at the machine point
+//!
+//! ```text
+//! m = pivot + R_a(a_sign·A) · ( R_z(c_sign·C) · p + (0, 0, table_offset) )
+//! ```
+//!
+//! with `R_a` the right-handed rotation about machine +X (`a_axis = "x"`) or +Y (`"y"`) and `R_z`
+//! about the table normal. C turns the part about its own axis first, then A tilts the table,
+//! then the pivot translates to the machine — the chain the paper's eq. 16 means: its literal
+//! order, RotY(π/2)·RotZ(t_j), rotates about world Z after the tilt, which leaves the nozzle
+//! direction's z-component unchanged and so never turns the surface normal upright for t_j ≠ 0.
+//! `pivot + R_a·(0,0,table_offset)` plays the role of the paper's point H (eq. 15).
+//! This is LinuxCNC's `xyzac-trt` model without its y offset.
+
+use crate::profile::{AAxis, KinematicsConfig};
+use nalgebra::{Point3, Rotation3, Vector3};
+
+/// The table-tilting kinematics of one printer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Kinematics {
+    /// Axis of the A rotation.
+    pub a_axis: AAxis,
+    /// Where the A axis meets the C axis at A = C = 0, machine mm.
+    pub pivot: Vector3<f64>,
+    /// From the pivot to the table surface along the C axis, mm.
+    pub table_offset: f64,
+    /// Direction of positive A (±1).
+    pub a_sign: f64,
+    /// Direction of positive C (±1).
+    pub c_sign: f64,
+}
+
+impl Kinematics {
+    /// From a validated profile section.
+    pub fn from_config(k: &KinematicsConfig) -> Kinematics {
+        Kinematics {
+            a_axis: k.a_axis,
+            pivot: Vector3::from(k.pivot),
+            table_offset: k.table_offset,
+            a_sign: f64::from(k.a_sign.signum()),
+            c_sign: f64::from(k.c_sign.signum()),
+        }
+    }
+
+    /// The rotation part of the chain, `R_a(a_sign·A) · R_z(c_sign·C)`.
+    pub fn rotation(&self, a_deg: f64, c_deg: f64) -> Rotation3<f64> {
+        self.rotation_a(a_deg) * self.rotation_c(c_deg)
+    }
+
+    /// `R_a(a_sign·A)`.
+    pub fn rotation_a(&self, a_deg: f64) -> Rotation3<f64> {
+        let axis = match self.a_axis {
+            AAxis::X => Vector3::x_axis(),
+            AAxis::Y => Vector3::y_axis(),
+        };
+        Rotation3::from_axis_angle(&axis, (self.a_sign * a_deg).to_radians())
+    }
+
+    /// `R_z(c_sign·C)`.
+    pub fn rotation_c(&self, c_deg: f64) -> Rotation3<f64> {
+        Rotation3::from_axis_angle(&Vector3::z_axis(), (self.c_sign * c_deg).to_radians())
+    }
+
+    /// Part point → machine point (eq. 15–16, physical order).
+    pub fn forward(&self, p: &Point3<f64>, a_deg: f64, c_deg: f64) -> Point3<f64> {
+        let on_table = self.rotation_c(c_deg) * p.coords + Vector3::new(0.0, 0.0, self.table_offset);
+        Point3::from(self.pivot + self.rotation_a(a_deg) * on_table)
+    }
+
+    /// Machine point → part point (the inverse of [`Kinematics::forward`]).
+    pub fn inverse(&self, m: &Point3<f64>, a_deg: f64, c_deg: f64) -> Point3<f64> {
+        let on_table = self.rotation_a(a_deg).inverse() * (m.coords - self.pivot);
+        let p = self.rotation_c(c_deg).inverse() * (on_table - Vector3::new(0.0, 0.0, self.table_offset));
+        Point3::from(p)
+    }
+
+    /// Part direction → machine direction.
+    pub fn forward_dir(&self, v: &Vector3<f64>, a_deg: f64, c_deg: f64) -> Vector3<f64> {
+        self.rotation(a_deg, c_deg) * v
+    }
+
+    /// Machine direction → part direction.
+    pub fn inverse_dir(&self, v: &Vector3<f64>, a_deg: f64, c_deg: f64) -> Vector3<f64> {
+        self.rotation(a_deg, c_deg).inverse() * v
+    }
+
+    /// The C angle (degrees, in (−180, 180]) that, at A = `a_deg`, turns the part direction `n`
+    /// onto machine +Z, the nozzle axis; `None` when no C can (A does not make it horizontal, or
+    /// `n`'s component along the part axis does not match).
+    ///
+    /// With A = ±90° this needs `n` perpendicular to the part's Z axis, which holds for the
+    /// surface normal at the bottom end face, where every axial path starts.
+    pub fn c_for_normal(&self, n: &Vector3<f64>, a_deg: f64) -> Option<f64> {
+        // R_z(γ)·n must equal d = R_a(−α)·ez.
+        let d = self.rotation_a(a_deg).inverse() * Vector3::z();
+        let nn = n.try_normalize(1e-12)?;
+        if (nn.z - d.z).abs() > 1e-6 {
+            return None;
+        }
+        let nh = (nn.x * nn.x + nn.y * nn.y).sqrt();
+        let dh = (d.x * d.x + d.y * d.y).sqrt();
+        if nh < 1e-9 || dh < 1e-9 {
+            return None;
+        }
+        let gamma = d.y.atan2(d.x) - nn.y.atan2(nn.x);
+        Some(wrap_deg(gamma.to_degrees() * self.c_sign))
+    }
+}
+
+/// Wraps an angle to (−180, 180] degrees.
+pub fn wrap_deg(a: f64) -> f64 {
+    let mut r = a % 360.0;
+    if r <= -180.0 {
+        r += 360.0;
+    } else if r > 180.0 {
+        r -= 360.0;
+    }
+    r
+}
+
+/// The angle equal to `a_deg` modulo 360° that is nearest to `reference_deg`.
+pub fn nearest_turn(a_deg: f64, reference_deg: f64) -> f64 {
+    reference_deg + wrap_deg(a_deg - reference_deg)
+}
+
+/// Axis positions of the machine: nozzle tip X Y Z (mm) and rotary A C (degrees).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Axes {
+    /// Machine X, mm.
+    pub x: f64,
+    /// Machine Y, mm.
+    pub y: f64,
+    /// Machine Z, mm.
+    pub z: f64,
+    /// A, degrees.
+    pub a: f64,
+    /// C, degrees.
+    pub c: f64,
+}
+
+impl Axes {
+    /// The tip position.
+    pub fn xyz(&self) -> Point3<f64> {
+        Point3::new(self.x, self.y, self.z)
+    }
+}
+
+/// What a move is for (for comments, previews and checks).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MoveKind {
+    /// Non-extruding linear move.
+    Travel,
+    /// Extruding move of the support phase.
+    Support,
+    /// Extruding move of the axial phase.
+    Axial,
+    /// Pure rotary move (A and/or C only).
+    Rotate,
+    /// Filament retraction (E only, negative).
+    Retract,
+    /// Filament un-retraction (E only, positive).
+    Unretract,
+}
+
+/// One move of the machine program.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Move {
+    /// What it is for.
+    pub kind: MoveKind,
+    /// Target axis positions (absolute).
+    pub to: Axes,
+    /// Filament length fed during the move, mm (negative for retraction).
+    pub e: f64,
+    /// Feed: mm/min of the X/Y/Z motion when X, Y or Z move; degrees/min when only A/C move;
+    /// filament mm/min for E-only moves (Marlin's rule).
+    pub feed: f64,
+}
+
+/// One item of the machine program.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Item {
+    /// A comment line (without the leading `;`).
+    Comment(String),
+    /// A move.
+    Move(Move),
+}
+
+/// The whole print in machine coordinates: what the G-code says, before formatting.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MachineProgram {
+    /// Items in order.
+    pub items: Vec<Item>,
+}
+
+impl MachineProgram {
+    /// The moves only.
+    pub fn moves(&self) -> impl Iterator<Item = &Move> {
+        self.items.iter().filter_map(|i| match i {
+            Item::Move(m) => Some(m),
+            Item::Comment(_) => None,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use proptest::prelude::*;
+
+    fn kin(axis: AAxis, a_sign: f64, c_sign: f64) -> Kinematics {
+        Kinematics {
+            a_axis: axis,
+            pivot: Vector3::new(100.0, 90.0, 50.0),
+            table_offset: 3.0,
+            a_sign,
+            c_sign,
+        }
+    }
+
+    #[test]
+    fn identity_at_zero() {
+        let k = kin(AAxis::X, 1.0, 1.0);
+        let m = k.forward(&Point3::new(1.0, 2.0, 3.0), 0.0, 0.0);
+        assert_relative_eq!(m, Point3::new(101.0, 92.0, 56.0), epsilon = 1e-12);
+    }
+
+    #[test]
+    fn tilt_lays_the_part_axis_horizontal() {
+        let k = kin(AAxis::X, 1.0, 1.0);
+        // R_x(90°) maps +Z to −Y
+        let d = k.forward_dir(&Vector3::z(), 90.0, 0.0);
+        assert_relative_eq!(d, -Vector3::y(), epsilon = 1e-12);
+        let k = kin(AAxis::Y, 1.0, 1.0);
+        let d = k.forward_dir(&Vector3::z(), 90.0, 0.0);
+        assert_relative_eq!(d, Vector3::x(), epsilon = 1e-12);
+    }
+
+    proptest! {
+        #[test]
+        fn forward_inverse_round_trip(
+            x in -50.0..50.0f64, y in -50.0..50.0f64, z in 0.0..100.0f64,
+            a in -90.0..90.0f64, c in -720.0..720.0f64, ax in 0..2usize, sa in 0..2usize, sc in 0..2usize,
+        ) {
+            let axis = if ax == 0 { AAxis::X } else { AAxis::Y };
+            let k = kin(axis, if sa == 0 { 1.0 } else { -1.0 }, if sc == 0 { 1.0 } else { -1.0 });
+            let p = Point3::new(x, y, z);
+            let m = k.forward(&p, a, c);
+            let back = k.inverse(&m, a, c);
+            prop_assert!((back - p).norm() < 1e-9);
+            let r = k.rotation(a, c);
+            let should_be_identity = r.matrix() * r.matrix().transpose();
+            prop_assert!((should_be_identity - nalgebra::Matrix3::identity()).norm() < 1e-12);
+            prop_assert!((r.matrix().determinant() - 1.0).abs() < 1e-12);
+        }
+
+        #[test]
+        fn c_for_normal_turns_horizontal_normals_up(
+            phi in -3.2..3.2f64, tilt_pos in proptest::bool::ANY, ax in 0..2usize, sa in 0..2usize, sc in 0..2usize,
+        ) {
+            let axis = if ax == 0 { AAxis::X } else { AAxis::Y };
+            let k = kin(axis, if sa == 0 { 1.0 } else { -1.0 }, if sc == 0 { 1.0 } else { -1.0 });
+            let a = if tilt_pos { 90.0 } else { -90.0 };
+            let n = Vector3::new(phi.cos(), phi.sin(), 0.0);
+            let c = k.c_for_normal(&n, a).unwrap();
+            prop_assert!(c > -180.0 - 1e-9 && c <= 180.0 + 1e-9);
+            let up = k.forward_dir(&n, a, c);
+            prop_assert!((up - Vector3::z()).norm() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn no_c_for_a_normal_along_the_axis() {
+        let k = kin(AAxis::X, 1.0, 1.0);
+        assert!(k.c_for_normal(&Vector3::z(), 90.0).is_none());
+        assert!(k.c_for_normal(&Vector3::new(1.0, 0.0, 0.0), 0.0).is_none());
+    }
+
+    #[test]
+    fn wrapping() {
+        assert_relative_eq!(wrap_deg(190.0), -170.0);
+        assert_relative_eq!(wrap_deg(-180.0), 180.0);
+        assert_relative_eq!(wrap_deg(540.0), 180.0);
+        assert_relative_eq!(nearest_turn(10.0, 350.0), 370.0);
+        assert_relative_eq!(nearest_turn(-170.0, 175.0), 190.0);
+    }
+}

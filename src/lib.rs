@@ -18,6 +18,7 @@
 //! plus [`profile`] (printer description), [`preview`] (pictures) and [`fixtures`] (exact pipe
 //! meshes for tests and examples). Geometry never does I/O; progress goes through a callback.
 
+pub mod check;
 pub mod curve;
 pub mod fixtures;
 pub mod gcode;

@@ -203,6 +203,16 @@ pub struct Head {
     pub carriage: [f64; 3],
 }
 
+/// `[table]`: the rotary table, a disc on the C axis whose top is the table surface.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Table {
+    /// Diameter of the table disc, mm.
+    pub diameter: f64,
+    /// Thickness of the disc below the table surface, mm.
+    pub thickness: f64,
+}
+
 /// `[gcode]`: user G-code.
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
@@ -240,6 +250,8 @@ pub struct Profile {
     pub machine: Machine,
     /// `[head]`
     pub head: Head,
+    /// `[table]`
+    pub table: Table,
     /// `[gcode]`
     #[serde(default)]
     pub gcode: GcodeConfig,
@@ -428,6 +440,11 @@ impl Profile {
         for (name, arr) in [("heater_block", h.heater_block), ("carriage", h.carriage)] {
             if arr.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
                 return Err(bad("head", name, format!("must be three positive sizes, not {arr:?}")));
+            }
+        }
+        for (name, v) in [("diameter", self.table.diameter), ("thickness", self.table.thickness)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad("table", name, format!("must be positive, not {v}")));
             }
         }
         Ok(())

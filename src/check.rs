@@ -1,0 +1,1 @@
+//! Replay and verification of G-code. OWNER: helper "check".

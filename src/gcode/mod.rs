@@ -1,0 +1,3 @@
+//! Marlin G-code: the writer (lead) and the reader [`parse`] (helper "check").
+
+pub mod parse;

@@ -1,0 +1,1 @@
+//! G-code reader. OWNER: helper "check".
