@@ -75,3 +75,42 @@ pub fn fit_contour(points: &[Point2<f64>]) -> Result<ClosedCurve, CurveError> {
     let _ = points;
     todo!()
 }
+
+// ---- lead's temporary stubs of the agreed API (replaced by the fixtures+curve helper's module) ----
+/// End constraints of [`fit_skeleton`].
+#[derive(Debug, Clone)]
+pub struct EndConstraints {
+    /// S(0).
+    pub start: Point3<f64>,
+    /// Direction of S′(0).
+    pub start_dir: nalgebra::Unit<Vector3<f64>>,
+    /// S(1).
+    pub end: Point3<f64>,
+    /// Direction of S′(1).
+    pub end_dir: nalgebra::Unit<Vector3<f64>>,
+}
+/// Fits S(u).
+pub fn fit_skeleton(points: &[Point3<f64>], ends: &EndConstraints, tol: f64) -> Result<SkeletonCurve, CurveError> {
+    let _ = (points, ends, tol);
+    todo!()
+}
+impl SkeletonCurve {
+    /// S″(u).
+    pub fn d2(&self, u: f64) -> Vector3<f64> { let _ = u; todo!() }
+    /// Arc length to u.
+    pub fn length_to(&self, u: f64) -> f64 { let _ = u; todo!() }
+    /// Max distance.
+    pub fn max_distance_to(&self, p: &[Point3<f64>]) -> f64 { let _ = p; todo!() }
+}
+impl ClosedCurve {
+    /// Outward normal.
+    pub fn outward_normal(&self, t: f64) -> nalgebra::Unit<Vector2<f64>> { let _ = t; todo!() }
+    /// Length.
+    pub fn length(&self) -> f64 { todo!() }
+    /// Offset point.
+    pub fn offset_point(&self, t: f64, d: f64) -> Point2<f64> { let _ = (t, d); todo!() }
+    /// Offset length.
+    pub fn offset_length(&self, d: f64) -> f64 { let _ = d; todo!() }
+    /// Offset t at length.
+    pub fn offset_t_at_length(&self, s: f64, d: f64) -> f64 { let _ = (s, d); todo!() }
+}
