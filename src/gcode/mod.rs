@@ -1,3 +1,224 @@
-//! Marlin G-code: the writer (lead) and the reader [`parse`] (helper "check").
+//! Marlin G-code: the writer, and the reader [`parse`].
+//!
+//! The writer prints a [`MachineProgram`] for Marlin 2.1 with `AXIS4_NAME 'A'` and
+//! `AXIS5_NAME 'C'` (both `ROTATES`): header comments, heating (M140/M104/M190/M109), G21, G90,
+//! M83 (or M82 with G92 E0), G28, the profile's start code, the moves, the end code.
+//!
+//! - Linear moves print only the axes that changed (at the printed precision): `G0` for travel,
+//!   `G1` with E for extrusion. Pure rotary moves are `G0 A… C…` with F in degrees/min (Marlin's
+//!   rule when only rotary axes move). F is printed whenever it changes (Marlin's F is modal and
+//!   shared by G0 and G1).
+//! - Fixed decimals: X Y Z A C 3, E 5, F 0. Never NaN, never `-0.000`: a non-finite number is an
+//!   error, and a value that prints as zero prints without a sign.
+//! - Structure comments: `;PHASE:support|tilt|axial|end`, `;LAYER:…`, `;PATH:k j c=…`.
 
 pub mod parse;
+
+use crate::kinematics::{Axes, Item, MachineProgram, MoveKind};
+use crate::profile::{ExtrusionMode, Profile};
+use std::io::{self, Write};
+
+/// Formats `v` with `decimals` decimals; `None` for NaN or infinity; never "-0.000".
+pub fn fmt_num(v: f64, decimals: usize) -> Option<String> {
+    if !v.is_finite() {
+        return None;
+    }
+    let s = format!("{v:.decimals$}");
+    if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
+        Some(s[1..].to_string())
+    } else {
+        Some(s)
+    }
+}
+
+fn num(v: f64, decimals: usize, what: &str) -> io::Result<String> {
+    fmt_num(v, decimals).ok_or_else(|| {
+        io::Error::new(
+            io::ErrorKind::InvalidData,
+            format!("refusing to write a non-finite {what} ({v}) into the G-code"),
+        )
+    })
+}
+
+/// Writes the whole G-code file. `header` lines become `; ` comments at the top.
+pub fn write_gcode(
+    mut w: impl Write,
+    program: &MachineProgram,
+    profile: &Profile,
+    header: &[String],
+) -> io::Result<()> {
+    for line in header {
+        writeln!(w, "; {line}")?;
+    }
+    let t = &profile.temperature;
+    if t.bed > 0.0 {
+        writeln!(w, "M140 S{} ; bed", num(t.bed, 0, "temperature")?)?;
+    }
+    writeln!(w, "M104 S{} ; nozzle", num(t.nozzle, 0, "temperature")?)?;
+    if t.bed > 0.0 {
+        writeln!(w, "M190 S{} ; wait for the bed", num(t.bed, 0, "temperature")?)?;
+    }
+    writeln!(w, "M109 S{} ; wait for the nozzle", num(t.nozzle, 0, "temperature")?)?;
+    writeln!(w, "G21 ; millimetres")?;
+    writeln!(w, "G90 ; absolute positions")?;
+    let absolute = profile.process.extrusion == ExtrusionMode::Absolute;
+    if absolute {
+        writeln!(w, "M82 ; absolute E")?;
+    } else {
+        writeln!(w, "M83 ; relative E")?;
+    }
+    writeln!(w, "G28 ; home all axes")?;
+    if absolute {
+        writeln!(w, "G92 E0")?;
+    }
+    for line in profile.gcode.start.lines() {
+        writeln!(w, "{line}")?;
+    }
+    // what the machine was last told, as printed text
+    let mut last: [Option<String>; 5] = [None, None, None, None, None];
+    let mut last_f: Option<String> = None;
+    let mut e_total = 0.0f64;
+    for item in &program.items {
+        match item {
+            Item::Comment(c) => writeln!(w, ";{c}")?,
+            Item::LiftZ { z, feed } => {
+                let zs = num(*z, 3, "Z")?;
+                let fs = num(*feed, 0, "feed")?;
+                writeln!(w, "G0 Z{zs} F{fs}")?;
+                last[2] = Some(zs);
+                last_f = Some(fs);
+            }
+            Item::Move(m) => {
+                let mut line = String::with_capacity(64);
+                let vals = axis_strings(&m.to)?;
+                match m.kind {
+                    MoveKind::Rotate => {
+                        line.push_str("G0");
+                        for (k, name) in [(3usize, 'A'), (4, 'C')] {
+                            if last[k].as_deref() != Some(vals[k].as_str()) {
+                                line.push(' ');
+                                line.push(name);
+                                line.push_str(&vals[k]);
+                            }
+                        }
+                    }
+                    MoveKind::Retract | MoveKind::Unretract => line.push_str("G1"),
+                    MoveKind::Travel => {
+                        line.push_str("G0");
+                        push_linear(&mut line, &vals, &last);
+                    }
+                    MoveKind::Support | MoveKind::Axial => {
+                        line.push_str("G1");
+                        push_linear(&mut line, &vals, &last);
+                    }
+                }
+                let has_e = matches!(
+                    m.kind,
+                    MoveKind::Support | MoveKind::Axial | MoveKind::Retract | MoveKind::Unretract
+                );
+                if line.len() == 2 && !has_e {
+                    continue; // nothing moves at the printed precision
+                }
+                if has_e {
+                    e_total += m.e;
+                    let es = if absolute { num(e_total, 5, "E")? } else { num(m.e, 5, "E")? };
+                    line.push_str(" E");
+                    line.push_str(&es);
+                }
+                let fs = num(m.feed, 0, "feed")?;
+                if last_f.as_deref() != Some(fs.as_str()) {
+                    line.push_str(" F");
+                    line.push_str(&fs);
+                    last_f = Some(fs);
+                }
+                writeln!(w, "{line}")?;
+                for (k, v) in vals.into_iter().enumerate() {
+                    last[k] = Some(v);
+                }
+            }
+        }
+    }
+    for line in profile.gcode.end.lines() {
+        writeln!(w, "{line}")?;
+    }
+    writeln!(w, "; end of pipeslice G-code")?;
+    Ok(())
+}
+
+fn axis_strings(a: &Axes) -> io::Result<[String; 5]> {
+    Ok([
+        num(a.x, 3, "X")?,
+        num(a.y, 3, "Y")?,
+        num(a.z, 3, "Z")?,
+        num(a.a, 3, "A")?,
+        num(a.c, 3, "C")?,
+    ])
+}
+
+fn push_linear(line: &mut String, vals: &[String; 5], last: &[Option<String>; 5]) {
+    for (k, name) in [(0usize, 'X'), (1, 'Y'), (2, 'Z')] {
+        if last[k].as_deref() != Some(vals[k].as_str()) {
+            line.push(' ');
+            line.push(name);
+            line.push_str(&vals[k]);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::Move;
+
+    #[test]
+    fn no_negative_zero_and_no_nan() {
+        assert_eq!(fmt_num(-0.0, 3).unwrap(), "0.000");
+        assert_eq!(fmt_num(-0.0004, 3).unwrap(), "0.000");
+        assert_eq!(fmt_num(-0.0005, 3).unwrap(), "-0.001");
+        assert_eq!(fmt_num(12.3456, 3).unwrap(), "12.346");
+        assert!(fmt_num(f64::NAN, 3).is_none());
+        assert!(fmt_num(f64::INFINITY, 3).is_none());
+    }
+
+    #[test]
+    fn writes_changed_axes_and_modal_feed() {
+        let p = Profile::embedded_default();
+        let mv = |kind, x: f64, e: f64, feed: f64| {
+            Item::Move(Move {
+                kind,
+                to: Axes { x, y: 1.0, z: 2.0, a: 0.0, c: 0.0 },
+                e,
+                feed,
+            })
+        };
+        let prog = MachineProgram {
+            items: vec![
+                Item::LiftZ { z: 2.0, feed: 600.0 },
+                mv(MoveKind::Travel, 0.0, 0.0, 3600.0),
+                mv(MoveKind::Support, 1.0, 0.5, 1200.0),
+                mv(MoveKind::Support, 2.0, 0.5, 1200.0),
+                Item::Move(Move {
+                    kind: MoveKind::Rotate,
+                    to: Axes { x: 2.0, y: 1.0, z: 2.0, a: 90.0, c: 0.0 },
+                    e: 0.0,
+                    feed: 1800.0,
+                }),
+            ],
+        };
+        let mut out = Vec::new();
+        write_gcode(&mut out, &prog, &p, &["test".to_string()]).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        assert!(text.contains("G0 Z2.000 F600\nG0 X0.000 Y1.000 F3600\nG1 X1.000 E0.50000 F1200\nG1 X2.000 E0.50000\nG0 A90.000 F1800\n"), "{text}");
+        assert!(text.starts_with("; test\n"));
+        assert!(text.contains("M83"));
+    }
+
+    #[test]
+    fn nan_is_refused() {
+        let p = Profile::embedded_default();
+        let prog = MachineProgram {
+            items: vec![Item::LiftZ { z: f64::NAN, feed: 600.0 }],
+        };
+        assert!(write_gcode(Vec::new(), &prog, &p, &[]).is_err());
+    }
+}

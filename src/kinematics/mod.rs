@@ -16,6 +16,9 @@
 //! `pivot + R_a·(0,0,table_offset)` plays the role of the paper's point H (eq. 15).
 //! This is LinuxCNC's `xyzac-trt` model without its y offset.
 
+pub mod program;
+pub use program::{build_program, ProgramError, ProgramStats};
+
 use crate::profile::{AAxis, KinematicsConfig};
 use nalgebra::{Point3, Rotation3, Vector3};
 
@@ -187,6 +190,14 @@ pub enum Item {
     Comment(String),
     /// A move.
     Move(Move),
+    /// The first move after homing: Z alone (X and Y are wherever homing left them), so the
+    /// nozzle clears the table before any horizontal travel.
+    LiftZ {
+        /// Machine Z, mm.
+        z: f64,
+        /// Feed, mm/min.
+        feed: f64,
+    },
 }
 
 /// The whole print in machine coordinates: what the G-code says, before formatting.
@@ -201,7 +212,7 @@ impl MachineProgram {
     pub fn moves(&self) -> impl Iterator<Item = &Move> {
         self.items.iter().filter_map(|i| match i {
             Item::Move(m) => Some(m),
-            Item::Comment(_) => None,
+            Item::Comment(_) | Item::LiftZ { .. } => None,
         })
     }
 }

@@ -1,0 +1,374 @@
+//! The machine program: the part-frame toolpath sequenced into machine moves.
+//!
+//! 1. Support phase at A = 0, C = 0: planar perimeters, first layer on the table.
+//! 2. Lift above everything the tilt can sweep, turn A to the profile's `process.tilt` (±90°).
+//! 3. Axial phase: for each layer (inside-out), for each path (serpentine in C from layer to
+//!    layer, so C stays within one turn): retract, lift to the clearance height, turn C so the
+//!    path's starting surface normal points up the nozzle (machine +Z), travel over the start,
+//!    come down, un-retract, extrude from the bottom end face to the top end face.
+//! 4. Lift, turn A and C back to 0.
+//!
+//! Every extruding move feeds E = length × bead cross-section ÷ filament cross-section, with the
+//! bead a rectangle of width w and height h with semicircular sides: (w − h)·h + π h²/4.
+
+use super::{nearest_turn, Axes, Item, Kinematics, MachineProgram, Move, MoveKind};
+use crate::mesh::Mesh;
+use crate::profile::Profile;
+use crate::slicing::Toolpath;
+use thiserror::Error;
+
+/// Why a toolpath cannot be turned into machine moves.
+#[derive(Debug, Error)]
+pub enum ProgramError {
+    /// A move would leave the machine's limits.
+    #[error(
+        "the print does not fit the machine: {what} needs {axis} = {value:.3}, beyond the limit \
+         limits.{axis_lower} = [{min:.3}, {max:.3}] by {excess:.3}; move kinematics.pivot, \
+         shorten the part or lower process.clearance"
+    )]
+    OutOfLimits {
+        /// Which move.
+        what: String,
+        /// Axis name, upper case.
+        axis: &'static str,
+        /// Axis name, lower case.
+        axis_lower: &'static str,
+        /// The value needed.
+        value: f64,
+        /// Lower limit.
+        min: f64,
+        /// Upper limit.
+        max: f64,
+        /// By how much.
+        excess: f64,
+    },
+    /// C cannot turn the path's normal up.
+    #[error("path {j} of axial layer {k} starts with a surface normal that has a component along the pipe's axis; no C turns it up the nozzle (internal error: please report it with the model)")]
+    NoC {
+        /// Layer.
+        k: usize,
+        /// Path.
+        j: usize,
+    },
+    /// The C range is too small.
+    #[error("the axial paths need C to sweep {span_deg:.1}° but limits.c allows only {allowed_deg:.1}°; widen limits.c (at least 360°) or remove it for a slip ring")]
+    CRange {
+        /// Needed sweep.
+        span_deg: f64,
+        /// Allowed sweep.
+        allowed_deg: f64,
+    },
+}
+
+/// Totals of a machine program.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ProgramStats {
+    /// Filament fed (retractions excluded), mm.
+    pub filament_mm: f64,
+    /// Filament mass, g.
+    pub mass_g: f64,
+    /// Support layers.
+    pub support_layers: usize,
+    /// Support perimeters.
+    pub support_loops: usize,
+    /// Axial layers.
+    pub axial_layers: usize,
+    /// Axial paths.
+    pub axial_paths: usize,
+    /// Extruding moves.
+    pub extrusions: usize,
+    /// Clearance height of the axial phase (machine Z), mm.
+    pub axial_safe_z: f64,
+    /// Clearance height for tilting (machine Z), mm.
+    pub tilt_safe_z: f64,
+}
+
+/// Bead cross-section, mm²: width `w`, height `h`, semicircular sides.
+pub fn bead_area(w: f64, h: f64) -> f64 {
+    if w <= h {
+        std::f64::consts::PI * 0.25 * w * h
+    } else {
+        (w - h) * h + std::f64::consts::PI * 0.25 * h * h
+    }
+}
+
+struct Builder<'a> {
+    kin: Kinematics,
+    profile: &'a Profile,
+    items: Vec<Item>,
+    pos: Axes,
+    retracted: bool,
+    stats: ProgramStats,
+}
+
+impl Builder<'_> {
+    fn check(&self, to: &Axes, what: &str) -> Result<(), ProgramError> {
+        let l = &self.profile.limits;
+        let tol = 1e-9;
+        let axes: [(&'static str, &'static str, f64, [f64; 2]); 4] = [
+            ("X", "x", to.x, l.x),
+            ("Y", "y", to.y, l.y),
+            ("Z", "z", to.z, l.z),
+            ("A", "a", to.a, l.a),
+        ];
+        let c = l.c.map(|c| ("C", "c", to.c, c));
+        for (axis, axis_lower, value, r) in axes.into_iter().chain(c) {
+            if value < r[0] - tol || value > r[1] + tol {
+                let excess = if value < r[0] { r[0] - value } else { value - r[1] };
+                return Err(ProgramError::OutOfLimits {
+                    what: what.to_string(),
+                    axis,
+                    axis_lower,
+                    value,
+                    min: r[0],
+                    max: r[1],
+                    excess,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn push(&mut self, kind: MoveKind, to: Axes, e: f64, feed: f64, what: &str) -> Result<(), ProgramError> {
+        self.check(&to, what)?;
+        if matches!(kind, MoveKind::Support | MoveKind::Axial) {
+            self.stats.filament_mm += e;
+            self.stats.extrusions += 1;
+        }
+        self.items.push(Item::Move(Move { kind, to, e, feed }));
+        self.pos = to;
+        Ok(())
+    }
+
+    fn comment(&mut self, s: impl Into<String>) {
+        self.items.push(Item::Comment(s.into()));
+    }
+
+    fn retract(&mut self) -> Result<(), ProgramError> {
+        let r = &self.profile.retraction;
+        if !self.retracted && r.length > 0.0 {
+            self.push(MoveKind::Retract, self.pos, -r.length, r.speed * 60.0, "retraction")?;
+        }
+        self.retracted = true;
+        Ok(())
+    }
+
+    fn unretract(&mut self) -> Result<(), ProgramError> {
+        let r = &self.profile.retraction;
+        if self.retracted && r.length > 0.0 {
+            self.push(MoveKind::Unretract, self.pos, r.length, r.speed * 60.0, "un-retraction")?;
+        }
+        self.retracted = false;
+        Ok(())
+    }
+
+    fn lift_to(&mut self, z: f64, what: &str) -> Result<(), ProgramError> {
+        if (self.pos.z - z).abs() > 1e-9 {
+            let to = Axes { z, ..self.pos };
+            self.push(MoveKind::Travel, to, 0.0, self.profile.speed.z * 60.0, what)?;
+        }
+        Ok(())
+    }
+
+    fn travel_xy(&mut self, x: f64, y: f64, what: &str) -> Result<(), ProgramError> {
+        if (self.pos.x - x).abs() > 1e-9 || (self.pos.y - y).abs() > 1e-9 {
+            let to = Axes { x, y, ..self.pos };
+            self.push(MoveKind::Travel, to, 0.0, self.profile.speed.travel * 60.0, what)?;
+        }
+        Ok(())
+    }
+
+    fn rotate(&mut self, a: f64, c: f64, what: &str) -> Result<(), ProgramError> {
+        if (self.pos.a - a).abs() > 1e-9 || (self.pos.c - c).abs() > 1e-9 {
+            let to = Axes { a, c, ..self.pos };
+            self.push(MoveKind::Rotate, to, 0.0, self.profile.speed.rotary * 60.0, what)?;
+        }
+        Ok(())
+    }
+}
+
+/// Sequences a part-frame toolpath into machine moves through the profile's kinematics.
+///
+/// `mesh` is the part (part frame); it bounds the clearance heights.
+pub fn build_program(
+    toolpath: &Toolpath,
+    mesh: &Mesh,
+    profile: &Profile,
+) -> Result<(MachineProgram, ProgramStats), ProgramError> {
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let tilt = profile.process.tilt;
+    let clearance = profile.process.clearance;
+    let to = kin.table_offset;
+    // Highest machine Z any part point reaches: during the axial phase (A = tilt, any C) and
+    // while tilting (any A between 0 and tilt, any C).
+    let mut rho_max = 0.0f64;
+    let mut reach_max = 0.0f64;
+    let mut top0 = f64::NEG_INFINITY;
+    for v in &mesh.vertices {
+        let rho = v.x.hypot(v.y);
+        rho_max = rho_max.max(rho);
+        reach_max = reach_max.max(rho.hypot(v.z + to));
+        top0 = top0.max(v.z + to);
+    }
+    let (s, c) = tilt.to_radians().sin_cos();
+    let axial_top = kin.pivot.z + rho_max * s.abs() + (top0.max(0.0)) * c.abs();
+    let axial_safe_z = axial_top + clearance;
+    let tilt_safe_z = kin.pivot.z + reach_max + clearance;
+    let pos0 = Axes {
+        x: kin.pivot.x,
+        y: kin.pivot.y,
+        z: tilt_safe_z,
+        a: 0.0,
+        c: 0.0,
+    };
+    let mut b = Builder {
+        kin,
+        profile,
+        items: Vec::new(),
+        pos: pos0,
+        retracted: false,
+        stats: ProgramStats {
+            axial_safe_z,
+            tilt_safe_z,
+            ..ProgramStats::default()
+        },
+    };
+    let fil = profile.filament_area();
+    let w = profile.process.path_width;
+
+    // ---- support phase
+    b.comment("PHASE:support");
+    b.check(&pos0, "the start position over the pivot")?;
+    b.items.push(Item::LiftZ { z: pos0.z, feed: profile.speed.z * 60.0 });
+    b.push(MoveKind::Travel, pos0, 0.0, profile.speed.travel * 60.0, "start position")?;
+    let hs = profile.process.support_layer_height;
+    let e_support = bead_area(toolpath.support_bead_width, hs) / fil;
+    b.stats.support_layers = toolpath.support.len();
+    for layer in &toolpath.support {
+        b.comment(format!("LAYER:support {} z={:.3}", layer.index, layer.z));
+        let feed = if layer.index == 0 { profile.speed.first_layer } else { profile.speed.support } * 60.0;
+        for lp in &layer.loops {
+            b.stats.support_loops += 1;
+            let ms: Vec<_> = lp.points.iter().map(|p| b.kin.forward(p, 0.0, 0.0)).collect();
+            let Some(first) = ms.first().copied() else { continue };
+            let d = ((b.pos.x - first.x).powi(2) + (b.pos.y - first.y).powi(2)).sqrt();
+            if d > 1e-9 || (b.pos.z - first.z).abs() > 1e-9 {
+                b.retract()?;
+                let hop = (first.z + 2.0 * hs).max(b.pos.z.min(first.z + 2.0 * hs));
+                if b.pos.z < hop {
+                    b.lift_to(hop, "support z-hop")?;
+                }
+                b.travel_xy(first.x, first.y, "support travel")?;
+                b.lift_to(first.z, "support descent")?;
+                b.unretract()?;
+            }
+            for m in ms.iter().skip(1).chain(std::iter::once(&first)) {
+                let len = (m - b.pos.xyz()).norm();
+                let to = Axes { x: m.x, y: m.y, z: m.z, a: 0.0, c: 0.0 };
+                b.push(MoveKind::Support, to, len * e_support, feed, "support perimeter")?;
+            }
+        }
+    }
+
+    // ---- tilt
+    b.comment("PHASE:tilt");
+    b.retract()?;
+    b.lift_to(tilt_safe_z.max(b.pos.z), "lift before tilting")?;
+    b.rotate(tilt, 0.0, "tilt")?;
+
+    // ---- axial phase: C for every path, unwrapped serpentine
+    b.comment("PHASE:axial");
+    let e_axial = bead_area(w, profile.process.layer_height) / fil;
+    let mut plan: Vec<(usize, usize, f64)> = Vec::new(); // (layer idx, path idx, C)
+    let mut c_prev = 0.0;
+    for (li, layer) in toolpath.axial.iter().enumerate() {
+        let n = layer.paths.len();
+        let order: Vec<usize> = if li % 2 == 0 { (0..n).collect() } else { (0..n).rev().collect() };
+        for j in order {
+            let path = &layer.paths[j];
+            let Some(p0) = path.points.first() else { continue };
+            let c_raw = b
+                .kin
+                .c_for_normal(&p0.normal, tilt)
+                .ok_or(ProgramError::NoC { k: layer.k, j })?;
+            let c = nearest_turn(c_raw, c_prev);
+            c_prev = c;
+            plan.push((li, j, c));
+        }
+    }
+    // shift by whole turns to respect a bounded C
+    if let (Some(lim), false) = (profile.limits.c, plan.is_empty()) {
+        let lo = plan.iter().map(|p| p.2).fold(f64::INFINITY, f64::min);
+        let hi = plan.iter().map(|p| p.2).fold(f64::NEG_INFINITY, f64::max);
+        if hi - lo > lim[1] - lim[0] {
+            return Err(ProgramError::CRange {
+                span_deg: hi - lo,
+                allowed_deg: lim[1] - lim[0],
+            });
+        }
+        let mid = 0.5 * (lim[0] + lim[1]) - 0.5 * (lo + hi);
+        let turns = (mid / 360.0).round();
+        let mut shift = turns * 360.0;
+        if lo + shift < lim[0] {
+            shift += 360.0;
+        }
+        if hi + shift > lim[1] {
+            shift -= 360.0;
+        }
+        for p in &mut plan {
+            p.2 += shift;
+        }
+    }
+    b.stats.axial_layers = toolpath.axial.len();
+    let mut current_layer = usize::MAX;
+    for &(li, j, c) in &plan {
+        let layer = &toolpath.axial[li];
+        if li != current_layer {
+            b.comment(format!(
+                "LAYER:axial {} depth={:.3} paths={} spacing={:.4}",
+                layer.k,
+                layer.depth,
+                layer.paths.len(),
+                layer.spacing
+            ));
+            current_layer = li;
+        }
+        let path = &layer.paths[j];
+        b.stats.axial_paths += 1;
+        b.comment(format!("PATH:{} {} c={:.3}", layer.k, j, c));
+        let ms: Vec<_> = path.points.iter().map(|p| b.kin.forward(&p.tip, tilt, c)).collect();
+        let Some(first) = ms.first().copied() else { continue };
+        b.retract()?;
+        b.lift_to(axial_safe_z.max(b.pos.z), "lift before turning C")?;
+        b.rotate(tilt, c, "C turn")?;
+        b.travel_xy(first.x, first.y, "travel over the path start")?;
+        b.lift_to(first.z, "descent to the path start")?;
+        b.unretract()?;
+        for m in ms.iter().skip(1) {
+            let len = (m - b.pos.xyz()).norm();
+            let to = Axes { x: m.x, y: m.y, z: m.z, a: tilt, c };
+            b.push(MoveKind::Axial, to, len * e_axial, profile.speed.axial * 60.0, "axial path")?;
+        }
+    }
+
+    // ---- back to A = 0, C = 0
+    b.comment("PHASE:end");
+    b.retract()?;
+    b.lift_to(tilt_safe_z.max(axial_safe_z).max(b.pos.z), "lift before tilting back")?;
+    b.rotate(b.pos.a, 0.0, "C back to 0")?;
+    b.rotate(0.0, 0.0, "tilt back")?;
+    b.stats.mass_g = b.stats.filament_mm * fil * profile.filament.density / 1000.0;
+    Ok((MachineProgram { items: b.items }, b.stats))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn bead_area_formula() {
+        assert_relative_eq!(bead_area(0.4, 0.2), 0.2 * 0.2 + std::f64::consts::PI * 0.01, epsilon = 1e-15);
+        assert!(bead_area(0.4, 0.2) < 0.08);
+    }
+}
