@@ -31,4 +31,4 @@ pub mod skeleton;
 pub mod slicing;
 pub mod stl;
 
-pub use pipeline::{slice, Error, SliceOptions, SliceResult};
+pub use pipeline::{slice, slice_part, Error, SliceOptions, SliceResult};

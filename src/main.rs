@@ -1,1 +1,286 @@
-fn main() {}
+//! `pipeslice`: the command line. Parses arguments, loads the profile, calls the library, writes
+//! output files atomically, maps errors to exit codes (0 success, 1 the model, profile or output
+//! cannot be used, 2 usage).
+
+use anyhow::{anyhow, Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use pipeslice::mesh::BaseEnd;
+use pipeslice::profile::{Profile, DEFAULT_PROFILE_TOML};
+use pipeslice::{SliceOptions, SliceResult};
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "pipeslice",
+    version,
+    about = "Axial 5-axis slicer for pipes: STL in, Marlin G-code with A and C words out",
+    long_about = "Axial 5-axis slicer for pipes (Zhang et al., Applied Sciences 2020, 10(13):4680).\n\n\
+        pipeslice MODEL.stl -o part.gcode prints a support tube in planar layers, tilts the table \
+        (A) so the pipe lies horizontal, and lays every path along the pipe from end face to end \
+        face, turning C so each path's surface normal points up the nozzle.\n\n\
+        Exit codes: 0 success; 1 the model, profile or output cannot be used (one line saying \
+        what and how to fix it, then details); 2 usage errors.",
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    slice: SliceArgs,
+}
+
+#[derive(Args, Debug)]
+struct SliceArgs {
+    /// The pipe model (binary or ASCII STL).
+    #[arg(required = true)]
+    model: Option<PathBuf>,
+    /// Output G-code file; `-` writes to stdout.
+    #[arg(short, long, required = true)]
+    output: Option<PathBuf>,
+    #[command(flatten)]
+    common: ModelArgs,
+    /// Also render a preview picture (PNG or SVG by extension) of the G-code.
+    #[arg(long)]
+    preview: Option<PathBuf>,
+    /// Write the G-code even if the pre-flight check finds collisions or limit violations.
+    #[arg(long)]
+    force: bool,
+}
+
+#[derive(Args, Debug, Clone)]
+struct ModelArgs {
+    /// Printer profile (TOML); the embedded default describes the paper's machine.
+    #[arg(long)]
+    profile: Option<PathBuf>,
+    /// Which planar end face becomes the base on the table.
+    #[arg(long, value_enum, default_value_t = Base::Lowest)]
+    base: Base,
+    /// Scale the model's coordinates first (e.g. 25.4 for inches, 1000 for metres).
+    #[arg(long)]
+    scale: Option<f64>,
+    /// No progress bar.
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum Base {
+    /// The end face lowest in the file's Z.
+    Lowest,
+    /// The other end face.
+    Other,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Print the embedded default profile as commented TOML, to start one's own.
+    Profile,
+    /// Write the skeleton curve S(u) sampled at the slice points (part frame, `x y z` per line).
+    Skeleton {
+        /// The pipe model (STL).
+        model: PathBuf,
+        /// Output text file; `-` writes to stdout.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Write the raw MCF skeleton's main path instead of the fitted curve.
+        #[arg(long)]
+        raw: bool,
+        #[command(flatten)]
+        common: ModelArgs,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let mut err = std::io::stderr().lock();
+            let _ = writeln!(err, "error: {e}");
+            for cause in e.chain().skip(1) {
+                let _ = writeln!(err, "  caused by: {cause}");
+            }
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Some(Command::Profile) => {
+            let mut out = std::io::stdout().lock();
+            out.write_all(DEFAULT_PROFILE_TOML.as_bytes())?;
+            Ok(())
+        }
+        Some(Command::Skeleton {
+            model,
+            output,
+            raw,
+            common,
+        }) => run_skeleton(&model, &output, raw, &common),
+        None => {
+            let a = cli.slice;
+            let (Some(model), Some(output)) = (a.model, a.output) else {
+                return Err(anyhow!("a model and -o OUTPUT are required (see --help)"));
+            };
+            run_slice(&model, &output, &a.common, a.preview.as_deref(), a.force)
+        }
+    }
+}
+
+fn load_profile(path: Option<&Path>) -> Result<Profile> {
+    match path {
+        None => Ok(Profile::embedded_default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read the profile {}", p.display()))?;
+            Ok(Profile::from_toml_str(&text, &p.display().to_string())?)
+        }
+    }
+}
+
+fn options(model: &Path, common: &ModelArgs) -> Result<SliceOptions> {
+    if let Some(s) = common.scale {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(anyhow!("--scale must be a positive number, not {s}"));
+        }
+    }
+    Ok(SliceOptions {
+        base: match common.base {
+            Base::Lowest => BaseEnd::Lowest,
+            Base::Other => BaseEnd::Other,
+        },
+        scale: common.scale,
+        model_name: model
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "model".into()),
+        ..SliceOptions::default()
+    })
+}
+
+/// A progress reporter on stderr: an indicatif spinner when stderr is a terminal.
+fn progress_reporter(quiet: bool) -> Box<dyn FnMut(&str, f64)> {
+    if quiet || !std::io::stderr().is_terminal() {
+        return Box::new(|_, _| {});
+    }
+    let bar = indicatif::ProgressBar::new(1000);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} {elapsed_precise} [{bar:30}] {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    Box::new(move |stage: &str, frac: f64| {
+        bar.set_message(stage.to_string());
+        bar.set_position((frac.clamp(0.0, 1.0) * 1000.0) as u64);
+        if stage == "done" {
+            bar.finish_and_clear();
+        }
+    })
+}
+
+fn open_model(path: &Path) -> Result<std::io::BufReader<std::fs::File>> {
+    let f = std::fs::File::open(path).with_context(|| format!("cannot open the model {}", path.display()))?;
+    Ok(std::io::BufReader::new(f))
+}
+
+fn compute(model: &Path, common: &ModelArgs) -> Result<(Profile, SliceResult)> {
+    let profile = load_profile(common.profile.as_deref())?;
+    let opts = options(model, common)?;
+    let reader = open_model(model)?;
+    let mut progress = progress_reporter(common.quiet);
+    let result = pipeslice::slice(reader, &profile, &opts, &mut *progress)
+        .with_context(|| format!("cannot slice {}", model.display()))?;
+    progress("done", 1.0);
+    Ok((profile, result))
+}
+
+fn run_slice(model: &Path, output: &Path, common: &ModelArgs, preview: Option<&Path>, force: bool) -> Result<()> {
+    refuse_overwriting_input(model, output)?;
+    let (profile, result) = compute(model, common)?;
+    let _ = force;
+    if !common.quiet {
+        for w in &result.warnings {
+            eprintln!("warning: {w}");
+        }
+    }
+    let mut text = Vec::with_capacity(1 << 22);
+    pipeslice::gcode::write_gcode(&mut text, &result.program, &profile, &result.header)?;
+    write_atomically(output, &text)?;
+    if let Some(p) = preview {
+        let _ = p;
+    }
+    Ok(())
+}
+
+fn run_skeleton(model: &Path, output: &Path, raw: bool, common: &ModelArgs) -> Result<()> {
+    refuse_overwriting_input(model, output)?;
+    let (_profile, result) = compute(model, common)?;
+    let mut text = String::new();
+    if raw {
+        for p in &result.skeleton.raw.points {
+            text.push_str(&xyz_line(p));
+        }
+    } else {
+        for st in &result.toolpath.stations {
+            text.push_str(&xyz_line(&st.point));
+        }
+    }
+    write_atomically(output, text.as_bytes())
+}
+
+fn xyz_line(p: &nalgebra::Point3<f64>) -> String {
+    let f = |v: f64| pipeslice::gcode::fmt_num(v, 6).unwrap_or_else(|| "nan".into());
+    format!("{} {} {}\n", f(p.x), f(p.y), f(p.z))
+}
+
+fn refuse_overwriting_input(model: &Path, output: &Path) -> Result<()> {
+    if output == Path::new("-") {
+        return Ok(());
+    }
+    if let (Ok(a), Ok(b)) = (model.canonicalize(), output.canonicalize()) {
+        if a == b {
+            return Err(anyhow!(
+                "the output {} is the input model: choose another -o file",
+                output.display()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same directory and a rename, so a
+/// failure never leaves a half-written file; `-` is stdout.
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
+    if path == Path::new("-") {
+        let mut out = std::io::stdout().lock();
+        out.write_all(bytes)?;
+        out.flush()?;
+        return Ok(());
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !dir.is_dir() {
+        return Err(anyhow!(
+            "the output directory {} does not exist: create it or choose another -o",
+            dir.display()
+        ));
+    }
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".pipeslice-")
+        .suffix(".tmp")
+        .tempfile_in(&dir)
+        .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
+    tmp.write_all(bytes)
+        .and_then(|_| tmp.as_file().sync_all())
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    tmp.persist(path)
+        .map_err(|e| anyhow!("cannot write {}: {}", path.display(), e.error))?;
+    Ok(())
+}

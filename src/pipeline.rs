@@ -1,13 +1,356 @@
-//! The whole job: STL → G-code. OWNER: lead.
+//! The whole job, STL → machine program, stage by stage (paper section 3.1, Fig. 5):
+//! read ([`crate::stl`]), weld and place ([`crate::mesh`]), skeleton ([`crate::skeleton`]),
+//! fit S(u) and L(t) ([`crate::curve`]), slice ([`crate::slicing`]), machine moves
+//! ([`crate::kinematics`]). Writing the G-code text is [`crate::gcode::write_gcode`].
+
+use crate::curve::{fit_contour, fit_skeleton, CurveError, EndConstraints, SkeletonCurve};
+use crate::kinematics::{build_program, MachineProgram, ProgramError, ProgramStats};
+use crate::mesh::{BaseEnd, MeshError, Part, PrepareOptions};
+use crate::profile::Profile;
+use crate::skeleton::{SkeletonError, SkeletonOptions, SkeletonResult};
+use crate::slicing::{check_sections, plan, PipeModel, SliceParams, SlicingError, Toolpath};
+use crate::stl::{StlData, StlError};
+use nalgebra::{Point2, Unit};
 use thiserror::Error;
-/// Any error of the pipeline.
+
+/// Any reason the pipeline stops. Every message says what is wrong and how to fix it.
 #[derive(Debug, Error)]
-pub enum Error {}
-/// Options.
-#[derive(Debug, Clone, Default)]
-pub struct SliceOptions {}
-/// Result.
+pub enum Error {
+    /// The file is not readable STL.
+    #[error(transparent)]
+    Stl(#[from] StlError),
+    /// The mesh is unusable.
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    /// No skeleton.
+    #[error(transparent)]
+    Skeleton(#[from] SkeletonError),
+    /// A curve fit failed.
+    #[error("fitting the {what} failed: {source}")]
+    Curve {
+        /// Which curve.
+        what: &'static str,
+        /// Why.
+        source: CurveError,
+    },
+    /// The pipe cannot be sliced.
+    #[error(transparent)]
+    Slicing(#[from] SlicingError),
+    /// The machine cannot run it.
+    #[error(transparent)]
+    Program(#[from] ProgramError),
+    /// The model's size is implausible for the printer: wrong units.
+    #[error(
+        "the model is {size_mm:.4} mm across, implausibly {adjective} for this printer (its \
+         working volume is {machine_mm:.0} mm across): if the file is in {unit}, pass --scale {scale}"
+    )]
+    Units {
+        /// Size of the model, file units.
+        size_mm: f64,
+        /// "small" or "large".
+        adjective: &'static str,
+        /// Size of the machine, mm.
+        machine_mm: f64,
+        /// Likely unit.
+        unit: &'static str,
+        /// Suggested scale.
+        scale: &'static str,
+    },
+    /// The bottom face has several bores.
+    #[error("the bottom end face has {holes} holes; a pipe has one bore (or none): the model is not a pipe")]
+    SeveralBores {
+        /// Number of holes.
+        holes: usize,
+    },
+}
+
+/// Options of the pipeline.
 #[derive(Debug, Clone)]
-pub struct SliceResult {}
-/// Runs the job.
-pub fn slice() {}
+pub struct SliceOptions {
+    /// Which end face is the base.
+    pub base: BaseEnd,
+    /// Scale applied to the file's coordinates.
+    pub scale: Option<f64>,
+    /// Skeleton options.
+    pub skeleton: SkeletonOptions,
+    /// Tolerance of the Bezier fit of S(u), mm.
+    pub fit_tolerance: f64,
+    /// Name of the model for the header.
+    pub model_name: String,
+    /// Skip the unit plausibility check.
+    pub trust_units: bool,
+}
+
+impl Default for SliceOptions {
+    fn default() -> Self {
+        SliceOptions {
+            base: BaseEnd::Lowest,
+            scale: None,
+            skeleton: SkeletonOptions::default(),
+            fit_tolerance: 0.005,
+            model_name: "model".to_string(),
+            trust_units: false,
+        }
+    }
+}
+
+/// Everything the pipeline produced, stage by stage.
+#[derive(Debug, Clone)]
+pub struct SliceResult {
+    /// The placed part.
+    pub part: Part,
+    /// The skeleton (raw MCF path and refined).
+    pub skeleton: SkeletonResult,
+    /// The fitted geometry.
+    pub model: PipeModel,
+    /// Largest deviation of the model's sections from the swept bottom section, mm.
+    pub section_deviation: f64,
+    /// The part-frame toolpath.
+    pub toolpath: Toolpath,
+    /// Machine moves.
+    pub program: MachineProgram,
+    /// Totals.
+    pub stats: ProgramStats,
+    /// Header comment lines for the G-code.
+    pub header: Vec<String>,
+    /// Warnings of all stages.
+    pub warnings: Vec<String>,
+}
+
+/// Reads and places a model.
+pub fn read_part(
+    reader: impl std::io::Read,
+    opts: &SliceOptions,
+    profile: &Profile,
+) -> Result<(StlData, Part), Error> {
+    let data = crate::stl::read_stl(reader)?;
+    if !opts.trust_units {
+        check_units(&data, opts.scale.unwrap_or(1.0), profile)?;
+    }
+    let part = crate::mesh::prepare(
+        &data.triangles,
+        &PrepareOptions {
+            base: opts.base,
+            scale: opts.scale,
+        },
+    )?;
+    Ok((data, part))
+}
+
+fn check_units(data: &StlData, scale: f64, profile: &Profile) -> Result<(), Error> {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for t in &data.triangles {
+        for v in &t.vertices {
+            for k in 0..3 {
+                if v[k].is_finite() {
+                    lo[k] = lo[k].min(v[k] * scale);
+                    hi[k] = hi[k].max(v[k] * scale);
+                }
+            }
+        }
+    }
+    let size = (0..3).map(|k| (hi[k] - lo[k]).max(0.0).powi(2)).sum::<f64>().sqrt();
+    if !size.is_finite() || size == 0.0 {
+        return Ok(()); // the mesh stage reports empty/degenerate input
+    }
+    let l = &profile.limits;
+    let machine = ((l.x[1] - l.x[0]).powi(2) + (l.y[1] - l.y[0]).powi(2) + (l.z[1] - l.z[0]).powi(2)).sqrt();
+    if size < 2.0 {
+        return Err(Error::Units {
+            size_mm: size,
+            adjective: "small",
+            machine_mm: machine,
+            unit: if size < 0.5 { "metres" } else { "inches" },
+            scale: if size < 0.5 { "1000" } else { "25.4" },
+        });
+    }
+    if size > 20.0 * machine {
+        return Err(Error::Units {
+            size_mm: size,
+            adjective: "large",
+            machine_mm: machine,
+            unit: "micrometres",
+            scale: "0.001",
+        });
+    }
+    Ok(())
+}
+
+/// Fits S(u) to the refined skeleton and L(t) to the bottom face (paper 3.2.1 and 3.3.1).
+pub fn fit_model(part: &Part, skeleton: &SkeletonResult, tol: f64) -> Result<PipeModel, Error> {
+    let ends = EndConstraints {
+        start: part.bottom.centre,
+        start_dir: Unit::new_normalize(-part.bottom.normal.into_inner()),
+        end: part.top.centre,
+        end_dir: part.top.normal,
+    };
+    let curve: SkeletonCurve = fit_skeleton(&skeleton.refined.points, &ends, tol)
+        .map_err(|source| Error::Curve { what: "skeleton curve S(u)", source })?;
+    let to2 = |pts: &[nalgebra::Point3<f64>]| -> Vec<Point2<f64>> {
+        pts.iter().map(|p| Point2::new(p.x - part.bottom.centre.x, p.y - part.bottom.centre.y)).collect()
+    };
+    let outer = fit_contour(&to2(&part.bottom.outer))
+        .map_err(|source| Error::Curve { what: "bottom contour L(t)", source })?;
+    let bore = match part.bottom.holes.len() {
+        0 => None,
+        1 => Some(
+            fit_contour(&to2(&part.bottom.holes[0]))
+                .map_err(|source| Error::Curve { what: "bore contour", source })?,
+        ),
+        n => return Err(Error::SeveralBores { holes: n }),
+    };
+    Ok(PipeModel {
+        skeleton: curve,
+        outer,
+        bore,
+    })
+}
+
+/// Runs the whole pipeline on a placed part.
+pub fn slice_part(
+    part: Part,
+    profile: &Profile,
+    opts: &SliceOptions,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<SliceResult, Error> {
+    progress("skeleton", 0.0);
+    let skeleton = crate::skeleton::extract(&part, &opts.skeleton, progress)?;
+    progress("fitting", 0.0);
+    let model = fit_model(&part, &skeleton, opts.fit_tolerance)?;
+    progress("slicing", 0.0);
+    let params = SliceParams::from_profile(profile);
+    let toolpath = plan(&model, &params)?;
+    let mean_r = (0..360)
+        .map(|i| model.outer.point(i as f64 * std::f64::consts::TAU / 360.0).coords.norm())
+        .sum::<f64>()
+        / 360.0;
+    let section_tol = (0.02 * mean_r).max(0.1);
+    let section_deviation = check_sections(&part.mesh, &model, &toolpath.stations, section_tol)?;
+    progress("machine moves", 0.0);
+    let (program, stats) = build_program(&toolpath, &part.mesh, profile)?;
+    progress("done", 1.0);
+    let mut warnings = part.warnings.clone();
+    warnings.extend(toolpath.warnings.iter().cloned());
+    let header = header_lines(&part, &model, &toolpath, &stats, profile, opts, section_deviation, &warnings);
+    Ok(SliceResult {
+        part,
+        skeleton,
+        model,
+        section_deviation,
+        toolpath,
+        program,
+        stats,
+        header,
+        warnings,
+    })
+}
+
+/// Reads an STL and runs the whole pipeline.
+pub fn slice(
+    reader: impl std::io::Read,
+    profile: &Profile,
+    opts: &SliceOptions,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<SliceResult, Error> {
+    let (data, part) = read_part(reader, opts, profile)?;
+    let mut r = slice_part(part, profile, opts, progress)?;
+    let mut w = data.warnings.clone();
+    w.append(&mut r.warnings);
+    r.warnings = w;
+    r.header.insert(
+        1,
+        format!(
+            "input: {} triangles, {} STL",
+            data.triangles.len(),
+            match data.format {
+                crate::stl::StlFormat::Binary => "binary",
+                crate::stl::StlFormat::Ascii => "ASCII",
+            }
+        ),
+    );
+    Ok(r)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn header_lines(
+    part: &Part,
+    model: &PipeModel,
+    tp: &Toolpath,
+    stats: &ProgramStats,
+    profile: &Profile,
+    opts: &SliceOptions,
+    section_deviation: f64,
+    warnings: &[String],
+) -> Vec<String> {
+    let mut h = vec![format!(
+        "pipeslice {}: axial 5-axis G-code (Zhang et al., Applied Sciences 2020, 10(13):4680)",
+        env!("CARGO_PKG_VERSION")
+    )];
+    h.push(format!("model: {}", sanitize(&opts.model_name)));
+    let file_base = part.to_part.inverse() * nalgebra::Point3::origin();
+    h.push(format!(
+        "base end face: {} (its centre was at ({:.3}, {:.3}, {:.3}) in the file{})",
+        match part.base {
+            BaseEnd::Lowest => "the one lowest in the file's Z",
+            BaseEnd::Other => "the other one (--base other)",
+        },
+        file_base.x,
+        file_base.y,
+        file_base.z,
+        match opts.scale {
+            Some(s) => format!(", after --scale {s}"),
+            None => String::new(),
+        }
+    ));
+    h.push(format!("profile: {}", sanitize(&profile.name)));
+    h.push(format!(
+        "skeleton: S = {:.3} mm, {} tangent-plane slices, S_m = {:.4} mm, {} Bezier segments",
+        tp.skeleton_length,
+        tp.stations.len(),
+        tp.slice_spacing,
+        model.skeleton.segments.len()
+    ));
+    h.push(format!(
+        "section: outer perimeter L = {:.3} mm, {}, thinnest wall {:.3} mm, sections within {:.3} mm of the swept bottom section",
+        model.outer.length(),
+        if model.bore.is_some() { "hollow" } else { "solid" },
+        tp.wall,
+        section_deviation
+    ));
+    h.push(format!(
+        "support: {} planar layers of {:.3} mm, {} perimeters, bead {:.3} mm, wall {:.3} mm",
+        stats.support_layers,
+        profile.process.support_layer_height,
+        stats.support_loops,
+        tp.support_bead_width,
+        tp.wall - tp.support_depth
+    ));
+    h.push(format!(
+        "axial: {} layers of {:.3} mm, {} paths, path spacing {}",
+        stats.axial_layers,
+        profile.process.layer_height,
+        stats.axial_paths,
+        tp.axial
+            .iter()
+            .map(|l| format!("{:.4}", l.spacing))
+            .collect::<Vec<_>>()
+            .join("/")
+    ));
+    h.push(format!(
+        "clearance heights: axial phase Z {:.3}, tilting Z {:.3}; tilt A = {:.1}",
+        stats.axial_safe_z, stats.tilt_safe_z, profile.process.tilt
+    ));
+    h.push(format!(
+        "filament: {:.1} mm, {:.2} g ({} extruding moves)",
+        stats.filament_mm, stats.mass_g, stats.extrusions
+    ));
+    for w in warnings {
+        h.push(format!("warning: {}", sanitize(w)));
+    }
+    h
+}
+
+fn sanitize(s: &str) -> String {
+    s.chars().map(|c| if c.is_control() { ' ' } else { c }).collect()
+}
