@@ -1,0 +1,109 @@
+//! The command line: exit codes, subcommands, output safety.
+
+mod common;
+
+use common::*;
+
+#[test]
+fn usage_errors_exit_2() {
+    let (code, _, err) = run(&["--no-such-flag"]);
+    assert_eq!(code, 2, "{err}");
+    let (code, _, _) = run(&[]);
+    assert_eq!(code, 2);
+}
+
+#[test]
+fn missing_model_exits_1_with_one_clear_line() {
+    let (code, _, err) = run(&["/nonexistent/pipe.stl", "-o", "/tmp/x.gcode"]);
+    assert_eq!(code, 1);
+    assert!(err.starts_with("error: cannot open the model /nonexistent/pipe.stl"), "{err}");
+}
+
+#[test]
+fn profile_subcommand_prints_the_embedded_default() {
+    let (code, out, _) = run(&["profile"]);
+    assert_eq!(code, 0);
+    let text = String::from_utf8(out).unwrap();
+    let p = pipeslice::profile::Profile::from_toml_str(&text, "stdout").unwrap();
+    assert_eq!(p.process.layer_height, 0.2);
+    assert!(text.contains("# "), "commented");
+}
+
+#[test]
+fn bad_profile_names_the_key() {
+    let dir = tmpdir("badprofile");
+    let p = dir.join("p.toml");
+    let text = pipeslice::profile::DEFAULT_PROFILE_TOML.replace("path_width = 0.4", "path_width = 0.0");
+    std::fs::write(&p, text).unwrap();
+    let out = dir.join("o.gcode");
+    let (code, _, err) = run(&[
+        fixture_path("straight").to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--profile",
+        p.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 1);
+    assert!(err.contains("process.path_width"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn output_into_a_missing_directory_is_refused() {
+    let (code, _, err) = run(&[fixture_path("straight").to_str().unwrap(), "-o", "/nonexistent-dir/part.gcode", "-q"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("does not exist"), "{err}");
+}
+
+#[test]
+fn never_overwrites_the_input() {
+    let dir = tmpdir("overwrite");
+    let model = dir.join("m.stl");
+    std::fs::copy(fixture_path("straight"), &model).unwrap();
+    let before = std::fs::read(&model).unwrap();
+    let (code, _, err) = run(&[model.to_str().unwrap(), "-o", model.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("is the input model"), "{err}");
+    assert_eq!(std::fs::read(&model).unwrap(), before);
+}
+
+#[test]
+fn stdout_output_and_no_temporary_files_left() {
+    let dir = tmpdir("stdout");
+    let (code, out, err) = run(&[fixture_path("straight").to_str().unwrap(), "-o", "-", "-q"]);
+    assert_eq!(code, 0, "{err}");
+    let text = String::from_utf8(out).unwrap();
+    assert!(text.starts_with("; pipeslice"));
+    assert!(text.contains("G28"));
+    let f = dir.join("p.gcode");
+    let (code, _, _) = run(&[fixture_path("straight").to_str().unwrap(), "-o", f.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 0);
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[test]
+fn skeleton_subcommand_writes_the_curve_at_the_slice_points() {
+    let dir = tmpdir("skeleton");
+    let out = dir.join("s.txt");
+    let (code, _, err) = run(&["skeleton", fixture_path("straight").to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 0, "{err}");
+    let pts: Vec<Vec<f64>> = read(&out)
+        .lines()
+        .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+        .collect();
+    // the straight fixture: 60 mm along +Z, S_m = 1 mm → 61 points
+    assert_eq!(pts.len(), 61);
+    for (i, p) in pts.iter().enumerate() {
+        assert!(p[0].abs() < 0.02 && p[1].abs() < 0.02, "{p:?}");
+        assert!((p[2] - i as f64).abs() < 0.02, "{p:?}");
+    }
+    let raw = dir.join("r.txt");
+    let (code, _, err) = run(&["skeleton", fixture_path("straight").to_str().unwrap(), "-o", raw.to_str().unwrap(), "--raw", "-q"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(read(&raw).lines().count() >= 2);
+}

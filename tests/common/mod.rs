@@ -1,0 +1,146 @@
+//! Test helpers: run the binary, replay our own G-code.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_pipeslice"))
+}
+
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+pub fn corpus() -> PathBuf {
+    root().join("..").join("shared").join("corpus")
+}
+
+pub fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pipeslice-test-{}-{}", name, std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs the binary; returns (exit code, stdout, stderr).
+pub fn run(args: &[&str]) -> (i32, Vec<u8>, String) {
+    let out = Command::new(bin()).args(args).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        out.stdout,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Pos {
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub a: f64,
+    pub c: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mv {
+    pub line: usize,
+    pub g: u32,
+    pub from: Pos,
+    pub to: Pos,
+    pub e: f64,
+    pub phase: String,
+    /// (k, j) of the current axial path
+    pub path: Option<(usize, usize)>,
+    pub support_layer: Option<usize>,
+}
+
+/// A minimal replay of pipeslice's own G-code (G0/G1, M82/M83, G92 E, comments).
+pub fn replay(text: &str) -> Vec<Mv> {
+    let mut pos = Pos::default();
+    let mut e_abs = false;
+    let mut e_last = 0.0;
+    let mut phase = String::new();
+    let mut path = None;
+    let mut support_layer = None;
+    let mut out = Vec::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line_no = i + 1;
+        if let Some(c) = raw.strip_prefix(';') {
+            if let Some(p) = c.strip_prefix("PHASE:") {
+                phase = p.trim().to_string();
+                path = None;
+            } else if let Some(p) = c.strip_prefix("PATH:") {
+                let mut it = p.split_whitespace();
+                let k = it.next().unwrap().parse().unwrap();
+                let j = it.next().unwrap().parse().unwrap();
+                path = Some((k, j));
+            } else if let Some(p) = c.strip_prefix("LAYER:support ") {
+                support_layer = Some(p.split_whitespace().next().unwrap().parse().unwrap());
+            }
+            continue;
+        }
+        let code = raw.split(';').next().unwrap().trim();
+        if code.is_empty() {
+            continue;
+        }
+        let mut words = code.split_whitespace();
+        let cmd = words.next().unwrap();
+        match cmd {
+            "M82" => e_abs = true,
+            "M83" => e_abs = false,
+            "G92" => {
+                for w in words {
+                    if let Some(v) = w.strip_prefix('E') {
+                        e_last = v.parse().unwrap();
+                    }
+                }
+            }
+            "G0" | "G1" => {
+                let from = pos;
+                let mut e = 0.0;
+                for w in words {
+                    let (k, v) = w.split_at(1);
+                    let v: f64 = v.parse().unwrap();
+                    assert!(v.is_finite(), "line {line_no}: {raw}");
+                    match k {
+                        "X" => pos.x = v,
+                        "Y" => pos.y = v,
+                        "Z" => pos.z = v,
+                        "A" => pos.a = v,
+                        "C" => pos.c = v,
+                        "E" => {
+                            if e_abs {
+                                e = v - e_last;
+                                e_last = v;
+                            } else {
+                                e = v;
+                            }
+                        }
+                        "F" => {}
+                        _ => panic!("line {line_no}: unexpected word {w}"),
+                    }
+                }
+                out.push(Mv {
+                    line: line_no,
+                    g: if cmd == "G0" { 0 } else { 1 },
+                    from,
+                    to: pos,
+                    e,
+                    phase: phase.clone(),
+                    path,
+                    support_layer,
+                });
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+pub fn fixture_path(name: &str) -> PathBuf {
+    root().join("fixtures").join(format!("{name}.stl"))
+}
+
+pub fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap()
+}

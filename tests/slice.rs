@@ -1,0 +1,231 @@
+//! End to end: drive the binary on every paper fixture and read the G-code back through the
+//! kinematics, against the exact geometry the fixture was generated from.
+
+mod common;
+
+use common::*;
+use nalgebra::{Point3, Vector3};
+use pipeslice::fixtures::{paper_fixtures, PipeSpec};
+use pipeslice::kinematics::{program::bead_area, Kinematics};
+use pipeslice::profile::Profile;
+use std::collections::BTreeMap;
+
+struct Measured {
+    tip_err_max: f64,
+    normal_err_max_deg: f64,
+    spacing_err_max: f64,
+    end_gap_max: f64,
+    e_err_max: f64,
+    support_violation_max: f64,
+    paths: usize,
+    layers: usize,
+}
+
+fn outward_normal(spec: &PipeSpec, p: &Point3<f64>) -> Vector3<f64> {
+    let h = 1e-5;
+    let f = |q: Point3<f64>| spec.signed_distance_outer(&q);
+    let g = Vector3::new(
+        f(p + Vector3::x() * h) - f(p - Vector3::x() * h),
+        f(p + Vector3::y() * h) - f(p - Vector3::y() * h),
+        f(p + Vector3::z() * h) - f(p - Vector3::z() * h),
+    );
+    g.normalize()
+}
+
+fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
+    let profile = Profile::embedded_default();
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let dir = tmpdir(&spec.name);
+    let out = dir.join("part.gcode");
+    let (code, _, err) = run(&[
+        fixture_path(&spec.name).to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{}: {err}", spec.name);
+    let text = read(&out);
+    let moves = replay(&text);
+    let h = profile.process.layer_height;
+    let w = profile.process.path_width;
+    let e_per_mm = bead_area(w, h) / profile.filament_area();
+    let l = &profile.limits;
+    let mut m = Measured {
+        tip_err_max: 0.0,
+        normal_err_max_deg: 0.0,
+        spacing_err_max: 0.0,
+        end_gap_max: 0.0,
+        e_err_max: 0.0,
+        support_violation_max: 0.0,
+        paths: 0,
+        layers: 0,
+    };
+    // per path: its part-frame tips
+    let mut paths: BTreeMap<(usize, usize), Vec<Point3<f64>>> = BTreeMap::new();
+    let total_len = spec.centreline.length();
+    let top = spec.centreline.point(total_len);
+    let top_t = spec.centreline.tangent(total_len);
+    let support_depth = {
+        // K from the header comment "axial: K layers"
+        let line = text.lines().find(|l| l.starts_with("; axial: ")).unwrap();
+        let k: usize = line["; axial: ".len()..].split_whitespace().next().unwrap().parse().unwrap();
+        m.layers = k;
+        k as f64 * h
+    };
+    for mv in &moves {
+        let t = mv.to;
+        assert!(t.x >= l.x[0] && t.x <= l.x[1], "line {}: X {}", mv.line, t.x);
+        assert!(t.y >= l.y[0] && t.y <= l.y[1], "line {}: Y {}", mv.line, t.y);
+        assert!(t.z >= l.z[0] && t.z <= l.z[1], "line {}: Z {}", mv.line, t.z);
+        assert!(t.a >= l.a[0] && t.a <= l.a[1], "line {}: A {}", mv.line, t.a);
+        if mv.e > 0.0 && (mv.from.x, mv.from.y, mv.from.z) != (t.x, t.y, t.z) {
+            assert_eq!((mv.from.a, mv.from.c), (t.a, t.c), "line {}: extrusion while rotating", mv.line);
+            let p = kin.inverse(&Point3::new(t.x, t.y, t.z), t.a, t.c);
+            let len = (Point3::new(t.x, t.y, t.z) - Point3::new(mv.from.x, mv.from.y, mv.from.z)).norm();
+            if mv.phase == "axial" {
+                let (k, j) = mv.path.unwrap();
+                let d = spec.distance_to_outer_offset(&p, k as f64 * h);
+                m.tip_err_max = m.tip_err_max.max(d);
+                let e_err = (mv.e / len - e_per_mm).abs() / e_per_mm;
+                m.e_err_max = m.e_err_max.max(e_err);
+                let entry = paths.entry((k, j)).or_default();
+                if entry.is_empty() {
+                    let p0 = kin.inverse(&Point3::new(mv.from.x, mv.from.y, mv.from.z), t.a, t.c);
+                    entry.push(p0);
+                }
+                entry.push(p);
+            } else if mv.phase == "support" {
+                // the bead centre, half a layer below the tip, must lie in the support wall
+                let hs = profile.process.support_layer_height;
+                let c = p - Vector3::z() * (0.5 * hs);
+                let outer = spec.signed_distance_outer(&c); // negative inside
+                let bore = spec.signed_distance_bore(&c); // negative inside the bore
+                let v1 = (outer + support_depth).max(0.0);
+                let v2 = (-bore).max(0.0);
+                m.support_violation_max = m.support_violation_max.max(v1).max(v2);
+                let e_err = (mv.e / len - bead_area_support(&text, hs) / profile.filament_area()).abs()
+                    / (bead_area_support(&text, hs) / profile.filament_area());
+                m.e_err_max = m.e_err_max.max(e_err);
+            }
+        }
+    }
+    m.paths = paths.len();
+    // normals at the path starts, spacing between neighbouring starts, end gaps
+    let mut starts: BTreeMap<usize, Vec<(usize, Point3<f64>)>> = BTreeMap::new();
+    for (&(k, j), tips) in &paths {
+        let first = tips[0];
+        let last = *tips.last().unwrap();
+        // the C and A of this path: from the extruding moves
+        let mv = moves.iter().find(|mv| mv.path == Some((k, j)) && mv.e > 0.0 && mv.g == 1).unwrap();
+        let n = outward_normal(spec, &first);
+        let up = kin.forward_dir(&n, mv.to.a, mv.to.c);
+        let ang = up.dot(&Vector3::z()).clamp(-1.0, 1.0).acos().to_degrees();
+        m.normal_err_max_deg = m.normal_err_max_deg.max(ang);
+        m.end_gap_max = m.end_gap_max.max(first.z.abs());
+        m.end_gap_max = m.end_gap_max.max((last - top).dot(&top_t).abs());
+        starts.entry(k).or_default().push((j, first));
+    }
+    for (_, mut v) in starts {
+        v.sort_by_key(|e| e.0);
+        let n = v.len();
+        for i in 0..n {
+            let d = (v[(i + 1) % n].1 - v[i].1).norm();
+            m.spacing_err_max = m.spacing_err_max.max((d - w).abs() / w);
+        }
+    }
+    (text, m)
+}
+
+fn bead_area_support(text: &str, hs: f64) -> f64 {
+    let line = text.lines().find(|l| l.starts_with("; support: ")).unwrap();
+    let bead: f64 = line.split("bead ").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    bead_area(bead, hs)
+}
+
+#[test]
+fn every_fixture_slices_to_the_exact_geometry() {
+    let mut report = String::new();
+    for spec in paper_fixtures() {
+        let t0 = std::time::Instant::now();
+        let (text, m) = slice_fixture(&spec);
+        let secs = t0.elapsed().as_secs_f64();
+        report.push_str(&format!(
+            "{:12} layers {} paths {:5} tip {:.4} mm normal {:.3}° spacing {:.1}% ends {:.3} mm E {:.2}% support {:.4} mm {:.2} s\n",
+            spec.name,
+            m.layers,
+            m.paths,
+            m.tip_err_max,
+            m.normal_err_max_deg,
+            100.0 * m.spacing_err_max,
+            m.end_gap_max,
+            100.0 * m.e_err_max,
+            m.support_violation_max,
+            secs
+        ));
+        assert!(m.layers >= 1 && m.paths > 100, "{}", spec.name);
+        assert!(m.tip_err_max < 0.05, "{}: tip error {}", spec.name, m.tip_err_max);
+        assert!(m.normal_err_max_deg < 1.0, "{}: normal error {}°", spec.name, m.normal_err_max_deg);
+        assert!(m.spacing_err_max < 0.10, "{}: spacing error {}", spec.name, m.spacing_err_max);
+        assert!(m.end_gap_max < 1.0, "{}: end gap {}", spec.name, m.end_gap_max);
+        assert!(m.e_err_max < 0.05, "{}: E error {}", spec.name, m.e_err_max);
+        assert!(m.support_violation_max < 0.05, "{}: support outside its wall by {}", spec.name, m.support_violation_max);
+        assert!(!text.contains("-0.000"), "{}", spec.name);
+        assert!(!text.contains("NaN") && !text.contains("nan") && !text.contains("inf"), "{}", spec.name);
+    }
+    eprintln!("{report}");
+}
+
+#[test]
+fn output_is_deterministic() {
+    let dir = tmpdir("determinism");
+    let a = dir.join("a.gcode");
+    let b = dir.join("b.gcode");
+    for p in [&a, &b] {
+        let (code, _, err) = run(&[fixture_path("arc_ellipse").to_str().unwrap(), "-o", p.to_str().unwrap(), "-q"]);
+        assert_eq!(code, 0, "{err}");
+    }
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+}
+
+/// Golden G-code, compared number by number within 1e-3 (UPDATE_GOLDEN=1 refreshes).
+#[test]
+fn golden_gcode() {
+    let update = std::env::var("UPDATE_GOLDEN").is_ok_and(|v| v == "1");
+    let dir = tmpdir("golden");
+    for spec in paper_fixtures() {
+        let out = dir.join(format!("{}.gcode", spec.name));
+        let (code, _, err) = run(&[fixture_path(&spec.name).to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
+        assert_eq!(code, 0, "{err}");
+        let got = read(&out);
+        let golden = root().join("tests").join("golden").join(format!("{}.gcode", spec.name));
+        if update {
+            std::fs::create_dir_all(golden.parent().unwrap()).unwrap();
+            std::fs::write(&golden, &got).unwrap();
+            continue;
+        }
+        let want = std::fs::read_to_string(&golden)
+            .unwrap_or_else(|_| panic!("missing {}; run with UPDATE_GOLDEN=1", golden.display()));
+        compare_numbers(&spec.name, &want, &got);
+    }
+}
+
+fn compare_numbers(name: &str, want: &str, got: &str) {
+    let wl: Vec<&str> = want.lines().collect();
+    let gl: Vec<&str> = got.lines().collect();
+    assert_eq!(wl.len(), gl.len(), "{name}: line count differs");
+    for (i, (w, g)) in wl.iter().zip(&gl).enumerate() {
+        if w.starts_with(';') || g.starts_with(';') {
+            continue;
+        }
+        let wt: Vec<&str> = w.split(';').next().unwrap().split_whitespace().collect();
+        let gt: Vec<&str> = g.split(';').next().unwrap().split_whitespace().collect();
+        assert_eq!(wt.len(), gt.len(), "{name} line {}: {w} vs {g}", i + 1);
+        for (a, b) in wt.iter().zip(&gt) {
+            assert_eq!(a.chars().next(), b.chars().next(), "{name} line {}: {w} vs {g}", i + 1);
+            match (a[1..].parse::<f64>(), b[1..].parse::<f64>()) {
+                (Ok(x), Ok(y)) => assert!((x - y).abs() <= 1e-3 + 1e-9, "{name} line {}: {w} vs {g}", i + 1),
+                _ => assert_eq!(a, b, "{name} line {}", i + 1),
+            }
+        }
+    }
+}
