@@ -187,6 +187,90 @@ impl Builder<'_> {
     }
 }
 
+/// Local clearance heights: the part's surface, decimated to one representative per voxel, and
+/// the head's footprint radius. A transition (rotate C at the current XY, travel to the next
+/// path's start, descend) must clear every part point under the head's footprint, at every C it
+/// passes through, by `process.clearance` (plus the voxel size, for the decimation).
+struct Clearance {
+    points: Vec<nalgebra::Point3<f64>>,
+    footprint: f64,
+    margin: f64,
+}
+
+impl Clearance {
+    fn new(mesh: &Mesh, profile: &Profile) -> Clearance {
+        const VOXEL: f64 = 1.0;
+        let mut seen = std::collections::BTreeSet::new();
+        let mut points = Vec::new();
+        for v in &mesh.vertices {
+            let key = (
+                (v.x / VOXEL).floor() as i64,
+                (v.y / VOXEL).floor() as i64,
+                (v.z / VOXEL).floor() as i64,
+            );
+            if seen.insert(key) {
+                points.push(*v);
+            }
+        }
+        let h = &profile.head;
+        let half_diag = |b: [f64; 3]| 0.5 * b[0].hypot(b[1]);
+        let footprint = half_diag(h.carriage)
+            .max(half_diag(h.heater_block))
+            .max(0.5 * h.nozzle_diameter);
+        Clearance {
+            points,
+            footprint,
+            margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
+        }
+    }
+
+    /// Lowest safe tip Z to turn C from `from.c` to `c` at `from`'s XY, travel to `to`'s XY and
+    /// descend there.
+    fn transition_z(
+        &self,
+        kin: &Kinematics,
+        a: f64,
+        from: Axes,
+        c: f64,
+        to: &nalgebra::Point3<f64>,
+    ) -> f64 {
+        let steps = (((c - from.c).abs() / 1.0).ceil() as usize).max(1);
+        let f2 = self.footprint * self.footprint;
+        let mut top = f64::NEG_INFINITY;
+        // rotation at the current XY
+        for s in 0..=steps {
+            let cs = from.c + (c - from.c) * s as f64 / steps as f64;
+            let r = kin.rotation(a, cs);
+            let off = kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset);
+            for p in &self.points {
+                let m = r * p.coords + off;
+                let d2 = (m.x - from.x).powi(2) + (m.y - from.y).powi(2);
+                if d2 <= f2 && m.z > top {
+                    top = m.z;
+                }
+            }
+        }
+        // travel along the segment at the new C, and the descent
+        let (ax, ay) = (from.x, from.y);
+        let (bx, by) = (to.x, to.y);
+        let (dx, dy) = (bx - ax, by - ay);
+        let l2 = dx * dx + dy * dy;
+        for p in &self.points {
+            let m = kin.forward(p, a, c);
+            let t = if l2 > 0.0 { (((m.x - ax) * dx + (m.y - ay) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+            let d2 = (m.x - ax - t * dx).powi(2) + (m.y - ay - t * dy).powi(2);
+            if d2 <= f2 && m.z > top {
+                top = m.z;
+            }
+        }
+        if top.is_finite() {
+            top + self.margin
+        } else {
+            from.z
+        }
+    }
+}
+
 /// Sequences a part-frame toolpath into machine moves through the profile's kinematics.
 ///
 /// `mesh` is the part (part frame); it bounds the clearance heights.
@@ -277,6 +361,7 @@ pub fn build_program(
     b.rotate(tilt, 0.0, "tilt")?;
 
     // ---- axial phase: C for every path, unwrapped serpentine
+    let clear = Clearance::new(mesh, profile);
     b.comment("PHASE:axial");
     let e_axial = bead_area(w, profile.process.layer_height) / fil;
     let mut plan: Vec<(usize, usize, f64)> = Vec::new(); // (layer idx, path idx, C)
@@ -339,7 +424,11 @@ pub fn build_program(
         let ms: Vec<_> = path.points.iter().map(|p| b.kin.forward(&p.tip, tilt, c)).collect();
         let Some(first) = ms.first().copied() else { continue };
         b.retract()?;
-        b.lift_to(axial_safe_z.max(b.pos.z), "lift before turning C")?;
+        let safe = clear
+            .transition_z(&b.kin, tilt, b.pos, c, &first)
+            .min(axial_safe_z)
+            .max(b.pos.z);
+        b.lift_to(safe, "lift before turning C")?;
         b.rotate(tilt, c, "C turn")?;
         b.travel_xy(first.x, first.y, "travel over the path start")?;
         b.lift_to(first.z, "descent to the path start")?;
