@@ -1,8 +1,33 @@
 //! Triangle soup → welded, checked, oriented mesh, placed in the *part frame*:
 //! the bottom end face on z = 0 centred at the origin, the pipe going up +Z (paper 3.2.1).
-//! OWNER: helper "stl+mesh" — replace this placeholder.
+//!
+//! [`prepare`] runs these steps, each repair reported as one line in [`Part::warnings`]:
+//!
+//! 1. apply [`PrepareOptions::scale`]; every coordinate must stay finite;
+//! 2. weld vertices closer than `1e-6 ×` the bounding-box diagonal (grid hashing, first vertex
+//!    in file order wins: deterministic);
+//! 3. drop degenerate triangles (two corners welded, or height below the weld tolerance); the
+//!    neighbour across the long edge of a collapsed (collinear) triangle is split at its middle
+//!    corner, so no T-junction is left;
+//! 4. remove duplicate faces (same three vertices);
+//! 5. refuse edges shared by more than two faces ([`MeshError::NonManifold`]);
+//! 6. make the winding consistent in every connected body (breadth-first over shared edges);
+//! 7. drop debris: bodies under 1 % of the largest body's area;
+//! 8. close small holes (perimeter ≤ 1 % of the diagonal, or ≤ 8 edges), refuse large ones;
+//! 9. refuse several bodies (overlapping ones: the export was never merged);
+//! 10. flip all faces when the signed volume is negative (inward normals);
+//! 11. find the two planar end faces: regions of faces joined across smooth edges (dihedral
+//!     ≤ 30°), planar (normals within 0.5° of the area-weighted normal, vertices within
+//!     `1e-4 ×` diagonal of its plane), whose neighbouring regions are all curved (so the
+//!     faces of a box are not end faces, and neither are the flat facet strips of a tube's
+//!     wall, which merge with the rest of the wall across their smooth edges);
+//! 12. place: base end face (lowest centroid in file Z, or the other one) centred at the origin
+//!     with its outward normal along −Z; rotation about Z canonical (top centre in the +X half
+//!     of the XZ plane; else the base outline's longest principal axis along +X; else the
+//!     minimal rotation taking the base normal to −Z).
 
-use nalgebra::{Isometry3, Point3, Unit, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
 use thiserror::Error;
 
 /// An indexed triangle mesh, outward-oriented (counter-clockwise seen from outside).
@@ -14,6 +39,44 @@ pub struct Mesh {
     pub faces: Vec<[usize; 3]>,
 }
 
+impl Mesh {
+    /// Twice-area vector (unnormalised normal) of face `f`.
+    pub fn face_cross(&self, f: usize) -> Vector3<f64> {
+        let [a, b, c] = self.faces[f];
+        let p = self.vertices[a];
+        (self.vertices[b] - p).cross(&(self.vertices[c] - p))
+    }
+
+    /// Total surface area, mm².
+    pub fn area(&self) -> f64 {
+        (0..self.faces.len())
+            .map(|f| 0.5 * self.face_cross(f).norm())
+            .sum()
+    }
+
+    /// Signed enclosed volume (positive for an outward-oriented closed mesh), mm³.
+    pub fn signed_volume(&self) -> f64 {
+        self.faces
+            .iter()
+            .map(|&[a, b, c]| {
+                let (p, q, r) = (self.vertices[a], self.vertices[b], self.vertices[c]);
+                p.coords.dot(&q.coords.cross(&r.coords)) / 6.0
+            })
+            .sum()
+    }
+
+    /// Axis-aligned bounding box of the vertices (`None` for an empty mesh).
+    pub fn bbox(&self) -> Option<(Point3<f64>, Point3<f64>)> {
+        bbox_of(self.vertices.iter())
+    }
+}
+
+fn bbox_of<'a>(pts: impl Iterator<Item = &'a Point3<f64>>) -> Option<(Point3<f64>, Point3<f64>)> {
+    let mut it = pts.peekable();
+    let first = **it.peek()?;
+    Some(it.fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
+}
+
 /// A planar end face of the pipe.
 #[derive(Debug, Clone)]
 pub struct EndFace {
@@ -21,12 +84,27 @@ pub struct EndFace {
     pub centre: Point3<f64>,
     /// Outward unit normal (out of the part).
     pub normal: Unit<Vector3<f64>>,
-    /// Outer boundary loop, ordered counter-clockwise seen from outside the part.
+    /// Outer boundary loop, ordered counter-clockwise seen from outside the part (from the side
+    /// `normal` points to).
     pub outer: Vec<Point3<f64>>,
-    /// Inner boundary loops (the bore), if the pipe is hollow.
+    /// Inner boundary loops (the bore), if the pipe is hollow. Like [`SectionLoop`]
+    /// holes they run clockwise seen from outside (material on the left of every loop).
     pub holes: Vec<Vec<Point3<f64>>>,
     /// Area of the face region, mm².
     pub area: f64,
+}
+
+impl EndFace {
+    fn transformed(&self, iso: &Isometry3<f64>) -> EndFace {
+        let tr = |l: &Vec<Point3<f64>>| l.iter().map(|p| iso * p).collect::<Vec<_>>();
+        EndFace {
+            centre: iso * self.centre,
+            normal: Unit::new_normalize(iso.rotation * self.normal.into_inner()),
+            outer: tr(&self.outer),
+            holes: self.holes.iter().map(tr).collect(),
+            area: self.area,
+        }
+    }
 }
 
 /// Which end face becomes the base (z = 0).
@@ -63,20 +141,1052 @@ pub struct Part {
     pub base: BaseEnd,
     /// One line per repair or oddity.
     pub warnings: Vec<String>,
+    /// Indices into `mesh.faces` of the faces forming the bottom end face, ascending.
+    pub bottom_faces: Vec<usize>,
+    /// Indices into `mesh.faces` of the faces forming the top end face, ascending.
+    pub top_faces: Vec<usize>,
+    /// The weld tolerance used, mm (part-frame units).
+    pub weld_tolerance: f64,
+}
+
+impl Part {
+    /// True when the pipe has a bore: an end face has at least one hole.
+    pub fn is_hollow(&self) -> bool {
+        !self.bottom.holes.is_empty() || !self.top.holes.is_empty()
+    }
+
+    /// Axis-aligned bounding box of the part-frame mesh, `(min, max)`.
+    pub fn bbox(&self) -> (Point3<f64>, Point3<f64>) {
+        self.mesh
+            .bbox()
+            .unwrap_or((Point3::origin(), Point3::origin()))
+    }
+
+    /// Face indices (into `mesh.faces`) of the end faces, `[bottom, top]`. The skeleton stage
+    /// closes the tube by removing or keeping these; every other face is wall (outer or bore).
+    pub fn end_face_faces(&self) -> [&[usize]; 2] {
+        [&self.bottom_faces, &self.top_faces]
+    }
+}
+
+/// One connected body, as listed in [`MeshError::MultipleBodies`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyInfo {
+    /// Number of triangles.
+    pub triangles: usize,
+    /// Surface area, mm².
+    pub area: f64,
+    /// Bounding box minimum.
+    pub min: Point3<f64>,
+    /// Bounding box maximum.
+    pub max: Point3<f64>,
+}
+
+fn fmt_p(p: &Point3<f64>) -> String {
+    format!("({:.3}, {:.3}, {:.3})", p.x, p.y, p.z)
+}
+
+fn list_bodies(bodies: &[BodyInfo]) -> String {
+    let mut s = String::new();
+    for (i, b) in bodies.iter().enumerate().take(10) {
+        s.push_str(&format!(
+            "; body {}: {} triangles, area {:.1} mm², from {} to {}",
+            i + 1,
+            b.triangles,
+            b.area,
+            fmt_p(&b.min),
+            fmt_p(&b.max)
+        ));
+    }
+    if bodies.len() > 10 {
+        s.push_str(&format!("; and {} more", bodies.len() - 10));
+    }
+    s
 }
 
 /// Why a mesh cannot be used.
 #[derive(Debug, Error)]
 pub enum MeshError {
-    /// Placeholder.
+    /// Any other reason the model is not a pipe.
     #[error("{0}")]
     NotAPipe(String),
+    /// No triangles at all.
+    #[error("the model has no triangles; export it again")]
+    Empty,
+    /// The scale option is not a positive finite number.
+    #[error("the scale {0} is not a positive finite number; give a scale such as 1 or 25.4")]
+    BadScale(f64),
+    /// A coordinate is NaN or infinite (perhaps after scaling).
+    #[error(
+        "triangle {triangle} (0-based) has a coordinate that is not finite after scaling; \
+         repair the model or use a smaller scale"
+    )]
+    NonFinite {
+        /// Index of the triangle in the input.
+        triangle: usize,
+    },
+    /// Every triangle is degenerate.
+    #[error(
+        "all {count} triangles are degenerate (zero area): the model is empty or flat; export \
+         it again as a solid"
+    )]
+    AllDegenerate {
+        /// Number of triangles.
+        count: usize,
+    },
+    /// An edge is used by more than two faces.
+    #[error(
+        "the mesh is not manifold: {edges} edge(s) are shared by more than two faces, the first \
+         (used by {faces} faces) at {}; merge the bodies or repair the mesh in your CAD tool \
+         and export a single closed solid", fmt_p(.at)
+    )]
+    NonManifold {
+        /// Number of such edges.
+        edges: usize,
+        /// Faces on the first one.
+        faces: usize,
+        /// Midpoint of the first one, file frame (scaled).
+        at: Point3<f64>,
+    },
+    /// The surface is one-sided (Möbius-like): no consistent winding exists.
+    #[error(
+        "the surface cannot be oriented consistently (it is one-sided) near {}; repair the mesh \
+         in your CAD tool", fmt_p(.at)
+    )]
+    NonOrientable {
+        /// A point where the conflict was found.
+        at: Point3<f64>,
+    },
+    /// Holes too large to close automatically.
+    #[error(
+        "the mesh has {count} hole(s) too large to close automatically; the largest (perimeter \
+         {perimeter:.2} mm, {edges} edges) is around {}: close it in your CAD tool or export as \
+         a closed solid", fmt_p(.at)
+    )]
+    LargeHoles {
+        /// Number of large holes.
+        count: usize,
+        /// Perimeter of the largest, mm.
+        perimeter: f64,
+        /// Its number of edges.
+        edges: usize,
+        /// Centre of its boundary loop, file frame (scaled).
+        at: Point3<f64>,
+    },
+    /// Several separate bodies of similar size.
+    #[error(
+        "the model has {} separate bodies{}; a pipe is one body: delete the extra bodies or \
+         export only the pipe", .bodies.len(), list_bodies(.bodies)
+    )]
+    MultipleBodies {
+        /// The bodies, largest first.
+        bodies: Vec<BodyInfo>,
+    },
+    /// Closed bodies that overlap each other.
+    #[error(
+        "the model has {count} closed bodies that overlap each other (e.g. around {}): the \
+         export was never merged; unite the bodies (boolean union) in your CAD tool and export \
+         one solid", fmt_p(.at)
+    )]
+    OverlappingBodies {
+        /// Number of bodies.
+        count: usize,
+        /// A vertex of one body inside another.
+        at: Point3<f64>,
+    },
+    /// The closed surface encloses no volume.
+    #[error(
+        "the closed surface encloses no volume (it is flat or its halves cancel); export the \
+         model as a solid"
+    )]
+    ZeroVolume,
+    /// Not exactly two planar end faces.
+    #[error(
+        "no two planar end faces found: {found}; a pipe needs two flat end faces bounded by \
+         sharp edges (cut the ends flat in your CAD tool)"
+    )]
+    NoEndFaces {
+        /// What was found instead.
+        found: String,
+    },
 }
 
 /// Welds, checks, repairs and places a triangle soup (see module docs).
 pub fn prepare(triangles: &[crate::stl::Triangle], opts: &PrepareOptions) -> Result<Part, MeshError> {
-    let _ = (triangles, opts);
-    todo!("mesh prepare")
+    let scale = opts.scale.unwrap_or(1.0);
+    if !(scale.is_finite() && scale > 0.0) {
+        return Err(MeshError::BadScale(scale));
+    }
+    if triangles.is_empty() {
+        return Err(MeshError::Empty);
+    }
+    let mut pts = Vec::with_capacity(3 * triangles.len());
+    for (i, t) in triangles.iter().enumerate() {
+        for v in &t.vertices {
+            let p = Point3::from(v.coords * scale);
+            if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
+                return Err(MeshError::NonFinite { triangle: i });
+            }
+            pts.push(p);
+        }
+    }
+    let (lo, hi) = bbox_of(pts.iter()).ok_or(MeshError::Empty)?;
+    let diag = (hi - lo).norm();
+    if !(diag.is_finite() && diag > 0.0) {
+        return Err(MeshError::AllDegenerate {
+            count: triangles.len(),
+        });
+    }
+    let tol = 1e-6 * diag;
+    let mut warnings = Vec::new();
+
+    // 2. weld
+    let (vertices, corner) = weld(&pts, tol);
+    let mut mesh = Mesh {
+        vertices,
+        faces: Vec::new(),
+    };
+    // 3. degenerate triangles, T-junction repair
+    let raw: Vec<[usize; 3]> = corner.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let (faces, dropped, splits) = drop_degenerate(&mesh.vertices, &raw, tol);
+    if faces.is_empty() {
+        return Err(MeshError::AllDegenerate {
+            count: triangles.len(),
+        });
+    }
+    if dropped > 0 {
+        let extra = if splits > 0 {
+            format!("; {splits} neighbouring face(s) split so no gap is left")
+        } else {
+            String::new()
+        };
+        warnings.push(format!(
+            "dropped {dropped} degenerate (zero-area) triangle(s){extra}"
+        ));
+    }
+    // 4. duplicates
+    let mut seen = HashMap::with_capacity(faces.len());
+    let mut dup = 0usize;
+    mesh.faces = Vec::with_capacity(faces.len());
+    for f in faces {
+        let mut k = f;
+        k.sort_unstable();
+        if seen.insert(k, ()).is_some() {
+            dup += 1;
+        } else {
+            mesh.faces.push(f);
+        }
+    }
+    if dup > 0 {
+        warnings.push(format!("removed {dup} duplicate face(s)"));
+    }
+    // 5. manifold edges
+    let adj = adjacency(&mesh)?;
+    // 6. consistent winding per body
+    let (comp, ncomp) = orient(&mut mesh, &adj, &mut warnings)?;
+    // 7. debris
+    let mut bodies: Vec<(f64, Vec<usize>)> = vec![(0.0, Vec::new()); ncomp];
+    for (f, &c) in comp.iter().enumerate() {
+        bodies[c].0 += 0.5 * mesh.face_cross(f).norm();
+        bodies[c].1.push(f);
+    }
+    let largest = bodies.iter().map(|b| b.0).fold(0.0, f64::max);
+    let (keep, debris): (Vec<_>, Vec<_>) = bodies.into_iter().partition(|b| b.0 >= 0.01 * largest);
+    if !debris.is_empty() {
+        let tris: usize = debris.iter().map(|b| b.1.len()).sum();
+        let area: f64 = debris.iter().map(|b| b.0).sum();
+        let where_ = face_centre(&mesh, &debris[0].1);
+        warnings.push(format!(
+            "dropped {} small separate bod{} ({} triangles, {:.2} mm² in all, the first around \
+             {}): stray debris under 1 % of the main body's area",
+            debris.len(),
+            if debris.len() == 1 { "y" } else { "ies" },
+            tris,
+            area,
+            fmt_p(&where_)
+        ));
+        let mut kept: Vec<usize> = keep.iter().flat_map(|b| b.1.iter().copied()).collect();
+        kept.sort_unstable();
+        mesh.faces = kept.iter().map(|&f| mesh.faces[f]).collect();
+    }
+    // 8. holes
+    close_holes(&mut mesh, diag, &mut warnings)?;
+    let adj = adjacency(&mesh)?;
+    let (comp, ncomp) = components(&mesh, &adj);
+    // 9. several bodies
+    if ncomp > 1 {
+        return Err(several_bodies(&mesh, &comp, ncomp));
+    }
+    // 10. outward
+    let vol = mesh.signed_volume_centred();
+    if vol.abs() <= 1e-12 * diag.powi(3) {
+        return Err(MeshError::ZeroVolume);
+    }
+    if vol < 0.0 {
+        for f in &mut mesh.faces {
+            f.swap(1, 2);
+        }
+        warnings.push(
+            "the normals pointed inwards (negative volume); all faces were flipped".to_string(),
+        );
+    }
+    compact(&mut mesh);
+    let adj = adjacency(&mesh)?;
+    // 11. end faces
+    let ends = find_end_faces(&mesh, &adj, diag)?;
+    // 12. placement
+    let (bi, ti) = match opts.base {
+        BaseEnd::Lowest => {
+            if ends[1].face.centre.z < ends[0].face.centre.z {
+                (1, 0)
+            } else {
+                (0, 1)
+            }
+        }
+        BaseEnd::Other => {
+            if ends[1].face.centre.z < ends[0].face.centre.z {
+                (0, 1)
+            } else {
+                (1, 0)
+            }
+        }
+    };
+    let to_part = placement(&ends[bi].face, &ends[ti].face, diag);
+    for v in &mut mesh.vertices {
+        *v = to_part * *v;
+    }
+    let mut bottom = ends[bi].face.transformed(&to_part);
+    bottom.centre = Point3::origin();
+    let top = ends[ti].face.transformed(&to_part);
+    Ok(Part {
+        mesh,
+        to_part,
+        bottom,
+        top,
+        base: opts.base,
+        warnings,
+        bottom_faces: ends[bi].faces.clone(),
+        top_faces: ends[ti].faces.clone(),
+        weld_tolerance: tol,
+    })
+}
+
+impl Mesh {
+    /// Signed volume computed about the bbox centre (less cancellation far from the origin).
+    fn signed_volume_centred(&self) -> f64 {
+        let Some((lo, hi)) = self.bbox() else {
+            return 0.0;
+        };
+        let c = nalgebra::center(&lo, &hi);
+        self.faces
+            .iter()
+            .map(|&[a, b, cc]| {
+                let (p, q, r) = (
+                    self.vertices[a] - c,
+                    self.vertices[b] - c,
+                    self.vertices[cc] - c,
+                );
+                p.dot(&q.cross(&r)) / 6.0
+            })
+            .sum()
+    }
+}
+
+/// Grid-hash weld: each point maps to the first earlier point within `tol`.
+fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usize>) {
+    // HashMap used for lookups only: its iteration order never reaches the output.
+    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+    let mut reps: Vec<Point3<f64>> = Vec::new();
+    let mut idx = Vec::with_capacity(pts.len());
+    let cell = |p: &Point3<f64>| {
+        [
+            (p.x / tol).floor() as i64,
+            (p.y / tol).floor() as i64,
+            (p.z / tol).floor() as i64,
+        ]
+    };
+    for p in pts {
+        let k = cell(p);
+        let mut best: Option<usize> = None;
+        for dx in -1i64..=1 {
+            for dy in -1i64..=1 {
+                for dz in -1i64..=1 {
+                    let kk = [
+                        k[0].saturating_add(dx),
+                        k[1].saturating_add(dy),
+                        k[2].saturating_add(dz),
+                    ];
+                    if let Some(list) = grid.get(&kk) {
+                        for &r in list {
+                            if (reps[r] - p).norm() <= tol && best.is_none_or(|b| r < b) {
+                                best = Some(r);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let r = match best {
+            Some(r) => r,
+            None => {
+                reps.push(*p);
+                grid.entry(k).or_default().push(reps.len() - 1);
+                reps.len() - 1
+            }
+        };
+        idx.push(r);
+    }
+    (reps, idx)
+}
+
+fn ekey(a: usize, b: usize) -> (usize, usize) {
+    if a < b {
+        (a, b)
+    } else {
+        (b, a)
+    }
+}
+
+/// Drops degenerate faces; splits the neighbours of collapsed (collinear) ones.
+/// Returns (faces, dropped count, number of faces split).
+fn drop_degenerate(
+    v: &[Point3<f64>],
+    raw: &[[usize; 3]],
+    tol: f64,
+) -> (Vec<[usize; 3]>, usize, usize) {
+    let mut faces = Vec::with_capacity(raw.len());
+    let mut splits: BTreeMap<(usize, usize), Vec<usize>> = BTreeMap::new();
+    let mut dropped = 0;
+    for &[a, b, c] in raw {
+        if a == b || b == c || a == c {
+            dropped += 1;
+            continue;
+        }
+        let e = [(v[b] - v[a]).norm(), (v[c] - v[b]).norm(), (v[a] - v[c]).norm()];
+        let (k, longest) = e
+            .iter()
+            .copied()
+            .enumerate()
+            .fold((0, 0.0), |acc, (i, l)| if l > acc.1 { (i, l) } else { acc });
+        let area2 = (v[b] - v[a]).cross(&(v[c] - v[a])).norm();
+        if area2 <= tol * longest {
+            dropped += 1;
+            let f = [a, b, c];
+            let (p, q, m) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
+            splits.entry(ekey(p, q)).or_default().push(m);
+            continue;
+        }
+        faces.push([a, b, c]);
+    }
+    let mut nsplit = 0;
+    for _pass in 0..8 {
+        if splits.is_empty() {
+            break;
+        }
+        let mut changed = false;
+        let mut out = Vec::with_capacity(faces.len());
+        for f in faces {
+            let hit = (0..3).find(|&k| splits.contains_key(&ekey(f[k], f[(k + 1) % 3])));
+            let Some(k) = hit else {
+                out.push(f);
+                continue;
+            };
+            let (a, b, c) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
+            let mut mids: Vec<usize> = splits
+                .get(&ekey(a, b))
+                .map(|m| m.iter().copied().filter(|&m| m != a && m != b && m != c).collect())
+                .unwrap_or_default();
+            mids.sort_unstable_by(|&x, &y| {
+                (v[x] - v[a])
+                    .norm()
+                    .total_cmp(&(v[y] - v[a]).norm())
+                    .then(x.cmp(&y))
+            });
+            mids.dedup();
+            if mids.is_empty() {
+                out.push(f);
+                continue;
+            }
+            let mut chain = vec![a];
+            chain.extend(mids);
+            chain.push(b);
+            for w in chain.windows(2) {
+                out.push([w[0], w[1], c]);
+            }
+            nsplit += 1;
+            changed = true;
+        }
+        faces = out;
+        if !changed {
+            break;
+        }
+    }
+    (faces, dropped, nsplit)
+}
+
+/// For each face and each edge k (from corner k to k+1), the neighbouring face, if any.
+type Adjacency = Vec<[Option<usize>; 3]>;
+
+fn adjacency(mesh: &Mesh) -> Result<Adjacency, MeshError> {
+    let mut edges: Vec<(usize, usize, usize, u8)> = Vec::with_capacity(3 * mesh.faces.len());
+    for (fi, f) in mesh.faces.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = ekey(f[k], f[(k + 1) % 3]);
+            edges.push((a, b, fi, k as u8));
+        }
+    }
+    edges.sort_unstable();
+    let mut adj = vec![[None; 3]; mesh.faces.len()];
+    let mut bad = 0usize;
+    let mut first: Option<(usize, usize, usize)> = None;
+    let mut i = 0;
+    while i < edges.len() {
+        let mut j = i + 1;
+        while j < edges.len() && edges[j].0 == edges[i].0 && edges[j].1 == edges[i].1 {
+            j += 1;
+        }
+        match j - i {
+            1 => {}
+            2 => {
+                let (f0, k0) = (edges[i].2, edges[i].3 as usize);
+                let (f1, k1) = (edges[i + 1].2, edges[i + 1].3 as usize);
+                adj[f0][k0] = Some(f1);
+                adj[f1][k1] = Some(f0);
+            }
+            n => {
+                bad += 1;
+                if first.is_none() {
+                    first = Some((edges[i].0, edges[i].1, n));
+                }
+            }
+        }
+        i = j;
+    }
+    if let Some((a, b, n)) = first {
+        return Err(MeshError::NonManifold {
+            edges: bad,
+            faces: n,
+            at: nalgebra::center(&mesh.vertices[a], &mesh.vertices[b]),
+        });
+    }
+    Ok(adj)
+}
+
+/// Does face `g` traverse the edge (a→b) in the same direction?
+fn same_direction(g: &[usize; 3], a: usize, b: usize) -> bool {
+    (0..3).any(|k| g[k] == a && g[(k + 1) % 3] == b)
+}
+
+fn components(mesh: &Mesh, adj: &Adjacency) -> (Vec<usize>, usize) {
+    let n = mesh.faces.len();
+    let mut comp = vec![usize::MAX; n];
+    let mut nc = 0;
+    for s in 0..n {
+        if comp[s] != usize::MAX {
+            continue;
+        }
+        comp[s] = nc;
+        let mut q = VecDeque::from([s]);
+        while let Some(f) = q.pop_front() {
+            for g in adj[f].iter().flatten() {
+                if comp[*g] == usize::MAX {
+                    comp[*g] = nc;
+                    q.push_back(*g);
+                }
+            }
+        }
+        nc += 1;
+    }
+    (comp, nc)
+}
+
+/// Makes the winding consistent inside each body (flipping the minority), returns components.
+fn orient(
+    mesh: &mut Mesh,
+    adj: &Adjacency,
+    warnings: &mut Vec<String>,
+) -> Result<(Vec<usize>, usize), MeshError> {
+    let n = mesh.faces.len();
+    let mut comp = vec![usize::MAX; n];
+    let mut flip = vec![false; n];
+    let mut nc = 0;
+    let mut flipped = 0usize;
+    for s in 0..n {
+        if comp[s] != usize::MAX {
+            continue;
+        }
+        comp[s] = nc;
+        let mut members = vec![s];
+        let mut q = VecDeque::from([s]);
+        while let Some(f) = q.pop_front() {
+            let ff = mesh.faces[f];
+            for k in 0..3 {
+                let Some(g) = adj[f][k] else { continue };
+                let same = same_direction(&mesh.faces[g], ff[k], ff[(k + 1) % 3]);
+                let want = flip[f] ^ same;
+                if comp[g] == usize::MAX {
+                    comp[g] = nc;
+                    flip[g] = want;
+                    members.push(g);
+                    q.push_back(g);
+                } else if flip[g] != want {
+                    return Err(MeshError::NonOrientable {
+                        at: nalgebra::center(
+                            &mesh.vertices[ff[k]],
+                            &mesh.vertices[ff[(k + 1) % 3]],
+                        ),
+                    });
+                }
+            }
+        }
+        let k = members.iter().filter(|&&f| flip[f]).count();
+        if 2 * k > members.len() {
+            for &f in &members {
+                flip[f] = !flip[f];
+            }
+        }
+        flipped += k.min(members.len() - k);
+        nc += 1;
+    }
+    if flipped > 0 {
+        for (f, fl) in mesh.faces.iter_mut().zip(&flip) {
+            if *fl {
+                f.swap(1, 2);
+            }
+        }
+        warnings.push(format!(
+            "{flipped} face(s) had a winding inconsistent with their neighbours; flipped"
+        ));
+    }
+    Ok((comp, nc))
+}
+
+fn face_centre(mesh: &Mesh, faces: &[usize]) -> Point3<f64> {
+    let mut s = Vector3::zeros();
+    for &f in faces {
+        for &v in &mesh.faces[f] {
+            s += mesh.vertices[v].coords;
+        }
+    }
+    Point3::from(s / (3.0 * faces.len().max(1) as f64))
+}
+
+/// Boundary loops as vertex sequences whose edges (v_i → v_i+1) are the reverses of the
+/// boundary half-edges, i.e. the edges a filling triangle needs.
+fn boundary_loops(mesh: &Mesh, adj: &Adjacency) -> Vec<Vec<usize>> {
+    let mut next: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+    for (f, nb) in adj.iter().enumerate() {
+        for k in 0..3 {
+            if nb[k].is_none() {
+                let (a, b) = (mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]);
+                next.entry(b).or_default().push(a);
+            }
+        }
+    }
+    for l in next.values_mut() {
+        l.sort_unstable_by(|x, y| y.cmp(x));
+    }
+    let mut loops = Vec::new();
+    while let Some((&start, _)) = next.iter().find(|(_, l)| !l.is_empty()) {
+        let mut lp = vec![start];
+        let mut cur = start;
+        loop {
+            let Some(nx) = next.get_mut(&cur).and_then(|l| l.pop()) else {
+                break;
+            };
+            if nx == start {
+                break;
+            }
+            lp.push(nx);
+            cur = nx;
+        }
+        loops.push(lp);
+    }
+    loops
+}
+
+fn close_holes(mesh: &mut Mesh, diag: f64, warnings: &mut Vec<String>) -> Result<(), MeshError> {
+    let adj = adjacency(mesh)?;
+    let loops = boundary_loops(mesh, &adj);
+    if loops.is_empty() {
+        return Ok(());
+    }
+    let info: Vec<(f64, Point3<f64>)> = loops
+        .iter()
+        .map(|l| {
+            let per: f64 = (0..l.len())
+                .map(|i| (mesh.vertices[l[(i + 1) % l.len()]] - mesh.vertices[l[i]]).norm())
+                .sum();
+            let c = l
+                .iter()
+                .fold(Vector3::zeros(), |s, &v| s + mesh.vertices[v].coords)
+                / l.len() as f64;
+            (per, Point3::from(c))
+        })
+        .collect();
+    let small = |i: usize| info[i].0 <= 0.01 * diag || loops[i].len() <= 8;
+    let large: Vec<usize> = (0..loops.len()).filter(|&i| !small(i)).collect();
+    if let Some(&big) = large
+        .iter()
+        .max_by(|&&a, &&b| info[a].0.total_cmp(&info[b].0).then(b.cmp(&a)))
+    {
+        return Err(MeshError::LargeHoles {
+            count: large.len(),
+            perimeter: info[big].0,
+            edges: loops[big].len(),
+            at: info[big].1,
+        });
+    }
+    let mut worst = 0;
+    for (i, l) in loops.iter().enumerate() {
+        if info[i].0 > info[worst].0 {
+            worst = i;
+        }
+        if l.len() < 3 {
+            continue;
+        }
+        if l.len() == 3 {
+            mesh.faces.push([l[0], l[1], l[2]]);
+        } else {
+            mesh.vertices.push(info[i].1);
+            let c = mesh.vertices.len() - 1;
+            for j in 0..l.len() {
+                mesh.faces.push([l[j], l[(j + 1) % l.len()], c]);
+            }
+        }
+    }
+    warnings.push(format!(
+        "closed {} small hole(s); the largest (perimeter {:.3} mm, {} edges) was around {}",
+        loops.len(),
+        info[worst].0,
+        loops[worst].len(),
+        fmt_p(&info[worst].1)
+    ));
+    Ok(())
+}
+
+/// Generalised winding number of `p` with respect to the faces `faces` of `mesh`.
+fn winding_number(mesh: &Mesh, faces: &[usize], p: &Point3<f64>) -> f64 {
+    let mut w = 0.0;
+    for &f in faces {
+        let [a, b, c] = mesh.faces[f];
+        let (x, y, z) = (
+            mesh.vertices[a] - p,
+            mesh.vertices[b] - p,
+            mesh.vertices[c] - p,
+        );
+        let (lx, ly, lz) = (x.norm(), y.norm(), z.norm());
+        let num = x.dot(&y.cross(&z));
+        let den = lx * ly * lz + x.dot(&y) * lz + y.dot(&z) * lx + z.dot(&x) * ly;
+        w += 2.0 * num.atan2(den);
+    }
+    w / (4.0 * std::f64::consts::PI)
+}
+
+fn several_bodies(mesh: &Mesh, comp: &[usize], ncomp: usize) -> MeshError {
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); ncomp];
+    for (f, &c) in comp.iter().enumerate() {
+        members[c].push(f);
+    }
+    let boxes: Vec<(Point3<f64>, Point3<f64>)> = members
+        .iter()
+        .map(|m| {
+            bbox_of(m.iter().flat_map(|&f| mesh.faces[f].iter().map(|&v| &mesh.vertices[v])))
+                .unwrap_or((Point3::origin(), Point3::origin()))
+        })
+        .collect();
+    let overlap = |a: usize, b: usize| {
+        let (la, ha) = boxes[a];
+        let (lb, hb) = boxes[b];
+        (0..3).all(|k| la[k] <= hb[k] && lb[k] <= ha[k])
+    };
+    for a in 0..ncomp {
+        for b in 0..ncomp {
+            if a == b || !overlap(a, b) {
+                continue;
+            }
+            let verts: BTreeSet<usize> = members[b]
+                .iter()
+                .flat_map(|&f| mesh.faces[f].iter().copied())
+                .collect();
+            let verts: Vec<usize> = verts.into_iter().collect();
+            let step = verts.len().div_ceil(32).max(1);
+            for &v in verts.iter().step_by(step) {
+                let p = mesh.vertices[v];
+                if winding_number(mesh, &members[a], &p).abs() > 0.5 {
+                    return MeshError::OverlappingBodies { count: ncomp, at: p };
+                }
+            }
+        }
+    }
+    let mut bodies: Vec<BodyInfo> = members
+        .iter()
+        .zip(&boxes)
+        .map(|(m, (lo, hi))| BodyInfo {
+            triangles: m.len(),
+            area: m.iter().map(|&f| 0.5 * mesh.face_cross(f).norm()).sum(),
+            min: *lo,
+            max: *hi,
+        })
+        .collect();
+    bodies.sort_by(|a, b| b.area.total_cmp(&a.area));
+    MeshError::MultipleBodies { bodies }
+}
+
+/// Removes unused vertices, keeping the order of the rest.
+fn compact(mesh: &mut Mesh) {
+    let mut used = vec![usize::MAX; mesh.vertices.len()];
+    for f in &mesh.faces {
+        for &v in f {
+            used[v] = 0;
+        }
+    }
+    let mut verts = Vec::with_capacity(mesh.vertices.len());
+    for (i, u) in used.iter_mut().enumerate() {
+        if *u == 0 {
+            *u = verts.len();
+            verts.push(mesh.vertices[i]);
+        }
+    }
+    for f in &mut mesh.faces {
+        for v in f.iter_mut() {
+            *v = used[*v];
+        }
+    }
+    mesh.vertices = verts;
+}
+
+/// An end face with the faces it is made of.
+struct FoundEnd {
+    face: EndFace,
+    faces: Vec<usize>,
+}
+
+/// Dihedral angle above which an edge is sharp, degrees.
+const SHARP_DEG: f64 = 30.0;
+/// Largest deviation of a face normal from a planar region's normal, degrees.
+const PLANAR_DEG: f64 = 0.5;
+
+fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 2], MeshError> {
+    let n = mesh.faces.len();
+    let cross: Vec<Vector3<f64>> = (0..n).map(|f| mesh.face_cross(f)).collect();
+    let unit: Vec<Vector3<f64>> = cross
+        .iter()
+        .map(|c| c.try_normalize(0.0).unwrap_or_else(Vector3::zeros))
+        .collect();
+    let cos_sharp = SHARP_DEG.to_radians().cos();
+    let mut region = vec![usize::MAX; n];
+    let mut regions: Vec<Vec<usize>> = Vec::new();
+    for s in 0..n {
+        if region[s] != usize::MAX {
+            continue;
+        }
+        let r = regions.len();
+        region[s] = r;
+        let mut members = vec![s];
+        let mut q = VecDeque::from([s]);
+        while let Some(f) = q.pop_front() {
+            for g in adj[f].iter().flatten() {
+                if region[*g] == usize::MAX && unit[f].dot(&unit[*g]) >= cos_sharp {
+                    region[*g] = r;
+                    members.push(*g);
+                    q.push_back(*g);
+                }
+            }
+        }
+        members.sort_unstable();
+        regions.push(members);
+    }
+    let cos_planar = PLANAR_DEG.to_radians().cos();
+    let plane_tol = 1e-4 * diag;
+    let mut planar = vec![false; regions.len()];
+    let mut normals = vec![Vector3::zeros(); regions.len()];
+    for (r, members) in regions.iter().enumerate() {
+        let sum: Vector3<f64> = members.iter().map(|&f| cross[f]).sum();
+        let area: f64 = members.iter().map(|&f| cross[f].norm()).sum();
+        let Some(nrm) = sum.try_normalize(0.0) else {
+            continue;
+        };
+        if sum.norm() < 0.999 * area {
+            continue;
+        }
+        let o = mesh.vertices[mesh.faces[members[0]][0]];
+        let ok = members.iter().all(|&f| {
+            (cross[f].norm() < 1e-9 * diag * diag || unit[f].dot(&nrm) >= cos_planar)
+                && mesh.faces[f]
+                    .iter()
+                    .all(|&v| (mesh.vertices[v] - o).dot(&nrm).abs() <= plane_tol)
+        });
+        planar[r] = ok;
+        normals[r] = nrm;
+    }
+    // neighbouring regions of each region
+    let mut nbrs: Vec<BTreeSet<usize>> = vec![BTreeSet::new(); regions.len()];
+    for f in 0..n {
+        for g in adj[f].iter().flatten() {
+            if region[f] != region[*g] {
+                nbrs[region[f]].insert(region[*g]);
+            }
+        }
+    }
+    let total_area: f64 = cross.iter().map(|c| 0.5 * c.norm()).sum();
+    let nplanar = planar.iter().filter(|p| **p).count();
+    let ends: Vec<usize> = (0..regions.len())
+        .filter(|&r| planar[r] && !nbrs[r].is_empty() && nbrs[r].iter().all(|&o| !planar[o]))
+        .collect();
+    if ends.len() != 2 {
+        let found = if nplanar == 0 {
+            format!(
+                "the surface has {} smooth region(s) and none is planar (a ring, sphere or \
+                 free-form body?)",
+                regions.len()
+            )
+        } else if ends.is_empty() {
+            format!(
+                "{nplanar} planar region(s), but each borders another planar region (a box or \
+                 block?), none lies between curved walls"
+            )
+        } else {
+            let mut s = format!(
+                "{} planar regions lie between curved walls (a pipe has exactly 2",
+                ends.len()
+            );
+            if ends.len() > 2 {
+                s.push_str("; a branch such as a Y or T piece has more");
+            }
+            s.push(')');
+            for &r in ends.iter().take(6) {
+                let a: f64 = regions[r].iter().map(|&f| 0.5 * cross[f].norm()).sum();
+                s.push_str(&format!(
+                    "; area {:.1} mm² ({:.1} % of the surface) around {}",
+                    a,
+                    100.0 * a / total_area,
+                    fmt_p(&face_centre(mesh, &regions[r]))
+                ));
+            }
+            s
+        };
+        return Err(MeshError::NoEndFaces { found });
+    }
+    let mk = |r: usize| -> FoundEnd {
+        let members = &regions[r];
+        let nrm = Unit::new_normalize(normals[r]);
+        let mut area = 0.0;
+        let mut acc = Vector3::zeros();
+        for &f in members {
+            let a = 0.5 * cross[f].norm();
+            let [p, q, s] = mesh.faces[f];
+            let c = (mesh.vertices[p].coords + mesh.vertices[q].coords + mesh.vertices[s].coords)
+                / 3.0;
+            acc += a * c;
+            area += a;
+        }
+        let centre = Point3::from(acc / area);
+        let inr: BTreeSet<usize> = members.iter().copied().collect();
+        // boundary half-edges in face direction: outer CCW, holes CW seen from outside
+        let mut next: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+        for &f in members {
+            for k in 0..3 {
+                let out = adj[f][k].is_none_or(|g| !inr.contains(&g));
+                if out {
+                    let (a, b) = (mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]);
+                    next.entry(a).or_default().push(b);
+                }
+            }
+        }
+        let mut loops: Vec<Vec<Point3<f64>>> = Vec::new();
+        while let Some((&start, _)) = next.iter().find(|(_, l)| !l.is_empty()) {
+            let mut lp = vec![mesh.vertices[start]];
+            let mut cur = start;
+            while let Some(nx) = next.get_mut(&cur).and_then(|l| l.pop()) {
+                if nx == start {
+                    break;
+                }
+                lp.push(mesh.vertices[nx]);
+                cur = nx;
+            }
+            loops.push(lp);
+        }
+        let sa = |l: &Vec<Point3<f64>>| {
+            let o = l[0];
+            let mut s = Vector3::zeros();
+            for i in 1..l.len().saturating_sub(1) {
+                s += (l[i] - o).cross(&(l[i + 1] - o));
+            }
+            0.5 * s.dot(&nrm)
+        };
+        let outer_i = (0..loops.len())
+            .max_by(|&a, &b| sa(&loops[a]).total_cmp(&sa(&loops[b])).then(b.cmp(&a)))
+            .unwrap_or(0);
+        let outer = if loops.is_empty() {
+            Vec::new()
+        } else {
+            loops.remove(outer_i)
+        };
+        FoundEnd {
+            face: EndFace {
+                centre,
+                normal: nrm,
+                outer,
+                holes: loops,
+                area,
+            },
+            faces: members.clone(),
+        }
+    };
+    Ok([mk(ends[0]), mk(ends[1])])
+}
+
+/// The rigid motion taking the file frame to the part frame (see module docs, step 12).
+fn placement(base: &EndFace, top: &EndFace, diag: f64) -> Isometry3<f64> {
+    let down = -Vector3::z();
+    let r1 = UnitQuaternion::rotation_between(&base.normal, &down).unwrap_or_else(|| {
+        // antiparallel: the normal is +Z, turn half a turn about X
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    });
+    let stage1 = Isometry3::from_parts(Translation3::from(-(r1 * base.centre.coords)), r1);
+    let t = stage1 * top.centre;
+    let off = (t.x * t.x + t.y * t.y).sqrt();
+    let angle = if off > 1e-5 * diag {
+        -t.y.atan2(t.x)
+    } else {
+        // principal axis of the base outline (vertices weighted by their adjacent edge lengths)
+        let l: Vec<Point3<f64>> = base.outer.iter().map(|p| stage1 * p).collect();
+        let m = l.len();
+        let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+        let mut w = vec![0.0; m];
+        for i in 0..m {
+            let e = (l[(i + 1) % m] - l[i]).norm();
+            w[i] += 0.5 * e;
+            w[(i + 1) % m] += 0.5 * e;
+        }
+        for (p, wi) in l.iter().zip(&w) {
+            sxx += wi * p.x * p.x;
+            syy += wi * p.y * p.y;
+            sxy += wi * p.x * p.y;
+        }
+        let aniso = ((sxx - syy).powi(2) + 4.0 * sxy * sxy).sqrt();
+        if aniso > 1e-3 * (sxx + syy) {
+            let theta = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+            let (c, s) = (theta.cos(), theta.sin());
+            let third: f64 = l
+                .iter()
+                .zip(&w)
+                .map(|(p, wi)| wi * (p.x * c + p.y * s).powi(3))
+                .sum();
+            let scale = (sxx + syy).powf(1.5).max(f64::MIN_POSITIVE);
+            if third < -1e-6 * scale {
+                -(theta + std::f64::consts::PI)
+            } else {
+                -theta
+            }
+        } else {
+            0.0
+        }
+    };
+    let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle);
+    let rot = rz * r1;
+    Isometry3::from_parts(Translation3::from(-(rot * base.centre.coords)), rot)
 }
 
 pub mod section;
