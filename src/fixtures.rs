@@ -720,6 +720,14 @@ impl PipeSpec {
         };
         let bottom = make(0, true);
         let top = make(nr - 1, false);
+        // end-cap faces: all three corners in the end plane
+        let on_plane = |f: &[usize; 3], c: &Point3<f64>, n: &Vector3<f64>| {
+            f.iter().all(|&v| (mesh.vertices[v] - c).dot(n).abs() < 1e-9)
+        };
+        let (cb, nb) = (self.centreline.point(0.0), self.centreline.tangent(0.0).into_inner());
+        let (ct, nt) = (self.centreline.point(l), self.centreline.tangent(l).into_inner());
+        let bottom_faces = (0..mesh.faces.len()).filter(|&i| on_plane(&mesh.faces[i], &cb, &nb)).collect();
+        let top_faces = (0..mesh.faces.len()).filter(|&i| on_plane(&mesh.faces[i], &ct, &nt)).collect();
         Part {
             mesh,
             to_part: nalgebra::Isometry3::identity(),
@@ -727,6 +735,9 @@ impl PipeSpec {
             top,
             base: BaseEnd::Lowest,
             warnings: Vec::new(),
+            bottom_faces,
+            top_faces,
+            weld_tolerance: 0.0,
         }
     }
 
