@@ -722,12 +722,23 @@ impl PipeSpec {
         let top = make(nr - 1, false);
         // end-cap faces: all three corners in the end plane
         let on_plane = |f: &[usize; 3], c: &Point3<f64>, n: &Vector3<f64>| {
-            f.iter().all(|&v| (mesh.vertices[v] - c).dot(n).abs() < 1e-9)
+            f.iter()
+                .all(|&v| (mesh.vertices[v] - c).dot(n).abs() < 1e-9)
         };
-        let (cb, nb) = (self.centreline.point(0.0), self.centreline.tangent(0.0).into_inner());
-        let (ct, nt) = (self.centreline.point(l), self.centreline.tangent(l).into_inner());
-        let bottom_faces = (0..mesh.faces.len()).filter(|&i| on_plane(&mesh.faces[i], &cb, &nb)).collect();
-        let top_faces = (0..mesh.faces.len()).filter(|&i| on_plane(&mesh.faces[i], &ct, &nt)).collect();
+        let (cb, nb) = (
+            self.centreline.point(0.0),
+            self.centreline.tangent(0.0).into_inner(),
+        );
+        let (ct, nt) = (
+            self.centreline.point(l),
+            self.centreline.tangent(l).into_inner(),
+        );
+        let bottom_faces = (0..mesh.faces.len())
+            .filter(|&i| on_plane(&mesh.faces[i], &cb, &nb))
+            .collect();
+        let top_faces = (0..mesh.faces.len())
+            .filter(|&i| on_plane(&mesh.faces[i], &ct, &nt))
+            .collect();
         Part {
             mesh,
             to_part: nalgebra::Isometry3::identity(),
