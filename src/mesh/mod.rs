@@ -12,7 +12,7 @@
 //! 4. remove duplicate faces (same three vertices);
 //! 5. refuse edges shared by more than two faces ([`MeshError::NonManifold`]);
 //! 6. make the winding consistent in every connected body (breadth-first over shared edges);
-//! 7. drop debris: bodies under 1 % of the largest body's area;
+//! 7. drop debris: bodies under 2 % of the largest body's area (a printing tab, a stray shell);
 //! 8. close small holes (perimeter ≤ 1 % of the diagonal, or ≤ 8 edges), refuse large ones;
 //! 9. refuse several bodies (overlapping ones: the export was never merged);
 //! 10. flip all faces when the signed volume is negative (inward normals);
@@ -391,14 +391,14 @@ pub fn prepare(triangles: &[crate::stl::Triangle], opts: &PrepareOptions) -> Res
         bodies[c].1.push(f);
     }
     let largest = bodies.iter().map(|b| b.0).fold(0.0, f64::max);
-    let (keep, debris): (Vec<_>, Vec<_>) = bodies.into_iter().partition(|b| b.0 >= 0.01 * largest);
+    let (keep, debris): (Vec<_>, Vec<_>) = bodies.into_iter().partition(|b| b.0 >= DEBRIS_FRACTION * largest);
     if !debris.is_empty() {
         let tris: usize = debris.iter().map(|b| b.1.len()).sum();
         let area: f64 = debris.iter().map(|b| b.0).sum();
         let where_ = face_centre(&mesh, &debris[0].1);
         warnings.push(format!(
             "dropped {} small separate bod{} ({} triangles, {:.2} mm² in all, the first around \
-             {}): stray debris under 1 % of the main body's area",
+             {}): stray debris under 2 % of the main body's area",
             debris.len(),
             if debris.len() == 1 { "y" } else { "ies" },
             tris,
@@ -956,6 +956,9 @@ fn compact(mesh: &mut Mesh) {
     mesh.vertices = verts;
 }
 
+/// Bodies with less than this fraction of the largest body's area are dropped as debris.
+const DEBRIS_FRACTION: f64 = 0.02;
+
 /// An end face with the faces it is made of.
 struct FoundEnd {
     face: EndFace,
@@ -1030,41 +1033,81 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
         }
     }
     let total_area: f64 = cross.iter().map(|c| 0.5 * c.norm()).sum();
+    let region_area = |r: usize| -> f64 { regions[r].iter().map(|&f| 0.5 * cross[f].norm()).sum() };
     let nplanar = planar.iter().filter(|p| **p).count();
-    let ends: Vec<usize> = (0..regions.len())
-        .filter(|&r| planar[r] && !nbrs[r].is_empty() && nbrs[r].iter().all(|&o| !planar[o]))
+    // planar regions between curved walls (ignoring specks: collapsed triangles, tiny flats)
+    let min_area = (1e-3 * diag).powi(2);
+    let between: Vec<usize> = (0..regions.len())
+        .filter(|&r| {
+            planar[r]
+                && region_area(r) >= min_area
+                && !nbrs[r].is_empty()
+                && nbrs[r].iter().all(|&o| !planar[o])
+        })
+        .collect();
+    // ... whose every boundary loop runs along one single smooth wall region
+    let loops_of: BTreeMap<usize, Vec<(Vec<usize>, BTreeSet<usize>)>> = between
+        .iter()
+        .map(|&r| (r, region_loops(mesh, adj, &regions[r], &region)))
+        .collect();
+    let tubular: Vec<usize> = between
+        .iter()
+        .copied()
+        .filter(|r| loops_of[r].iter().all(|(_, nb)| nb.len() == 1))
+        .collect();
+    let biggest = tubular.iter().map(|&r| region_area(r)).fold(0.0, f64::max);
+    let ends: Vec<usize> = tubular
+        .iter()
+        .copied()
+        .filter(|&r| region_area(r) >= 0.01 * biggest)
         .collect();
     if ends.len() != 2 {
+        let describe = |list: &[usize]| {
+            let mut s = String::new();
+            for &r in list.iter().take(6) {
+                let a = region_area(r);
+                s.push_str(&format!(
+                    "; area {:.1} mm² ({:.2} % of the surface) around {}",
+                    a,
+                    100.0 * a / total_area,
+                    fmt_p(&face_centre(mesh, &regions[r]))
+                ));
+            }
+            if list.len() > 6 {
+                s.push_str(&format!("; and {} more", list.len() - 6));
+            }
+            s
+        };
         let found = if nplanar == 0 {
             format!(
                 "the surface has {} smooth region(s) and none is planar (a ring, sphere or \
                  free-form body?)",
                 regions.len()
             )
-        } else if ends.is_empty() {
+        } else if between.is_empty() {
             format!(
                 "{nplanar} planar region(s), but each borders another planar region (a box or \
                  block?), none lies between curved walls"
             )
+        } else if ends.is_empty() {
+            format!(
+                "{} planar region(s) lie between curved walls, but along their outline the wall \
+                 is split by sharp edges (a wing, a crescent or a prism, not a pipe){}",
+                between.len(),
+                describe(&between)
+            )
+        } else if ends.len() == 1 {
+            format!(
+                "only 1 planar end face (a closed-off tube, a cup or a dome?){}",
+                describe(&ends)
+            )
         } else {
-            let mut s = format!(
-                "{} planar regions lie between curved walls (a pipe has exactly 2",
-                ends.len()
-            );
-            if ends.len() > 2 {
-                s.push_str("; a branch such as a Y or T piece has more");
-            }
-            s.push(')');
-            for &r in ends.iter().take(6) {
-                let a: f64 = regions[r].iter().map(|&f| 0.5 * cross[f].norm()).sum();
-                s.push_str(&format!(
-                    "; area {:.1} mm² ({:.1} % of the surface) around {}",
-                    a,
-                    100.0 * a / total_area,
-                    fmt_p(&face_centre(mesh, &regions[r]))
-                ));
-            }
-            s
+            format!(
+                "{} planar end faces, a pipe has exactly 2 (a branch such as a Y or T piece has \
+                 more){}",
+                ends.len(),
+                describe(&ends)
+            )
         };
         return Err(MeshError::NoEndFaces { found });
     }
@@ -1082,31 +1125,10 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
             area += a;
         }
         let centre = Point3::from(acc / area);
-        let inr: BTreeSet<usize> = members.iter().copied().collect();
-        // boundary half-edges in face direction: outer CCW, holes CW seen from outside
-        let mut next: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
-        for &f in members {
-            for k in 0..3 {
-                let out = adj[f][k].is_none_or(|g| !inr.contains(&g));
-                if out {
-                    let (a, b) = (mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]);
-                    next.entry(a).or_default().push(b);
-                }
-            }
-        }
-        let mut loops: Vec<Vec<Point3<f64>>> = Vec::new();
-        while let Some((&start, _)) = next.iter().find(|(_, l)| !l.is_empty()) {
-            let mut lp = vec![mesh.vertices[start]];
-            let mut cur = start;
-            while let Some(nx) = next.get_mut(&cur).and_then(|l| l.pop()) {
-                if nx == start {
-                    break;
-                }
-                lp.push(mesh.vertices[nx]);
-                cur = nx;
-            }
-            loops.push(lp);
-        }
+        let mut loops: Vec<Vec<Point3<f64>>> = loops_of[&r]
+            .iter()
+            .map(|(l, _)| l.iter().map(|&v| mesh.vertices[v]).collect())
+            .collect();
         let sa = |l: &Vec<Point3<f64>>| {
             let o = l[0];
             let mut s = Vector3::zeros();
@@ -1134,7 +1156,79 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
             faces: members.clone(),
         }
     };
-    Ok([mk(ends[0]), mk(ends[1])])
+    let found = [mk(ends[0]), mk(ends[1])];
+    let aspect: Vec<f64> = found
+        .iter()
+        .map(|e| section_aspect(mesh, &e.faces, &e.face.centre))
+        .collect();
+    if aspect.iter().any(|&a| a > MAX_ASPECT) {
+        return Err(MeshError::NoEndFaces {
+            found: format!(
+                "the two planar faces between smooth walls are slender slivers (aspect ratios \
+                 {:.1}:1 and {:.1}:1, a pipe's section is at most {MAX_ASPECT}:1): a wing, a \
+                 blade or a flat bar, not a pipe",
+                aspect[0], aspect[1]
+            ),
+        });
+    }
+    Ok(found)
+}
+
+/// Largest ratio of the principal radii of gyration of an end face accepted as a pipe section.
+const MAX_ASPECT: f64 = 5.0;
+
+/// Ratio of the largest to the second principal radius of gyration of a planar face set.
+fn section_aspect(mesh: &Mesh, faces: &[usize], centre: &Point3<f64>) -> f64 {
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    for &f in faces {
+        let [a, b, c] = mesh.faces[f].map(|v| mesh.vertices[v] - centre);
+        let area = 0.5 * (b - a).cross(&(c - a)).norm();
+        let s = a + b + c;
+        m += (area / 12.0) * (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose());
+    }
+    let mut ev: Vec<f64> = nalgebra::SymmetricEigen::new(m).eigenvalues.iter().copied().collect();
+    ev.sort_by(|x, y| y.total_cmp(x));
+    if ev[1] <= 0.0 {
+        return f64::INFINITY;
+    }
+    (ev[0] / ev[1]).sqrt()
+}
+
+/// Boundary loops of a region (vertex indices, in face direction: outer counter-clockwise,
+/// holes clockwise seen from outside) with the regions met across each loop's edges.
+fn region_loops(
+    mesh: &Mesh,
+    adj: &Adjacency,
+    members: &[usize],
+    region: &[usize],
+) -> Vec<(Vec<usize>, BTreeSet<usize>)> {
+    let me = region[members[0]];
+    let mut next: BTreeMap<usize, Vec<(usize, usize)>> = BTreeMap::new();
+    for &f in members {
+        for k in 0..3 {
+            let other = adj[f][k].map_or(usize::MAX, |g| region[g]);
+            if other != me {
+                let (a, b) = (mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]);
+                next.entry(a).or_default().push((b, other));
+            }
+        }
+    }
+    let mut loops = Vec::new();
+    while let Some((&start, _)) = next.iter().find(|(_, l)| !l.is_empty()) {
+        let mut lp = vec![start];
+        let mut nb = BTreeSet::new();
+        let mut cur = start;
+        while let Some((nx, o)) = next.get_mut(&cur).and_then(|l| l.pop()) {
+            nb.insert(o);
+            if nx == start {
+                break;
+            }
+            lp.push(nx);
+            cur = nx;
+        }
+        loops.push((lp, nb));
+    }
+    loops
 }
 
 /// The rigid motion taking the file frame to the part frame (see module docs, step 12).
