@@ -311,9 +311,76 @@ pub enum MeshError {
     },
 }
 
+/// A welded, repaired, closed, outward-oriented single body (steps 1–10 of the module docs),
+/// in the file frame after scaling.
+#[derive(Debug, Clone)]
+pub struct Repaired {
+    /// The mesh, unused vertices removed, vertex order = first use in the file.
+    pub mesh: Mesh,
+    /// One line per repair.
+    pub warnings: Vec<String>,
+    /// Bounding-box diagonal of the input after scaling, mm.
+    pub diagonal: f64,
+    /// Weld tolerance used, mm.
+    pub weld_tolerance: f64,
+}
+
 /// Welds, checks, repairs and places a triangle soup (see module docs).
 pub fn prepare(triangles: &[crate::stl::Triangle], opts: &PrepareOptions) -> Result<Part, MeshError> {
-    let scale = opts.scale.unwrap_or(1.0);
+    let Repaired {
+        mut mesh,
+        warnings,
+        diagonal: diag,
+        weld_tolerance: tol,
+    } = repair(triangles, opts.scale)?;
+    let adj = adjacency(&mesh)?;
+    // 11. end faces
+    let ends = find_end_faces(&mesh, &adj, diag)?;
+    // 12. placement
+    let (bi, ti) = match opts.base {
+        BaseEnd::Lowest => {
+            if ends[1].face.centre.z < ends[0].face.centre.z {
+                (1, 0)
+            } else {
+                (0, 1)
+            }
+        }
+        BaseEnd::Other => {
+            if ends[1].face.centre.z < ends[0].face.centre.z {
+                (0, 1)
+            } else {
+                (1, 0)
+            }
+        }
+    };
+    let to_part = placement(&ends[bi].face, &ends[ti].face, diag);
+    for v in &mut mesh.vertices {
+        *v = to_part * *v;
+    }
+    let mut bottom = ends[bi].face.transformed(&to_part);
+    bottom.centre = Point3::origin();
+    let top = ends[ti].face.transformed(&to_part);
+    Ok(Part {
+        mesh,
+        to_part,
+        bottom,
+        top,
+        base: opts.base,
+        warnings,
+        bottom_faces: ends[bi].faces.clone(),
+        top_faces: ends[ti].faces.clone(),
+        weld_tolerance: tol,
+    })
+}
+
+/// Steps 1–10 of the module docs: scale, weld, drop degenerate and duplicate faces, check
+/// manifoldness, repair the winding, drop debris, close small holes, refuse several bodies,
+/// orient outwards. `scale` defaults to 1.
+pub fn repair(
+    triangles: &[crate::stl::Triangle],
+    scale: Option<f64>,
+) -> Result<Repaired, MeshError> {
+    let scale = scale.unwrap_or(1.0);
     if !(scale.is_finite() && scale > 0.0) {
         return Err(MeshError::BadScale(scale));
     }
@@ -431,42 +498,10 @@ pub fn prepare(triangles: &[crate::stl::Triangle], opts: &PrepareOptions) -> Res
         );
     }
     compact(&mut mesh);
-    let adj = adjacency(&mesh)?;
-    // 11. end faces
-    let ends = find_end_faces(&mesh, &adj, diag)?;
-    // 12. placement
-    let (bi, ti) = match opts.base {
-        BaseEnd::Lowest => {
-            if ends[1].face.centre.z < ends[0].face.centre.z {
-                (1, 0)
-            } else {
-                (0, 1)
-            }
-        }
-        BaseEnd::Other => {
-            if ends[1].face.centre.z < ends[0].face.centre.z {
-                (0, 1)
-            } else {
-                (1, 0)
-            }
-        }
-    };
-    let to_part = placement(&ends[bi].face, &ends[ti].face, diag);
-    for v in &mut mesh.vertices {
-        *v = to_part * *v;
-    }
-    let mut bottom = ends[bi].face.transformed(&to_part);
-    bottom.centre = Point3::origin();
-    let top = ends[ti].face.transformed(&to_part);
-    Ok(Part {
+    Ok(Repaired {
         mesh,
-        to_part,
-        bottom,
-        top,
-        base: opts.base,
         warnings,
-        bottom_faces: ends[bi].faces.clone(),
-        top_faces: ends[ti].faces.clone(),
+        diagonal: diag,
         weld_tolerance: tol,
     })
 }
