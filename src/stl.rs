@@ -245,8 +245,7 @@ fn guess_text_kind(bytes: &[u8]) -> &'static str {
     let has = |p: &[u8]| t.windows(p.len()).any(|w| w == p);
     if starts(b"ply") {
         " (it looks like a PLY file)"
-    } else if starts(b"v ") || starts(b"o ") || starts(b"mtllib") || has(b"\nv ") || has(b"\nf ")
-    {
+    } else if starts(b"v ") || starts(b"o ") || starts(b"mtllib") || has(b"\nv ") || has(b"\nf ") {
         " (it looks like a Wavefront OBJ file)"
     } else if starts(b"<?xml") || starts(b"<") {
         " (it looks like XML, perhaps 3MF or AMF)"
@@ -358,7 +357,7 @@ fn parse_ascii(bytes: &[u8]) -> Result<StlData, StlError> {
         let syntax = |expected: &'static str| StlError::Syntax {
             line: ln,
             expected,
-            found: shorten(&String::from_utf8_lossy(line).trim().to_string()),
+            found: shorten(String::from_utf8_lossy(line).trim()),
         };
         match state {
             AsciiState::Outside => {
@@ -561,7 +560,10 @@ mod tests {
         bytes[80..84].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(matches!(
             read_stl(&bytes[..]),
-            Err(StlError::Truncated { first_missing: 1, .. })
+            Err(StlError::Truncated {
+                first_missing: 1,
+                ..
+            })
         ));
         assert!(matches!(
             read_stl(&binary("x", 0)[..]),

@@ -10,7 +10,7 @@ const CORPUS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/corpus/");
 enum Outcome {
     Read(StlError),
     Mesh(StlData, MeshError),
-    Part(StlData, Box<Part>),
+    Part(Box<Part>),
 }
 
 fn run(rel: &str) -> Outcome {
@@ -21,7 +21,7 @@ fn run(rel: &str) -> Outcome {
         Err(e) => Outcome::Read(e),
         Ok(d) => match prepare(&d.triangles, &PrepareOptions::default()) {
             Err(e) => Outcome::Mesh(d, e),
-            Ok(p) => Outcome::Part(d, Box::new(p)),
+            Ok(p) => Outcome::Part(Box::new(p)),
         },
     };
     let dt = t0.elapsed().as_secs_f64();
@@ -36,10 +36,14 @@ fn mesh_err(rel: &str, format: StlFormat, read_warnings: usize) -> (StlData, Mes
             assert_eq!(d.format, format, "{rel}");
             assert_eq!(d.warnings.len(), read_warnings, "{rel}: {:?}", d.warnings);
             let msg = e.to_string();
-            assert!(msg.contains(':') || msg.contains(';'), "{rel}: terse message {msg}");
+            assert!(
+                msg.contains(':') || msg.contains(';'),
+                "{rel}: terse message {msg}"
+            );
             (d, e)
         }
-        other => panic!("{rel}: expected a mesh error, got {other:?}"),
+        Outcome::Part(p) => panic!("{rel}: expected a mesh error, got a part: {:?}", p.warnings),
+        Outcome::Read(e) => panic!("{rel}: expected a mesh error, got {e}"),
     }
 }
 
@@ -75,7 +79,10 @@ fn real_gliax_eartube() {
     let w = repairs(&d);
     assert_eq!(w.len(), 2, "{w:?}");
     assert!(w[0].starts_with("dropped 123 degenerate"), "{w:?}");
-    assert!(w[1].starts_with("dropped 1 small separate body (48 triangles"), "{w:?}");
+    assert!(
+        w[1].starts_with("dropped 1 small separate body (48 triangles"),
+        "{w:?}"
+    );
     not_a_pipe(&e, "the wall is split by sharp edges");
 }
 
@@ -118,7 +125,10 @@ fn bad_admesh_blocks() {
     let (d, e) = mesh_err("bad/admesh_block_fill-holes-bad.stl", StlFormat::Ascii, 0);
     let w = repairs(&d);
     assert_eq!(w.len(), 1);
-    assert!(w[0].starts_with("closed 1 small hole(s)") && w[0].contains("3 edges"), "{w:?}");
+    assert!(
+        w[0].starts_with("closed 1 small hole(s)") && w[0].contains("3 edges"),
+        "{w:?}"
+    );
     not_a_pipe(&e, BOX);
 
     let (d, e) = mesh_err("bad/admesh_block_nearby-good.stl", StlFormat::Ascii, 0);
@@ -126,14 +136,22 @@ fn bad_admesh_blocks() {
     assert!(w[0].starts_with("closed 1 small hole(s)"), "{w:?}");
     not_a_pipe(&e, BOX);
 
-    let (d, e) = mesh_err("bad/admesh_block_normal-directions-bad.stl", StlFormat::Ascii, 0);
+    let (d, e) = mesh_err(
+        "bad/admesh_block_normal-directions-bad.stl",
+        StlFormat::Ascii,
+        0,
+    );
     assert_eq!(
         repairs(&d),
         vec!["1 face(s) had a winding inconsistent with their neighbours; flipped".to_string()]
     );
     not_a_pipe(&e, BOX);
 
-    let (_, e) = mesh_err("bad/admesh_block_remove-unconnected-bad.stl", StlFormat::Ascii, 0);
+    let (_, e) = mesh_err(
+        "bad/admesh_block_remove-unconnected-bad.stl",
+        StlFormat::Ascii,
+        0,
+    );
     match &e {
         MeshError::MultipleBodies { bodies } => {
             assert_eq!(bodies.len(), 2);
@@ -213,10 +231,20 @@ fn bad_trimesh_files() {
     not_a_pipe(&e, "4 planar end faces");
 
     let (_, e) = mesh_err("bad/trimesh_multibody.stl", StlFormat::Ascii, 1);
-    assert!(matches!(&e, MeshError::MultipleBodies { bodies } if bodies.len() == 2), "{e}");
-    let (d, e) = mesh_err("bad/trimesh_two_objects_mixed_case.stl", StlFormat::Ascii, 1);
+    assert!(
+        matches!(&e, MeshError::MultipleBodies { bodies } if bodies.len() == 2),
+        "{e}"
+    );
+    let (d, e) = mesh_err(
+        "bad/trimesh_two_objects_mixed_case.stl",
+        StlFormat::Ascii,
+        1,
+    );
     assert!(d.warnings[0].contains("2 solids"));
-    assert!(matches!(&e, MeshError::MultipleBodies { bodies } if bodies.len() == 2), "{e}");
+    assert!(
+        matches!(&e, MeshError::MultipleBodies { bodies } if bodies.len() == 2),
+        "{e}"
+    );
 
     let (_, e) = mesh_err("bad/trimesh_shared.stl", StlFormat::Binary, 0);
     match e {
@@ -228,7 +256,10 @@ fn bad_trimesh_files() {
     }
     let (d, e) = mesh_err("bad/trimesh_soup.stl", StlFormat::Binary, 0);
     assert_eq!(d.triangles.len(), 100);
-    assert!(matches!(&e, MeshError::MultipleBodies { bodies } if bodies.len() == 100), "{e}");
+    assert!(
+        matches!(&e, MeshError::MultipleBodies { bodies } if bodies.len() == 100),
+        "{e}"
+    );
 }
 
 /// Every file in the corpus is covered by a test above.
@@ -240,7 +271,10 @@ fn every_corpus_file_is_listed() {
         for e in std::fs::read_dir(format!("{CORPUS}{dir}")).unwrap() {
             let name = e.unwrap().file_name().into_string().unwrap();
             if name.ends_with(".stl") {
-                assert!(src.contains(&format!("\"{dir}/{name}\"")), "{dir}/{name} has no test");
+                assert!(
+                    src.contains(&format!("\"{dir}/{name}\"")),
+                    "{dir}/{name} has no test"
+                );
                 n += 1;
             }
         }

@@ -326,7 +326,10 @@ pub struct Repaired {
 }
 
 /// Welds, checks, repairs and places a triangle soup (see module docs).
-pub fn prepare(triangles: &[crate::stl::Triangle], opts: &PrepareOptions) -> Result<Part, MeshError> {
+pub fn prepare(
+    triangles: &[crate::stl::Triangle],
+    opts: &PrepareOptions,
+) -> Result<Part, MeshError> {
     let Repaired {
         mut mesh,
         warnings,
@@ -458,7 +461,9 @@ pub fn repair(
         bodies[c].1.push(f);
     }
     let largest = bodies.iter().map(|b| b.0).fold(0.0, f64::max);
-    let (keep, debris): (Vec<_>, Vec<_>) = bodies.into_iter().partition(|b| b.0 >= DEBRIS_FRACTION * largest);
+    let (keep, debris): (Vec<_>, Vec<_>) = bodies
+        .into_iter()
+        .partition(|b| b.0 >= DEBRIS_FRACTION * largest);
     if !debris.is_empty() {
         let tris: usize = debris.iter().map(|b| b.1.len()).sum();
         let area: f64 = debris.iter().map(|b| b.0).sum();
@@ -597,12 +602,16 @@ fn drop_degenerate(
             dropped += 1;
             continue;
         }
-        let e = [(v[b] - v[a]).norm(), (v[c] - v[b]).norm(), (v[a] - v[c]).norm()];
-        let (k, longest) = e
-            .iter()
-            .copied()
-            .enumerate()
-            .fold((0, 0.0), |acc, (i, l)| if l > acc.1 { (i, l) } else { acc });
+        let e = [
+            (v[b] - v[a]).norm(),
+            (v[c] - v[b]).norm(),
+            (v[a] - v[c]).norm(),
+        ];
+        let (k, longest) =
+            e.iter()
+                .copied()
+                .enumerate()
+                .fold((0, 0.0), |acc, (i, l)| if l > acc.1 { (i, l) } else { acc });
         let area2 = (v[b] - v[a]).cross(&(v[c] - v[a])).norm();
         if area2 <= tol * longest {
             dropped += 1;
@@ -629,7 +638,12 @@ fn drop_degenerate(
             let (a, b, c) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
             let mut mids: Vec<usize> = splits
                 .get(&ekey(a, b))
-                .map(|m| m.iter().copied().filter(|&m| m != a && m != b && m != c).collect())
+                .map(|m| {
+                    m.iter()
+                        .copied()
+                        .filter(|&m| m != a && m != b && m != c)
+                        .collect()
+                })
                 .unwrap_or_default();
             mids.sort_unstable_by(|&x, &y| {
                 (v[x] - v[a])
@@ -811,8 +825,8 @@ fn face_centre(mesh: &Mesh, faces: &[usize]) -> Point3<f64> {
 fn boundary_loops(mesh: &Mesh, adj: &Adjacency) -> Vec<Vec<usize>> {
     let mut next: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
     for (f, nb) in adj.iter().enumerate() {
-        for k in 0..3 {
-            if nb[k].is_none() {
+        for (k, n) in nb.iter().enumerate() {
+            if n.is_none() {
                 let (a, b) = (mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]);
                 next.entry(b).or_default().push(a);
             }
@@ -825,10 +839,7 @@ fn boundary_loops(mesh: &Mesh, adj: &Adjacency) -> Vec<Vec<usize>> {
     while let Some((&start, _)) = next.iter().find(|(_, l)| !l.is_empty()) {
         let mut lp = vec![start];
         let mut cur = start;
-        loop {
-            let Some(nx) = next.get_mut(&cur).and_then(|l| l.pop()) else {
-                break;
-            };
+        while let Some(nx) = next.get_mut(&cur).and_then(|l| l.pop()) {
             if nx == start {
                 break;
             }
@@ -926,8 +937,11 @@ fn several_bodies(mesh: &Mesh, comp: &[usize], ncomp: usize) -> MeshError {
     let boxes: Vec<(Point3<f64>, Point3<f64>)> = members
         .iter()
         .map(|m| {
-            bbox_of(m.iter().flat_map(|&f| mesh.faces[f].iter().map(|&v| &mesh.vertices[v])))
-                .unwrap_or((Point3::origin(), Point3::origin()))
+            bbox_of(
+                m.iter()
+                    .flat_map(|&f| mesh.faces[f].iter().map(|&v| &mesh.vertices[v])),
+            )
+            .unwrap_or((Point3::origin(), Point3::origin()))
         })
         .collect();
     let overlap = |a: usize, b: usize| {
@@ -949,7 +963,10 @@ fn several_bodies(mesh: &Mesh, comp: &[usize], ncomp: usize) -> MeshError {
             for &v in verts.iter().step_by(step) {
                 let p = mesh.vertices[v];
                 if winding_number(mesh, &members[a], &p).abs() > 0.5 {
-                    return MeshError::OverlappingBodies { count: ncomp, at: p };
+                    return MeshError::OverlappingBodies {
+                        count: ncomp,
+                        at: p,
+                    };
                 }
             }
         }
@@ -1081,7 +1098,7 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
         })
         .collect();
     // ... whose every boundary loop runs along one single smooth wall region
-    let loops_of: BTreeMap<usize, Vec<(Vec<usize>, BTreeSet<usize>)>> = between
+    let loops_of: BTreeMap<usize, Vec<RegionLoop>> = between
         .iter()
         .map(|&r| (r, region_loops(mesh, adj, &regions[r], &region)))
         .collect();
@@ -1154,8 +1171,8 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
         for &f in members {
             let a = 0.5 * cross[f].norm();
             let [p, q, s] = mesh.faces[f];
-            let c = (mesh.vertices[p].coords + mesh.vertices[q].coords + mesh.vertices[s].coords)
-                / 3.0;
+            let c =
+                (mesh.vertices[p].coords + mesh.vertices[q].coords + mesh.vertices[s].coords) / 3.0;
             acc += a * c;
             area += a;
         }
@@ -1219,15 +1236,23 @@ fn section_aspect(mesh: &Mesh, faces: &[usize], centre: &Point3<f64>) -> f64 {
         let [a, b, c] = mesh.faces[f].map(|v| mesh.vertices[v] - centre);
         let area = 0.5 * (b - a).cross(&(c - a)).norm();
         let s = a + b + c;
-        m += (area / 12.0) * (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose());
+        m += (area / 12.0)
+            * (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose());
     }
-    let mut ev: Vec<f64> = nalgebra::SymmetricEigen::new(m).eigenvalues.iter().copied().collect();
+    let mut ev: Vec<f64> = nalgebra::SymmetricEigen::new(m)
+        .eigenvalues
+        .iter()
+        .copied()
+        .collect();
     ev.sort_by(|x, y| y.total_cmp(x));
     if ev[1] <= 0.0 {
         return f64::INFINITY;
     }
     (ev[0] / ev[1]).sqrt()
 }
+
+/// A boundary loop of a region (vertex indices) and the regions met across its edges.
+type RegionLoop = (Vec<usize>, BTreeSet<usize>);
 
 /// Boundary loops of a region (vertex indices, in face direction: outer counter-clockwise,
 /// holes clockwise seen from outside) with the regions met across each loop's edges.
@@ -1236,12 +1261,12 @@ fn region_loops(
     adj: &Adjacency,
     members: &[usize],
     region: &[usize],
-) -> Vec<(Vec<usize>, BTreeSet<usize>)> {
+) -> Vec<RegionLoop> {
     let me = region[members[0]];
     let mut next: BTreeMap<usize, Vec<(usize, usize)>> = BTreeMap::new();
     for &f in members {
-        for k in 0..3 {
-            let other = adj[f][k].map_or(usize::MAX, |g| region[g]);
+        for (k, n) in adj[f].iter().enumerate() {
+            let other = n.map_or(usize::MAX, |g| region[g]);
             if other != me {
                 let (a, b) = (mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]);
                 next.entry(a).or_default().push((b, other));
@@ -1479,8 +1504,16 @@ mod tests {
                 closed: true,
             };
             // outer counter-clockwise, bore clockwise, seen from outside
-            assert_relative_eq!(lp(&e.outer).signed_area(&e.normal), annulus(10.0, 0.0), epsilon = 1e-9);
-            assert_relative_eq!(lp(&e.holes[0]).signed_area(&e.normal), -annulus(8.0, 0.0), epsilon = 1e-9);
+            assert_relative_eq!(
+                lp(&e.outer).signed_area(&e.normal),
+                annulus(10.0, 0.0),
+                epsilon = 1e-9
+            );
+            assert_relative_eq!(
+                lp(&e.holes[0]).signed_area(&e.normal),
+                -annulus(8.0, 0.0),
+                epsilon = 1e-9
+            );
         }
         let (lo, hi) = p.bbox();
         assert_relative_eq!(lo.z, 0.0, epsilon = 1e-9);
@@ -1516,7 +1549,11 @@ mod tests {
             scale: Some(2.0),
         };
         let q = prepare(&t, &opts).unwrap();
-        assert_relative_eq!((q.to_part.inverse() * q.bottom.centre).z, 0.0, epsilon = 1e-9);
+        assert_relative_eq!(
+            (q.to_part.inverse() * q.bottom.centre).z,
+            0.0,
+            epsilon = 1e-9
+        );
         assert_relative_eq!(q.top.centre.z, 80.0, epsilon = 1e-9);
         assert_relative_eq!(q.bottom.area, 4.0 * annulus(10.0, 8.0), epsilon = 1e-8);
         for s in [0.0, -1.0, f64::NAN] {
@@ -1600,7 +1637,9 @@ mod tests {
         // jitter every corner by up to ~2e-8 mm (the diagonal is ~49 mm: tolerance 4.9e-5)
         let mut seed = 12345u64;
         let mut rnd = move || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 4e-8
         };
         let j: Vec<Triangle> = t
@@ -1635,7 +1674,11 @@ mod tests {
         assert!(p.warnings[0].contains("1 neighbouring face(s) split"));
         assert_eq!(p.mesh.faces.len(), n + 2);
         assert_eq!(p.mesh.vertices.len(), 2 * 24 * 5 + 1);
-        assert_relative_eq!(p.mesh.signed_volume(), annulus(10.0, 8.0) * 40.0, epsilon = 1e-6);
+        assert_relative_eq!(
+            p.mesh.signed_volume(),
+            annulus(10.0, 8.0) * 40.0,
+            epsilon = 1e-6
+        );
     }
 
     #[test]
@@ -1665,7 +1708,11 @@ mod tests {
             let pg = g.map(|v| reference.mesh.vertices[v]);
             assert!((0..3).any(|r| (0..3).all(|k| pf[(k + r) % 3] == pg[k])));
         }
-        assert_relative_eq!(p.mesh.signed_volume(), reference.mesh.signed_volume(), epsilon = 1e-9);
+        assert_relative_eq!(
+            p.mesh.signed_volume(),
+            reference.mesh.signed_volume(),
+            epsilon = 1e-9
+        );
     }
 
     #[test]
@@ -1680,7 +1727,11 @@ mod tests {
         assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
         assert!(p.warnings[0].contains("inwards"));
         assert!(p.mesh.signed_volume() > 0.0);
-        assert_relative_eq!(p.mesh.signed_volume(), reference.mesh.signed_volume(), epsilon = 1e-9);
+        assert_relative_eq!(
+            p.mesh.signed_volume(),
+            reference.mesh.signed_volume(),
+            epsilon = 1e-9
+        );
         assert_relative_eq!(p.top.centre, reference.top.centre, epsilon = 1e-9);
     }
 
@@ -1695,7 +1746,11 @@ mod tests {
         assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
         assert!(p.warnings[0].starts_with("closed 1 small hole"));
         assert_eq!(p.mesh.faces.len(), t.len());
-        assert_relative_eq!(p.mesh.signed_volume(), reference.mesh.signed_volume(), epsilon = 1e-9);
+        assert_relative_eq!(
+            p.mesh.signed_volume(),
+            reference.mesh.signed_volume(),
+            epsilon = 1e-9
+        );
         // a whole end cap missing: a hole with perimeter of 2 × 24 edges
         let cap_start = t.len() - 48;
         let open: Vec<Triangle> = t[..cap_start].to_vec();
@@ -1706,7 +1761,11 @@ mod tests {
                     unreachable!()
                 };
                 assert_relative_eq!(at.z, 40.0, epsilon = 1e-9);
-                assert_relative_eq!(*perimeter, 24.0 * 2.0 * 10.0 * (PI / 24.0).sin(), epsilon = 1e-9);
+                assert_relative_eq!(
+                    *perimeter,
+                    24.0 * 2.0 * 10.0 * (PI / 24.0).sin(),
+                    epsilon = 1e-9
+                );
                 assert!(e.to_string().contains("close it in your CAD tool"));
             }
             other => panic!("{other:?}"),
@@ -1719,7 +1778,11 @@ mod tests {
         let [a, b, _] = t[0].vertices;
         t.push(tri(a, b, Point3::new(30.0, 30.0, 30.0)));
         match prepare(&t, &PrepareOptions::default()) {
-            Err(MeshError::NonManifold { edges: 1, faces: 3, at }) => {
+            Err(MeshError::NonManifold {
+                edges: 1,
+                faces: 3,
+                at,
+            }) => {
                 assert_relative_eq!(at, nalgebra::center(&a, &b), epsilon = 1e-12);
             }
             other => panic!("{other:?}"),
@@ -1765,7 +1828,9 @@ mod tests {
     fn not_pipes_refused() {
         let e = prepare(&cube(Vector3::zeros(), 10.0), &PrepareOptions::default()).unwrap_err();
         assert!(matches!(e, MeshError::NoEndFaces { .. }));
-        assert!(e.to_string().starts_with("no two planar end faces found: 6 planar region(s)"));
+        assert!(e
+            .to_string()
+            .starts_with("no two planar end faces found: 6 planar region(s)"));
         // a closed ring (torus): no planar region at all
         let ring = |s: f64| {
             let a = 2.0 * PI * s;
@@ -1781,7 +1846,13 @@ mod tests {
         let e = prepare(&walls, &PrepareOptions::default()).unwrap_err();
         assert!(e.to_string().contains("none is planar"), "{e}");
         // a flat blade: planar ends but a slender section
-        let blade = |s: f64| (Point3::new(0.0, 0.0, 40.0 * s), Vector3::x(), 0.15 * Vector3::y());
+        let blade = |s: f64| {
+            (
+                Point3::new(0.0, 0.0, 40.0 * s),
+                Vector3::x(),
+                0.15 * Vector3::y(),
+            )
+        };
         let e = prepare(&sweep(&blade, 10.0, 0.0, 96, 4), &PrepareOptions::default()).unwrap_err();
         assert!(e.to_string().contains("slender"), "{e}");
         // all degenerate
