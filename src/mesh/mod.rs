@@ -836,17 +836,20 @@ fn boundary_loops(mesh: &Mesh, adj: &Adjacency) -> Vec<Vec<usize>> {
         l.sort_unstable_by(|x, y| y.cmp(x));
     }
     let mut loops = Vec::new();
-    while let Some((&start, _)) = next.iter().find(|(_, l)| !l.is_empty()) {
-        let mut lp = vec![start];
-        let mut cur = start;
-        while let Some(nx) = next.get_mut(&cur).and_then(|l| l.pop()) {
-            if nx == start {
-                break;
+    let starts: Vec<usize> = next.keys().copied().collect();
+    for start in starts {
+        while next.get(&start).is_some_and(|l| !l.is_empty()) {
+            let mut lp = vec![start];
+            let mut cur = start;
+            while let Some(nx) = next.get_mut(&cur).and_then(|l| l.pop()) {
+                if nx == start {
+                    break;
+                }
+                lp.push(nx);
+                cur = nx;
             }
-            lp.push(nx);
-            cur = nx;
+            loops.push(lp);
         }
-        loops.push(lp);
     }
     loops
 }
@@ -949,11 +952,19 @@ fn several_bodies(mesh: &Mesh, comp: &[usize], ncomp: usize) -> MeshError {
         let (lb, hb) = boxes[b];
         (0..3).all(|k| la[k] <= hb[k] && lb[k] <= ha[k])
     };
-    for a in 0..ncomp {
-        for b in 0..ncomp {
+    // bounded work: at most 200 bodies are compared, and about 2·10⁷ point-triangle terms
+    let mut budget: usize = 20_000_000;
+    let compared = if ncomp <= 200 { ncomp } else { 0 };
+    'pairs: for a in 0..compared {
+        for b in 0..compared {
             if a == b || !overlap(a, b) {
                 continue;
             }
+            let cost = members[a].len() * 32;
+            if cost > budget {
+                break 'pairs;
+            }
+            budget -= cost;
             let verts: BTreeSet<usize> = members[b]
                 .iter()
                 .flat_map(|&f| mesh.faces[f].iter().copied())
@@ -1274,19 +1285,22 @@ fn region_loops(
         }
     }
     let mut loops = Vec::new();
-    while let Some((&start, _)) = next.iter().find(|(_, l)| !l.is_empty()) {
-        let mut lp = vec![start];
-        let mut nb = BTreeSet::new();
-        let mut cur = start;
-        while let Some((nx, o)) = next.get_mut(&cur).and_then(|l| l.pop()) {
-            nb.insert(o);
-            if nx == start {
-                break;
+    let starts: Vec<usize> = next.keys().copied().collect();
+    for start in starts {
+        while next.get(&start).is_some_and(|l| !l.is_empty()) {
+            let mut lp = vec![start];
+            let mut nb = BTreeSet::new();
+            let mut cur = start;
+            while let Some((nx, o)) = next.get_mut(&cur).and_then(|l| l.pop()) {
+                nb.insert(o);
+                if nx == start {
+                    break;
+                }
+                lp.push(nx);
+                cur = nx;
             }
-            lp.push(nx);
-            cur = nx;
+            loops.push((lp, nb));
         }
-        loops.push((lp, nb));
     }
     loops
 }
