@@ -12,7 +12,7 @@
 //! 4. remove duplicate faces (same three vertices);
 //! 5. refuse edges shared by more than two faces ([`MeshError::NonManifold`]);
 //! 6. make the winding consistent in every connected body (breadth-first over shared edges);
-//! 7. drop debris: bodies under 1 % of the largest body's area;
+//! 7. drop debris: bodies under 2 % of the largest body's area (a printing tab, a stray shell);
 //! 8. close small holes (perimeter ≤ 1 % of the diagonal, or ≤ 8 edges), refuse large ones;
 //! 9. refuse several bodies (overlapping ones: the export was never merged);
 //! 10. flip all faces when the signed volume is negative (inward normals);
@@ -311,9 +311,79 @@ pub enum MeshError {
     },
 }
 
+/// A welded, repaired, closed, outward-oriented single body (steps 1–10 of the module docs),
+/// in the file frame after scaling.
+#[derive(Debug, Clone)]
+pub struct Repaired {
+    /// The mesh, unused vertices removed, vertex order = first use in the file.
+    pub mesh: Mesh,
+    /// One line per repair.
+    pub warnings: Vec<String>,
+    /// Bounding-box diagonal of the input after scaling, mm.
+    pub diagonal: f64,
+    /// Weld tolerance used, mm.
+    pub weld_tolerance: f64,
+}
+
 /// Welds, checks, repairs and places a triangle soup (see module docs).
-pub fn prepare(triangles: &[crate::stl::Triangle], opts: &PrepareOptions) -> Result<Part, MeshError> {
-    let scale = opts.scale.unwrap_or(1.0);
+pub fn prepare(
+    triangles: &[crate::stl::Triangle],
+    opts: &PrepareOptions,
+) -> Result<Part, MeshError> {
+    let Repaired {
+        mut mesh,
+        warnings,
+        diagonal: diag,
+        weld_tolerance: tol,
+    } = repair(triangles, opts.scale)?;
+    let adj = adjacency(&mesh)?;
+    // 11. end faces
+    let ends = find_end_faces(&mesh, &adj, diag)?;
+    // 12. placement
+    let (bi, ti) = match opts.base {
+        BaseEnd::Lowest => {
+            if ends[1].face.centre.z < ends[0].face.centre.z {
+                (1, 0)
+            } else {
+                (0, 1)
+            }
+        }
+        BaseEnd::Other => {
+            if ends[1].face.centre.z < ends[0].face.centre.z {
+                (0, 1)
+            } else {
+                (1, 0)
+            }
+        }
+    };
+    let to_part = placement(&ends[bi].face, &ends[ti].face, diag);
+    for v in &mut mesh.vertices {
+        *v = to_part * *v;
+    }
+    let mut bottom = ends[bi].face.transformed(&to_part);
+    bottom.centre = Point3::origin();
+    let top = ends[ti].face.transformed(&to_part);
+    Ok(Part {
+        mesh,
+        to_part,
+        bottom,
+        top,
+        base: opts.base,
+        warnings,
+        bottom_faces: ends[bi].faces.clone(),
+        top_faces: ends[ti].faces.clone(),
+        weld_tolerance: tol,
+    })
+}
+
+/// Steps 1–10 of the module docs: scale, weld, drop degenerate and duplicate faces, check
+/// manifoldness, repair the winding, drop debris, close small holes, refuse several bodies,
+/// orient outwards. `scale` defaults to 1.
+pub fn repair(
+    triangles: &[crate::stl::Triangle],
+    scale: Option<f64>,
+) -> Result<Repaired, MeshError> {
+    let scale = scale.unwrap_or(1.0);
     if !(scale.is_finite() && scale > 0.0) {
         return Err(MeshError::BadScale(scale));
     }
@@ -391,14 +461,16 @@ pub fn prepare(triangles: &[crate::stl::Triangle], opts: &PrepareOptions) -> Res
         bodies[c].1.push(f);
     }
     let largest = bodies.iter().map(|b| b.0).fold(0.0, f64::max);
-    let (keep, debris): (Vec<_>, Vec<_>) = bodies.into_iter().partition(|b| b.0 >= 0.01 * largest);
+    let (keep, debris): (Vec<_>, Vec<_>) = bodies
+        .into_iter()
+        .partition(|b| b.0 >= DEBRIS_FRACTION * largest);
     if !debris.is_empty() {
         let tris: usize = debris.iter().map(|b| b.1.len()).sum();
         let area: f64 = debris.iter().map(|b| b.0).sum();
         let where_ = face_centre(&mesh, &debris[0].1);
         warnings.push(format!(
             "dropped {} small separate bod{} ({} triangles, {:.2} mm² in all, the first around \
-             {}): stray debris under 1 % of the main body's area",
+             {}): stray debris under 2 % of the main body's area",
             debris.len(),
             if debris.len() == 1 { "y" } else { "ies" },
             tris,
@@ -431,42 +503,10 @@ pub fn prepare(triangles: &[crate::stl::Triangle], opts: &PrepareOptions) -> Res
         );
     }
     compact(&mut mesh);
-    let adj = adjacency(&mesh)?;
-    // 11. end faces
-    let ends = find_end_faces(&mesh, &adj, diag)?;
-    // 12. placement
-    let (bi, ti) = match opts.base {
-        BaseEnd::Lowest => {
-            if ends[1].face.centre.z < ends[0].face.centre.z {
-                (1, 0)
-            } else {
-                (0, 1)
-            }
-        }
-        BaseEnd::Other => {
-            if ends[1].face.centre.z < ends[0].face.centre.z {
-                (0, 1)
-            } else {
-                (1, 0)
-            }
-        }
-    };
-    let to_part = placement(&ends[bi].face, &ends[ti].face, diag);
-    for v in &mut mesh.vertices {
-        *v = to_part * *v;
-    }
-    let mut bottom = ends[bi].face.transformed(&to_part);
-    bottom.centre = Point3::origin();
-    let top = ends[ti].face.transformed(&to_part);
-    Ok(Part {
+    Ok(Repaired {
         mesh,
-        to_part,
-        bottom,
-        top,
-        base: opts.base,
         warnings,
-        bottom_faces: ends[bi].faces.clone(),
-        top_faces: ends[ti].faces.clone(),
+        diagonal: diag,
         weld_tolerance: tol,
     })
 }
@@ -562,12 +602,16 @@ fn drop_degenerate(
             dropped += 1;
             continue;
         }
-        let e = [(v[b] - v[a]).norm(), (v[c] - v[b]).norm(), (v[a] - v[c]).norm()];
-        let (k, longest) = e
-            .iter()
-            .copied()
-            .enumerate()
-            .fold((0, 0.0), |acc, (i, l)| if l > acc.1 { (i, l) } else { acc });
+        let e = [
+            (v[b] - v[a]).norm(),
+            (v[c] - v[b]).norm(),
+            (v[a] - v[c]).norm(),
+        ];
+        let (k, longest) =
+            e.iter()
+                .copied()
+                .enumerate()
+                .fold((0, 0.0), |acc, (i, l)| if l > acc.1 { (i, l) } else { acc });
         let area2 = (v[b] - v[a]).cross(&(v[c] - v[a])).norm();
         if area2 <= tol * longest {
             dropped += 1;
@@ -594,7 +638,12 @@ fn drop_degenerate(
             let (a, b, c) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
             let mut mids: Vec<usize> = splits
                 .get(&ekey(a, b))
-                .map(|m| m.iter().copied().filter(|&m| m != a && m != b && m != c).collect())
+                .map(|m| {
+                    m.iter()
+                        .copied()
+                        .filter(|&m| m != a && m != b && m != c)
+                        .collect()
+                })
                 .unwrap_or_default();
             mids.sort_unstable_by(|&x, &y| {
                 (v[x] - v[a])
@@ -776,8 +825,8 @@ fn face_centre(mesh: &Mesh, faces: &[usize]) -> Point3<f64> {
 fn boundary_loops(mesh: &Mesh, adj: &Adjacency) -> Vec<Vec<usize>> {
     let mut next: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
     for (f, nb) in adj.iter().enumerate() {
-        for k in 0..3 {
-            if nb[k].is_none() {
+        for (k, n) in nb.iter().enumerate() {
+            if n.is_none() {
                 let (a, b) = (mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]);
                 next.entry(b).or_default().push(a);
             }
@@ -787,20 +836,20 @@ fn boundary_loops(mesh: &Mesh, adj: &Adjacency) -> Vec<Vec<usize>> {
         l.sort_unstable_by(|x, y| y.cmp(x));
     }
     let mut loops = Vec::new();
-    while let Some((&start, _)) = next.iter().find(|(_, l)| !l.is_empty()) {
-        let mut lp = vec![start];
-        let mut cur = start;
-        loop {
-            let Some(nx) = next.get_mut(&cur).and_then(|l| l.pop()) else {
-                break;
-            };
-            if nx == start {
-                break;
+    let starts: Vec<usize> = next.keys().copied().collect();
+    for start in starts {
+        while next.get(&start).is_some_and(|l| !l.is_empty()) {
+            let mut lp = vec![start];
+            let mut cur = start;
+            while let Some(nx) = next.get_mut(&cur).and_then(|l| l.pop()) {
+                if nx == start {
+                    break;
+                }
+                lp.push(nx);
+                cur = nx;
             }
-            lp.push(nx);
-            cur = nx;
+            loops.push(lp);
         }
-        loops.push(lp);
     }
     loops
 }
@@ -891,8 +940,11 @@ fn several_bodies(mesh: &Mesh, comp: &[usize], ncomp: usize) -> MeshError {
     let boxes: Vec<(Point3<f64>, Point3<f64>)> = members
         .iter()
         .map(|m| {
-            bbox_of(m.iter().flat_map(|&f| mesh.faces[f].iter().map(|&v| &mesh.vertices[v])))
-                .unwrap_or((Point3::origin(), Point3::origin()))
+            bbox_of(
+                m.iter()
+                    .flat_map(|&f| mesh.faces[f].iter().map(|&v| &mesh.vertices[v])),
+            )
+            .unwrap_or((Point3::origin(), Point3::origin()))
         })
         .collect();
     let overlap = |a: usize, b: usize| {
@@ -900,11 +952,19 @@ fn several_bodies(mesh: &Mesh, comp: &[usize], ncomp: usize) -> MeshError {
         let (lb, hb) = boxes[b];
         (0..3).all(|k| la[k] <= hb[k] && lb[k] <= ha[k])
     };
-    for a in 0..ncomp {
-        for b in 0..ncomp {
+    // bounded work: at most 200 bodies are compared, and about 2·10⁷ point-triangle terms
+    let mut budget: usize = 20_000_000;
+    let compared = if ncomp <= 200 { ncomp } else { 0 };
+    'pairs: for a in 0..compared {
+        for b in 0..compared {
             if a == b || !overlap(a, b) {
                 continue;
             }
+            let cost = members[a].len() * 32;
+            if cost > budget {
+                break 'pairs;
+            }
+            budget -= cost;
             let verts: BTreeSet<usize> = members[b]
                 .iter()
                 .flat_map(|&f| mesh.faces[f].iter().copied())
@@ -914,7 +974,10 @@ fn several_bodies(mesh: &Mesh, comp: &[usize], ncomp: usize) -> MeshError {
             for &v in verts.iter().step_by(step) {
                 let p = mesh.vertices[v];
                 if winding_number(mesh, &members[a], &p).abs() > 0.5 {
-                    return MeshError::OverlappingBodies { count: ncomp, at: p };
+                    return MeshError::OverlappingBodies {
+                        count: ncomp,
+                        at: p,
+                    };
                 }
             }
         }
@@ -955,6 +1018,9 @@ fn compact(mesh: &mut Mesh) {
     }
     mesh.vertices = verts;
 }
+
+/// Bodies with less than this fraction of the largest body's area are dropped as debris.
+const DEBRIS_FRACTION: f64 = 0.02;
 
 /// An end face with the faces it is made of.
 struct FoundEnd {
@@ -1030,41 +1096,81 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
         }
     }
     let total_area: f64 = cross.iter().map(|c| 0.5 * c.norm()).sum();
+    let region_area = |r: usize| -> f64 { regions[r].iter().map(|&f| 0.5 * cross[f].norm()).sum() };
     let nplanar = planar.iter().filter(|p| **p).count();
-    let ends: Vec<usize> = (0..regions.len())
-        .filter(|&r| planar[r] && !nbrs[r].is_empty() && nbrs[r].iter().all(|&o| !planar[o]))
+    // planar regions between curved walls (ignoring specks: collapsed triangles, tiny flats)
+    let min_area = (1e-3 * diag).powi(2);
+    let between: Vec<usize> = (0..regions.len())
+        .filter(|&r| {
+            planar[r]
+                && region_area(r) >= min_area
+                && !nbrs[r].is_empty()
+                && nbrs[r].iter().all(|&o| !planar[o])
+        })
+        .collect();
+    // ... whose every boundary loop runs along one single smooth wall region
+    let loops_of: BTreeMap<usize, Vec<RegionLoop>> = between
+        .iter()
+        .map(|&r| (r, region_loops(mesh, adj, &regions[r], &region)))
+        .collect();
+    let tubular: Vec<usize> = between
+        .iter()
+        .copied()
+        .filter(|r| loops_of[r].iter().all(|(_, nb)| nb.len() == 1))
+        .collect();
+    let biggest = tubular.iter().map(|&r| region_area(r)).fold(0.0, f64::max);
+    let ends: Vec<usize> = tubular
+        .iter()
+        .copied()
+        .filter(|&r| region_area(r) >= 0.01 * biggest)
         .collect();
     if ends.len() != 2 {
+        let describe = |list: &[usize]| {
+            let mut s = String::new();
+            for &r in list.iter().take(6) {
+                let a = region_area(r);
+                s.push_str(&format!(
+                    "; area {:.1} mm² ({:.2} % of the surface) around {}",
+                    a,
+                    100.0 * a / total_area,
+                    fmt_p(&face_centre(mesh, &regions[r]))
+                ));
+            }
+            if list.len() > 6 {
+                s.push_str(&format!("; and {} more", list.len() - 6));
+            }
+            s
+        };
         let found = if nplanar == 0 {
             format!(
                 "the surface has {} smooth region(s) and none is planar (a ring, sphere or \
                  free-form body?)",
                 regions.len()
             )
-        } else if ends.is_empty() {
+        } else if between.is_empty() {
             format!(
                 "{nplanar} planar region(s), but each borders another planar region (a box or \
                  block?), none lies between curved walls"
             )
+        } else if ends.is_empty() {
+            format!(
+                "{} planar region(s) lie between curved walls, but along their outline the wall \
+                 is split by sharp edges (a wing, a crescent or a prism, not a pipe){}",
+                between.len(),
+                describe(&between)
+            )
+        } else if ends.len() == 1 {
+            format!(
+                "only 1 planar end face (a closed-off tube, a cup or a dome?){}",
+                describe(&ends)
+            )
         } else {
-            let mut s = format!(
-                "{} planar regions lie between curved walls (a pipe has exactly 2",
-                ends.len()
-            );
-            if ends.len() > 2 {
-                s.push_str("; a branch such as a Y or T piece has more");
-            }
-            s.push(')');
-            for &r in ends.iter().take(6) {
-                let a: f64 = regions[r].iter().map(|&f| 0.5 * cross[f].norm()).sum();
-                s.push_str(&format!(
-                    "; area {:.1} mm² ({:.1} % of the surface) around {}",
-                    a,
-                    100.0 * a / total_area,
-                    fmt_p(&face_centre(mesh, &regions[r]))
-                ));
-            }
-            s
+            format!(
+                "{} planar end faces, a pipe has exactly 2 (a branch such as a Y or T piece has \
+                 more){}",
+                ends.len(),
+                describe(&ends)
+            )
         };
         return Err(MeshError::NoEndFaces { found });
     }
@@ -1076,37 +1182,16 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
         for &f in members {
             let a = 0.5 * cross[f].norm();
             let [p, q, s] = mesh.faces[f];
-            let c = (mesh.vertices[p].coords + mesh.vertices[q].coords + mesh.vertices[s].coords)
-                / 3.0;
+            let c =
+                (mesh.vertices[p].coords + mesh.vertices[q].coords + mesh.vertices[s].coords) / 3.0;
             acc += a * c;
             area += a;
         }
         let centre = Point3::from(acc / area);
-        let inr: BTreeSet<usize> = members.iter().copied().collect();
-        // boundary half-edges in face direction: outer CCW, holes CW seen from outside
-        let mut next: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
-        for &f in members {
-            for k in 0..3 {
-                let out = adj[f][k].is_none_or(|g| !inr.contains(&g));
-                if out {
-                    let (a, b) = (mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]);
-                    next.entry(a).or_default().push(b);
-                }
-            }
-        }
-        let mut loops: Vec<Vec<Point3<f64>>> = Vec::new();
-        while let Some((&start, _)) = next.iter().find(|(_, l)| !l.is_empty()) {
-            let mut lp = vec![mesh.vertices[start]];
-            let mut cur = start;
-            while let Some(nx) = next.get_mut(&cur).and_then(|l| l.pop()) {
-                if nx == start {
-                    break;
-                }
-                lp.push(mesh.vertices[nx]);
-                cur = nx;
-            }
-            loops.push(lp);
-        }
+        let mut loops: Vec<Vec<Point3<f64>>> = loops_of[&r]
+            .iter()
+            .map(|(l, _)| l.iter().map(|&v| mesh.vertices[v]).collect())
+            .collect();
         let sa = |l: &Vec<Point3<f64>>| {
             let o = l[0];
             let mut s = Vector3::zeros();
@@ -1134,7 +1219,90 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
             faces: members.clone(),
         }
     };
-    Ok([mk(ends[0]), mk(ends[1])])
+    let found = [mk(ends[0]), mk(ends[1])];
+    let aspect: Vec<f64> = found
+        .iter()
+        .map(|e| section_aspect(mesh, &e.faces, &e.face.centre))
+        .collect();
+    if aspect.iter().any(|&a| a > MAX_ASPECT) {
+        return Err(MeshError::NoEndFaces {
+            found: format!(
+                "the two planar faces between smooth walls are slender slivers (aspect ratios \
+                 {:.1}:1 and {:.1}:1, a pipe's section is at most {MAX_ASPECT}:1): a wing, a \
+                 blade or a flat bar, not a pipe",
+                aspect[0], aspect[1]
+            ),
+        });
+    }
+    Ok(found)
+}
+
+/// Largest ratio of the principal radii of gyration of an end face accepted as a pipe section.
+const MAX_ASPECT: f64 = 5.0;
+
+/// Ratio of the largest to the second principal radius of gyration of a planar face set.
+fn section_aspect(mesh: &Mesh, faces: &[usize], centre: &Point3<f64>) -> f64 {
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    for &f in faces {
+        let [a, b, c] = mesh.faces[f].map(|v| mesh.vertices[v] - centre);
+        let area = 0.5 * (b - a).cross(&(c - a)).norm();
+        let s = a + b + c;
+        m += (area / 12.0)
+            * (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose());
+    }
+    let mut ev: Vec<f64> = nalgebra::SymmetricEigen::new(m)
+        .eigenvalues
+        .iter()
+        .copied()
+        .collect();
+    ev.sort_by(|x, y| y.total_cmp(x));
+    if ev[1] <= 0.0 {
+        return f64::INFINITY;
+    }
+    (ev[0] / ev[1]).sqrt()
+}
+
+/// A boundary loop of a region (vertex indices) and the regions met across its edges.
+type RegionLoop = (Vec<usize>, BTreeSet<usize>);
+
+/// Boundary loops of a region (vertex indices, in face direction: outer counter-clockwise,
+/// holes clockwise seen from outside) with the regions met across each loop's edges.
+fn region_loops(
+    mesh: &Mesh,
+    adj: &Adjacency,
+    members: &[usize],
+    region: &[usize],
+) -> Vec<RegionLoop> {
+    let me = region[members[0]];
+    let mut next: BTreeMap<usize, Vec<(usize, usize)>> = BTreeMap::new();
+    for &f in members {
+        for (k, n) in adj[f].iter().enumerate() {
+            let other = n.map_or(usize::MAX, |g| region[g]);
+            if other != me {
+                let (a, b) = (mesh.faces[f][k], mesh.faces[f][(k + 1) % 3]);
+                next.entry(a).or_default().push((b, other));
+            }
+        }
+    }
+    let mut loops = Vec::new();
+    let starts: Vec<usize> = next.keys().copied().collect();
+    for start in starts {
+        while next.get(&start).is_some_and(|l| !l.is_empty()) {
+            let mut lp = vec![start];
+            let mut nb = BTreeSet::new();
+            let mut cur = start;
+            while let Some((nx, o)) = next.get_mut(&cur).and_then(|l| l.pop()) {
+                nb.insert(o);
+                if nx == start {
+                    break;
+                }
+                lp.push(nx);
+                cur = nx;
+            }
+            loops.push((lp, nb));
+        }
+    }
+    loops
 }
 
 /// The rigid motion taking the file frame to the part frame (see module docs, step 12).
@@ -1191,3 +1359,528 @@ fn placement(base: &EndFace, top: &EndFace, diag: f64) -> Isometry3<f64> {
 
 pub mod section;
 pub use section::{plane_section, SectionLoop};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::stl::Triangle;
+    use approx::assert_relative_eq;
+    use proptest::prelude::*;
+    use std::f64::consts::PI;
+
+    fn tri(a: Point3<f64>, b: Point3<f64>, c: Point3<f64>) -> Triangle {
+        Triangle {
+            vertices: [a, b, c],
+        }
+    }
+
+    /// A tube swept along `centre(s)`, s ∈ [0, 1], with frame (u, v, t), u × v = t; outer radius
+    /// `ro`, bore `ri` (0 = solid bar), `nseg` around, `nsl` along. Outward triangle soup.
+    fn sweep(
+        frame: &dyn Fn(f64) -> (Point3<f64>, Vector3<f64>, Vector3<f64>),
+        ro: f64,
+        ri: f64,
+        nseg: usize,
+        nsl: usize,
+    ) -> Vec<Triangle> {
+        let ring = |i: usize, r: f64| -> Vec<Point3<f64>> {
+            let (c, u, v) = frame(i as f64 / nsl as f64);
+            (0..nseg)
+                .map(|j| {
+                    let phi = 2.0 * PI * j as f64 / nseg as f64;
+                    c + r * (phi.cos() * u + phi.sin() * v)
+                })
+                .collect()
+        };
+        let mut out = Vec::new();
+        for i in 0..nsl {
+            let (p0, p1) = (ring(i, ro), ring(i + 1, ro));
+            for j in 0..nseg {
+                let k = (j + 1) % nseg;
+                out.push(tri(p0[j], p0[k], p1[k]));
+                out.push(tri(p0[j], p1[k], p1[j]));
+                if ri > 0.0 {
+                    let (q0, q1) = (ring(i, ri), ring(i + 1, ri));
+                    out.push(tri(q0[j], q1[k], q0[k]));
+                    out.push(tri(q0[j], q1[j], q1[k]));
+                }
+            }
+        }
+        for (i, top) in [(0, false), (nsl, true)] {
+            let p = ring(i, ro);
+            let c = frame(i as f64 / nsl as f64).0;
+            for j in 0..nseg {
+                let k = (j + 1) % nseg;
+                let mut t = if ri > 0.0 {
+                    let q = ring(i, ri);
+                    vec![[p[j], p[k], q[j]], [q[j], p[k], q[k]]]
+                } else {
+                    vec![[c, p[j], p[k]]]
+                };
+                for t in &mut t {
+                    if !top {
+                        t.swap(1, 2);
+                    }
+                    out.push(tri(t[0], t[1], t[2]));
+                }
+            }
+        }
+        out
+    }
+
+    /// Straight tube along +Z from z = 0 to `len`.
+    fn straight(len: f64, ro: f64, ri: f64) -> Vec<Triangle> {
+        let f = move |s: f64| (Point3::new(0.0, 0.0, s * len), Vector3::x(), Vector3::y());
+        sweep(&f, ro, ri, 24, 4)
+    }
+
+    /// Tube bent by `angle_rad` with bend radius `rb` in the XZ plane, starting at the origin
+    /// going +Z and turning towards +X.
+    fn bent(rb: f64, angle_rad: f64, ro: f64, ri: f64) -> Vec<Triangle> {
+        let f = move |s: f64| {
+            let a = s * angle_rad;
+            (
+                Point3::new(rb * (1.0 - a.cos()), 0.0, rb * a.sin()),
+                Vector3::new(a.cos(), 0.0, -a.sin()),
+                Vector3::y(),
+            )
+        };
+        sweep(&f, ro, ri, 24, 12)
+    }
+
+    fn cube(o: Vector3<f64>, s: f64) -> Vec<Triangle> {
+        let v = |x: f64, y: f64, z: f64| Point3::from(o + s * Vector3::new(x, y, z));
+        let p = [
+            v(0., 0., 0.),
+            v(1., 0., 0.),
+            v(1., 1., 0.),
+            v(0., 1., 0.),
+            v(0., 0., 1.),
+            v(1., 0., 1.),
+            v(1., 1., 1.),
+            v(0., 1., 1.),
+        ];
+        let f = [
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [1, 2, 6],
+            [1, 6, 5],
+            [2, 3, 7],
+            [2, 7, 6],
+            [3, 0, 4],
+            [3, 4, 7],
+        ];
+        f.iter().map(|t| tri(p[t[0]], p[t[1]], p[t[2]])).collect()
+    }
+
+    fn moved(t: &[Triangle], iso: &Isometry3<f64>) -> Vec<Triangle> {
+        t.iter()
+            .map(|t| Triangle {
+                vertices: t.vertices.map(|p| iso * p),
+            })
+            .collect()
+    }
+
+    fn ok(t: &[Triangle]) -> Part {
+        prepare(t, &PrepareOptions::default()).unwrap()
+    }
+
+    /// Exact area of the 24-gon annulus.
+    fn annulus(ro: f64, ri: f64) -> f64 {
+        let n = 24.0;
+        0.5 * n * (2.0 * PI / n).sin() * (ro * ro - ri * ri)
+    }
+
+    #[test]
+    fn straight_tube_end_faces_and_frame() {
+        let t = straight(40.0, 10.0, 8.0);
+        let iso = Isometry3::new(Vector3::new(5.0, -3.0, 7.0), Vector3::new(0.3, -1.1, 0.4));
+        let p = ok(&moved(&t, &iso));
+        assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+        assert!(p.is_hollow());
+        assert_eq!(p.mesh.vertices.len(), 2 * 24 * 5);
+        assert_eq!(p.mesh.faces.len(), t.len());
+        assert_relative_eq!(p.bottom.centre, Point3::origin(), epsilon = 1e-9);
+        assert_relative_eq!(p.bottom.normal.into_inner(), -Vector3::z(), epsilon = 1e-9);
+        assert_relative_eq!(p.top.centre, Point3::new(0.0, 0.0, 40.0), epsilon = 1e-9);
+        assert_relative_eq!(p.top.normal.into_inner(), Vector3::z(), epsilon = 1e-9);
+        for e in [&p.bottom, &p.top] {
+            assert_relative_eq!(e.area, annulus(10.0, 8.0), epsilon = 1e-9);
+            assert_eq!(e.outer.len(), 24);
+            assert_eq!(e.holes.len(), 1);
+            assert_eq!(e.holes[0].len(), 24);
+            let lp = |l: &Vec<Point3<f64>>| SectionLoop {
+                points: l.clone(),
+                closed: true,
+            };
+            // outer counter-clockwise, bore clockwise, seen from outside
+            assert_relative_eq!(
+                lp(&e.outer).signed_area(&e.normal),
+                annulus(10.0, 0.0),
+                epsilon = 1e-9
+            );
+            assert_relative_eq!(
+                lp(&e.holes[0]).signed_area(&e.normal),
+                -annulus(8.0, 0.0),
+                epsilon = 1e-9
+            );
+        }
+        let (lo, hi) = p.bbox();
+        assert_relative_eq!(lo.z, 0.0, epsilon = 1e-9);
+        assert_relative_eq!(hi.z, 40.0, epsilon = 1e-9);
+        let [b, tp] = p.end_face_faces();
+        assert_eq!((b.len(), tp.len()), (48, 48));
+        for &f in b {
+            for &v in &p.mesh.faces[f] {
+                assert!(p.mesh.vertices[v].z.abs() < 1e-9);
+            }
+        }
+        // to_part maps the file's vertices onto the part's
+        let back = p.to_part * (iso * t[0].vertices[0]);
+        assert!(p.mesh.vertices.iter().any(|v| (v - back).norm() < 1e-9));
+        // solid bar: not hollow
+        let bar = ok(&straight(30.0, 5.0, 0.0));
+        assert!(!bar.is_hollow());
+        assert_relative_eq!(bar.bottom.area, annulus(5.0, 0.0), epsilon = 1e-9);
+    }
+
+    #[test]
+    fn base_choice_and_scale() {
+        // flipped upside down: the lowest end in file Z is the former top
+        let t = moved(
+            &straight(40.0, 10.0, 8.0),
+            &Isometry3::new(Vector3::zeros(), Vector3::new(PI, 0.0, 0.0)),
+        );
+        let p = ok(&t);
+        let inv = p.to_part.inverse();
+        assert_relative_eq!((inv * p.bottom.centre).z, -40.0, epsilon = 1e-9);
+        let opts = PrepareOptions {
+            base: BaseEnd::Other,
+            scale: Some(2.0),
+        };
+        let q = prepare(&t, &opts).unwrap();
+        assert_relative_eq!(
+            (q.to_part.inverse() * q.bottom.centre).z,
+            0.0,
+            epsilon = 1e-9
+        );
+        assert_relative_eq!(q.top.centre.z, 80.0, epsilon = 1e-9);
+        assert_relative_eq!(q.bottom.area, 4.0 * annulus(10.0, 8.0), epsilon = 1e-8);
+        for s in [0.0, -1.0, f64::NAN] {
+            let o = PrepareOptions {
+                scale: Some(s),
+                ..Default::default()
+            };
+            assert!(matches!(prepare(&t, &o), Err(MeshError::BadScale(_))));
+        }
+        assert!(matches!(
+            prepare(&[], &PrepareOptions::default()),
+            Err(MeshError::Empty)
+        ));
+    }
+
+    #[test]
+    fn bent_tube_is_placed_canonically() {
+        let t = bent(30.0, PI / 2.0, 6.0, 4.0);
+        let p = ok(&t);
+        // top end centre at (30, 0, 30) from the base centre, normal +X; in the part frame it
+        // lies in the +X half of the XZ plane
+        assert_relative_eq!(p.top.centre, Point3::new(30.0, 0.0, 30.0), epsilon = 1e-9);
+        assert_relative_eq!(p.top.normal.into_inner(), Vector3::x(), epsilon = 1e-9);
+        // the same from a rotated and translated copy, base chosen the other way round
+        let iso = Isometry3::new(Vector3::new(1.0, 2.0, 3.0), Vector3::new(2.0, 0.5, -0.7));
+        let q = prepare(
+            &moved(&t, &iso),
+            &PrepareOptions {
+                base: if (iso * Point3::new(30.0, 0.0, 30.0)).z < 3.0 {
+                    BaseEnd::Other
+                } else {
+                    BaseEnd::Lowest
+                },
+                scale: None,
+            },
+        )
+        .unwrap();
+        assert_relative_eq!(q.top.centre, Point3::new(30.0, 0.0, 30.0), epsilon = 1e-9);
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+        #[test]
+        fn placement_ignores_file_orientation(
+            ax in -PI..PI, ay in -PI..PI, az in -PI..PI,
+            tx in -100.0..100.0f64, ty in -100.0..100.0f64, tz in -100.0..100.0f64,
+        ) {
+            let t = bent(25.0, 1.2, 5.0, 3.5);
+            let reference = ok(&t);
+            let iso = Isometry3::new(Vector3::new(tx, ty, tz), Vector3::new(ax, ay, az));
+            let tm = moved(&t, &iso);
+            // pick the same physical end as base
+            let base_z = (iso * Point3::origin()).z;
+            let top_z = (iso * Point3::new(25.0 * (1.0 - 1.2f64.cos()), 0.0, 25.0 * 1.2f64.sin())).z;
+            let base = if base_z <= top_z { BaseEnd::Lowest } else { BaseEnd::Other };
+            let p = prepare(&tm, &PrepareOptions { base, scale: None }).unwrap();
+            prop_assert_eq!(p.mesh.vertices.len(), reference.mesh.vertices.len());
+            let mut a: Vec<_> = p.mesh.vertices.iter().map(|v| [v.x, v.y, v.z]).collect();
+            let mut b: Vec<_> = reference.mesh.vertices.iter().map(|v| [v.x, v.y, v.z]).collect();
+            // same vertex order (file order is kept) ...
+            for (x, y) in a.iter().zip(&b) {
+                for k in 0..3 {
+                    prop_assert!((x[k] - y[k]).abs() < 1e-6, "{:?} vs {:?} top {} vs {}", x, y, p.top.centre, reference.top.centre);
+                }
+            }
+            // ... and the same sets after sorting
+            let key = |p: &[f64; 3]| p.map(|c| (c * 1e6).round() as i64);
+            a.sort_by_key(key);
+            b.sort_by_key(key);
+            for (x, y) in a.iter().zip(&b) {
+                for k in 0..3 {
+                    prop_assert!((x[k] - y[k]).abs() < 1e-6);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn weld_with_jitter() {
+        let t = straight(40.0, 10.0, 8.0);
+        // jitter every corner by up to ~2e-8 mm (the diagonal is ~49 mm: tolerance 4.9e-5)
+        let mut seed = 12345u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 4e-8
+        };
+        let j: Vec<Triangle> = t
+            .iter()
+            .map(|t| Triangle {
+                vertices: t.vertices.map(|p| p + Vector3::new(rnd(), rnd(), rnd())),
+            })
+            .collect();
+        let p = ok(&j);
+        assert_eq!(p.mesh.vertices.len(), 2 * 24 * 5);
+        assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+        assert_relative_eq!(p.top.centre.z, 40.0, epsilon = 1e-6);
+    }
+
+    #[test]
+    fn degenerate_triangles_dropped_and_t_junction_split() {
+        let mut t = straight(40.0, 10.0, 8.0);
+        let n = t.len();
+        // a needle (two equal corners)
+        let a = t[0].vertices[0];
+        t.push(tri(a, a, t[0].vertices[1]));
+        // replace face 0 (a, b, c) by two halves at the midpoint m of a-b plus the collapsed
+        // triangle (a, b, m): the neighbour across a-b must be split at m
+        let [a, b, c] = t[0].vertices;
+        let m = nalgebra::center(&a, &b);
+        t[0] = tri(a, m, c);
+        t.push(tri(m, b, c));
+        t.push(tri(a, b, m));
+        let p = ok(&t);
+        assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
+        assert!(p.warnings[0].contains("dropped 2 degenerate"));
+        assert!(p.warnings[0].contains("1 neighbouring face(s) split"));
+        assert_eq!(p.mesh.faces.len(), n + 2);
+        assert_eq!(p.mesh.vertices.len(), 2 * 24 * 5 + 1);
+        assert_relative_eq!(
+            p.mesh.signed_volume(),
+            annulus(10.0, 8.0) * 40.0,
+            epsilon = 1e-6
+        );
+    }
+
+    #[test]
+    fn duplicates_removed() {
+        let mut t = straight(40.0, 10.0, 8.0);
+        t.push(t[5]);
+        t.push(t[7]);
+        let p = ok(&t);
+        assert_eq!(p.warnings, vec!["removed 2 duplicate face(s)".to_string()]);
+        assert_eq!(p.mesh.faces.len(), t.len() - 2);
+    }
+
+    #[test]
+    fn flipped_faces_repaired() {
+        let t = straight(40.0, 10.0, 8.0);
+        let reference = ok(&t);
+        let mut f = t.clone();
+        for i in [3, 10, 50, 51, 200] {
+            f[i].vertices.swap(1, 2);
+        }
+        let p = ok(&f);
+        assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
+        assert!(p.warnings[0].starts_with("5 face(s) had a winding"));
+        assert_eq!(p.mesh.faces.len(), reference.mesh.faces.len());
+        for (f, g) in p.mesh.faces.iter().zip(&reference.mesh.faces) {
+            let pf = f.map(|v| p.mesh.vertices[v]);
+            let pg = g.map(|v| reference.mesh.vertices[v]);
+            assert!((0..3).any(|r| (0..3).all(|k| pf[(k + r) % 3] == pg[k])));
+        }
+        assert_relative_eq!(
+            p.mesh.signed_volume(),
+            reference.mesh.signed_volume(),
+            epsilon = 1e-9
+        );
+    }
+
+    #[test]
+    fn inward_normals_flipped() {
+        let t = straight(40.0, 10.0, 8.0);
+        let reference = ok(&t);
+        let inv: Vec<Triangle> = t
+            .iter()
+            .map(|t| tri(t.vertices[0], t.vertices[2], t.vertices[1]))
+            .collect();
+        let p = ok(&inv);
+        assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
+        assert!(p.warnings[0].contains("inwards"));
+        assert!(p.mesh.signed_volume() > 0.0);
+        assert_relative_eq!(
+            p.mesh.signed_volume(),
+            reference.mesh.signed_volume(),
+            epsilon = 1e-9
+        );
+        assert_relative_eq!(p.top.centre, reference.top.centre, epsilon = 1e-9);
+    }
+
+    #[test]
+    fn small_hole_closed_large_hole_refused() {
+        let t = straight(40.0, 10.0, 8.0);
+        let reference = ok(&t);
+        // one wall triangle missing: a 3-edge hole, closed by one triangle
+        let mut h = t.clone();
+        h.remove(1);
+        let p = ok(&h);
+        assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
+        assert!(p.warnings[0].starts_with("closed 1 small hole"));
+        assert_eq!(p.mesh.faces.len(), t.len());
+        assert_relative_eq!(
+            p.mesh.signed_volume(),
+            reference.mesh.signed_volume(),
+            epsilon = 1e-9
+        );
+        // a whole end cap missing: a hole with perimeter of 2 × 24 edges
+        let cap_start = t.len() - 48;
+        let open: Vec<Triangle> = t[..cap_start].to_vec();
+        match prepare(&open, &PrepareOptions::default()) {
+            Err(e @ MeshError::LargeHoles { count: 2, .. }) => {
+                // the two loops of the open end (outer and bore), at z = 40
+                let MeshError::LargeHoles { at, perimeter, .. } = &e else {
+                    unreachable!()
+                };
+                assert_relative_eq!(at.z, 40.0, epsilon = 1e-9);
+                assert_relative_eq!(
+                    *perimeter,
+                    24.0 * 2.0 * 10.0 * (PI / 24.0).sin(),
+                    epsilon = 1e-9
+                );
+                assert!(e.to_string().contains("close it in your CAD tool"));
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn non_manifold_refused() {
+        let mut t = straight(40.0, 10.0, 8.0);
+        let [a, b, _] = t[0].vertices;
+        t.push(tri(a, b, Point3::new(30.0, 30.0, 30.0)));
+        match prepare(&t, &PrepareOptions::default()) {
+            Err(MeshError::NonManifold {
+                edges: 1,
+                faces: 3,
+                at,
+            }) => {
+                assert_relative_eq!(at, nalgebra::center(&a, &b), epsilon = 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn debris_dropped_two_bodies_refused_overlap_refused() {
+        let t = straight(40.0, 10.0, 8.0);
+        let mut d = t.clone();
+        d.extend(cube(Vector3::new(50.0, 0.0, 0.0), 1.0));
+        let p = ok(&d);
+        assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
+        assert!(p.warnings[0].starts_with("dropped 1 small separate body (12 triangles"));
+        assert_eq!(p.mesh.faces.len(), t.len());
+        assert_eq!(p.mesh.vertices.len(), 2 * 24 * 5);
+        // a second tube beside the first
+        let mut two = t.clone();
+        two.extend(moved(&t, &Isometry3::translation(30.0, 0.0, 0.0)));
+        match prepare(&two, &PrepareOptions::default()) {
+            Err(e @ MeshError::MultipleBodies { .. }) => {
+                let MeshError::MultipleBodies { bodies } = &e else {
+                    unreachable!()
+                };
+                assert_eq!(bodies.len(), 2);
+                assert_eq!(bodies[0].triangles, t.len());
+                let xs = [bodies[0].max.x, bodies[1].max.x];
+                assert!(xs.iter().any(|x| (x - 40.0).abs() < 1e-9), "{xs:?}");
+                assert!(e.to_string().contains("2 separate bodies"));
+            }
+            other => panic!("{other:?}"),
+        }
+        // a second tube crossing the first: never merged
+        let mut over = t.clone();
+        over.extend(moved(&t, &Isometry3::translation(5.0, 0.0, 10.0)));
+        assert!(matches!(
+            prepare(&over, &PrepareOptions::default()),
+            Err(MeshError::OverlappingBodies { count: 2, .. })
+        ));
+    }
+
+    #[test]
+    fn not_pipes_refused() {
+        let e = prepare(&cube(Vector3::zeros(), 10.0), &PrepareOptions::default()).unwrap_err();
+        assert!(matches!(e, MeshError::NoEndFaces { .. }));
+        assert!(e
+            .to_string()
+            .starts_with("no two planar end faces found: 6 planar region(s)"));
+        // a closed ring (torus): no planar region at all
+        let ring = |s: f64| {
+            let a = 2.0 * PI * s;
+            (
+                Point3::new(20.0 * a.cos(), 20.0 * a.sin(), 0.0),
+                Vector3::new(a.cos(), a.sin(), 0.0),
+                Vector3::z(),
+            )
+        };
+        let t = sweep(&ring, 5.0, 0.0, 24, 36);
+        // drop the end caps and the closing ring (the sweep's last ring coincides with the first)
+        let walls: Vec<Triangle> = t[..t.len() - 48].to_vec();
+        let e = prepare(&walls, &PrepareOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("none is planar"), "{e}");
+        // a flat blade: planar ends but a slender section
+        let blade = |s: f64| {
+            (
+                Point3::new(0.0, 0.0, 40.0 * s),
+                Vector3::x(),
+                0.15 * Vector3::y(),
+            )
+        };
+        let e = prepare(&sweep(&blade, 10.0, 0.0, 96, 4), &PrepareOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("slender"), "{e}");
+        // all degenerate
+        let p = Point3::new(1.0, 1.0, 1.0);
+        assert!(matches!(
+            prepare(&[tri(p, p, p)], &PrepareOptions::default()),
+            Err(MeshError::AllDegenerate { count: 1 })
+        ));
+        assert!(matches!(
+            prepare(
+                &[tri(Point3::origin(), p, Point3::new(2.0, 2.0, 2.0))],
+                &PrepareOptions::default()
+            ),
+            Err(MeshError::AllDegenerate { count: 1 })
+        ));
+    }
+}
