@@ -1,16 +1,44 @@
-//! Skeleton extraction: mean-curvature-flow contraction (Tagliasacchi et al. 2012) of the pipe's
-//! outer wall closed at its ends, the main path between the end faces, then refinement to the
-//! centroids of the mesh's cross-sections. OWNER: helper "skeleton" — replace this placeholder.
+//! Skeleton extraction: mean-curvature-flow contraction (Tagliasacchi, Alhashim, Olson, Zhang
+//! 2012, "Mean Curvature Skeletons") of the pipe's outer wall closed at its ends, the main path
+//! between the end faces, then refinement to the centroids of the mesh's cross-sections.
+//!
+//! Stages of [`extract`]:
+//! 1. [`surface`]: the outer wall, end annuli and bore dropped, the two rims capped (so a hollow
+//!    pipe is contracted as a genus-0 surface and gives a curve, not a loop);
+//! 2. [`remesh`]: isotropic remeshing to an edge length of about a third of the pipe's radius,
+//!    so the contraction works on a few thousand vertices whatever the STL's tessellation;
+//! 3. [`mcf`]: mean-curvature-flow contraction with medial attraction (paper eq. 3), then
+//!    connectivity surgery to a skeleton graph;
+//! 4. [`graph`]: the main path between the end faces, spurs and loops dropped, branches refused;
+//! 5. [`refine`]: stations every [`SkeletonOptions::spacing_mm`] moved to the centroid of the
+//!    outer section loop in the plane normal to the curve, iterated to a fixed point, running
+//!    exactly from the bottom end-face centre to the top one.
+//!
+//! Single-threaded and deterministic: the same mesh gives the same bits.
 
-use crate::mesh::Part;
+mod dynmesh;
+mod graph;
+mod mcf;
+mod refine;
+mod remesh;
+mod surface;
+
+use crate::mesh::{EndFace, Part};
 use nalgebra::Point3;
 use thiserror::Error;
 
 /// An ordered polyline from the bottom end face to the top end face, part frame.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Skeleton {
     /// Points from bottom to top.
     pub points: Vec<Point3<f64>>,
+}
+
+impl Skeleton {
+    /// Length of the polyline, mm.
+    pub fn length(&self) -> f64 {
+        refine::length(&self.points)
+    }
 }
 
 /// Options of skeleton extraction.
@@ -18,20 +46,97 @@ pub struct Skeleton {
 pub struct SkeletonOptions {
     /// Refine the MCF curve to cross-section centroids (default true).
     pub refine: bool,
+    /// Station spacing of the refined skeleton, mm (default 0.5).
+    pub spacing_mm: f64,
+    /// Remeshing edge length as a fraction of the pipe's outer radius (default 1/3).
+    pub edge_per_radius: f64,
+    /// Laplacian weight W_L of the contraction (default 1).
+    pub w_l: f64,
+    /// Fidelity weight W_H (default 0.1, as CGAL).
+    pub w_h: f64,
+    /// Medial-attraction weight W_M (default 0.2, as CGAL).
+    pub w_m: f64,
 }
 
 impl Default for SkeletonOptions {
     fn default() -> Self {
-        SkeletonOptions { refine: true }
+        SkeletonOptions {
+            refine: true,
+            spacing_mm: 0.5,
+            edge_per_radius: 1.0 / 3.0,
+            w_l: 1.0,
+            w_h: 0.1,
+            w_m: 0.2,
+        }
     }
 }
 
 /// Why no skeleton could be found.
 #[derive(Debug, Error)]
 pub enum SkeletonError {
-    /// Placeholder.
-    #[error("{0}")]
-    Failed(String),
+    /// The pipe is shorter than its radius.
+    #[error(
+        "the pipe's outer radius ({radius:.3} mm) is larger than its length ({length:.3} mm): \
+         this is a disc, not a pipe; axial slicing needs a pipe at least as long as its radius \
+         (check the end faces, or slice this part with a planar slicer)"
+    )]
+    TooShort {
+        /// Outer radius, mm.
+        radius: f64,
+        /// Length between the end faces, mm.
+        length: f64,
+    },
+    /// An end face has no outer boundary.
+    #[error(
+        "the {which} end face has no outer boundary loop: the mesh preparation must find two \
+         planar end faces; check that the pipe's ends are flat and closed"
+    )]
+    NoEndFace {
+        /// "bottom" or "top".
+        which: &'static str,
+    },
+    /// The skeleton does not join the end faces.
+    #[error(
+        "no main path joins the bottom end face ({bx:.2}, {by:.2}, {bz:.2}) to the top one \
+         ({tx:.2}, {ty:.2}, {tz:.2}): the mesh must be ONE closed tube from end face to end \
+         face; check for separate shells or a pipe pinched to nothing"
+    )]
+    NoMainPath {
+        /// Bottom centre.
+        bx: f64,
+        /// Bottom centre.
+        by: f64,
+        /// Bottom centre.
+        bz: f64,
+        /// Top centre.
+        tx: f64,
+        /// Top centre.
+        ty: f64,
+        /// Top centre.
+        tz: f64,
+    },
+    /// The pipe branches (a Y piece).
+    #[error(
+        "the pipe branches near ({x:.2}, {y:.2}, {z:.2}): a side branch reaches {length:.1} mm \
+         away from the main path; branched pipes (Y or T pieces) cannot be printed axially: \
+         split the model into single pipes and slice each one"
+    )]
+    Branch {
+        /// Where the branch leaves the main path.
+        x: f64,
+        /// Where the branch leaves the main path.
+        y: f64,
+        /// Where the branch leaves the main path.
+        z: f64,
+        /// How far the branch reaches, mm.
+        length: f64,
+    },
+    /// The sparse solver failed.
+    #[error(
+        "the contraction's sparse Cholesky solve failed ({0}): the mesh probably has degenerate \
+         (zero-area) triangles; repair the mesh and try again"
+    )]
+    Solver(String),
 }
 
 /// Both stages of skeleton extraction.
@@ -44,12 +149,132 @@ pub struct SkeletonResult {
     pub refined: Skeleton,
 }
 
+/// Outer radius of an end face: mean distance of its outer loop from its centre.
+fn end_radius(f: &EndFace) -> Option<f64> {
+    if f.outer.len() < 3 {
+        return None;
+    }
+    Some(f.outer.iter().map(|p| (p - f.centre).norm()).sum::<f64>() / f.outer.len() as f64)
+}
+
 /// Extracts the skeleton of a placed pipe. `progress(stage, fraction)` is called now and then.
 pub fn extract(
     part: &Part,
     opts: &SkeletonOptions,
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<SkeletonResult, SkeletonError> {
-    let _ = (part, opts, progress);
-    todo!("skeleton")
+    let rb = end_radius(&part.bottom).ok_or(SkeletonError::NoEndFace { which: "bottom" })?;
+    let rt = end_radius(&part.top).ok_or(SkeletonError::NoEndFace { which: "top" })?;
+    let radius = rb.max(rt);
+    let (cb, ct) = (part.bottom.centre, part.top.centre);
+    let chord = (ct - cb).norm();
+    if chord < radius {
+        return Err(SkeletonError::TooShort {
+            radius,
+            length: chord,
+        });
+    }
+    // 1. outer wall, capped
+    let outer = surface::outer_surface(part);
+    // 2. remesh to a pipe-size edge length (bounded vertex count for very long thin pipes)
+    let area: f64 = outer
+        .faces
+        .iter()
+        .map(|t| {
+            let (a, b, c) = (
+                outer.pos[t[0] as usize],
+                outer.pos[t[1] as usize],
+                outer.pos[t[2] as usize],
+            );
+            0.5 * (b - a).cross(&(c - a)).norm()
+        })
+        .sum();
+    let mut target = radius * opts.edge_per_radius.clamp(0.05, 2.0);
+    let max_tris = 16000.0;
+    let tri_area = 0.433 * target * target;
+    if area / tri_area > max_tris {
+        target = (area / (0.433 * max_tris)).sqrt();
+    }
+    let mut m = remesh::remesh(&outer.pos, &outer.faces, target, 4, progress);
+    // 3. contraction
+    let mut lo = Point3::new(f64::MAX, f64::MAX, f64::MAX);
+    let mut hi = Point3::new(f64::MIN, f64::MIN, f64::MIN);
+    for p in &part.mesh.vertices {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let diag = (hi - lo).norm();
+    let params = mcf::McfParams {
+        w_h: opts.w_h,
+        w_m: opts.w_m,
+        w_l: opts.w_l,
+        max_angle_deg: 110.0,
+        min_edge: (0.002 * diag).min(0.1 * radius),
+        area_tol: 1e-4,
+        max_iter: 100,
+        ball_radius: 2.0 * radius,
+    };
+    mcf::contract(&mut m, &params, progress).map_err(|e| match e {
+        mcf::McfFailure::Solver(s) => SkeletonError::Solver(s),
+    })?;
+    let g = mcf::surgery(&m);
+    // 4. main path
+    let raw = match graph::main_path(&g, &cb, &ct, 2.5 * radius) {
+        graph::PathOutcome::Path(p) => p,
+        graph::PathOutcome::Disconnected => {
+            return Err(SkeletonError::NoMainPath {
+                bx: cb.x,
+                by: cb.y,
+                bz: cb.z,
+                tx: ct.x,
+                ty: ct.y,
+                tz: ct.z,
+            })
+        }
+        graph::PathOutcome::Branch { at, length } => {
+            return Err(SkeletonError::Branch {
+                x: at.x,
+                y: at.y,
+                z: at.z,
+                length,
+            })
+        }
+    };
+    let raw = Skeleton { points: raw };
+    if !opts.refine {
+        return Ok(SkeletonResult {
+            refined: raw.clone(),
+            raw,
+        });
+    }
+    // 5. refinement: first guess from the end centres through the MCF curve
+    let nb = -part.bottom.normal.into_inner();
+    let nt = -part.top.normal.into_inner();
+    let mut guess = vec![cb];
+    guess.extend(
+        raw.points
+            .iter()
+            .filter(|p| (*p - cb).dot(&nb) > 0.1 * radius && (*p - ct).dot(&nt) > 0.1 * radius)
+            .copied(),
+    );
+    guess.push(ct);
+    let prm = refine::RefineParams {
+        spacing: opts.spacing_mm.max(1e-3),
+        radius,
+        tol: 1e-7,
+        max_iter: 40,
+    };
+    let pts = refine::refine(&part.mesh, &guess, &prm, progress);
+    let refined = Skeleton { points: pts };
+    let len = refined.length();
+    if len < radius {
+        return Err(SkeletonError::TooShort {
+            radius,
+            length: len,
+        });
+    }
+    Ok(SkeletonResult { raw, refined })
 }
+
+#[cfg(test)]
+mod tests;

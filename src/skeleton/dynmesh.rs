@@ -1,0 +1,472 @@
+//! A small editable triangle mesh (vertex → face lists) with the local operations that isotropic
+//! remeshing and mean-curvature-flow contraction need: edge collapse (with the link condition),
+//! edge split and edge flip. Faces keep their counter-clockwise orientation through every
+//! operation. Everything is index based and deterministic.
+
+use nalgebra::{Point3, Vector3};
+
+/// Editable triangle mesh. Dead faces and vertices stay in the arrays, flagged.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct DynMesh {
+    pub pos: Vec<Point3<f64>>,
+    pub faces: Vec<[u32; 3]>,
+    pub face_alive: Vec<bool>,
+    pub vfaces: Vec<Vec<u32>>,
+    pub v_alive: Vec<bool>,
+}
+
+impl DynMesh {
+    /// Builds from vertices and faces (all alive).
+    pub fn new(pos: Vec<Point3<f64>>, faces: Vec<[u32; 3]>) -> Self {
+        let mut vfaces = vec![Vec::new(); pos.len()];
+        for (fi, f) in faces.iter().enumerate() {
+            for &v in f {
+                vfaces[v as usize].push(fi as u32);
+            }
+        }
+        let v_alive = vfaces.iter().map(|l| !l.is_empty()).collect();
+        DynMesh {
+            face_alive: vec![true; faces.len()],
+            pos,
+            faces,
+            vfaces,
+            v_alive,
+        }
+    }
+
+    /// Number of live faces.
+    pub fn face_count(&self) -> usize {
+        self.face_alive.iter().filter(|a| **a).count()
+    }
+
+    /// Unnormalised face normal (twice the area).
+    pub fn face_normal(&self, f: u32) -> Vector3<f64> {
+        let [a, b, c] = self.faces[f as usize];
+        let (pa, pb, pc) = (
+            self.pos[a as usize],
+            self.pos[b as usize],
+            self.pos[c as usize],
+        );
+        (pb - pa).cross(&(pc - pa))
+    }
+
+    /// Total area of the live faces.
+    pub fn area(&self) -> f64 {
+        (0..self.faces.len())
+            .filter(|&f| self.face_alive[f])
+            .map(|f| 0.5 * self.face_normal(f as u32).norm())
+            .sum()
+    }
+
+    /// Area-weighted vertex normal (unit, or zero).
+    pub fn vertex_normal(&self, v: u32) -> Vector3<f64> {
+        let mut n = Vector3::zeros();
+        for &f in &self.vfaces[v as usize] {
+            n += self.face_normal(f);
+        }
+        let l = n.norm();
+        if l > 0.0 {
+            n / l
+        } else {
+            n
+        }
+    }
+
+    /// Sorted one-ring neighbours of `v`.
+    pub fn neighbours(&self, v: u32) -> Vec<u32> {
+        let mut out = Vec::with_capacity(8);
+        for &f in &self.vfaces[v as usize] {
+            for &w in &self.faces[f as usize] {
+                if w != v {
+                    out.push(w);
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
+    /// The face where a→b appears (ccw) and the one where b→a appears, with their third vertices.
+    pub fn edge_faces(&self, a: u32, b: u32) -> Option<(u32, u32, u32, u32)> {
+        let mut f1 = None;
+        let mut f2 = None;
+        for &f in &self.vfaces[a as usize] {
+            let t = self.faces[f as usize];
+            for k in 0..3 {
+                if t[k] == a && t[(k + 1) % 3] == b {
+                    f1 = Some((f, t[(k + 2) % 3]));
+                }
+                if t[k] == b && t[(k + 1) % 3] == a {
+                    f2 = Some((f, t[(k + 2) % 3]));
+                }
+            }
+        }
+        match (f1, f2) {
+            (Some((f1, c)), Some((f2, d))) => Some((f1, c, f2, d)),
+            _ => None,
+        }
+    }
+
+    /// All live edges (a < b), sorted.
+    pub fn edges(&self) -> Vec<(u32, u32)> {
+        let mut e = Vec::with_capacity(self.faces.len() * 3 / 2 + 8);
+        for (fi, t) in self.faces.iter().enumerate() {
+            if !self.face_alive[fi] {
+                continue;
+            }
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if a < b {
+                    e.push((a, b));
+                }
+            }
+        }
+        e.sort_unstable();
+        e.dedup();
+        e
+    }
+
+    fn remove_vf(&mut self, v: u32, f: u32) {
+        let l = &mut self.vfaces[v as usize];
+        if let Some(i) = l.iter().position(|&x| x == f) {
+            l.swap_remove(i);
+        }
+    }
+
+    /// True when collapsing edge (a, b) keeps the mesh a manifold (link condition, closed mesh)
+    /// and does not create a tetrahedron-like degenerate configuration.
+    pub fn can_collapse(&self, a: u32, b: u32) -> Option<(u32, u32, u32, u32)> {
+        let ef = self.edge_faces(a, b)?;
+        let na = self.neighbours(a);
+        let nb = self.neighbours(b);
+        if na.len() <= 3 || nb.len() <= 3 {
+            return None;
+        }
+        let mut common = 0;
+        let (mut i, mut j) = (0, 0);
+        while i < na.len() && j < nb.len() {
+            match na[i].cmp(&nb[j]) {
+                std::cmp::Ordering::Less => i += 1,
+                std::cmp::Ordering::Greater => j += 1,
+                std::cmp::Ordering::Equal => {
+                    common += 1;
+                    i += 1;
+                    j += 1;
+                }
+            }
+        }
+        if common != 2 || ef.1 == ef.3 {
+            return None;
+        }
+        // the two opposite vertices must not both have valence 3 after the collapse
+        if self.neighbours(ef.1).len() <= 3 || self.neighbours(ef.3).len() <= 3 {
+            return None;
+        }
+        Some(ef)
+    }
+
+    /// Collapses b into a, moving a to `p`. Call only after [`DynMesh::can_collapse`].
+    pub fn collapse(&mut self, a: u32, b: u32, ef: (u32, u32, u32, u32), p: Point3<f64>) {
+        let (f1, _, f2, _) = ef;
+        for f in [f1, f2] {
+            self.face_alive[f as usize] = false;
+            let t = self.faces[f as usize];
+            for v in t {
+                self.remove_vf(v, f);
+            }
+        }
+        let moved = std::mem::take(&mut self.vfaces[b as usize]);
+        for &f in &moved {
+            let t = &mut self.faces[f as usize];
+            for v in t.iter_mut() {
+                if *v == b {
+                    *v = a;
+                }
+            }
+            self.vfaces[a as usize].push(f);
+        }
+        self.v_alive[b as usize] = false;
+        self.pos[a as usize] = p;
+    }
+
+    /// Faces around `a` and `b` would keep their orientation (within ~`min_cos`) if both moved to `p`.
+    pub fn collapse_keeps_normals(&self, a: u32, b: u32, p: &Point3<f64>, min_cos: f64) -> bool {
+        for v in [a, b] {
+            for &f in &self.vfaces[v as usize] {
+                let t = self.faces[f as usize];
+                if t.contains(&a) && t.contains(&b) {
+                    continue;
+                }
+                let before = self.face_normal(f);
+                let q: Vec<Point3<f64>> = t
+                    .iter()
+                    .map(|&w| {
+                        if w == a || w == b {
+                            *p
+                        } else {
+                            self.pos[w as usize]
+                        }
+                    })
+                    .collect();
+                let after = (q[1] - q[0]).cross(&(q[2] - q[0]));
+                let (lb, la) = (before.norm(), after.norm());
+                if la <= 1e-300 || lb <= 1e-300 {
+                    return false;
+                }
+                if before.dot(&after) < min_cos * la * lb {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// Splits edge (a, b) at `p`; returns the new vertex.
+    pub fn split(&mut self, a: u32, b: u32, p: Point3<f64>) -> Option<u32> {
+        let (f1, c, f2, d) = self.edge_faces(a, b)?;
+        let m = self.pos.len() as u32;
+        self.pos.push(p);
+        self.v_alive.push(true);
+        self.vfaces.push(Vec::new());
+        let g1 = self.faces.len() as u32;
+        let g2 = g1 + 1;
+        self.faces[f1 as usize] = [a, m, c];
+        self.faces[f2 as usize] = [b, m, d];
+        self.faces.push([m, b, c]);
+        self.faces.push([m, a, d]);
+        self.face_alive.push(true);
+        self.face_alive.push(true);
+        self.remove_vf(b, f1);
+        self.remove_vf(a, f2);
+        self.vfaces[m as usize].extend([f1, f2, g1, g2]);
+        self.vfaces[b as usize].push(g1);
+        self.vfaces[c as usize].push(g1);
+        self.vfaces[a as usize].push(g2);
+        self.vfaces[d as usize].push(g2);
+        Some(m)
+    }
+
+    /// Flips edge (a, b) to (c, d). Returns false (and does nothing) when impossible.
+    pub fn flip(&mut self, a: u32, b: u32) -> bool {
+        let Some((f1, c, f2, d)) = self.edge_faces(a, b) else {
+            return false;
+        };
+        if c == d || self.neighbours(c).contains(&d) {
+            return false;
+        }
+        self.faces[f1 as usize] = [c, a, d];
+        self.faces[f2 as usize] = [d, b, c];
+        self.remove_vf(b, f1);
+        self.vfaces[d as usize].push(f1);
+        self.remove_vf(a, f2);
+        self.vfaces[c as usize].push(f2);
+        true
+    }
+
+    /// Renumbers to live vertices/faces only.
+    pub fn compact(&self) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+        let mut map = vec![u32::MAX; self.pos.len()];
+        let mut pos = Vec::new();
+        for (i, p) in self.pos.iter().enumerate() {
+            if self.v_alive[i] && !self.vfaces[i].is_empty() {
+                map[i] = pos.len() as u32;
+                pos.push(*p);
+            }
+        }
+        let faces = self
+            .faces
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.face_alive[*i])
+            .map(|(_, t)| [map[t[0] as usize], map[t[1] as usize], map[t[2] as usize]])
+            .collect();
+        (pos, faces)
+    }
+}
+
+/// Closest point on triangle (a, b, c) to p (Ericson, Real-Time Collision Detection 5.1.5).
+pub(crate) fn closest_on_triangle(
+    p: &Point3<f64>,
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    c: &Point3<f64>,
+) -> Point3<f64> {
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(&ap);
+    let d2 = ac.dot(&ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return *a;
+    }
+    let bp = p - b;
+    let d3 = ab.dot(&bp);
+    let d4 = ac.dot(&bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return *b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return a + ab * v;
+    }
+    let cp = p - c;
+    let d5 = ab.dot(&cp);
+    let d6 = ac.dot(&cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return *c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return a + ac * w;
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return b + (c - b) * w;
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    a + ab * v + ac * w
+}
+
+type Cell = (i64, i64, i64);
+
+fn cell_of(p: &Point3<f64>, h: f64) -> Cell {
+    (
+        (p.x / h).floor() as i64,
+        (p.y / h).floor() as i64,
+        (p.z / h).floor() as i64,
+    )
+}
+
+/// Uniform grid of triangles for closest-point projection. Lookups only, so the hash map's
+/// order never reaches the results.
+pub(crate) struct TriGrid {
+    h: f64,
+    cells: std::collections::HashMap<Cell, Vec<u32>>,
+    pos: Vec<Point3<f64>>,
+    faces: Vec<[u32; 3]>,
+}
+
+impl TriGrid {
+    pub fn new(pos: Vec<Point3<f64>>, faces: Vec<[u32; 3]>, h: f64) -> Self {
+        let mut cells: std::collections::HashMap<Cell, Vec<u32>> = Default::default();
+        for (fi, t) in faces.iter().enumerate() {
+            let mut lo = pos[t[0] as usize];
+            let mut hi = lo;
+            for &v in &t[1..] {
+                lo = lo.inf(&pos[v as usize]);
+                hi = hi.sup(&pos[v as usize]);
+            }
+            let (a, b) = (cell_of(&lo, h), cell_of(&hi, h));
+            for i in a.0..=b.0 {
+                for j in a.1..=b.1 {
+                    for k in a.2..=b.2 {
+                        cells.entry((i, j, k)).or_default().push(fi as u32);
+                    }
+                }
+            }
+        }
+        TriGrid {
+            h,
+            cells,
+            pos,
+            faces,
+        }
+    }
+
+    /// Closest surface point within about one cell of `p`, or `None`.
+    pub fn closest(&self, p: &Point3<f64>) -> Option<Point3<f64>> {
+        let c = cell_of(p, self.h);
+        let mut best: Option<(f64, Point3<f64>)> = None;
+        for i in -1..=1 {
+            for j in -1..=1 {
+                for k in -1..=1 {
+                    if let Some(list) = self.cells.get(&(c.0 + i, c.1 + j, c.2 + k)) {
+                        for &f in list {
+                            let t = self.faces[f as usize];
+                            let q = closest_on_triangle(
+                                p,
+                                &self.pos[t[0] as usize],
+                                &self.pos[t[1] as usize],
+                                &self.pos[t[2] as usize],
+                            );
+                            let d = (q - p).norm_squared();
+                            if best.is_none_or(|(bd, _)| d < bd) {
+                                best = Some((d, q));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        best.map(|(_, q)| q)
+    }
+}
+
+/// Uniform grid of points for nearest-neighbour queries (shell search).
+pub(crate) struct PointGrid {
+    h: f64,
+    cells: std::collections::HashMap<Cell, Vec<u32>>,
+    pts: Vec<Point3<f64>>,
+    max_ring: i64,
+}
+
+impl PointGrid {
+    pub fn new(pts: &[Point3<f64>], h: f64) -> Self {
+        let mut cells: std::collections::HashMap<Cell, Vec<u32>> = Default::default();
+        let mut lo = Point3::new(f64::MAX, f64::MAX, f64::MAX);
+        let mut hi = Point3::new(f64::MIN, f64::MIN, f64::MIN);
+        for (i, p) in pts.iter().enumerate() {
+            cells.entry(cell_of(p, h)).or_default().push(i as u32);
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        let ext = (hi - lo).amax();
+        PointGrid {
+            h,
+            cells,
+            pts: pts.to_vec(),
+            max_ring: (ext / h).ceil() as i64 + 2,
+        }
+    }
+
+    /// Nearest point to `q` other than `exclude`: (index, distance).
+    pub fn nearest(&self, q: &Point3<f64>, exclude: u32) -> Option<(u32, f64)> {
+        let c = cell_of(q, self.h);
+        let mut best: Option<(f64, u32)> = None;
+        for r in 0..=self.max_ring {
+            for i in -r..=r {
+                for j in -r..=r {
+                    for k in -r..=r {
+                        if i.abs() != r && j.abs() != r && k.abs() != r {
+                            continue;
+                        }
+                        if let Some(list) = self.cells.get(&(c.0 + i, c.1 + j, c.2 + k)) {
+                            for &v in list {
+                                if v == exclude {
+                                    continue;
+                                }
+                                let d = (self.pts[v as usize] - q).norm_squared();
+                                if best.is_none_or(|(bd, bv)| d < bd || (d == bd && v < bv)) {
+                                    best = Some((d, v));
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            if let Some((d, _)) = best {
+                let reach = r as f64 * self.h;
+                if d.sqrt() <= reach {
+                    break;
+                }
+            }
+        }
+        best.map(|(d, v)| (v, d.sqrt()))
+    }
+}

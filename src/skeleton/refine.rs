@@ -1,0 +1,307 @@
+//! Refinement of the MCF curve to the centroids of the mesh's cross-sections.
+//!
+//! Stations about every `spacing` mm run from the bottom end-face centre to the top one (both
+//! fixed). Each interior station moves to the area centroid of the outer section loop around it,
+//! cut by the plane through the station normal to the curve; tangents are taken from the
+//! neighbouring stations; this is iterated to a fixed point. For a tube of equal sections the
+//! fixed point is the centreline, up to the tessellation.
+//!
+//! Speed: faces are sorted by their arc-length coordinate along the first guess, so each
+//! section only looks at the faces near its station.
+
+use super::dynmesh::PointGrid;
+use crate::mesh::Mesh;
+use nalgebra::{Point3, Unit, Vector3};
+
+/// Parameters of the refinement.
+#[derive(Debug, Clone)]
+pub(crate) struct RefineParams {
+    /// Station spacing, mm.
+    pub spacing: f64,
+    /// Radius of the pipe (largest end-face outer radius), mm.
+    pub radius: f64,
+    /// Convergence tolerance on the largest station move, mm.
+    pub tol: f64,
+    /// Largest number of sweeps.
+    pub max_iter: usize,
+}
+
+/// Resamples a polyline to `n + 1` points equally spaced in arc length.
+pub(crate) fn resample(pts: &[Point3<f64>], n: usize) -> Vec<Point3<f64>> {
+    let mut cum = vec![0.0];
+    for w in pts.windows(2) {
+        let l = cum[cum.len() - 1] + (w[1] - w[0]).norm();
+        cum.push(l);
+    }
+    let total = cum[cum.len() - 1];
+    let mut out = Vec::with_capacity(n + 1);
+    let mut seg = 0;
+    for k in 0..=n {
+        let s = total * k as f64 / n as f64;
+        while seg + 2 < cum.len() && cum[seg + 1] < s {
+            seg += 1;
+        }
+        let (a, b) = (cum[seg], cum[seg + 1]);
+        let t = if b > a {
+            ((s - a) / (b - a)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        out.push(pts[seg] + (pts[seg + 1] - pts[seg]) * t);
+    }
+    out[0] = pts[0];
+    out[n] = pts[pts.len() - 1];
+    out
+}
+
+/// Polyline length.
+pub(crate) fn length(pts: &[Point3<f64>]) -> f64 {
+    pts.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+}
+
+struct FaceIndex {
+    /// Faces sorted by smallest station coordinate.
+    order: Vec<u32>,
+    smin: Vec<f64>,
+    smax_extent: f64,
+}
+
+fn build_index(mesh: &Mesh, guess: &[Point3<f64>], spacing: f64, radius: f64) -> FaceIndex {
+    // coarse samples of the guess with their arc length
+    let step = (radius * 0.5).max(spacing);
+    let total = length(guess);
+    let nc = ((total / step).ceil() as usize).max(1);
+    let coarse = resample(guess, nc);
+    let ds = total / nc as f64;
+    let grid = PointGrid::new(&coarse, (1.5 * radius).max(1e-6));
+    let vs: Vec<f64> = mesh
+        .vertices
+        .iter()
+        .map(|v| {
+            let Some((k, _)) = grid.nearest(v, u32::MAX) else {
+                return 0.0;
+            };
+            let k = k as usize;
+            // project onto the two segments around the nearest sample
+            let mut best = (f64::INFINITY, k as f64 * ds);
+            for seg in [k.wrapping_sub(1), k] {
+                if seg >= nc {
+                    continue;
+                }
+                let (a, b) = (coarse[seg], coarse[seg + 1]);
+                let ab = b - a;
+                let t = ((v - a).dot(&ab) / ab.norm_squared().max(1e-300)).clamp(0.0, 1.0);
+                let d = (a + ab * t - v).norm_squared();
+                if d < best.0 {
+                    best = (d, (seg as f64 + t) * ds);
+                }
+            }
+            best.1
+        })
+        .collect();
+    let mut smin = Vec::with_capacity(mesh.faces.len());
+    let mut ext: f64 = 0.0;
+    for t in &mesh.faces {
+        let s = [vs[t[0]], vs[t[1]], vs[t[2]]];
+        let lo = s[0].min(s[1]).min(s[2]);
+        let hi = s[0].max(s[1]).max(s[2]);
+        smin.push(lo);
+        ext = ext.max(hi - lo);
+    }
+    let mut order: Vec<u32> = (0..mesh.faces.len() as u32).collect();
+    order.sort_by(|&a, &b| smin[a as usize].total_cmp(&smin[b as usize]).then(a.cmp(&b)));
+    let sorted_smin = order.iter().map(|&f| smin[f as usize]).collect();
+    FaceIndex {
+        order,
+        smin: sorted_smin,
+        smax_extent: ext,
+    }
+}
+
+/// Section loop of the faces `cand` by the plane (p, n): the centroid of the ccw loop around p.
+fn section_centroid(
+    mesh: &Mesh,
+    cand: &[u32],
+    p: &Point3<f64>,
+    n: &Unit<Vector3<f64>>,
+    radius: f64,
+    segs: &mut Vec<((usize, usize), (usize, usize), Point3<f64>)>,
+) -> Option<Point3<f64>> {
+    segs.clear();
+    let key = |a: usize, b: usize| if a < b { (a, b) } else { (b, a) };
+    for &f in cand {
+        let t = mesh.faces[f as usize];
+        let pv = [
+            mesh.vertices[t[0]],
+            mesh.vertices[t[1]],
+            mesh.vertices[t[2]],
+        ];
+        let sd = [
+            (pv[0] - p).dot(n),
+            (pv[1] - p).dot(n),
+            (pv[2] - p).dot(n),
+        ];
+        let ab = [sd[0] >= 0.0, sd[1] >= 0.0, sd[2] >= 0.0];
+        if ab[0] == ab[1] && ab[1] == ab[2] {
+            continue;
+        }
+        let mut e = [(0usize, 0usize); 2];
+        let mut pts = [Point3::origin(); 2];
+        let mut m = 0;
+        for k in 0..3 {
+            let k2 = (k + 1) % 3;
+            if ab[k] != ab[k2] && m < 2 {
+                let tt = sd[k] / (sd[k] - sd[k2]);
+                pts[m] = pv[k] + (pv[k2] - pv[k]) * tt;
+                e[m] = key(t[k], t[k2]);
+                m += 1;
+            }
+        }
+        if m != 2 {
+            continue;
+        }
+        let fnorm = (pv[1] - pv[0]).cross(&(pv[2] - pv[0]));
+        let dir = n.cross(&fnorm);
+        if (pts[1] - pts[0]).dot(&dir) >= 0.0 {
+            segs.push((e[0], e[1], pts[0]));
+        } else {
+            segs.push((e[1], e[0], pts[1]));
+        }
+    }
+    segs.sort_unstable_by(|a, b| a.0.cmp(&b.0));
+    let find = |k: (usize, usize), segs: &[((usize, usize), (usize, usize), Point3<f64>)]| {
+        segs.binary_search_by(|s| s.0.cmp(&k)).ok()
+    };
+    let mut used = vec![false; segs.len()];
+    // in-plane basis
+    let u = n.cross(&if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    })
+    .normalize();
+    let w = n.cross(&u);
+    let mut best: Option<(bool, f64, Point3<f64>)> = None;
+    let mut poly: Vec<Point3<f64>> = Vec::new();
+    for start in 0..segs.len() {
+        if used[start] {
+            continue;
+        }
+        poly.clear();
+        let mut cur = start;
+        let mut closed = false;
+        loop {
+            if used[cur] {
+                break;
+            }
+            used[cur] = true;
+            poly.push(segs[cur].2);
+            let Some(nx) = find(segs[cur].1, segs) else {
+                break;
+            };
+            if nx == start {
+                closed = true;
+                break;
+            }
+            cur = nx;
+        }
+        if !closed || poly.len() < 3 {
+            continue;
+        }
+        // area, centroid (2D, relative to p) and containment of p
+        let mut area = 0.0;
+        let mut cx = 0.0;
+        let mut cy = 0.0;
+        let mut inside = false;
+        let q: Vec<(f64, f64)> = poly
+            .iter()
+            .map(|x| {
+                let d = x - p;
+                (d.dot(&u), d.dot(&w))
+            })
+            .collect();
+        let nq = q.len();
+        for i in 0..nq {
+            let (x0, y0) = q[i];
+            let (x1, y1) = q[(i + 1) % nq];
+            let cr = x0 * y1 - x1 * y0;
+            area += cr;
+            cx += (x0 + x1) * cr;
+            cy += (y0 + y1) * cr;
+            if (y0 > 0.0) != (y1 > 0.0) {
+                let xi = x0 + (0.0 - y0) * (x1 - x0) / (y1 - y0);
+                if xi > 0.0 {
+                    inside = !inside;
+                }
+            }
+        }
+        area *= 0.5;
+        if area <= 0.0 {
+            continue;
+        }
+        cx /= 6.0 * area;
+        cy /= 6.0 * area;
+        let c = p + u * cx + w * cy;
+        let dist = (cx * cx + cy * cy).sqrt();
+        if !inside && dist > 2.0 * radius {
+            continue;
+        }
+        let better = match &best {
+            None => true,
+            Some((bi, bd, _)) => (inside && !bi) || (inside == *bi && dist < *bd),
+        };
+        if better {
+            best = Some((inside, dist, c));
+        }
+    }
+    best.map(|b| b.2)
+}
+
+/// Refines `guess` (bottom centre … top centre) to section centroids.
+pub(crate) fn refine(
+    mesh: &Mesh,
+    guess: &[Point3<f64>],
+    prm: &RefineParams,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Vec<Point3<f64>> {
+    let total = length(guess);
+    let n = ((total / prm.spacing).ceil() as usize).max(2);
+    let mut pts = resample(guess, n);
+    // light smoothing of the first guess (ends fixed)
+    for _ in 0..10 {
+        let prev = pts.clone();
+        for k in 1..n {
+            pts[k] = Point3::from((prev[k - 1].coords + prev[k + 1].coords) * 0.25 + prev[k].coords * 0.5);
+        }
+    }
+    let idx = build_index(mesh, &pts, prm.spacing, prm.radius);
+    let h = total / n as f64;
+    let pad = 0.3 * prm.radius + 2.0 * h;
+    let m = ((1.0 / h).round() as usize).clamp(1, 4);
+    let mut segs = Vec::new();
+    for it in 0..prm.max_iter {
+        progress("skeleton: refine", it as f64 / prm.max_iter as f64);
+        let mut max_move: f64 = 0.0;
+        let prev = pts.clone();
+        for k in 1..n {
+            let a = prev[k.saturating_sub(m)];
+            let b = prev[(k + m).min(n)];
+            let Some(t) = Unit::try_new(b - a, 1e-12) else {
+                continue;
+            };
+            let s = k as f64 * h;
+            let lo = idx.smin.partition_point(|&x| x < s - pad - idx.smax_extent);
+            let hi = idx.smin.partition_point(|&x| x <= s + pad);
+            let cand = &idx.order[lo..hi];
+            if let Some(c) = section_centroid(mesh, cand, &prev[k], &t, prm.radius, &mut segs) {
+                max_move = max_move.max((c - pts[k]).norm());
+                pts[k] = c;
+            }
+        }
+        if max_move < prm.tol {
+            break;
+        }
+    }
+    progress("skeleton: refine", 1.0);
+    pts
+}

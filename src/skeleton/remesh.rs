@@ -1,0 +1,153 @@
+//! Isotropic remeshing to a target edge length (Botsch & Kobbelt 2004, "A remeshing approach to
+//! multiresolution modeling"): split long edges, collapse short ones, flip towards valence 6,
+//! tangential relaxation, projection back onto the input surface. The target length comes from
+//! the pipe's size, so the cost of the contraction that follows depends on the pipe, not on the
+//! tessellation of the STL file.
+
+use super::dynmesh::{DynMesh, TriGrid};
+use nalgebra::Point3;
+
+/// Remeshes the closed triangle mesh (`pos`, `faces`) to edges of about `target` length.
+pub(crate) fn remesh(
+    pos: &[Point3<f64>],
+    faces: &[[u32; 3]],
+    target: f64,
+    iterations: usize,
+    progress: &mut dyn FnMut(&str, f64),
+) -> DynMesh {
+    let grid = TriGrid::new(pos.to_vec(), faces.to_vec(), target);
+    let mut m = DynMesh::new(pos.to_vec(), faces.to_vec());
+    let hi = 4.0 / 3.0 * target;
+    let lo = 4.0 / 5.0 * target;
+    // a dense input first loses most of its vertices: collapse before anything else
+    collapse_short(&mut m, lo, hi);
+    for it in 0..iterations {
+        progress("skeleton: remesh", it as f64 / iterations as f64);
+        split_long(&mut m, hi);
+        collapse_short(&mut m, lo, hi);
+        equalize_valences(&mut m);
+        relax_and_project(&mut m, &grid);
+    }
+    progress("skeleton: remesh", 1.0);
+    m
+}
+
+fn split_long(m: &mut DynMesh, hi: f64) {
+    let hi2 = hi * hi;
+    for _pass in 0..8 {
+        let mut changed = false;
+        for (a, b) in m.edges() {
+            let (pa, pb) = (m.pos[a as usize], m.pos[b as usize]);
+            if (pb - pa).norm_squared() > hi2 {
+                let mid = Point3::from((pa.coords + pb.coords) * 0.5);
+                if m.split(a, b, mid).is_some() {
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+}
+
+fn collapse_short(m: &mut DynMesh, lo: f64, hi: f64) {
+    let lo2 = lo * lo;
+    let hi2 = hi * hi;
+    for _pass in 0..20 {
+        let mut count = 0;
+        for (a, b) in m.edges() {
+            if !m.v_alive[a as usize] || !m.v_alive[b as usize] {
+                continue;
+            }
+            let (pa, pb) = (m.pos[a as usize], m.pos[b as usize]);
+            if (pb - pa).norm_squared() >= lo2 {
+                continue;
+            }
+            let Some(ef) = m.can_collapse(a, b) else {
+                continue;
+            };
+            let mid = Point3::from((pa.coords + pb.coords) * 0.5);
+            let long = m
+                .neighbours(a)
+                .into_iter()
+                .chain(m.neighbours(b))
+                .any(|w| w != a && w != b && (m.pos[w as usize] - mid).norm_squared() > hi2);
+            if long || !m.collapse_keeps_normals(a, b, &mid, 0.3) {
+                continue;
+            }
+            m.collapse(a, b, ef, mid);
+            count += 1;
+        }
+        if count == 0 {
+            break;
+        }
+    }
+}
+
+fn equalize_valences(m: &mut DynMesh) {
+    let mut val: Vec<i64> = m.vfaces.iter().map(|l| l.len() as i64).collect();
+    for (a, b) in m.edges() {
+        let Some((f1, c, f2, d)) = m.edge_faces(a, b) else {
+            continue;
+        };
+        let dev = |x: i64| (x - 6) * (x - 6);
+        let (va, vb, vc, vd) = (
+            val[a as usize],
+            val[b as usize],
+            val[c as usize],
+            val[d as usize],
+        );
+        let before = dev(va) + dev(vb) + dev(vc) + dev(vd);
+        let after = dev(va - 1) + dev(vb - 1) + dev(vc + 1) + dev(vd + 1);
+        if after >= before || va <= 4 || vb <= 4 {
+            continue;
+        }
+        // geometric sanity: the new faces must face the way the old ones did
+        let n_old = m.face_normal(f1) + m.face_normal(f2);
+        let (pa, pb, pc, pd) = (
+            m.pos[a as usize],
+            m.pos[b as usize],
+            m.pos[c as usize],
+            m.pos[d as usize],
+        );
+        let n1 = (pa - pc).cross(&(pd - pc));
+        let n2 = (pb - pd).cross(&(pc - pd));
+        let ok = |n: &nalgebra::Vector3<f64>| n.dot(&n_old) > 0.5 * n.norm() * n_old.norm();
+        if !ok(&n1) || !ok(&n2) {
+            continue;
+        }
+        if m.flip(a, b) {
+            val[a as usize] -= 1;
+            val[b as usize] -= 1;
+            val[c as usize] += 1;
+            val[d as usize] += 1;
+        }
+    }
+}
+
+fn relax_and_project(m: &mut DynMesh, grid: &TriGrid) {
+    let n = m.pos.len();
+    let mut new_pos = m.pos.clone();
+    for v in 0..n {
+        if !m.v_alive[v] || m.vfaces[v].is_empty() {
+            continue;
+        }
+        let nb = m.neighbours(v as u32);
+        if nb.is_empty() {
+            continue;
+        }
+        let mut q = nalgebra::Vector3::zeros();
+        for &w in &nb {
+            q += m.pos[w as usize].coords;
+        }
+        q /= nb.len() as f64;
+        let p = m.pos[v];
+        let nrm = m.vertex_normal(v as u32);
+        let d = q - p.coords;
+        let t = d - nrm * nrm.dot(&d);
+        let moved = p + t;
+        new_pos[v] = grid.closest(&moved).unwrap_or(moved);
+    }
+    m.pos = new_pos;
+}

@@ -1,0 +1,239 @@
+//! Unit tests on tubes built here (straight and 90° bend, solid and hollow), with exact
+//! centrelines.
+
+use super::*;
+use crate::mesh::{BaseEnd, EndFace, Mesh, Part};
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
+
+/// Centreline kinds with exact geometry.
+#[derive(Clone, Copy)]
+enum Line {
+    /// Along +Z, length.
+    Straight(f64),
+    /// Quarter torus in the XZ plane: bend radius.
+    Bend(f64),
+}
+
+impl Line {
+    fn len(&self) -> f64 {
+        match *self {
+            Line::Straight(l) => l,
+            Line::Bend(rb) => rb * std::f64::consts::FRAC_PI_2,
+        }
+    }
+    /// Point, tangent, u, w (right-handed u × w = t) at arc length s.
+    fn frame(&self, s: f64) -> (Point3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        match *self {
+            Line::Straight(_) => (
+                Point3::new(0.0, 0.0, s),
+                Vector3::z(),
+                Vector3::x(),
+                Vector3::y(),
+            ),
+            Line::Bend(rb) => {
+                let f = s / rb;
+                let p = Point3::new(rb - rb * f.cos(), 0.0, rb * f.sin());
+                let t = Vector3::new(f.sin(), 0.0, f.cos());
+                let w = Vector3::y();
+                let u = w.cross(&t);
+                (p, t, u, w)
+            }
+        }
+    }
+    fn dist(&self, p: &Point3<f64>) -> f64 {
+        match *self {
+            Line::Straight(l) => {
+                let z = p.z.clamp(0.0, l);
+                (p - Point3::new(0.0, 0.0, z)).norm()
+            }
+            Line::Bend(rb) => {
+                let f = p.z.atan2(rb - p.x).clamp(0.0, std::f64::consts::FRAC_PI_2);
+                (p - self.frame(f * rb).0).norm()
+            }
+        }
+    }
+}
+
+/// A closed outward tube mesh as a `Part`.
+fn tube(line: Line, r: f64, bore: Option<f64>, n_around: usize, n_along: usize) -> Part {
+    let mut v = Vec::new();
+    let mut faces = Vec::new();
+    let ring = |v: &mut Vec<Point3<f64>>, i: usize, rad: f64| -> usize {
+        let (c, _, u, w) = line.frame(line.len() * i as f64 / n_along as f64);
+        let start = v.len();
+        for j in 0..n_around {
+            let th = std::f64::consts::TAU * j as f64 / n_around as f64;
+            v.push(c + (u * th.cos() + w * th.sin()) * rad);
+        }
+        start
+    };
+    let outer: Vec<usize> = (0..=n_along).map(|i| ring(&mut v, i, r)).collect();
+    let quad = |faces: &mut Vec<[usize; 3]>, a: usize, b: usize, c: usize, d: usize, flip: bool| {
+        // a=(i,j) b=(i,j+1) c=(i+1,j+1) d=(i+1,j)
+        if flip {
+            faces.push([a, d, b]);
+            faces.push([b, d, c]);
+        } else {
+            faces.push([a, b, d]);
+            faces.push([b, c, d]);
+        }
+    };
+    let nj = n_around;
+    for i in 0..n_along {
+        for j in 0..nj {
+            let j1 = (j + 1) % nj;
+            quad(
+                &mut faces,
+                outer[i] + j,
+                outer[i] + j1,
+                outer[i + 1] + j1,
+                outer[i + 1] + j,
+                false,
+            );
+        }
+    }
+    let mut holes_b = Vec::new();
+    let mut holes_t = Vec::new();
+    match bore {
+        None => {
+            let cb = v.len();
+            v.push(line.frame(0.0).0);
+            let ct = v.len();
+            v.push(line.frame(line.len()).0);
+            for j in 0..nj {
+                let j1 = (j + 1) % nj;
+                faces.push([cb, outer[0] + j1, outer[0] + j]);
+                faces.push([ct, outer[n_along] + j, outer[n_along] + j1]);
+            }
+        }
+        Some(rb) => {
+            let inner: Vec<usize> = (0..=n_along).map(|i| ring(&mut v, i, rb)).collect();
+            for i in 0..n_along {
+                for j in 0..nj {
+                    let j1 = (j + 1) % nj;
+                    quad(
+                        &mut faces,
+                        inner[i] + j,
+                        inner[i] + j1,
+                        inner[i + 1] + j1,
+                        inner[i + 1] + j,
+                        true,
+                    );
+                }
+            }
+            for j in 0..nj {
+                let j1 = (j + 1) % nj;
+                let (o0, o1, q0, q1) = (outer[0] + j, outer[0] + j1, inner[0] + j, inner[0] + j1);
+                faces.push([o0, q0, o1]);
+                faces.push([o1, q0, q1]);
+                let (o0, o1, q0, q1) = (
+                    outer[n_along] + j,
+                    outer[n_along] + j1,
+                    inner[n_along] + j,
+                    inner[n_along] + j1,
+                );
+                faces.push([o0, o1, q0]);
+                faces.push([o1, q1, q0]);
+            }
+            holes_b.push((0..nj).map(|j| v[inner[0] + j]).collect());
+            holes_t.push((0..nj).map(|j| v[inner[n_along] + j]).collect());
+        }
+    }
+    let area = std::f64::consts::PI * (r * r - bore.map_or(0.0, |b| b * b));
+    let (c0, t0, _, _) = line.frame(0.0);
+    let (c1, t1, _, _) = line.frame(line.len());
+    let bottom = EndFace {
+        centre: c0,
+        normal: Unit::new_normalize(-t0),
+        outer: (0..nj).map(|j| v[outer[0] + j]).collect(),
+        holes: holes_b,
+        area,
+    };
+    let top = EndFace {
+        centre: c1,
+        normal: Unit::new_normalize(t1),
+        outer: (0..nj).map(|j| v[outer[n_along] + j]).collect(),
+        holes: holes_t,
+        area,
+    };
+    Part {
+        mesh: Mesh { vertices: v, faces },
+        to_part: Isometry3::identity(),
+        bottom,
+        top,
+        base: BaseEnd::Lowest,
+        warnings: Vec::new(),
+    }
+}
+
+fn errors(line: Line, pts: &[Point3<f64>]) -> (f64, f64) {
+    let d: Vec<f64> = pts.iter().map(|p| line.dist(p)).collect();
+    let max = d.iter().copied().fold(0.0, f64::max);
+    (max, d.iter().sum::<f64>() / d.len() as f64)
+}
+
+fn check_mesh_closed(p: &Part) {
+    let mut half = std::collections::BTreeSet::new();
+    for f in &p.mesh.faces {
+        for k in 0..3 {
+            assert!(half.insert((f[k], f[(k + 1) % 3])), "duplicate half edge");
+        }
+    }
+    for &(a, b) in &half {
+        assert!(half.contains(&(b, a)), "open edge");
+    }
+    // positive volume (outward)
+    let vol: f64 = p
+        .mesh
+        .faces
+        .iter()
+        .map(|f| {
+            let (a, b, c) = (
+                p.mesh.vertices[f[0]],
+                p.mesh.vertices[f[1]],
+                p.mesh.vertices[f[2]],
+            );
+            a.coords.dot(&b.coords.cross(&c.coords)) / 6.0
+        })
+        .sum();
+    assert!(vol > 0.0);
+}
+
+fn run(part: &Part) -> SkeletonResult {
+    let t = std::time::Instant::now();
+    let r = extract(part, &SkeletonOptions::default(), &mut |_, _| {}).unwrap();
+    eprintln!("extract: {:.3} s", t.elapsed().as_secs_f64());
+    r
+}
+
+#[test]
+fn generated_tubes_are_closed_and_outward() {
+    check_mesh_closed(&tube(Line::Straight(100.0), 10.0, None, 32, 20));
+    check_mesh_closed(&tube(Line::Bend(40.0), 10.0, Some(8.0), 32, 20));
+}
+
+#[test]
+fn straight_solid_tube() {
+    let line = Line::Straight(100.0);
+    let part = tube(line, 10.0, None, 48, 60);
+    let r = run(&part);
+    let (rmax, rmean) = errors(line, &r.raw.points);
+    let (fmax, fmean) = errors(line, &r.refined.points);
+    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5}");
+    assert!(rmax < 1.0, "raw error {rmax}");
+    assert!(fmax < 0.05, "refined error {fmax}");
+    assert_eq!(r.refined.points[0], part.bottom.centre);
+    assert_eq!(*r.refined.points.last().unwrap(), part.top.centre);
+}
+
+#[test]
+fn bent_hollow_tube() {
+    let line = Line::Bend(40.0);
+    let part = tube(line, 10.0, Some(8.0), 48, 60);
+    let r = run(&part);
+    let (rmax, rmean) = errors(line, &r.raw.points);
+    let (fmax, fmean) = errors(line, &r.refined.points);
+    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5}");
+    assert!(rmax < 1.5, "raw error {rmax}");
+    assert!(fmax < 0.05, "refined error {fmax}");
+}
