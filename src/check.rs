@@ -1,1 +1,1578 @@
-//! Replay and verification of G-code. OWNER: helper "check".
+//! Replay and verification of G-code (`pipeslice check`).
+//!
+//! [`check`] replays a program with [`crate::gcode::parse`] and reports, each with its line:
+//!
+//! - **parse** problems (bad numbers, NaN/inf, unknown axis words; unsupported commands are
+//!   warnings);
+//! - **limit**: a move whose end lies outside `[limits]` (X Y Z of the tip, A, and C when
+//!   bounded); moves are linear in X Y Z A C, so the ends are the extremes;
+//! - **extrude_while_turning**: filament fed while A or C turns (every path of this method
+//!   prints at a fixed A and C);
+//! - **mode_slip**: filament deltas no sane move has — more than 5× the bead volume of the move
+//!   plus 2 mm, more than 50 mm in one move, or a retraction during motion longer than
+//!   max(2 × `retraction.length`, 2 mm) — the signature of absolute E values read under `M83`
+//!   or relative ones under `M82`; a limit violation while `G91` is in force names the `G91`;
+//! - **collision** of the print head with material already deposited, and **table_collision**
+//!   with the table disc (see below), checked along every move, rotations included;
+//!
+//! plus the estimated print time, the filament length, volume and mass, and with a model mesh
+//! the signed distance of every extruding tip from the model's surface.
+//!
+//! ## Collision model
+//! The head, in the nozzle-tip frame (tip at the origin, machine +Z up the nozzle): a cone frustum
+//! from the flat of `head.nozzle_tip_diameter` at the tip to `head.nozzle_diameter` at
+//! `head.nozzle_length`, the heater block box above it and the carriage box above that, both
+//! centred on the nozzle axis. The material: the nozzle tip positions of every extruding move
+//! (sampled every `process.path_width`), stored in the PART frame (inverse kinematics at the
+//! move's A/C) and moved back through the forward kinematics at the current A/C — each sample
+//! is the top of its bead. A sample hits the head when it lies inside a head solid grown by half a
+//! bead width *and* more than one layer height (the larger of `process.layer_height` and
+//! `process.support_layer_height`) above the tip plane: the bead under the nozzle and the beads
+//! beside it touch the nozzle by design and lie at or below the tip plane. Samples of the path
+//! being printed within its last `nozzle_diameter/2 + path_width` mm are ignored. The table is the
+//! disc `[table]` (top = table surface = part z 0, `thickness` below), a hit when any head solid
+//! reaches more than 0.05 mm into it. Positions are checked every 0.5 mm of tip motion and every
+//! 0.5 mm of motion of the farthest material point during rotations. Samples live in a two-level
+//! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples), so a query
+//! only looks at the few cells near the head that reach above the tip plane.
+//!
+//! ## Time model
+//! Marlin's planner without its look-ahead subtleties: each move is a trapezoid (accelerate,
+//! cruise, decelerate). Its length is the X/Y/Z distance when X/Y/Z move, else the A/C angle,
+//! else the filament length (Marlin's feed rule); its speed is `F` limited so that no axis
+//! exceeds `[machine] max_feed`; its acceleration is the largest for which no axis exceeds
+//! `[machine] max_accel` (Marlin's per-block rule; M204 print/travel accelerations are not in the
+//! profile and not modelled). Junction speeds between consecutive linear moves follow Marlin's
+//! junction deviation (0.013 mm, Marlin's default) with a backward and a forward pass; moves of
+//! different kinds (linear / rotary-only / E-only), `G4`, `G28` and the program ends meet at zero
+//! speed. `G4` dwell time is added; heating waits (M109/M190) are not.
+
+use crate::gcode::parse::{self, FeedBasis, ParseIssueKind, Phase, Replay, ReplayKind, ReplayMove};
+use crate::kinematics::{Axes, Kinematics};
+use crate::mesh::Mesh;
+use crate::profile::Profile;
+use nalgebra::{Matrix3, Point3, Vector3};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// What a finding is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FindingKind {
+    /// A line that does not parse (violation).
+    Parse,
+    /// A position outside `[limits]` (violation).
+    Limit,
+    /// Filament fed while A or C turns (violation).
+    ExtrudeWhileTurning,
+    /// Implausible filament deltas: an E-mode slip (violation).
+    ModeSlip,
+    /// The head hits deposited material (violation).
+    Collision,
+    /// The head hits the table (violation).
+    TableCollision,
+    /// A command the checker does not replay (warning).
+    Unsupported,
+    /// A move without any `F` so far (warning; Marlin's default feed is assumed).
+    NoFeed,
+}
+
+impl FindingKind {
+    /// True for kinds that make a program unfit to print.
+    pub fn is_violation(self) -> bool {
+        !matches!(self, FindingKind::Unsupported | FindingKind::NoFeed)
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            FindingKind::Parse => "parse",
+            FindingKind::Limit => "limit",
+            FindingKind::ExtrudeWhileTurning => "extrude_while_turning",
+            FindingKind::ModeSlip => "mode_slip",
+            FindingKind::Collision => "collision",
+            FindingKind::TableCollision => "table_collision",
+            FindingKind::Unsupported => "unsupported",
+            FindingKind::NoFeed => "no_feed",
+        }
+    }
+}
+
+/// One finding.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Finding {
+    /// 1-based line of the G-code.
+    pub line: usize,
+    /// What it is about.
+    pub kind: FindingKind,
+    /// What is wrong and how to fix it.
+    pub message: String,
+}
+
+/// Totals of the print.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
+pub struct PrintStats {
+    /// Estimated print time (motion + dwells), s.
+    pub time_s: f64,
+    /// Of which dwells (`G4`), s.
+    pub dwell_s: f64,
+    /// Motion time of the support phase, s (0 without `;PHASE:` comments).
+    pub support_time_s: f64,
+    /// Motion time of the axial phase, s.
+    pub axial_time_s: f64,
+    /// Net filament fed, mm.
+    pub filament_mm: f64,
+    /// Filament volume, cm³.
+    pub filament_cm3: f64,
+    /// Filament mass, g (`filament.density`).
+    pub filament_g: f64,
+    /// Number of moves by kind.
+    pub moves: BTreeMap<String, usize>,
+    /// Tip path length of extruding moves, mm.
+    pub extrude_mm: f64,
+    /// Tip path length of travels, mm.
+    pub travel_mm: f64,
+    /// Lowest X Y Z of the tip, machine mm.
+    pub tip_min: [f64; 3],
+    /// Highest X Y Z of the tip, machine mm.
+    pub tip_max: [f64; 3],
+    /// A range, degrees.
+    pub a_range: [f64; 2],
+    /// C range, degrees.
+    pub c_range: [f64; 2],
+    /// Material samples (bead tops) used by the collision check.
+    pub bead_samples: usize,
+    /// Head positions checked for collisions.
+    pub collision_queries: usize,
+}
+
+/// One histogram bin.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Bin {
+    /// Lower edge, mm (−inf for the first).
+    pub from_mm: f64,
+    /// Upper edge, mm (+inf for the last).
+    pub to_mm: f64,
+    /// Tips in the bin.
+    pub count: usize,
+}
+
+/// Distances of the extruding tips from the model's surface.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Deviation {
+    /// Tips measured (ends of extruding moves and starts of paths).
+    pub samples: usize,
+    /// Signed: inside the model negative.
+    pub min_mm: f64,
+    /// Signed maximum.
+    pub max_mm: f64,
+    /// Mean of the signed distances.
+    pub mean_mm: f64,
+    /// Mean of the absolute distances.
+    pub mean_abs_mm: f64,
+    /// Largest absolute distance.
+    pub max_abs_mm: f64,
+    /// Line of the tip with the largest absolute distance.
+    pub worst_line: usize,
+    /// Histogram of the signed distances.
+    pub histogram: Vec<Bin>,
+}
+
+/// The result of [`check`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CheckReport {
+    /// Lines in the program.
+    pub lines: usize,
+    /// Moves replayed.
+    pub move_count: usize,
+    /// Total findings per kind (the lists below keep at most
+    /// [`CheckOptions::max_findings_per_kind`] of each).
+    pub counts: BTreeMap<String, usize>,
+    /// Violations, in line order.
+    pub violations: Vec<Finding>,
+    /// Warnings, in line order.
+    pub warnings: Vec<Finding>,
+    /// Totals.
+    pub stats: PrintStats,
+    /// Tip-to-model distances, when a model was given.
+    pub deviation: Option<Deviation>,
+}
+
+/// Tunables of [`check_with`].
+#[derive(Debug, Clone)]
+pub struct CheckOptions {
+    /// Check collisions (the expensive part).
+    pub collisions: bool,
+    /// Ignore samples of the current path within this arc length behind the tip, mm;
+    /// `None`: `head.nozzle_diameter / 2 + process.path_width`.
+    pub ignore_recent_mm: Option<f64>,
+    /// Spacing of collision queries along the motion, mm.
+    pub sample_step_mm: f64,
+    /// Findings kept per kind.
+    pub max_findings_per_kind: usize,
+    /// Marlin junction deviation, mm.
+    pub junction_deviation_mm: f64,
+    /// Feed assumed before the first `F`, mm/min (Marlin's default 1500).
+    pub default_feed_mm_min: f64,
+    /// Penetration into the table tolerated, mm.
+    pub table_tolerance_mm: f64,
+}
+
+impl Default for CheckOptions {
+    fn default() -> Self {
+        CheckOptions {
+            collisions: true,
+            ignore_recent_mm: None,
+            sample_step_mm: 0.5,
+            max_findings_per_kind: 200,
+            junction_deviation_mm: 0.013,
+            default_feed_mm_min: 1500.0,
+            table_tolerance_mm: 0.05,
+        }
+    }
+}
+
+impl CheckReport {
+    /// No violation (warnings allowed).
+    pub fn is_clean(&self) -> bool {
+        self.violations.is_empty()
+    }
+
+    /// A human-readable table.
+    pub fn to_table(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let st = &self.stats;
+        let _ = writeln!(s, "pipeslice check: {} lines, {} moves", self.lines, self.move_count);
+        let _ = writeln!(s, "{:-<72}", "");
+        let t = st.time_s;
+        let _ = writeln!(
+            s,
+            "{:<26}{} ({:.0} s; support {:.0} s, axial {:.0} s, dwell {:.0} s)",
+            "estimated time",
+            hms(t),
+            t,
+            st.support_time_s,
+            st.axial_time_s,
+            st.dwell_s
+        );
+        let _ = writeln!(
+            s,
+            "{:<26}{:.1} mm = {:.2} cm³ = {:.2} g",
+            "filament", st.filament_mm, st.filament_cm3, st.filament_g
+        );
+        let _ = writeln!(
+            s,
+            "{:<26}extrude {:.1} mm, travel {:.1} mm",
+            "tip path", st.extrude_mm, st.travel_mm
+        );
+        let kinds: Vec<String> = st.moves.iter().map(|(k, v)| format!("{k} {v}")).collect();
+        let _ = writeln!(s, "{:<26}{}", "moves", kinds.join(", "));
+        let _ = writeln!(
+            s,
+            "{:<26}X {:.2}..{:.2}  Y {:.2}..{:.2}  Z {:.2}..{:.2}",
+            "tip range (machine)",
+            st.tip_min[0],
+            st.tip_max[0],
+            st.tip_min[1],
+            st.tip_max[1],
+            st.tip_min[2],
+            st.tip_max[2]
+        );
+        let _ = writeln!(
+            s,
+            "{:<26}A {:.2}..{:.2}  C {:.2}..{:.2}",
+            "rotary range", st.a_range[0], st.a_range[1], st.c_range[0], st.c_range[1]
+        );
+        let _ = writeln!(
+            s,
+            "{:<26}{} bead samples, {} head positions",
+            "collision check", st.bead_samples, st.collision_queries
+        );
+        if let Some(d) = &self.deviation {
+            let _ = writeln!(
+                s,
+                "{:<26}{} tips: min {:+.3} max {:+.3} mean {:+.3} mean|d| {:.3} mm (worst line {})",
+                "distance to model", d.samples, d.min_mm, d.max_mm, d.mean_mm, d.mean_abs_mm, d.worst_line
+            );
+            for b in &d.histogram {
+                if b.count > 0 {
+                    let bar = "#".repeat(((b.count as f64 / d.samples.max(1) as f64) * 40.0).ceil() as usize);
+                    let _ = writeln!(s, "{:<26}[{:>6} , {:>6}) {:>8} {bar}", "", edge(b.from_mm), edge(b.to_mm), b.count);
+                }
+            }
+        }
+        let _ = writeln!(s, "{:-<72}", "");
+        if self.counts.is_empty() {
+            let _ = writeln!(s, "no findings: CLEAN");
+        } else {
+            let _ = writeln!(s, "{:<24}{:>8}  {}", "finding", "count", "first line");
+            for (k, n) in &self.counts {
+                let first = self
+                    .violations
+                    .iter()
+                    .chain(self.warnings.iter())
+                    .filter(|f| f.kind.name() == k)
+                    .map(|f| f.line)
+                    .min()
+                    .unwrap_or(0);
+                let _ = writeln!(s, "{k:<24}{n:>8}  {first}");
+            }
+            let _ = writeln!(s, "{:-<72}", "");
+            for (title, list) in [("VIOLATIONS", &self.violations), ("warnings", &self.warnings)] {
+                if list.is_empty() {
+                    continue;
+                }
+                let _ = writeln!(s, "{title}:");
+                for f in list.iter().take(50) {
+                    let _ = writeln!(s, "  line {:>7}  {:<22} {}", f.line, f.kind.name(), f.message);
+                }
+                if list.len() > 50 {
+                    let _ = writeln!(s, "  … {} more (see --json)", list.len() - 50);
+                }
+            }
+            let _ = writeln!(s, "{}", if self.is_clean() { "CLEAN (warnings only)" } else { "NOT CLEAN" });
+        }
+        s
+    }
+
+    /// The report as JSON (keys in declaration order, maps sorted).
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+    }
+}
+
+fn edge(v: f64) -> String {
+    if v.is_infinite() {
+        if v > 0.0 { "+inf".into() } else { "-inf".into() }
+    } else {
+        format!("{v:+.2}")
+    }
+}
+
+fn hms(t: f64) -> String {
+    let t = t.max(0.0).round() as u64;
+    format!("{}h{:02}m{:02}s", t / 3600, (t / 60) % 60, t % 60)
+}
+
+/// Checks a program with the default [`CheckOptions`].
+pub fn check(text: &str, profile: &Profile, model: Option<&Mesh>) -> CheckReport {
+    check_with(text, profile, model, &CheckOptions::default())
+}
+
+/// Collects findings, keeping at most `cap` per kind.
+struct Findings {
+    cap: usize,
+    counts: BTreeMap<FindingKind, usize>,
+    list: Vec<Finding>,
+}
+
+impl Findings {
+    fn push(&mut self, line: usize, kind: FindingKind, message: impl FnOnce() -> String) {
+        let n = self.counts.entry(kind).or_insert(0);
+        *n += 1;
+        if *n <= self.cap {
+            self.list.push(Finding { line, kind, message: message() });
+        }
+    }
+}
+
+fn lerp_axes(a: &Axes, b: &Axes, t: f64) -> Axes {
+    Axes {
+        x: a.x + (b.x - a.x) * t,
+        y: a.y + (b.y - a.y) * t,
+        z: a.z + (b.z - a.z) * t,
+        a: a.a + (b.a - a.a) * t,
+        c: a.c + (b.c - a.c) * t,
+    }
+}
+
+/// Checks a program (see the module docs).
+pub fn check_with(text: &str, profile: &Profile, model: Option<&Mesh>, opts: &CheckOptions) -> CheckReport {
+    let replay = parse::parse(text);
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let mut f = Findings {
+        cap: opts.max_findings_per_kind.max(1),
+        counts: BTreeMap::new(),
+        list: Vec::new(),
+    };
+    for i in &replay.issues {
+        let kind = if i.kind == ParseIssueKind::Unsupported {
+            FindingKind::Unsupported
+        } else {
+            FindingKind::Parse
+        };
+        f.push(i.line, kind, || i.message.clone());
+    }
+    let stats_partial = per_move_checks(&replay, profile, &mut f);
+    let mut stats = stats_partial;
+    if opts.collisions {
+        let (samples, queries) = collisions(&replay, profile, &kin, opts, &mut f);
+        stats.bead_samples = samples;
+        stats.collision_queries = queries;
+    }
+    let t = estimate_time(&replay, profile, opts);
+    stats.time_s = t.total_s;
+    stats.dwell_s = t.dwell_s;
+    stats.support_time_s = t.support_s;
+    stats.axial_time_s = t.axial_s;
+    if replay.moves.iter().any(|m| m.feed.is_none() && m.kind != ReplayKind::Rotate) {
+        if let Some(m) = replay.moves.iter().find(|m| m.feed.is_none()) {
+            let d = opts.default_feed_mm_min;
+            f.push(m.line, FindingKind::NoFeed, || {
+                format!("no F before this move: the time estimate assumes {d} mm/min; give every first move an F")
+            });
+        }
+    }
+    let deviation = model.map(|mesh| deviation(&replay, &kin, mesh));
+    let mut violations: Vec<Finding> = Vec::new();
+    let mut warnings: Vec<Finding> = Vec::new();
+    for x in f.list {
+        if x.kind.is_violation() {
+            violations.push(x);
+        } else {
+            warnings.push(x);
+        }
+    }
+    violations.sort_by(|a, b| a.line.cmp(&b.line).then(a.kind.cmp(&b.kind)));
+    warnings.sort_by(|a, b| a.line.cmp(&b.line).then(a.kind.cmp(&b.kind)));
+    CheckReport {
+        lines: replay.lines,
+        move_count: replay.moves.len(),
+        counts: f.counts.iter().map(|(k, v)| (k.name().to_string(), *v)).collect(),
+        violations,
+        warnings,
+        stats,
+        deviation,
+    }
+}
+
+fn kind_name(k: ReplayKind) -> &'static str {
+    match k {
+        ReplayKind::Travel => "travel",
+        ReplayKind::Extrude => "extrude",
+        ReplayKind::Retract => "retract",
+        ReplayKind::Unretract => "unretract",
+        ReplayKind::Rotate => "rotate",
+    }
+}
+
+/// Limits, turning extrusion, mode slips, totals.
+fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> PrintStats {
+    let l = &profile.limits;
+    let p = &profile.process;
+    let area = profile.filament_area();
+    let bead_per_mm = p.path_width * p.layer_height.max(p.support_layer_height) / area;
+    let retract_max = (2.0 * profile.retraction.length).max(2.0);
+    let mut st = PrintStats {
+        tip_min: [f64::INFINITY; 3],
+        tip_max: [f64::NEG_INFINITY; 3],
+        a_range: [f64::INFINITY, f64::NEG_INFINITY],
+        c_range: [f64::INFINITY, f64::NEG_INFINITY],
+        ..PrintStats::default()
+    };
+    let mut last_g91: Option<usize> = None;
+    let mut mode_iter = replay.modes.iter().peekable();
+    for m in &replay.moves {
+        while let Some(mc) = mode_iter.peek() {
+            if mc.line > m.line {
+                break;
+            }
+            match mc.kind {
+                parse::ModeKind::RelativePositions => last_g91 = Some(mc.line),
+                parse::ModeKind::AbsolutePositions => last_g91 = None,
+                _ => {}
+            }
+            mode_iter.next();
+        }
+        *st.moves.entry(kind_name(m.kind).to_string()).or_insert(0) += 1;
+        let t = &m.to;
+        for (i, v) in [t.x, t.y, t.z].iter().enumerate() {
+            st.tip_min[i] = st.tip_min[i].min(*v);
+            st.tip_max[i] = st.tip_max[i].max(*v);
+        }
+        st.a_range = [st.a_range[0].min(t.a), st.a_range[1].max(t.a)];
+        st.c_range = [st.c_range[0].min(t.c), st.c_range[1].max(t.c)];
+        let len = m.xyz_length();
+        match m.kind {
+            ReplayKind::Extrude => st.extrude_mm += len,
+            ReplayKind::Travel => st.travel_mm += len,
+            _ => {}
+        }
+        st.filament_mm += m.e;
+        // limits
+        let mut out: Vec<String> = Vec::new();
+        for (name, v, r) in [("X", t.x, l.x), ("Y", t.y, l.y), ("Z", t.z, l.z), ("A", t.a, l.a)] {
+            if v < r[0] - 1e-6 || v > r[1] + 1e-6 {
+                out.push(format!("{name} = {v:.3} outside limits.{} = [{}, {}]", name.to_lowercase(), r[0], r[1]));
+            }
+        }
+        if let Some(r) = l.c {
+            if t.c < r[0] - 1e-6 || t.c > r[1] + 1e-6 {
+                out.push(format!("C = {:.3} outside limits.c = [{}, {}]", t.c, r[0], r[1]));
+            }
+        }
+        if !out.is_empty() {
+            let hint = match last_g91 {
+                Some(g) if m.relative_xyz => format!(
+                    "; G91 (relative positions) is in force since line {g}: a G90 is probably missing"
+                ),
+                _ => "; move the part (kinematics.pivot) or check the profile's limits".to_string(),
+            };
+            f.push(m.line, FindingKind::Limit, || format!("{}{hint}", out.join(", ")));
+        }
+        if m.kind == ReplayKind::Extrude && m.turns() {
+            f.push(m.line, FindingKind::ExtrudeWhileTurning, || {
+                format!(
+                    "extrudes {:.4} mm while A {:.3}→{:.3} C {:.3}→{:.3} turns: each path must print at a fixed A and C; rotate with E0 between paths",
+                    m.e, m.from.a, m.to.a, m.from.c, m.to.c
+                )
+            });
+        }
+        // mode slips
+        let mode = if m.relative_e { "relative (M83/G91)" } else { "absolute (M82)" };
+        if m.e.abs() > 50.0 {
+            f.push(m.line, FindingKind::ModeSlip, || {
+                format!(
+                    "E changes by {:.3} mm in one move under {mode} E: the E values do not match the E mode (M82 with running totals, M83 with per-move lengths; reset totals with G92 E0)",
+                    m.e
+                )
+            });
+        } else if m.kind == ReplayKind::Extrude && len > 0.0 && m.e > 5.0 * bead_per_mm * len + 2.0 {
+            f.push(m.line, FindingKind::ModeSlip, || {
+                format!(
+                    "feeds {:.3} mm of filament over {:.3} mm of path ({:.1}× a {}×{} mm bead) under {mode} E: check M82/M83 and G92 E0",
+                    m.e,
+                    len,
+                    m.e / (bead_per_mm * len),
+                    p.path_width,
+                    p.layer_height
+                )
+            });
+        } else if m.kind == ReplayKind::Retract && len > 0.0 && -m.e > retract_max {
+            f.push(m.line, FindingKind::ModeSlip, || {
+                format!(
+                    "pulls back {:.3} mm of filament while moving under {mode} E: an E value went backwards; check M82/M83 and G92 E0",
+                    -m.e
+                )
+            });
+        }
+    }
+    if replay.moves.is_empty() {
+        st.tip_min = [0.0; 3];
+        st.tip_max = [0.0; 3];
+        st.a_range = [0.0; 2];
+        st.c_range = [0.0; 2];
+    }
+    st.filament_cm3 = st.filament_mm * area / 1000.0;
+    st.filament_g = st.filament_cm3 * profile.filament.density;
+    st
+}
+
+// ---------------------------------------------------------------------------------------------
+// Time estimate
+
+/// Result of [`estimate_time`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TimeEstimate {
+    /// Motion + dwells, s.
+    pub total_s: f64,
+    /// Dwells, s.
+    pub dwell_s: f64,
+    /// Motion of `;PHASE:support` moves, s.
+    pub support_s: f64,
+    /// Motion of `;PHASE:axial` moves, s.
+    pub axial_s: f64,
+}
+
+struct Block {
+    len: f64,
+    v_nom: f64,
+    accel: f64,
+    unit: Option<Vector3<f64>>,
+    /// Max entry speed from the junction with the previous block.
+    v_junction: f64,
+    phase: Phase,
+}
+
+/// Duration of a trapezoid of length `len` from `v0` to `v1` with cruise `vmax`, accel `a`.
+pub fn trapezoid_time(len: f64, v0: f64, v1: f64, vmax: f64, a: f64) -> f64 {
+    if len <= 0.0 || vmax <= 0.0 {
+        return 0.0;
+    }
+    if a <= 0.0 || !a.is_finite() {
+        return len / vmax;
+    }
+    let v0 = v0.min(vmax);
+    let v1 = v1.min(vmax);
+    let d_acc = (vmax * vmax - v0 * v0) / (2.0 * a);
+    let d_dec = (vmax * vmax - v1 * v1) / (2.0 * a);
+    if d_acc + d_dec <= len {
+        (vmax - v0) / a + (vmax - v1) / a + (len - d_acc - d_dec) / vmax
+    } else {
+        let vp = ((2.0 * a * len + v0 * v0 + v1 * v1) / 2.0).sqrt().max(v0.max(v1));
+        (vp - v0) / a + (vp - v1) / a
+    }
+}
+
+/// Estimated print time (see the module docs for the model).
+pub fn estimate_time(replay: &Replay, profile: &Profile, opts: &CheckOptions) -> TimeEstimate {
+    let mf = profile.machine.max_feed;
+    let ma = profile.machine.max_accel;
+    // Lines where the planner empties (dwell, homing).
+    let mut stops: Vec<usize> = replay.dwells.iter().map(|d| d.line).collect();
+    stops.extend(
+        replay
+            .modes
+            .iter()
+            .filter(|m| m.kind == parse::ModeKind::Home)
+            .map(|m| m.line),
+    );
+    stops.sort_unstable();
+    let mut blocks: Vec<Block> = Vec::with_capacity(replay.moves.len());
+    let mut stop_i = 0;
+    let mut prev_line = 0;
+    for m in &replay.moves {
+        let mut stopped = false;
+        while stop_i < stops.len() && stops[stop_i] <= m.line {
+            if stops[stop_i] > prev_line {
+                stopped = true;
+            }
+            stop_i += 1;
+        }
+        prev_line = m.line;
+        let d = [
+            m.to.x - m.from.x,
+            m.to.y - m.from.y,
+            m.to.z - m.from.z,
+            m.to.a - m.from.a,
+            m.to.c - m.from.c,
+            m.e,
+        ];
+        let (len, unit) = match m.basis {
+            FeedBasis::Linear => {
+                let v = Vector3::new(d[0], d[1], d[2]);
+                let n = v.norm();
+                (n, Some(v / n))
+            }
+            FeedBasis::Rotary => ((d[3] * d[3] + d[4] * d[4]).sqrt(), None),
+            FeedBasis::Filament => (d[5].abs(), None),
+        };
+        if !(len > 0.0) || !len.is_finite() {
+            continue;
+        }
+        let mut v = m.feed.unwrap_or(opts.default_feed_mm_min) / 60.0;
+        let mut a = f64::INFINITY;
+        for i in 0..6 {
+            let di = d[i].abs();
+            if di > 1e-12 {
+                v = v.min(mf[i] * len / di);
+                a = a.min(ma[i] * len / di);
+            }
+        }
+        let prev = blocks.last();
+        let v_junction = match (prev, unit, stopped) {
+            (Some(p), Some(u), false) => match p.unit {
+                Some(pu) => {
+                    let cos_theta = -pu.dot(&u);
+                    let vj = if cos_theta > 0.999_999 {
+                        0.0
+                    } else if cos_theta < -0.999_999 {
+                        f64::INFINITY
+                    } else {
+                        let sin_half = (0.5 * (1.0 - cos_theta)).sqrt();
+                        (a * opts.junction_deviation_mm * sin_half / (1.0 - sin_half)).sqrt()
+                    };
+                    vj.min(v).min(p.v_nom)
+                }
+                None => 0.0,
+            },
+            _ => 0.0,
+        };
+        blocks.push(Block {
+            len,
+            v_nom: v,
+            accel: a,
+            unit,
+            v_junction,
+            phase: m.phase,
+        });
+    }
+    let n = blocks.len();
+    // entry[i]: speed at the start of block i; entry[n] = 0.
+    let mut entry = vec![0.0; n + 1];
+    for i in 0..n {
+        entry[i] = blocks[i].v_junction;
+    }
+    for i in (0..n).rev() {
+        let b = &blocks[i];
+        let reach = (entry[i + 1] * entry[i + 1] + 2.0 * b.accel * b.len).sqrt();
+        entry[i] = entry[i].min(reach);
+    }
+    for i in 0..n {
+        let b = &blocks[i];
+        let reach = (entry[i] * entry[i] + 2.0 * b.accel * b.len).sqrt();
+        entry[i + 1] = entry[i + 1].min(reach);
+    }
+    let mut est = TimeEstimate::default();
+    for (i, b) in blocks.iter().enumerate() {
+        let t = trapezoid_time(b.len, entry[i], entry[i + 1], b.v_nom, b.accel);
+        est.total_s += t;
+        match b.phase {
+            Phase::Support => est.support_s += t,
+            Phase::Axial => est.axial_s += t,
+            _ => {}
+        }
+    }
+    est.dwell_s = replay.dwells.iter().map(|d| d.seconds).sum();
+    est.total_s += est.dwell_s;
+    est
+}
+
+// ---------------------------------------------------------------------------------------------
+// Head geometry
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Solid {
+    Cone,
+    Block,
+    Carriage,
+}
+
+impl Solid {
+    fn name(self) -> &'static str {
+        match self {
+            Solid::Cone => "nozzle cone",
+            Solid::Block => "heater block",
+            Solid::Carriage => "carriage",
+        }
+    }
+}
+
+/// The head in the tip frame.
+struct HeadGeom {
+    r_tip: f64,
+    r_noz: f64,
+    len: f64,
+    block: [f64; 3],
+    carriage: [f64; 3],
+    /// Growth of every solid (half a bead width), mm.
+    grow: f64,
+    /// Material must be more than this above the tip plane, mm.
+    above: f64,
+}
+
+impl HeadGeom {
+    fn from_profile(p: &Profile) -> HeadGeom {
+        let h = &p.head;
+        HeadGeom {
+            r_tip: 0.5 * h.nozzle_tip_diameter,
+            r_noz: 0.5 * h.nozzle_diameter,
+            len: h.nozzle_length,
+            block: h.heater_block,
+            carriage: h.carriage,
+            grow: 0.5 * p.process.path_width,
+            above: p.process.layer_height.max(p.process.support_layer_height),
+        }
+    }
+
+    /// Bounding box of a solid (grown, above the tip plane), tip frame.
+    fn bbox(&self, s: Solid) -> (Vector3<f64>, Vector3<f64>) {
+        let g = self.grow;
+        let (hx, hy, z0, z1) = match s {
+            Solid::Cone => {
+                let r = self.r_tip.max(self.r_noz) + g;
+                (r, r, 0.0, self.len)
+            }
+            Solid::Block => (
+                0.5 * self.block[0] + g,
+                0.5 * self.block[1] + g,
+                self.len - g,
+                self.len + self.block[2],
+            ),
+            Solid::Carriage => (
+                0.5 * self.carriage[0] + g,
+                0.5 * self.carriage[1] + g,
+                self.len + self.block[2] - g,
+                self.len + self.block[2] + self.carriage[2] + g,
+            ),
+        };
+        (
+            Vector3::new(-hx, -hy, z0.max(self.above)),
+            Vector3::new(hx, hy, z1.max(self.above)),
+        )
+    }
+
+    /// Whether a tip-frame point is inside a (grown) solid and above the tip plane.
+    fn contains(&self, s: Solid, q: &Vector3<f64>) -> bool {
+        if q.z <= self.above {
+            return false;
+        }
+        let (lo, hi) = self.bbox(s);
+        if q.x < lo.x || q.x > hi.x || q.y < lo.y || q.y > hi.y || q.z < lo.z || q.z > hi.z {
+            return false;
+        }
+        match s {
+            Solid::Cone => {
+                let r = self.r_tip + (self.r_noz - self.r_tip) * (q.z / self.len).clamp(0.0, 1.0) + self.grow;
+                q.x * q.x + q.y * q.y <= r * r
+            }
+            _ => true,
+        }
+    }
+
+    /// The solids as convex polytopes (vertices, edges), tip frame, not grown: for the table.
+    fn polytopes(&self) -> Vec<(Solid, Vec<Vector3<f64>>, Vec<(usize, usize)>)> {
+        let n = 16;
+        let k = 1.0 / (std::f64::consts::PI / n as f64).cos();
+        let mut cone = Vec::with_capacity(2 * n);
+        for (z, r) in [(0.0, self.r_tip * k), (self.len, self.r_noz * k)] {
+            for i in 0..n {
+                let t = std::f64::consts::TAU * i as f64 / n as f64;
+                cone.push(Vector3::new(r * t.cos(), r * t.sin(), z));
+            }
+        }
+        let prism_edges = |n: usize| {
+            let mut e = Vec::new();
+            for i in 0..n {
+                e.push((i, (i + 1) % n));
+                e.push((n + i, n + (i + 1) % n));
+                e.push((i, n + i));
+            }
+            e
+        };
+        let bx = |s: [f64; 3], z0: f64| {
+            let (hx, hy) = (0.5 * s[0], 0.5 * s[1]);
+            let mut v = Vec::new();
+            for z in [z0, z0 + s[2]] {
+                for (x, y) in [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)] {
+                    v.push(Vector3::new(x, y, z));
+                }
+            }
+            v
+        };
+        vec![
+            (Solid::Cone, cone, prism_edges(n)),
+            (Solid::Block, bx(self.block, self.len), prism_edges(4)),
+            (Solid::Carriage, bx(self.carriage, self.len + self.block[2]), prism_edges(4)),
+        ]
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Material store: a two-level grid in the part frame.
+
+const COARSE: usize = 4;
+
+struct Material {
+    origin: Vector3<f64>,
+    cell: f64,
+    dims: [usize; 3],
+    cdims: [usize; 3],
+    pts: Vec<Vector3<f64>>,
+    path: Vec<u32>,
+    s: Vec<f64>,
+    line: Vec<usize>,
+    cells: Vec<Vec<u32>>,
+    bounds: Vec<[f64; 6]>,
+    cbounds: Vec<[f64; 6]>,
+    ccount: Vec<u32>,
+}
+
+const EMPTY_BOUNDS: [f64; 6] = [f64::INFINITY, f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+
+fn grow_bounds(b: &mut [f64; 6], p: &Vector3<f64>) {
+    for k in 0..3 {
+        b[k] = b[k].min(p[k]);
+        b[k + 3] = b[k + 3].max(p[k]);
+    }
+}
+
+impl Material {
+    fn new(lo: Vector3<f64>, hi: Vector3<f64>) -> Material {
+        let ext = hi - lo;
+        let max_cells = 3.0e6;
+        let mut cell = 2.0f64;
+        let vol = (ext.x + 3.0 * cell) * (ext.y + 3.0 * cell) * (ext.z + 3.0 * cell);
+        if vol / cell.powi(3) > max_cells {
+            cell = (vol / max_cells).cbrt() * 1.01;
+        }
+        let origin = lo - Vector3::repeat(cell);
+        let mut dims = [0usize; 3];
+        let mut cdims = [0usize; 3];
+        for k in 0..3 {
+            let n = ((ext[k] + 2.0 * cell) / cell).ceil().max(1.0) as usize;
+            // round up to a multiple of COARSE
+            dims[k] = n.div_ceil(COARSE) * COARSE;
+            cdims[k] = dims[k] / COARSE;
+        }
+        let nc = dims[0] * dims[1] * dims[2];
+        let ncc = cdims[0] * cdims[1] * cdims[2];
+        Material {
+            origin,
+            cell,
+            dims,
+            cdims,
+            pts: Vec::new(),
+            path: Vec::new(),
+            s: Vec::new(),
+            line: Vec::new(),
+            cells: vec![Vec::new(); nc],
+            bounds: vec![EMPTY_BOUNDS; nc],
+            cbounds: vec![EMPTY_BOUNDS; ncc],
+            ccount: vec![0; ncc],
+        }
+    }
+
+    fn cell_of(&self, p: &Vector3<f64>) -> [usize; 3] {
+        let mut c = [0usize; 3];
+        for k in 0..3 {
+            let v = ((p[k] - self.origin[k]) / self.cell).floor();
+            c[k] = if v.is_finite() { (v.max(0.0) as usize).min(self.dims[k] - 1) } else { 0 };
+        }
+        c
+    }
+
+    fn insert(&mut self, p: Vector3<f64>, path: u32, s: f64, line: usize) {
+        let c = self.cell_of(&p);
+        let i = c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2]);
+        let ci = c[0] / COARSE + self.cdims[0] * (c[1] / COARSE + self.cdims[1] * (c[2] / COARSE));
+        let idx = self.pts.len() as u32;
+        self.pts.push(p);
+        self.path.push(path);
+        self.s.push(s);
+        self.line.push(line);
+        self.cells[i].push(idx);
+        grow_bounds(&mut self.bounds[i], &p);
+        grow_bounds(&mut self.cbounds[ci], &p);
+        self.ccount[ci] += 1;
+    }
+
+    /// First sample inside the tip-frame box [lo, hi] passing `test`, with the head at part-frame
+    /// tip `tp` and rotation `r` (part → machine directions).
+    fn query(
+        &self,
+        lo: &Vector3<f64>,
+        hi: &Vector3<f64>,
+        r: &Matrix3<f64>,
+        tp: &Vector3<f64>,
+        test: &mut dyn FnMut(&Vector3<f64>, usize) -> bool,
+    ) -> Option<usize> {
+        if self.pts.is_empty() {
+            return None;
+        }
+        let rt = r.transpose();
+        let centre = 0.5 * (lo + hi);
+        let half = 0.5 * (hi - lo);
+        let pc = tp + rt * centre;
+        let mut pe = Vector3::zeros();
+        for k in 0..3 {
+            pe[k] = (0..3).map(|j| rt[(k, j)].abs() * half[j]).sum::<f64>();
+        }
+        let plo = pc - pe;
+        let phi = pc + pe;
+        let a = self.cell_of(&plo);
+        let b = self.cell_of(&phi);
+        let rabs = r.abs();
+        // Does a part-frame AABB overlap the tip-frame box (conservatively)?
+        let overlaps = |bb: &[f64; 6]| -> bool {
+            let c = Vector3::new(0.5 * (bb[0] + bb[3]), 0.5 * (bb[1] + bb[4]), 0.5 * (bb[2] + bb[5]));
+            let e = Vector3::new(0.5 * (bb[3] - bb[0]), 0.5 * (bb[4] - bb[1]), 0.5 * (bb[5] - bb[2]));
+            let qc = r * (c - tp);
+            let qe = rabs * e;
+            (0..3).all(|k| qc[k] + qe[k] >= lo[k] && qc[k] - qe[k] <= hi[k])
+        };
+        for cz in a[2] / COARSE..=b[2] / COARSE {
+            for cy in a[1] / COARSE..=b[1] / COARSE {
+                for cx in a[0] / COARSE..=b[0] / COARSE {
+                    let ci = cx + self.cdims[0] * (cy + self.cdims[1] * cz);
+                    if self.ccount[ci] == 0 || !overlaps(&self.cbounds[ci]) {
+                        continue;
+                    }
+                    for z in (cz * COARSE).max(a[2])..=(cz * COARSE + COARSE - 1).min(b[2]) {
+                        for y in (cy * COARSE).max(a[1])..=(cy * COARSE + COARSE - 1).min(b[1]) {
+                            for x in (cx * COARSE).max(a[0])..=(cx * COARSE + COARSE - 1).min(b[0]) {
+                                let i = x + self.dims[0] * (y + self.dims[1] * z);
+                                if self.cells[i].is_empty() || !overlaps(&self.bounds[i]) {
+                                    continue;
+                                }
+                                for &pi in &self.cells[i] {
+                                    let pi = pi as usize;
+                                    let q = r * (self.pts[pi] - tp);
+                                    if test(&q, pi) {
+                                        return Some(pi);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        None
+    }
+}
+
+/// Distance from the origin to the convex hull of 2-D points (0 inside).
+fn hull_distance(pts: &mut [[f64; 2]]) -> f64 {
+    if pts.is_empty() {
+        return f64::INFINITY;
+    }
+    pts.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(pts.len() + 1);
+    for &p in pts.iter() {
+        while hull.len() >= 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(p);
+    }
+    let lower = hull.len() + 1;
+    for &p in pts.iter().rev().skip(1) {
+        while hull.len() >= lower && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(p);
+    }
+    hull.pop();
+    let seg_dist = |a: [f64; 2], b: [f64; 2]| {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l2 = dx * dx + dy * dy;
+        let t = if l2 > 0.0 { ((-a[0]) * dx + (-a[1]) * dy) / l2 } else { 0.0 }.clamp(0.0, 1.0);
+        let (x, y) = (a[0] + t * dx, a[1] + t * dy);
+        (x * x + y * y).sqrt()
+    };
+    if hull.len() < 3 {
+        return match hull.as_slice() {
+            [a] => (a[0] * a[0] + a[1] * a[1]).sqrt(),
+            [a, b] => seg_dist(*a, *b),
+            _ => f64::INFINITY,
+        };
+    }
+    let mut inside = true;
+    let mut d = f64::INFINITY;
+    for i in 0..hull.len() {
+        let a = hull[i];
+        let b = hull[(i + 1) % hull.len()];
+        if cross(a, b, [0.0, 0.0]) < 0.0 {
+            inside = false;
+        }
+        d = d.min(seg_dist(a, b));
+    }
+    if inside {
+        0.0
+    } else {
+        d
+    }
+}
+
+/// Deepest penetration (mm below the table surface) of a polytope into the table disc, if any.
+fn table_penetration(
+    verts: &[Vector3<f64>],
+    edges: &[(usize, usize)],
+    tp: &Vector3<f64>,
+    rt: &Matrix3<f64>,
+    radius: f64,
+    thickness: f64,
+    tol: f64,
+    buf: &mut Vec<[f64; 2]>,
+) -> Option<f64> {
+    let vp: Vec<Vector3<f64>> = verts.iter().map(|q| tp + rt * q).collect();
+    let zmin = vp.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    let zmax = vp.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
+    let top = -tol;
+    let bottom = -thickness;
+    if zmin >= top || zmax <= bottom {
+        return None;
+    }
+    buf.clear();
+    for p in &vp {
+        if p.z <= top && p.z >= bottom {
+            buf.push([p.x, p.y]);
+        }
+    }
+    for &(i, j) in edges {
+        let (p, q) = (vp[i], vp[j]);
+        for plane in [top, bottom] {
+            if (p.z - plane) * (q.z - plane) < 0.0 {
+                let t = (plane - p.z) / (q.z - p.z);
+                buf.push([p.x + t * (q.x - p.x), p.y + t * (q.y - p.y)]);
+            }
+        }
+    }
+    if hull_distance(buf) < radius {
+        Some(-zmin.max(bottom))
+    } else {
+        None
+    }
+}
+
+/// Collision checks: returns (bead samples, head positions checked).
+fn collisions(replay: &Replay, profile: &Profile, kin: &Kinematics, opts: &CheckOptions, f: &mut Findings) -> (usize, usize) {
+    let head = HeadGeom::from_profile(profile);
+    let polys = head.polytopes();
+    let bead_step = profile.process.path_width.max(0.05);
+    let step = opts.sample_step_mm.max(0.05);
+    let ignore = opts
+        .ignore_recent_mm
+        .unwrap_or(0.5 * profile.head.nozzle_diameter + profile.process.path_width);
+    let table_r = 0.5 * profile.table.diameter;
+    let table_t = profile.table.thickness;
+    // Pre-pass: bounds of the material in the part frame.
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for m in replay.moves.iter().filter(|m| m.kind == ReplayKind::Extrude) {
+        for ax in [&m.from, &m.to] {
+            let p = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
+            if p.iter().all(|v| v.is_finite() && v.abs() < 1e6) {
+                lo = lo.inf(&p);
+                hi = hi.sup(&p);
+            }
+        }
+    }
+    let any_material = lo.x.is_finite();
+    if !any_material {
+        lo = Vector3::zeros();
+        hi = Vector3::zeros();
+    }
+    // Radius of the farthest material/table point from the rotation axes.
+    let r_far = lo.abs().sup(&hi.abs()).norm() + profile.kinematics.table_offset.abs() + table_r;
+    let mut mat = Material::new(lo, hi);
+    // Head bounding spheres per polytope (tip frame) for the table pre-test.
+    let spheres: Vec<(Vector3<f64>, f64)> = polys
+        .iter()
+        .map(|(_, v, _)| {
+            let c = v.iter().fold(Vector3::zeros(), |a, b| a + b) / v.len() as f64;
+            let r = v.iter().map(|p| (p - c).norm()).fold(0.0, f64::max);
+            (c, r)
+        })
+        .collect();
+    let mut buf: Vec<[f64; 2]> = Vec::new();
+    let mut queries = 0usize;
+    let mut path_id = 0u32;
+    let mut in_path = false;
+    let mut s_cum = 0.0f64;
+    let solids = [Solid::Cone, Solid::Block, Solid::Carriage];
+    let solid_boxes: Vec<(Vector3<f64>, Vector3<f64>)> = solids.iter().map(|s| head.bbox(*s)).collect();
+    let mut first = true;
+    for m in &replay.moves {
+        let len = m.xyz_length();
+        let is_extrude = m.kind == ReplayKind::Extrude;
+        if is_extrude {
+            if !in_path {
+                path_id += 1;
+                in_path = true;
+            }
+        } else if len > 0.0 || m.turns() || m.kind == ReplayKind::Retract {
+            in_path = false;
+        }
+        let moving = len > 0.0 || m.turns();
+        let rot_disp = m.ac_length().to_radians() * r_far;
+        let n = (((len.max(rot_disp)) / step).ceil() as usize).clamp(1, 4000);
+        if moving || first {
+            let k0 = if m.from_known && !first { 1 } else { n };
+            first = false;
+            let mut hit_table = false;
+            let mut hit_mat = false;
+            for k in k0..=n {
+                if hit_table && hit_mat {
+                    break;
+                }
+                let t = k as f64 / n as f64;
+                let ax = lerp_axes(&m.from, &m.to, t);
+                let rot = kin.rotation(ax.a, ax.c);
+                let r = *rot.matrix();
+                let rt = r.transpose();
+                let tp = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
+                if !tp.iter().all(|v| v.is_finite()) {
+                    break;
+                }
+                queries += 1;
+                if !hit_table {
+                    for (pi, (solid, verts, edges)) in polys.iter().enumerate() {
+                        let (c, rad) = spheres[pi];
+                        let pc = tp + rt * c;
+                        let dr = ((pc.x * pc.x + pc.y * pc.y).sqrt() - table_r).max(0.0);
+                        let dz = (pc.z).max(-table_t - pc.z).max(0.0);
+                        if (dr * dr + dz * dz).sqrt() > rad {
+                            continue;
+                        }
+                        if let Some(depth) =
+                            table_penetration(verts, edges, &tp, &rt, table_r, table_t, opts.table_tolerance_mm, &mut buf)
+                        {
+                            hit_table = true;
+                            let name = solid.name();
+                            f.push(m.line, FindingKind::TableCollision, || {
+                                format!(
+                                    "the {name} reaches {depth:.2} mm into the table at X {:.3} Y {:.3} Z {:.3} A {:.2} C {:.2}: raise the tip or keep the head off the table (lift before rotating, start axial paths farther from the base)",
+                                    ax.x, ax.y, ax.z, ax.a, ax.c
+                                )
+                            });
+                            break;
+                        }
+                    }
+                }
+                if !hit_mat && !mat.pts.is_empty() {
+                    let s_here = s_cum + if is_extrude { len * t } else { 0.0 };
+                    let cur = if in_path { Some(path_id) } else { None };
+                    for (si, solid) in solids.iter().enumerate() {
+                        let (blo, bhi) = &solid_boxes[si];
+                        let mut test = |q: &Vector3<f64>, idx: usize| -> bool {
+                            if let Some(cp) = cur {
+                                if mat.path[idx] == cp && s_here - mat.s[idx] < ignore {
+                                    return false;
+                                }
+                            }
+                            head.contains(*solid, q)
+                        };
+                        if let Some(idx) = mat.query(blo, bhi, &r, &tp, &mut test) {
+                            hit_mat = true;
+                            let q = r * (mat.pts[idx] - tp);
+                            let from_line = mat.line[idx];
+                            let name = solid.name();
+                            f.push(m.line, FindingKind::Collision, || {
+                                format!(
+                                    "the {name} hits material printed at line {from_line} ({:.2} mm above the tip, {:.2} mm off the nozzle axis) at X {:.3} Y {:.3} Z {:.3} A {:.2} C {:.2}: lift before this move or reorder the paths",
+                                    q.z,
+                                    (q.x * q.x + q.y * q.y).sqrt(),
+                                    ax.x,
+                                    ax.y,
+                                    ax.z,
+                                    ax.a,
+                                    ax.c
+                                )
+                            });
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+        if is_extrude {
+            let rot_disp_b = m.ac_length().to_radians() * r_far;
+            let nb = ((len.max(rot_disp_b) / bead_step).ceil() as usize).clamp(1, 100_000);
+            let j0 = if path_start(m, &mat, path_id) { 0 } else { 1 };
+            for j in j0..=nb {
+                let t = j as f64 / nb as f64;
+                let ax = lerp_axes(&m.from, &m.to, t);
+                let p = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
+                if p.iter().all(|v| v.is_finite()) {
+                    mat.insert(p, path_id, s_cum + len * t, m.line);
+                }
+            }
+            s_cum += len;
+        }
+    }
+    (mat.pts.len(), queries)
+}
+
+/// True when `m` starts a new path (its start point gets a sample too).
+fn path_start(m: &ReplayMove, mat: &Material, path_id: u32) -> bool {
+    let _ = m;
+    mat.path.last().is_none_or(|p| *p != path_id)
+}
+
+// ---------------------------------------------------------------------------------------------
+// Distance to the model
+
+/// Signed distances from points to a closed triangle mesh (BVH, pseudo-normals for the sign:
+/// Bærentzen & Aanæs 2005).
+pub struct MeshDistance {
+    tris: Vec<[Point3<f64>; 3]>,
+    /// Per triangle: face normal, 3 edge pseudo-normals (edges 01, 12, 20), 3 vertex normals.
+    normals: Vec<[Vector3<f64>; 7]>,
+    nodes: Vec<Node>,
+    order: Vec<usize>,
+}
+
+struct Node {
+    lo: Vector3<f64>,
+    hi: Vector3<f64>,
+    /// Leaf: (start, count) into `order`; inner: (left, right) with count = 0.
+    a: usize,
+    b: usize,
+    leaf: bool,
+}
+
+impl MeshDistance {
+    /// Builds the acceleration structure; degenerate faces and bad indices are skipped.
+    pub fn new(mesh: &Mesh) -> MeshDistance {
+        let mut tris = Vec::new();
+        let mut idx = Vec::new();
+        for f in &mesh.faces {
+            if f.iter().all(|&i| i < mesh.vertices.len()) {
+                let t = [mesh.vertices[f[0]], mesh.vertices[f[1]], mesh.vertices[f[2]]];
+                if (t[1] - t[0]).cross(&(t[2] - t[0])).norm() > 1e-14 {
+                    tris.push(t);
+                    idx.push(*f);
+                }
+            }
+        }
+        let nv = mesh.vertices.len();
+        let mut vnorm = vec![Vector3::zeros(); nv];
+        let mut enorm: BTreeMap<(usize, usize), Vector3<f64>> = BTreeMap::new();
+        let mut fnorm = Vec::with_capacity(tris.len());
+        for (t, f) in tris.iter().zip(&idx) {
+            let n = (t[1] - t[0]).cross(&(t[2] - t[0])).normalize();
+            fnorm.push(n);
+            for k in 0..3 {
+                let p = t[k];
+                let e1 = (t[(k + 1) % 3] - p).normalize();
+                let e2 = (t[(k + 2) % 3] - p).normalize();
+                let ang = e1.dot(&e2).clamp(-1.0, 1.0).acos();
+                vnorm[f[k]] += n * ang;
+                let (i, j) = (f[k], f[(k + 1) % 3]);
+                *enorm.entry((i.min(j), i.max(j))).or_insert_with(Vector3::zeros) += n;
+            }
+        }
+        let normals = idx
+            .iter()
+            .zip(&fnorm)
+            .map(|(f, n)| {
+                let e = |i: usize, j: usize| enorm.get(&(i.min(j), i.max(j))).copied().unwrap_or(*n);
+                [*n, e(f[0], f[1]), e(f[1], f[2]), e(f[2], f[0]), vnorm[f[0]], vnorm[f[1]], vnorm[f[2]]]
+            })
+            .collect();
+        let mut md = MeshDistance {
+            order: (0..tris.len()).collect(),
+            tris,
+            normals,
+            nodes: Vec::new(),
+        };
+        if !md.tris.is_empty() {
+            let n = md.tris.len();
+            md.build(0, n);
+        }
+        md
+    }
+
+    fn build(&mut self, start: usize, end: usize) -> usize {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        let mut clo = lo;
+        let mut chi = hi;
+        for &t in &self.order[start..end] {
+            let mut c = Vector3::zeros();
+            for p in &self.tris[t] {
+                lo = lo.inf(&p.coords);
+                hi = hi.sup(&p.coords);
+                c += p.coords / 3.0;
+            }
+            clo = clo.inf(&c);
+            chi = chi.sup(&c);
+        }
+        let id = self.nodes.len();
+        self.nodes.push(Node { lo, hi, a: start, b: end - start, leaf: true });
+        if end - start <= 4 {
+            return id;
+        }
+        let ext = chi - clo;
+        let axis = if ext.x >= ext.y && ext.x >= ext.z { 0 } else if ext.y >= ext.z { 1 } else { 2 };
+        let tris = &self.tris;
+        let key = |t: usize| tris[t][0][axis] + tris[t][1][axis] + tris[t][2][axis];
+        let mid = (start + end) / 2;
+        self.order[start..end].sort_by(|&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
+        let l = self.build(start, mid);
+        let r = self.build(mid, end);
+        self.nodes[id] = Node { lo, hi, a: l, b: r, leaf: false };
+        id
+    }
+
+    /// Signed distance of `p` from the surface (negative inside); +inf for an empty mesh.
+    pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
+        if self.nodes.is_empty() {
+            return f64::INFINITY;
+        }
+        let mut best = f64::INFINITY;
+        let mut best_sign = 1.0;
+        let mut stack = vec![0usize];
+        let box_d2 = |n: &Node| {
+            let mut d = 0.0;
+            for k in 0..3 {
+                let v = (n.lo[k] - p[k]).max(p[k] - n.hi[k]).max(0.0);
+                d += v * v;
+            }
+            d
+        };
+        while let Some(ni) = stack.pop() {
+            let node = &self.nodes[ni];
+            if box_d2(node) >= best {
+                continue;
+            }
+            if node.leaf {
+                for &t in &self.order[node.a..node.a + node.b] {
+                    let (c, region) = closest_on_triangle(p, &self.tris[t]);
+                    let d2 = (p - c).norm_squared();
+                    if d2 < best {
+                        best = d2;
+                        let n = self.normals[t][region];
+                        best_sign = if (p - c).dot(&n) < 0.0 { -1.0 } else { 1.0 };
+                    }
+                }
+            } else {
+                let (l, r) = (node.a, node.b);
+                let (dl, dr) = (box_d2(&self.nodes[l]), box_d2(&self.nodes[r]));
+                if dl < dr {
+                    stack.push(r);
+                    stack.push(l);
+                } else {
+                    stack.push(l);
+                    stack.push(r);
+                }
+            }
+        }
+        best_sign * best.sqrt()
+    }
+}
+
+/// Closest point on a triangle and its region: 0 face, 1..3 edges 01 12 20, 4..6 vertices
+/// (Ericson, Real-Time Collision Detection, 5.1.5).
+fn closest_on_triangle(p: &Point3<f64>, t: &[Point3<f64>; 3]) -> (Point3<f64>, usize) {
+    let (a, b, c) = (t[0], t[1], t[2]);
+    let ab = b - a;
+    let ac = c - a;
+    let ap = p - a;
+    let d1 = ab.dot(&ap);
+    let d2 = ac.dot(&ap);
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return (a, 4);
+    }
+    let bp = p - b;
+    let d3 = ab.dot(&bp);
+    let d4 = ac.dot(&bp);
+    if d3 >= 0.0 && d4 <= d3 {
+        return (b, 5);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        return (a + ab * v, 1);
+    }
+    let cp = p - c;
+    let d5 = ab.dot(&cp);
+    let d6 = ac.dot(&cp);
+    if d6 >= 0.0 && d5 <= d6 {
+        return (c, 6);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        return (a + ac * w, 3);
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        return (b + (c - b) * w, 2);
+    }
+    let denom = 1.0 / (va + vb + vc);
+    let v = vb * denom;
+    let w = vc * denom;
+    (a + ab * v + ac * w, 0)
+}
+
+const HIST_EDGES: [f64; 11] = [-2.0, -1.0, -0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5, 1.0, 2.0];
+
+fn deviation(replay: &Replay, kin: &Kinematics, mesh: &Mesh) -> Deviation {
+    let md = MeshDistance::new(mesh);
+    let mut ds: Vec<(f64, usize)> = Vec::new();
+    let mut prev_extrude = false;
+    for m in &replay.moves {
+        if m.kind == ReplayKind::Extrude {
+            if !prev_extrude && m.from_known {
+                let p = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
+                ds.push((md.signed_distance(&p), m.line));
+            }
+            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+            ds.push((md.signed_distance(&p), m.line));
+            prev_extrude = true;
+        } else if m.kind != ReplayKind::Unretract {
+            prev_extrude = false;
+        }
+    }
+    let ds: Vec<(f64, usize)> = ds.into_iter().filter(|(d, _)| d.is_finite()).collect();
+    let n = ds.len();
+    let mut histogram: Vec<Bin> = Vec::with_capacity(HIST_EDGES.len() + 1);
+    let mut prev = f64::NEG_INFINITY;
+    for &e in HIST_EDGES.iter().chain(std::iter::once(&f64::INFINITY)) {
+        let count = ds.iter().filter(|(d, _)| *d >= prev && *d < e).count();
+        histogram.push(Bin { from_mm: prev, to_mm: e, count });
+        prev = e;
+    }
+    if n == 0 {
+        return Deviation {
+            samples: 0,
+            min_mm: 0.0,
+            max_mm: 0.0,
+            mean_mm: 0.0,
+            mean_abs_mm: 0.0,
+            max_abs_mm: 0.0,
+            worst_line: 0,
+            histogram,
+        };
+    }
+    let mut worst = (0.0f64, 0usize);
+    for &(d, l) in &ds {
+        if d.abs() > worst.0 {
+            worst = (d.abs(), l);
+        }
+    }
+    Deviation {
+        samples: n,
+        min_mm: ds.iter().map(|x| x.0).fold(f64::INFINITY, f64::min),
+        max_mm: ds.iter().map(|x| x.0).fold(f64::NEG_INFINITY, f64::max),
+        mean_mm: ds.iter().map(|x| x.0).sum::<f64>() / n as f64,
+        mean_abs_mm: ds.iter().map(|x| x.0.abs()).sum::<f64>() / n as f64,
+        max_abs_mm: worst.0,
+        worst_line: worst.1,
+        histogram,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn trapezoid_formulas() {
+        // 100 mm at 100 mm/s, a = 1000: 5 mm up, 5 mm down, 90 mm cruise
+        assert_relative_eq!(trapezoid_time(100.0, 0.0, 0.0, 100.0, 1000.0), 1.1, epsilon = 1e-12);
+        // triangle: 1 mm, peak sqrt(a L)
+        let vp = (1000.0f64).sqrt();
+        assert_relative_eq!(trapezoid_time(1.0, 0.0, 0.0, 100.0, 1000.0), 2.0 * vp / 1000.0, epsilon = 1e-12);
+        // cruise only
+        assert_relative_eq!(trapezoid_time(10.0, 50.0, 50.0, 50.0, 1000.0), 0.2, epsilon = 1e-12);
+    }
+
+    #[test]
+    fn hull_distance_inside_and_out() {
+        let mut sq = vec![[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0], [0.0, 0.5]];
+        assert_eq!(hull_distance(&mut sq), 0.0);
+        let mut off = vec![[2.0, -1.0], [3.0, -1.0], [3.0, 1.0], [2.0, 1.0]];
+        assert_relative_eq!(hull_distance(&mut off), 2.0, epsilon = 1e-12);
+    }
+
+    fn cube() -> Mesh {
+        // unit cube [0,2]^3, outward
+        let v = |x: f64, y: f64, z: f64| Point3::new(x, y, z);
+        let vertices = vec![
+            v(0., 0., 0.), v(2., 0., 0.), v(2., 2., 0.), v(0., 2., 0.),
+            v(0., 0., 2.), v(2., 0., 2.), v(2., 2., 2.), v(0., 2., 2.),
+        ];
+        let faces = vec![
+            [0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
+            [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7],
+        ];
+        Mesh { vertices, faces }
+    }
+
+    #[test]
+    fn signed_distance_to_a_cube() {
+        let md = MeshDistance::new(&cube());
+        assert_relative_eq!(md.signed_distance(&Point3::new(1.0, 1.0, 1.0)), -1.0, epsilon = 1e-12);
+        assert_relative_eq!(md.signed_distance(&Point3::new(1.0, 1.0, 3.5)), 1.5, epsilon = 1e-12);
+        assert_relative_eq!(md.signed_distance(&Point3::new(1.0, 0.5, 1.8)), -0.2, epsilon = 1e-12);
+        // off an edge and a corner: pseudo-normals give the right sign
+        assert_relative_eq!(md.signed_distance(&Point3::new(3.0, 1.0, 3.0)), 2f64.sqrt(), epsilon = 1e-12);
+        assert_relative_eq!(md.signed_distance(&Point3::new(-1.0, -1.0, -1.0)), 3f64.sqrt(), epsilon = 1e-12);
+    }
+}
