@@ -1,0 +1,388 @@
+//! `pipeslice check` on hand-made programs: faults are caught at the right line, a clean
+//! synthetic program is clean, the time estimate matches a hand calculation.
+
+use nalgebra::Point3;
+use pipeslice::check::{check, check_with, trapezoid_time, CheckOptions, CheckReport, FindingKind, SyntheticPipe};
+use pipeslice::mesh::Mesh;
+use pipeslice::profile::Profile;
+
+/// The default profile with a table no wider than the test pipe (the default 100 mm table
+/// reaches the heater block and carriage when the table is tilted to 90°).
+fn profile() -> Profile {
+    let mut p = Profile::embedded_default();
+    p.table.diameter = 24.0;
+    p
+}
+
+fn pipe() -> SyntheticPipe {
+    SyntheticPipe {
+        radius: 10.0,
+        height: 12.0,
+        support_perimeters: 2,
+        axial_layers: 1,
+        axial_start: 2.0,
+        segment: 1.0,
+    }
+}
+
+/// 1-based number of the first line containing `pat`.
+fn line_of(g: &str, pat: &str) -> usize {
+    g.lines().position(|l| l.contains(pat)).unwrap() + 1
+}
+
+/// Inserts `new` after line `after` (1-based); returns the text and the new line's number.
+fn insert_after(g: &str, after: usize, new: &str) -> (String, usize) {
+    let mut lines: Vec<&str> = g.lines().collect();
+    lines.insert(after, new);
+    (lines.join("\n") + "\n", after + 1)
+}
+
+fn first_line(r: &CheckReport, kind: FindingKind) -> Option<usize> {
+    r.violations.iter().filter(|f| f.kind == kind).map(|f| f.line).min()
+}
+
+fn first_violation(r: &CheckReport) -> Option<usize> {
+    r.violations.iter().map(|f| f.line).min()
+}
+
+#[test]
+fn clean_synthetic_program_is_clean() {
+    let p = profile();
+    let sp = pipe();
+    let g = sp.program(&p);
+    let r = check(&g, &p, None);
+    assert!(r.is_clean(), "{}", r.to_table());
+    assert!(r.stats.bead_samples > 1000);
+    // Filament: support perimeters (polygons of 1 mm chords, ≈ 2πr) and axial paths.
+    let w = p.process.path_width;
+    let area = p.filament_area();
+    let layers = (sp.height / p.process.support_layer_height).round();
+    let support: f64 = [sp.radius - 0.5 * w, sp.radius - 1.5 * w]
+        .iter()
+        .map(|r| std::f64::consts::TAU * r)
+        .sum::<f64>()
+        * layers
+        * w
+        * p.process.support_layer_height
+        / area;
+    let rr = sp.radius + p.process.layer_height;
+    let n_paths = (std::f64::consts::TAU * rr / w).floor();
+    let axial = n_paths * (sp.height - sp.axial_start) * w * p.process.layer_height / area;
+    let expect = support + axial;
+    assert!(
+        (r.stats.filament_mm - expect).abs() < 0.005 * expect,
+        "filament {} vs {}",
+        r.stats.filament_mm,
+        expect
+    );
+    let expect_g = expect * area / 1000.0 * p.filament.density;
+    assert!((r.stats.filament_g - expect_g).abs() < 0.005 * expect_g);
+    // the JSON is valid and deterministic
+    let j = r.to_json();
+    let v: serde_json::Value = serde_json::from_str(&j).unwrap();
+    assert_eq!(v["violations"].as_array().unwrap().len(), 0);
+    assert_eq!(j, check(&g, &p, None).to_json());
+}
+
+#[test]
+fn default_table_is_reported_against_the_tilted_head() {
+    // With the 100 mm table of the default profile, the tilted table reaches the head.
+    let p = Profile::embedded_default();
+    let g = pipe().program(&p);
+    let r = check(&g, &p, None);
+    assert!(first_line(&r, FindingKind::TableCollision).is_some(), "{}", r.to_table());
+}
+
+#[test]
+fn move_past_a_limit() {
+    let p = profile();
+    let g = pipe().program(&p);
+    let at = line_of(&g, ";PHASE:axial");
+    let (g, bad) = insert_after(&g, at, "G0 X250 F3000");
+    let r = check(&g, &p, None);
+    assert_eq!(first_line(&r, FindingKind::Limit), Some(bad), "{}", r.to_table());
+    assert_eq!(first_violation(&r), Some(bad));
+    let f = r.violations.iter().find(|f| f.kind == FindingKind::Limit).unwrap();
+    assert!(f.message.contains("X = 250.000"), "{}", f.message);
+}
+
+#[test]
+fn bounded_c_limit() {
+    let mut p = profile();
+    p.limits.c = Some([-30.0, 30.0]);
+    let g = pipe().program(&p);
+    let r = check(&g, &p, None);
+    let first_big_c = g
+        .lines()
+        .position(|l| {
+            l.split_whitespace()
+                .find_map(|w| w.strip_prefix('C'))
+                .and_then(|v| v.parse::<f64>().ok())
+                .is_some_and(|c| c.abs() > 30.0)
+        })
+        .unwrap()
+        + 1;
+    assert_eq!(first_line(&r, FindingKind::Limit), Some(first_big_c));
+}
+
+#[test]
+fn nozzle_driven_down_into_the_support_tube() {
+    let p = profile();
+    let sp = pipe();
+    let g = sp.program(&p);
+    // after the last support layer the writer lifts to top + clearance; go 2 mm below the top
+    let at = line_of(&g, ";PHASE:axial") - 2;
+    let z_top = p.kinematics.pivot[2] + sp.height;
+    let (g, bad) = insert_after(&g, at, &format!("G0 Z{:.3} F600", z_top - 2.0));
+    let r = check(&g, &p, None);
+    assert_eq!(first_violation(&r), Some(bad), "{}", r.to_table());
+    assert_eq!(first_line(&r, FindingKind::Collision), Some(bad));
+    let f = r.violations.iter().find(|f| f.kind == FindingKind::Collision).unwrap();
+    assert!(f.message.contains("nozzle cone"), "{}", f.message);
+}
+
+#[test]
+fn nozzle_lowered_onto_the_layer_just_printed_is_fine_but_one_mm_lower_is_not() {
+    let p = profile();
+    let sp = pipe();
+    let g = sp.program(&p);
+    let at = line_of(&g, ";PHASE:axial") - 2;
+    let z_top = p.kinematics.pivot[2] + sp.height;
+    // back down exactly onto the top layer: touching by design
+    let (g1, _) = insert_after(&g, at, &format!("G0 Z{z_top:.3} F600"));
+    assert!(check(&g1, &p, None).is_clean());
+    let (g2, bad) = insert_after(&g, at, &format!("G0 Z{:.3} F600", z_top - 1.0));
+    assert_eq!(first_line(&check(&g2, &p, None), FindingKind::Collision), Some(bad));
+}
+
+#[test]
+fn nozzle_into_the_table() {
+    let p = profile();
+    let g = pipe().program(&p);
+    let at = line_of(&g, ";PHASE:support");
+    let pv = p.kinematics.pivot;
+    let (g, bad) = insert_after(&g, at, &format!("G0 X{:.3} Y{:.3} Z{:.3} F3000", pv[0] + 5.0, pv[1], pv[2] - 1.0));
+    let r = check(&g, &p, None);
+    assert_eq!(first_violation(&r), Some(bad), "{}", r.to_table());
+    assert_eq!(first_line(&r, FindingKind::TableCollision), Some(bad));
+}
+
+#[test]
+fn nan_and_bad_words() {
+    let p = profile();
+    let g = pipe().program(&p);
+    let at = line_of(&g, ";LAYER:support 3") + 3;
+    let mut lines: Vec<String> = g.lines().map(String::from).collect();
+    assert!(lines[at - 1].starts_with("G1 X"), "{}", lines[at - 1]);
+    lines[at - 1] = "G1 XNaN Y100 E0.1 F1200".to_string();
+    lines[at + 1] = lines[at + 1].replace("G1 X", "G1 B1 X");
+    let g = lines.join("\n");
+    let r = check(&g, &p, None);
+    let parse: Vec<usize> = r.violations.iter().filter(|f| f.kind == FindingKind::Parse).map(|f| f.line).collect();
+    assert_eq!(parse, vec![at, at + 2], "{}", r.to_table());
+    assert!(r.violations[0].message.contains("NaN"), "{}", r.violations[0].message);
+}
+
+#[test]
+fn absolute_e_values_under_m83() {
+    // Without retraction, rewrite every E as the running total while keeping M83.
+    let mut p = profile();
+    p.retraction.length = 0.0;
+    let g = pipe().program(&p);
+    let bead_per_mm = p.process.path_width * p.process.layer_height.max(p.process.support_layer_height) / p.filament_area();
+    let mut total = 0.0;
+    let mut expect = None;
+    let mut out = Vec::new();
+    let mut pos = (0.0f64, 0.0f64, 0.0f64);
+    for (i, l) in g.lines().enumerate() {
+        let get = |c: char| l.split_whitespace().find_map(|w| w.strip_prefix(c)).and_then(|v| v.parse::<f64>().ok());
+        let new_pos = (get('X').unwrap_or(pos.0), get('Y').unwrap_or(pos.1), get('Z').unwrap_or(pos.2));
+        let len = ((new_pos.0 - pos.0).powi(2) + (new_pos.1 - pos.1).powi(2) + (new_pos.2 - pos.2).powi(2)).sqrt();
+        if l.starts_with("G0") || l.starts_with("G1") {
+            pos = new_pos;
+        }
+        match get('E') {
+            Some(e) if l.starts_with("G1") => {
+                total += e;
+                if expect.is_none() && total > 5.0 * bead_per_mm * len + 2.0 {
+                    expect = Some(i + 1);
+                }
+                let w = l.split_whitespace().find(|w| w.starts_with('E')).unwrap();
+                out.push(l.replace(w, &format!("E{total:.5}")));
+            }
+            _ => out.push(l.to_string()),
+        }
+    }
+    let g = out.join("\n");
+    let r = check(&g, &p, None);
+    assert!(expect.is_some());
+    assert_eq!(first_line(&r, FindingKind::ModeSlip), expect, "{}", r.to_table());
+    assert_eq!(first_violation(&r), expect);
+}
+
+#[test]
+fn e_jump_and_missing_g92_under_m82() {
+    let p = profile();
+    let base = "G21\nG90\nM82\nG28\nG0 X110 Y100 Z60 F3000\nG92 E0\nG1 X111 E0.03 F1200\nG1 X112 E0.06\nG1 X113 E153.2\nG1 X114 E153.23\nG1 X115 E0.5\n";
+    let r = check(base, &p, None);
+    let slips: Vec<usize> = r.violations.iter().filter(|f| f.kind == FindingKind::ModeSlip).map(|f| f.line).collect();
+    assert_eq!(slips, vec![9, 11], "{}", r.to_table());
+}
+
+#[test]
+fn g91_left_on() {
+    let p = profile();
+    let g = pipe().program(&p);
+    let at = line_of(&g, ";PHASE:axial") - 2;
+    let (g, _) = insert_after(&g, at, "G91");
+    let (g, lift) = insert_after(&g, at + 1, "G0 Z5 F600");
+    let r = check(&g, &p, None);
+    let first = first_violation(&r).unwrap();
+    assert!(first > lift, "the relative lift itself is fine");
+    let f = r.violations.iter().find(|f| f.kind == FindingKind::Limit).unwrap();
+    assert!(f.message.contains(&format!("G91 (relative positions) is in force since line {}", at + 1)), "{}", f.message);
+}
+
+#[test]
+fn extrusion_during_a_c_turn() {
+    let p = profile();
+    let g = pipe().program(&p);
+    let at = line_of(&g, ";PATH:1 5");
+    let (g, bad) = insert_after(&g, at, "G1 C3 E0.5 F600");
+    let r = check(&g, &p, None);
+    assert_eq!(first_violation(&r), Some(bad), "{}", r.to_table());
+    assert_eq!(first_line(&r, FindingKind::ExtrudeWhileTurning), Some(bad));
+}
+
+#[test]
+fn time_estimate_matches_the_trapezoid_formulas() {
+    let p = profile();
+    let g = "G21\nG90\nM83\nG28\nG0 X10 Y100 Z10 F6000\n\
+             G1 X110 F6000\nG1 X10\nG4 P0\nG1 Z20 F1200\nG4 P500\nG0 A90 F3600\nG4 P0\n\
+             G1 X60 F6000\nG1 X110\nG4 P0\nG1 X120 Z30 F6000\nG4 P0\nG1 Y101 F6000\nG4 P0\nG1 E-1 F1800\n";
+    let [fx, _, fz, fa, _, fe] = p.machine.max_feed;
+    let [ax, _, az, aa, _, ae] = p.machine.max_accel;
+    // independent trapezoid: rest to rest
+    let trap = |l: f64, v: f64, a: f64| {
+        let d = v * v / a;
+        if d <= l {
+            2.0 * v / a + (l - d) / v
+        } else {
+            2.0 * (a * l).sqrt() / a
+        }
+    };
+    let mut expect = 0.0;
+    expect += 2.0 * trap(100.0, (100.0f64).min(fx), ax); // out and back (reversal: stop)
+    expect += trap(10.0, (20.0f64).min(fz), az); // Z at the Z feed limit
+    expect += 0.5; // G4 P500
+    expect += trap(90.0, (60.0f64).min(fa), aa); // A in deg/s
+    expect += trap(100.0, 100.0, ax); // two collinear 50 mm moves = one 100 mm trapezoid
+    // diagonal X+Z: the Z axis limits both speed and acceleration
+    let l = 200f64.sqrt();
+    let v = (100.0f64).min(fz * l / 10.0).min(fx * l / 10.0);
+    let a = (ax * l / 10.0).min(az * l / 10.0);
+    expect += trap(l, v, a);
+    expect += trap(1.0, 100.0, ax); // 1 mm Y: a triangle
+    expect += trap(1.0, (30.0f64).min(fe), ae); // retraction at the E feed limit
+    let r = check_with(g, &p, None, &CheckOptions { collisions: false, ..CheckOptions::default() });
+    let t = r.stats.time_s;
+    assert!((t - expect).abs() < 0.05 * expect, "estimate {t} s vs hand {expect} s");
+    // and in fact exactly, since every junction here is a stop or straight
+    assert!((t - expect).abs() < 1e-9, "estimate {t} s vs hand {expect} s");
+    assert!((trapezoid_time(100.0, 0.0, 0.0, 100.0, 1000.0) - 1.1).abs() < 1e-12);
+}
+
+#[test]
+fn junction_deviation_lets_a_polygon_flow() {
+    // A 64-gon of radius 20 at 50 mm/s: near-straight junctions keep the speed, so the time is
+    // close to perimeter / speed, and clearly below the stop-at-every-corner time.
+    let p = profile();
+    let mut g = String::from("G21\nG90\nM83\nG28\nG0 X120 Y100 Z60 F3000\n");
+    let n = 64;
+    let mut per = 0.0;
+    let mut prev = (120.0f64, 100.0f64);
+    for i in 1..=n {
+        let t = std::f64::consts::TAU * i as f64 / n as f64;
+        let q = (100.0 + 20.0 * t.cos(), 100.0 + 20.0 * t.sin());
+        per += ((q.0 - prev.0).powi(2) + (q.1 - prev.1).powi(2)).sqrt();
+        prev = q;
+        g.push_str(&format!("G1 X{:.4} Y{:.4} F3000\n", q.0, q.1));
+    }
+    let r = check_with(&g, &p, None, &CheckOptions { collisions: false, ..CheckOptions::default() });
+    let t = r.stats.time_s;
+    let ideal = per / 50.0;
+    let seg = per / n as f64;
+    // rest to rest on every 1.96 mm side: a triangle of peak sqrt(a·L)
+    let stop_every = n as f64 * 2.0 * (1000.0 * seg).sqrt() / 1000.0;
+    assert!(t > ideal && t < ideal * 1.05, "{t} vs ideal {ideal}");
+    assert!(t < stop_every * 0.9, "{t} vs {stop_every}");
+}
+
+/// A closed tube mesh (outward normals).
+fn tube(r_out: f64, r_in: f64, h: f64, n: usize) -> Mesh {
+    let mut vertices = Vec::new();
+    for (r, z) in [(r_out, 0.0), (r_out, h), (r_in, 0.0), (r_in, h)] {
+        for i in 0..n {
+            let t = std::f64::consts::TAU * i as f64 / n as f64;
+            vertices.push(Point3::new(r * t.cos(), r * t.sin(), z));
+        }
+    }
+    let (ob, ot, ib, it) = (0, n, 2 * n, 3 * n);
+    let mut faces = Vec::new();
+    for i in 0..n {
+        let j = (i + 1) % n;
+        faces.push([ob + i, ob + j, ot + j]);
+        faces.push([ob + i, ot + j, ot + i]);
+        faces.push([ib + i, it + j, ib + j]);
+        faces.push([ib + i, it + i, it + j]);
+        faces.push([ot + i, ot + j, it + j]);
+        faces.push([ot + i, it + j, it + i]);
+        faces.push([ob + i, ib + j, ob + j]);
+        faces.push([ob + i, ib + i, ib + j]);
+    }
+    Mesh { vertices, faces }
+}
+
+#[test]
+fn distance_of_the_support_tips_from_the_tube_model() {
+    let p = profile();
+    let sp = SyntheticPipe { axial_layers: 0, ..pipe() };
+    let g = sp.program(&p);
+    let w = p.process.path_width;
+    let model = tube(sp.radius, sp.radius - 2.0 * w, sp.height, 720);
+    let r = check_with(&g, &p, Some(&model), &CheckOptions { collisions: false, ..CheckOptions::default() });
+    let d = r.deviation.unwrap();
+    assert!(d.samples > 1000);
+    // every tip is half a bead inside the wall, the top layer's on the top face
+    assert!(d.min_mm > -0.5 * w - 1e-3 && d.min_mm < -0.5 * w + 1e-3, "{d:?}");
+    assert!(d.max_mm.abs() < 1e-3, "{d:?}");
+    let half_bead: usize = d.histogram.iter().filter(|b| b.from_mm >= -0.5 && b.to_mm <= -0.1).map(|b| b.count).sum();
+    assert!(half_bead as f64 >= 0.9 * d.samples as f64, "{d:?}");
+    assert!(d.mean_mm < 0.0 && d.mean_mm > -0.5 * w - 1e-3);
+}
+
+/// `cargo test --release --test check -- --ignored --nocapture speed`: a ~100k-line program.
+#[test]
+#[ignore]
+fn speed_on_a_100k_line_program() {
+    let p = profile();
+    let sp = SyntheticPipe {
+        radius: 10.0,
+        height: 60.0,
+        support_perimeters: 3,
+        axial_layers: 3,
+        axial_start: 2.0,
+        segment: 1.0,
+    };
+    let g = sp.program(&p);
+    let t0 = std::time::Instant::now();
+    let r = check(&g, &p, None);
+    let dt = t0.elapsed().as_secs_f64();
+    println!("{}", r.to_table());
+    println!("{} lines checked in {dt:.2} s", g.lines().count());
+    let d = Profile::embedded_default();
+    let t0 = std::time::Instant::now();
+    let r = check(&g, &d, None);
+    println!("{}", r.to_table());
+    println!("default profile: {:.2} s", t0.elapsed().as_secs_f64());
+}
