@@ -1,0 +1,99 @@
+//! `pipeslice preview`: PNG and SVG pictures with both panels, deterministic.
+
+use pipeslice::check::SyntheticPipe;
+use pipeslice::preview::{render, PhaseFilter, PreviewError, PreviewOptions, View};
+use pipeslice::profile::Profile;
+
+fn program() -> (String, Profile) {
+    let mut p = Profile::embedded_default();
+    p.table.diameter = 24.0;
+    let sp = SyntheticPipe { radius: 10.0, height: 12.0, axial_layers: 3, ..SyntheticPipe::default() };
+    (sp.program(&p), p)
+}
+
+/// Counts pixels that differ from white in the columns [x0, x1), skipping the frame and titles.
+fn ink(png: &[u8], x0: u32, x1: u32) -> (usize, u32, u32) {
+    let pm = tiny_skia::Pixmap::decode_png(png).unwrap();
+    let (w, h) = (pm.width(), pm.height());
+    let mut n = 0;
+    for y in 160..h - 100 {
+        for x in x0.max(12)..x1.min(w - 12) {
+            let c = pm.pixel(x, y).unwrap();
+            if c.red() < 240 || c.green() < 240 || c.blue() < 240 {
+                n += 1;
+            }
+        }
+    }
+    (n, w, h)
+}
+
+#[test]
+fn png_has_both_panels_and_is_deterministic() {
+    let (g, p) = program();
+    let pic = render(&g, &p, &PreviewOptions::default()).unwrap();
+    let a = pic.png_bytes().unwrap();
+    let b = render(&g, &p, &PreviewOptions::default()).unwrap().png_bytes().unwrap();
+    assert_eq!(a, b, "same bytes twice");
+    assert_eq!(&a[1..4], b"PNG");
+    let (left, w, h) = ink(&a, 0, 800);
+    let (right, _, _) = ink(&a, 800, 1600);
+    assert_eq!((w, h), (1600, 800));
+    assert!(left > 5000, "part panel drawn: {left}");
+    assert!(right > 2000, "machine panel drawn: {right}");
+    if let Ok(dir) = std::env::var("PIPESLICE_PREVIEW_DIR") {
+        std::fs::write(format!("{dir}/preview-iso.png"), &a).unwrap();
+    }
+}
+
+#[test]
+fn svg_has_both_panels_and_is_deterministic() {
+    let (g, p) = program();
+    let s = render(&g, &p, &PreviewOptions::default()).unwrap().svg_string();
+    assert_eq!(s, render(&g, &p, &PreviewOptions::default()).unwrap().svg_string());
+    assert!(s.starts_with("<svg"));
+    assert!(s.trim_end().ends_with("</svg>"));
+    assert!(s.contains("<title>PART FRAME - WHAT GETS BUILT</title>"));
+    assert!(s.contains("<title>MACHINE FRAME - WHAT THE NOZZLE DOES</title>"));
+    // bead polylines in both halves
+    let mut halves = [0usize; 2];
+    for l in s.lines().filter(|l| l.starts_with("<polyline") && l.contains("stroke-width=\"1.4\"")) {
+        let pts = l.split("points=\"").nth(1).unwrap();
+        let x: f32 = pts.split(',').next().unwrap().parse().unwrap();
+        halves[(x >= 800.0) as usize] += 1;
+    }
+    assert!(halves[0] > 10 && halves[1] > 10, "{halves:?}");
+}
+
+#[test]
+fn views_and_phases() {
+    let (g, p) = program();
+    let mut seen = Vec::new();
+    for view in [View::Iso, View::Front, View::Top, View::Side] {
+        for phase in [PhaseFilter::Support, PhaseFilter::Axial, PhaseFilter::All] {
+            let o = PreviewOptions { width: 800, height: 400, view, phase, travels: false };
+            let png = render(&g, &p, &o).unwrap().png_bytes().unwrap();
+            let (l, _, _) = ink(&png, 0, 400);
+            assert!(l > 100, "{view:?} {phase:?}");
+            seen.push(png);
+        }
+    }
+    // different views and phases give different pictures
+    for i in 0..seen.len() {
+        for j in i + 1..seen.len() {
+            assert_ne!(seen[i], seen[j], "{i} {j}");
+        }
+    }
+    if let Ok(dir) = std::env::var("PIPESLICE_PREVIEW_DIR") {
+        let o = PreviewOptions { view: View::Front, ..PreviewOptions::default() };
+        std::fs::write(format!("{dir}/preview-front.png"), render(&g, &p, &o).unwrap().png_bytes().unwrap()).unwrap();
+    }
+}
+
+#[test]
+fn errors() {
+    let (_, p) = program();
+    assert!(matches!(render("G28\nG0 X1\n", &p, &PreviewOptions::default()), Err(PreviewError::Empty(_))));
+    let o = PreviewOptions { width: 10, ..PreviewOptions::default() };
+    let (g, _) = program();
+    assert!(matches!(render(&g, &p, &o), Err(PreviewError::Size(10, 800))));
+}
