@@ -660,12 +660,22 @@ fn support_layers(
             }
         }
         if loops.is_empty() {
-            return Err(SlicingError::Support {
-                z_mm: z_top,
-                reason: format!(
-                    "the support wall ({support_thickness:.3} mm) is too thin for a bead of {bead:.3} mm"
-                ),
-            });
+            // The slice is thinner than a bead: only at an oblique end face, where the support's
+            // section shrinks as z rises, so nothing above is printable either.
+            if index == 0 {
+                return Err(SlicingError::Support {
+                    z_mm: z_top,
+                    reason: format!(
+                        "the support wall ({support_thickness:.3} mm) is too thin for a bead of {bead:.3} mm"
+                    ),
+                });
+            }
+            warnings.push(format!(
+                "the support tube's top {:.2} mm (above z = {:.2} mm, at an oblique end face) is thinner than a bead and is not printed",
+                zmax - (z_top - hs),
+                z_top - hs
+            ));
+            break;
         }
         // print order: as produced (outermost erosion first); start each loop near the nozzle
         let mut ordered = Vec::with_capacity(loops.len());
