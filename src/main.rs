@@ -163,7 +163,9 @@ fn options(model: &Path, common: &ModelArgs) -> Result<SliceOptions> {
 }
 
 /// A progress reporter on stderr: an indicatif spinner when stderr is a terminal.
-fn progress_reporter(quiet: bool) -> Box<dyn FnMut(&str, f64)> {
+type Progress = Box<dyn FnMut(&str, f64)>;
+
+fn progress_reporter(quiet: bool) -> Progress {
     if quiet || !std::io::stderr().is_terminal() {
         return Box::new(|_, _| {});
     }
@@ -184,7 +186,8 @@ fn progress_reporter(quiet: bool) -> Box<dyn FnMut(&str, f64)> {
 }
 
 fn open_model(path: &Path) -> Result<std::io::BufReader<std::fs::File>> {
-    let f = std::fs::File::open(path).with_context(|| format!("cannot open the model {}", path.display()))?;
+    let f = std::fs::File::open(path)
+        .with_context(|| format!("cannot open the model {}", path.display()))?;
     Ok(std::io::BufReader::new(f))
 }
 
@@ -199,7 +202,13 @@ fn compute(model: &Path, common: &ModelArgs) -> Result<(Profile, SliceResult)> {
     Ok((profile, result))
 }
 
-fn run_slice(model: &Path, output: &Path, common: &ModelArgs, preview: Option<&Path>, force: bool) -> Result<()> {
+fn run_slice(
+    model: &Path,
+    output: &Path,
+    common: &ModelArgs,
+    preview: Option<&Path>,
+    force: bool,
+) -> Result<()> {
     refuse_overwriting_input(model, output)?;
     let (profile, result) = compute(model, common)?;
     let _ = force;

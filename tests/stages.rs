@@ -11,7 +11,9 @@ use pipeslice::slicing::{plan, PipeModel, SliceParams};
 fn exact_model(spec: &PipeSpec) -> PipeModel {
     let len = spec.centreline.length();
     let n = (len / 0.5).ceil() as usize;
-    let pts: Vec<Point3<f64>> = (0..=n).map(|i| spec.centreline.point(len * i as f64 / n as f64)).collect();
+    let pts: Vec<Point3<f64>> = (0..=n)
+        .map(|i| spec.centreline.point(len * i as f64 / n as f64))
+        .collect();
     let ends = EndConstraints {
         start: Point3::origin(),
         start_dir: Vector3::z_axis(),
@@ -37,8 +39,11 @@ fn axial_tips_lie_on_their_offset_surfaces_and_normals_point_up() {
     let params = SliceParams::from_profile(&profile);
     let kin = Kinematics::from_config(&profile.kinematics);
     for spec in paper_fixtures() {
+        let t0 = std::time::Instant::now();
         let model = exact_model(&spec);
+        let t1 = std::time::Instant::now();
         let tp = plan(&model, &params).unwrap();
+        let t2 = std::time::Instant::now();
         // equal arc-length stations (eq. 3)
         let sm = tp.slice_spacing;
         assert!((sm - profile.process.slice_spacing).abs() < 0.5 * profile.process.slice_spacing);
@@ -67,13 +72,29 @@ fn axial_tips_lie_on_their_offset_surfaces_and_normals_point_up() {
                 let a = layer.paths[j].points[0].tip;
                 let b = layer.paths[(j + 1) % n].points[0].tip;
                 let d = (b - a).norm();
-                assert!((d - layer.spacing).abs() < 0.02 * layer.spacing, "{}: {d}", spec.name);
+                assert!(
+                    (d - layer.spacing).abs() < 0.02 * layer.spacing,
+                    "{}: {d}",
+                    spec.name
+                );
             }
         }
         assert!(worst < 0.01, "{}: tip error {worst}", spec.name);
         // machine program: every path's first extrusion at the C that turns the normal up
-        let (prog, stats) = build_program(&tp, &spec.mesh(), &profile).unwrap();
-        assert_eq!(stats.axial_paths, tp.axial.iter().map(|l| l.paths.len()).sum::<usize>());
+        let mesh = spec.mesh();
+        let t3 = std::time::Instant::now();
+        let (prog, stats) = build_program(&tp, &mesh, &profile).unwrap();
+        eprintln!(
+            "{}: fit {:.3} s, plan {:.3} s, program {:.3} s, tip error {worst:.5} mm",
+            spec.name,
+            (t1 - t0).as_secs_f64(),
+            (t2 - t1).as_secs_f64(),
+            t3.elapsed().as_secs_f64()
+        );
+        assert_eq!(
+            stats.axial_paths,
+            tp.axial.iter().map(|l| l.paths.len()).sum::<usize>()
+        );
         let mut path_starts = 0;
         for item in &prog.items {
             if let Item::Move(m) = item {

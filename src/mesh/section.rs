@@ -51,7 +51,11 @@ impl SectionLoop {
             area += w;
         }
         if area.abs() < 1e-300 {
-            let mean = self.points.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / n as f64;
+            let mean = self
+                .points
+                .iter()
+                .fold(Vector3::zeros(), |s, p| s + p.coords)
+                / n as f64;
             return Point3::from(mean);
         }
         o + acc / area
@@ -68,6 +72,9 @@ impl SectionLoop {
     }
 }
 
+/// An undirected edge, as its two vertex indices in increasing order.
+type EdgeKey = (usize, usize);
+
 /// Cuts `mesh` with the plane through `origin` with normal `normal`.
 ///
 /// Loops come out in a deterministic order (by their first edge).
@@ -83,7 +90,7 @@ pub fn plane_section(
         .collect();
     let above = |i: usize| sd[i] >= 0.0;
     // segment start-edge -> (end-edge, start point)
-    let mut next: BTreeMap<(usize, usize), ((usize, usize), Point3<f64>)> = BTreeMap::new();
+    let mut next: BTreeMap<EdgeKey, (EdgeKey, Point3<f64>)> = BTreeMap::new();
     let crossing = |a: usize, b: usize| -> Point3<f64> {
         let (da, db) = (sd[a], sd[b]);
         let t = da / (da - db);
@@ -121,7 +128,8 @@ pub fn plane_section(
     }
     // Chain. Start open chains at edges that are nobody's end.
     let ends: std::collections::BTreeSet<(usize, usize)> = next.values().map(|(e, _)| *e).collect();
-    let mut starts: Vec<(usize, usize)> = next.keys().filter(|k| !ends.contains(k)).copied().collect();
+    let mut starts: Vec<(usize, usize)> =
+        next.keys().filter(|k| !ends.contains(k)).copied().collect();
     let mut loops = Vec::new();
     let mut used = std::collections::BTreeSet::new();
     let open_count = starts.len();
@@ -149,7 +157,10 @@ pub fn plane_section(
             closed = false;
         }
         if pts.len() >= 2 {
-            loops.push(SectionLoop { points: pts, closed });
+            loops.push(SectionLoop {
+                points: pts,
+                closed,
+            });
         }
     }
     loops
