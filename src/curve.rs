@@ -109,29 +109,44 @@ const WG: [f64; 4] = [
     0.417_959_183_673_469_4,
 ];
 
-/// G7K15 on one interval: (Kronrod value, |K − G| error estimate, ∫|f| estimate).
+/// G7K15 on one interval: (Kronrod value, error estimate, ∫|f| estimate). The error estimate
+/// is QUADPACK's: |K15 − G7| scaled by (200·|K15 − G7| / ∫|f − mean|)^1.5, which tracks the
+/// true error of the Kronrod value for smooth integrands far better than |K15 − G7| itself.
 fn gk15(f: &impl Fn(f64) -> f64, a: f64, b: f64) -> (f64, f64, f64) {
     let c = 0.5 * (a + b);
     let h = 0.5 * (b - a);
     let fc = f(c);
+    let mut fv = [(0.0, 0.0); 7];
     let mut k = WGK[7] * fc;
     let mut g = WG[3] * fc;
     let mut abs = WGK[7] * fc.abs();
-    for j in 0..7 {
+    for (j, v) in fv.iter_mut().enumerate() {
         let x = h * XGK[j];
         let (f1, f2) = (f(c - x), f(c + x));
+        *v = (f1, f2);
         k += WGK[j] * (f1 + f2);
         abs += WGK[j] * (f1.abs() + f2.abs());
         if j % 2 == 1 {
             g += WG[j / 2] * (f1 + f2);
         }
     }
-    (k * h, ((k - g) * h).abs(), abs * h.abs())
+    let mean = 0.5 * k;
+    let mut asc = WGK[7] * (fc - mean).abs();
+    for (j, (f1, f2)) in fv.iter().enumerate() {
+        asc += WGK[j] * ((f1 - mean).abs() + (f2 - mean).abs());
+    }
+    let asc = asc * h.abs();
+    let mut err = ((k - g) * h).abs();
+    if asc != 0.0 && err != 0.0 {
+        err = asc * (200.0 * err / asc).powf(1.5).min(1.0);
+    }
+    (k * h, err, abs * h.abs())
 }
 
-/// ∫_a^b f by adaptive Gauss–Kronrod (G7K15) bisection: an interval is accepted when its
-/// |K15 − G7| estimate is below `rel_tol` (at least 1e-15) times the estimated ∫|f|, prorated by
-/// its width. Deterministic (fixed subdivision order); depth limited to 50 bisections.
+/// ∫_a^b f by adaptive Gauss–Kronrod (G7K15) bisection: an interval is accepted when its error
+/// estimate (QUADPACK's) is below `rel_tol` (at least 1e-15) times the estimated ∫|f| over
+/// [a, b], prorated by its width. Deterministic (fixed subdivision order); depth limited to 50
+/// bisections.
 pub fn integrate(f: impl Fn(f64) -> f64, a: f64, b: f64, rel_tol: f64) -> f64 {
     if a == b || !a.is_finite() || !b.is_finite() {
         return 0.0;
@@ -199,7 +214,7 @@ pub fn solve_monotone(
         }
         let d = df(x);
         let mut next = x - g / d;
-        if !(next > lo && next < hi) || !next.is_finite() {
+        if !(next > lo && next < hi && next.is_finite()) {
             next = 0.5 * (lo + hi);
         }
         if next == x || hi - lo <= f64::EPSILON * hi.abs().max(lo.abs()) {
@@ -440,7 +455,8 @@ pub const MAX_SEGMENTS: usize = 512;
 /// directions, Newton reparameterization (up to 20 rounds), and a split at the worst point with
 /// a G1 joint whose tangent is estimated from the data (a local quadratic least-squares fit over
 /// ±3 neighbours). S(0) = `ends.start`, S(1) = `ends.end` and the end tangent directions are
-/// exact (the end points are added to the data; repeated points are dropped). Splits until every
+/// exact (the end points are added to the data; repeated points are dropped; points listed top
+/// to bottom, i.e. whose first point is nearer `ends.end`, are reversed). Splits until every
 /// point lies within `tol` of the curve, at most [`MAX_SEGMENTS`] segments.
 pub fn fit_skeleton(
     points: &[Point3<f64>],
@@ -470,6 +486,15 @@ pub fn fit_skeleton(
             need: 2,
         });
     }
+    // Points listed top to bottom are taken in reverse.
+    let reversed: Vec<Point3<f64>>;
+    let points = if (points[0] - ends.start).norm() > (points[points.len() - 1] - ends.start).norm()
+    {
+        reversed = points.iter().rev().copied().collect();
+        &reversed[..]
+    } else {
+        points
+    };
     // Data: start, the points, end; drop repeats (closer than 1e-9 of the extent).
     let extent = points
         .iter()
@@ -691,6 +716,12 @@ pub struct ClosedCurve {
     pub b: Vec<f64>,
 }
 
+/// Most harmonics [`fit_contour`] uses (besides the n/3 limit), to bound the fitting cost.
+pub const MAX_HARMONICS: usize = 128;
+
+/// Panels of the contour's arc-length integrals.
+const PANELS: usize = 8;
+
 /// Harmonics are added until every vertex is fitted within this, mm.
 pub const CONTOUR_FIT_TOL: f64 = 1e-4;
 
@@ -751,12 +782,17 @@ impl ClosedCurve {
     /// Speed of the inward offset by d: |L′|·|1 − d κ| (the offset point is L − d n, and
     /// n′ = κ L′ for the outward normal of a counter-clockwise curve).
     fn offset_speed(&self, t: f64, d: f64) -> f64 {
-        let (d1, d2) = (self.d1(t), self.d2(t));
-        let sp = d1.norm();
-        if sp == 0.0 {
+        // In polar form: |L′|² = r² + r′², L′ × L″ = r² + 2r′² − r r″.
+        let (r, r1, r2) = self.radius_derivs(t);
+        let sp2 = r * r + r1 * r1;
+        if sp2 == 0.0 {
             return 0.0;
         }
-        let kappa = (d1.x * d2.y - d1.y * d2.x) / (sp * sp * sp);
+        let sp = sp2.sqrt();
+        if d == 0.0 {
+            return sp;
+        }
+        let kappa = (r * r + 2.0 * r1 * r1 - r * r2) / (sp2 * sp);
         sp * (1.0 - d * kappa).abs()
     }
 
@@ -786,18 +822,28 @@ impl ClosedCurve {
         self.offset_length_to(TAU, d)
     }
 
+    /// Arc lengths of the inward offset by d over the panels [2πk/P, 2π(k+1)/P].
+    fn panel_lengths(&self, d: f64) -> [f64; PANELS] {
+        let mut out = [0.0; PANELS];
+        for (i, o) in out.iter_mut().enumerate() {
+            let a = TAU * i as f64 / PANELS as f64;
+            let b = TAU * (i + 1) as f64 / PANELS as f64;
+            *o = integrate(|x| self.offset_speed(x, d), a, b, 1e-13);
+        }
+        out
+    }
+
     /// Arc length of the inward offset by d from t = 0 to t.
     pub fn offset_length_to(&self, t: f64, d: f64) -> f64 {
         let t = if t.is_nan() { 0.0 } else { t.clamp(0.0, TAU) };
-        // Eight panels so that the adaptive rule never sees a whole period at once.
+        // Panels, so that the adaptive rule never sees a whole period at once.
         let mut sum = 0.0;
-        let panels = 8;
-        for i in 0..panels {
-            let a = TAU * i as f64 / panels as f64;
+        for i in 0..PANELS {
+            let a = TAU * i as f64 / PANELS as f64;
             if a >= t {
                 break;
             }
-            let b = (TAU * (i + 1) as f64 / panels as f64).min(t);
+            let b = (TAU * (i + 1) as f64 / PANELS as f64).min(t);
             sum += integrate(|x| self.offset_speed(x, d), a, b, 1e-13);
         }
         sum
@@ -806,16 +852,35 @@ impl ClosedCurve {
     /// t with offset_length_to(t, d) = s, arc length measured along the inward offset by d;
     /// s clamped to [0, offset_length(d)]; solved to 1e-10 of the length.
     pub fn offset_t_at_length(&self, s: f64, d: f64) -> f64 {
-        let total = self.offset_length(d);
-        let s = if s.is_nan() { 0.0 } else { s.clamp(0.0, total) };
-        solve_monotone(
-            |t| self.offset_length_to(t, d),
-            |t| self.offset_speed(t, d),
-            s,
-            0.0,
-            TAU,
-            1e-10 * total.max(1e-300),
-        )
+        self.offset_t_at_lengths(&[s], d)[0]
+    }
+
+    /// [`ClosedCurve::offset_t_at_length`] for many lengths, sharing one table of panel lengths
+    /// (use it for the equal arc-length path starts of eq. 6).
+    pub fn offset_t_at_lengths(&self, lengths: &[f64], d: f64) -> Vec<f64> {
+        let panels = self.panel_lengths(d);
+        let mut cum = [0.0; PANELS + 1];
+        for i in 0..PANELS {
+            cum[i + 1] = cum[i] + panels[i];
+        }
+        let total = cum[PANELS];
+        lengths
+            .iter()
+            .map(|&s| {
+                let s = if s.is_nan() { 0.0 } else { s.clamp(0.0, total) };
+                let k = cum[1..PANELS].partition_point(|&c| c <= s);
+                let a = TAU * k as f64 / PANELS as f64;
+                let b = TAU * (k + 1) as f64 / PANELS as f64;
+                solve_monotone(
+                    |t| cum[k] + integrate(|x| self.offset_speed(x, d), a, t, 1e-13),
+                    |t| self.offset_speed(t, d),
+                    s,
+                    a,
+                    b,
+                    1e-10 * total.max(1e-300),
+                )
+            })
+            .collect()
     }
 
     /// Largest |r(θ_i) − |p_i|| over `points` (radial fit residual), mm.
@@ -857,8 +922,9 @@ fn fourier_fit(theta: &[f64], r: &[f64], k: usize) -> Option<ClosedCurve> {
 
 /// Fits L(t) to an ordered loop of points around the origin (either direction; the loop's
 /// vertices, which lie on the true curve): r(t) as a Fourier series by least squares, the
-/// harmonic count raised until every vertex is within [`CONTOUR_FIT_TOL`] radially, at most
-/// n/3 harmonics. Errors if fewer than 3 points, non-finite points, or a loop that is not
+/// harmonic count raised (one at a time to 16, then by 25 %) until every vertex is within
+/// [`CONTOUR_FIT_TOL`] radially, at most n/3 and [`MAX_HARMONICS`] harmonics (the best fit
+/// found is returned if the tolerance is not reached). Errors if fewer than 3 points, non-finite points, or a loop that is not
 /// star-shaped about the origin (polar angle not strictly monotone, or not one full turn).
 pub fn fit_contour(points: &[Point2<f64>]) -> Result<ClosedCurve, CurveError> {
     if let Some(index) = points
@@ -918,7 +984,7 @@ pub fn fit_contour(points: &[Point2<f64>]) -> Result<ClosedCurve, CurveError> {
             y: pts[0].y,
         });
     }
-    let kmax = n / 3;
+    let kmax = (n / 3).min(MAX_HARMONICS);
     let mut best: Option<(f64, ClosedCurve)> = None;
     let mut k = 0;
     loop {
@@ -1060,6 +1126,17 @@ mod tests {
                 c.length()
             );
         }
+    }
+
+    #[test]
+    fn fit_reversed_points_same_curve() {
+        let spec = &paper_fixtures()[3];
+        let pts = samples(spec, 0.5);
+        let ends = ends_of(spec);
+        let a = fit_skeleton(&pts, &ends, 0.005).unwrap();
+        let rev: Vec<Point3<f64>> = pts.iter().rev().copied().collect();
+        let b = fit_skeleton(&rev, &ends, 0.005).unwrap();
+        assert_eq!(a, b);
     }
 
     #[test]

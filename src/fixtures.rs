@@ -844,10 +844,13 @@ impl PipeSpec {
     }
 
     /// Signed distance from `p` to the bore surface, the bore section's sign (negative inside
-    /// the bore hole, positive in the material); None for a solid rod.
-    pub fn signed_distance_bore(&self, p: &Point3<f64>) -> Option<f64> {
-        let (_, q) = self.project(p);
-        self.bore.map(|b| b.signed_distance(q))
+    /// the bore hole, positive in the material); `f64::INFINITY` for a solid rod (no bore: every
+    /// point counts as in the material).
+    pub fn signed_distance_bore(&self, p: &Point3<f64>) -> f64 {
+        match self.bore {
+            Some(b) => b.signed_distance(self.project(p).1),
+            None => f64::INFINITY,
+        }
     }
 
     /// Unsigned distance from `p` to the outer surface offset inward by `depth`:
