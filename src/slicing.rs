@@ -451,13 +451,11 @@ fn axial_layer(
     let perimeter = model.outer.offset_length(depth);
     let path_nums = ((perimeter / width).round() as usize).max(3);
     let spacing = perimeter / path_nums as f64;
+    let lengths: Vec<f64> = (0..path_nums).map(|j| j as f64 * spacing).collect();
+    let ts = model.outer.offset_t_at_lengths(&lengths, depth);
     let paths = (0..path_nums)
         .map(|j| {
-            let t = if j == 0 {
-                0.0
-            } else {
-                model.outer.offset_t_at_length(j as f64 * spacing, depth)
-            };
+            let t = if j == 0 { 0.0 } else { ts[j] };
             let q = model.outer.offset_point(t, depth);
             let n2 = model.outer.outward_normal(t);
             let local = Vector3::new(q.x, q.y, 0.0);
