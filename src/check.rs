@@ -1766,8 +1766,9 @@ impl SyntheticPipe {
         );
         let _ = writeln!(g, "G21\nG90\nM83\nG28");
         let pv = profile.kinematics.pivot;
-        let safe_z =
-            pv[2] + (self.height * self.height + (self.radius + 10.0).powi(2)).sqrt() + 10.0;
+        // above everything the tilt sweeps: the part and the table rim
+        let reach = (self.height * self.height + (self.radius + 10.0).powi(2)).sqrt();
+        let safe_z = pv[2] + reach.max(0.5 * profile.table.diameter) + 10.0;
         let mv = |g: &mut String, code: &str, m: &Point3<f64>, e: Option<f64>, f: f64| {
             let _ = match e {
                 Some(e) => writeln!(

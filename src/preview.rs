@@ -617,6 +617,7 @@ pub fn render(
         Phase::Support => Phase::Support,
         Phase::Axial => Phase::Axial,
         Phase::End => Phase::End,
+        Phase::Tilt => Phase::Tilt,
         Phase::Unknown => {
             if m.to.a.abs() < 1e-6 {
                 Phase::Support

@@ -505,3 +505,154 @@ fn speed_on_a_100k_line_program() {
     println!("{}", r.to_table());
     println!("default profile: {:.2} s", t0.elapsed().as_secs_f64());
 }
+
+#[test]
+fn the_writers_output_replays_to_its_moves() {
+    use pipeslice::gcode::parse::{parse, ReplayKind};
+    use pipeslice::kinematics::{Axes, Item, MachineProgram, Move, MoveKind};
+    let p = profile();
+    let ax = |x: f64, y: f64, z: f64, a: f64, c: f64| Axes { x, y, z, a, c };
+    let mv = |kind, to, e, feed| Item::Move(Move { kind, to, e, feed });
+    let prog = MachineProgram {
+        items: vec![
+            Item::Comment("PHASE:support".into()),
+            Item::LiftZ {
+                z: 80.0,
+                feed: 600.0,
+            },
+            mv(
+                MoveKind::Travel,
+                ax(110.0, 100.0, 50.2, 0.0, 0.0),
+                0.0,
+                3600.0,
+            ),
+            mv(
+                MoveKind::Unretract,
+                ax(110.0, 100.0, 50.2, 0.0, 0.0),
+                1.0,
+                1800.0,
+            ),
+            mv(
+                MoveKind::Support,
+                ax(110.0, 101.0, 50.2, 0.0, 0.0),
+                0.03326,
+                1200.0,
+            ),
+            mv(
+                MoveKind::Support,
+                ax(109.5, 101.5, 50.2, 0.0, 0.0),
+                0.02352,
+                1200.0,
+            ),
+            mv(
+                MoveKind::Retract,
+                ax(109.5, 101.5, 50.2, 0.0, 0.0),
+                -1.0,
+                1800.0,
+            ),
+            Item::Comment("PHASE:tilt".into()),
+            Item::LiftZ {
+                z: 90.0,
+                feed: 600.0,
+            },
+            mv(
+                MoveKind::Rotate,
+                ax(109.5, 101.5, 90.0, 90.0, 12.5),
+                0.0,
+                1800.0,
+            ),
+            Item::Comment("PHASE:axial".into()),
+            Item::Comment("LAYER:axial 1".into()),
+            Item::Comment("PATH:1 0 c=12.5".into()),
+            mv(
+                MoveKind::Travel,
+                ax(100.0, 98.0, 60.4, 90.0, 12.5),
+                0.0,
+                3600.0,
+            ),
+            mv(
+                MoveKind::Axial,
+                ax(100.0, 90.0, 60.4, 90.0, 12.5),
+                0.26,
+                900.0,
+            ),
+        ],
+    };
+    let mut out = Vec::new();
+    pipeslice::gcode::write_gcode(&mut out, &prog, &p, &["round trip".to_string()]).unwrap();
+    let text = String::from_utf8(out).unwrap();
+    let r = parse(&text);
+    assert!(r.issues.is_empty(), "{:?}\n{text}", r.issues);
+    let want: Vec<(ReplayKind, Axes, f64)> = prog
+        .items
+        .iter()
+        .filter_map(|i| match i {
+            Item::Move(m) => {
+                let k = match m.kind {
+                    MoveKind::Travel => ReplayKind::Travel,
+                    MoveKind::Support | MoveKind::Axial => ReplayKind::Extrude,
+                    MoveKind::Rotate => ReplayKind::Rotate,
+                    MoveKind::Retract => ReplayKind::Retract,
+                    MoveKind::Unretract => ReplayKind::Unretract,
+                };
+                Some((k, m.to, m.e))
+            }
+            Item::LiftZ { z, .. } => Some((
+                ReplayKind::Travel,
+                Axes {
+                    x: f64::NAN,
+                    y: f64::NAN,
+                    z: *z,
+                    a: f64::NAN,
+                    c: f64::NAN,
+                },
+                0.0,
+            )),
+            Item::Comment(_) => None,
+        })
+        .collect();
+    // the first lift follows G28 (unknown XY): the replay knows only its Z
+    assert_eq!(r.moves.len(), want.len(), "{text}");
+    for (m, (k, to, e)) in r.moves.iter().zip(&want) {
+        assert_eq!(m.kind, *k, "line {}", m.line);
+        for (got, w) in [
+            (m.to.x, to.x),
+            (m.to.y, to.y),
+            (m.to.z, to.z),
+            (m.to.a, to.a),
+            (m.to.c, to.c),
+        ] {
+            if w.is_finite() {
+                assert!((got - w).abs() < 5e-4, "line {}: {got} vs {w}", m.line);
+            }
+        }
+        assert!((m.e - e).abs() < 5e-6, "line {}", m.line);
+    }
+    let axial = r.moves.last().unwrap();
+    assert_eq!(axial.path, Some((1, 0)));
+    assert_eq!(axial.phase, pipeslice::gcode::parse::Phase::Axial);
+    assert!(r
+        .moves
+        .iter()
+        .any(|m| m.phase == pipeslice::gcode::parse::Phase::Tilt));
+}
+
+#[test]
+#[ignore]
+fn explore_default_table() {
+    let p = Profile::embedded_default();
+    for start in [2.0, 5.0, 10.0, 20.0, 26.0, 30.0] {
+        let sp = SyntheticPipe {
+            height: 40.0,
+            axial_start: start,
+            ..pipe()
+        };
+        let r = check(&sp.program(&p), &p, None);
+        let first = r
+            .violations
+            .first()
+            .map(|f| f.message.clone())
+            .unwrap_or_default();
+        println!("start {start}: {:?} {}", r.counts, first);
+    }
+}

@@ -68,6 +68,8 @@ pub enum Phase {
     Unknown,
     /// The planar support tube.
     Support,
+    /// Tilting the table between the phases.
+    Tilt,
     /// The axial layers.
     Axial,
     /// End code.
@@ -345,6 +347,7 @@ fn structure_comment(comment: &str, st: &mut State) {
     if let Some(rest) = c.strip_prefix("PHASE:") {
         st.phase = match rest.trim().to_ascii_lowercase().as_str() {
             "support" => Phase::Support,
+            "tilt" => Phase::Tilt,
             "axial" => Phase::Axial,
             "end" => Phase::End,
             _ => st.phase,
