@@ -487,7 +487,7 @@ fn speed_on_a_100k_line_program() {
     let p = profile();
     let sp = SyntheticPipe {
         radius: 10.0,
-        height: 60.0,
+        height: 68.0,
         support_perimeters: 3,
         axial_layers: 3,
         axial_start: 2.0,
