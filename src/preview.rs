@@ -392,10 +392,25 @@ impl Picture {
             }
             self.text(bx + steps as f32 * 4.0 + 8.0, ly, 2.0, &n.to_string(), INK);
         }
-        // content: merge connected runs of one colour into polylines
+        // content: merge connected runs of one colour into polylines, then paint them far to
+        // near (by mean depth), beads lightened with distance so the form reads
+        let toward = right.cross(&up);
+        let mut runs: Vec<(Vec<(f32, f32)>, Rgb, f32, f64, usize)> = Vec::new();
         let mut cur: Vec<(f32, f32)> = Vec::new();
         let mut cur_color = INK;
         let mut cur_width = 1.0f32;
+        let mut depth_sum = 0.0f64;
+        // runs are cut into short chunks so that far-to-near painting is right locally
+        let mut run_len = 0.0f64;
+        let chunk = (bw * bw + bh * bh).sqrt() / 100.0;
+        let mut flush =
+            |pts: Vec<(f32, f32)>, color: Rgb, width: f32, depth_sum: f64, runs: &mut Vec<_>| {
+                if pts.len() >= 2 {
+                    let d = depth_sum / (pts.len() - 1) as f64;
+                    let n = runs.len();
+                    runs.push((pts, color, width, d, n));
+                }
+            };
         for s in segs {
             let a = to_px(&s.a);
             let b = to_px(&s.b);
@@ -403,17 +418,44 @@ impl Picture {
                 .last()
                 .is_some_and(|l| (l.0 - a.0).abs() < 0.01 && (l.1 - a.1).abs() < 0.01)
                 && s.color == cur_color
-                && s.width == cur_width;
+                && s.width == cur_width
+                && run_len < chunk;
             if !joined {
                 let done = std::mem::take(&mut cur);
-                self.line(done, cur_color, cur_width);
+                flush(done, cur_color, cur_width, depth_sum, &mut runs);
+                depth_sum = 0.0;
+                run_len = 0.0;
                 cur.push(a);
                 cur_color = s.color;
                 cur_width = s.width;
             }
+            depth_sum += 0.5 * (s.a.coords + s.b.coords).dot(&toward);
+            run_len += (s.b - s.a).norm();
             cur.push(b);
         }
-        self.line(cur, cur_color, cur_width);
+        flush(cur, cur_color, cur_width, depth_sum, &mut runs);
+        let (dmin, dmax) = runs
+            .iter()
+            .filter(|r| r.1 != TRAVEL)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
+                (lo.min(r.3), hi.max(r.3))
+            });
+        runs.sort_by(|x, y| {
+            let kx = (x.1 != TRAVEL) as u8;
+            let ky = (y.1 != TRAVEL) as u8;
+            kx.cmp(&ky).then(x.3.total_cmp(&y.3)).then(x.4.cmp(&y.4))
+        });
+        for (pts, color, width, d, _) in runs {
+            let color = if color == TRAVEL || !(dmax > dmin) {
+                color
+            } else {
+                // far runs up to 45 % towards white
+                let far = (1.0 - (d - dmin) / (dmax - dmin)).clamp(0.0, 1.0) * 0.45;
+                let mix = |c: u8| (c as f64 + (255.0 - c as f64) * far).round() as u8;
+                Rgb(mix(color.0), mix(color.1), mix(color.2))
+            };
+            self.line(pts, color, width);
+        }
         // scale bar
         let len_mm = nice(0.25 * aw / scale);
         let len_px = (len_mm * scale) as f32;
@@ -556,12 +598,17 @@ impl Picture {
             "<rect width=\"100%\" height=\"100%\" fill=\"{}\"/>",
             col(&BACKGROUND)
         );
+        s.push_str("<g fill=\"none\" stroke-linecap=\"round\" stroke-linejoin=\"round\">\n");
         for it in &self.items {
             match it {
                 Item::Line { pts, color, width } => {
-                    let _ = write!(s, "<polyline fill=\"none\" stroke=\"{}\" stroke-width=\"{width}\" stroke-linecap=\"round\" stroke-linejoin=\"round\" points=\"", col(color));
+                    let _ = write!(
+                        s,
+                        "<polyline stroke=\"{}\" stroke-width=\"{width}\" points=\"",
+                        col(color)
+                    );
                     for (i, p) in pts.iter().enumerate() {
-                        let _ = write!(s, "{}{:.2},{:.2}", if i == 0 { "" } else { " " }, p.0, p.1);
+                        let _ = write!(s, "{}{:.1},{:.1}", if i == 0 { "" } else { " " }, p.0, p.1);
                     }
                     let _ = writeln!(s, "\"/>");
                 }
@@ -583,7 +630,7 @@ impl Picture {
                 }
             }
         }
-        s.push_str("</svg>\n");
+        s.push_str("</g>\n</svg>\n");
         s
     }
 }
@@ -696,8 +743,6 @@ pub fn render(
             });
         }
     }
-    // travels first so the beads are drawn over them
-    machine.sort_by_key(|s| if s.color == TRAVEL { 0 } else { 1 });
     let mut pic = Picture::new(opts.width, opts.height);
     let phase_label = match opts.phase {
         PhaseFilter::All => "ALL",
