@@ -1254,10 +1254,18 @@ fn collisions(
     // Pre-pass: bounds of the material in the part frame.
     let mut lo = Vector3::repeat(f64::INFINITY);
     let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    // Moves that leave the machine are limit violations already; the collision check skips
+    // them (a G91 slip would otherwise make millions of samples).
+    let lim = &profile.limits;
+    let inside = |a: &Axes| {
+        let ok = |v: f64, r: [f64; 2]| v >= r[0] - 1.0 && v <= r[1] + 1.0;
+        ok(a.x, lim.x) && ok(a.y, lim.y) && ok(a.z, lim.z) && ok(a.a, lim.a)
+    };
+    let usable = |m: &ReplayMove| inside(&m.from) && inside(&m.to);
     for m in replay
         .moves
         .iter()
-        .filter(|m| m.kind == ReplayKind::Extrude)
+        .filter(|m| m.kind == ReplayKind::Extrude && usable(m))
     {
         for ax in [&m.from, &m.to] {
             let p = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
@@ -1304,7 +1312,7 @@ fn collisions(
         } else if len > 0.0 || m.turns() || m.kind == ReplayKind::Retract {
             in_path = false;
         }
-        let moving = len > 0.0 || m.turns();
+        let moving = (len > 0.0 || m.turns()) && usable(m);
         let rot_disp = m.ac_length().to_radians() * r_far;
         let n = (((len.max(rot_disp)) / step).ceil() as usize).clamp(1, 4000);
         if moving || first {
@@ -1393,7 +1401,7 @@ fn collisions(
                 }
             }
         }
-        if is_extrude {
+        if is_extrude && usable(m) {
             let rot_disp_b = m.ac_length().to_radians() * r_far;
             let nb = ((len.max(rot_disp_b) / bead_step).ceil() as usize).clamp(1, 100_000);
             let j0 = if path_start(m, &mat, path_id) { 0 } else { 1 };
@@ -1405,6 +1413,8 @@ fn collisions(
                     mat.insert(p, path_id, s_cum + len * t, m.line);
                 }
             }
+        }
+        if is_extrude {
             s_cum += len;
         }
     }

@@ -656,3 +656,22 @@ fn explore_default_table() {
         println!("start {start}: {:?} {}", r.counts, first);
     }
 }
+
+#[test]
+fn a_runaway_g91_program_is_reported_quickly() {
+    let p = profile();
+    let mut g = String::from("G21\nG90\nM83\nG28\nG0 X100 Y100 Z60 F3000\nG91\n");
+    for i in 0..5000 {
+        g.push_str(&format!("G1 X{} Y100 Z0.2 E0.03 F1200\n", 100 + i % 7));
+    }
+    let t0 = std::time::Instant::now();
+    let r = check(&g, &p, None);
+    assert!(t0.elapsed().as_secs_f64() < 5.0);
+    assert_eq!(
+        first_line(&r, FindingKind::Limit),
+        Some(8),
+        "{}",
+        r.to_table()
+    );
+    assert_eq!(r.counts["limit"], 4999);
+}
