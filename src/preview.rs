@@ -259,6 +259,9 @@ fn view_name(view: View) -> &'static str {
     }
 }
 
+/// A polyline to paint: points, colour, width, mean depth, order of creation.
+type Run = (Vec<(f32, f32)>, Rgb, f32, f64, usize);
+
 /// One drawn segment.
 struct Seg {
     a: Point3<f64>,
@@ -395,7 +398,7 @@ impl Picture {
         // content: merge connected runs of one colour into polylines, then paint them far to
         // near (by mean depth), beads lightened with distance so the form reads
         let toward = right.cross(&up);
-        let mut runs: Vec<(Vec<(f32, f32)>, Rgb, f32, f64, usize)> = Vec::new();
+        let mut runs: Vec<Run> = Vec::new();
         let mut cur: Vec<(f32, f32)> = Vec::new();
         let mut cur_color = INK;
         let mut cur_width = 1.0f32;
@@ -403,7 +406,7 @@ impl Picture {
         // runs are cut into short chunks so that far-to-near painting is right locally
         let mut run_len = 0.0f64;
         let chunk = (bw * bw + bh * bh).sqrt() / 100.0;
-        let mut flush =
+        let flush =
             |pts: Vec<(f32, f32)>, color: Rgb, width: f32, depth_sum: f64, runs: &mut Vec<_>| {
                 if pts.len() >= 2 {
                     let d = depth_sum / (pts.len() - 1) as f64;
@@ -446,7 +449,7 @@ impl Picture {
             kx.cmp(&ky).then(x.3.total_cmp(&y.3)).then(x.4.cmp(&y.4))
         });
         for (pts, color, width, d, _) in runs {
-            let color = if color == TRAVEL || !(dmax > dmin) {
+            let color = if color == TRAVEL || dmax.is_nan() || dmin.is_nan() || dmax <= dmin {
                 color
             } else {
                 // far runs up to 45 % towards white
