@@ -148,9 +148,9 @@ pub struct PrintStats {
 /// One histogram bin.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Bin {
-    /// Lower edge, mm (−inf for the first).
+    /// Lower edge, mm (−inf for the first; `null` in JSON).
     pub from_mm: f64,
-    /// Upper edge, mm (+inf for the last).
+    /// Upper edge, mm (+inf for the last; `null` in JSON).
     pub to_mm: f64,
     /// Tips in the bin.
     pub count: usize,

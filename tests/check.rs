@@ -675,3 +675,55 @@ fn a_runaway_g91_program_is_reported_quickly() {
     );
     assert_eq!(r.counts["limit"], 4999);
 }
+
+/// `cargo test --release --test check -- --ignored --nocapture sample_table`
+#[test]
+#[ignore]
+fn sample_table() {
+    let p = profile();
+    let sp = pipe();
+    let g = sp.program(&p);
+    let at = line_of(&g, ";PHASE:axial") - 2;
+    let z_top = p.kinematics.pivot[2] + sp.height;
+    let (g, _) = insert_after(&g, at, &format!("G0 Z{:.3} F600", z_top - 2.0));
+    let at = line_of(&g, ";PATH:1 5");
+    let (g, _) = insert_after(&g, at, "G1 C3 E0.5 F600");
+    let at = line_of(&g, ";LAYER:support 3") + 3;
+    let (g, _) = insert_after(&g, at, "G1 X1.2.3 E0.1");
+    let (g, _) = insert_after(&g, at + 2, "G1 X250 E0.1");
+    let model = {
+        let w = p.process.path_width;
+        let n = 360;
+        let mut vertices = Vec::new();
+        for (r, z) in [
+            (sp.radius + w, 0.0),
+            (sp.radius + w, sp.height),
+            (sp.radius - 2.0 * w, 0.0),
+            (sp.radius - 2.0 * w, sp.height),
+        ] {
+            for i in 0..n {
+                let t = std::f64::consts::TAU * i as f64 / n as f64;
+                vertices.push(Point3::new(r * t.cos(), r * t.sin(), z));
+            }
+        }
+        let (ob, ot, ib, it) = (0, n, 2 * n, 3 * n);
+        let mut faces = Vec::new();
+        for i in 0..n {
+            let j = (i + 1) % n;
+            faces.extend([
+                [ob + i, ob + j, ot + j],
+                [ob + i, ot + j, ot + i],
+                [ib + i, it + j, ib + j],
+                [ib + i, it + i, it + j],
+            ]);
+            faces.extend([
+                [ot + i, ot + j, it + j],
+                [ot + i, it + j, it + i],
+                [ob + i, ib + j, ob + j],
+                [ob + i, ib + i, ib + j],
+            ]);
+        }
+        Mesh { vertices, faces }
+    };
+    println!("{}", check(&g, &p, Some(&model)).to_table());
+}
