@@ -2,7 +2,9 @@
 //! synthetic program is clean, the time estimate matches a hand calculation.
 
 use nalgebra::Point3;
-use pipeslice::check::{check, check_with, trapezoid_time, CheckOptions, CheckReport, FindingKind, SyntheticPipe};
+use pipeslice::check::{
+    check, check_with, trapezoid_time, CheckOptions, CheckReport, FindingKind, SyntheticPipe,
+};
 use pipeslice::mesh::Mesh;
 use pipeslice::profile::Profile;
 
@@ -38,7 +40,11 @@ fn insert_after(g: &str, after: usize, new: &str) -> (String, usize) {
 }
 
 fn first_line(r: &CheckReport, kind: FindingKind) -> Option<usize> {
-    r.violations.iter().filter(|f| f.kind == kind).map(|f| f.line).min()
+    r.violations
+        .iter()
+        .filter(|f| f.kind == kind)
+        .map(|f| f.line)
+        .min()
 }
 
 fn first_violation(r: &CheckReport) -> Option<usize> {
@@ -90,7 +96,11 @@ fn default_table_is_reported_against_the_tilted_head() {
     let p = Profile::embedded_default();
     let g = pipe().program(&p);
     let r = check(&g, &p, None);
-    assert!(first_line(&r, FindingKind::TableCollision).is_some(), "{}", r.to_table());
+    assert!(
+        first_line(&r, FindingKind::TableCollision).is_some(),
+        "{}",
+        r.to_table()
+    );
 }
 
 #[test]
@@ -100,9 +110,18 @@ fn move_past_a_limit() {
     let at = line_of(&g, ";PHASE:axial");
     let (g, bad) = insert_after(&g, at, "G0 X250 F3000");
     let r = check(&g, &p, None);
-    assert_eq!(first_line(&r, FindingKind::Limit), Some(bad), "{}", r.to_table());
+    assert_eq!(
+        first_line(&r, FindingKind::Limit),
+        Some(bad),
+        "{}",
+        r.to_table()
+    );
     assert_eq!(first_violation(&r), Some(bad));
-    let f = r.violations.iter().find(|f| f.kind == FindingKind::Limit).unwrap();
+    let f = r
+        .violations
+        .iter()
+        .find(|f| f.kind == FindingKind::Limit)
+        .unwrap();
     assert!(f.message.contains("X = 250.000"), "{}", f.message);
 }
 
@@ -137,7 +156,11 @@ fn nozzle_driven_down_into_the_support_tube() {
     let r = check(&g, &p, None);
     assert_eq!(first_violation(&r), Some(bad), "{}", r.to_table());
     assert_eq!(first_line(&r, FindingKind::Collision), Some(bad));
-    let f = r.violations.iter().find(|f| f.kind == FindingKind::Collision).unwrap();
+    let f = r
+        .violations
+        .iter()
+        .find(|f| f.kind == FindingKind::Collision)
+        .unwrap();
     assert!(f.message.contains("nozzle cone"), "{}", f.message);
 }
 
@@ -152,7 +175,10 @@ fn nozzle_lowered_onto_the_layer_just_printed_is_fine_but_one_mm_lower_is_not() 
     let (g1, _) = insert_after(&g, at, &format!("G0 Z{z_top:.3} F600"));
     assert!(check(&g1, &p, None).is_clean());
     let (g2, bad) = insert_after(&g, at, &format!("G0 Z{:.3} F600", z_top - 1.0));
-    assert_eq!(first_line(&check(&g2, &p, None), FindingKind::Collision), Some(bad));
+    assert_eq!(
+        first_line(&check(&g2, &p, None), FindingKind::Collision),
+        Some(bad)
+    );
 }
 
 #[test]
@@ -161,7 +187,16 @@ fn nozzle_into_the_table() {
     let g = pipe().program(&p);
     let at = line_of(&g, ";PHASE:support");
     let pv = p.kinematics.pivot;
-    let (g, bad) = insert_after(&g, at, &format!("G0 X{:.3} Y{:.3} Z{:.3} F3000", pv[0] + 5.0, pv[1], pv[2] - 1.0));
+    let (g, bad) = insert_after(
+        &g,
+        at,
+        &format!(
+            "G0 X{:.3} Y{:.3} Z{:.3} F3000",
+            pv[0] + 5.0,
+            pv[1],
+            pv[2] - 1.0
+        ),
+    );
     let r = check(&g, &p, None);
     assert_eq!(first_violation(&r), Some(bad), "{}", r.to_table());
     assert_eq!(first_line(&r, FindingKind::TableCollision), Some(bad));
@@ -178,9 +213,18 @@ fn nan_and_bad_words() {
     lines[at + 1] = lines[at + 1].replace("G1 X", "G1 B1 X");
     let g = lines.join("\n");
     let r = check(&g, &p, None);
-    let parse: Vec<usize> = r.violations.iter().filter(|f| f.kind == FindingKind::Parse).map(|f| f.line).collect();
+    let parse: Vec<usize> = r
+        .violations
+        .iter()
+        .filter(|f| f.kind == FindingKind::Parse)
+        .map(|f| f.line)
+        .collect();
     assert_eq!(parse, vec![at, at + 2], "{}", r.to_table());
-    assert!(r.violations[0].message.contains("NaN"), "{}", r.violations[0].message);
+    assert!(
+        r.violations[0].message.contains("NaN"),
+        "{}",
+        r.violations[0].message
+    );
 }
 
 #[test]
@@ -189,15 +233,28 @@ fn absolute_e_values_under_m83() {
     let mut p = profile();
     p.retraction.length = 0.0;
     let g = pipe().program(&p);
-    let bead_per_mm = p.process.path_width * p.process.layer_height.max(p.process.support_layer_height) / p.filament_area();
+    let bead_per_mm = p.process.path_width
+        * p.process.layer_height.max(p.process.support_layer_height)
+        / p.filament_area();
     let mut total = 0.0;
     let mut expect = None;
     let mut out = Vec::new();
     let mut pos = (0.0f64, 0.0f64, 0.0f64);
     for (i, l) in g.lines().enumerate() {
-        let get = |c: char| l.split_whitespace().find_map(|w| w.strip_prefix(c)).and_then(|v| v.parse::<f64>().ok());
-        let new_pos = (get('X').unwrap_or(pos.0), get('Y').unwrap_or(pos.1), get('Z').unwrap_or(pos.2));
-        let len = ((new_pos.0 - pos.0).powi(2) + (new_pos.1 - pos.1).powi(2) + (new_pos.2 - pos.2).powi(2)).sqrt();
+        let get = |c: char| {
+            l.split_whitespace()
+                .find_map(|w| w.strip_prefix(c))
+                .and_then(|v| v.parse::<f64>().ok())
+        };
+        let new_pos = (
+            get('X').unwrap_or(pos.0),
+            get('Y').unwrap_or(pos.1),
+            get('Z').unwrap_or(pos.2),
+        );
+        let len = ((new_pos.0 - pos.0).powi(2)
+            + (new_pos.1 - pos.1).powi(2)
+            + (new_pos.2 - pos.2).powi(2))
+        .sqrt();
         if l.starts_with("G0") || l.starts_with("G1") {
             pos = new_pos;
         }
@@ -216,7 +273,12 @@ fn absolute_e_values_under_m83() {
     let g = out.join("\n");
     let r = check(&g, &p, None);
     assert!(expect.is_some());
-    assert_eq!(first_line(&r, FindingKind::ModeSlip), expect, "{}", r.to_table());
+    assert_eq!(
+        first_line(&r, FindingKind::ModeSlip),
+        expect,
+        "{}",
+        r.to_table()
+    );
     assert_eq!(first_violation(&r), expect);
 }
 
@@ -225,7 +287,12 @@ fn e_jump_and_missing_g92_under_m82() {
     let p = profile();
     let base = "G21\nG90\nM82\nG28\nG0 X110 Y100 Z60 F3000\nG92 E0\nG1 X111 E0.03 F1200\nG1 X112 E0.06\nG1 X113 E153.2\nG1 X114 E153.23\nG1 X115 E0.5\n";
     let r = check(base, &p, None);
-    let slips: Vec<usize> = r.violations.iter().filter(|f| f.kind == FindingKind::ModeSlip).map(|f| f.line).collect();
+    let slips: Vec<usize> = r
+        .violations
+        .iter()
+        .filter(|f| f.kind == FindingKind::ModeSlip)
+        .map(|f| f.line)
+        .collect();
     assert_eq!(slips, vec![9, 11], "{}", r.to_table());
 }
 
@@ -239,8 +306,19 @@ fn g91_left_on() {
     let r = check(&g, &p, None);
     let first = first_violation(&r).unwrap();
     assert!(first > lift, "the relative lift itself is fine");
-    let f = r.violations.iter().find(|f| f.kind == FindingKind::Limit).unwrap();
-    assert!(f.message.contains(&format!("G91 (relative positions) is in force since line {}", at + 1)), "{}", f.message);
+    let f = r
+        .violations
+        .iter()
+        .find(|f| f.kind == FindingKind::Limit)
+        .unwrap();
+    assert!(
+        f.message.contains(&format!(
+            "G91 (relative positions) is in force since line {}",
+            at + 1
+        )),
+        "{}",
+        f.message
+    );
 }
 
 #[test]
@@ -277,18 +355,32 @@ fn time_estimate_matches_the_trapezoid_formulas() {
     expect += 0.5; // G4 P500
     expect += trap(90.0, (60.0f64).min(fa), aa); // A in deg/s
     expect += trap(100.0, 100.0, ax); // two collinear 50 mm moves = one 100 mm trapezoid
-    // diagonal X+Z: the Z axis limits both speed and acceleration
+                                      // diagonal X+Z: the Z axis limits both speed and acceleration
     let l = 200f64.sqrt();
     let v = (100.0f64).min(fz * l / 10.0).min(fx * l / 10.0);
     let a = (ax * l / 10.0).min(az * l / 10.0);
     expect += trap(l, v, a);
     expect += trap(1.0, 100.0, ax); // 1 mm Y: a triangle
     expect += trap(1.0, (30.0f64).min(fe), ae); // retraction at the E feed limit
-    let r = check_with(g, &p, None, &CheckOptions { collisions: false, ..CheckOptions::default() });
+    let r = check_with(
+        g,
+        &p,
+        None,
+        &CheckOptions {
+            collisions: false,
+            ..CheckOptions::default()
+        },
+    );
     let t = r.stats.time_s;
-    assert!((t - expect).abs() < 0.05 * expect, "estimate {t} s vs hand {expect} s");
+    assert!(
+        (t - expect).abs() < 0.05 * expect,
+        "estimate {t} s vs hand {expect} s"
+    );
     // and in fact exactly, since every junction here is a stop or straight
-    assert!((t - expect).abs() < 1e-9, "estimate {t} s vs hand {expect} s");
+    assert!(
+        (t - expect).abs() < 1e-9,
+        "estimate {t} s vs hand {expect} s"
+    );
     assert!((trapezoid_time(100.0, 0.0, 0.0, 100.0, 1000.0) - 1.1).abs() < 1e-12);
 }
 
@@ -308,7 +400,15 @@ fn junction_deviation_lets_a_polygon_flow() {
         prev = q;
         g.push_str(&format!("G1 X{:.4} Y{:.4} F3000\n", q.0, q.1));
     }
-    let r = check_with(&g, &p, None, &CheckOptions { collisions: false, ..CheckOptions::default() });
+    let r = check_with(
+        &g,
+        &p,
+        None,
+        &CheckOptions {
+            collisions: false,
+            ..CheckOptions::default()
+        },
+    );
     let t = r.stats.time_s;
     let ideal = per / 50.0;
     let seg = per / n as f64;
@@ -346,17 +446,36 @@ fn tube(r_out: f64, r_in: f64, h: f64, n: usize) -> Mesh {
 #[test]
 fn distance_of_the_support_tips_from_the_tube_model() {
     let p = profile();
-    let sp = SyntheticPipe { axial_layers: 0, ..pipe() };
+    let sp = SyntheticPipe {
+        axial_layers: 0,
+        ..pipe()
+    };
     let g = sp.program(&p);
     let w = p.process.path_width;
     let model = tube(sp.radius, sp.radius - 2.0 * w, sp.height, 720);
-    let r = check_with(&g, &p, Some(&model), &CheckOptions { collisions: false, ..CheckOptions::default() });
+    let r = check_with(
+        &g,
+        &p,
+        Some(&model),
+        &CheckOptions {
+            collisions: false,
+            ..CheckOptions::default()
+        },
+    );
     let d = r.deviation.unwrap();
     assert!(d.samples > 1000);
     // every tip is half a bead inside the wall, the top layer's on the top face
-    assert!(d.min_mm > -0.5 * w - 1e-3 && d.min_mm < -0.5 * w + 1e-3, "{d:?}");
+    assert!(
+        d.min_mm > -0.5 * w - 1e-3 && d.min_mm < -0.5 * w + 1e-3,
+        "{d:?}"
+    );
     assert!(d.max_mm.abs() < 1e-3, "{d:?}");
-    let half_bead: usize = d.histogram.iter().filter(|b| b.from_mm >= -0.5 && b.to_mm <= -0.1).map(|b| b.count).sum();
+    let half_bead: usize = d
+        .histogram
+        .iter()
+        .filter(|b| b.from_mm >= -0.5 && b.to_mm <= -0.1)
+        .map(|b| b.count)
+        .sum();
     assert!(half_bead as f64 >= 0.9 * d.samples as f64, "{d:?}");
     assert!(d.mean_mm < 0.0 && d.mean_mm > -0.5 * w - 1e-3);
 }
@@ -368,7 +487,7 @@ fn speed_on_a_100k_line_program() {
     let p = profile();
     let sp = SyntheticPipe {
         radius: 10.0,
-        height: 60.0,
+        height: 68.0,
         support_perimeters: 3,
         axial_layers: 3,
         axial_start: 2.0,
@@ -385,4 +504,226 @@ fn speed_on_a_100k_line_program() {
     let r = check(&g, &d, None);
     println!("{}", r.to_table());
     println!("default profile: {:.2} s", t0.elapsed().as_secs_f64());
+}
+
+#[test]
+fn the_writers_output_replays_to_its_moves() {
+    use pipeslice::gcode::parse::{parse, ReplayKind};
+    use pipeslice::kinematics::{Axes, Item, MachineProgram, Move, MoveKind};
+    let p = profile();
+    let ax = |x: f64, y: f64, z: f64, a: f64, c: f64| Axes { x, y, z, a, c };
+    let mv = |kind, to, e, feed| Item::Move(Move { kind, to, e, feed });
+    let prog = MachineProgram {
+        items: vec![
+            Item::Comment("PHASE:support".into()),
+            Item::LiftZ {
+                z: 80.0,
+                feed: 600.0,
+            },
+            mv(
+                MoveKind::Travel,
+                ax(110.0, 100.0, 50.2, 0.0, 0.0),
+                0.0,
+                3600.0,
+            ),
+            mv(
+                MoveKind::Unretract,
+                ax(110.0, 100.0, 50.2, 0.0, 0.0),
+                1.0,
+                1800.0,
+            ),
+            mv(
+                MoveKind::Support,
+                ax(110.0, 101.0, 50.2, 0.0, 0.0),
+                0.03326,
+                1200.0,
+            ),
+            mv(
+                MoveKind::Support,
+                ax(109.5, 101.5, 50.2, 0.0, 0.0),
+                0.02352,
+                1200.0,
+            ),
+            mv(
+                MoveKind::Retract,
+                ax(109.5, 101.5, 50.2, 0.0, 0.0),
+                -1.0,
+                1800.0,
+            ),
+            Item::Comment("PHASE:tilt".into()),
+            Item::LiftZ {
+                z: 90.0,
+                feed: 600.0,
+            },
+            mv(
+                MoveKind::Rotate,
+                ax(109.5, 101.5, 90.0, 90.0, 12.5),
+                0.0,
+                1800.0,
+            ),
+            Item::Comment("PHASE:axial".into()),
+            Item::Comment("LAYER:axial 1".into()),
+            Item::Comment("PATH:1 0 c=12.5".into()),
+            mv(
+                MoveKind::Travel,
+                ax(100.0, 98.0, 60.4, 90.0, 12.5),
+                0.0,
+                3600.0,
+            ),
+            mv(
+                MoveKind::Axial,
+                ax(100.0, 90.0, 60.4, 90.0, 12.5),
+                0.26,
+                900.0,
+            ),
+        ],
+    };
+    let mut out = Vec::new();
+    pipeslice::gcode::write_gcode(&mut out, &prog, &p, &["round trip".to_string()]).unwrap();
+    let text = String::from_utf8(out).unwrap();
+    let r = parse(&text);
+    assert!(r.issues.is_empty(), "{:?}\n{text}", r.issues);
+    let want: Vec<(ReplayKind, Axes, f64)> = prog
+        .items
+        .iter()
+        .filter_map(|i| match i {
+            Item::Move(m) => {
+                let k = match m.kind {
+                    MoveKind::Travel => ReplayKind::Travel,
+                    MoveKind::Support | MoveKind::Axial => ReplayKind::Extrude,
+                    MoveKind::Rotate => ReplayKind::Rotate,
+                    MoveKind::Retract => ReplayKind::Retract,
+                    MoveKind::Unretract => ReplayKind::Unretract,
+                };
+                Some((k, m.to, m.e))
+            }
+            Item::LiftZ { z, .. } => Some((
+                ReplayKind::Travel,
+                Axes {
+                    x: f64::NAN,
+                    y: f64::NAN,
+                    z: *z,
+                    a: f64::NAN,
+                    c: f64::NAN,
+                },
+                0.0,
+            )),
+            Item::Comment(_) => None,
+        })
+        .collect();
+    // the first lift follows G28 (unknown XY): the replay knows only its Z
+    assert_eq!(r.moves.len(), want.len(), "{text}");
+    for (m, (k, to, e)) in r.moves.iter().zip(&want) {
+        assert_eq!(m.kind, *k, "line {}", m.line);
+        for (got, w) in [
+            (m.to.x, to.x),
+            (m.to.y, to.y),
+            (m.to.z, to.z),
+            (m.to.a, to.a),
+            (m.to.c, to.c),
+        ] {
+            if w.is_finite() {
+                assert!((got - w).abs() < 5e-4, "line {}: {got} vs {w}", m.line);
+            }
+        }
+        assert!((m.e - e).abs() < 5e-6, "line {}", m.line);
+    }
+    let axial = r.moves.last().unwrap();
+    assert_eq!(axial.path, Some((1, 0)));
+    assert_eq!(axial.phase, pipeslice::gcode::parse::Phase::Axial);
+    assert!(r
+        .moves
+        .iter()
+        .any(|m| m.phase == pipeslice::gcode::parse::Phase::Tilt));
+}
+
+#[test]
+#[ignore]
+fn explore_default_table() {
+    let p = Profile::embedded_default();
+    for start in [2.0, 5.0, 10.0, 20.0, 26.0, 30.0] {
+        let sp = SyntheticPipe {
+            height: 40.0,
+            axial_start: start,
+            ..pipe()
+        };
+        let r = check(&sp.program(&p), &p, None);
+        let first = r
+            .violations
+            .first()
+            .map(|f| f.message.clone())
+            .unwrap_or_default();
+        println!("start {start}: {:?} {}", r.counts, first);
+    }
+}
+
+#[test]
+fn a_runaway_g91_program_is_reported_quickly() {
+    let p = profile();
+    let mut g = String::from("G21\nG90\nM83\nG28\nG0 X100 Y100 Z60 F3000\nG91\n");
+    for i in 0..5000 {
+        g.push_str(&format!("G1 X{} Y100 Z0.2 E0.03 F1200\n", 100 + i % 7));
+    }
+    let t0 = std::time::Instant::now();
+    let r = check(&g, &p, None);
+    assert!(t0.elapsed().as_secs_f64() < 5.0);
+    assert_eq!(
+        first_line(&r, FindingKind::Limit),
+        Some(8),
+        "{}",
+        r.to_table()
+    );
+    assert_eq!(r.counts["limit"], 4999);
+}
+
+/// `cargo test --release --test check -- --ignored --nocapture sample_table`
+#[test]
+#[ignore]
+fn sample_table() {
+    let p = profile();
+    let sp = pipe();
+    let g = sp.program(&p);
+    let at = line_of(&g, ";PHASE:axial") - 2;
+    let z_top = p.kinematics.pivot[2] + sp.height;
+    let (g, _) = insert_after(&g, at, &format!("G0 Z{:.3} F600", z_top - 2.0));
+    let at = line_of(&g, ";PATH:1 5");
+    let (g, _) = insert_after(&g, at, "G1 C3 E0.5 F600");
+    let at = line_of(&g, ";LAYER:support 3") + 3;
+    let (g, _) = insert_after(&g, at, "G1 X1.2.3 E0.1");
+    let (g, _) = insert_after(&g, at + 2, "G1 X250 E0.1");
+    let model = {
+        let w = p.process.path_width;
+        let n = 360;
+        let mut vertices = Vec::new();
+        for (r, z) in [
+            (sp.radius + w, 0.0),
+            (sp.radius + w, sp.height),
+            (sp.radius - 2.0 * w, 0.0),
+            (sp.radius - 2.0 * w, sp.height),
+        ] {
+            for i in 0..n {
+                let t = std::f64::consts::TAU * i as f64 / n as f64;
+                vertices.push(Point3::new(r * t.cos(), r * t.sin(), z));
+            }
+        }
+        let (ob, ot, ib, it) = (0, n, 2 * n, 3 * n);
+        let mut faces = Vec::new();
+        for i in 0..n {
+            let j = (i + 1) % n;
+            faces.extend([
+                [ob + i, ob + j, ot + j],
+                [ob + i, ot + j, ot + i],
+                [ib + i, it + j, ib + j],
+                [ib + i, it + i, it + j],
+            ]);
+            faces.extend([
+                [ot + i, ot + j, it + j],
+                [ot + i, it + j, it + i],
+                [ob + i, ib + j, ob + j],
+                [ob + i, ib + i, ib + j],
+            ]);
+        }
+        Mesh { vertices, faces }
+    };
+    println!("{}", check(&g, &p, Some(&model)).to_table());
 }
