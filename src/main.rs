@@ -74,8 +74,68 @@ enum Base {
     Other,
 }
 
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum ViewArg {
+    /// Three-quarter view.
+    Iso,
+    /// Along +Y.
+    Front,
+    /// From above.
+    Top,
+    /// Along −X.
+    Side,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum PhaseArg {
+    /// The support tube only.
+    Support,
+    /// The axial layers only.
+    Axial,
+    /// Everything.
+    All,
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Replay any G-code through the kinematics and Marlin's feed rule: limits, parse errors,
+    /// extrusion while A/C turn, head collisions, time, filament; exit 1 on any violation.
+    Check {
+        /// The G-code file.
+        gcode: PathBuf,
+        /// Printer profile (TOML); default: the embedded one.
+        #[arg(long)]
+        profile: Option<PathBuf>,
+        /// The model: also report the distance of every extruding tip from its surface.
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Which end face of the model was the base (as when slicing).
+        #[arg(long, value_enum, default_value_t = Base::Lowest)]
+        base: Base,
+        /// Scale of the model (as when slicing).
+        #[arg(long)]
+        scale: Option<f64>,
+        /// Machine-readable JSON instead of the table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Render the toolpath of a G-code file in the part frame and the machine frame (PNG or SVG).
+    Preview {
+        /// The G-code file.
+        gcode: PathBuf,
+        /// Output picture, `.png` or `.svg`.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Printer profile (TOML); default: the embedded one.
+        #[arg(long)]
+        profile: Option<PathBuf>,
+        /// Projection.
+        #[arg(long, value_enum, default_value_t = ViewArg::Iso)]
+        view: ViewArg,
+        /// Which phases to draw.
+        #[arg(long, value_enum, default_value_t = PhaseArg::All)]
+        phase: PhaseArg,
+    },
     /// Print the embedded default profile as commented TOML, to start one's own.
     Profile,
     /// Write the skeleton curve S(u) sampled at the slice points (part frame, `x y z` per line).
@@ -121,6 +181,26 @@ fn run(cli: Cli) -> Result<()> {
             raw,
             common,
         }) => run_skeleton(&model, &output, raw, &common),
+        Some(Command::Check {
+            gcode,
+            profile,
+            model,
+            base,
+            scale,
+            json,
+        }) => run_check(&gcode, profile.as_deref(), model.as_deref(), base, scale, json),
+        Some(Command::Preview {
+            gcode,
+            output,
+            profile,
+            view,
+            phase,
+        }) => {
+            let profile = load_profile(profile.as_deref())?;
+            let text = std::fs::read_to_string(&gcode)
+                .with_context(|| format!("cannot read the G-code {}", gcode.display()))?;
+            write_preview(&text, &profile, &output, view, phase)
+        }
         None => {
             let a = cli.slice;
             let (Some(model), Some(output)) = (a.model, a.output) else {
@@ -202,16 +282,12 @@ fn compute(model: &Path, common: &ModelArgs) -> Result<(Profile, SliceResult)> {
     Ok((profile, result))
 }
 
-fn run_slice(
-    model: &Path,
-    output: &Path,
-    common: &ModelArgs,
-    preview: Option<&Path>,
-    force: bool,
-) -> Result<()> {
+fn run_slice(model: &Path, output: &Path, common: &ModelArgs, preview: Option<&Path>, force: bool) -> Result<()> {
     refuse_overwriting_input(model, output)?;
+    if let Some(p) = preview {
+        refuse_overwriting_input(model, p)?;
+    }
     let (profile, result) = compute(model, common)?;
-    let _ = force;
     if !common.quiet {
         for w in &result.warnings {
             eprintln!("warning: {w}");
@@ -219,11 +295,106 @@ fn run_slice(
     }
     let mut text = Vec::with_capacity(1 << 22);
     pipeslice::gcode::write_gcode(&mut text, &result.program, &profile, &result.header)?;
+    // Pre-flight: the same check as `pipeslice check`, on the very text to be written.
+    let table_mesh = table_frame_mesh(&result.part.mesh, profile.process.standoff);
+    let report = pipeslice::check::check(&String::from_utf8_lossy(&text), &profile, Some(&table_mesh));
+    if !report.is_clean() {
+        if !force {
+            eprint!("{}", report.to_table());
+            return Err(anyhow!(
+                "the G-code would collide or leave the machine's limits ({} findings above); nothing was written. \
+                 Change the profile (pivot, standoff, clearance, head) or pass --force to write it anyway",
+                report.violations.len()
+            ));
+        }
+        let mut header = result.header.clone();
+        header.insert(
+            1,
+            format!(
+                "WARNING: written with --force although the pre-flight check found {} violations",
+                report.violations.len()
+            ),
+        );
+        text.clear();
+        pipeslice::gcode::write_gcode(&mut text, &result.program, &profile, &header)?;
+        eprintln!("warning: --force: writing G-code that fails the pre-flight check");
+    }
     write_atomically(output, &text)?;
     if let Some(p) = preview {
-        let _ = p;
+        write_preview(&String::from_utf8_lossy(&text), &profile, p, ViewArg::Iso, PhaseArg::All)?;
     }
     Ok(())
+}
+
+/// The part mesh lifted by the standoff onto the table frame, where `check` maps the tips back.
+fn table_frame_mesh(mesh: &pipeslice::mesh::Mesh, standoff: f64) -> pipeslice::mesh::Mesh {
+    let lift = nalgebra::Vector3::new(0.0, 0.0, standoff);
+    pipeslice::mesh::Mesh {
+        vertices: mesh.vertices.iter().map(|v| v + lift).collect(),
+        faces: mesh.faces.clone(),
+    }
+}
+
+fn run_check(
+    gcode: &Path,
+    profile: Option<&Path>,
+    model: Option<&Path>,
+    base: Base,
+    scale: Option<f64>,
+    json: bool,
+) -> Result<()> {
+    let profile = load_profile(profile)?;
+    let text = std::fs::read_to_string(gcode).with_context(|| format!("cannot read the G-code {}", gcode.display()))?;
+    let mesh = match model {
+        None => None,
+        Some(m) => {
+            let common = ModelArgs {
+                profile: None,
+                base,
+                scale,
+                quiet: true,
+            };
+            let opts = options(m, &common)?;
+            let (_, part) = pipeslice::pipeline::read_part(open_model(m)?, &opts, &profile)
+                .with_context(|| format!("cannot use the model {}", m.display()))?;
+            Some(table_frame_mesh(&part.mesh, profile.process.standoff))
+        }
+    };
+    let report = pipeslice::check::check(&text, &profile, mesh.as_ref());
+    let mut out = std::io::stdout().lock();
+    if json {
+        writeln!(out, "{}", report.to_json())?;
+    } else {
+        write!(out, "{}", report.to_table())?;
+    }
+    out.flush()?;
+    if report.is_clean() {
+        Ok(())
+    } else {
+        Err(anyhow!("{}: {} violations", gcode.display(), report.violations.len()))
+    }
+}
+
+fn write_preview(text: &str, profile: &Profile, output: &Path, view: ViewArg, phase: PhaseArg) -> Result<()> {
+    use pipeslice::preview::{render, PhaseFilter, PreviewOptions, View};
+    let opts = PreviewOptions {
+        view: match view {
+            ViewArg::Iso => View::Iso,
+            ViewArg::Front => View::Front,
+            ViewArg::Top => View::Top,
+            ViewArg::Side => View::Side,
+        },
+        phase: match phase {
+            PhaseArg::Support => PhaseFilter::Support,
+            PhaseArg::Axial => PhaseFilter::Axial,
+            PhaseArg::All => PhaseFilter::All,
+        },
+        ..PreviewOptions::default()
+    };
+    let pic = render(text, profile, &opts)?;
+    let svg = output.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg"));
+    let bytes = if svg { pic.svg_string().into_bytes() } else { pic.png_bytes()? };
+    write_atomically(output, &bytes)
 }
 
 fn run_skeleton(model: &Path, output: &Path, raw: bool, common: &ModelArgs) -> Result<()> {

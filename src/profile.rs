@@ -131,6 +131,11 @@ pub struct Process {
     /// Clearance kept above the part by travels and rotations, mm.
     #[serde(default = "default_clearance")]
     pub clearance: f64,
+    /// Length of support tube between the table and the pipe's base face, mm (the paper's
+    /// "support length" that sets point H): the head must reach the base face without touching
+    /// the tilted table.
+    #[serde(default = "default_standoff")]
+    pub standoff: f64,
     /// Relative (M83) or absolute (M82) E.
     #[serde(default = "default_extrusion")]
     pub extrusion: ExtrusionMode,
@@ -144,6 +149,9 @@ fn default_tilt() -> f64 {
 }
 fn default_clearance() -> f64 {
     5.0
+}
+fn default_standoff() -> f64 {
+    30.0
 }
 fn default_extrusion() -> ExtrusionMode {
     ExtrusionMode::Relative
@@ -424,6 +432,9 @@ impl Profile {
                 "tilt",
                 format!("({}) lies outside limits.a = {:?}", p.tilt, l.a),
             ));
+        }
+        if !(p.standoff.is_finite() && (0.0..=1000.0).contains(&p.standoff)) {
+            return Err(bad("process", "standoff", format!("must be 0–1000 mm, not {}", p.standoff)));
         }
         if !(p.clearance.is_finite() && p.clearance >= 0.0) {
             return Err(bad(

@@ -96,6 +96,8 @@ pub struct SliceParams {
     pub slice_spacing: f64,
     /// Planar layer height of the support, mm.
     pub support_layer_height: f64,
+    /// Support tube between the table (z = −standoff) and the base face (z = 0), mm.
+    pub standoff: f64,
 }
 
 impl SliceParams {
@@ -107,6 +109,7 @@ impl SliceParams {
             support_wall: p.process.support_wall,
             slice_spacing: p.process.slice_spacing,
             support_layer_height: p.process.support_layer_height,
+            standoff: p.process.standoff,
         }
     }
 }
@@ -212,8 +215,10 @@ pub struct Toolpath {
     pub support_depth: f64,
     /// Axial layers in print order (inside-out: k = K−1 first).
     pub axial: Vec<AxialLayer>,
-    /// Support layers, bottom up.
+    /// Support layers, bottom up; the first lies on the table at z = −standoff.
     pub support: Vec<SupportLayer>,
+    /// Support tube below the base face, mm: the table surface is at z = −standoff.
+    pub standoff: f64,
     /// Bead width of the support perimeters, mm.
     pub support_bead_width: f64,
     /// Warnings.
@@ -435,6 +440,7 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
         support_depth,
         axial,
         support,
+        standoff: params.standoff,
         support_bead_width,
         warnings,
     })
@@ -484,8 +490,19 @@ fn axial_layer(
 }
 
 /// Builds the closed support-tube mesh: the outer contour offset inward by `depth`, the bore
-/// (or nothing for a solid section), swept through the stations, capped at both ends.
-pub fn support_mesh(model: &PipeModel, stations: &[Station], depth: f64) -> Mesh {
+/// (or nothing for a solid section), swept through the stations and extended straight down by
+/// `standoff` to the table, capped at both ends.
+pub fn support_mesh(model: &PipeModel, stations: &[Station], depth: f64, standoff: f64) -> Mesh {
+    let mut rings: Vec<Station> = Vec::with_capacity(stations.len() + 1);
+    if standoff > 0.0 {
+        if let Some(first) = stations.first() {
+            let mut foot = first.clone();
+            foot.point = first.point - Vector3::z() * standoff;
+            rings.push(foot);
+        }
+    }
+    rings.extend(stations.iter().cloned());
+    let stations = &rings[..];
     let perim = model.outer.length();
     let n = ((perim / 0.5).ceil() as usize).clamp(64, 2048);
     let ts: Vec<f64> = (0..n)
@@ -673,7 +690,7 @@ fn support_layers(
     params: &SliceParams,
     warnings: &mut Vec<String>,
 ) -> Result<(Vec<SupportLayer>, f64), SlicingError> {
-    let mesh = support_mesh(model, stations, depth);
+    let mesh = support_mesh(model, stations, depth, params.standoff);
 
     let zmax = mesh
         .vertices
@@ -694,7 +711,7 @@ fn support_layers(
     let mut last_xy = [0.0f64, 0.0f64];
     let mut index = 0usize;
     loop {
-        let z_top = hs * (index + 1) as f64;
+        let z_top = hs * (index + 1) as f64 - params.standoff;
         let z_mid = z_top - 0.5 * hs;
         if z_mid >= zmax {
             break;

@@ -222,98 +222,133 @@ impl Builder<'_> {
     }
 }
 
-/// Local clearance heights: the part's surface, decimated to one representative per voxel, and
-/// the head's footprint radius. A transition (rotate C at the current XY, travel to the next
-/// path's start, descend) must clear every part point under the head's footprint, at every C it
-/// passes through, by `process.clearance` (plus the voxel size, for the decimation).
+/// Obstacles for clearance heights, in the *table frame* (the part frame shifted up by the
+/// standoff, so the table surface is z = 0): the part's surface, the support tube, and the table
+/// disc, decimated to one representative per voxel.
+///
+/// The head is modelled as in `[head]`: a nozzle cone from the tip flat to `nozzle_diameter` at
+/// `nozzle_length`, the heater block box above it and the carriage box above that, all centred on
+/// the nozzle axis. A point at horizontal offset (dx, dy) from the axis needs the tip at least
+/// `clearance` below its height minus the lowest head part above that offset.
 struct Clearance {
     points: Vec<nalgebra::Point3<f64>>,
-    footprint: f64,
     margin: f64,
+    voxel: f64,
+    r_tip: f64,
+    r_noz: f64,
+    l_noz: f64,
+    heater: [f64; 3],
+    carriage: [f64; 2],
+    reach: f64,
 }
 
 impl Clearance {
-    fn new(mesh: &Mesh, profile: &Profile) -> Clearance {
+    fn new(table_points: impl Iterator<Item = nalgebra::Point3<f64>>, profile: &Profile) -> Clearance {
         const VOXEL: f64 = 1.0;
         let mut seen = std::collections::BTreeSet::new();
         let mut points = Vec::new();
-        for v in &mesh.vertices {
+        for v in table_points {
             let key = (
                 (v.x / VOXEL).floor() as i64,
                 (v.y / VOXEL).floor() as i64,
                 (v.z / VOXEL).floor() as i64,
             );
             if seen.insert(key) {
-                points.push(*v);
+                points.push(v);
             }
         }
         let h = &profile.head;
-        let half_diag = |b: [f64; 3]| 0.5 * b[0].hypot(b[1]);
-        let footprint = half_diag(h.carriage)
-            .max(half_diag(h.heater_block))
-            .max(0.5 * h.nozzle_diameter);
+        let reach = 0.5 * h.carriage[0].hypot(h.carriage[1]).max(h.heater_block[0].hypot(h.heater_block[1]));
         Clearance {
             points,
-            footprint,
             margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
+            voxel: VOXEL,
+            r_tip: 0.5 * h.nozzle_tip_diameter,
+            r_noz: 0.5 * h.nozzle_diameter,
+            l_noz: h.nozzle_length,
+            heater: h.heater_block,
+            carriage: [h.carriage[0], h.carriage[1]],
+            reach: reach.max(0.5 * h.nozzle_diameter),
+        }
+    }
+
+    /// Height above the tip of the lowest head part over the horizontal offset (dx, dy), or
+    /// `None` when no part of the head is above it. Offsets are shrunk by the voxel size.
+    fn head_height(&self, dx: f64, dy: f64) -> Option<f64> {
+        let ax = (dx.abs() - self.voxel).max(0.0);
+        let ay = (dy.abs() - self.voxel).max(0.0);
+        let d = ax.hypot(ay);
+        let mut best: Option<f64> = None;
+        let mut take = |h: f64| best = Some(best.map_or(h, |b: f64| b.min(h)));
+        if d <= self.r_noz {
+            if d <= self.r_tip || self.r_noz <= self.r_tip {
+                take(0.0);
+            } else {
+                take(self.l_noz * (d - self.r_tip) / (self.r_noz - self.r_tip));
+            }
+        }
+        if ax <= 0.5 * self.heater[0] && ay <= 0.5 * self.heater[1] {
+            take(self.l_noz);
+        }
+        if ax <= 0.5 * self.carriage[0] && ay <= 0.5 * self.carriage[1] {
+            take(self.l_noz + self.heater[2]);
+        }
+        best
+    }
+
+    fn need(&self, m: &nalgebra::Vector3<f64>, x: f64, y: f64, top: &mut f64) {
+        let (dx, dy) = (m.x - x, m.y - y);
+        if dx.abs() > self.reach + self.voxel || dy.abs() > self.reach + self.voxel {
+            return;
+        }
+        if let Some(h) = self.head_height(dx, dy) {
+            let z = m.z - h;
+            if z > *top {
+                *top = z;
+            }
         }
     }
 
     /// Lowest safe tip Z to turn C from `from.c` to `c` at `from`'s XY, travel to `to`'s XY and
     /// descend there.
-    fn transition_z(
-        &self,
-        kin: &Kinematics,
-        a: f64,
-        from: Axes,
-        c: f64,
-        to: &nalgebra::Point3<f64>,
-    ) -> f64 {
-        let steps = (((c - from.c).abs() / 1.0).ceil() as usize).max(1);
-        let f2 = self.footprint * self.footprint;
+    fn transition_z(&self, kin: &Kinematics, a: f64, from: Axes, c: f64, to: &nalgebra::Point3<f64>) -> f64 {
+        let steps = ((c - from.c).abs().ceil() as usize).max(1);
+        let off = kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset);
         let mut top = f64::NEG_INFINITY;
-        // rotation at the current XY
+        // the C turn at the current XY, in steps of at most 1°
         for s in 0..=steps {
             let cs = from.c + (c - from.c) * s as f64 / steps as f64;
             let r = kin.rotation(a, cs);
-            let off =
-                kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset);
             for p in &self.points {
-                let m = r * p.coords + off;
-                let d2 = (m.x - from.x).powi(2) + (m.y - from.y).powi(2);
-                if d2 <= f2 && m.z > top {
-                    top = m.z;
-                }
+                self.need(&(r * p.coords + off), from.x, from.y, &mut top);
             }
         }
-        // travel along the segment at the new C, and the descent
-        let (ax, ay) = (from.x, from.y);
-        let (bx, by) = (to.x, to.y);
-        let (dx, dy) = (bx - ax, by - ay);
-        let l2 = dx * dx + dy * dy;
-        for p in &self.points {
-            let m = kin.forward(p, a, c);
-            let t = if l2 > 0.0 {
-                (((m.x - ax) * dx + (m.y - ay) * dy) / l2).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let d2 = (m.x - ax - t * dx).powi(2) + (m.y - ay - t * dy).powi(2);
-            if d2 <= f2 && m.z > top {
-                top = m.z;
+        // the travel at the new C, sampled every few mm, and the descent
+        let (dx, dy) = (to.x - from.x, to.y - from.y);
+        let len = dx.hypot(dy);
+        let n = ((len / (0.5 * self.reach).max(1.0)).ceil() as usize).max(1);
+        let r = kin.rotation(a, c);
+        let ms: Vec<nalgebra::Vector3<f64>> = self.points.iter().map(|p| r * p.coords + off).collect();
+        for k in 0..=n {
+            let t = k as f64 / n as f64;
+            let (x, y) = (from.x + dx * t, from.y + dy * t);
+            for m in &ms {
+                self.need(m, x, y, &mut top);
             }
         }
         if top.is_finite() {
             top + self.margin
         } else {
-            from.z
+            f64::NEG_INFINITY
         }
     }
 }
 
 /// Sequences a part-frame toolpath into machine moves through the profile's kinematics.
 ///
-/// `mesh` is the part (part frame); it bounds the clearance heights.
+/// `mesh` is the part (part frame); with the support and the table it bounds the clearance
+/// heights. Part points are lifted by the toolpath's standoff onto the table frame (table surface
+/// z = 0) before the kinematics.
 pub fn build_program(
     toolpath: &Toolpath,
     mesh: &Mesh,
@@ -323,12 +358,35 @@ pub fn build_program(
     let tilt = profile.process.tilt;
     let clearance = profile.process.clearance;
     let to = kin.table_offset;
-    // Highest machine Z any part point reaches: during the axial phase (A = tilt, any C) and
-    // while tilting (any A between 0 and tilt, any C).
+    let standoff = toolpath.standoff;
+    let lift = nalgebra::Vector3::new(0.0, 0.0, standoff);
+    // Everything that moves with the table, in the table frame: the part, the support tube
+    // (down to the table) and the table disc.
+    let mut obstacles: Vec<nalgebra::Point3<f64>> = mesh.vertices.iter().map(|v| v + lift).collect();
+    for layer in &toolpath.support {
+        for lp in &layer.loops {
+            obstacles.extend(lp.points.iter().map(|p| p + lift));
+        }
+    }
+    let table = &profile.table;
+    let rt = 0.5 * table.diameter;
+    let rings = (rt / 2.0).ceil() as usize;
+    for i in 0..=rings {
+        let r = rt * i as f64 / rings as f64;
+        let n = ((std::f64::consts::TAU * r / 2.0).ceil() as usize).max(1);
+        for k in 0..n {
+            let phi = std::f64::consts::TAU * k as f64 / n as f64;
+            for z in [0.0, -table.thickness] {
+                obstacles.push(nalgebra::Point3::new(r * phi.cos(), r * phi.sin(), z));
+            }
+        }
+    }
+    // Highest machine Z anything reaches: during the axial phase (A = tilt, any C) and while
+    // tilting (any A between 0 and tilt, any C).
     let mut rho_max = 0.0f64;
     let mut reach_max = 0.0f64;
     let mut top0 = f64::NEG_INFINITY;
-    for v in &mesh.vertices {
+    for v in &obstacles {
         let rho = v.x.hypot(v.y);
         rho_max = rho_max.max(rho);
         reach_max = reach_max.max(rho.hypot(v.z + to));
@@ -345,6 +403,7 @@ pub fn build_program(
         a: 0.0,
         c: 0.0,
     };
+    let clear = Clearance::new(obstacles.into_iter(), profile);
     let mut b = Builder {
         kin,
         profile,
@@ -432,7 +491,6 @@ pub fn build_program(
     b.rotate(tilt, 0.0, "tilt")?;
 
     // ---- axial phase: C for every path, unwrapped serpentine
-    let clear = Clearance::new(mesh, profile);
     b.comment("PHASE:axial");
     let e_axial = bead_area(w, profile.process.layer_height) / fil;
     let mut plan: Vec<(usize, usize, f64)> = Vec::new(); // (layer idx, path idx, C)
