@@ -34,11 +34,6 @@ impl DynMesh {
         }
     }
 
-    /// Number of live faces.
-    pub fn face_count(&self) -> usize {
-        self.face_alive.iter().filter(|a| **a).count()
-    }
-
     /// Unnormalised face normal (twice the area).
     pub fn face_normal(&self, f: u32) -> Vector3<f64> {
         let [a, b, c] = self.faces[f as usize];
@@ -265,7 +260,7 @@ impl DynMesh {
     }
 
     /// Renumbers to live vertices/faces only.
-    pub fn compact(&self) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+    pub fn compact(&self) -> (Vec<Point3<f64>>, Vec<[u32; 3]>, Vec<u32>) {
         let mut map = vec![u32::MAX; self.pos.len()];
         let mut pos = Vec::new();
         for (i, p) in self.pos.iter().enumerate() {
@@ -281,7 +276,7 @@ impl DynMesh {
             .filter(|(i, _)| self.face_alive[*i])
             .map(|(_, t)| [map[t[0] as usize], map[t[1] as usize], map[t[2] as usize]])
             .collect();
-        (pos, faces)
+        (pos, faces, map)
     }
 }
 

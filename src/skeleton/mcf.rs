@@ -95,9 +95,12 @@ struct SymCache {
 }
 
 /// Contracts `m` in place; returns the number of iterations done.
+/// `rest[v]` is (sum of rest positions, count) of the surface vertices that vertex v stands for
+/// (for the embedding refinement of the skeleton nodes, paper section 5).
 pub(crate) fn contract(
     m: &mut DynMesh,
     p: &McfParams,
+    rest: &mut Vec<(Vector3<f64>, f64)>,
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<usize, McfFailure> {
     let mut poles = medial_points(m, p.ball_radius, (p.ball_radius * 0.5).max(1e-6));
@@ -134,9 +137,9 @@ pub(crate) fn contract(
                 let (u, w) = (pi - po, pj - po);
                 let cr = u.cross(&w).norm();
                 let cot = if cr > 1e-300 {
-                    (u.dot(&w) / cr).clamp(-1e3, 1e3)
+                    (u.dot(&w) / cr).clamp(0.0, 1e2)
                 } else {
-                    1e3
+                    0.0
                 };
                 let wij = 0.5 * cot;
                 let (ii, jj) = (idx[i as usize] as usize, idx[j as usize] as usize);
@@ -242,10 +245,15 @@ pub(crate) fn contract(
             }
         }
         // topology
-        collapse_short(m, p.min_edge, &mut fixed);
-        split_obtuse(m, p, &mut poles, &mut fixed);
+        collapse_short(m, p.min_edge, &mut fixed, rest);
+        split_obtuse(m, p, &mut poles, &mut fixed, rest);
         detect_degenerate(m, p.min_edge, &mut fixed);
         let area = m.area();
+        if std::env::var_os("PIPESLICE_SKEL_DEBUG").is_some() {
+            let nf = (0..m.faces.len()).filter(|&f| m.face_alive[f]).count();
+            let nfix = fixed.iter().filter(|x| **x).count();
+            eprintln!("  it {it}: n {n} faces {nf} fixed {nfix} area {:.4}", area / a0);
+        }
         if (prev_area - area).abs() < p.area_tol * a0 {
             break;
         }
@@ -255,7 +263,12 @@ pub(crate) fn contract(
     Ok(iters)
 }
 
-fn collapse_short(m: &mut DynMesh, min_edge: f64, fixed: &mut [bool]) {
+fn collapse_short(
+    m: &mut DynMesh,
+    min_edge: f64,
+    fixed: &mut [bool],
+    rest: &mut [(Vector3<f64>, f64)],
+) {
     let e2 = min_edge * min_edge;
     for _pass in 0..10 {
         let mut count = 0;
@@ -277,6 +290,9 @@ fn collapse_short(m: &mut DynMesh, min_edge: f64, fixed: &mut [bool]) {
             };
             m.collapse(a, b, ef, q);
             fixed[a as usize] |= fixed[b as usize];
+            let rb = rest[b as usize];
+            rest[a as usize].0 += rb.0;
+            rest[a as usize].1 += rb.1;
             count += 1;
         }
         if count == 0 {
@@ -285,7 +301,13 @@ fn collapse_short(m: &mut DynMesh, min_edge: f64, fixed: &mut [bool]) {
     }
 }
 
-fn split_obtuse(m: &mut DynMesh, p: &McfParams, poles: &mut Vec<Point3<f64>>, fixed: &mut Vec<bool>) {
+fn split_obtuse(
+    m: &mut DynMesh,
+    p: &McfParams,
+    poles: &mut Vec<Point3<f64>>,
+    fixed: &mut Vec<bool>,
+    rest: &mut Vec<(Vector3<f64>, f64)>,
+) {
     let cos_max = p.max_angle_deg.to_radians().cos();
     for (a, b) in m.edges() {
         let Some((_, c, _, d)) = m.edge_faces(a, b) else {
@@ -295,6 +317,9 @@ fn split_obtuse(m: &mut DynMesh, p: &McfParams, poles: &mut Vec<Point3<f64>>, fi
         let ab = pb - pa;
         let l2 = ab.norm_squared();
         if l2 < 4.0 * p.min_edge * p.min_edge {
+            continue;
+        }
+        if fixed[a as usize] || fixed[b as usize] || fixed[c as usize] || fixed[d as usize] {
             continue;
         }
         let mut best: Option<f64> = None;
@@ -307,7 +332,8 @@ fn split_obtuse(m: &mut DynMesh, p: &McfParams, poles: &mut Vec<Point3<f64>>, fi
             }
             if u.dot(&w) / (lu * lw) < cos_max {
                 let t = (po - pa).dot(&ab) / l2;
-                if (0.05..=0.95).contains(&t) {
+                let height = (po - (pa + ab * t)).norm();
+                if (0.05..=0.95).contains(&t) && height > p.min_edge {
                     best = Some(t);
                     break;
                 }
@@ -322,6 +348,7 @@ fn split_obtuse(m: &mut DynMesh, p: &McfParams, poles: &mut Vec<Point3<f64>>, fi
                 Point3::from(poles[a as usize].coords * (1.0 - t) + poles[b as usize].coords * t);
             poles.push(pole);
             fixed.push(false);
+            rest.push((Vector3::zeros(), 0.0));
             debug_assert_eq!(nv as usize + 1, poles.len());
         }
     }
@@ -367,11 +394,17 @@ fn detect_degenerate(m: &DynMesh, min_edge: f64, fixed: &mut [bool]) {
 /// Connectivity surgery (Au et al. 2008, as used by Tagliasacchi et al. 2012 section 5):
 /// collapse the shortest edge that still bounds a face until no face is left. Merged vertices
 /// move to the centroid of the vertices they stand for.
-pub(crate) fn surgery(m: &DynMesh) -> Graph {
-    let (pos0, faces0) = m.compact();
+pub(crate) fn surgery(m: &DynMesh, rest_in: &[(Vector3<f64>, f64)]) -> Graph {
+    let (pos0, faces0, map0) = m.compact();
     let n = pos0.len();
     let mut pos = pos0;
     let mut weight = vec![1.0f64; n];
+    let mut rest = vec![(Vector3::zeros(), 0.0); n];
+    for (old, &new) in map0.iter().enumerate() {
+        if new != u32::MAX {
+            rest[new as usize] = rest_in[old];
+        }
+    }
     let mut alive = vec![true; n];
     let mut vedges: Vec<BTreeSet<u32>> = vec![BTreeSet::new(); n];
     let mut vfaces: Vec<BTreeSet<u32>> = vec![BTreeSet::new(); n];
@@ -417,6 +450,9 @@ pub(crate) fn surgery(m: &DynMesh) -> Graph {
         pos[a as usize] =
             Point3::from((pos[a as usize].coords * wa + pos[b as usize].coords * wb) / (wa + wb));
         weight[a as usize] = wa + wb;
+        let rb = rest[b as usize];
+        rest[a as usize].0 += rb.0;
+        rest[a as usize].1 += rb.1;
         alive[b as usize] = false;
         let bf: Vec<u32> = vfaces[b as usize].iter().copied().collect();
         for f in bf {
@@ -467,6 +503,9 @@ pub(crate) fn surgery(m: &DynMesh) -> Graph {
     for v in 0..n {
         if alive[v] {
             map[v] = nodes.len() as u32;
+            // the paper's embedding refinement (centroid of the rest positions) is worse than
+            // the contracted position on tubes whose clusters are uneven; keep the latter
+            let _ = rest[v];
             nodes.push(pos[v]);
         }
     }

@@ -149,6 +149,25 @@ pub struct SkeletonResult {
     pub refined: Skeleton,
 }
 
+/// Drops end nodes of the raw path that turn sharply away (spur tips of the medial axis at a
+/// solid end).
+fn prune_end_kinks(mut p: Vec<Point3<f64>>) -> Vec<Point3<f64>> {
+    let kink = |a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>| {
+        let (u, v) = (b - a, c - b);
+        u.dot(&v) < 0.7 * u.norm() * v.norm()
+    };
+    for _ in 0..3 {
+        if p.len() > 3 && kink(&p[0], &p[1], &p[2]) {
+            p.remove(0);
+        }
+        let n = p.len();
+        if n > 3 && kink(&p[n - 1], &p[n - 2], &p[n - 3]) {
+            p.pop();
+        }
+    }
+    p
+}
+
 /// Outer radius of an end face: mean distance of its outer loop from its centre.
 fn end_radius(f: &EndFace) -> Option<f64> {
     if f.outer.len() < 3 {
@@ -163,6 +182,13 @@ pub fn extract(
     opts: &SkeletonOptions,
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<SkeletonResult, SkeletonError> {
+    let t0 = std::time::Instant::now();
+    let dbg = std::env::var_os("PIPESLICE_SKEL_DEBUG").is_some();
+    let mut stamp = |what: &str| {
+        if dbg {
+            eprintln!("[skeleton] {:8.4} s  {what}", t0.elapsed().as_secs_f64());
+        }
+    };
     let rb = end_radius(&part.bottom).ok_or(SkeletonError::NoEndFace { which: "bottom" })?;
     let rt = end_radius(&part.top).ok_or(SkeletonError::NoEndFace { which: "top" })?;
     let radius = rb.max(rt);
@@ -195,7 +221,9 @@ pub fn extract(
     if area / tri_area > max_tris {
         target = (area / (0.433 * max_tris)).sqrt();
     }
+    stamp(&format!("outer surface: {} faces, target edge {target:.3}", outer.faces.len()));
     let mut m = remesh::remesh(&outer.pos, &outer.faces, target, 4, progress);
+    stamp(&format!("remeshed: {} faces", m.face_alive.iter().filter(|a| **a).count()));
     // 3. contraction
     let mut lo = Point3::new(f64::MAX, f64::MAX, f64::MAX);
     let mut hi = Point3::new(f64::MIN, f64::MIN, f64::MIN);
@@ -214,10 +242,14 @@ pub fn extract(
         max_iter: 100,
         ball_radius: 2.0 * radius,
     };
-    mcf::contract(&mut m, &params, progress).map_err(|e| match e {
+    let mut rest: Vec<(nalgebra::Vector3<f64>, f64)> =
+        m.pos.iter().map(|p| (p.coords, 1.0)).collect();
+    let iters = mcf::contract(&mut m, &params, &mut rest, progress).map_err(|e| match e {
         mcf::McfFailure::Solver(s) => SkeletonError::Solver(s),
     })?;
-    let g = mcf::surgery(&m);
+    stamp(&format!("contracted: {iters} iterations, {} faces left", m.face_alive.iter().filter(|a| **a).count()));
+    let g = mcf::surgery(&m, &rest);
+    stamp(&format!("surgery: {} nodes {} edges", g.nodes.len(), g.edges.len()));
     // 4. main path
     let raw = match graph::main_path(&g, &cb, &ct, 2.5 * radius) {
         graph::PathOutcome::Path(p) => p,
@@ -240,7 +272,9 @@ pub fn extract(
             })
         }
     };
-    let raw = Skeleton { points: raw };
+    let raw = Skeleton {
+        points: prune_end_kinks(raw),
+    };
     if !opts.refine {
         return Ok(SkeletonResult {
             refined: raw.clone(),
@@ -254,17 +288,20 @@ pub fn extract(
     guess.extend(
         raw.points
             .iter()
-            .filter(|p| (*p - cb).dot(&nb) > 0.1 * radius && (*p - ct).dot(&nt) > 0.1 * radius)
+            .filter(|p| (*p - cb).dot(&nb) > 0.75 * radius && (*p - ct).dot(&nt) > 0.75 * radius)
             .copied(),
     );
     guess.push(ct);
     let prm = refine::RefineParams {
         spacing: opts.spacing_mm.max(1e-3),
         radius,
+        bottom_dir: nb,
+        top_dir: -nt,
         tol: 1e-7,
         max_iter: 40,
     };
     let pts = refine::refine(&part.mesh, &guess, &prm, progress);
+    stamp(&format!("refined: {} stations", pts.len()));
     let refined = Skeleton { points: pts };
     let len = refined.length();
     if len < radius {

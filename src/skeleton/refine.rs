@@ -20,6 +20,10 @@ pub(crate) struct RefineParams {
     pub spacing: f64,
     /// Radius of the pipe (largest end-face outer radius), mm.
     pub radius: f64,
+    /// Direction of the centreline at the bottom end (into the part).
+    pub bottom_dir: Vector3<f64>,
+    /// Direction of the centreline at the top end (out of the part).
+    pub top_dir: Vector3<f64>,
     /// Convergence tolerance on the largest station move, mm.
     pub tol: f64,
     /// Largest number of sweeps.
@@ -267,8 +271,10 @@ pub(crate) fn refine(
     let total = length(guess);
     let n = ((total / prm.spacing).ceil() as usize).max(2);
     let mut pts = resample(guess, n);
-    // light smoothing of the first guess (ends fixed)
-    for _ in 0..10 {
+    // smoothing of the first guess over about a radius (ends fixed)
+    let h0 = total / n as f64;
+    let passes = ((prm.radius / h0).powi(2) * 0.5).clamp(10.0, 2000.0) as usize;
+    for _ in 0..passes {
         let prev = pts.clone();
         for k in 1..n {
             pts[k] = Point3::from((prev[k - 1].coords + prev[k + 1].coords) * 0.25 + prev[k].coords * 0.5);
@@ -280,20 +286,43 @@ pub(crate) fn refine(
     let m = ((1.0 / h).round() as usize).clamp(1, 4);
     let mut segs = Vec::new();
     for it in 0..prm.max_iter {
+        if it == prm.max_iter / 2 || it == 6 {
+            // stations only move across their planes: re-space them now and then
+            pts = resample(&pts, n);
+        }
         progress("skeleton: refine", it as f64 / prm.max_iter as f64);
         let mut max_move: f64 = 0.0;
         let prev = pts.clone();
         for k in 1..n {
             let a = prev[k.saturating_sub(m)];
             let b = prev[(k + m).min(n)];
-            let Some(t) = Unit::try_new(b - a, 1e-12) else {
+            let s = k as f64 * h;
+            // within a radius of an end, lean the plane towards the end face's normal, so it
+            // never cuts the end face while the guess is still rough
+            let mut dir = (b - a).normalize();
+            let wb = (1.0 - s / prm.radius).max(0.0);
+            let wt = (1.0 - (total - s) / prm.radius).max(0.0);
+            dir = dir * (1.0 - wb - wt) + prm.bottom_dir * wb + prm.top_dir * wt;
+            let Some(t) = Unit::try_new(dir, 1e-12) else {
                 continue;
             };
-            let s = k as f64 * h;
-            let lo = idx.smin.partition_point(|&x| x < s - pad - idx.smax_extent);
-            let hi = idx.smin.partition_point(|&x| x <= s + pad);
-            let cand = &idx.order[lo..hi];
-            if let Some(c) = section_centroid(mesh, cand, &prev[k], &t, prm.radius, &mut segs) {
+            let window = |pad: f64| {
+                let lo = idx.smin.partition_point(|&x| x < s - pad - idx.smax_extent);
+                let hi = idx.smin.partition_point(|&x| x <= s + pad);
+                &idx.order[lo..hi]
+            };
+            let mut c = section_centroid(mesh, window(pad), &prev[k], &t, prm.radius, &mut segs);
+            if c.is_none() {
+                c = section_centroid(
+                    mesh,
+                    window(3.0 * prm.radius + pad),
+                    &prev[k],
+                    &t,
+                    prm.radius,
+                    &mut segs,
+                );
+            }
+            if let Some(c) = c {
                 max_move = max_move.max((c - pts[k]).norm());
                 pts[k] = c;
             }

@@ -237,3 +237,17 @@ fn bent_hollow_tube() {
     assert!(rmax < 1.5, "raw error {rmax}");
     assert!(fmax < 0.05, "refined error {fmax}");
 }
+
+#[test]
+#[ignore]
+fn debug_print_raw() {
+    let line = Line::Straight(100.0);
+    let part = tube(line, 10.0, None, 48, 60);
+    let r = run(&part);
+    for p in &r.raw.points {
+        eprintln!("raw {:8.3} {:8.3} {:8.3}  d {:.3}", p.x, p.y, p.z, line.dist(p));
+    }
+    for p in r.refined.points.iter().step_by(10) {
+        eprintln!("ref {:8.3} {:8.3} {:8.3}  d {:.4}", p.x, p.y, p.z, line.dist(p));
+    }
+}
