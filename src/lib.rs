@@ -18,6 +18,7 @@
 //! plus [`profile`] (printer description), [`preview`] (pictures) and [`fixtures`] (exact pipe
 //! meshes for tests and examples). Geometry never does I/O; progress goes through a callback.
 
+pub mod check;
 pub mod curve;
 pub mod fixtures;
 pub mod gcode;
@@ -30,4 +31,4 @@ pub mod skeleton;
 pub mod slicing;
 pub mod stl;
 
-pub use pipeline::{slice, Error, SliceOptions, SliceResult};
+pub use pipeline::{slice, slice_part, Error, SliceOptions, SliceResult};
