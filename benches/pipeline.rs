@@ -17,7 +17,9 @@ fn whole_job(c: &mut Criterion) {
         let name = spec.name.clone();
         group.bench_function(&name, |b| {
             b.iter(|| {
-                let r = pipeslice::slice(&stl[..], &profile, &SliceOptions::default(), &mut |_, _| {}).unwrap();
+                let r =
+                    pipeslice::slice(&stl[..], &profile, &SliceOptions::default(), &mut |_, _| {})
+                        .unwrap();
                 let mut out = Vec::with_capacity(1 << 23);
                 pipeslice::gcode::write_gcode(&mut out, &r.program, &profile, &r.header).unwrap();
                 out.len()

@@ -242,7 +242,11 @@ impl CheckReport {
         use std::fmt::Write;
         let mut s = String::new();
         let st = &self.stats;
-        let _ = writeln!(s, "pipeslice check: {} lines, {} moves", self.lines, self.move_count);
+        let _ = writeln!(
+            s,
+            "pipeslice check: {} lines, {} moves",
+            self.lines, self.move_count
+        );
         let _ = writeln!(s, "{:-<72}", "");
         let t = st.time_s;
         let _ = writeln!(
@@ -292,12 +296,28 @@ impl CheckReport {
             let _ = writeln!(
                 s,
                 "{:<26}{} tips: min {:+.3} max {:+.3} mean {:+.3} mean|d| {:.3} mm (worst line {})",
-                "distance to model", d.samples, d.min_mm, d.max_mm, d.mean_mm, d.mean_abs_mm, d.worst_line
+                "distance to model",
+                d.samples,
+                d.min_mm,
+                d.max_mm,
+                d.mean_mm,
+                d.mean_abs_mm,
+                d.worst_line
             );
             for b in &d.histogram {
                 if b.count > 0 {
-                    let bar = "#".repeat(((b.count as f64 / d.samples.max(1) as f64) * 40.0).ceil() as usize);
-                    let _ = writeln!(s, "{:<26}[{:>6} , {:>6}) {:>8} {bar}", "", edge(b.from_mm), edge(b.to_mm), b.count);
+                    let bar =
+                        "#".repeat(
+                            ((b.count as f64 / d.samples.max(1) as f64) * 40.0).ceil() as usize
+                        );
+                    let _ = writeln!(
+                        s,
+                        "{:<26}[{:>6} , {:>6}) {:>8} {bar}",
+                        "",
+                        edge(b.from_mm),
+                        edge(b.to_mm),
+                        b.count
+                    );
                 }
             }
         }
@@ -318,7 +338,10 @@ impl CheckReport {
                 let _ = writeln!(s, "{k:<24}{n:>8}  {first}");
             }
             let _ = writeln!(s, "{:-<72}", "");
-            for (title, list) in [("VIOLATIONS", &self.violations), ("warnings", &self.warnings)] {
+            for (title, list) in [
+                ("VIOLATIONS", &self.violations),
+                ("warnings", &self.warnings),
+            ] {
                 if list.is_empty() {
                     continue;
                 }
@@ -328,7 +351,13 @@ impl CheckReport {
                     let n = shown.entry(f.kind).or_insert(0);
                     *n += 1;
                     if *n <= SHOWN {
-                        let _ = writeln!(s, "  line {:>7}  {:<22} {}", f.line, f.kind.name(), f.message);
+                        let _ = writeln!(
+                            s,
+                            "  line {:>7}  {:<22} {}",
+                            f.line,
+                            f.kind.name(),
+                            f.message
+                        );
                     }
                 }
                 for (k, n) in &shown {
@@ -338,7 +367,15 @@ impl CheckReport {
                     }
                 }
             }
-            let _ = writeln!(s, "{}", if self.is_clean() { "CLEAN (warnings only)" } else { "NOT CLEAN" });
+            let _ = writeln!(
+                s,
+                "{}",
+                if self.is_clean() {
+                    "CLEAN (warnings only)"
+                } else {
+                    "NOT CLEAN"
+                }
+            );
         }
         s
     }
@@ -354,7 +391,11 @@ const SHOWN: usize = 10;
 
 fn edge(v: f64) -> String {
     if v.is_infinite() {
-        if v > 0.0 { "+inf".into() } else { "-inf".into() }
+        if v > 0.0 {
+            "+inf".into()
+        } else {
+            "-inf".into()
+        }
     } else {
         format!("{v:+.2}")
     }
@@ -382,7 +423,11 @@ impl Findings {
         let n = self.counts.entry(kind).or_insert(0);
         *n += 1;
         if *n <= self.cap {
-            self.list.push(Finding { line, kind, message: message() });
+            self.list.push(Finding {
+                line,
+                kind,
+                message: message(),
+            });
         }
     }
 }
@@ -398,7 +443,12 @@ fn lerp_axes(a: &Axes, b: &Axes, t: f64) -> Axes {
 }
 
 /// Checks a program (see the module docs).
-pub fn check_with(text: &str, profile: &Profile, model: Option<&Mesh>, opts: &CheckOptions) -> CheckReport {
+pub fn check_with(
+    text: &str,
+    profile: &Profile,
+    model: Option<&Mesh>,
+    opts: &CheckOptions,
+) -> CheckReport {
     let replay = parse::parse(text);
     let kin = Kinematics::from_config(&profile.kinematics);
     let mut f = Findings {
@@ -426,7 +476,11 @@ pub fn check_with(text: &str, profile: &Profile, model: Option<&Mesh>, opts: &Ch
     stats.dwell_s = t.dwell_s;
     stats.support_time_s = t.support_s;
     stats.axial_time_s = t.axial_s;
-    if replay.moves.iter().any(|m| m.feed.is_none() && m.kind != ReplayKind::Rotate) {
+    if replay
+        .moves
+        .iter()
+        .any(|m| m.feed.is_none() && m.kind != ReplayKind::Rotate)
+    {
         if let Some(m) = replay.moves.iter().find(|m| m.feed.is_none()) {
             let d = opts.default_feed_mm_min;
             f.push(m.line, FindingKind::NoFeed, || {
@@ -449,7 +503,11 @@ pub fn check_with(text: &str, profile: &Profile, model: Option<&Mesh>, opts: &Ch
     CheckReport {
         lines: replay.lines,
         move_count: replay.moves.len(),
-        counts: f.counts.iter().map(|(k, v)| (k.name().to_string(), *v)).collect(),
+        counts: f
+            .counts
+            .iter()
+            .map(|(k, v)| (k.name().to_string(), *v))
+            .collect(),
         violations,
         warnings,
         stats,
@@ -512,14 +570,27 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
         st.filament_mm += m.e;
         // limits
         let mut out: Vec<String> = Vec::new();
-        for (name, v, r) in [("X", t.x, l.x), ("Y", t.y, l.y), ("Z", t.z, l.z), ("A", t.a, l.a)] {
+        for (name, v, r) in [
+            ("X", t.x, l.x),
+            ("Y", t.y, l.y),
+            ("Z", t.z, l.z),
+            ("A", t.a, l.a),
+        ] {
             if v < r[0] - 1e-6 || v > r[1] + 1e-6 {
-                out.push(format!("{name} = {v:.3} outside limits.{} = [{}, {}]", name.to_lowercase(), r[0], r[1]));
+                out.push(format!(
+                    "{name} = {v:.3} outside limits.{} = [{}, {}]",
+                    name.to_lowercase(),
+                    r[0],
+                    r[1]
+                ));
             }
         }
         if let Some(r) = l.c {
             if t.c < r[0] - 1e-6 || t.c > r[1] + 1e-6 {
-                out.push(format!("C = {:.3} outside limits.c = [{}, {}]", t.c, r[0], r[1]));
+                out.push(format!(
+                    "C = {:.3} outside limits.c = [{}, {}]",
+                    t.c, r[0], r[1]
+                ));
             }
         }
         if !out.is_empty() {
@@ -529,7 +600,9 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
                 ),
                 _ => "; move the part (kinematics.pivot) or check the profile's limits".to_string(),
             };
-            f.push(m.line, FindingKind::Limit, || format!("{}{hint}", out.join(", ")));
+            f.push(m.line, FindingKind::Limit, || {
+                format!("{}{hint}", out.join(", "))
+            });
         }
         if m.kind == ReplayKind::Extrude && m.turns() {
             f.push(m.line, FindingKind::ExtrudeWhileTurning, || {
@@ -540,7 +613,11 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
             });
         }
         // mode slips
-        let mode = if m.relative_e { "relative (M83/G91)" } else { "absolute (M82)" };
+        let mode = if m.relative_e {
+            "relative (M83/G91)"
+        } else {
+            "absolute (M82)"
+        };
         if m.e.abs() > 50.0 {
             f.push(m.line, FindingKind::ModeSlip, || {
                 format!(
@@ -548,7 +625,8 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
                     m.e
                 )
             });
-        } else if m.kind == ReplayKind::Extrude && len > 0.0 && m.e > 5.0 * bead_per_mm * len + 2.0 {
+        } else if m.kind == ReplayKind::Extrude && len > 0.0 && m.e > 5.0 * bead_per_mm * len + 2.0
+        {
             f.push(m.line, FindingKind::ModeSlip, || {
                 format!(
                     "feeds {:.3} mm of filament over {:.3} mm of path ({:.1}× a {}×{} mm bead) under {mode} E: check M82/M83 and G92 E0",
@@ -620,7 +698,9 @@ pub fn trapezoid_time(len: f64, v0: f64, v1: f64, vmax: f64, a: f64) -> f64 {
     if d_acc + d_dec <= len {
         (vmax - v0) / a + (vmax - v1) / a + (len - d_acc - d_dec) / vmax
     } else {
-        let vp = ((2.0 * a * len + v0 * v0 + v1 * v1) / 2.0).sqrt().max(v0.max(v1));
+        let vp = ((2.0 * a * len + v0 * v0 + v1 * v1) / 2.0)
+            .sqrt()
+            .max(v0.max(v1));
         (vp - v0) / a + (vp - v1) / a
     }
 }
@@ -824,7 +904,9 @@ impl HeadGeom {
         }
         match s {
             Solid::Cone => {
-                let r = self.r_tip + (self.r_noz - self.r_tip) * (q.z / self.len).clamp(0.0, 1.0) + self.grow;
+                let r = self.r_tip
+                    + (self.r_noz - self.r_tip) * (q.z / self.len).clamp(0.0, 1.0)
+                    + self.grow;
                 q.x * q.x + q.y * q.y <= r * r
             }
             _ => true,
@@ -864,7 +946,11 @@ impl HeadGeom {
         vec![
             (Solid::Cone, cone, prism_edges(n)),
             (Solid::Block, bx(self.block, self.len), prism_edges(4)),
-            (Solid::Carriage, bx(self.carriage, self.len + self.block[2]), prism_edges(4)),
+            (
+                Solid::Carriage,
+                bx(self.carriage, self.len + self.block[2]),
+                prism_edges(4),
+            ),
         ]
     }
 }
@@ -889,7 +975,14 @@ struct Material {
     ccount: Vec<u32>,
 }
 
-const EMPTY_BOUNDS: [f64; 6] = [f64::INFINITY, f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+const EMPTY_BOUNDS: [f64; 6] = [
+    f64::INFINITY,
+    f64::INFINITY,
+    f64::INFINITY,
+    f64::NEG_INFINITY,
+    f64::NEG_INFINITY,
+    f64::NEG_INFINITY,
+];
 
 fn grow_bounds(b: &mut [f64; 6], p: &Vector3<f64>) {
     for k in 0..3 {
@@ -938,7 +1031,11 @@ impl Material {
         let mut c = [0usize; 3];
         for k in 0..3 {
             let v = ((p[k] - self.origin[k]) / self.cell).floor();
-            c[k] = if v.is_finite() { (v.max(0.0) as usize).min(self.dims[k] - 1) } else { 0 };
+            c[k] = if v.is_finite() {
+                (v.max(0.0) as usize).min(self.dims[k] - 1)
+            } else {
+                0
+            };
         }
         c
     }
@@ -986,8 +1083,16 @@ impl Material {
         let rabs = r.abs();
         // Does a part-frame AABB overlap the tip-frame box (conservatively)?
         let overlaps = |bb: &[f64; 6]| -> bool {
-            let c = Vector3::new(0.5 * (bb[0] + bb[3]), 0.5 * (bb[1] + bb[4]), 0.5 * (bb[2] + bb[5]));
-            let e = Vector3::new(0.5 * (bb[3] - bb[0]), 0.5 * (bb[4] - bb[1]), 0.5 * (bb[5] - bb[2]));
+            let c = Vector3::new(
+                0.5 * (bb[0] + bb[3]),
+                0.5 * (bb[1] + bb[4]),
+                0.5 * (bb[2] + bb[5]),
+            );
+            let e = Vector3::new(
+                0.5 * (bb[3] - bb[0]),
+                0.5 * (bb[4] - bb[1]),
+                0.5 * (bb[5] - bb[2]),
+            );
             let qc = r * (c - tp);
             let qe = rabs * e;
             (0..3).all(|k| qc[k] + qe[k] >= lo[k] && qc[k] - qe[k] <= hi[k])
@@ -1001,7 +1106,8 @@ impl Material {
                     }
                     for z in (cz * COARSE).max(a[2])..=(cz * COARSE + COARSE - 1).min(b[2]) {
                         for y in (cy * COARSE).max(a[1])..=(cy * COARSE + COARSE - 1).min(b[1]) {
-                            for x in (cx * COARSE).max(a[0])..=(cx * COARSE + COARSE - 1).min(b[0]) {
+                            for x in (cx * COARSE).max(a[0])..=(cx * COARSE + COARSE - 1).min(b[0])
+                            {
                                 let i = x + self.dims[0] * (y + self.dims[1] * z);
                                 if self.cells[i].is_empty() || !overlaps(&self.bounds[i]) {
                                     continue;
@@ -1029,7 +1135,9 @@ fn hull_distance(pts: &mut [[f64; 2]]) -> f64 {
         return f64::INFINITY;
     }
     pts.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
-    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
     let mut hull: Vec<[f64; 2]> = Vec::with_capacity(pts.len() + 1);
     for &p in pts.iter() {
         while hull.len() >= 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
@@ -1048,7 +1156,12 @@ fn hull_distance(pts: &mut [[f64; 2]]) -> f64 {
     let seg_dist = |a: [f64; 2], b: [f64; 2]| {
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
         let l2 = dx * dx + dy * dy;
-        let t = if l2 > 0.0 { ((-a[0]) * dx + (-a[1]) * dy) / l2 } else { 0.0 }.clamp(0.0, 1.0);
+        let t = if l2 > 0.0 {
+            ((-a[0]) * dx + (-a[1]) * dy) / l2
+        } else {
+            0.0
+        }
+        .clamp(0.0, 1.0);
         let (x, y) = (a[0] + t * dx, a[1] + t * dy);
         (x * x + y * y).sqrt()
     };
@@ -1118,7 +1231,13 @@ fn table_penetration(
 }
 
 /// Collision checks: returns (bead samples, head positions checked).
-fn collisions(replay: &Replay, profile: &Profile, kin: &Kinematics, opts: &CheckOptions, f: &mut Findings) -> (usize, usize) {
+fn collisions(
+    replay: &Replay,
+    profile: &Profile,
+    kin: &Kinematics,
+    opts: &CheckOptions,
+    f: &mut Findings,
+) -> (usize, usize) {
     let head = HeadGeom::from_profile(profile);
     let polys = head.polytopes();
     let bead_step = profile.process.path_width.max(0.05);
@@ -1131,7 +1250,11 @@ fn collisions(replay: &Replay, profile: &Profile, kin: &Kinematics, opts: &Check
     // Pre-pass: bounds of the material in the part frame.
     let mut lo = Vector3::repeat(f64::INFINITY);
     let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-    for m in replay.moves.iter().filter(|m| m.kind == ReplayKind::Extrude) {
+    for m in replay
+        .moves
+        .iter()
+        .filter(|m| m.kind == ReplayKind::Extrude)
+    {
         for ax in [&m.from, &m.to] {
             let p = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
             if p.iter().all(|v| v.is_finite() && v.abs() < 1e6) {
@@ -1163,7 +1286,8 @@ fn collisions(replay: &Replay, profile: &Profile, kin: &Kinematics, opts: &Check
     let mut in_path = false;
     let mut s_cum = 0.0f64;
     let solids = [Solid::Cone, Solid::Block, Solid::Carriage];
-    let solid_boxes: Vec<(Vector3<f64>, Vector3<f64>)> = solids.iter().map(|s| head.bbox(*s)).collect();
+    let solid_boxes: Vec<(Vector3<f64>, Vector3<f64>)> =
+        solids.iter().map(|s| head.bbox(*s)).collect();
     let mut first = true;
     for m in &replay.moves {
         let len = m.xyz_length();
@@ -1207,9 +1331,16 @@ fn collisions(replay: &Replay, profile: &Profile, kin: &Kinematics, opts: &Check
                         if (dr * dr + dz * dz).sqrt() > rad {
                             continue;
                         }
-                        if let Some(depth) =
-                            table_penetration(verts, edges, &tp, &rt, table_r, table_t, opts.table_tolerance_mm, &mut buf)
-                        {
+                        if let Some(depth) = table_penetration(
+                            verts,
+                            edges,
+                            &tp,
+                            &rt,
+                            table_r,
+                            table_t,
+                            opts.table_tolerance_mm,
+                            &mut buf,
+                        ) {
                             hit_table = true;
                             let name = solid.name();
                             f.push(m.line, FindingKind::TableCollision, || {
@@ -1311,7 +1442,11 @@ impl MeshDistance {
         let mut idx = Vec::new();
         for f in &mesh.faces {
             if f.iter().all(|&i| i < mesh.vertices.len()) {
-                let t = [mesh.vertices[f[0]], mesh.vertices[f[1]], mesh.vertices[f[2]]];
+                let t = [
+                    mesh.vertices[f[0]],
+                    mesh.vertices[f[1]],
+                    mesh.vertices[f[2]],
+                ];
                 if (t[1] - t[0]).cross(&(t[2] - t[0])).norm() > 1e-14 {
                     tris.push(t);
                     idx.push(*f);
@@ -1332,15 +1467,26 @@ impl MeshDistance {
                 let ang = e1.dot(&e2).clamp(-1.0, 1.0).acos();
                 vnorm[f[k]] += n * ang;
                 let (i, j) = (f[k], f[(k + 1) % 3]);
-                *enorm.entry((i.min(j), i.max(j))).or_insert_with(Vector3::zeros) += n;
+                *enorm
+                    .entry((i.min(j), i.max(j)))
+                    .or_insert_with(Vector3::zeros) += n;
             }
         }
         let normals = idx
             .iter()
             .zip(&fnorm)
             .map(|(f, n)| {
-                let e = |i: usize, j: usize| enorm.get(&(i.min(j), i.max(j))).copied().unwrap_or(*n);
-                [*n, e(f[0], f[1]), e(f[1], f[2]), e(f[2], f[0]), vnorm[f[0]], vnorm[f[1]], vnorm[f[2]]]
+                let e =
+                    |i: usize, j: usize| enorm.get(&(i.min(j), i.max(j))).copied().unwrap_or(*n);
+                [
+                    *n,
+                    e(f[0], f[1]),
+                    e(f[1], f[2]),
+                    e(f[2], f[0]),
+                    vnorm[f[0]],
+                    vnorm[f[1]],
+                    vnorm[f[2]],
+                ]
             })
             .collect();
         let mut md = MeshDistance {
@@ -1372,19 +1518,37 @@ impl MeshDistance {
             chi = chi.sup(&c);
         }
         let id = self.nodes.len();
-        self.nodes.push(Node { lo, hi, a: start, b: end - start, leaf: true });
+        self.nodes.push(Node {
+            lo,
+            hi,
+            a: start,
+            b: end - start,
+            leaf: true,
+        });
         if end - start <= 4 {
             return id;
         }
         let ext = chi - clo;
-        let axis = if ext.x >= ext.y && ext.x >= ext.z { 0 } else if ext.y >= ext.z { 1 } else { 2 };
+        let axis = if ext.x >= ext.y && ext.x >= ext.z {
+            0
+        } else if ext.y >= ext.z {
+            1
+        } else {
+            2
+        };
         let tris = &self.tris;
         let key = |t: usize| tris[t][0][axis] + tris[t][1][axis] + tris[t][2][axis];
         let mid = (start + end) / 2;
         self.order[start..end].sort_by(|&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
         let l = self.build(start, mid);
         let r = self.build(mid, end);
-        self.nodes[id] = Node { lo, hi, a: l, b: r, leaf: false };
+        self.nodes[id] = Node {
+            lo,
+            hi,
+            a: l,
+            b: r,
+            leaf: false,
+        };
         id
     }
 
@@ -1505,7 +1669,11 @@ fn deviation(replay: &Replay, kin: &Kinematics, mesh: &Mesh) -> Deviation {
     let mut prev = f64::NEG_INFINITY;
     for &e in HIST_EDGES.iter().chain(std::iter::once(&f64::INFINITY)) {
         let count = ds.iter().filter(|(d, _)| *d >= prev && *d < e).count();
-        histogram.push(Bin { from_mm: prev, to_mm: e, count });
+        histogram.push(Bin {
+            from_mm: prev,
+            to_mm: e,
+            count,
+        });
         prev = e;
     }
     if n == 0 {
@@ -1584,17 +1752,36 @@ impl SyntheticPipe {
         let sp = &profile.speed;
         let mut g = String::new();
         let _ = writeln!(g, "; synthetic pipe r={} h={}", self.radius, self.height);
-        let _ = writeln!(g, "M140 S{}\nM104 S{}\nM190 S{}\nM109 S{}", profile.temperature.bed, profile.temperature.nozzle, profile.temperature.bed, profile.temperature.nozzle);
+        let _ = writeln!(
+            g,
+            "M140 S{}\nM104 S{}\nM190 S{}\nM109 S{}",
+            profile.temperature.bed,
+            profile.temperature.nozzle,
+            profile.temperature.bed,
+            profile.temperature.nozzle
+        );
         let _ = writeln!(g, "G21\nG90\nM83\nG28");
         let pv = profile.kinematics.pivot;
-        let safe_z = pv[2] + (self.height * self.height + (self.radius + 10.0).powi(2)).sqrt() + 10.0;
+        let safe_z =
+            pv[2] + (self.height * self.height + (self.radius + 10.0).powi(2)).sqrt() + 10.0;
         let mv = |g: &mut String, code: &str, m: &Point3<f64>, e: Option<f64>, f: f64| {
             let _ = match e {
-                Some(e) => writeln!(g, "{code} X{:.3} Y{:.3} Z{:.3} E{:.5} F{:.0}", m.x, m.y, m.z, e, f),
+                Some(e) => writeln!(
+                    g,
+                    "{code} X{:.3} Y{:.3} Z{:.3} E{:.5} F{:.0}",
+                    m.x, m.y, m.z, e, f
+                ),
                 None => writeln!(g, "{code} X{:.3} Y{:.3} Z{:.3} F{:.0}", m.x, m.y, m.z, f),
             };
         };
-        let _ = writeln!(g, "G0 X{:.3} Y{:.3} Z{:.3} F{:.0}", pv[0], pv[1], safe_z, sp.travel * 60.0);
+        let _ = writeln!(
+            g,
+            "G0 X{:.3} Y{:.3} Z{:.3} F{:.0}",
+            pv[0],
+            pv[1],
+            safe_z,
+            sp.travel * 60.0
+        );
         let _ = writeln!(g, "G0 A0 C0 F{:.0}", sp.rotary * 60.0);
         let _ = writeln!(g, ";PHASE:support");
         let n_layers = (self.height / hs).round() as usize;
@@ -1628,7 +1815,14 @@ impl SyntheticPipe {
         // to the safe height, tilt
         let top = kin.forward(&Point3::new(0.0, 0.0, self.height), 0.0, 0.0);
         let _ = writeln!(g, "G0 Z{:.3} F{:.0}", top.z + pr.clearance, sp.z * 60.0);
-        let _ = writeln!(g, "G0 X{:.3} Y{:.3} Z{:.3} F{:.0}", pv[0], pv[1], safe_z, sp.z * 60.0);
+        let _ = writeln!(
+            g,
+            "G0 X{:.3} Y{:.3} Z{:.3} F{:.0}",
+            pv[0],
+            pv[1],
+            safe_z,
+            sp.z * 60.0
+        );
         let tilt = pr.tilt;
         let _ = writeln!(g, ";PHASE:axial");
         let mut c_prev = 0.0;
@@ -1647,7 +1841,8 @@ impl SyntheticPipe {
                 };
                 let _ = writeln!(g, ";PATH:{j} {i}");
                 let pt = |s: usize| {
-                    let z = self.axial_start + (self.height - self.axial_start) * s as f64 / n_seg as f64;
+                    let z = self.axial_start
+                        + (self.height - self.axial_start) * s as f64 / n_seg as f64;
                     kin.forward(&Point3::new(rr * phi.cos(), rr * phi.sin(), z), tilt, c)
                 };
                 let start = pt(0);
@@ -1659,7 +1854,13 @@ impl SyntheticPipe {
                     let _ = writeln!(g, "G0 C{c:.3} F{:.0}", sp.rotary * 60.0);
                 }
                 c_prev = c;
-                let _ = writeln!(g, "G0 X{:.3} Y{:.3} F{:.0}", start.x, start.y, sp.travel * 60.0);
+                let _ = writeln!(
+                    g,
+                    "G0 X{:.3} Y{:.3} F{:.0}",
+                    start.x,
+                    start.y,
+                    sp.travel * 60.0
+                );
                 let _ = writeln!(g, "G0 Z{:.3} F{:.0}", start.z, sp.z * 60.0);
                 if retract > 0.0 {
                     let _ = writeln!(g, "G1 E{retract:.5} F{rf:.0}");
@@ -1692,17 +1893,35 @@ mod tests {
     #[test]
     fn trapezoid_formulas() {
         // 100 mm at 100 mm/s, a = 1000: 5 mm up, 5 mm down, 90 mm cruise
-        assert_relative_eq!(trapezoid_time(100.0, 0.0, 0.0, 100.0, 1000.0), 1.1, epsilon = 1e-12);
+        assert_relative_eq!(
+            trapezoid_time(100.0, 0.0, 0.0, 100.0, 1000.0),
+            1.1,
+            epsilon = 1e-12
+        );
         // triangle: 1 mm, peak sqrt(a L)
         let vp = (1000.0f64).sqrt();
-        assert_relative_eq!(trapezoid_time(1.0, 0.0, 0.0, 100.0, 1000.0), 2.0 * vp / 1000.0, epsilon = 1e-12);
+        assert_relative_eq!(
+            trapezoid_time(1.0, 0.0, 0.0, 100.0, 1000.0),
+            2.0 * vp / 1000.0,
+            epsilon = 1e-12
+        );
         // cruise only
-        assert_relative_eq!(trapezoid_time(10.0, 50.0, 50.0, 50.0, 1000.0), 0.2, epsilon = 1e-12);
+        assert_relative_eq!(
+            trapezoid_time(10.0, 50.0, 50.0, 50.0, 1000.0),
+            0.2,
+            epsilon = 1e-12
+        );
     }
 
     #[test]
     fn hull_distance_inside_and_out() {
-        let mut sq = vec![[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0], [0.0, 0.5]];
+        let mut sq = vec![
+            [1.0, 1.0],
+            [-1.0, 1.0],
+            [-1.0, -1.0],
+            [1.0, -1.0],
+            [0.0, 0.5],
+        ];
         assert_eq!(hull_distance(&mut sq), 0.0);
         let mut off = vec![[2.0, -1.0], [3.0, -1.0], [3.0, 1.0], [2.0, 1.0]];
         assert_relative_eq!(hull_distance(&mut off), 2.0, epsilon = 1e-12);
@@ -1712,12 +1931,28 @@ mod tests {
         // unit cube [0,2]^3, outward
         let v = |x: f64, y: f64, z: f64| Point3::new(x, y, z);
         let vertices = vec![
-            v(0., 0., 0.), v(2., 0., 0.), v(2., 2., 0.), v(0., 2., 0.),
-            v(0., 0., 2.), v(2., 0., 2.), v(2., 2., 2.), v(0., 2., 2.),
+            v(0., 0., 0.),
+            v(2., 0., 0.),
+            v(2., 2., 0.),
+            v(0., 2., 0.),
+            v(0., 0., 2.),
+            v(2., 0., 2.),
+            v(2., 2., 2.),
+            v(0., 2., 2.),
         ];
         let faces = vec![
-            [0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
-            [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7],
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [1, 2, 6],
+            [1, 6, 5],
+            [2, 3, 7],
+            [2, 7, 6],
+            [3, 0, 4],
+            [3, 4, 7],
         ];
         Mesh { vertices, faces }
     }
@@ -1725,11 +1960,31 @@ mod tests {
     #[test]
     fn signed_distance_to_a_cube() {
         let md = MeshDistance::new(&cube());
-        assert_relative_eq!(md.signed_distance(&Point3::new(1.0, 1.0, 1.0)), -1.0, epsilon = 1e-12);
-        assert_relative_eq!(md.signed_distance(&Point3::new(1.0, 1.0, 3.5)), 1.5, epsilon = 1e-12);
-        assert_relative_eq!(md.signed_distance(&Point3::new(1.0, 0.5, 1.8)), -0.2, epsilon = 1e-12);
+        assert_relative_eq!(
+            md.signed_distance(&Point3::new(1.0, 1.0, 1.0)),
+            -1.0,
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            md.signed_distance(&Point3::new(1.0, 1.0, 3.5)),
+            1.5,
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            md.signed_distance(&Point3::new(1.0, 0.5, 1.8)),
+            -0.2,
+            epsilon = 1e-12
+        );
         // off an edge and a corner: pseudo-normals give the right sign
-        assert_relative_eq!(md.signed_distance(&Point3::new(3.0, 1.0, 3.0)), 2f64.sqrt(), epsilon = 1e-12);
-        assert_relative_eq!(md.signed_distance(&Point3::new(-1.0, -1.0, -1.0)), 3f64.sqrt(), epsilon = 1e-12);
+        assert_relative_eq!(
+            md.signed_distance(&Point3::new(3.0, 1.0, 3.0)),
+            2f64.sqrt(),
+            epsilon = 1e-12
+        );
+        assert_relative_eq!(
+            md.signed_distance(&Point3::new(-1.0, -1.0, -1.0)),
+            3f64.sqrt(),
+            epsilon = 1e-12
+        );
     }
 }

@@ -184,7 +184,8 @@ fn progress_reporter(quiet: bool) -> Box<dyn FnMut(&str, f64)> {
 }
 
 fn open_model(path: &Path) -> Result<std::io::BufReader<std::fs::File>> {
-    let f = std::fs::File::open(path).with_context(|| format!("cannot open the model {}", path.display()))?;
+    let f = std::fs::File::open(path)
+        .with_context(|| format!("cannot open the model {}", path.display()))?;
     Ok(std::io::BufReader::new(f))
 }
 
@@ -199,7 +200,13 @@ fn compute(model: &Path, common: &ModelArgs) -> Result<(Profile, SliceResult)> {
     Ok((profile, result))
 }
 
-fn run_slice(model: &Path, output: &Path, common: &ModelArgs, preview: Option<&Path>, force: bool) -> Result<()> {
+fn run_slice(
+    model: &Path,
+    output: &Path,
+    common: &ModelArgs,
+    preview: Option<&Path>,
+    force: bool,
+) -> Result<()> {
     refuse_overwriting_input(model, output)?;
     let (profile, result) = compute(model, common)?;
     let _ = force;

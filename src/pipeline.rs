@@ -150,12 +150,16 @@ fn check_units(data: &StlData, scale: f64, profile: &Profile) -> Result<(), Erro
             }
         }
     }
-    let size = (0..3).map(|k| (hi[k] - lo[k]).max(0.0).powi(2)).sum::<f64>().sqrt();
+    let size = (0..3)
+        .map(|k| (hi[k] - lo[k]).max(0.0).powi(2))
+        .sum::<f64>()
+        .sqrt();
     if !size.is_finite() || size == 0.0 {
         return Ok(()); // the mesh stage reports empty/degenerate input
     }
     let l = &profile.limits;
-    let machine = ((l.x[1] - l.x[0]).powi(2) + (l.y[1] - l.y[0]).powi(2) + (l.z[1] - l.z[0]).powi(2)).sqrt();
+    let machine =
+        ((l.x[1] - l.x[0]).powi(2) + (l.y[1] - l.y[0]).powi(2) + (l.z[1] - l.z[0]).powi(2)).sqrt();
     if size < 2.0 {
         return Err(Error::Units {
             size_mm: size,
@@ -185,18 +189,27 @@ pub fn fit_model(part: &Part, skeleton: &SkeletonResult, tol: f64) -> Result<Pip
         end: part.top.centre,
         end_dir: part.top.normal,
     };
-    let curve: SkeletonCurve = fit_skeleton(&skeleton.refined.points, &ends, tol)
-        .map_err(|source| Error::Curve { what: "skeleton curve S(u)", source })?;
+    let curve: SkeletonCurve =
+        fit_skeleton(&skeleton.refined.points, &ends, tol).map_err(|source| Error::Curve {
+            what: "skeleton curve S(u)",
+            source,
+        })?;
     let to2 = |pts: &[nalgebra::Point3<f64>]| -> Vec<Point2<f64>> {
-        pts.iter().map(|p| Point2::new(p.x - part.bottom.centre.x, p.y - part.bottom.centre.y)).collect()
+        pts.iter()
+            .map(|p| Point2::new(p.x - part.bottom.centre.x, p.y - part.bottom.centre.y))
+            .collect()
     };
-    let outer = fit_contour(&to2(&part.bottom.outer))
-        .map_err(|source| Error::Curve { what: "bottom contour L(t)", source })?;
+    let outer = fit_contour(&to2(&part.bottom.outer)).map_err(|source| Error::Curve {
+        what: "bottom contour L(t)",
+        source,
+    })?;
     let bore = match part.bottom.holes.len() {
         0 => None,
         1 => Some(
-            fit_contour(&to2(&part.bottom.holes[0]))
-                .map_err(|source| Error::Curve { what: "bore contour", source })?,
+            fit_contour(&to2(&part.bottom.holes[0])).map_err(|source| Error::Curve {
+                what: "bore contour",
+                source,
+            })?,
         ),
         n => return Err(Error::SeveralBores { holes: n }),
     };
@@ -222,7 +235,13 @@ pub fn slice_part(
     let params = SliceParams::from_profile(profile);
     let toolpath = plan(&model, &params)?;
     let mean_r = (0..360)
-        .map(|i| model.outer.point(i as f64 * std::f64::consts::TAU / 360.0).coords.norm())
+        .map(|i| {
+            model
+                .outer
+                .point(i as f64 * std::f64::consts::TAU / 360.0)
+                .coords
+                .norm()
+        })
         .sum::<f64>()
         / 360.0;
     let section_tol = (0.02 * mean_r).max(0.1);
@@ -232,7 +251,16 @@ pub fn slice_part(
     progress("done", 1.0);
     let mut warnings = part.warnings.clone();
     warnings.extend(toolpath.warnings.iter().cloned());
-    let header = header_lines(&part, &model, &toolpath, &stats, profile, opts, section_deviation, &warnings);
+    let header = header_lines(
+        &part,
+        &model,
+        &toolpath,
+        &stats,
+        profile,
+        opts,
+        section_deviation,
+        &warnings,
+    );
     Ok(SliceResult {
         part,
         skeleton,
@@ -352,5 +380,7 @@ fn header_lines(
 }
 
 fn sanitize(s: &str) -> String {
-    s.chars().map(|c| if c.is_control() { ' ' } else { c }).collect()
+    s.chars()
+        .map(|c| if c.is_control() { ' ' } else { c })
+        .collect()
 }

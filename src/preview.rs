@@ -91,9 +91,25 @@ pub struct Rgb(pub u8, pub u8, pub u8);
 
 #[derive(Debug, Clone, PartialEq)]
 enum Item {
-    Line { pts: Vec<(f32, f32)>, color: Rgb, width: f32 },
-    Rect { x: f32, y: f32, w: f32, h: f32, color: Rgb },
-    Text { x: f32, y: f32, px: f32, text: String, color: Rgb },
+    Line {
+        pts: Vec<(f32, f32)>,
+        color: Rgb,
+        width: f32,
+    },
+    Rect {
+        x: f32,
+        y: f32,
+        w: f32,
+        h: f32,
+        color: Rgb,
+    },
+    Text {
+        x: f32,
+        y: f32,
+        px: f32,
+        text: String,
+        color: Rgb,
+    },
 }
 
 /// A rendered picture (a display list).
@@ -113,7 +129,12 @@ const TRAVEL: Rgb = Rgb(205, 205, 205);
 const SUPPORT: Rgb = Rgb(96, 132, 186);
 const AXIS_COLORS: [Rgb; 3] = [Rgb(210, 40, 40), Rgb(30, 150, 50), Rgb(40, 70, 210)];
 /// Axial layer colour ramp (warm: violet → red → orange → yellow).
-const RAMP: [Rgb; 4] = [Rgb(110, 30, 110), Rgb(190, 50, 70), Rgb(235, 110, 30), Rgb(245, 190, 30)];
+const RAMP: [Rgb; 4] = [
+    Rgb(110, 30, 110),
+    Rgb(190, 50, 70),
+    Rgb(235, 110, 30),
+    Rgb(245, 190, 30),
+];
 
 fn ramp(t: f64) -> Rgb {
     let t = t.clamp(0.0, 1.0) * (RAMP.len() - 1) as f64;
@@ -263,11 +284,21 @@ fn nice(x: f64) -> f64 {
 
 impl Picture {
     fn new(width: u32, height: u32) -> Picture {
-        Picture { width, height, items: Vec::new() }
+        Picture {
+            width,
+            height,
+            items: Vec::new(),
+        }
     }
 
     fn text(&mut self, x: f32, y: f32, px: f32, text: &str, color: Rgb) {
-        self.items.push(Item::Text { x, y, px, text: text.to_string(), color });
+        self.items.push(Item::Text {
+            x,
+            y,
+            px,
+            text: text.to_string(),
+            color,
+        });
     }
 
     fn rect(&mut self, x: f32, y: f32, w: f32, h: f32, color: Rgb) {
@@ -319,11 +350,20 @@ impl Picture {
         let mv = 0.5 * (lo.1 + hi.1);
         let to_px = |p: &Point3<f64>| {
             let (u, v) = proj(p);
-            ((cx + (u - mu) * scale) as f32, (cy - (v - mv) * scale) as f32)
+            (
+                (cx + (u - mu) * scale) as f32,
+                (cy - (v - mv) * scale) as f32,
+            )
         };
         // frame and title
         self.line(
-            vec![(x0 + 8.0, 8.0), (x0 + w - 8.0, 8.0), (x0 + w - 8.0, h - 8.0), (x0 + 8.0, h - 8.0), (x0 + 8.0, 8.0)],
+            vec![
+                (x0 + 8.0, 8.0),
+                (x0 + w - 8.0, 8.0),
+                (x0 + w - 8.0, h - 8.0),
+                (x0 + 8.0, h - 8.0),
+                (x0 + 8.0, 8.0),
+            ],
             Rgb(200, 200, 200),
             1.0,
         );
@@ -359,7 +399,9 @@ impl Picture {
         for s in segs {
             let a = to_px(&s.a);
             let b = to_px(&s.b);
-            let joined = cur.last().is_some_and(|l| (l.0 - a.0).abs() < 0.01 && (l.1 - a.1).abs() < 0.01)
+            let joined = cur
+                .last()
+                .is_some_and(|l| (l.0 - a.0).abs() < 0.01 && (l.1 - a.1).abs() < 0.01)
                 && s.color == cur_color
                 && s.width == cur_width;
             if !joined {
@@ -381,11 +423,24 @@ impl Picture {
         self.rect(sx, sy - 8.0, 2.0, 20.0, INK);
         self.rect(sx + len_px - 2.0, sy - 8.0, 2.0, 20.0, INK);
         let label = format!("{} MM", fmt_mm(len_mm));
-        self.text(sx + 0.5 * len_px - 0.5 * text_width(&label, 2.0), sy - 26.0, 2.0, &label, INK);
+        self.text(
+            sx + 0.5 * len_px - 0.5 * text_width(&label, 2.0),
+            sy - 26.0,
+            2.0,
+            &label,
+            INK,
+        );
         // axis triad
         let ox = x0 + 70.0;
         let oy = h - 50.0;
-        for (k, (name, c)) in [("X", AXIS_COLORS[0]), ("Y", AXIS_COLORS[1]), ("Z", AXIS_COLORS[2])].iter().enumerate() {
+        for (k, (name, c)) in [
+            ("X", AXIS_COLORS[0]),
+            ("Y", AXIS_COLORS[1]),
+            ("Z", AXIS_COLORS[2]),
+        ]
+        .iter()
+        .enumerate()
+        {
             let mut e = Vector3::zeros();
             e[k] = 1.0;
             let du = e.dot(&right) as f32 * 40.0;
@@ -398,15 +453,29 @@ impl Picture {
             }
             self.line(vec![(ox, oy), (ox + du, oy + dv)], *c, 3.0);
             let n = (du * du + dv * dv).sqrt();
-            self.text(ox + du * (1.0 + 10.0 / n) - 5.0, oy + dv * (1.0 + 10.0 / n) - 7.0, 2.0, name, *c);
+            self.text(
+                ox + du * (1.0 + 10.0 / n) - 5.0,
+                oy + dv * (1.0 + 10.0 / n) - 7.0,
+                2.0,
+                name,
+                *c,
+            );
         }
     }
 
     /// The picture as PNG.
     pub fn png_bytes(&self) -> Result<Vec<u8>, PreviewError> {
-        use tiny_skia::{Color, FillRule, LineCap, LineJoin, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
-        let mut pm = Pixmap::new(self.width, self.height).ok_or_else(|| PreviewError::Png("no memory".into()))?;
-        pm.fill(Color::from_rgba8(BACKGROUND.0, BACKGROUND.1, BACKGROUND.2, 255));
+        use tiny_skia::{
+            Color, FillRule, LineCap, LineJoin, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform,
+        };
+        let mut pm = Pixmap::new(self.width, self.height)
+            .ok_or_else(|| PreviewError::Png("no memory".into()))?;
+        pm.fill(Color::from_rgba8(
+            BACKGROUND.0,
+            BACKGROUND.1,
+            BACKGROUND.2,
+            255,
+        ));
         let paint_of = |c: Rgb, aa: bool| {
             let mut p = Paint::default();
             p.set_color_rgba8(c.0, c.1, c.2, 255);
@@ -428,7 +497,13 @@ impl Picture {
                             line_join: LineJoin::Round,
                             ..Stroke::default()
                         };
-                        pm.stroke_path(&path, &paint_of(*color, true), &stroke, Transform::identity(), None);
+                        pm.stroke_path(
+                            &path,
+                            &paint_of(*color, true),
+                            &stroke,
+                            Transform::identity(),
+                            None,
+                        );
                     }
                 }
                 Item::Rect { x, y, w, h, color } => {
@@ -436,7 +511,13 @@ impl Picture {
                         pm.fill_rect(r, &paint_of(*color, false), Transform::identity(), None);
                     }
                 }
-                Item::Text { x, y, px, text, color } => {
+                Item::Text {
+                    x,
+                    y,
+                    px,
+                    text,
+                    color,
+                } => {
                     let mut pb = PathBuilder::new();
                     for (gx, gy) in text_pixels(*x, *y, *px, text) {
                         if let Some(r) = Rect::from_xywh(gx, gy, *px, *px) {
@@ -444,12 +525,19 @@ impl Picture {
                         }
                     }
                     if let Some(path) = pb.finish() {
-                        pm.fill_path(&path, &paint_of(*color, false), FillRule::Winding, Transform::identity(), None);
+                        pm.fill_path(
+                            &path,
+                            &paint_of(*color, false),
+                            FillRule::Winding,
+                            Transform::identity(),
+                            None,
+                        );
                     }
                 }
             }
         }
-        pm.encode_png().map_err(|e| PreviewError::Png(e.to_string()))
+        pm.encode_png()
+            .map_err(|e| PreviewError::Png(e.to_string()))
     }
 
     /// The picture as SVG text.
@@ -463,7 +551,11 @@ impl Picture {
             w = self.width,
             h = self.height
         );
-        let _ = writeln!(s, "<rect width=\"100%\" height=\"100%\" fill=\"{}\"/>", col(&BACKGROUND));
+        let _ = writeln!(
+            s,
+            "<rect width=\"100%\" height=\"100%\" fill=\"{}\"/>",
+            col(&BACKGROUND)
+        );
         for it in &self.items {
             match it {
                 Item::Line { pts, color, width } => {
@@ -476,7 +568,13 @@ impl Picture {
                 Item::Rect { x, y, w, h, color } => {
                     let _ = writeln!(s, "<rect x=\"{x:.2}\" y=\"{y:.2}\" width=\"{w:.2}\" height=\"{h:.2}\" fill=\"{}\"/>", col(color));
                 }
-                Item::Text { x, y, px, text, color } => {
+                Item::Text {
+                    x,
+                    y,
+                    px,
+                    text,
+                    color,
+                } => {
                     let _ = write!(s, "<path fill=\"{}\" d=\"", col(color));
                     for (gx, gy) in text_pixels(*x, *y, *px, text) {
                         let _ = write!(s, "M{gx:.2} {gy:.2}h{px}v{px}h-{px}z");
@@ -491,7 +589,9 @@ impl Picture {
 }
 
 fn xml_escape(t: &str) -> String {
-    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    t.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 fn fmt_mm(v: f64) -> String {
@@ -503,7 +603,11 @@ fn fmt_mm(v: f64) -> String {
 }
 
 /// Renders a program (see the module docs).
-pub fn render(text: &str, profile: &Profile, opts: &PreviewOptions) -> Result<Picture, PreviewError> {
+pub fn render(
+    text: &str,
+    profile: &Profile,
+    opts: &PreviewOptions,
+) -> Result<Picture, PreviewError> {
     if !(400..=8000).contains(&opts.width) || !(200..=8000).contains(&opts.height) {
         return Err(PreviewError::Size(opts.width, opts.height));
     }
@@ -543,7 +647,11 @@ pub fn render(text: &str, profile: &Profile, opts: &PreviewOptions) -> Result<Pi
         .filter(|m| phase_of(m) == Phase::Axial)
         .filter_map(|m| m.layer)
         .max();
-    let n_axial = extrude.iter().filter(|m| phase_of(m) == Phase::Axial).count().max(1);
+    let n_axial = extrude
+        .iter()
+        .filter(|m| phase_of(m) == Phase::Axial)
+        .count()
+        .max(1);
     let mut part = Vec::new();
     let mut machine = Vec::new();
     let mut k_axial = 0usize;
@@ -565,10 +673,26 @@ pub fn render(text: &str, profile: &Profile, opts: &PreviewOptions) -> Result<Pi
             };
             let pa = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
             let pb = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
-            part.push(Seg { a: pa, b: pb, color, width: bead });
-            machine.push(Seg { a: m.from.xyz(), b: m.to.xyz(), color, width: bead });
-        } else if opts.travels && m.from_known && matches!(m.kind, ReplayKind::Travel) && wanted(ph) {
-            machine.push(Seg { a: m.from.xyz(), b: m.to.xyz(), color: TRAVEL, width: 0.7 });
+            part.push(Seg {
+                a: pa,
+                b: pb,
+                color,
+                width: bead,
+            });
+            machine.push(Seg {
+                a: m.from.xyz(),
+                b: m.to.xyz(),
+                color,
+                width: bead,
+            });
+        } else if opts.travels && m.from_known && matches!(m.kind, ReplayKind::Travel) && wanted(ph)
+        {
+            machine.push(Seg {
+                a: m.from.xyz(),
+                b: m.to.xyz(),
+                color: TRAVEL,
+                width: 0.7,
+            });
         }
     }
     // travels first so the beads are drawn over them
@@ -585,14 +709,28 @@ pub fn render(text: &str, profile: &Profile, opts: &PreviewOptions) -> Result<Pi
     if has_support {
         legend.push((SUPPORT, "SUPPORT".into()));
     }
-    let ramp_n = if has_axial { Some(max_layer.unwrap_or(1)) } else { None };
+    let ramp_n = if has_axial {
+        Some(max_layer.unwrap_or(1))
+    } else {
+        None
+    };
     let sub = format!(
         "VIEW {}  PHASE {}  {} EXTRUDING MOVES",
         view_name(opts.view),
         phase_label,
         extrude.len()
     );
-    pic.panel(0.0, w_half, height, "PART FRAME - WHAT GETS BUILT", &sub, &part, opts.view, &legend, ramp_n);
+    pic.panel(
+        0.0,
+        w_half,
+        height,
+        "PART FRAME - WHAT GETS BUILT",
+        &sub,
+        &part,
+        opts.view,
+        &legend,
+        ramp_n,
+    );
     let mut legend_m = legend.clone();
     if opts.travels {
         legend_m.push((TRAVEL, "TRAVEL".into()));
@@ -600,8 +738,23 @@ pub fn render(text: &str, profile: &Profile, opts: &PreviewOptions) -> Result<Pi
     let a_vals: Vec<f64> = extrude.iter().map(|m| m.to.a).collect();
     let a_min = a_vals.iter().copied().fold(f64::INFINITY, f64::min);
     let a_max = a_vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let sub_m = format!("VIEW {}  NOZZLE TIP X Y Z  A {:.0}..{:.0}°", view_name(opts.view), a_min, a_max);
-    pic.panel(w_half, w_half, height, "MACHINE FRAME - WHAT THE NOZZLE DOES", &sub_m, &machine, opts.view, &legend_m, ramp_n);
+    let sub_m = format!(
+        "VIEW {}  NOZZLE TIP X Y Z  A {:.0}..{:.0}°",
+        view_name(opts.view),
+        a_min,
+        a_max
+    );
+    pic.panel(
+        w_half,
+        w_half,
+        height,
+        "MACHINE FRAME - WHAT THE NOZZLE DOES",
+        &sub_m,
+        &machine,
+        opts.view,
+        &legend_m,
+        ramp_n,
+    );
     Ok(pic)
 }
 

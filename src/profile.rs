@@ -302,7 +302,11 @@ impl Profile {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(bad(table, key, format!("must be a positive number of mm, not {v}")))
+                Err(bad(
+                    table,
+                    key,
+                    format!("must be a positive number of mm, not {v}"),
+                ))
             }
         };
         positive("filament", "diameter", self.filament.diameter)?;
@@ -320,15 +324,27 @@ impl Profile {
             return Err(bad("kinematics", "pivot", "must be finite numbers".into()));
         }
         if k.a_sign != 1 && k.a_sign != -1 {
-            return Err(bad("kinematics", "a_sign", format!("must be 1 or -1, not {}", k.a_sign)));
+            return Err(bad(
+                "kinematics",
+                "a_sign",
+                format!("must be 1 or -1, not {}", k.a_sign),
+            ));
         }
         if k.c_sign != 1 && k.c_sign != -1 {
-            return Err(bad("kinematics", "c_sign", format!("must be 1 or -1, not {}", k.c_sign)));
+            return Err(bad(
+                "kinematics",
+                "c_sign",
+                format!("must be 1 or -1, not {}", k.c_sign),
+            ));
         }
         let l = &self.limits;
         for (name, r) in [("x", l.x), ("y", l.y), ("z", l.z)] {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
-                return Err(bad("limits", name, format!("must be [min, max] with min < max, not {r:?}")));
+                return Err(bad(
+                    "limits",
+                    name,
+                    format!("must be [min, max] with min < max, not {r:?}"),
+                ));
             }
         }
         if !(l.a[0].is_finite() && l.a[1].is_finite() && l.a[0] < l.a[1])
@@ -338,12 +354,19 @@ impl Profile {
             return Err(bad(
                 "limits",
                 "a",
-                format!("must be [min, max] degrees within ±180 with min < max, not {:?}", l.a),
+                format!(
+                    "must be [min, max] degrees within ±180 with min < max, not {:?}",
+                    l.a
+                ),
             ));
         }
         if let Some(c) = l.c {
             if !(c[0].is_finite() && c[1].is_finite() && c[0] < c[1]) {
-                return Err(bad("limits", "c", format!("must be [min, max] with min < max, not {c:?}")));
+                return Err(bad(
+                    "limits",
+                    "c",
+                    format!("must be [min, max] with min < max, not {c:?}"),
+                ));
             }
         }
         for (i, name) in ["x", "y", "z"].iter().enumerate() {
@@ -389,7 +412,10 @@ impl Profile {
             return Err(bad(
                 "process",
                 "tilt",
-                format!("must be 90 or -90 (the table tilts the pipe horizontal), not {}", p.tilt),
+                format!(
+                    "must be 90 or -90 (the table tilts the pipe horizontal), not {}",
+                    p.tilt
+                ),
             ));
         }
         if p.tilt < l.a[0] || p.tilt > l.a[1] {
@@ -400,7 +426,11 @@ impl Profile {
             ));
         }
         if !(p.clearance.is_finite() && p.clearance >= 0.0) {
-            return Err(bad("process", "clearance", format!("must be ≥ 0 mm, not {}", p.clearance)));
+            return Err(bad(
+                "process",
+                "clearance",
+                format!("must be ≥ 0 mm, not {}", p.clearance),
+            ));
         }
         let s = &self.speed;
         for (name, v) in [
@@ -412,19 +442,38 @@ impl Profile {
             ("rotary", s.rotary),
         ] {
             if !(v.is_finite() && v > 0.0 && v <= 10_000.0) {
-                return Err(bad("speed", name, format!("must be a positive speed, not {v}")));
+                return Err(bad(
+                    "speed",
+                    name,
+                    format!("must be a positive speed, not {v}"),
+                ));
             }
         }
         let r = &self.retraction;
         if !(r.length.is_finite() && (0.0..=20.0).contains(&r.length)) {
-            return Err(bad("retraction", "length", format!("must be 0–20 mm, not {}", r.length)));
+            return Err(bad(
+                "retraction",
+                "length",
+                format!("must be 0–20 mm, not {}", r.length),
+            ));
         }
         if !(r.speed.is_finite() && r.speed > 0.0) {
-            return Err(bad("retraction", "speed", format!("must be positive, not {}", r.speed)));
+            return Err(bad(
+                "retraction",
+                "speed",
+                format!("must be positive, not {}", r.speed),
+            ));
         }
-        for (name, arr) in [("max_feed", self.machine.max_feed), ("max_accel", self.machine.max_accel)] {
+        for (name, arr) in [
+            ("max_feed", self.machine.max_feed),
+            ("max_accel", self.machine.max_accel),
+        ] {
             if arr.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-                return Err(bad("machine", name, format!("must be six positive numbers, not {arr:?}")));
+                return Err(bad(
+                    "machine",
+                    name,
+                    format!("must be six positive numbers, not {arr:?}"),
+                ));
             }
         }
         let h = &self.head;
@@ -439,10 +488,17 @@ impl Profile {
         }
         for (name, arr) in [("heater_block", h.heater_block), ("carriage", h.carriage)] {
             if arr.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
-                return Err(bad("head", name, format!("must be three positive sizes, not {arr:?}")));
+                return Err(bad(
+                    "head",
+                    name,
+                    format!("must be three positive sizes, not {arr:?}"),
+                ));
             }
         }
-        for (name, v) in [("diameter", self.table.diameter), ("thickness", self.table.thickness)] {
+        for (name, v) in [
+            ("diameter", self.table.diameter),
+            ("thickness", self.table.thickness),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad("table", name, format!("must be positive, not {v}")));
             }
@@ -501,7 +557,9 @@ mod tests {
     #[test]
     fn unknown_key_is_refused_with_its_line() {
         let text = DEFAULT_PROFILE_TOML.replace("layer_height = 0.2 ", "layer_hieght = 0.2 ");
-        let e = Profile::from_toml_str(&text, "p.toml").unwrap_err().to_string();
+        let e = Profile::from_toml_str(&text, "p.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("layer_hieght"), "{e}");
         assert!(e.contains("line"), "{e}");
     }
@@ -523,9 +581,18 @@ mod tests {
             other => panic!("{other}"),
         }
         let text = DEFAULT_PROFILE_TOML.replace("a = [-90.0, 90.0]", "a = [-200.0, 90.0]");
-        assert!(Profile::from_toml_str(&text, "p").unwrap_err().to_string().contains("limits.a"));
-        let text = DEFAULT_PROFILE_TOML.replace("pivot = [100.0, 100.0, 50.0]", "pivot = [300.0, 100.0, 50.0]");
-        assert!(Profile::from_toml_str(&text, "p").unwrap_err().to_string().contains("kinematics.pivot"));
+        assert!(Profile::from_toml_str(&text, "p")
+            .unwrap_err()
+            .to_string()
+            .contains("limits.a"));
+        let text = DEFAULT_PROFILE_TOML.replace(
+            "pivot = [100.0, 100.0, 50.0]",
+            "pivot = [300.0, 100.0, 50.0]",
+        );
+        assert!(Profile::from_toml_str(&text, "p")
+            .unwrap_err()
+            .to_string()
+            .contains("kinematics.pivot"));
     }
 
     #[test]

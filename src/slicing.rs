@@ -234,7 +234,11 @@ pub fn theta_delta(d: &Vector3<f64>) -> (f64, f64) {
         return (0.0, 0.0);
     }
     let theta = (d.z / n).clamp(-1.0, 1.0).acos();
-    let delta = if d.x == 0.0 && d.y == 0.0 { 0.0 } else { d.y.atan2(d.x) };
+    let delta = if d.x == 0.0 && d.y == 0.0 {
+        0.0
+    } else {
+        d.y.atan2(d.x)
+    };
     (theta, delta)
 }
 
@@ -318,7 +322,11 @@ pub fn rotation_minimizing_frames(curve: &SkeletonCurve, us: &[f64]) -> Vec<Rota
                 let tl = t - v1 * (2.0 / c1 * v1.dot(&t));
                 let v2 = t1 - tl;
                 let c2 = v2.dot(&v2);
-                r = if c2 > 1e-300 { rl - v2 * (2.0 / c2 * v2.dot(&rl)) } else { rl };
+                r = if c2 > 1e-300 {
+                    rl - v2 * (2.0 / c2 * v2.dot(&rl))
+                } else {
+                    rl
+                };
             }
             // re-orthonormalise against drift
             r = (r - t1 * t1.dot(&r)).normalize();
@@ -338,7 +346,10 @@ pub fn thinnest_wall(outer: &ClosedCurve, bore: Option<&ClosedCurve>) -> f64 {
         .map(|i| outer.point(i as f64 * std::f64::consts::TAU / N as f64))
         .collect();
     match bore {
-        None => outer_pts.iter().map(|p| p.coords.norm()).fold(f64::INFINITY, f64::min),
+        None => outer_pts
+            .iter()
+            .map(|p| p.coords.norm())
+            .fold(f64::INFINITY, f64::min),
         Some(b) => {
             let bore_pts: Vec<Point2<f64>> = (0..N)
                 .map(|i| b.point(i as f64 * std::f64::consts::TAU / N as f64))
@@ -350,7 +361,11 @@ pub fn thinnest_wall(outer: &ClosedCurve, bore: Option<&ClosedCurve>) -> f64 {
                     let c = bore_pts[(i + 1) % N];
                     let ab = c - a;
                     let l2 = ab.norm_squared();
-                    let s = if l2 > 0.0 { ((p - a).dot(&ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
+                    let s = if l2 > 0.0 {
+                        ((p - a).dot(&ab) / l2).clamp(0.0, 1.0)
+                    } else {
+                        0.0
+                    };
                     best = best.min((p - (a + ab * s)).norm());
                 }
                 best
@@ -394,12 +409,24 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
     }
     let mut axial = Vec::with_capacity(k_layers);
     for k in (0..k_layers).rev() {
-        axial.push(axial_layer(model, &stations, k, h * k as f64, params.path_width));
+        axial.push(axial_layer(
+            model,
+            &stations,
+            k,
+            h * k as f64,
+            params.path_width,
+        ));
     }
     let support_depth = h * k_layers as f64;
     let mut warnings = Vec::new();
-    let (support, support_bead_width) =
-        support_layers(model, &stations, support_depth, wall - support_depth, params, &mut warnings)?;
+    let (support, support_bead_width) = support_layers(
+        model,
+        &stations,
+        support_depth,
+        wall - support_depth,
+        params,
+        &mut warnings,
+    )?;
     Ok(Toolpath {
         stations,
         slice_spacing: sm,
@@ -414,13 +441,23 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
 }
 
 /// One axial layer at `depth` below the outer surface (eq. 5–6 on the offset contour, eq. 14).
-fn axial_layer(model: &PipeModel, stations: &[Station], k: usize, depth: f64, width: f64) -> AxialLayer {
+fn axial_layer(
+    model: &PipeModel,
+    stations: &[Station],
+    k: usize,
+    depth: f64,
+    width: f64,
+) -> AxialLayer {
     let perimeter = model.outer.offset_length(depth);
     let path_nums = ((perimeter / width).round() as usize).max(3);
     let spacing = perimeter / path_nums as f64;
     let paths = (0..path_nums)
         .map(|j| {
-            let t = if j == 0 { 0.0 } else { model.outer.offset_t_at_length(j as f64 * spacing, depth) };
+            let t = if j == 0 {
+                0.0
+            } else {
+                model.outer.offset_t_at_length(j as f64 * spacing, depth)
+            };
             let q = model.outer.offset_point(t, depth);
             let n2 = model.outer.outward_normal(t);
             let local = Vector3::new(q.x, q.y, 0.0);
@@ -432,10 +469,20 @@ fn axial_layer(model: &PipeModel, stations: &[Station], k: usize, depth: f64, wi
                     normal: Unit::new_normalize(st.frame * nl),
                 })
                 .collect();
-            AxialPath { j, t_rad: t, points }
+            AxialPath {
+                j,
+                t_rad: t,
+                points,
+            }
         })
         .collect();
-    AxialLayer { k, depth, perimeter, spacing, paths }
+    AxialLayer {
+        k,
+        depth,
+        perimeter,
+        spacing,
+        paths,
+    }
 }
 
 /// Builds the closed support-tube mesh: the outer contour offset inward by `depth`, the bore
@@ -443,9 +490,17 @@ fn axial_layer(model: &PipeModel, stations: &[Station], k: usize, depth: f64, wi
 pub fn support_mesh(model: &PipeModel, stations: &[Station], depth: f64) -> Mesh {
     let perim = model.outer.length();
     let n = ((perim / 0.25).ceil() as usize).clamp(64, 2048);
-    let ts: Vec<f64> = (0..n).map(|i| i as f64 * std::f64::consts::TAU / n as f64).collect();
-    let outer2: Vec<Point2<f64>> = ts.iter().map(|&t| model.outer.offset_point(t, depth)).collect();
-    let bore2: Option<Vec<Point2<f64>>> = model.bore.as_ref().map(|b| ts.iter().map(|&t| b.point(t)).collect());
+    let ts: Vec<f64> = (0..n)
+        .map(|i| i as f64 * std::f64::consts::TAU / n as f64)
+        .collect();
+    let outer2: Vec<Point2<f64>> = ts
+        .iter()
+        .map(|&t| model.outer.offset_point(t, depth))
+        .collect();
+    let bore2: Option<Vec<Point2<f64>>> = model
+        .bore
+        .as_ref()
+        .map(|b| ts.iter().map(|&t| b.point(t)).collect());
     let mut vertices = Vec::new();
     let mut faces = Vec::new();
     let m = stations.len();
@@ -529,7 +584,11 @@ fn erode(rings: &[Ring], d: f64) -> Vec<Ring> {
     use i_overlay::mesh::float::style::{LineJoin, OutlineStyle};
     let style = OutlineStyle::new(-d).line_join(LineJoin::Round(0.2));
     let shapes = rings.to_vec().outline_as::<i64>(&style);
-    shapes.into_iter().flatten().filter(|r| r.len() >= 3).collect()
+    shapes
+        .into_iter()
+        .flatten()
+        .filter(|r| r.len() >= 3)
+        .collect()
 }
 
 /// Douglas–Peucker on a closed ring, then drops vertices that make segments shorter than
@@ -584,7 +643,10 @@ fn simplify_ring(r: &Ring, tol: f64, min_seg: f64) -> Ring {
         // indices of `second` wrap: 0 appears at the end
         dp(r, &second, tol, &mut keep2);
     }
-    let kept: Ring = (0..n).filter(|&i| keep[i] || keep2[i]).map(|i| r[i]).collect();
+    let kept: Ring = (0..n)
+        .filter(|&i| keep[i] || keep2[i])
+        .map(|i| r[i])
+        .collect();
     // merge very short segments when the geometry allows
     let mut out: Ring = Vec::with_capacity(kept.len());
     for p in kept {
@@ -614,13 +676,21 @@ fn support_layers(
     warnings: &mut Vec<String>,
 ) -> Result<(Vec<SupportLayer>, f64), SlicingError> {
     let mesh = support_mesh(model, stations, depth);
-    let zmax = mesh.vertices.iter().map(|v| v.z).fold(f64::NEG_INFINITY, f64::max);
+    let zmax = mesh
+        .vertices
+        .iter()
+        .map(|v| v.z)
+        .fold(f64::NEG_INFINITY, f64::max);
     let hs = params.support_layer_height;
     let solid = model.bore.is_none();
     // perimeter count and bead width that fill the support wall exactly
     let p_count = ((support_thickness / params.path_width).round() as usize).max(1);
     let bead = support_thickness / p_count as f64;
-    let rounds = if solid { usize::MAX } else { p_count.div_ceil(2) };
+    let rounds = if solid {
+        usize::MAX
+    } else {
+        p_count.div_ceil(2)
+    };
     let mut layers = Vec::new();
     let mut last_xy = [0.0f64, 0.0f64];
     let mut index = 0usize;
@@ -686,7 +756,11 @@ fn support_layers(
             last_xy = [pts[0].x, pts[0].y];
             ordered.push(SupportLoop { points: pts });
         }
-        layers.push(SupportLayer { index, z: z_top, loops: ordered });
+        layers.push(SupportLayer {
+            index,
+            z: z_top,
+            loops: ordered,
+        });
         index += 1;
     }
     if layers.is_empty() {
@@ -758,7 +832,11 @@ pub fn check_sections(
 
 fn mean_radius(c: &ClosedCurve) -> f64 {
     (0..360)
-        .map(|i| c.point(i as f64 * std::f64::consts::TAU / 360.0).coords.norm())
+        .map(|i| {
+            c.point(i as f64 * std::f64::consts::TAU / 360.0)
+                .coords
+                .norm()
+        })
         .sum::<f64>()
         / 360.0
 }
@@ -846,7 +924,11 @@ mod tests {
                 [7.0 * a.cos(), 7.0 * a.sin()]
             })
             .collect();
-        let hole: Ring = outer.iter().rev().map(|p| [p[0] * 6.0 / 7.0, p[1] * 6.0 / 7.0]).collect();
+        let hole: Ring = outer
+            .iter()
+            .rev()
+            .map(|p| [p[0] * 6.0 / 7.0, p[1] * 6.0 / 7.0])
+            .collect();
         let e = erode(&[outer, hole], 0.25);
         assert_eq!(e.len(), 2);
         let mut radii: Vec<f64> = e

@@ -2,7 +2,9 @@
 //! synthetic program is clean, the time estimate matches a hand calculation.
 
 use nalgebra::Point3;
-use pipeslice::check::{check, check_with, trapezoid_time, CheckOptions, CheckReport, FindingKind, SyntheticPipe};
+use pipeslice::check::{
+    check, check_with, trapezoid_time, CheckOptions, CheckReport, FindingKind, SyntheticPipe,
+};
 use pipeslice::mesh::Mesh;
 use pipeslice::profile::Profile;
 
@@ -38,7 +40,11 @@ fn insert_after(g: &str, after: usize, new: &str) -> (String, usize) {
 }
 
 fn first_line(r: &CheckReport, kind: FindingKind) -> Option<usize> {
-    r.violations.iter().filter(|f| f.kind == kind).map(|f| f.line).min()
+    r.violations
+        .iter()
+        .filter(|f| f.kind == kind)
+        .map(|f| f.line)
+        .min()
 }
 
 fn first_violation(r: &CheckReport) -> Option<usize> {
@@ -90,7 +96,11 @@ fn default_table_is_reported_against_the_tilted_head() {
     let p = Profile::embedded_default();
     let g = pipe().program(&p);
     let r = check(&g, &p, None);
-    assert!(first_line(&r, FindingKind::TableCollision).is_some(), "{}", r.to_table());
+    assert!(
+        first_line(&r, FindingKind::TableCollision).is_some(),
+        "{}",
+        r.to_table()
+    );
 }
 
 #[test]
@@ -100,9 +110,18 @@ fn move_past_a_limit() {
     let at = line_of(&g, ";PHASE:axial");
     let (g, bad) = insert_after(&g, at, "G0 X250 F3000");
     let r = check(&g, &p, None);
-    assert_eq!(first_line(&r, FindingKind::Limit), Some(bad), "{}", r.to_table());
+    assert_eq!(
+        first_line(&r, FindingKind::Limit),
+        Some(bad),
+        "{}",
+        r.to_table()
+    );
     assert_eq!(first_violation(&r), Some(bad));
-    let f = r.violations.iter().find(|f| f.kind == FindingKind::Limit).unwrap();
+    let f = r
+        .violations
+        .iter()
+        .find(|f| f.kind == FindingKind::Limit)
+        .unwrap();
     assert!(f.message.contains("X = 250.000"), "{}", f.message);
 }
 
@@ -137,7 +156,11 @@ fn nozzle_driven_down_into_the_support_tube() {
     let r = check(&g, &p, None);
     assert_eq!(first_violation(&r), Some(bad), "{}", r.to_table());
     assert_eq!(first_line(&r, FindingKind::Collision), Some(bad));
-    let f = r.violations.iter().find(|f| f.kind == FindingKind::Collision).unwrap();
+    let f = r
+        .violations
+        .iter()
+        .find(|f| f.kind == FindingKind::Collision)
+        .unwrap();
     assert!(f.message.contains("nozzle cone"), "{}", f.message);
 }
 
@@ -152,7 +175,10 @@ fn nozzle_lowered_onto_the_layer_just_printed_is_fine_but_one_mm_lower_is_not() 
     let (g1, _) = insert_after(&g, at, &format!("G0 Z{z_top:.3} F600"));
     assert!(check(&g1, &p, None).is_clean());
     let (g2, bad) = insert_after(&g, at, &format!("G0 Z{:.3} F600", z_top - 1.0));
-    assert_eq!(first_line(&check(&g2, &p, None), FindingKind::Collision), Some(bad));
+    assert_eq!(
+        first_line(&check(&g2, &p, None), FindingKind::Collision),
+        Some(bad)
+    );
 }
 
 #[test]
@@ -161,7 +187,16 @@ fn nozzle_into_the_table() {
     let g = pipe().program(&p);
     let at = line_of(&g, ";PHASE:support");
     let pv = p.kinematics.pivot;
-    let (g, bad) = insert_after(&g, at, &format!("G0 X{:.3} Y{:.3} Z{:.3} F3000", pv[0] + 5.0, pv[1], pv[2] - 1.0));
+    let (g, bad) = insert_after(
+        &g,
+        at,
+        &format!(
+            "G0 X{:.3} Y{:.3} Z{:.3} F3000",
+            pv[0] + 5.0,
+            pv[1],
+            pv[2] - 1.0
+        ),
+    );
     let r = check(&g, &p, None);
     assert_eq!(first_violation(&r), Some(bad), "{}", r.to_table());
     assert_eq!(first_line(&r, FindingKind::TableCollision), Some(bad));
@@ -178,9 +213,18 @@ fn nan_and_bad_words() {
     lines[at + 1] = lines[at + 1].replace("G1 X", "G1 B1 X");
     let g = lines.join("\n");
     let r = check(&g, &p, None);
-    let parse: Vec<usize> = r.violations.iter().filter(|f| f.kind == FindingKind::Parse).map(|f| f.line).collect();
+    let parse: Vec<usize> = r
+        .violations
+        .iter()
+        .filter(|f| f.kind == FindingKind::Parse)
+        .map(|f| f.line)
+        .collect();
     assert_eq!(parse, vec![at, at + 2], "{}", r.to_table());
-    assert!(r.violations[0].message.contains("NaN"), "{}", r.violations[0].message);
+    assert!(
+        r.violations[0].message.contains("NaN"),
+        "{}",
+        r.violations[0].message
+    );
 }
 
 #[test]
@@ -189,15 +233,28 @@ fn absolute_e_values_under_m83() {
     let mut p = profile();
     p.retraction.length = 0.0;
     let g = pipe().program(&p);
-    let bead_per_mm = p.process.path_width * p.process.layer_height.max(p.process.support_layer_height) / p.filament_area();
+    let bead_per_mm = p.process.path_width
+        * p.process.layer_height.max(p.process.support_layer_height)
+        / p.filament_area();
     let mut total = 0.0;
     let mut expect = None;
     let mut out = Vec::new();
     let mut pos = (0.0f64, 0.0f64, 0.0f64);
     for (i, l) in g.lines().enumerate() {
-        let get = |c: char| l.split_whitespace().find_map(|w| w.strip_prefix(c)).and_then(|v| v.parse::<f64>().ok());
-        let new_pos = (get('X').unwrap_or(pos.0), get('Y').unwrap_or(pos.1), get('Z').unwrap_or(pos.2));
-        let len = ((new_pos.0 - pos.0).powi(2) + (new_pos.1 - pos.1).powi(2) + (new_pos.2 - pos.2).powi(2)).sqrt();
+        let get = |c: char| {
+            l.split_whitespace()
+                .find_map(|w| w.strip_prefix(c))
+                .and_then(|v| v.parse::<f64>().ok())
+        };
+        let new_pos = (
+            get('X').unwrap_or(pos.0),
+            get('Y').unwrap_or(pos.1),
+            get('Z').unwrap_or(pos.2),
+        );
+        let len = ((new_pos.0 - pos.0).powi(2)
+            + (new_pos.1 - pos.1).powi(2)
+            + (new_pos.2 - pos.2).powi(2))
+        .sqrt();
         if l.starts_with("G0") || l.starts_with("G1") {
             pos = new_pos;
         }
@@ -216,7 +273,12 @@ fn absolute_e_values_under_m83() {
     let g = out.join("\n");
     let r = check(&g, &p, None);
     assert!(expect.is_some());
-    assert_eq!(first_line(&r, FindingKind::ModeSlip), expect, "{}", r.to_table());
+    assert_eq!(
+        first_line(&r, FindingKind::ModeSlip),
+        expect,
+        "{}",
+        r.to_table()
+    );
     assert_eq!(first_violation(&r), expect);
 }
 
@@ -225,7 +287,12 @@ fn e_jump_and_missing_g92_under_m82() {
     let p = profile();
     let base = "G21\nG90\nM82\nG28\nG0 X110 Y100 Z60 F3000\nG92 E0\nG1 X111 E0.03 F1200\nG1 X112 E0.06\nG1 X113 E153.2\nG1 X114 E153.23\nG1 X115 E0.5\n";
     let r = check(base, &p, None);
-    let slips: Vec<usize> = r.violations.iter().filter(|f| f.kind == FindingKind::ModeSlip).map(|f| f.line).collect();
+    let slips: Vec<usize> = r
+        .violations
+        .iter()
+        .filter(|f| f.kind == FindingKind::ModeSlip)
+        .map(|f| f.line)
+        .collect();
     assert_eq!(slips, vec![9, 11], "{}", r.to_table());
 }
 
@@ -239,8 +306,19 @@ fn g91_left_on() {
     let r = check(&g, &p, None);
     let first = first_violation(&r).unwrap();
     assert!(first > lift, "the relative lift itself is fine");
-    let f = r.violations.iter().find(|f| f.kind == FindingKind::Limit).unwrap();
-    assert!(f.message.contains(&format!("G91 (relative positions) is in force since line {}", at + 1)), "{}", f.message);
+    let f = r
+        .violations
+        .iter()
+        .find(|f| f.kind == FindingKind::Limit)
+        .unwrap();
+    assert!(
+        f.message.contains(&format!(
+            "G91 (relative positions) is in force since line {}",
+            at + 1
+        )),
+        "{}",
+        f.message
+    );
 }
 
 #[test]
@@ -277,18 +355,32 @@ fn time_estimate_matches_the_trapezoid_formulas() {
     expect += 0.5; // G4 P500
     expect += trap(90.0, (60.0f64).min(fa), aa); // A in deg/s
     expect += trap(100.0, 100.0, ax); // two collinear 50 mm moves = one 100 mm trapezoid
-    // diagonal X+Z: the Z axis limits both speed and acceleration
+                                      // diagonal X+Z: the Z axis limits both speed and acceleration
     let l = 200f64.sqrt();
     let v = (100.0f64).min(fz * l / 10.0).min(fx * l / 10.0);
     let a = (ax * l / 10.0).min(az * l / 10.0);
     expect += trap(l, v, a);
     expect += trap(1.0, 100.0, ax); // 1 mm Y: a triangle
     expect += trap(1.0, (30.0f64).min(fe), ae); // retraction at the E feed limit
-    let r = check_with(g, &p, None, &CheckOptions { collisions: false, ..CheckOptions::default() });
+    let r = check_with(
+        g,
+        &p,
+        None,
+        &CheckOptions {
+            collisions: false,
+            ..CheckOptions::default()
+        },
+    );
     let t = r.stats.time_s;
-    assert!((t - expect).abs() < 0.05 * expect, "estimate {t} s vs hand {expect} s");
+    assert!(
+        (t - expect).abs() < 0.05 * expect,
+        "estimate {t} s vs hand {expect} s"
+    );
     // and in fact exactly, since every junction here is a stop or straight
-    assert!((t - expect).abs() < 1e-9, "estimate {t} s vs hand {expect} s");
+    assert!(
+        (t - expect).abs() < 1e-9,
+        "estimate {t} s vs hand {expect} s"
+    );
     assert!((trapezoid_time(100.0, 0.0, 0.0, 100.0, 1000.0) - 1.1).abs() < 1e-12);
 }
 
@@ -308,7 +400,15 @@ fn junction_deviation_lets_a_polygon_flow() {
         prev = q;
         g.push_str(&format!("G1 X{:.4} Y{:.4} F3000\n", q.0, q.1));
     }
-    let r = check_with(&g, &p, None, &CheckOptions { collisions: false, ..CheckOptions::default() });
+    let r = check_with(
+        &g,
+        &p,
+        None,
+        &CheckOptions {
+            collisions: false,
+            ..CheckOptions::default()
+        },
+    );
     let t = r.stats.time_s;
     let ideal = per / 50.0;
     let seg = per / n as f64;
@@ -346,17 +446,36 @@ fn tube(r_out: f64, r_in: f64, h: f64, n: usize) -> Mesh {
 #[test]
 fn distance_of_the_support_tips_from_the_tube_model() {
     let p = profile();
-    let sp = SyntheticPipe { axial_layers: 0, ..pipe() };
+    let sp = SyntheticPipe {
+        axial_layers: 0,
+        ..pipe()
+    };
     let g = sp.program(&p);
     let w = p.process.path_width;
     let model = tube(sp.radius, sp.radius - 2.0 * w, sp.height, 720);
-    let r = check_with(&g, &p, Some(&model), &CheckOptions { collisions: false, ..CheckOptions::default() });
+    let r = check_with(
+        &g,
+        &p,
+        Some(&model),
+        &CheckOptions {
+            collisions: false,
+            ..CheckOptions::default()
+        },
+    );
     let d = r.deviation.unwrap();
     assert!(d.samples > 1000);
     // every tip is half a bead inside the wall, the top layer's on the top face
-    assert!(d.min_mm > -0.5 * w - 1e-3 && d.min_mm < -0.5 * w + 1e-3, "{d:?}");
+    assert!(
+        d.min_mm > -0.5 * w - 1e-3 && d.min_mm < -0.5 * w + 1e-3,
+        "{d:?}"
+    );
     assert!(d.max_mm.abs() < 1e-3, "{d:?}");
-    let half_bead: usize = d.histogram.iter().filter(|b| b.from_mm >= -0.5 && b.to_mm <= -0.1).map(|b| b.count).sum();
+    let half_bead: usize = d
+        .histogram
+        .iter()
+        .filter(|b| b.from_mm >= -0.5 && b.to_mm <= -0.1)
+        .map(|b| b.count)
+        .sum();
     assert!(half_bead as f64 >= 0.9 * d.samples as f64, "{d:?}");
     assert!(d.mean_mm < 0.0 && d.mean_mm > -0.5 * w - 1e-3);
 }

@@ -16,7 +16,10 @@ fn usage_errors_exit_2() {
 fn missing_model_exits_1_with_one_clear_line() {
     let (code, _, err) = run(&["/nonexistent/pipe.stl", "-o", "/tmp/x.gcode"]);
     assert_eq!(code, 1);
-    assert!(err.starts_with("error: cannot open the model /nonexistent/pipe.stl"), "{err}");
+    assert!(
+        err.starts_with("error: cannot open the model /nonexistent/pipe.stl"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -33,7 +36,8 @@ fn profile_subcommand_prints_the_embedded_default() {
 fn bad_profile_names_the_key() {
     let dir = tmpdir("badprofile");
     let p = dir.join("p.toml");
-    let text = pipeslice::profile::DEFAULT_PROFILE_TOML.replace("path_width = 0.4", "path_width = 0.0");
+    let text =
+        pipeslice::profile::DEFAULT_PROFILE_TOML.replace("path_width = 0.4", "path_width = 0.0");
     std::fs::write(&p, text).unwrap();
     let out = dir.join("o.gcode");
     let (code, _, err) = run(&[
@@ -50,7 +54,12 @@ fn bad_profile_names_the_key() {
 
 #[test]
 fn output_into_a_missing_directory_is_refused() {
-    let (code, _, err) = run(&[fixture_path("straight").to_str().unwrap(), "-o", "/nonexistent-dir/part.gcode", "-q"]);
+    let (code, _, err) = run(&[
+        fixture_path("straight").to_str().unwrap(),
+        "-o",
+        "/nonexistent-dir/part.gcode",
+        "-q",
+    ]);
     assert_eq!(code, 1);
     assert!(err.contains("does not exist"), "{err}");
 }
@@ -76,7 +85,12 @@ fn stdout_output_and_no_temporary_files_left() {
     assert!(text.starts_with("; pipeslice"));
     assert!(text.contains("G28"));
     let f = dir.join("p.gcode");
-    let (code, _, _) = run(&[fixture_path("straight").to_str().unwrap(), "-o", f.to_str().unwrap(), "-q"]);
+    let (code, _, _) = run(&[
+        fixture_path("straight").to_str().unwrap(),
+        "-o",
+        f.to_str().unwrap(),
+        "-q",
+    ]);
     assert_eq!(code, 0);
     let leftovers: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
@@ -90,7 +104,13 @@ fn stdout_output_and_no_temporary_files_left() {
 fn skeleton_subcommand_writes_the_curve_at_the_slice_points() {
     let dir = tmpdir("skeleton");
     let out = dir.join("s.txt");
-    let (code, _, err) = run(&["skeleton", fixture_path("straight").to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
+    let (code, _, err) = run(&[
+        "skeleton",
+        fixture_path("straight").to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
     assert_eq!(code, 0, "{err}");
     let pts: Vec<Vec<f64>> = read(&out)
         .lines()
@@ -103,7 +123,14 @@ fn skeleton_subcommand_writes_the_curve_at_the_slice_points() {
         assert!((p[2] - i as f64).abs() < 0.02, "{p:?}");
     }
     let raw = dir.join("r.txt");
-    let (code, _, err) = run(&["skeleton", fixture_path("straight").to_str().unwrap(), "-o", raw.to_str().unwrap(), "--raw", "-q"]);
+    let (code, _, err) = run(&[
+        "skeleton",
+        fixture_path("straight").to_str().unwrap(),
+        "-o",
+        raw.to_str().unwrap(),
+        "--raw",
+        "-q",
+    ]);
     assert_eq!(code, 0, "{err}");
     assert!(read(&raw).lines().count() >= 2);
 }

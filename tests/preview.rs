@@ -7,7 +7,12 @@ use pipeslice::profile::Profile;
 fn program() -> (String, Profile) {
     let mut p = Profile::embedded_default();
     p.table.diameter = 24.0;
-    let sp = SyntheticPipe { radius: 10.0, height: 12.0, axial_layers: 3, ..SyntheticPipe::default() };
+    let sp = SyntheticPipe {
+        radius: 10.0,
+        height: 12.0,
+        axial_layers: 3,
+        ..SyntheticPipe::default()
+    };
     (sp.program(&p), p)
 }
 
@@ -32,7 +37,10 @@ fn png_has_both_panels_and_is_deterministic() {
     let (g, p) = program();
     let pic = render(&g, &p, &PreviewOptions::default()).unwrap();
     let a = pic.png_bytes().unwrap();
-    let b = render(&g, &p, &PreviewOptions::default()).unwrap().png_bytes().unwrap();
+    let b = render(&g, &p, &PreviewOptions::default())
+        .unwrap()
+        .png_bytes()
+        .unwrap();
     assert_eq!(a, b, "same bytes twice");
     assert_eq!(&a[1..4], b"PNG");
     let (left, w, h) = ink(&a, 0, 800);
@@ -48,15 +56,25 @@ fn png_has_both_panels_and_is_deterministic() {
 #[test]
 fn svg_has_both_panels_and_is_deterministic() {
     let (g, p) = program();
-    let s = render(&g, &p, &PreviewOptions::default()).unwrap().svg_string();
-    assert_eq!(s, render(&g, &p, &PreviewOptions::default()).unwrap().svg_string());
+    let s = render(&g, &p, &PreviewOptions::default())
+        .unwrap()
+        .svg_string();
+    assert_eq!(
+        s,
+        render(&g, &p, &PreviewOptions::default())
+            .unwrap()
+            .svg_string()
+    );
     assert!(s.starts_with("<svg"));
     assert!(s.trim_end().ends_with("</svg>"));
     assert!(s.contains("<title>PART FRAME - WHAT GETS BUILT</title>"));
     assert!(s.contains("<title>MACHINE FRAME - WHAT THE NOZZLE DOES</title>"));
     // bead polylines in both halves
     let mut halves = [0usize; 2];
-    for l in s.lines().filter(|l| l.starts_with("<polyline") && l.contains("stroke-width=\"1.4\"")) {
+    for l in s
+        .lines()
+        .filter(|l| l.starts_with("<polyline") && l.contains("stroke-width=\"1.4\""))
+    {
         let pts = l.split("points=\"").nth(1).unwrap();
         let x: f32 = pts.split(',').next().unwrap().parse().unwrap();
         halves[(x >= 800.0) as usize] += 1;
@@ -70,7 +88,13 @@ fn views_and_phases() {
     let mut seen = Vec::new();
     for view in [View::Iso, View::Front, View::Top, View::Side] {
         for phase in [PhaseFilter::Support, PhaseFilter::Axial, PhaseFilter::All] {
-            let o = PreviewOptions { width: 800, height: 400, view, phase, travels: false };
+            let o = PreviewOptions {
+                width: 800,
+                height: 400,
+                view,
+                phase,
+                travels: false,
+            };
             let png = render(&g, &p, &o).unwrap().png_bytes().unwrap();
             let (l, _, _) = ink(&png, 0, 400);
             assert!(l > 100, "{view:?} {phase:?}");
@@ -84,16 +108,32 @@ fn views_and_phases() {
         }
     }
     if let Ok(dir) = std::env::var("PIPESLICE_PREVIEW_DIR") {
-        let o = PreviewOptions { view: View::Front, ..PreviewOptions::default() };
-        std::fs::write(format!("{dir}/preview-front.png"), render(&g, &p, &o).unwrap().png_bytes().unwrap()).unwrap();
+        let o = PreviewOptions {
+            view: View::Front,
+            ..PreviewOptions::default()
+        };
+        std::fs::write(
+            format!("{dir}/preview-front.png"),
+            render(&g, &p, &o).unwrap().png_bytes().unwrap(),
+        )
+        .unwrap();
     }
 }
 
 #[test]
 fn errors() {
     let (_, p) = program();
-    assert!(matches!(render("G28\nG0 X1\n", &p, &PreviewOptions::default()), Err(PreviewError::Empty(_))));
-    let o = PreviewOptions { width: 10, ..PreviewOptions::default() };
+    assert!(matches!(
+        render("G28\nG0 X1\n", &p, &PreviewOptions::default()),
+        Err(PreviewError::Empty(_))
+    ));
+    let o = PreviewOptions {
+        width: 10,
+        ..PreviewOptions::default()
+    };
     let (g, _) = program();
-    assert!(matches!(render(&g, &p, &o), Err(PreviewError::Size(10, 800))));
+    assert!(matches!(
+        render(&g, &p, &o),
+        Err(PreviewError::Size(10, 800))
+    ));
 }

@@ -68,20 +68,51 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
     let support_depth = {
         // K from the header comment "axial: K layers"
         let line = text.lines().find(|l| l.starts_with("; axial: ")).unwrap();
-        let k: usize = line["; axial: ".len()..].split_whitespace().next().unwrap().parse().unwrap();
+        let k: usize = line["; axial: ".len()..]
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
         m.layers = k;
         k as f64 * h
     };
     for mv in &moves {
         let t = mv.to;
-        assert!(t.x >= l.x[0] && t.x <= l.x[1], "line {}: X {}", mv.line, t.x);
-        assert!(t.y >= l.y[0] && t.y <= l.y[1], "line {}: Y {}", mv.line, t.y);
-        assert!(t.z >= l.z[0] && t.z <= l.z[1], "line {}: Z {}", mv.line, t.z);
-        assert!(t.a >= l.a[0] && t.a <= l.a[1], "line {}: A {}", mv.line, t.a);
+        assert!(
+            t.x >= l.x[0] && t.x <= l.x[1],
+            "line {}: X {}",
+            mv.line,
+            t.x
+        );
+        assert!(
+            t.y >= l.y[0] && t.y <= l.y[1],
+            "line {}: Y {}",
+            mv.line,
+            t.y
+        );
+        assert!(
+            t.z >= l.z[0] && t.z <= l.z[1],
+            "line {}: Z {}",
+            mv.line,
+            t.z
+        );
+        assert!(
+            t.a >= l.a[0] && t.a <= l.a[1],
+            "line {}: A {}",
+            mv.line,
+            t.a
+        );
         if mv.e > 0.0 && (mv.from.x, mv.from.y, mv.from.z) != (t.x, t.y, t.z) {
-            assert_eq!((mv.from.a, mv.from.c), (t.a, t.c), "line {}: extrusion while rotating", mv.line);
+            assert_eq!(
+                (mv.from.a, mv.from.c),
+                (t.a, t.c),
+                "line {}: extrusion while rotating",
+                mv.line
+            );
             let p = kin.inverse(&Point3::new(t.x, t.y, t.z), t.a, t.c);
-            let len = (Point3::new(t.x, t.y, t.z) - Point3::new(mv.from.x, mv.from.y, mv.from.z)).norm();
+            let len =
+                (Point3::new(t.x, t.y, t.z) - Point3::new(mv.from.x, mv.from.y, mv.from.z)).norm();
             if mv.phase == "axial" {
                 let (k, j) = mv.path.unwrap();
                 let d = spec.distance_to_outer_offset(&p, k as f64 * h);
@@ -103,7 +134,8 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
                 let v1 = (outer + support_depth).max(0.0);
                 let v2 = (-bore).max(0.0);
                 m.support_violation_max = m.support_violation_max.max(v1).max(v2);
-                let e_err = (mv.e / len - bead_area_support(&text, hs) / profile.filament_area()).abs()
+                let e_err = (mv.e / len - bead_area_support(&text, hs) / profile.filament_area())
+                    .abs()
                     / (bead_area_support(&text, hs) / profile.filament_area());
                 m.e_err_max = m.e_err_max.max(e_err);
             }
@@ -116,7 +148,10 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
         let first = tips[0];
         let last = *tips.last().unwrap();
         // the C and A of this path: from the extruding moves
-        let mv = moves.iter().find(|mv| mv.path == Some((k, j)) && mv.e > 0.0 && mv.g == 1).unwrap();
+        let mv = moves
+            .iter()
+            .find(|mv| mv.path == Some((k, j)) && mv.e > 0.0 && mv.g == 1)
+            .unwrap();
         let n = outward_normal(spec, &first);
         let up = kin.forward_dir(&n, mv.to.a, mv.to.c);
         let ang = up.dot(&Vector3::z()).clamp(-1.0, 1.0).acos().to_degrees();
@@ -138,7 +173,15 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
 
 fn bead_area_support(text: &str, hs: f64) -> f64 {
     let line = text.lines().find(|l| l.starts_with("; support: ")).unwrap();
-    let bead: f64 = line.split("bead ").nth(1).unwrap().split_whitespace().next().unwrap().parse().unwrap();
+    let bead: f64 = line
+        .split("bead ")
+        .nth(1)
+        .unwrap()
+        .split_whitespace()
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
     bead_area(bead, hs)
 }
 
@@ -163,14 +206,43 @@ fn every_fixture_slices_to_the_exact_geometry() {
             secs
         ));
         assert!(m.layers >= 1 && m.paths > 100, "{}", spec.name);
-        assert!(m.tip_err_max < 0.05, "{}: tip error {}", spec.name, m.tip_err_max);
-        assert!(m.normal_err_max_deg < 1.0, "{}: normal error {}°", spec.name, m.normal_err_max_deg);
-        assert!(m.spacing_err_max < 0.10, "{}: spacing error {}", spec.name, m.spacing_err_max);
-        assert!(m.end_gap_max < 1.0, "{}: end gap {}", spec.name, m.end_gap_max);
+        assert!(
+            m.tip_err_max < 0.05,
+            "{}: tip error {}",
+            spec.name,
+            m.tip_err_max
+        );
+        assert!(
+            m.normal_err_max_deg < 1.0,
+            "{}: normal error {}°",
+            spec.name,
+            m.normal_err_max_deg
+        );
+        assert!(
+            m.spacing_err_max < 0.10,
+            "{}: spacing error {}",
+            spec.name,
+            m.spacing_err_max
+        );
+        assert!(
+            m.end_gap_max < 1.0,
+            "{}: end gap {}",
+            spec.name,
+            m.end_gap_max
+        );
         assert!(m.e_err_max < 0.05, "{}: E error {}", spec.name, m.e_err_max);
-        assert!(m.support_violation_max < 0.05, "{}: support outside its wall by {}", spec.name, m.support_violation_max);
+        assert!(
+            m.support_violation_max < 0.05,
+            "{}: support outside its wall by {}",
+            spec.name,
+            m.support_violation_max
+        );
         assert!(!text.contains("-0.000"), "{}", spec.name);
-        assert!(!text.contains("NaN") && !text.contains("nan") && !text.contains("inf"), "{}", spec.name);
+        assert!(
+            !text.contains("NaN") && !text.contains("nan") && !text.contains("inf"),
+            "{}",
+            spec.name
+        );
     }
     eprintln!("{report}");
 }
@@ -181,7 +253,12 @@ fn output_is_deterministic() {
     let a = dir.join("a.gcode");
     let b = dir.join("b.gcode");
     for p in [&a, &b] {
-        let (code, _, err) = run(&[fixture_path("arc_ellipse").to_str().unwrap(), "-o", p.to_str().unwrap(), "-q"]);
+        let (code, _, err) = run(&[
+            fixture_path("arc_ellipse").to_str().unwrap(),
+            "-o",
+            p.to_str().unwrap(),
+            "-q",
+        ]);
         assert_eq!(code, 0, "{err}");
     }
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
@@ -194,10 +271,18 @@ fn golden_gcode() {
     let dir = tmpdir("golden");
     for spec in paper_fixtures() {
         let out = dir.join(format!("{}.gcode", spec.name));
-        let (code, _, err) = run(&[fixture_path(&spec.name).to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
+        let (code, _, err) = run(&[
+            fixture_path(&spec.name).to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "-q",
+        ]);
         assert_eq!(code, 0, "{err}");
         let got = read(&out);
-        let golden = root().join("tests").join("golden").join(format!("{}.gcode", spec.name));
+        let golden = root()
+            .join("tests")
+            .join("golden")
+            .join(format!("{}.gcode", spec.name));
         if update {
             std::fs::create_dir_all(golden.parent().unwrap()).unwrap();
             std::fs::write(&golden, &got).unwrap();
@@ -221,9 +306,18 @@ fn compare_numbers(name: &str, want: &str, got: &str) {
         let gt: Vec<&str> = g.split(';').next().unwrap().split_whitespace().collect();
         assert_eq!(wt.len(), gt.len(), "{name} line {}: {w} vs {g}", i + 1);
         for (a, b) in wt.iter().zip(&gt) {
-            assert_eq!(a.chars().next(), b.chars().next(), "{name} line {}: {w} vs {g}", i + 1);
+            assert_eq!(
+                a.chars().next(),
+                b.chars().next(),
+                "{name} line {}: {w} vs {g}",
+                i + 1
+            );
             match (a[1..].parse::<f64>(), b[1..].parse::<f64>()) {
-                (Ok(x), Ok(y)) => assert!((x - y).abs() <= 1e-3 + 1e-9, "{name} line {}: {w} vs {g}", i + 1),
+                (Ok(x), Ok(y)) => assert!(
+                    (x - y).abs() <= 1e-3 + 1e-9,
+                    "{name} line {}: {w} vs {g}",
+                    i + 1
+                ),
                 _ => assert_eq!(a, b, "{name} line {}", i + 1),
             }
         }

@@ -11,7 +11,9 @@ use pipeslice::slicing::{plan, PipeModel, SliceParams};
 fn exact_model(spec: &PipeSpec) -> PipeModel {
     let len = spec.centreline.length();
     let n = (len / 0.5).ceil() as usize;
-    let pts: Vec<Point3<f64>> = (0..=n).map(|i| spec.centreline.point(len * i as f64 / n as f64)).collect();
+    let pts: Vec<Point3<f64>> = (0..=n)
+        .map(|i| spec.centreline.point(len * i as f64 / n as f64))
+        .collect();
     let ends = EndConstraints {
         start: Point3::origin(),
         start_dir: Vector3::z_axis(),
@@ -67,13 +69,20 @@ fn axial_tips_lie_on_their_offset_surfaces_and_normals_point_up() {
                 let a = layer.paths[j].points[0].tip;
                 let b = layer.paths[(j + 1) % n].points[0].tip;
                 let d = (b - a).norm();
-                assert!((d - layer.spacing).abs() < 0.02 * layer.spacing, "{}: {d}", spec.name);
+                assert!(
+                    (d - layer.spacing).abs() < 0.02 * layer.spacing,
+                    "{}: {d}",
+                    spec.name
+                );
             }
         }
         assert!(worst < 0.01, "{}: tip error {worst}", spec.name);
         // machine program: every path's first extrusion at the C that turns the normal up
         let (prog, stats) = build_program(&tp, &spec.mesh(), &profile).unwrap();
-        assert_eq!(stats.axial_paths, tp.axial.iter().map(|l| l.paths.len()).sum::<usize>());
+        assert_eq!(
+            stats.axial_paths,
+            tp.axial.iter().map(|l| l.paths.len()).sum::<usize>()
+        );
         let mut path_starts = 0;
         for item in &prog.items {
             if let Item::Move(m) = item {

@@ -56,9 +56,17 @@ pub fn write_gcode(
     }
     writeln!(w, "M104 S{} ; nozzle", num(t.nozzle, 0, "temperature")?)?;
     if t.bed > 0.0 {
-        writeln!(w, "M190 S{} ; wait for the bed", num(t.bed, 0, "temperature")?)?;
+        writeln!(
+            w,
+            "M190 S{} ; wait for the bed",
+            num(t.bed, 0, "temperature")?
+        )?;
     }
-    writeln!(w, "M109 S{} ; wait for the nozzle", num(t.nozzle, 0, "temperature")?)?;
+    writeln!(
+        w,
+        "M109 S{} ; wait for the nozzle",
+        num(t.nozzle, 0, "temperature")?
+    )?;
     writeln!(w, "G21 ; millimetres")?;
     writeln!(w, "G90 ; absolute positions")?;
     let absolute = profile.process.extrusion == ExtrusionMode::Absolute;
@@ -121,7 +129,11 @@ pub fn write_gcode(
                 }
                 if has_e {
                     e_total += m.e;
-                    let es = if absolute { num(e_total, 5, "E")? } else { num(m.e, 5, "E")? };
+                    let es = if absolute {
+                        num(e_total, 5, "E")?
+                    } else {
+                        num(m.e, 5, "E")?
+                    };
                     line.push_str(" E");
                     line.push_str(&es);
                 }
@@ -186,20 +198,35 @@ mod tests {
         let mv = |kind, x: f64, e: f64, feed: f64| {
             Item::Move(Move {
                 kind,
-                to: Axes { x, y: 1.0, z: 2.0, a: 0.0, c: 0.0 },
+                to: Axes {
+                    x,
+                    y: 1.0,
+                    z: 2.0,
+                    a: 0.0,
+                    c: 0.0,
+                },
                 e,
                 feed,
             })
         };
         let prog = MachineProgram {
             items: vec![
-                Item::LiftZ { z: 2.0, feed: 600.0 },
+                Item::LiftZ {
+                    z: 2.0,
+                    feed: 600.0,
+                },
                 mv(MoveKind::Travel, 0.0, 0.0, 3600.0),
                 mv(MoveKind::Support, 1.0, 0.5, 1200.0),
                 mv(MoveKind::Support, 2.0, 0.5, 1200.0),
                 Item::Move(Move {
                     kind: MoveKind::Rotate,
-                    to: Axes { x: 2.0, y: 1.0, z: 2.0, a: 90.0, c: 0.0 },
+                    to: Axes {
+                        x: 2.0,
+                        y: 1.0,
+                        z: 2.0,
+                        a: 90.0,
+                        c: 0.0,
+                    },
                     e: 0.0,
                     feed: 1800.0,
                 }),
@@ -217,7 +244,10 @@ mod tests {
     fn nan_is_refused() {
         let p = Profile::embedded_default();
         let prog = MachineProgram {
-            items: vec![Item::LiftZ { z: f64::NAN, feed: 600.0 }],
+            items: vec![Item::LiftZ {
+                z: f64::NAN,
+                feed: 600.0,
+            }],
         };
         assert!(write_gcode(Vec::new(), &prog, &p, &[]).is_err());
     }

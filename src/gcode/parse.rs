@@ -229,7 +229,10 @@ fn words(code: &str) -> Result<Vec<Word<'_>>, String> {
             continue;
         }
         if !ch.is_ascii_alphabetic() {
-            return Err(format!("`{}` is not a G-code word (a letter and a number)", &code[i..]));
+            return Err(format!(
+                "`{}` is not a G-code word (a letter and a number)",
+                &code[i..]
+            ));
         }
         let start = i + 1;
         let mut j = start;
@@ -456,7 +459,11 @@ pub fn parse(text: &str) -> Replay {
             let num = match number(&cmd) {
                 Ok(v) => v,
                 Err((kind, message)) => {
-                    out.issues.push(ParseIssue { line, kind, message });
+                    out.issues.push(ParseIssue {
+                        line,
+                        kind,
+                        message,
+                    });
                     continue;
                 }
             };
@@ -465,10 +472,16 @@ pub fn parse(text: &str) -> Replay {
                 'M' => {
                     if num == 82.0 {
                         st.relative_e = false;
-                        out.modes.push(ModeChange { line, kind: ModeKind::AbsoluteE });
+                        out.modes.push(ModeChange {
+                            line,
+                            kind: ModeKind::AbsoluteE,
+                        });
                     } else if num == 83.0 {
                         st.relative_e = true;
-                        out.modes.push(ModeChange { line, kind: ModeKind::RelativeE });
+                        out.modes.push(ModeChange {
+                            line,
+                            kind: ModeKind::RelativeE,
+                        });
                     }
                 }
                 _ => {}
@@ -479,7 +492,11 @@ pub fn parse(text: &str) -> Replay {
 }
 
 fn issue(out: &mut Replay, line: usize, kind: ParseIssueKind, message: String) {
-    out.issues.push(ParseIssue { line, kind, message });
+    out.issues.push(ParseIssue {
+        line,
+        kind,
+        message,
+    });
 }
 
 /// Parses the parameters of a command into letter → value, reporting problems; `allowed` lists
@@ -713,7 +730,13 @@ fn linear_move(vals: &[(char, f64)], rapid: bool, line: usize, st: &mut State, o
     } else {
         FeedBasis::Filament
     };
-    let feed = st.feed.map(|f| if basis == FeedBasis::Linear { f * scale } else { f });
+    let feed = st.feed.map(|f| {
+        if basis == FeedBasis::Linear {
+            f * scale
+        } else {
+            f
+        }
+    });
     out.moves.push(ReplayMove {
         line,
         from,

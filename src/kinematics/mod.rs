@@ -70,14 +70,16 @@ impl Kinematics {
 
     /// Part point → machine point (eq. 15–16, physical order).
     pub fn forward(&self, p: &Point3<f64>, a_deg: f64, c_deg: f64) -> Point3<f64> {
-        let on_table = self.rotation_c(c_deg) * p.coords + Vector3::new(0.0, 0.0, self.table_offset);
+        let on_table =
+            self.rotation_c(c_deg) * p.coords + Vector3::new(0.0, 0.0, self.table_offset);
         Point3::from(self.pivot + self.rotation_a(a_deg) * on_table)
     }
 
     /// Machine point → part point (the inverse of [`Kinematics::forward`]).
     pub fn inverse(&self, m: &Point3<f64>, a_deg: f64, c_deg: f64) -> Point3<f64> {
         let on_table = self.rotation_a(a_deg).inverse() * (m.coords - self.pivot);
-        let p = self.rotation_c(c_deg).inverse() * (on_table - Vector3::new(0.0, 0.0, self.table_offset));
+        let p = self.rotation_c(c_deg).inverse()
+            * (on_table - Vector3::new(0.0, 0.0, self.table_offset));
         Point3::from(p)
     }
 

@@ -114,7 +114,11 @@ impl Builder<'_> {
         let c = l.c.map(|c| ("C", "c", to.c, c));
         for (axis, axis_lower, value, r) in axes.into_iter().chain(c) {
             if value < r[0] - tol || value > r[1] + tol {
-                let excess = if value < r[0] { r[0] - value } else { value - r[1] };
+                let excess = if value < r[0] {
+                    r[0] - value
+                } else {
+                    value - r[1]
+                };
                 return Err(ProgramError::OutOfLimits {
                     what: what.to_string(),
                     axis,
@@ -129,7 +133,14 @@ impl Builder<'_> {
         Ok(())
     }
 
-    fn push(&mut self, kind: MoveKind, to: Axes, e: f64, feed: f64, what: &str) -> Result<(), ProgramError> {
+    fn push(
+        &mut self,
+        kind: MoveKind,
+        to: Axes,
+        e: f64,
+        feed: f64,
+        what: &str,
+    ) -> Result<(), ProgramError> {
         self.check(&to, what)?;
         if matches!(kind, MoveKind::Support | MoveKind::Axial) {
             self.stats.filament_mm += e;
@@ -147,7 +158,13 @@ impl Builder<'_> {
     fn retract(&mut self) -> Result<(), ProgramError> {
         let r = &self.profile.retraction;
         if !self.retracted && r.length > 0.0 {
-            self.push(MoveKind::Retract, self.pos, -r.length, r.speed * 60.0, "retraction")?;
+            self.push(
+                MoveKind::Retract,
+                self.pos,
+                -r.length,
+                r.speed * 60.0,
+                "retraction",
+            )?;
         }
         self.retracted = true;
         Ok(())
@@ -156,7 +173,13 @@ impl Builder<'_> {
     fn unretract(&mut self) -> Result<(), ProgramError> {
         let r = &self.profile.retraction;
         if self.retracted && r.length > 0.0 {
-            self.push(MoveKind::Unretract, self.pos, r.length, r.speed * 60.0, "un-retraction")?;
+            self.push(
+                MoveKind::Unretract,
+                self.pos,
+                r.length,
+                r.speed * 60.0,
+                "un-retraction",
+            )?;
         }
         self.retracted = false;
         Ok(())
@@ -173,7 +196,13 @@ impl Builder<'_> {
     fn travel_xy(&mut self, x: f64, y: f64, what: &str) -> Result<(), ProgramError> {
         if (self.pos.x - x).abs() > 1e-9 || (self.pos.y - y).abs() > 1e-9 {
             let to = Axes { x, y, ..self.pos };
-            self.push(MoveKind::Travel, to, 0.0, self.profile.speed.travel * 60.0, what)?;
+            self.push(
+                MoveKind::Travel,
+                to,
+                0.0,
+                self.profile.speed.travel * 60.0,
+                what,
+            )?;
         }
         Ok(())
     }
@@ -181,7 +210,13 @@ impl Builder<'_> {
     fn rotate(&mut self, a: f64, c: f64, what: &str) -> Result<(), ProgramError> {
         if (self.pos.a - a).abs() > 1e-9 || (self.pos.c - c).abs() > 1e-9 {
             let to = Axes { a, c, ..self.pos };
-            self.push(MoveKind::Rotate, to, 0.0, self.profile.speed.rotary * 60.0, what)?;
+            self.push(
+                MoveKind::Rotate,
+                to,
+                0.0,
+                self.profile.speed.rotary * 60.0,
+                what,
+            )?;
         }
         Ok(())
     }
@@ -241,7 +276,8 @@ impl Clearance {
         for s in 0..=steps {
             let cs = from.c + (c - from.c) * s as f64 / steps as f64;
             let r = kin.rotation(a, cs);
-            let off = kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset);
+            let off =
+                kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset);
             for p in &self.points {
                 let m = r * p.coords + off;
                 let d2 = (m.x - from.x).powi(2) + (m.y - from.y).powi(2);
@@ -257,7 +293,11 @@ impl Clearance {
         let l2 = dx * dx + dy * dy;
         for p in &self.points {
             let m = kin.forward(p, a, c);
-            let t = if l2 > 0.0 { (((m.x - ax) * dx + (m.y - ay) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+            let t = if l2 > 0.0 {
+                (((m.x - ax) * dx + (m.y - ay) * dy) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let d2 = (m.x - ax - t * dx).powi(2) + (m.y - ay - t * dy).powi(2);
             if d2 <= f2 && m.z > top {
                 top = m.z;
@@ -323,18 +363,37 @@ pub fn build_program(
     // ---- support phase
     b.comment("PHASE:support");
     b.check(&pos0, "the start position over the pivot")?;
-    b.items.push(Item::LiftZ { z: pos0.z, feed: profile.speed.z * 60.0 });
-    b.push(MoveKind::Travel, pos0, 0.0, profile.speed.travel * 60.0, "start position")?;
+    b.items.push(Item::LiftZ {
+        z: pos0.z,
+        feed: profile.speed.z * 60.0,
+    });
+    b.push(
+        MoveKind::Travel,
+        pos0,
+        0.0,
+        profile.speed.travel * 60.0,
+        "start position",
+    )?;
     let hs = profile.process.support_layer_height;
     let e_support = bead_area(toolpath.support_bead_width, hs) / fil;
     b.stats.support_layers = toolpath.support.len();
     for layer in &toolpath.support {
         b.comment(format!("LAYER:support {} z={:.3}", layer.index, layer.z));
-        let feed = if layer.index == 0 { profile.speed.first_layer } else { profile.speed.support } * 60.0;
+        let feed = if layer.index == 0 {
+            profile.speed.first_layer
+        } else {
+            profile.speed.support
+        } * 60.0;
         for lp in &layer.loops {
             b.stats.support_loops += 1;
-            let ms: Vec<_> = lp.points.iter().map(|p| b.kin.forward(p, 0.0, 0.0)).collect();
-            let Some(first) = ms.first().copied() else { continue };
+            let ms: Vec<_> = lp
+                .points
+                .iter()
+                .map(|p| b.kin.forward(p, 0.0, 0.0))
+                .collect();
+            let Some(first) = ms.first().copied() else {
+                continue;
+            };
             let d = ((b.pos.x - first.x).powi(2) + (b.pos.y - first.y).powi(2)).sqrt();
             if d > 1e-9 || (b.pos.z - first.z).abs() > 1e-9 {
                 b.retract()?;
@@ -348,8 +407,20 @@ pub fn build_program(
             }
             for m in ms.iter().skip(1).chain(std::iter::once(&first)) {
                 let len = (m - b.pos.xyz()).norm();
-                let to = Axes { x: m.x, y: m.y, z: m.z, a: 0.0, c: 0.0 };
-                b.push(MoveKind::Support, to, len * e_support, feed, "support perimeter")?;
+                let to = Axes {
+                    x: m.x,
+                    y: m.y,
+                    z: m.z,
+                    a: 0.0,
+                    c: 0.0,
+                };
+                b.push(
+                    MoveKind::Support,
+                    to,
+                    len * e_support,
+                    feed,
+                    "support perimeter",
+                )?;
             }
         }
     }
@@ -368,10 +439,16 @@ pub fn build_program(
     let mut c_prev = 0.0;
     for (li, layer) in toolpath.axial.iter().enumerate() {
         let n = layer.paths.len();
-        let order: Vec<usize> = if li % 2 == 0 { (0..n).collect() } else { (0..n).rev().collect() };
+        let order: Vec<usize> = if li % 2 == 0 {
+            (0..n).collect()
+        } else {
+            (0..n).rev().collect()
+        };
         for j in order {
             let path = &layer.paths[j];
-            let Some(p0) = path.points.first() else { continue };
+            let Some(p0) = path.points.first() else {
+                continue;
+            };
             let c_raw = b
                 .kin
                 .c_for_normal(&p0.normal, tilt)
@@ -421,8 +498,14 @@ pub fn build_program(
         let path = &layer.paths[j];
         b.stats.axial_paths += 1;
         b.comment(format!("PATH:{} {} c={:.3}", layer.k, j, c));
-        let ms: Vec<_> = path.points.iter().map(|p| b.kin.forward(&p.tip, tilt, c)).collect();
-        let Some(first) = ms.first().copied() else { continue };
+        let ms: Vec<_> = path
+            .points
+            .iter()
+            .map(|p| b.kin.forward(&p.tip, tilt, c))
+            .collect();
+        let Some(first) = ms.first().copied() else {
+            continue;
+        };
         b.retract()?;
         let safe = clear
             .transition_z(&b.kin, tilt, b.pos, c, &first)
@@ -435,15 +518,30 @@ pub fn build_program(
         b.unretract()?;
         for m in ms.iter().skip(1) {
             let len = (m - b.pos.xyz()).norm();
-            let to = Axes { x: m.x, y: m.y, z: m.z, a: tilt, c };
-            b.push(MoveKind::Axial, to, len * e_axial, profile.speed.axial * 60.0, "axial path")?;
+            let to = Axes {
+                x: m.x,
+                y: m.y,
+                z: m.z,
+                a: tilt,
+                c,
+            };
+            b.push(
+                MoveKind::Axial,
+                to,
+                len * e_axial,
+                profile.speed.axial * 60.0,
+                "axial path",
+            )?;
         }
     }
 
     // ---- back to A = 0, C = 0
     b.comment("PHASE:end");
     b.retract()?;
-    b.lift_to(tilt_safe_z.max(axial_safe_z).max(b.pos.z), "lift before tilting back")?;
+    b.lift_to(
+        tilt_safe_z.max(axial_safe_z).max(b.pos.z),
+        "lift before tilting back",
+    )?;
     b.rotate(b.pos.a, 0.0, "C back to 0")?;
     b.rotate(0.0, 0.0, "tilt back")?;
     b.stats.mass_g = b.stats.filament_mm * fil * profile.filament.density / 1000.0;
@@ -457,7 +555,11 @@ mod tests {
 
     #[test]
     fn bead_area_formula() {
-        assert_relative_eq!(bead_area(0.4, 0.2), 0.2 * 0.2 + std::f64::consts::PI * 0.01, epsilon = 1e-15);
+        assert_relative_eq!(
+            bead_area(0.4, 0.2),
+            0.2 * 0.2 + std::f64::consts::PI * 0.01,
+            epsilon = 1e-15
+        );
         assert!(bead_area(0.4, 0.2) < 0.08);
     }
 }

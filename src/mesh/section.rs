@@ -51,7 +51,11 @@ impl SectionLoop {
             area += w;
         }
         if area.abs() < 1e-300 {
-            let mean = self.points.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / n as f64;
+            let mean = self
+                .points
+                .iter()
+                .fold(Vector3::zeros(), |s, p| s + p.coords)
+                / n as f64;
             return Point3::from(mean);
         }
         o + acc / area
@@ -121,7 +125,8 @@ pub fn plane_section(
     }
     // Chain. Start open chains at edges that are nobody's end.
     let ends: std::collections::BTreeSet<(usize, usize)> = next.values().map(|(e, _)| *e).collect();
-    let mut starts: Vec<(usize, usize)> = next.keys().filter(|k| !ends.contains(k)).copied().collect();
+    let mut starts: Vec<(usize, usize)> =
+        next.keys().filter(|k| !ends.contains(k)).copied().collect();
     let mut loops = Vec::new();
     let mut used = std::collections::BTreeSet::new();
     let open_count = starts.len();
@@ -149,7 +154,10 @@ pub fn plane_section(
             closed = false;
         }
         if pts.len() >= 2 {
-            loops.push(SectionLoop { points: pts, closed });
+            loops.push(SectionLoop {
+                points: pts,
+                closed,
+            });
         }
     }
     loops

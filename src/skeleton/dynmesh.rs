@@ -330,6 +330,29 @@ pub(crate) fn closest_on_triangle(
 
 type Cell = (i64, i64, i64);
 
+/// A fast multiplicative hasher for grid cells (lookups only; order never reaches results).
+#[derive(Default, Clone, Copy)]
+pub(crate) struct CellHasher(u64);
+
+impl std::hash::Hasher for CellHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(b as u64);
+        }
+    }
+    fn write_i64(&mut self, i: i64) {
+        self.write_u64(i as u64);
+    }
+    fn write_u64(&mut self, i: u64) {
+        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+}
+
+type CellMap = std::collections::HashMap<Cell, Vec<u32>, std::hash::BuildHasherDefault<CellHasher>>;
+
 fn cell_of(p: &Point3<f64>, h: f64) -> Cell {
     (
         (p.x / h).floor() as i64,
@@ -342,14 +365,14 @@ fn cell_of(p: &Point3<f64>, h: f64) -> Cell {
 /// order never reaches the results.
 pub(crate) struct TriGrid {
     h: f64,
-    cells: std::collections::HashMap<Cell, Vec<u32>>,
+    cells: CellMap,
     pos: Vec<Point3<f64>>,
     faces: Vec<[u32; 3]>,
 }
 
 impl TriGrid {
     pub fn new(pos: Vec<Point3<f64>>, faces: Vec<[u32; 3]>, h: f64) -> Self {
-        let mut cells: std::collections::HashMap<Cell, Vec<u32>> = Default::default();
+        let mut cells: CellMap = Default::default();
         for (fi, t) in faces.iter().enumerate() {
             let mut lo = pos[t[0] as usize];
             let mut hi = lo;
@@ -406,14 +429,14 @@ impl TriGrid {
 /// Uniform grid of points for nearest-neighbour queries (shell search).
 pub(crate) struct PointGrid {
     h: f64,
-    cells: std::collections::HashMap<Cell, Vec<u32>>,
+    cells: CellMap,
     pts: Vec<Point3<f64>>,
     max_ring: i64,
 }
 
 impl PointGrid {
     pub fn new(pts: &[Point3<f64>], h: f64) -> Self {
-        let mut cells: std::collections::HashMap<Cell, Vec<u32>> = Default::default();
+        let mut cells: CellMap = Default::default();
         let mut lo = Point3::new(f64::MAX, f64::MAX, f64::MAX);
         let mut hi = Point3::new(f64::MIN, f64::MIN, f64::MIN);
         for (i, p) in pts.iter().enumerate() {
@@ -432,6 +455,21 @@ impl PointGrid {
 
     /// Nearest point to `q` other than `exclude`: (index, distance).
     pub fn nearest(&self, q: &Point3<f64>, exclude: u32) -> Option<(u32, f64)> {
+        if self.pts.len() <= 2048 {
+            // small sets: a linear scan beats the shell search
+            let mut best: Option<(f64, u32)> = None;
+            for (v, p) in self.pts.iter().enumerate() {
+                let v = v as u32;
+                if v == exclude {
+                    continue;
+                }
+                let d = (p - q).norm_squared();
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, v));
+                }
+            }
+            return best.map(|(d, v)| (v, d.sqrt()));
+        }
         let c = cell_of(q, self.h);
         let mut best: Option<(f64, u32)> = None;
         for r in 0..=self.max_ring {

@@ -32,6 +32,8 @@ pub(crate) struct McfParams {
     pub min_edge: f64,
     pub area_tol: f64,
     pub max_iter: usize,
+    /// No obtuse-triangle splits once the mesh has this many vertices.
+    pub max_vertices: usize,
     /// Initial shrinking-ball radius.
     pub ball_radius: f64,
 }
@@ -51,7 +53,15 @@ pub(crate) struct Graph {
 
 /// Medial points by shrinking balls along inward normals.
 fn medial_points(m: &DynMesh, r_init: f64, cell: f64) -> Vec<Point3<f64>> {
-    let grid = PointGrid::new(&m.pos, cell);
+    let live: Vec<u32> = (0..m.pos.len() as u32)
+        .filter(|&v| m.v_alive[v as usize] && !m.vfaces[v as usize].is_empty())
+        .collect();
+    let mut slot = vec![u32::MAX; m.pos.len()];
+    for (i, &v) in live.iter().enumerate() {
+        slot[v as usize] = i as u32;
+    }
+    let live_pos: Vec<Point3<f64>> = live.iter().map(|&v| m.pos[v as usize]).collect();
+    let grid = PointGrid::new(&live_pos, cell);
     let mut out = m.pos.clone();
     for v in 0..m.pos.len() {
         if !m.v_alive[v] || m.vfaces[v].is_empty() {
@@ -62,9 +72,10 @@ fn medial_points(m: &DynMesh, r_init: f64, cell: f64) -> Vec<Point3<f64>> {
         let mut r = r_init;
         for _ in 0..40 {
             let c = p + n * r;
-            let Some((q, d)) = grid.nearest(&c, v as u32) else {
+            let Some((qi, d)) = grid.nearest(&c, slot[v]) else {
                 break;
             };
+            let q = live[qi as usize];
             if d >= r * (1.0 - 1e-9) {
                 break;
             }
@@ -164,15 +175,33 @@ pub(crate) fn contract(
         }
         let wl2: Vec<f64> = live
             .iter()
-            .map(|&v| if fixed[v as usize] { 0.0 } else { p.w_l * p.w_l })
+            .map(|&v| {
+                if fixed[v as usize] {
+                    0.0
+                } else {
+                    p.w_l * p.w_l
+                }
+            })
             .collect();
         let wh2: Vec<f64> = live
             .iter()
-            .map(|&v| if fixed[v as usize] { 1e8 } else { p.w_h * p.w_h })
+            .map(|&v| {
+                if fixed[v as usize] {
+                    1e8
+                } else {
+                    p.w_h * p.w_h
+                }
+            })
             .collect();
         let wm2: Vec<f64> = live
             .iter()
-            .map(|&v| if fixed[v as usize] { 0.0 } else { p.w_m * p.w_m })
+            .map(|&v| {
+                if fixed[v as usize] {
+                    0.0
+                } else {
+                    p.w_m * p.w_m
+                }
+            })
             .collect();
         // A = Lᵀ W_L² L + W_H² + W_M², upper triangle, column by column (L is symmetric)
         let mut col_ptr = Vec::with_capacity(n + 1);
@@ -246,14 +275,13 @@ pub(crate) fn contract(
         }
         // topology
         collapse_short(m, p.min_edge, &mut fixed, rest);
-        split_obtuse(m, p, &mut poles, &mut fixed, rest);
+        // splits keep the cotangent weights positive, but on a nearly contracted tube they
+        // would multiply the vertices: allow them while the mesh has not grown too much
+        if n < p.max_vertices {
+            split_obtuse(m, p, &mut poles, &mut fixed, rest);
+        }
         detect_degenerate(m, p.min_edge, &mut fixed);
         let area = m.area();
-        if std::env::var_os("PIPESLICE_SKEL_DEBUG").is_some() {
-            let nf = (0..m.faces.len()).filter(|&f| m.face_alive[f]).count();
-            let nfix = fixed.iter().filter(|x| **x).count();
-            eprintln!("  it {it}: n {n} faces {nf} fixed {nfix} area {:.4}", area / a0);
-        }
         if (prev_area - area).abs() < p.area_tol * a0 {
             break;
         }

@@ -182,13 +182,6 @@ pub fn extract(
     opts: &SkeletonOptions,
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<SkeletonResult, SkeletonError> {
-    let t0 = std::time::Instant::now();
-    let dbg = std::env::var_os("PIPESLICE_SKEL_DEBUG").is_some();
-    let mut stamp = |what: &str| {
-        if dbg {
-            eprintln!("[skeleton] {:8.4} s  {what}", t0.elapsed().as_secs_f64());
-        }
-    };
     let rb = end_radius(&part.bottom).ok_or(SkeletonError::NoEndFace { which: "bottom" })?;
     let rt = end_radius(&part.top).ok_or(SkeletonError::NoEndFace { which: "top" })?;
     let radius = rb.max(rt);
@@ -221,9 +214,7 @@ pub fn extract(
     if area / tri_area > max_tris {
         target = (area / (0.433 * max_tris)).sqrt();
     }
-    stamp(&format!("outer surface: {} faces, target edge {target:.3}", outer.faces.len()));
-    let mut m = remesh::remesh(&outer.pos, &outer.faces, target, 4, progress);
-    stamp(&format!("remeshed: {} faces", m.face_alive.iter().filter(|a| **a).count()));
+    let mut m = remesh::remesh(&outer.pos, &outer.faces, target, 3, progress);
     // 3. contraction
     let mut lo = Point3::new(f64::MAX, f64::MAX, f64::MAX);
     let mut hi = Point3::new(f64::MIN, f64::MIN, f64::MIN);
@@ -239,17 +230,16 @@ pub fn extract(
         max_angle_deg: 110.0,
         min_edge: (0.002 * diag).min(0.1 * radius),
         area_tol: 1e-4,
-        max_iter: 100,
+        max_iter: 20,
+        max_vertices: m.v_alive.iter().filter(|a| **a).count() * 3 / 2,
         ball_radius: 2.0 * radius,
     };
     let mut rest: Vec<(nalgebra::Vector3<f64>, f64)> =
         m.pos.iter().map(|p| (p.coords, 1.0)).collect();
-    let iters = mcf::contract(&mut m, &params, &mut rest, progress).map_err(|e| match e {
+    let _iters = mcf::contract(&mut m, &params, &mut rest, progress).map_err(|e| match e {
         mcf::McfFailure::Solver(s) => SkeletonError::Solver(s),
     })?;
-    stamp(&format!("contracted: {iters} iterations, {} faces left", m.face_alive.iter().filter(|a| **a).count()));
     let g = mcf::surgery(&m, &rest);
-    stamp(&format!("surgery: {} nodes {} edges", g.nodes.len(), g.edges.len()));
     // 4. main path
     let raw = match graph::main_path(&g, &cb, &ct, 2.5 * radius) {
         graph::PathOutcome::Path(p) => p,
@@ -297,11 +287,10 @@ pub fn extract(
         radius,
         bottom_dir: nb,
         top_dir: -nt,
-        tol: 1e-7,
+        tol: 1e-5,
         max_iter: 40,
     };
     let pts = refine::refine(&part.mesh, &guess, &prm, progress);
-    stamp(&format!("refined: {} stations", pts.len()));
     let refined = Skeleton { points: pts };
     let len = refined.length();
     if len < radius {

@@ -113,7 +113,11 @@ fn build_index(mesh: &Mesh, guess: &[Point3<f64>], spacing: f64, radius: f64) ->
         ext = ext.max(hi - lo);
     }
     let mut order: Vec<u32> = (0..mesh.faces.len() as u32).collect();
-    order.sort_by(|&a, &b| smin[a as usize].total_cmp(&smin[b as usize]).then(a.cmp(&b)));
+    order.sort_by(|&a, &b| {
+        smin[a as usize]
+            .total_cmp(&smin[b as usize])
+            .then(a.cmp(&b))
+    });
     let sorted_smin = order.iter().map(|&f| smin[f as usize]).collect();
     FaceIndex {
         order,
@@ -140,11 +144,7 @@ fn section_centroid(
             mesh.vertices[t[1]],
             mesh.vertices[t[2]],
         ];
-        let sd = [
-            (pv[0] - p).dot(n),
-            (pv[1] - p).dot(n),
-            (pv[2] - p).dot(n),
-        ];
+        let sd = [(pv[0] - p).dot(n), (pv[1] - p).dot(n), (pv[2] - p).dot(n)];
         let ab = [sd[0] >= 0.0, sd[1] >= 0.0, sd[2] >= 0.0];
         if ab[0] == ab[1] && ab[1] == ab[2] {
             continue;
@@ -178,12 +178,13 @@ fn section_centroid(
     };
     let mut used = vec![false; segs.len()];
     // in-plane basis
-    let u = n.cross(&if n.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    })
-    .normalize();
+    let u = n
+        .cross(&if n.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        })
+        .normalize();
     let w = n.cross(&u);
     let mut best: Option<(bool, f64, Point3<f64>)> = None;
     let mut poly: Vec<Point3<f64>> = Vec::new();
@@ -277,18 +278,23 @@ pub(crate) fn refine(
     for _ in 0..passes {
         let prev = pts.clone();
         for k in 1..n {
-            pts[k] = Point3::from((prev[k - 1].coords + prev[k + 1].coords) * 0.25 + prev[k].coords * 0.5);
+            pts[k] = Point3::from(
+                (prev[k - 1].coords + prev[k + 1].coords) * 0.25 + prev[k].coords * 0.5,
+            );
         }
     }
-    let idx = build_index(mesh, &pts, prm.spacing, prm.radius);
+    let mut idx = build_index(mesh, &pts, prm.spacing, prm.radius);
     let h = total / n as f64;
-    let pad = 0.3 * prm.radius + 2.0 * h;
+    let mut pad = 0.3 * prm.radius + 2.0 * h;
     let m = ((1.0 / h).round() as usize).clamp(1, 4);
     let mut segs = Vec::new();
     for it in 0..prm.max_iter {
-        if it == prm.max_iter / 2 || it == 6 {
-            // stations only move across their planes: re-space them now and then
+        if it == prm.max_iter / 2 || it == 3 {
+            // stations only move across their planes: re-space them now and then, and index
+            // the faces along the better curve with a narrower window
             pts = resample(&pts, n);
+            idx = build_index(mesh, &pts, prm.spacing, prm.radius);
+            pad = 0.05 * prm.radius + 2.0 * h;
         }
         progress("skeleton: refine", it as f64 / prm.max_iter as f64);
         let mut max_move: f64 = 0.0;

@@ -15,7 +15,8 @@ pub(crate) fn remesh(
     iterations: usize,
     progress: &mut dyn FnMut(&str, f64),
 ) -> DynMesh {
-    let grid = TriGrid::new(pos.to_vec(), faces.to_vec(), target);
+    // cells of a third of the target: a relaxed vertex stays within a cell of the surface
+    let grid = TriGrid::new(pos.to_vec(), faces.to_vec(), target / 3.0);
     let mut m = DynMesh::new(pos.to_vec(), faces.to_vec());
     let hi = 4.0 / 3.0 * target;
     let lo = 4.0 / 5.0 * target;

@@ -41,11 +41,20 @@ pub(crate) fn outer_surface(part: &Part) -> OuterSurface {
     }
     let diag = (hi - lo).norm().max(1e-9);
     let tol = 1e-6 * diag + 1e-9;
-    let keep: Vec<bool> = mesh
-        .faces
-        .iter()
-        .map(|t| !on_end(pos, t, &part.bottom, tol) && !on_end(pos, t, &part.top, tol))
-        .collect();
+    let keep: Vec<bool> = if part.bottom_faces.is_empty() && part.top_faces.is_empty() {
+        mesh.faces
+            .iter()
+            .map(|t| !on_end(pos, t, &part.bottom, tol) && !on_end(pos, t, &part.top, tol))
+            .collect()
+    } else {
+        let mut k = vec![true; mesh.faces.len()];
+        for &f in part.bottom_faces.iter().chain(&part.top_faces) {
+            if let Some(x) = k.get_mut(f) {
+                *x = false;
+            }
+        }
+        k
+    };
     let whole = || OuterSurface {
         pos: pos.clone(),
         faces: mesh
@@ -124,16 +133,31 @@ pub(crate) fn outer_surface(part: &Part) -> OuterSurface {
         }
         out_faces.push(f);
     }
-    // boundary half-edges: a→b present, b→a absent
-    let mut half: BTreeMap<(u32, u32), ()> = BTreeMap::new();
-    for f in &out_faces {
-        for k in 0..3 {
-            half.insert((f[k], f[(k + 1) % 3]), ());
+    // boundary half-edges: a→b present, b→a absent; only edges between vertices that also
+    // touch a dropped face can be on the boundary
+    let mut touched = vec![false; out_pos.len()];
+    for (t, k) in mesh.faces.iter().zip(&keep) {
+        if !*k {
+            for &v in t {
+                if map[v] != u32::MAX {
+                    touched[map[v] as usize] = true;
+                }
+            }
         }
     }
+    let mut half: Vec<(u32, u32)> = Vec::new();
+    for f in &out_faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if touched[a as usize] && touched[b as usize] {
+                half.push((a, b));
+            }
+        }
+    }
+    half.sort_unstable();
     let mut next: BTreeMap<u32, u32> = BTreeMap::new();
-    for &(a, b) in half.keys() {
-        if !half.contains_key(&(b, a)) {
+    for &(a, b) in &half {
+        if half.binary_search(&(b, a)).is_err() {
             next.insert(a, b);
         }
     }
@@ -162,10 +186,9 @@ pub(crate) fn outer_surface(part: &Part) -> OuterSurface {
         if !ok || lp.len() < 3 {
             continue;
         }
-        let c = lp
-            .iter()
-            .fold(nalgebra::Vector3::zeros(), |s, &v| s + out_pos[v as usize].coords)
-            / lp.len() as f64;
+        let c = lp.iter().fold(nalgebra::Vector3::zeros(), |s, &v| {
+            s + out_pos[v as usize].coords
+        }) / lp.len() as f64;
         let ci = out_pos.len() as u32;
         out_pos.push(Point3::from(c));
         for i in 0..lp.len() {

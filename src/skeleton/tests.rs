@@ -163,6 +163,9 @@ fn tube(line: Line, r: f64, bore: Option<f64>, n_around: usize, n_along: usize) 
         top,
         base: BaseEnd::Lowest,
         warnings: Vec::new(),
+        bottom_faces: Vec::new(),
+        top_faces: Vec::new(),
+        weld_tolerance: 0.0,
     }
 }
 
@@ -245,9 +248,21 @@ fn debug_print_raw() {
     let part = tube(line, 10.0, None, 48, 60);
     let r = run(&part);
     for p in &r.raw.points {
-        eprintln!("raw {:8.3} {:8.3} {:8.3}  d {:.3}", p.x, p.y, p.z, line.dist(p));
+        eprintln!(
+            "raw {:8.3} {:8.3} {:8.3}  d {:.3}",
+            p.x,
+            p.y,
+            p.z,
+            line.dist(p)
+        );
     }
     for p in r.refined.points.iter().step_by(10) {
-        eprintln!("ref {:8.3} {:8.3} {:8.3}  d {:.4}", p.x, p.y, p.z, line.dist(p));
+        eprintln!(
+            "ref {:8.3} {:8.3} {:8.3}  d {:.4}",
+            p.x,
+            p.y,
+            p.z,
+            line.dist(p)
+        );
     }
 }

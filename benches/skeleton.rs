@@ -1,0 +1,73 @@
+//! Skeleton benchmark on the 16 skeleton tubes of `fixtures::skeleton_tubes()`: prints, per
+//! mesh, curve or loop, raw and refined max/mean distance to the exact centreline, and the
+//! median time of `skeleton::extract` over several runs (release build, single thread).
+//!
+//! `cargo bench --bench skeleton` (optionally `-- FILTER` to run only matching names).
+
+use pipeslice::fixtures::{skeleton_tubes, PipeSpec};
+use pipeslice::skeleton::{extract, SkeletonOptions};
+use std::time::Instant;
+
+fn errors(spec: &PipeSpec, pts: &[nalgebra::Point3<f64>]) -> (f64, f64) {
+    let d: Vec<f64> = pts
+        .iter()
+        .map(|p| {
+            let (s, _) = spec.project(p);
+            (p - spec.centreline.point(s)).norm()
+        })
+        .collect();
+    let max = d.iter().copied().fold(0.0, f64::max);
+    (max, d.iter().sum::<f64>() / d.len().max(1) as f64)
+}
+
+fn main() {
+    let filter: Option<String> = std::env::args().skip(1).find(|a| !a.starts_with('-'));
+    println!(
+        "{:<22} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "mesh", "tris", "shape", "raw max", "raw mean", "ref max", "ref mean", "median s"
+    );
+    for spec in skeleton_tubes() {
+        if filter
+            .as_ref()
+            .is_some_and(|f| !spec.name.contains(f.as_str()))
+        {
+            continue;
+        }
+        let part = spec.part();
+        let opts = SkeletonOptions::default();
+        let runs = if part.mesh.faces.len() > 20_000 {
+            7
+        } else {
+            11
+        };
+        let mut times = Vec::new();
+        let mut last = None;
+        for _ in 0..runs {
+            let t = Instant::now();
+            let r = extract(&part, &opts, &mut |_, _| {});
+            times.push(t.elapsed().as_secs_f64());
+            last = Some(r);
+        }
+        times.sort_by(f64::total_cmp);
+        let median = times[times.len() / 2];
+        match last {
+            Some(Ok(r)) => {
+                let (rm, ra) = errors(&spec, &r.raw.points);
+                let (fm, fa) = errors(&spec, &r.refined.points);
+                println!(
+                    "{:<22} {:>7} {:>6} {:>9.4} {:>9.4} {:>9.5} {:>9.5} {:>9.4}",
+                    spec.name,
+                    part.mesh.faces.len(),
+                    "curve",
+                    rm,
+                    ra,
+                    fm,
+                    fa,
+                    median
+                );
+            }
+            Some(Err(e)) => println!("{:<22} FAILED: {e}", spec.name),
+            None => {}
+        }
+    }
+}
