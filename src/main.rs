@@ -282,7 +282,13 @@ fn compute(model: &Path, common: &ModelArgs) -> Result<(Profile, SliceResult)> {
     Ok((profile, result))
 }
 
-fn run_slice(model: &Path, output: &Path, common: &ModelArgs, preview: Option<&Path>, force: bool) -> Result<()> {
+fn run_slice(
+    model: &Path,
+    output: &Path,
+    common: &ModelArgs,
+    preview: Option<&Path>,
+    force: bool,
+) -> Result<()> {
     refuse_overwriting_input(model, output)?;
     if let Some(p) = preview {
         refuse_overwriting_input(model, p)?;

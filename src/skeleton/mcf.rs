@@ -32,6 +32,8 @@ pub(crate) struct McfParams {
     pub min_edge: f64,
     pub area_tol: f64,
     pub max_iter: usize,
+    /// No obtuse-triangle splits once the mesh has this many vertices.
+    pub max_vertices: usize,
     /// Initial shrinking-ball radius.
     pub ball_radius: f64,
 }
@@ -51,7 +53,15 @@ pub(crate) struct Graph {
 
 /// Medial points by shrinking balls along inward normals.
 fn medial_points(m: &DynMesh, r_init: f64, cell: f64) -> Vec<Point3<f64>> {
-    let grid = PointGrid::new(&m.pos, cell);
+    let live: Vec<u32> = (0..m.pos.len() as u32)
+        .filter(|&v| m.v_alive[v as usize] && !m.vfaces[v as usize].is_empty())
+        .collect();
+    let mut slot = vec![u32::MAX; m.pos.len()];
+    for (i, &v) in live.iter().enumerate() {
+        slot[v as usize] = i as u32;
+    }
+    let live_pos: Vec<Point3<f64>> = live.iter().map(|&v| m.pos[v as usize]).collect();
+    let grid = PointGrid::new(&live_pos, cell);
     let mut out = m.pos.clone();
     for v in 0..m.pos.len() {
         if !m.v_alive[v] || m.vfaces[v].is_empty() {
@@ -62,9 +72,10 @@ fn medial_points(m: &DynMesh, r_init: f64, cell: f64) -> Vec<Point3<f64>> {
         let mut r = r_init;
         for _ in 0..40 {
             let c = p + n * r;
-            let Some((q, d)) = grid.nearest(&c, v as u32) else {
+            let Some((qi, d)) = grid.nearest(&c, slot[v]) else {
                 break;
             };
+            let q = live[qi as usize];
             if d >= r * (1.0 - 1e-9) {
                 break;
             }
@@ -95,9 +106,12 @@ struct SymCache {
 }
 
 /// Contracts `m` in place; returns the number of iterations done.
+/// `rest[v]` is (sum of rest positions, count) of the surface vertices that vertex v stands for
+/// (for the embedding refinement of the skeleton nodes, paper section 5).
 pub(crate) fn contract(
     m: &mut DynMesh,
     p: &McfParams,
+    rest: &mut Vec<(Vector3<f64>, f64)>,
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<usize, McfFailure> {
     let mut poles = medial_points(m, p.ball_radius, (p.ball_radius * 0.5).max(1e-6));
@@ -134,9 +148,9 @@ pub(crate) fn contract(
                 let (u, w) = (pi - po, pj - po);
                 let cr = u.cross(&w).norm();
                 let cot = if cr > 1e-300 {
-                    (u.dot(&w) / cr).clamp(-1e3, 1e3)
+                    (u.dot(&w) / cr).clamp(0.0, 1e2)
                 } else {
-                    1e3
+                    0.0
                 };
                 let wij = 0.5 * cot;
                 let (ii, jj) = (idx[i as usize] as usize, idx[j as usize] as usize);
@@ -161,15 +175,33 @@ pub(crate) fn contract(
         }
         let wl2: Vec<f64> = live
             .iter()
-            .map(|&v| if fixed[v as usize] { 0.0 } else { p.w_l * p.w_l })
+            .map(|&v| {
+                if fixed[v as usize] {
+                    0.0
+                } else {
+                    p.w_l * p.w_l
+                }
+            })
             .collect();
         let wh2: Vec<f64> = live
             .iter()
-            .map(|&v| if fixed[v as usize] { 1e8 } else { p.w_h * p.w_h })
+            .map(|&v| {
+                if fixed[v as usize] {
+                    1e8
+                } else {
+                    p.w_h * p.w_h
+                }
+            })
             .collect();
         let wm2: Vec<f64> = live
             .iter()
-            .map(|&v| if fixed[v as usize] { 0.0 } else { p.w_m * p.w_m })
+            .map(|&v| {
+                if fixed[v as usize] {
+                    0.0
+                } else {
+                    p.w_m * p.w_m
+                }
+            })
             .collect();
         // A = Lᵀ W_L² L + W_H² + W_M², upper triangle, column by column (L is symmetric)
         let mut col_ptr = Vec::with_capacity(n + 1);
@@ -242,8 +274,12 @@ pub(crate) fn contract(
             }
         }
         // topology
-        collapse_short(m, p.min_edge, &mut fixed);
-        split_obtuse(m, p, &mut poles, &mut fixed);
+        collapse_short(m, p.min_edge, &mut fixed, rest);
+        // splits keep the cotangent weights positive, but on a nearly contracted tube they
+        // would multiply the vertices: allow them while the mesh has not grown too much
+        if n < p.max_vertices {
+            split_obtuse(m, p, &mut poles, &mut fixed, rest);
+        }
         detect_degenerate(m, p.min_edge, &mut fixed);
         let area = m.area();
         if (prev_area - area).abs() < p.area_tol * a0 {
@@ -255,7 +291,12 @@ pub(crate) fn contract(
     Ok(iters)
 }
 
-fn collapse_short(m: &mut DynMesh, min_edge: f64, fixed: &mut [bool]) {
+fn collapse_short(
+    m: &mut DynMesh,
+    min_edge: f64,
+    fixed: &mut [bool],
+    rest: &mut [(Vector3<f64>, f64)],
+) {
     let e2 = min_edge * min_edge;
     for _pass in 0..10 {
         let mut count = 0;
@@ -277,6 +318,9 @@ fn collapse_short(m: &mut DynMesh, min_edge: f64, fixed: &mut [bool]) {
             };
             m.collapse(a, b, ef, q);
             fixed[a as usize] |= fixed[b as usize];
+            let rb = rest[b as usize];
+            rest[a as usize].0 += rb.0;
+            rest[a as usize].1 += rb.1;
             count += 1;
         }
         if count == 0 {
@@ -285,7 +329,13 @@ fn collapse_short(m: &mut DynMesh, min_edge: f64, fixed: &mut [bool]) {
     }
 }
 
-fn split_obtuse(m: &mut DynMesh, p: &McfParams, poles: &mut Vec<Point3<f64>>, fixed: &mut Vec<bool>) {
+fn split_obtuse(
+    m: &mut DynMesh,
+    p: &McfParams,
+    poles: &mut Vec<Point3<f64>>,
+    fixed: &mut Vec<bool>,
+    rest: &mut Vec<(Vector3<f64>, f64)>,
+) {
     let cos_max = p.max_angle_deg.to_radians().cos();
     for (a, b) in m.edges() {
         let Some((_, c, _, d)) = m.edge_faces(a, b) else {
@@ -295,6 +345,9 @@ fn split_obtuse(m: &mut DynMesh, p: &McfParams, poles: &mut Vec<Point3<f64>>, fi
         let ab = pb - pa;
         let l2 = ab.norm_squared();
         if l2 < 4.0 * p.min_edge * p.min_edge {
+            continue;
+        }
+        if fixed[a as usize] || fixed[b as usize] || fixed[c as usize] || fixed[d as usize] {
             continue;
         }
         let mut best: Option<f64> = None;
@@ -307,7 +360,8 @@ fn split_obtuse(m: &mut DynMesh, p: &McfParams, poles: &mut Vec<Point3<f64>>, fi
             }
             if u.dot(&w) / (lu * lw) < cos_max {
                 let t = (po - pa).dot(&ab) / l2;
-                if (0.05..=0.95).contains(&t) {
+                let height = (po - (pa + ab * t)).norm();
+                if (0.05..=0.95).contains(&t) && height > p.min_edge {
                     best = Some(t);
                     break;
                 }
@@ -322,6 +376,7 @@ fn split_obtuse(m: &mut DynMesh, p: &McfParams, poles: &mut Vec<Point3<f64>>, fi
                 Point3::from(poles[a as usize].coords * (1.0 - t) + poles[b as usize].coords * t);
             poles.push(pole);
             fixed.push(false);
+            rest.push((Vector3::zeros(), 0.0));
             debug_assert_eq!(nv as usize + 1, poles.len());
         }
     }
@@ -367,11 +422,17 @@ fn detect_degenerate(m: &DynMesh, min_edge: f64, fixed: &mut [bool]) {
 /// Connectivity surgery (Au et al. 2008, as used by Tagliasacchi et al. 2012 section 5):
 /// collapse the shortest edge that still bounds a face until no face is left. Merged vertices
 /// move to the centroid of the vertices they stand for.
-pub(crate) fn surgery(m: &DynMesh) -> Graph {
-    let (pos0, faces0) = m.compact();
+pub(crate) fn surgery(m: &DynMesh, rest_in: &[(Vector3<f64>, f64)]) -> Graph {
+    let (pos0, faces0, map0) = m.compact();
     let n = pos0.len();
     let mut pos = pos0;
     let mut weight = vec![1.0f64; n];
+    let mut rest = vec![(Vector3::zeros(), 0.0); n];
+    for (old, &new) in map0.iter().enumerate() {
+        if new != u32::MAX {
+            rest[new as usize] = rest_in[old];
+        }
+    }
     let mut alive = vec![true; n];
     let mut vedges: Vec<BTreeSet<u32>> = vec![BTreeSet::new(); n];
     let mut vfaces: Vec<BTreeSet<u32>> = vec![BTreeSet::new(); n];
@@ -417,6 +478,9 @@ pub(crate) fn surgery(m: &DynMesh) -> Graph {
         pos[a as usize] =
             Point3::from((pos[a as usize].coords * wa + pos[b as usize].coords * wb) / (wa + wb));
         weight[a as usize] = wa + wb;
+        let rb = rest[b as usize];
+        rest[a as usize].0 += rb.0;
+        rest[a as usize].1 += rb.1;
         alive[b as usize] = false;
         let bf: Vec<u32> = vfaces[b as usize].iter().copied().collect();
         for f in bf {
@@ -467,6 +531,9 @@ pub(crate) fn surgery(m: &DynMesh) -> Graph {
     for v in 0..n {
         if alive[v] {
             map[v] = nodes.len() as u32;
+            // the paper's embedding refinement (centroid of the rest positions) is worse than
+            // the contracted position on tubes whose clusters are uneven; keep the latter
+            let _ = rest[v];
             nodes.push(pos[v]);
         }
     }

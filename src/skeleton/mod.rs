@@ -149,6 +149,25 @@ pub struct SkeletonResult {
     pub refined: Skeleton,
 }
 
+/// Drops end nodes of the raw path that turn sharply away (spur tips of the medial axis at a
+/// solid end).
+fn prune_end_kinks(mut p: Vec<Point3<f64>>) -> Vec<Point3<f64>> {
+    let kink = |a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>| {
+        let (u, v) = (b - a, c - b);
+        u.dot(&v) < 0.7 * u.norm() * v.norm()
+    };
+    for _ in 0..3 {
+        if p.len() > 3 && kink(&p[0], &p[1], &p[2]) {
+            p.remove(0);
+        }
+        let n = p.len();
+        if n > 3 && kink(&p[n - 1], &p[n - 2], &p[n - 3]) {
+            p.pop();
+        }
+    }
+    p
+}
+
 /// Outer radius of an end face: mean distance of its outer loop from its centre.
 fn end_radius(f: &EndFace) -> Option<f64> {
     if f.outer.len() < 3 {
@@ -195,7 +214,7 @@ pub fn extract(
     if area / tri_area > max_tris {
         target = (area / (0.433 * max_tris)).sqrt();
     }
-    let mut m = remesh::remesh(&outer.pos, &outer.faces, target, 4, progress);
+    let mut m = remesh::remesh(&outer.pos, &outer.faces, target, 3, progress);
     // 3. contraction
     let mut lo = Point3::new(f64::MAX, f64::MAX, f64::MAX);
     let mut hi = Point3::new(f64::MIN, f64::MIN, f64::MIN);
@@ -211,13 +230,16 @@ pub fn extract(
         max_angle_deg: 110.0,
         min_edge: (0.002 * diag).min(0.1 * radius),
         area_tol: 1e-4,
-        max_iter: 100,
+        max_iter: 20,
+        max_vertices: m.v_alive.iter().filter(|a| **a).count() * 3 / 2,
         ball_radius: 2.0 * radius,
     };
-    mcf::contract(&mut m, &params, progress).map_err(|e| match e {
+    let mut rest: Vec<(nalgebra::Vector3<f64>, f64)> =
+        m.pos.iter().map(|p| (p.coords, 1.0)).collect();
+    let _iters = mcf::contract(&mut m, &params, &mut rest, progress).map_err(|e| match e {
         mcf::McfFailure::Solver(s) => SkeletonError::Solver(s),
     })?;
-    let g = mcf::surgery(&m);
+    let g = mcf::surgery(&m, &rest);
     // 4. main path
     let raw = match graph::main_path(&g, &cb, &ct, 2.5 * radius) {
         graph::PathOutcome::Path(p) => p,
@@ -240,7 +262,9 @@ pub fn extract(
             })
         }
     };
-    let raw = Skeleton { points: raw };
+    let raw = Skeleton {
+        points: prune_end_kinks(raw),
+    };
     if !opts.refine {
         return Ok(SkeletonResult {
             refined: raw.clone(),
@@ -254,14 +278,16 @@ pub fn extract(
     guess.extend(
         raw.points
             .iter()
-            .filter(|p| (*p - cb).dot(&nb) > 0.1 * radius && (*p - ct).dot(&nt) > 0.1 * radius)
+            .filter(|p| (*p - cb).dot(&nb) > 0.75 * radius && (*p - ct).dot(&nt) > 0.75 * radius)
             .copied(),
     );
     guess.push(ct);
     let prm = refine::RefineParams {
         spacing: opts.spacing_mm.max(1e-3),
         radius,
-        tol: 1e-7,
+        bottom_dir: nb,
+        top_dir: -nt,
+        tol: 1e-5,
         max_iter: 40,
     };
     let pts = refine::refine(&part.mesh, &guess, &prm, progress);

@@ -20,6 +20,10 @@ pub(crate) struct RefineParams {
     pub spacing: f64,
     /// Radius of the pipe (largest end-face outer radius), mm.
     pub radius: f64,
+    /// Direction of the centreline at the bottom end (into the part).
+    pub bottom_dir: Vector3<f64>,
+    /// Direction of the centreline at the top end (out of the part).
+    pub top_dir: Vector3<f64>,
     /// Convergence tolerance on the largest station move, mm.
     pub tol: f64,
     /// Largest number of sweeps.
@@ -109,7 +113,11 @@ fn build_index(mesh: &Mesh, guess: &[Point3<f64>], spacing: f64, radius: f64) ->
         ext = ext.max(hi - lo);
     }
     let mut order: Vec<u32> = (0..mesh.faces.len() as u32).collect();
-    order.sort_by(|&a, &b| smin[a as usize].total_cmp(&smin[b as usize]).then(a.cmp(&b)));
+    order.sort_by(|&a, &b| {
+        smin[a as usize]
+            .total_cmp(&smin[b as usize])
+            .then(a.cmp(&b))
+    });
     let sorted_smin = order.iter().map(|&f| smin[f as usize]).collect();
     FaceIndex {
         order,
@@ -136,11 +144,7 @@ fn section_centroid(
             mesh.vertices[t[1]],
             mesh.vertices[t[2]],
         ];
-        let sd = [
-            (pv[0] - p).dot(n),
-            (pv[1] - p).dot(n),
-            (pv[2] - p).dot(n),
-        ];
+        let sd = [(pv[0] - p).dot(n), (pv[1] - p).dot(n), (pv[2] - p).dot(n)];
         let ab = [sd[0] >= 0.0, sd[1] >= 0.0, sd[2] >= 0.0];
         if ab[0] == ab[1] && ab[1] == ab[2] {
             continue;
@@ -174,12 +178,13 @@ fn section_centroid(
     };
     let mut used = vec![false; segs.len()];
     // in-plane basis
-    let u = n.cross(&if n.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    })
-    .normalize();
+    let u = n
+        .cross(&if n.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        })
+        .normalize();
     let w = n.cross(&u);
     let mut best: Option<(bool, f64, Point3<f64>)> = None;
     let mut poly: Vec<Point3<f64>> = Vec::new();
@@ -267,33 +272,63 @@ pub(crate) fn refine(
     let total = length(guess);
     let n = ((total / prm.spacing).ceil() as usize).max(2);
     let mut pts = resample(guess, n);
-    // light smoothing of the first guess (ends fixed)
-    for _ in 0..10 {
+    // smoothing of the first guess over about a radius (ends fixed)
+    let h0 = total / n as f64;
+    let passes = ((prm.radius / h0).powi(2) * 0.5).clamp(10.0, 2000.0) as usize;
+    for _ in 0..passes {
         let prev = pts.clone();
         for k in 1..n {
-            pts[k] = Point3::from((prev[k - 1].coords + prev[k + 1].coords) * 0.25 + prev[k].coords * 0.5);
+            pts[k] = Point3::from(
+                (prev[k - 1].coords + prev[k + 1].coords) * 0.25 + prev[k].coords * 0.5,
+            );
         }
     }
-    let idx = build_index(mesh, &pts, prm.spacing, prm.radius);
+    let mut idx = build_index(mesh, &pts, prm.spacing, prm.radius);
     let h = total / n as f64;
-    let pad = 0.3 * prm.radius + 2.0 * h;
+    let mut pad = 0.3 * prm.radius + 2.0 * h;
     let m = ((1.0 / h).round() as usize).clamp(1, 4);
     let mut segs = Vec::new();
     for it in 0..prm.max_iter {
+        if it == prm.max_iter / 2 || it == 3 {
+            // stations only move across their planes: re-space them now and then, and index
+            // the faces along the better curve with a narrower window
+            pts = resample(&pts, n);
+            idx = build_index(mesh, &pts, prm.spacing, prm.radius);
+            pad = 0.05 * prm.radius + 2.0 * h;
+        }
         progress("skeleton: refine", it as f64 / prm.max_iter as f64);
         let mut max_move: f64 = 0.0;
         let prev = pts.clone();
         for k in 1..n {
             let a = prev[k.saturating_sub(m)];
             let b = prev[(k + m).min(n)];
-            let Some(t) = Unit::try_new(b - a, 1e-12) else {
+            let s = k as f64 * h;
+            // within a radius of an end, lean the plane towards the end face's normal, so it
+            // never cuts the end face while the guess is still rough
+            let mut dir = (b - a).normalize();
+            let wb = (1.0 - s / prm.radius).max(0.0);
+            let wt = (1.0 - (total - s) / prm.radius).max(0.0);
+            dir = dir * (1.0 - wb - wt) + prm.bottom_dir * wb + prm.top_dir * wt;
+            let Some(t) = Unit::try_new(dir, 1e-12) else {
                 continue;
             };
-            let s = k as f64 * h;
-            let lo = idx.smin.partition_point(|&x| x < s - pad - idx.smax_extent);
-            let hi = idx.smin.partition_point(|&x| x <= s + pad);
-            let cand = &idx.order[lo..hi];
-            if let Some(c) = section_centroid(mesh, cand, &prev[k], &t, prm.radius, &mut segs) {
+            let window = |pad: f64| {
+                let lo = idx.smin.partition_point(|&x| x < s - pad - idx.smax_extent);
+                let hi = idx.smin.partition_point(|&x| x <= s + pad);
+                &idx.order[lo..hi]
+            };
+            let mut c = section_centroid(mesh, window(pad), &prev[k], &t, prm.radius, &mut segs);
+            if c.is_none() {
+                c = section_centroid(
+                    mesh,
+                    window(3.0 * prm.radius + pad),
+                    &prev[k],
+                    &t,
+                    prm.radius,
+                    &mut segs,
+                );
+            }
+            if let Some(c) = c {
                 max_move = max_move.max((c - pts[k]).norm());
                 pts[k] = c;
             }
