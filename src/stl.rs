@@ -632,4 +632,31 @@ mod tests {
             other => panic!("{other:?}"),
         }
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 256, ..Default::default() })]
+        /// Damaged files give an answer, never a panic; a successful read is never empty.
+        #[test]
+        fn damaged_files_never_panic(
+            cut in 0usize..400,
+            flips in proptest::collection::vec((0usize..400, proptest::prelude::any::<u8>()), 0..6),
+            ascii in proptest::prelude::any::<bool>(),
+        ) {
+            let mut bytes = if ascii { ASCII.repeat(3).into_bytes() } else { binary("solid x", 5) };
+            for (at, b) in flips {
+                if let Some(x) = bytes.get_mut(at) {
+                    *x = b;
+                }
+            }
+            bytes.truncate(cut.min(bytes.len()));
+            if let Ok(d) = parse_stl(&bytes) {
+                proptest::prop_assert!(!d.triangles.is_empty());
+                for t in &d.triangles {
+                    for v in &t.vertices {
+                        proptest::prop_assert!(v.x.is_finite() && v.y.is_finite() && v.z.is_finite());
+                    }
+                }
+            }
+        }
+    }
 }

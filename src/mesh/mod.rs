@@ -435,7 +435,7 @@ pub fn repair(
         ));
     }
     // 4. duplicates
-    let mut seen = HashMap::with_capacity(faces.len());
+    let mut seen: HashMap<[usize; 3], (), FxBuild> = HashMap::default();
     let mut dup = 0usize;
     mesh.faces = Vec::with_capacity(faces.len());
     for f in faces {
@@ -532,10 +532,38 @@ impl Mesh {
     }
 }
 
-/// Grid-hash weld: each point maps to the first earlier point within `tol`.
+/// A small multiply-rotate hasher (FxHash-like) for integer keys: deterministic and fast.
+#[derive(Default, Clone, Copy)]
+struct FxHasher(u64);
+
+impl std::hash::Hasher for FxHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.write_u64(u64::from(*b));
+        }
+    }
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
+    fn write_i64(&mut self, x: i64) {
+        self.write_u64(x as u64);
+    }
+    fn write_usize(&mut self, x: usize) {
+        self.write_u64(x as u64);
+    }
+}
+
+type FxBuild = std::hash::BuildHasherDefault<FxHasher>;
+
+/// Grid-hash weld: each point maps to the earliest representative within `tol` (bit-identical
+/// repeats are looked up directly).
 fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usize>) {
-    // HashMap used for lookups only: its iteration order never reaches the output.
-    let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+    // HashMaps used for lookups only: their iteration order never reaches the output.
+    let mut exact: HashMap<[u64; 3], usize, FxBuild> = HashMap::default();
+    let mut grid: HashMap<[i64; 3], Vec<usize>, FxBuild> = HashMap::default();
     let mut reps: Vec<Point3<f64>> = Vec::new();
     let mut idx = Vec::with_capacity(pts.len());
     let cell = |p: &Point3<f64>| {
@@ -546,6 +574,11 @@ fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usize>) {
         ]
     };
     for p in pts {
+        let bits = [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+        if let Some(&r) = exact.get(&bits) {
+            idx.push(r);
+            continue;
+        }
         let k = cell(p);
         let mut best: Option<usize> = None;
         for dx in -1i64..=1 {
@@ -574,6 +607,7 @@ fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usize>) {
                 reps.len() - 1
             }
         };
+        exact.insert(bits, r);
         idx.push(r);
     }
     (reps, idx)
@@ -1882,5 +1916,39 @@ mod tests {
             ),
             Err(MeshError::AllDegenerate { count: 1 })
         ));
+    }
+
+    /// Timing of a large tube through the STL writer, reader and `prepare`
+    /// (`cargo test --release -- --ignored --nocapture large_tube_timing`).
+    #[test]
+    #[ignore]
+    fn large_tube_timing() {
+        let f = |s: f64| {
+            let a = s * 2.0;
+            (
+                Point3::new(80.0 * (1.0 - a.cos()), 0.0, 80.0 * a.sin()),
+                Vector3::new(a.cos(), 0.0, -a.sin()),
+                Vector3::y(),
+            )
+        };
+        let t = sweep(&f, 10.0, 8.0, 256, 400);
+        let soup: Vec<[Point3<f64>; 3]> = t.iter().map(|t| t.vertices).collect();
+        let mut bytes = Vec::new();
+        crate::stl::write_binary_stl(&mut bytes, "big", &soup).unwrap();
+        let t0 = std::time::Instant::now();
+        let d = crate::stl::read_stl(&bytes[..]).unwrap();
+        let t1 = std::time::Instant::now();
+        let p = ok(&d.triangles);
+        let t2 = std::time::Instant::now();
+        println!(
+            "{} triangles, {} bytes: read {:.3} s, prepare {:.3} s, {} vertices, warnings {:?}",
+            d.triangles.len(),
+            bytes.len(),
+            (t1 - t0).as_secs_f64(),
+            (t2 - t1).as_secs_f64(),
+            p.mesh.vertices.len(),
+            p.warnings
+        );
+        assert_eq!(p.mesh.vertices.len(), 2 * 256 * 401);
     }
 }
