@@ -1284,13 +1284,13 @@ fn section_aspect(mesh: &Mesh, faces: &[usize], centre: &Point3<f64>) -> f64 {
         m += (area / 12.0)
             * (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose());
     }
-    let mut ev: Vec<f64> = nalgebra::SymmetricEigen::new(m)
-        .eigenvalues
-        .iter()
-        .copied()
-        .collect();
+    // bounded iterations: never loops forever, even on non-finite input
+    let Some(eig) = nalgebra::SymmetricEigen::try_new(m, 1e-14, 1000) else {
+        return f64::INFINITY;
+    };
+    let mut ev: Vec<f64> = eig.eigenvalues.iter().copied().collect();
     ev.sort_by(|x, y| y.total_cmp(x));
-    if ev[1] <= 0.0 {
+    if ev[1].is_nan() || ev[1] <= 0.0 {
         return f64::INFINITY;
     }
     (ev[0] / ev[1]).sqrt()
