@@ -1918,6 +1918,44 @@ mod tests {
         ));
     }
 
+    /// Through a binary STL file (f32 rounding) at an awkward orientation and back.
+    #[test]
+    fn bent_tube_survives_f32_round_trip() {
+        let t = bent(30.0, 1.3, 6.0, 4.5);
+        let iso = Isometry3::new(
+            Vector3::new(120.0, -40.0, 7.5),
+            Vector3::new(0.7, 1.9, -0.4),
+        );
+        let soup: Vec<[Point3<f64>; 3]> = moved(&t, &iso).iter().map(|t| t.vertices).collect();
+        let mut bytes = Vec::new();
+        crate::stl::write_binary_stl(&mut bytes, "solid bent", &soup).unwrap();
+        let d = crate::stl::read_stl(&bytes[..]).unwrap();
+        assert_eq!(d.format, crate::stl::StlFormat::Binary);
+        let base_low = iso.translation.vector.z
+            <= (iso * Point3::new(30.0 * (1.0 - 1.3f64.cos()), 0.0, 30.0 * 1.3f64.sin())).z;
+        let opts = PrepareOptions {
+            base: if base_low {
+                BaseEnd::Lowest
+            } else {
+                BaseEnd::Other
+            },
+            scale: None,
+        };
+        let p = prepare(&d.triangles, &opts).unwrap();
+        assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+        let reference = ok(&t);
+        assert_relative_eq!(p.top.centre, reference.top.centre, epsilon = 1e-4);
+        assert_relative_eq!(
+            p.top.normal.into_inner(),
+            reference.top.normal.into_inner(),
+            epsilon = 1e-5
+        );
+        assert_eq!(p.mesh.vertices.len(), reference.mesh.vertices.len());
+        for (a, b) in p.mesh.vertices.iter().zip(&reference.mesh.vertices) {
+            assert!((a - b).norm() < 1e-4, "{a} vs {b}");
+        }
+    }
+
     /// Timing of a large tube through the STL writer, reader and `prepare`
     /// (`cargo test --release -- --ignored --nocapture large_tube_timing`).
     #[test]
