@@ -318,14 +318,14 @@ fn header_lines(
     h.push(format!("model: {}", sanitize(&opts.model_name)));
     let file_base = part.to_part.inverse() * nalgebra::Point3::origin();
     h.push(format!(
-        "base end face: {} (its centre was at ({:.3}, {:.3}, {:.3}) in the file{})",
+        "base end face: {} (its centre was at ({}, {}, {}) in the file{})",
         match part.base {
             BaseEnd::Lowest => "the one lowest in the file's Z",
             BaseEnd::Other => "the other one (--base other)",
         },
-        file_base.x,
-        file_base.y,
-        file_base.z,
+        f3(file_base.x),
+        f3(file_base.y),
+        f3(file_base.z),
         match opts.scale {
             Some(s) => format!(", after --scale {s}"),
             None => String::new(),
@@ -377,6 +377,10 @@ fn header_lines(
         h.push(format!("warning: {}", sanitize(w)));
     }
     h
+}
+
+fn f3(v: f64) -> String {
+    crate::gcode::fmt_num(v, 3).unwrap_or_else(|| "?".into())
 }
 
 fn sanitize(s: &str) -> String {

@@ -597,7 +597,7 @@ mod tests {
             .to_string()
             .contains("limits.a"));
         let text = DEFAULT_PROFILE_TOML.replace(
-            "pivot = [100.0, 100.0, 50.0]",
+            "pivot = [100.0, 150.0, 50.0]",
             "pivot = [300.0, 100.0, 50.0]",
         );
         assert!(Profile::from_toml_str(&text, "p")

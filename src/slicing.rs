@@ -395,7 +395,8 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
     }
     let wall = thinnest_wall(&model.outer, model.bore.as_ref());
     let h = params.layer_height;
-    let k_layers = ((wall - params.support_wall) / h + 1e-9).floor();
+    // a slack of 1e-3 layers absorbs the rounding of fitted contours (a 2.000 mm wall is 2.000)
+    let k_layers = ((wall - params.support_wall) / h + 1e-3).floor();
     if k_layers.is_nan() || k_layers < 1.0 {
         return Err(SlicingError::WallTooThin {
             wall_mm: wall,

@@ -35,6 +35,8 @@ fn outward_normal(spec: &PipeSpec, p: &Point3<f64>) -> Vector3<f64> {
 fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
     let profile = Profile::embedded_default();
     let kin = Kinematics::from_config(&profile.kinematics);
+    // the kinematics work in the table frame; the part frame is the standoff lower
+    let lift = Vector3::new(0.0, 0.0, profile.process.standoff);
     let dir = tmpdir(&spec.name);
     let out = dir.join("part.gcode");
     let (code, _, err) = run(&[
@@ -110,7 +112,7 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
                 "line {}: extrusion while rotating",
                 mv.line
             );
-            let p = kin.inverse(&Point3::new(t.x, t.y, t.z), t.a, t.c);
+            let p = kin.inverse(&Point3::new(t.x, t.y, t.z), t.a, t.c) - lift;
             let len =
                 (Point3::new(t.x, t.y, t.z) - Point3::new(mv.from.x, mv.from.y, mv.from.z)).norm();
             if mv.phase == "axial" {
@@ -121,7 +123,7 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
                 m.e_err_max = m.e_err_max.max(e_err);
                 let entry = paths.entry((k, j)).or_default();
                 if entry.is_empty() {
-                    let p0 = kin.inverse(&Point3::new(mv.from.x, mv.from.y, mv.from.z), t.a, t.c);
+                    let p0 = kin.inverse(&Point3::new(mv.from.x, mv.from.y, mv.from.z), t.a, t.c) - lift;
                     entry.push(p0);
                 }
                 entry.push(p);

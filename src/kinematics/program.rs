@@ -448,7 +448,7 @@ pub fn build_program(
             let ms: Vec<_> = lp
                 .points
                 .iter()
-                .map(|p| b.kin.forward(p, 0.0, 0.0))
+                .map(|p| b.kin.forward(&(p + lift), 0.0, 0.0))
                 .collect();
             let Some(first) = ms.first().copied() else {
                 continue;
@@ -559,7 +559,7 @@ pub fn build_program(
         let ms: Vec<_> = path
             .points
             .iter()
-            .map(|p| b.kin.forward(&p.tip, tilt, c))
+            .map(|p| b.kin.forward(&(p.tip + lift), tilt, c))
             .collect();
         let Some(first) = ms.first().copied() else {
             continue;
