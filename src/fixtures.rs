@@ -927,8 +927,9 @@ fn paper_spec(name: &str, pieces: Vec<Piece>, outer: Section, bore: Section) -> 
 }
 
 /// The five paper-style fixtures: outer circle radius 8 and bore radius 6 unless said,
-/// bends mild enough (≤ 35°, bend radius ≥ 60 mm) that the default profile's head clears the
-/// concave side of every bend while each path prints at fixed A and C (the paper's method),
+/// bends mild enough (the surface normal turns ≤ 12° along any path) that the default profile's
+/// head clears the concave side of every bend and its nozzle flat clears the neighbouring beads
+/// while each path prints at fixed A and C (the paper's method),
 /// 96 vertices a ring, rings ≈ 1 mm apart (wider where needed to stay ≲ 25k triangles).
 /// Every fixture's z rises monotonically along the centreline and every surface generator line.
 pub fn paper_fixtures() -> Vec<PipeSpec> {
@@ -939,8 +940,8 @@ pub fn paper_fixtures() -> Vec<PipeSpec> {
         paper_spec(
             "arc_circle",
             vec![Piece::Arc {
-                radius: 80.0,
-                angle_rad: 35f64.to_radians(),
+                radius: 250.0,
+                angle_rad: 12f64.to_radians(),
                 toward_rad: 0.0,
             }],
             o,
@@ -949,8 +950,8 @@ pub fn paper_fixtures() -> Vec<PipeSpec> {
         paper_spec(
             "arc_ellipse",
             vec![Piece::Arc {
-                radius: 80.0,
-                angle_rad: 30f64.to_radians(),
+                radius: 250.0,
+                angle_rad: 12f64.to_radians(),
                 toward_rad: 0.0,
             }],
             Section::Ellipse { a: 10.0, b: 7.0 },
@@ -962,12 +963,12 @@ pub fn paper_fixtures() -> Vec<PipeSpec> {
                 Piece::Line { length: 10.0 },
                 Piece::Arc {
                     radius: 60.0,
-                    angle_rad: 25f64.to_radians(),
+                    angle_rad: 12f64.to_radians(),
                     toward_rad: 0.0,
                 },
                 Piece::Arc {
                     radius: 60.0,
-                    angle_rad: 25f64.to_radians(),
+                    angle_rad: 12f64.to_radians(),
                     toward_rad: PI,
                 },
                 Piece::Line { length: 10.0 },
@@ -980,9 +981,9 @@ pub fn paper_fixtures() -> Vec<PipeSpec> {
             vec![
                 Piece::Line { length: 5.0 },
                 Piece::Helix {
-                    radius: 30.0,
-                    pitch: 300.0,
-                    angle_rad: 1.06,
+                    radius: 20.0,
+                    pitch: 400.0,
+                    angle_rad: 0.72,
                     toward_rad: 0.0,
                 },
             ],

@@ -344,6 +344,89 @@ impl Clearance {
     }
 }
 
+/// The order in which a layer's paths are printed.
+///
+/// Each path prints at its own fixed C, so along a bent pipe the surface under the nozzle tilts
+/// sideways and one neighbouring path lies higher than the tip, the other lower. A path printed
+/// next to a neighbour that is already there and higher would drag the nozzle through it, so:
+/// when neighbour j+1, seen at path j's C, rises more than `rise_limit` above path j's tips, j
+/// must be printed before j+1 (and likewise for j−1). The paths form a ring of such precedences;
+/// Kahn's algorithm orders them, always taking the allowed path whose C is nearest the current C.
+/// A straight pipe has no precedences and prints in order around the ring.
+fn path_order(
+    kin: &Kinematics,
+    tilt: f64,
+    layer: &crate::slicing::AxialLayer,
+    cs: &[f64],
+    lift: nalgebra::Vector3<f64>,
+    rise_limit: f64,
+    c_start: f64,
+) -> Vec<(usize, f64)> {
+    let n = layer.paths.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    // rise[j][0]: neighbour j−1 above path j (at C_j); rise[j][1]: neighbour j+1.
+    let z_at = |j: usize, c: f64, i: usize| -> f64 {
+        let p = &layer.paths[j].points;
+        kin.forward(&(p[i.min(p.len() - 1)].tip + lift), tilt, c).z
+    };
+    let mut rise = vec![[0.0f64; 2]; n];
+    for j in 0..n {
+        let m = layer.paths[j].points.len();
+        let (jm, jp) = ((j + n - 1) % n, (j + 1) % n);
+        for i in 0..m {
+            let z0 = z_at(j, cs[j], i);
+            rise[j][0] = rise[j][0].max(z_at(jm, cs[j], i) - z0);
+            rise[j][1] = rise[j][1].max(z_at(jp, cs[j], i) - z0);
+        }
+    }
+    // precedence edges on the ring: before[j] lists paths that must come after j
+    let mut indeg = vec![0usize; n];
+    let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
+    if n > 2 {
+        for j in 0..n {
+            let jp = (j + 1) % n;
+            // j+1 high seen from j → j first; j high seen from j+1 → j+1 first
+            let a = rise[j][1] - rise_limit;
+            let b = rise[jp][0] - rise_limit;
+            if a > 0.0 && a >= b {
+                after[j].push(jp);
+                indeg[jp] += 1;
+            } else if b > 0.0 {
+                after[jp].push(j);
+                indeg[j] += 1;
+            }
+        }
+    }
+    let mut done = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    let mut c_now = c_start;
+    for _ in 0..n {
+        // the allowed path nearest in C (a cycle of precedences, impossible on a ring of
+        // alternating slopes, would leave none allowed: then take the nearest undone one)
+        let pick = |need_free: bool| {
+            (0..n)
+                .filter(|&j| !done[j] && (!need_free || indeg[j] == 0))
+                .min_by(|&x, &y| {
+                    let dx = (nearest_turn(cs[x], c_now) - c_now).abs();
+                    let dy = (nearest_turn(cs[y], c_now) - c_now).abs();
+                    dx.total_cmp(&dy).then(x.cmp(&y))
+                })
+        };
+        let Some(j) = pick(true).or_else(|| pick(false)) else {
+            break;
+        };
+        done[j] = true;
+        for &k in &after[j] {
+            indeg[k] = indeg[k].saturating_sub(1);
+        }
+        c_now = nearest_turn(cs[j], c_now);
+        order.push((j, cs[j]));
+    }
+    order
+}
+
 /// Sequences a part-frame toolpath into machine moves through the profile's kinematics.
 ///
 /// `mesh` is the part (part frame); with the support and the table it bounds the clearance
@@ -495,23 +578,21 @@ pub fn build_program(
     let e_axial = bead_area(w, profile.process.layer_height) / fil;
     let mut plan: Vec<(usize, usize, f64)> = Vec::new(); // (layer idx, path idx, C)
     let mut c_prev = 0.0;
+    let rise_limit = 0.5 * profile.process.layer_height;
     for (li, layer) in toolpath.axial.iter().enumerate() {
-        let n = layer.paths.len();
-        let order: Vec<usize> = if li % 2 == 0 {
-            (0..n).collect()
-        } else {
-            (0..n).rev().collect()
-        };
-        for j in order {
-            let path = &layer.paths[j];
+        let mut cs = Vec::with_capacity(layer.paths.len());
+        for (j, path) in layer.paths.iter().enumerate() {
             let Some(p0) = path.points.first() else {
-                continue;
+                return Err(ProgramError::NoC { k: layer.k, j });
             };
-            let c_raw = b
-                .kin
-                .c_for_normal(&p0.normal, tilt)
-                .ok_or(ProgramError::NoC { k: layer.k, j })?;
-            let c = nearest_turn(c_raw, c_prev);
+            cs.push(
+                b.kin
+                    .c_for_normal(&p0.normal, tilt)
+                    .ok_or(ProgramError::NoC { k: layer.k, j })?,
+            );
+        }
+        for (j, c) in path_order(&b.kin, tilt, layer, &cs, lift, rise_limit, c_prev) {
+            let c = nearest_turn(c, c_prev);
             c_prev = c;
             plan.push((li, j, c));
         }
