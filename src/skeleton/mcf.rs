@@ -126,9 +126,9 @@ pub(crate) fn contract(
         // index of live vertices
         let mut idx = vec![u32::MAX; m.pos.len()];
         let mut live = Vec::new();
-        for v in 0..m.pos.len() {
+        for (v, slot) in idx.iter_mut().enumerate() {
             if m.v_alive[v] && !m.vfaces[v].is_empty() {
-                idx[v] = live.len() as u32;
+                *slot = live.len() as u32;
                 live.push(v as u32);
             }
         }
@@ -384,8 +384,8 @@ fn split_obtuse(
 
 fn detect_degenerate(m: &DynMesh, min_edge: f64, fixed: &mut [bool]) {
     let thresh = 0.1 * min_edge;
-    for v in 0..m.pos.len() {
-        if fixed[v] || !m.v_alive[v] || m.vfaces[v].is_empty() {
+    for (v, fx) in fixed.iter_mut().enumerate().take(m.pos.len()) {
+        if *fx || !m.v_alive[v] || m.vfaces[v].is_empty() {
             continue;
         }
         let nb = m.neighbours(v as u32);
@@ -414,7 +414,7 @@ fn detect_degenerate(m: &DynMesh, min_edge: f64, fixed: &mut [bool]) {
             })
             .fold(0.0, f64::max);
         if spread < thresh {
-            fixed[v] = true;
+            *fx = true;
         }
     }
 }

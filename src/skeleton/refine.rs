@@ -126,6 +126,9 @@ fn build_index(mesh: &Mesh, guess: &[Point3<f64>], spacing: f64, radius: f64) ->
     }
 }
 
+/// One oriented section segment: (start edge, end edge, start point).
+type Seg = ((usize, usize), (usize, usize), Point3<f64>);
+
 /// Section loop of the faces `cand` by the plane (p, n): the centroid of the ccw loop around p.
 fn section_centroid(
     mesh: &Mesh,
@@ -133,7 +136,7 @@ fn section_centroid(
     p: &Point3<f64>,
     n: &Unit<Vector3<f64>>,
     radius: f64,
-    segs: &mut Vec<((usize, usize), (usize, usize), Point3<f64>)>,
+    segs: &mut Vec<Seg>,
 ) -> Option<Point3<f64>> {
     segs.clear();
     let key = |a: usize, b: usize| if a < b { (a, b) } else { (b, a) };
@@ -172,10 +175,8 @@ fn section_centroid(
             segs.push((e[1], e[0], pts[1]));
         }
     }
-    segs.sort_unstable_by(|a, b| a.0.cmp(&b.0));
-    let find = |k: (usize, usize), segs: &[((usize, usize), (usize, usize), Point3<f64>)]| {
-        segs.binary_search_by(|s| s.0.cmp(&k)).ok()
-    };
+    segs.sort_unstable_by_key(|a| a.0);
+    let find = |k: (usize, usize), segs: &[Seg]| segs.binary_search_by(|s| s.0.cmp(&k)).ok();
     let mut used = vec![false; segs.len()];
     // in-plane basis
     let u = n

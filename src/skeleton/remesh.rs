@@ -128,9 +128,8 @@ fn equalize_valences(m: &mut DynMesh) {
 }
 
 fn relax_and_project(m: &mut DynMesh, grid: &TriGrid) {
-    let n = m.pos.len();
     let mut new_pos = m.pos.clone();
-    for v in 0..n {
+    for (v, np) in new_pos.iter_mut().enumerate() {
         if !m.v_alive[v] || m.vfaces[v].is_empty() {
             continue;
         }
@@ -148,7 +147,7 @@ fn relax_and_project(m: &mut DynMesh, grid: &TriGrid) {
         let d = q - p.coords;
         let t = d - nrm * nrm.dot(&d);
         let moved = p + t;
-        new_pos[v] = grid.closest(&moved).unwrap_or(moved);
+        *np = grid.closest(&moved).unwrap_or(moved);
     }
     m.pos = new_pos;
 }
