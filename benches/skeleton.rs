@@ -20,11 +20,29 @@ fn errors(spec: &PipeSpec, pts: &[nalgebra::Point3<f64>]) -> (f64, f64) {
     (max, d.iter().sum::<f64>() / d.len().max(1) as f64)
 }
 
+/// Largest second difference of the error vectors p_k − C(s_k): the jitter a Bezier fit sees.
+fn jitter(spec: &PipeSpec, pts: &[nalgebra::Point3<f64>]) -> f64 {
+    let e: Vec<nalgebra::Vector3<f64>> = pts
+        .iter()
+        .map(|p| p - spec.centreline.point(spec.project(p).0))
+        .collect();
+    e.windows(3)
+        .map(|w| (w[0] - 2.0 * w[1] + w[2]).norm())
+        .fold(0.0, f64::max)
+}
+
+fn env_f(k: &str, d: f64) -> f64 {
+    std::env::var(k)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(d)
+}
+
 fn main() {
     let filter: Option<String> = std::env::args().skip(1).find(|a| !a.starts_with('-'));
     println!(
-        "{:<22} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9}",
-        "mesh", "tris", "shape", "raw max", "raw mean", "ref max", "ref mean", "median s"
+        "{:<22} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "mesh", "tris", "shape", "raw max", "raw mean", "ref max", "ref mean", "jitter", "median s"
     );
     for spec in skeleton_tubes() {
         if filter
@@ -34,7 +52,15 @@ fn main() {
             continue;
         }
         let part = spec.part();
-        let opts = SkeletonOptions::default();
+        let d = SkeletonOptions::default();
+        let opts = SkeletonOptions {
+            w_l: env_f("SKEL_WL", d.w_l),
+            w_h: env_f("SKEL_WH", d.w_h),
+            w_m: env_f("SKEL_WM", d.w_m),
+            edge_per_radius: env_f("SKEL_EDGE", d.edge_per_radius),
+            smooth_mm: env_f("SKEL_SMOOTH", d.smooth_mm),
+            ..d
+        };
         let runs = if part.mesh.faces.len() > 20_000 {
             7
         } else {
@@ -55,7 +81,7 @@ fn main() {
                 let (rm, ra) = errors(&spec, &r.raw.points);
                 let (fm, fa) = errors(&spec, &r.refined.points);
                 println!(
-                    "{:<22} {:>7} {:>6} {:>9.4} {:>9.4} {:>9.5} {:>9.5} {:>9.4}",
+                    "{:<22} {:>7} {:>6} {:>9.4} {:>9.4} {:>9.5} {:>9.5} {:>9.6} {:>9.4}",
                     spec.name,
                     part.mesh.faces.len(),
                     "curve",
@@ -63,6 +89,7 @@ fn main() {
                     ra,
                     fm,
                     fa,
+                    jitter(&spec, &r.refined.points),
                     median
                 );
             }

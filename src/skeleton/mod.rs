@@ -48,6 +48,8 @@ pub struct SkeletonOptions {
     pub refine: bool,
     /// Station spacing of the refined skeleton, mm (default 0.5).
     pub spacing_mm: f64,
+    /// Half-width of the local-quadratic smoothing of the refined curve, mm (default 3; 0 = off).
+    pub smooth_mm: f64,
     /// Remeshing edge length as a fraction of the pipe's outer radius (default 1/3).
     pub edge_per_radius: f64,
     /// Laplacian weight W_L of the contraction (default 1).
@@ -63,6 +65,7 @@ impl Default for SkeletonOptions {
         SkeletonOptions {
             refine: true,
             spacing_mm: 0.5,
+            smooth_mm: 3.0,
             edge_per_radius: 1.0 / 3.0,
             w_l: 1.0,
             w_h: 0.1,
@@ -287,6 +290,7 @@ pub fn extract(
         radius,
         bottom_dir: nb,
         top_dir: -nt,
+        smooth_mm: opts.smooth_mm,
         tol: 1e-5,
         max_iter: 40,
     };

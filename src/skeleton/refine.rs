@@ -24,6 +24,8 @@ pub(crate) struct RefineParams {
     pub bottom_dir: Vector3<f64>,
     /// Direction of the centreline at the top end (out of the part).
     pub top_dir: Vector3<f64>,
+    /// Half-width of the final local-quadratic smoothing, mm.
+    pub smooth_mm: f64,
     /// Convergence tolerance on the largest station move, mm.
     pub tol: f64,
     /// Largest number of sweeps.
@@ -339,5 +341,30 @@ pub(crate) fn refine(
         }
     }
     progress("skeleton: refine", 1.0);
-    pts
+    smooth_local_quadratic(&pts, ((prm.smooth_mm / h).round() as usize).max(1))
+}
+
+/// Local quadratic (Savitzky–Golay) smoothing with half-window `m` samples, shrinking near the
+/// fixed end points. Quadratics (so circles to second order) pass unchanged; the ripple that
+/// the facets of the mesh leave in the section centroids is averaged out.
+fn smooth_local_quadratic(pts: &[Point3<f64>], m: usize) -> Vec<Point3<f64>> {
+    let n = pts.len();
+    let mut out = pts.to_vec();
+    for k in 1..n.saturating_sub(1) {
+        let mm = m.min(k).min(n - 1 - k);
+        if mm < 2 {
+            continue;
+        }
+        let mf = mm as f64;
+        let den = (2.0 * mf + 1.0) * (4.0 * mf * mf + 4.0 * mf - 3.0);
+        let base = 3.0 * (3.0 * mf * mf + 3.0 * mf - 1.0);
+        let mut acc = Vector3::zeros();
+        for j in 0..=2 * mm {
+            let jj = j as f64 - mf;
+            let c = (base - 15.0 * jj * jj) / den;
+            acc += pts[k + j - mm].coords * c;
+        }
+        out[k] = Point3::from(acc);
+    }
+    out
 }
