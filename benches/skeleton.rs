@@ -44,6 +44,7 @@ fn main() {
         "{:<22} {:>7} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
         "mesh", "tris", "shape", "raw max", "raw mean", "ref max", "ref mean", "jitter", "median s"
     );
+    println!("(raw short = how far the raw MCF path stops from the bottom / top end face, mm)");
     for spec in skeleton_tubes() {
         if filter
             .as_ref()
@@ -80,8 +81,11 @@ fn main() {
             Some(Ok(r)) => {
                 let (rm, ra) = errors(&spec, &r.raw.points);
                 let (fm, fa) = errors(&spec, &r.refined.points);
+                let l = spec.centreline.length();
+                let s0 = spec.project(&r.raw.points[0]).0;
+                let s1 = spec.project(&r.raw.points[r.raw.points.len() - 1]).0;
                 println!(
-                    "{:<22} {:>7} {:>6} {:>9.4} {:>9.4} {:>9.5} {:>9.5} {:>9.6} {:>9.4}",
+                    "{:<22} {:>7} {:>6} {:>9.4} {:>9.4} {:>9.5} {:>9.5} {:>9.6} {:>9.4}  raw short {:.1}/{:.1}",
                     spec.name,
                     part.mesh.faces.len(),
                     "curve",
@@ -90,7 +94,9 @@ fn main() {
                     fm,
                     fa,
                     jitter(&spec, &r.refined.points),
-                    median
+                    median,
+                    s0,
+                    l - s1
                 );
             }
             Some(Err(e)) => println!("{:<22} FAILED: {e}", spec.name),
