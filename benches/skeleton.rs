@@ -31,6 +31,10 @@ fn jitter(spec: &PipeSpec, pts: &[nalgebra::Point3<f64>]) -> f64 {
         .fold(0.0, f64::max)
 }
 
+fn dist1(spec: &PipeSpec, p: &nalgebra::Point3<f64>) -> f64 {
+    (p - spec.centreline.point(spec.project(p).0)).norm()
+}
+
 fn env_f(k: &str, d: f64) -> f64 {
     std::env::var(k)
         .ok()
@@ -81,6 +85,15 @@ fn main() {
             Some(Ok(r)) => {
                 let (rm, ra) = errors(&spec, &r.raw.points);
                 let (fm, fa) = errors(&spec, &r.refined.points);
+                if std::env::var_os("SKEL_DUMP").is_some() {
+                    for q in &r.raw.points {
+                        println!(
+                            "  raw s {:7.2} err {:.3}",
+                            spec.project(q).0,
+                            dist1(&spec, q)
+                        );
+                    }
+                }
                 let l = spec.centreline.length();
                 let s0 = spec.project(&r.raw.points[0]).0;
                 let s1 = spec.project(&r.raw.points[r.raw.points.len() - 1]).0;

@@ -152,9 +152,17 @@ pub struct SkeletonResult {
     pub refined: Skeleton,
 }
 
-/// Drops end nodes of the raw path that turn sharply away (spur tips of the medial axis at a
-/// solid end).
-fn prune_end_kinks(mut p: Vec<Point3<f64>>) -> Vec<Point3<f64>> {
+/// Drops end nodes of the raw path that turn sharply away or come closer than 0.6 radius to an
+/// end plane: both are tips of the medial axis's end spurs (the medial axis of a tube stops
+/// about a radius before a flat end).
+fn prune_end_spurs(mut p: Vec<Point3<f64>>, part: &Part, radius: f64) -> Vec<Point3<f64>> {
+    let depth = |q: &Point3<f64>, f: &EndFace| (f.centre - q).dot(&f.normal);
+    while p.len() > 3 && depth(&p[0], &part.bottom) < 0.6 * radius {
+        p.remove(0);
+    }
+    while p.len() > 3 && depth(&p[p.len() - 1], &part.top) < 0.6 * radius {
+        p.pop();
+    }
     let kink = |a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>| {
         let (u, v) = (b - a, c - b);
         u.dot(&v) < 0.7 * u.norm() * v.norm()
@@ -266,7 +274,7 @@ pub fn extract(
         }
     };
     let raw = Skeleton {
-        points: prune_end_kinks(raw),
+        points: prune_end_spurs(raw, part, radius),
     };
     if !opts.refine {
         return Ok(SkeletonResult {
