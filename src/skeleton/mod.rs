@@ -48,6 +48,8 @@ pub struct SkeletonOptions {
     pub refine: bool,
     /// Station spacing of the refined skeleton, mm (default 0.5).
     pub spacing_mm: f64,
+    /// Half-width of the local-quadratic smoothing of the refined curve, mm (default 3; 0 = off).
+    pub smooth_mm: f64,
     /// Remeshing edge length as a fraction of the pipe's outer radius (default 1/3).
     pub edge_per_radius: f64,
     /// Laplacian weight W_L of the contraction (default 1).
@@ -63,6 +65,7 @@ impl Default for SkeletonOptions {
         SkeletonOptions {
             refine: true,
             spacing_mm: 0.5,
+            smooth_mm: 3.0,
             edge_per_radius: 1.0 / 3.0,
             w_l: 1.0,
             w_h: 0.1,
@@ -149,9 +152,17 @@ pub struct SkeletonResult {
     pub refined: Skeleton,
 }
 
-/// Drops end nodes of the raw path that turn sharply away (spur tips of the medial axis at a
-/// solid end).
-fn prune_end_kinks(mut p: Vec<Point3<f64>>) -> Vec<Point3<f64>> {
+/// Drops end nodes of the raw path that turn sharply away or come closer than 0.6 radius to an
+/// end plane: both are tips of the medial axis's end spurs (the medial axis of a tube stops
+/// about a radius before a flat end).
+fn prune_end_spurs(mut p: Vec<Point3<f64>>, part: &Part, radius: f64) -> Vec<Point3<f64>> {
+    let depth = |q: &Point3<f64>, f: &EndFace| (f.centre - q).dot(&f.normal);
+    while p.len() > 3 && depth(&p[0], &part.bottom) < 0.6 * radius {
+        p.remove(0);
+    }
+    while p.len() > 3 && depth(&p[p.len() - 1], &part.top) < 0.6 * radius {
+        p.pop();
+    }
     let kink = |a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>| {
         let (u, v) = (b - a, c - b);
         u.dot(&v) < 0.7 * u.norm() * v.norm()
@@ -263,7 +274,7 @@ pub fn extract(
         }
     };
     let raw = Skeleton {
-        points: prune_end_kinks(raw),
+        points: prune_end_spurs(raw, part, radius),
     };
     if !opts.refine {
         return Ok(SkeletonResult {
@@ -287,6 +298,7 @@ pub fn extract(
         radius,
         bottom_dir: nb,
         top_dir: -nt,
+        smooth_mm: opts.smooth_mm,
         tol: 1e-5,
         max_iter: 40,
     };
