@@ -188,7 +188,14 @@ fn run(cli: Cli) -> Result<()> {
             base,
             scale,
             json,
-        }) => run_check(&gcode, profile.as_deref(), model.as_deref(), base, scale, json),
+        }) => run_check(
+            &gcode,
+            profile.as_deref(),
+            model.as_deref(),
+            base,
+            scale,
+            json,
+        ),
         Some(Command::Preview {
             gcode,
             output,
@@ -303,7 +310,8 @@ fn run_slice(
     pipeslice::gcode::write_gcode(&mut text, &result.program, &profile, &result.header)?;
     // Pre-flight: the same check as `pipeslice check`, on the very text to be written.
     let table_mesh = table_frame_mesh(&result.part.mesh, profile.process.standoff);
-    let report = pipeslice::check::check(&String::from_utf8_lossy(&text), &profile, Some(&table_mesh));
+    let report =
+        pipeslice::check::check(&String::from_utf8_lossy(&text), &profile, Some(&table_mesh));
     if !report.is_clean() {
         if !force {
             eprint!("{}", report.to_table());
@@ -327,7 +335,13 @@ fn run_slice(
     }
     write_atomically(output, &text)?;
     if let Some(p) = preview {
-        write_preview(&String::from_utf8_lossy(&text), &profile, p, ViewArg::Iso, PhaseArg::All)?;
+        write_preview(
+            &String::from_utf8_lossy(&text),
+            &profile,
+            p,
+            ViewArg::Iso,
+            PhaseArg::All,
+        )?;
     }
     Ok(())
 }
@@ -350,7 +364,8 @@ fn run_check(
     json: bool,
 ) -> Result<()> {
     let profile = load_profile(profile)?;
-    let text = std::fs::read_to_string(gcode).with_context(|| format!("cannot read the G-code {}", gcode.display()))?;
+    let text = std::fs::read_to_string(gcode)
+        .with_context(|| format!("cannot read the G-code {}", gcode.display()))?;
     let mesh = match model {
         None => None,
         Some(m) => {
@@ -377,11 +392,21 @@ fn run_check(
     if report.is_clean() {
         Ok(())
     } else {
-        Err(anyhow!("{}: {} violations", gcode.display(), report.violations.len()))
+        Err(anyhow!(
+            "{}: {} violations",
+            gcode.display(),
+            report.violations.len()
+        ))
     }
 }
 
-fn write_preview(text: &str, profile: &Profile, output: &Path, view: ViewArg, phase: PhaseArg) -> Result<()> {
+fn write_preview(
+    text: &str,
+    profile: &Profile,
+    output: &Path,
+    view: ViewArg,
+    phase: PhaseArg,
+) -> Result<()> {
     use pipeslice::preview::{render, PhaseFilter, PreviewOptions, View};
     let opts = PreviewOptions {
         view: match view {
@@ -398,8 +423,14 @@ fn write_preview(text: &str, profile: &Profile, output: &Path, view: ViewArg, ph
         ..PreviewOptions::default()
     };
     let pic = render(text, profile, &opts)?;
-    let svg = output.extension().is_some_and(|e| e.eq_ignore_ascii_case("svg"));
-    let bytes = if svg { pic.svg_string().into_bytes() } else { pic.png_bytes()? };
+    let svg = output
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
+    let bytes = if svg {
+        pic.svg_string().into_bytes()
+    } else {
+        pic.png_bytes()?
+    };
     write_atomically(output, &bytes)
 }
 

@@ -434,7 +434,11 @@ impl Profile {
             ));
         }
         if !(p.standoff.is_finite() && (0.0..=1000.0).contains(&p.standoff)) {
-            return Err(bad("process", "standoff", format!("must be 0–1000 mm, not {}", p.standoff)));
+            return Err(bad(
+                "process",
+                "standoff",
+                format!("must be 0–1000 mm, not {}", p.standoff),
+            ));
         }
         if !(p.clearance.is_finite() && p.clearance >= 0.0) {
             return Err(bad(

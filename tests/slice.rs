@@ -123,7 +123,8 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
                 m.e_err_max = m.e_err_max.max(e_err);
                 let entry = paths.entry((k, j)).or_default();
                 if entry.is_empty() {
-                    let p0 = kin.inverse(&Point3::new(mv.from.x, mv.from.y, mv.from.z), t.a, t.c) - lift;
+                    let p0 =
+                        kin.inverse(&Point3::new(mv.from.x, mv.from.y, mv.from.z), t.a, t.c) - lift;
                     entry.push(p0);
                 }
                 entry.push(p);

@@ -99,7 +99,8 @@ fn axial_tips_lie_on_their_offset_surfaces_and_normals_point_up() {
         for item in &prog.items {
             if let Item::Move(m) = item {
                 if m.kind == MoveKind::Unretract && m.to.a != 0.0 {
-                    let tip = kin.inverse(&m.to.xyz(), m.to.a, m.to.c) - Vector3::new(0.0, 0.0, profile.process.standoff);
+                    let tip = kin.inverse(&m.to.xyz(), m.to.a, m.to.c)
+                        - Vector3::new(0.0, 0.0, profile.process.standoff);
                     let h = 1e-5;
                     let f = |q: Point3<f64>| spec.signed_distance_outer(&q);
                     let g = Vector3::new(

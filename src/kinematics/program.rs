@@ -243,7 +243,10 @@ struct Clearance {
 }
 
 impl Clearance {
-    fn new(table_points: impl Iterator<Item = nalgebra::Point3<f64>>, profile: &Profile) -> Clearance {
+    fn new(
+        table_points: impl Iterator<Item = nalgebra::Point3<f64>>,
+        profile: &Profile,
+    ) -> Clearance {
         const VOXEL: f64 = 1.0;
         let mut seen = std::collections::BTreeSet::new();
         let mut points = Vec::new();
@@ -258,7 +261,10 @@ impl Clearance {
             }
         }
         let h = &profile.head;
-        let reach = 0.5 * h.carriage[0].hypot(h.carriage[1]).max(h.heater_block[0].hypot(h.heater_block[1]));
+        let reach = 0.5
+            * h.carriage[0]
+                .hypot(h.carriage[1])
+                .max(h.heater_block[0].hypot(h.heater_block[1]));
         Clearance {
             points,
             margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
@@ -311,9 +317,17 @@ impl Clearance {
 
     /// Lowest safe tip Z to turn C from `from.c` to `c` at `from`'s XY, travel to `to`'s XY and
     /// descend there.
-    fn transition_z(&self, kin: &Kinematics, a: f64, from: Axes, c: f64, to: &nalgebra::Point3<f64>) -> f64 {
+    fn transition_z(
+        &self,
+        kin: &Kinematics,
+        a: f64,
+        from: Axes,
+        c: f64,
+        to: &nalgebra::Point3<f64>,
+    ) -> f64 {
         let steps = ((c - from.c).abs().ceil() as usize).max(1);
-        let off = kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset);
+        let off =
+            kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset);
         let mut top = f64::NEG_INFINITY;
         // the C turn at the current XY, in steps of at most 1°
         for s in 0..=steps {
@@ -328,7 +342,8 @@ impl Clearance {
         let len = dx.hypot(dy);
         let n = ((len / (0.5 * self.reach).max(1.0)).ceil() as usize).max(1);
         let r = kin.rotation(a, c);
-        let ms: Vec<nalgebra::Vector3<f64>> = self.points.iter().map(|p| r * p.coords + off).collect();
+        let ms: Vec<nalgebra::Vector3<f64>> =
+            self.points.iter().map(|p| r * p.coords + off).collect();
         for k in 0..=n {
             let t = k as f64 / n as f64;
             let (x, y) = (from.x + dx * t, from.y + dy * t);
@@ -445,7 +460,8 @@ pub fn build_program(
     let lift = nalgebra::Vector3::new(0.0, 0.0, standoff);
     // Everything that moves with the table, in the table frame: the part, the support tube
     // (down to the table) and the table disc.
-    let mut obstacles: Vec<nalgebra::Point3<f64>> = mesh.vertices.iter().map(|v| v + lift).collect();
+    let mut obstacles: Vec<nalgebra::Point3<f64>> =
+        mesh.vertices.iter().map(|v| v + lift).collect();
     for layer in &toolpath.support {
         for lp in &layer.loops {
             obstacles.extend(lp.points.iter().map(|p| p + lift));
