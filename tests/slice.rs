@@ -37,6 +37,14 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
     let kin = Kinematics::from_config(&profile.kinematics);
     // the kinematics work in the table frame; the part frame is the standoff lower
     let lift = Vector3::new(0.0, 0.0, profile.process.standoff);
+    // the part frame the slicer chose (canonical rotation about Z) → the fixture's own frame
+    let tris: Vec<pipeslice::stl::Triangle> = spec
+        .triangles()
+        .into_iter()
+        .map(|v| pipeslice::stl::Triangle { vertices: v })
+        .collect();
+    let placed = pipeslice::mesh::prepare(&tris, &Default::default()).unwrap();
+    let back = placed.to_part.inverse();
     let dir = tmpdir(&spec.name);
     let out = dir.join("part.gcode");
     let (code, _, err) = run(&[
@@ -112,7 +120,7 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
                 "line {}: extrusion while rotating",
                 mv.line
             );
-            let p = kin.inverse(&Point3::new(t.x, t.y, t.z), t.a, t.c) - lift;
+            let p = back * (kin.inverse(&Point3::new(t.x, t.y, t.z), t.a, t.c) - lift);
             let len =
                 (Point3::new(t.x, t.y, t.z) - Point3::new(mv.from.x, mv.from.y, mv.from.z)).norm();
             if mv.phase == "axial" {
@@ -123,8 +131,9 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
                 m.e_err_max = m.e_err_max.max(e_err);
                 let entry = paths.entry((k, j)).or_default();
                 if entry.is_empty() {
-                    let p0 =
-                        kin.inverse(&Point3::new(mv.from.x, mv.from.y, mv.from.z), t.a, t.c) - lift;
+                    let p0 = back
+                        * (kin.inverse(&Point3::new(mv.from.x, mv.from.y, mv.from.z), t.a, t.c)
+                            - lift);
                     entry.push(p0);
                 }
                 entry.push(p);
@@ -155,7 +164,7 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
             .iter()
             .find(|mv| mv.path == Some((k, j)) && mv.e > 0.0 && mv.g == 1)
             .unwrap();
-        let n = outward_normal(spec, &first);
+        let n = placed.to_part.rotation * outward_normal(spec, &first);
         let up = kin.forward_dir(&n, mv.to.a, mv.to.c);
         let ang = up.dot(&Vector3::z()).clamp(-1.0, 1.0).acos().to_degrees();
         m.normal_err_max_deg = m.normal_err_max_deg.max(ang);
