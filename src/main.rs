@@ -497,7 +497,29 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     tmp.write_all(bytes)
         .and_then(|_| tmp.as_file().sync_all())
         .with_context(|| format!("cannot write {}", path.display()))?;
+    // tempfile creates 0600; give the result the permissions of the file it replaces, or the
+    // usual 0644 (less the umask's effect, which we cannot read portably) for a new file
+    let perms = match std::fs::metadata(path) {
+        Ok(m) => m.permissions(),
+        Err(_) => default_permissions(tmp.as_file())?,
+    };
+    tmp.as_file()
+        .set_permissions(perms)
+        .with_context(|| format!("cannot set the permissions of {}", path.display()))?;
     tmp.persist(path)
         .map_err(|e| anyhow!("cannot write {}: {}", path.display(), e.error))?;
     Ok(())
+}
+
+#[cfg(unix)]
+fn default_permissions(f: &std::fs::File) -> Result<std::fs::Permissions> {
+    use std::os::unix::fs::PermissionsExt;
+    let mut p = f.metadata()?.permissions();
+    p.set_mode(0o644);
+    Ok(p)
+}
+
+#[cfg(not(unix))]
+fn default_permissions(f: &std::fs::File) -> Result<std::fs::Permissions> {
+    Ok(f.metadata()?.permissions())
 }
