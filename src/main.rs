@@ -159,9 +159,16 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             let mut err = std::io::stderr().lock();
-            let _ = writeln!(err, "error: {e}");
-            for cause in e.chain().skip(1) {
-                let _ = writeln!(err, "  caused by: {cause}");
+            // The innermost cause says what is wrong and how to fix it: it goes first, on one
+            // line; the contexts (which file, which step) follow as details.
+            let chain: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+            let _ = writeln!(
+                err,
+                "error: {}",
+                chain.last().map(String::as_str).unwrap_or("unknown error")
+            );
+            for context in chain.iter().rev().skip(1) {
+                let _ = writeln!(err, "  while: {context}");
             }
             ExitCode::from(1)
         }
@@ -205,7 +212,7 @@ fn run(cli: Cli) -> Result<()> {
         }) => {
             let profile = load_profile(profile.as_deref())?;
             let text = std::fs::read_to_string(&gcode)
-                .with_context(|| format!("cannot read the G-code {}", gcode.display()))?;
+                .map_err(|e| anyhow!("cannot read the G-code {}: {e}", gcode.display()))?;
             write_preview(&text, &profile, &output, view, phase)
         }
         None => {
@@ -223,7 +230,7 @@ fn load_profile(path: Option<&Path>) -> Result<Profile> {
         None => Ok(Profile::embedded_default()),
         Some(p) => {
             let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read the profile {}", p.display()))?;
+                .map_err(|e| anyhow!("cannot read the profile {}: {e}", p.display()))?;
             Ok(Profile::from_toml_str(&text, &p.display().to_string())?)
         }
     }
@@ -274,7 +281,7 @@ fn progress_reporter(quiet: bool) -> Progress {
 
 fn open_model(path: &Path) -> Result<std::io::BufReader<std::fs::File>> {
     let f = std::fs::File::open(path)
-        .with_context(|| format!("cannot open the model {}", path.display()))?;
+        .map_err(|e| anyhow!("cannot open the model {}: {e}", path.display()))?;
     Ok(std::io::BufReader::new(f))
 }
 

@@ -124,9 +124,7 @@ pub fn read_part(
     profile: &Profile,
 ) -> Result<(StlData, Part), Error> {
     let data = crate::stl::read_stl(reader)?;
-    if !opts.trust_units {
-        check_units(&data, opts.scale.unwrap_or(1.0), profile)?;
-    }
+    // The mesh's own problems first: a unit hint for a broken file would mislead.
     let part = crate::mesh::prepare(
         &data.triangles,
         &PrepareOptions {
@@ -134,6 +132,9 @@ pub fn read_part(
             scale: opts.scale,
         },
     )?;
+    if !opts.trust_units {
+        check_units(&data, opts.scale.unwrap_or(1.0), profile)?;
+    }
     Ok((data, part))
 }
 

@@ -134,3 +134,36 @@ fn skeleton_subcommand_writes_the_curve_at_the_slice_points() {
     assert_eq!(code, 0, "{err}");
     assert!(read(&raw).lines().count() >= 2);
 }
+
+#[test]
+fn a_model_in_metres_is_refused_with_the_scale_to_use_and_then_slices() {
+    let dir = tmpdir("units");
+    let spec = pipeslice::fixtures::paper_fixtures().remove(0);
+    let tris: Vec<[nalgebra::Point3<f64>; 3]> = spec
+        .triangles()
+        .into_iter()
+        .map(|t| t.map(|p| nalgebra::Point3::from(p.coords / 1000.0)))
+        .collect();
+    let model = dir.join("metres.stl");
+    let mut f = std::fs::File::create(&model).unwrap();
+    pipeslice::stl::write_binary_stl(&mut f, "in metres", &tris).unwrap();
+    drop(f);
+    let out = dir.join("m.gcode");
+    let (code, _, err) = run(&[model.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 1);
+    assert!(
+        err.lines().next().unwrap().contains("--scale 1000"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let (code, _, err) = run(&[
+        model.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+        "--scale",
+        "1000",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(read(&out).contains("after --scale 1000"));
+}

@@ -278,40 +278,61 @@ impl Clearance {
         }
     }
 
-    /// Height above the tip of the lowest head part over the horizontal offset (dx, dy), or
-    /// `None` when no part of the head is above it. Offsets are shrunk by the voxel size.
-    fn head_height(&self, dx: f64, dy: f64) -> Option<f64> {
-        let ax = (dx.abs() - self.voxel).max(0.0);
-        let ay = (dy.abs() - self.voxel).max(0.0);
-        let d = ax.hypot(ay);
-        let mut best: Option<f64> = None;
-        let mut take = |h: f64| best = Some(best.map_or(h, |b: f64| b.min(h)));
-        if d <= self.r_noz {
-            if d <= self.r_tip || self.r_noz <= self.r_tip {
-                take(0.0);
-            } else {
-                take(self.l_noz * (d - self.r_tip) / (self.r_noz - self.r_tip));
-            }
-        }
-        if ax <= 0.5 * self.heater[0] && ay <= 0.5 * self.heater[1] {
-            take(self.l_noz);
-        }
-        if ax <= 0.5 * self.carriage[0] && ay <= 0.5 * self.carriage[1] {
-            take(self.l_noz + self.heater[2]);
-        }
-        best
-    }
-
-    fn need(&self, m: &nalgebra::Vector3<f64>, x: f64, y: f64, top: &mut f64) {
-        let (dx, dy) = (m.x - x, m.y - y);
-        if dx.abs() > self.reach + self.voxel || dy.abs() > self.reach + self.voxel {
+    /// Raises `top` to what point `m` needs when the nozzle axis passes over the segment
+    /// a–b (a point when both ends coincide): `m.z` minus the lowest head part that passes over
+    /// it — the cone by the point's distance from the segment, the heater block and carriage as
+    /// axis-aligned boxes swept along it — all grown by the voxel size.
+    fn need(&self, m: &nalgebra::Vector3<f64>, a: (f64, f64), b: (f64, f64), top: &mut f64) {
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let v = self.voxel;
+        // quick reject: outside the swept bounding box of the widest head part
+        let (lo_x, hi_x) = (a.0.min(b.0) - self.reach - v, a.0.max(b.0) + self.reach + v);
+        let (lo_y, hi_y) = (a.1.min(b.1) - self.reach - v, a.1.max(b.1) + self.reach + v);
+        if m.x < lo_x || m.x > hi_x || m.y < lo_y || m.y > hi_y {
             return;
         }
-        if let Some(h) = self.head_height(dx, dy) {
-            let z = m.z - h;
-            if z > *top {
-                *top = z;
+        let mut h = f64::INFINITY;
+        // nozzle cone: radial, by the distance to the segment
+        let l2 = dx * dx + dy * dy;
+        let t = if l2 > 0.0 {
+            (((m.x - a.0) * dx + (m.y - a.1) * dy) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let d = ((m.x - a.0 - t * dx).hypot(m.y - a.1 - t * dy) - v).max(0.0);
+        if d <= self.r_noz {
+            h = if d <= self.r_tip || self.r_noz <= self.r_tip {
+                0.0
+            } else {
+                self.l_noz * (d - self.r_tip) / (self.r_noz - self.r_tip)
+            };
+        }
+        let swept = |hx: f64, hy: f64| -> bool {
+            let mut lo = 0.0f64;
+            let mut hi = 1.0f64;
+            for (mk, ak, dk, hk) in [(m.x, a.0, dx, hx + v), (m.y, a.1, dy, hy + v)] {
+                if dk == 0.0 {
+                    if (mk - ak).abs() > hk {
+                        return false;
+                    }
+                } else {
+                    let t0 = (mk - ak - hk) / dk;
+                    let t1 = (mk - ak + hk) / dk;
+                    lo = lo.max(t0.min(t1));
+                    hi = hi.min(t0.max(t1));
+                }
             }
+            lo <= hi
+        };
+        if h > self.l_noz && swept(0.5 * self.heater[0], 0.5 * self.heater[1]) {
+            h = self.l_noz;
+        }
+        if h > self.l_noz + self.heater[2] && swept(0.5 * self.carriage[0], 0.5 * self.carriage[1])
+        {
+            h = self.l_noz + self.heater[2];
+        }
+        if h.is_finite() && m.z - h > *top {
+            *top = m.z - h;
         }
     }
 
@@ -328,28 +349,20 @@ impl Clearance {
         let steps = ((c - from.c).abs().ceil() as usize).max(1);
         let off =
             kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset);
+        let here = (from.x, from.y);
         let mut top = f64::NEG_INFINITY;
-        // the C turn at the current XY, in steps of at most 1°
-        for s in 0..=steps {
+        // the C turn at the current XY, in steps of at most 1° (the last step is the new C)
+        for s in 0..steps {
             let cs = from.c + (c - from.c) * s as f64 / steps as f64;
             let r = kin.rotation(a, cs);
             for p in &self.points {
-                self.need(&(r * p.coords + off), from.x, from.y, &mut top);
+                self.need(&(r * p.coords + off), here, here, &mut top);
             }
         }
-        // the travel at the new C, sampled every few mm, and the descent
-        let (dx, dy) = (to.x - from.x, to.y - from.y);
-        let len = dx.hypot(dy);
-        let n = ((len / (0.5 * self.reach).max(1.0)).ceil() as usize).max(1);
+        // at the new C: the end of the turn, the travel over the segment, and the descent
         let r = kin.rotation(a, c);
-        let ms: Vec<nalgebra::Vector3<f64>> =
-            self.points.iter().map(|p| r * p.coords + off).collect();
-        for k in 0..=n {
-            let t = k as f64 / n as f64;
-            let (x, y) = (from.x + dx * t, from.y + dy * t);
-            for m in &ms {
-                self.need(m, x, y, &mut top);
-            }
+        for p in &self.points {
+            self.need(&(r * p.coords + off), here, (to.x, to.y), &mut top);
         }
         if top.is_finite() {
             top + self.margin

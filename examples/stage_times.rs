@@ -1,0 +1,72 @@
+//! Times each stage of the pipeline on one STL: `cargo run --release --example stage_times -- M.stl`,
+//! or on a generated fixture: `… -- fixture:s_bend:50000` (name, triangle count).
+//! Prints the wall time spent in each stage (read+place, skeleton, fit, slicing, machine moves,
+//! G-code text, pre-flight check), so performance work starts from measurements.
+
+use pipeslice::profile::Profile;
+use pipeslice::SliceOptions;
+use std::time::Instant;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let path = std::env::args()
+        .nth(1)
+        .ok_or("usage: stage_times MODEL.stl")?;
+    let bytes = if let Some(spec) = path.strip_prefix("fixture:") {
+        let mut it = spec.split(':');
+        let name = it.next().unwrap_or("straight");
+        let n: usize = it.next().unwrap_or("50000").parse()?;
+        let fx = pipeslice::fixtures::paper_fixtures()
+            .into_iter()
+            .find(|f| f.name == name)
+            .ok_or("no such fixture")?
+            .with_triangle_count(n);
+        let mut b = Vec::new();
+        pipeslice::stl::write_binary_stl(&mut b, name, &fx.triangles())?;
+        b
+    } else {
+        std::fs::read(&path)?
+    };
+    let profile = Profile::embedded_default();
+    let t0 = Instant::now();
+    let mut last = t0;
+    let mut stages: Vec<(String, f64)> = Vec::new();
+    let mut current = "read + place".to_string();
+    let result = pipeslice::slice(
+        &bytes[..],
+        &profile,
+        &SliceOptions::default(),
+        &mut |stage, _| {
+            let name = stage.split(':').next().unwrap_or(stage).trim().to_string();
+            if name != current {
+                let now = Instant::now();
+                stages.push((
+                    std::mem::replace(&mut current, name),
+                    (now - last).as_secs_f64(),
+                ));
+                last = now;
+            }
+        },
+    )?;
+    let t1 = Instant::now();
+    let mut text = Vec::new();
+    pipeslice::gcode::write_gcode(&mut text, &result.program, &profile, &result.header)?;
+    let t2 = Instant::now();
+    let report = pipeslice::check::check(&String::from_utf8_lossy(&text), &profile, None);
+    let t3 = Instant::now();
+    for (name, secs) in stages {
+        println!("{name:16} {secs:8.3} s");
+    }
+    println!("{:16} {:8.3} s", "G-code text", (t2 - t1).as_secs_f64());
+    println!(
+        "{:16} {:8.3} s ({})",
+        "check",
+        (t3 - t2).as_secs_f64(),
+        if report.is_clean() {
+            "clean"
+        } else {
+            "NOT clean"
+        }
+    );
+    println!("{:16} {:8.3} s", "total", (t3 - t0).as_secs_f64());
+    Ok(())
+}
