@@ -335,3 +335,23 @@ fn compare_numbers(name: &str, want: &str, got: &str) {
         }
     }
 }
+
+/// Issue 5: `pipeslice check` is clean on every fixture's G-code, with the model.
+#[test]
+fn check_is_clean_on_every_fixture() {
+    for spec in paper_fixtures() {
+        let golden = root()
+            .join("tests")
+            .join("golden")
+            .join(format!("{}.gcode", spec.name));
+        let (code, out, err) = run(&[
+            "check",
+            golden.to_str().unwrap(),
+            "--model",
+            fixture_path(&spec.name).to_str().unwrap(),
+        ]);
+        let table = String::from_utf8_lossy(&out);
+        assert_eq!(code, 0, "{}: {table}{err}", spec.name);
+        assert!(table.contains("CLEAN"), "{}: {table}", spec.name);
+    }
+}
