@@ -379,8 +379,10 @@ impl Clearance {
 /// next to a neighbour that is already there and higher would drag the nozzle through it, so:
 /// when neighbour j+1, seen at path j's C, rises more than `rise_limit` above path j's tips, j
 /// must be printed before j+1 (and likewise for j−1). The paths form a ring of such precedences;
-/// Kahn's algorithm orders them, always taking the allowed path whose C is nearest the current C.
+/// Kahn's algorithm orders them, always taking the next allowed path in the sweep direction `dir`
+/// (+1: increasing C).
 /// A straight pipe has no precedences and prints in order around the ring.
+#[allow(clippy::too_many_arguments)] // one call site; the arguments are the layer and its context
 fn path_order(
     kin: &Kinematics,
     tilt: f64,
@@ -389,6 +391,7 @@ fn path_order(
     lift: nalgebra::Vector3<f64>,
     rise_limit: f64,
     c_start: f64,
+    dir: f64,
 ) -> Vec<(usize, f64)> {
     let n = layer.paths.len();
     if n == 0 {
@@ -437,9 +440,9 @@ fn path_order(
             (0..n)
                 .filter(|&j| !done[j] && (!need_free || indeg[j] == 0))
                 .min_by(|&x, &y| {
-                    let dx = (nearest_turn(cs[x], c_now) - c_now).abs();
-                    let dy = (nearest_turn(cs[y], c_now) - c_now).abs();
-                    dx.total_cmp(&dy).then(x.cmp(&y))
+                    // the next allowed path in the sweep direction (C runs one way per layer)
+                    let step = |j: usize| ((cs[j] - c_now) * dir).rem_euclid(360.0);
+                    step(x).total_cmp(&step(y)).then(x.cmp(&y))
                 })
         };
         let Some(j) = pick(true).or_else(|| pick(false)) else {
@@ -620,7 +623,11 @@ pub fn build_program(
                     .ok_or(ProgramError::NoC { k: layer.k, j })?,
             );
         }
-        for (j, c) in path_order(&b.kin, tilt, layer, &cs, lift, rise_limit, c_prev) {
+        // serpentine: C sweeps up on even layers and back down on odd ones, so it stays within
+        // about one turn
+        let dir = if li % 2 == 0 { 1.0 } else { -1.0 };
+        for (j, c) in path_order(&b.kin, tilt, layer, &cs, lift, rise_limit, c_prev, dir) {
+            // consecutive paths are a fraction of a degree apart: unwrap to the nearest turn
             let c = nearest_turn(c, c_prev);
             c_prev = c;
             plan.push((li, j, c));
