@@ -265,6 +265,11 @@ impl Clearance {
             * h.carriage[0]
                 .hypot(h.carriage[1])
                 .max(h.heater_block[0].hypot(h.heater_block[1]));
+        points.sort_by(|a, b| {
+            a.z.total_cmp(&b.z)
+                .then(a.x.total_cmp(&b.x))
+                .then(a.y.total_cmp(&b.y))
+        });
         Clearance {
             points,
             margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
@@ -283,6 +288,10 @@ impl Clearance {
     /// it — the cone by the point's distance from the segment, the heater block and carriage as
     /// axis-aligned boxes swept along it — all grown by the voxel size.
     fn need(&self, m: &nalgebra::Vector3<f64>, a: (f64, f64), b: (f64, f64), top: &mut f64) {
+        // no head part is below the tip: a point lower than the current need changes nothing
+        if m.z <= *top {
+            return;
+        }
         let (dx, dy) = (b.0 - a.0, b.1 - a.1);
         let v = self.voxel;
         // quick reject: outside the swept bounding box of the widest head part
@@ -299,13 +308,18 @@ impl Clearance {
         } else {
             0.0
         };
-        let d = ((m.x - a.0 - t * dx).hypot(m.y - a.1 - t * dy) - v).max(0.0);
-        if d <= self.r_noz {
-            h = if d <= self.r_tip || self.r_noz <= self.r_tip {
-                0.0
-            } else {
-                self.l_noz * (d - self.r_tip) / (self.r_noz - self.r_tip)
-            };
+        let (ex, ey) = (m.x - a.0 - t * dx, m.y - a.1 - t * dy);
+        let e2 = ex * ex + ey * ey;
+        let reach_cone = self.r_noz + v;
+        if e2 <= reach_cone * reach_cone {
+            let d = (e2.sqrt() - v).max(0.0);
+            if d <= self.r_noz {
+                h = if d <= self.r_tip || self.r_noz <= self.r_tip {
+                    0.0
+                } else {
+                    self.l_noz * (d - self.r_tip) / (self.r_noz - self.r_tip)
+                };
+            }
         }
         let swept = |hx: f64, hy: f64| -> bool {
             let mut lo = 0.0f64;
@@ -324,7 +338,10 @@ impl Clearance {
             }
             lo <= hi
         };
-        if h > self.l_noz && swept(0.5 * self.heater[0], 0.5 * self.heater[1]) {
+        if h > self.l_noz
+            && m.z - self.l_noz > *top
+            && swept(0.5 * self.heater[0], 0.5 * self.heater[1])
+        {
             h = self.l_noz;
         }
         if h > self.l_noz + self.heater[2] && swept(0.5 * self.carriage[0], 0.5 * self.carriage[1])
@@ -351,17 +368,35 @@ impl Clearance {
             kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset);
         let here = (from.x, from.y);
         let mut top = f64::NEG_INFINITY;
+        // Only points near the head matter. A point's machine coordinate along the table normal
+        // n = R_a·ez is off·n + p.z whatever C is; with n horizontal (A = ±90°) a point farther
+        // than the head's reach from the travel along n cannot be under the head. The points are
+        // sorted by z, so that is a slice.
+        let n = kin.rotation_a(a) * nalgebra::Vector3::z();
+        let range = if n.z.abs() < 1e-9 {
+            let r = self.reach + self.voxel;
+            let a_n = here.0 * n.x + here.1 * n.y - off.dot(&n);
+            let b_n = to.x * n.x + to.y * n.y - off.dot(&n);
+            let lo = a_n.min(b_n) - r;
+            let hi = a_n.max(b_n) + r;
+            let i0 = self.points.partition_point(|p| p.z < lo);
+            let i1 = self.points.partition_point(|p| p.z <= hi);
+            i0..i1.max(i0)
+        } else {
+            0..self.points.len()
+        };
+        let pts = &self.points[range];
         // the C turn at the current XY, in steps of at most 1° (the last step is the new C)
         for s in 0..steps {
             let cs = from.c + (c - from.c) * s as f64 / steps as f64;
             let r = kin.rotation(a, cs);
-            for p in &self.points {
+            for p in pts {
                 self.need(&(r * p.coords + off), here, here, &mut top);
             }
         }
         // at the new C: the end of the turn, the travel over the segment, and the descent
         let r = kin.rotation(a, c);
-        for p in &self.points {
+        for p in pts {
             self.need(&(r * p.coords + off), here, (to.x, to.y), &mut top);
         }
         if top.is_finite() {
