@@ -234,7 +234,9 @@ pub fn slice_part(
     let model = fit_model(&part, &skeleton, opts.fit_tolerance)?;
     progress("slicing", 0.0);
     let params = SliceParams::from_profile(profile);
-    let toolpath = plan(&model, &params)?;
+    // constant section first: a model that is not a swept section makes every later message
+    // (a skeleton that turns down, a wall too thin) a symptom rather than the cause
+    let (stations, _) = crate::slicing::stations(&model.skeleton, params.slice_spacing)?;
     let mean_r = (0..360)
         .map(|i| {
             model
@@ -246,7 +248,8 @@ pub fn slice_part(
         .sum::<f64>()
         / 360.0;
     let section_tol = (0.02 * mean_r).max(0.1);
-    let section_deviation = check_sections(&part.mesh, &model, &toolpath.stations, section_tol)?;
+    let section_deviation = check_sections(&part.mesh, &model, &stations, section_tol)?;
+    let toolpath = plan(&model, &params)?;
     progress("machine moves", 0.0);
     let (program, stats) = build_program(&toolpath, &part.mesh, profile)?;
     progress("done", 1.0);

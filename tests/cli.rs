@@ -167,3 +167,38 @@ fn a_model_in_metres_is_refused_with_the_scale_to_use_and_then_slices() {
     assert_eq!(code, 0, "{err}");
     assert!(read(&out).contains("after --scale 1000"));
 }
+
+#[test]
+fn a_section_that_changes_is_refused_saying_where() {
+    // the straight fixture with its middle third swollen by 25 %: a bulge, not a pipe of
+    // constant section
+    let dir = tmpdir("bulge");
+    let spec = pipeslice::fixtures::paper_fixtures().remove(0);
+    let tris: Vec<[nalgebra::Point3<f64>; 3]> = spec
+        .triangles()
+        .into_iter()
+        .map(|t| {
+            t.map(|p| {
+                if p.z > 20.0 && p.z < 40.0 {
+                    nalgebra::Point3::new(p.x * 1.25, p.y * 1.25, p.z)
+                } else {
+                    p
+                }
+            })
+        })
+        .collect();
+    let model = dir.join("bulge.stl");
+    let mut f = std::fs::File::create(&model).unwrap();
+    pipeslice::stl::write_binary_stl(&mut f, "bulge", &tris).unwrap();
+    drop(f);
+    let out = dir.join("b.gcode");
+    let (code, _, err) = run(&[model.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 1, "{err}");
+    let first = err.lines().next().unwrap();
+    assert!(
+        first.contains("the section changes along the pipe"),
+        "{first}"
+    );
+    assert!(first.contains("mm along the skeleton"), "{first}");
+    assert!(!out.exists());
+}
