@@ -153,8 +153,22 @@ enum Command {
     },
 }
 
+/// The temporary output file being written, removed by the Ctrl-C handler.
+static PENDING: std::sync::Mutex<Option<PathBuf>> = std::sync::Mutex::new(None);
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // An interrupt never leaves a partial output (the rename is atomic), and this removes the
+    // temporary file too. Failing to install the handler only loses that clean-up.
+    let _ = ctrlc::set_handler(|| {
+        if let Ok(mut p) = PENDING.lock() {
+            if let Some(path) = p.take() {
+                let _ = std::fs::remove_file(path);
+            }
+        }
+        eprintln!("interrupted: nothing was written");
+        std::process::exit(130);
+    });
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -512,6 +526,9 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
         .suffix(".tmp")
         .tempfile_in(&dir)
         .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
+    if let Ok(mut p) = PENDING.lock() {
+        *p = Some(tmp.path().to_path_buf());
+    }
     tmp.write_all(bytes)
         .and_then(|_| tmp.as_file().sync_all())
         .with_context(|| format!("cannot write {}", path.display()))?;
@@ -524,8 +541,11 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     tmp.as_file()
         .set_permissions(perms)
         .with_context(|| format!("cannot set the permissions of {}", path.display()))?;
-    tmp.persist(path)
-        .map_err(|e| anyhow!("cannot write {}: {}", path.display(), e.error))?;
+    let persisted = tmp.persist(path);
+    if let Ok(mut p) = PENDING.lock() {
+        *p = None;
+    }
+    persisted.map_err(|e| anyhow!("cannot write {}: {}", path.display(), e.error))?;
     Ok(())
 }
 

@@ -202,3 +202,36 @@ fn a_section_that_changes_is_refused_saying_where() {
     assert!(first.contains("mm along the skeleton"), "{first}");
     assert!(!out.exists());
 }
+
+#[cfg(unix)]
+#[test]
+fn an_interrupt_leaves_no_file() {
+    let dir = tmpdir("interrupt");
+    let out = dir.join("i.gcode");
+    let mut child = std::process::Command::new(bin())
+        .args([
+            fixture_path("space_curve").to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "-q",
+        ])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let _ = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status();
+    let status = child.wait().unwrap();
+    if status.success() {
+        // the machine was fast enough to finish first: then the file is complete
+        assert!(read(&out).contains("; end of pipeslice G-code"));
+        return;
+    }
+    assert_eq!(status.code(), Some(130));
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}
