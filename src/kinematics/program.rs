@@ -606,7 +606,8 @@ pub fn build_program(
             let d = ((b.pos.x - first.x).powi(2) + (b.pos.y - first.y).powi(2)).sqrt();
             if d > 1e-9 || (b.pos.z - first.z).abs() > 1e-9 {
                 b.retract()?;
-                let hop = (first.z + 2.0 * hs).max(b.pos.z.min(first.z + 2.0 * hs));
+                // hop two layers above the loop start (or stay higher, e.g. right after the start)
+                let hop = first.z + 2.0 * hs;
                 if b.pos.z < hop {
                     b.lift_to(hop, "support z-hop")?;
                 }
