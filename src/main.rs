@@ -21,7 +21,7 @@ use std::process::ExitCode;
         (A) so the pipe lies horizontal, and lays every path along the pipe from end face to end \
         face, turning C so each path's surface normal points up the nozzle.\n\n\
         Exit codes: 0 success; 1 the model, profile or output cannot be used (one line saying \
-        what and how to fix it, then details); 2 usage errors.",
+        what and how to fix it, then details); 2 usage errors; 130 interrupted (nothing written).",
     args_conflicts_with_subcommands = true,
     subcommand_negates_reqs = true
 )]
