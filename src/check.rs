@@ -1943,33 +1943,8 @@ mod tests {
     }
 
     fn cube() -> Mesh {
-        // unit cube [0,2]^3, outward
-        let v = |x: f64, y: f64, z: f64| Point3::new(x, y, z);
-        let vertices = vec![
-            v(0., 0., 0.),
-            v(2., 0., 0.),
-            v(2., 2., 0.),
-            v(0., 2., 0.),
-            v(0., 0., 2.),
-            v(2., 0., 2.),
-            v(2., 2., 2.),
-            v(0., 2., 2.),
-        ];
-        let faces = vec![
-            [0, 2, 1],
-            [0, 3, 2],
-            [4, 5, 6],
-            [4, 6, 7],
-            [0, 1, 5],
-            [0, 5, 4],
-            [1, 2, 6],
-            [1, 6, 5],
-            [2, 3, 7],
-            [2, 7, 6],
-            [3, 0, 4],
-            [3, 4, 7],
-        ];
-        Mesh { vertices, faces }
+        // cube [0,2]^3, outward
+        crate::mesh::test_box(Vector3::zeros(), Vector3::repeat(2.0))
     }
 
     #[test]

@@ -1391,6 +1391,39 @@ fn placement(base: &EndFace, top: &EndFace, diag: f64) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(-(rot * base.centre.coords)), rot)
 }
 
+/// The box `o + [0,sx]×[0,sy]×[0,sz]`, closed and outward: the one test solid of the mesh,
+/// section and check tests.
+#[cfg(test)]
+pub(crate) fn test_box(o: Vector3<f64>, size: Vector3<f64>) -> Mesh {
+    let v = |x: f64, y: f64, z: f64| Point3::from(o + size.component_mul(&Vector3::new(x, y, z)));
+    Mesh {
+        vertices: vec![
+            v(0., 0., 0.),
+            v(1., 0., 0.),
+            v(1., 1., 0.),
+            v(0., 1., 0.),
+            v(0., 0., 1.),
+            v(1., 0., 1.),
+            v(1., 1., 1.),
+            v(0., 1., 1.),
+        ],
+        faces: vec![
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [1, 2, 6],
+            [1, 6, 5],
+            [2, 3, 7],
+            [2, 7, 6],
+            [3, 0, 4],
+            [3, 4, 7],
+        ],
+    }
+}
+
 pub mod section;
 pub use section::{plane_section, SectionLoop};
 
@@ -1483,32 +1516,11 @@ mod tests {
     }
 
     fn cube(o: Vector3<f64>, s: f64) -> Vec<Triangle> {
-        let v = |x: f64, y: f64, z: f64| Point3::from(o + s * Vector3::new(x, y, z));
-        let p = [
-            v(0., 0., 0.),
-            v(1., 0., 0.),
-            v(1., 1., 0.),
-            v(0., 1., 0.),
-            v(0., 0., 1.),
-            v(1., 0., 1.),
-            v(1., 1., 1.),
-            v(0., 1., 1.),
-        ];
-        let f = [
-            [0, 2, 1],
-            [0, 3, 2],
-            [4, 5, 6],
-            [4, 6, 7],
-            [0, 1, 5],
-            [0, 5, 4],
-            [1, 2, 6],
-            [1, 6, 5],
-            [2, 3, 7],
-            [2, 7, 6],
-            [3, 0, 4],
-            [3, 4, 7],
-        ];
-        f.iter().map(|t| tri(p[t[0]], p[t[1]], p[t[2]])).collect()
+        let m = super::test_box(o, Vector3::repeat(s));
+        m.faces
+            .iter()
+            .map(|f| tri(m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]]))
+            .collect()
     }
 
     fn moved(t: &[Triangle], iso: &Isometry3<f64>) -> Vec<Triangle> {

@@ -172,32 +172,7 @@ mod tests {
 
     /// Axis-aligned box [0,1]×[0,1]×[0,2], outward.
     fn unit_box() -> Mesh {
-        let v = |x: f64, y: f64, z: f64| Point3::new(x, y, 2.0 * z);
-        let vertices = vec![
-            v(0., 0., 0.),
-            v(1., 0., 0.),
-            v(1., 1., 0.),
-            v(0., 1., 0.),
-            v(0., 0., 1.),
-            v(1., 0., 1.),
-            v(1., 1., 1.),
-            v(0., 1., 1.),
-        ];
-        let faces = vec![
-            [0, 2, 1],
-            [0, 3, 2],
-            [4, 5, 6],
-            [4, 6, 7],
-            [0, 1, 5],
-            [0, 5, 4],
-            [1, 2, 6],
-            [1, 6, 5],
-            [2, 3, 7],
-            [2, 7, 6],
-            [3, 0, 4],
-            [3, 4, 7],
-        ];
-        Mesh { vertices, faces }
+        crate::mesh::test_box(Vector3::zeros(), Vector3::new(1.0, 1.0, 2.0))
     }
 
     #[test]
