@@ -452,9 +452,13 @@ pub const MAX_SEGMENTS: usize = 512;
 
 /// Fits a G1 piecewise cubic Bezier S(u) to ordered points (bottom to top) with Schneider's
 /// algorithm: chord-length parameters, least-squares tangent magnitudes with fixed tangent
-/// directions, Newton reparameterization (up to 20 rounds), and a split at the worst point with
-/// a G1 joint whose tangent is estimated from the data (a local quadratic least-squares fit over
-/// ±3 neighbours). S(0) = `ends.start`, S(1) = `ends.end` and the end tangent directions are
+/// directions, Newton reparameterization (up to 20 rounds), and a split with a G1 joint whose
+/// tangent is estimated from the data (a local quadratic least-squares fit over ±3 neighbours).
+/// Unlike Schneider, who splits at the worst point, the split is at the middle data point (the
+/// skeleton's points are equally spaced), and the Newton rounds run to convergence rather than
+/// stopping at the first that does not improve: the worst point jumps between near-equal error
+/// peaks when the data move by a micrometre (a rotated, f32-rounded copy of the model), the
+/// middle index does not, so the fitted curve follows its data continuously (issue 4). S(0) = `ends.start`, S(1) = `ends.end` and the end tangent directions are
 /// exact (the end points are added to the data; repeated points are dropped; points listed top
 /// to bottom, i.e. whose first point is nearer `ends.end`, are reversed). Splits until every
 /// point lies within `tol` of the curve, at most [`MAX_SEGMENTS`] segments.
@@ -526,7 +530,7 @@ pub fn fit_skeleton(
     // Depth-first, left before right: segments come out bottom to top.
     let mut stack = vec![(0usize, d.len() - 1, t_start, t_end)];
     while let Some((first, last, t1, t2)) = stack.pop() {
-        let (bez, err, split) = fit_one(&d, first, last, &t1, &t2, tol);
+        let (bez, err) = fit_one(&d, first, last, &t1, &t2);
         if err <= tol || last - first < 2 {
             segments.push(bez);
             continue;
@@ -538,6 +542,7 @@ pub fn fit_skeleton(
                 tol,
             });
         }
+        let split = (first + last) / 2;
         let tc = centre_tangent(&d, split);
         stack.push((split, last, tc, t2));
         stack.push((first, split, t1, -tc));
@@ -545,16 +550,15 @@ pub fn fit_skeleton(
     Ok(SkeletonCurve { segments })
 }
 
-/// Fits one segment to d[first..=last]: returns the curve, the largest point distance at the
-/// points' parameters, and the index of the worst point (strictly inside).
+/// Fits one segment to d[first..=last]: returns the curve and the largest point distance at
+/// the points' parameters.
 fn fit_one(
     d: &[Point3<f64>],
     first: usize,
     last: usize,
     t1: &Vector3<f64>,
     t2: &Vector3<f64>,
-    tol: f64,
-) -> (CubicBezier, f64, usize) {
+) -> (CubicBezier, f64) {
     let pts = &d[first..=last];
     let (p0, p3) = (pts[0], pts[pts.len() - 1]);
     let chord = (p3 - p0).norm();
@@ -563,7 +567,7 @@ fn fit_one(
         let bez = CubicBezier {
             p: [p0, p0 + t1 * a, p3 + t2 * a, p3],
         };
-        return (bez, 0.0, first);
+        return (bez, 0.0);
     }
     // Chord-length parameters.
     let mut u = Vec::with_capacity(pts.len());
@@ -576,29 +580,24 @@ fn fit_one(
     for x in &mut u {
         *x /= total;
     }
+    // Newton reparameterization to convergence, each round accepted: stopping at the first
+    // round that does not improve, or below the tolerance (Schneider), makes the result jump
+    // when the data move by a micrometre
     let mut bez = generate(pts, &u, t1, t2);
-    let (mut err, mut split) = max_error(pts, &bez, &u);
     for _ in 0..20 {
-        if err <= tol {
-            break;
-        }
+        let mut change: f64 = 0.0;
         for (ui, p) in u.iter_mut().zip(pts.iter()) {
-            *ui = newton_param(&bez, p, *ui);
+            let nu = newton_param(&bez, p, *ui);
+            change = change.max((nu - *ui).abs());
+            *ui = nu;
         }
-        let nb = generate(pts, &u, t1, t2);
-        let (ne, ns) = max_error(pts, &nb, &u);
-        if ne >= err {
-            break;
-        }
-        let slow = ne > 0.99 * err;
-        bez = nb;
-        err = ne;
-        split = ns;
-        if slow {
+        bez = generate(pts, &u, t1, t2);
+        if change < 1e-12 {
             break;
         }
     }
-    (bez, err, first + split.clamp(1, pts.len() - 2))
+    let err = max_error(pts, &bez, &u);
+    (bez, err)
 }
 
 /// Least-squares tangent magnitudes α1, α2 for fixed end points and tangent directions
@@ -643,16 +642,12 @@ fn generate(pts: &[Point3<f64>], u: &[f64], t1: &Vector3<f64>, t2: &Vector3<f64>
     }
 }
 
-/// Largest |B(u_i) − p_i| and its index.
-fn max_error(pts: &[Point3<f64>], bez: &CubicBezier, u: &[f64]) -> (f64, usize) {
-    let mut worst = (0.0, pts.len() / 2);
-    for (i, (p, &t)) in pts.iter().zip(u).enumerate() {
-        let e = (bez.point(t) - p).norm();
-        if e > worst.0 {
-            worst = (e, i);
-        }
-    }
-    worst
+/// Largest |B(u_i) − p_i|.
+fn max_error(pts: &[Point3<f64>], bez: &CubicBezier, u: &[f64]) -> f64 {
+    pts.iter()
+        .zip(u)
+        .map(|(p, &t)| (bez.point(t) - p).norm())
+        .fold(0.0, f64::max)
 }
 
 /// One Newton step for the parameter of the point of `bez` nearest `p`.

@@ -2,45 +2,79 @@
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use pipeslice::fixtures::paper_fixtures;
+use pipeslice::mesh::{BaseEnd, Part, PrepareOptions};
 use pipeslice::profile::Profile;
 use pipeslice::stl::Triangle;
 use pipeslice::SliceOptions;
 use proptest::prelude::*;
 
-fn toolpath_tips(tris: &[Triangle]) -> Vec<Point3<f64>> {
+/// Every axial tip and every path's contour parameter t_j (rad), in print order.
+fn toolpath(part: Part) -> (Vec<Point3<f64>>, Vec<f64>) {
     let profile = Profile::embedded_default();
-    let part = pipeslice::mesh::prepare(tris, &Default::default()).unwrap();
     let r =
         pipeslice::slice_part(part, &profile, &SliceOptions::default(), &mut |_, _| {}).unwrap();
-    r.toolpath
-        .axial
-        .iter()
-        .flat_map(|l| l.paths.iter().flat_map(|p| p.points.iter().map(|q| q.tip)))
-        .collect()
+    let paths = || r.toolpath.axial.iter().flat_map(|l| l.paths.iter());
+    (
+        paths()
+            .flat_map(|p| p.points.iter().map(|q| q.tip))
+            .collect(),
+        paths().map(|p| p.t_rad).collect(),
+    )
 }
 
+/// The file-frame point the part frame's origin (the base centre) came from.
+fn base_in_file(p: &Part) -> Point3<f64> {
+    p.to_part.inverse() * Point3::origin()
+}
+
+const NAMES: [&str; 4] = ["s_bend", "space_curve", "arc_ellipse", "straight"];
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 3, .. ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 12, .. ProptestConfig::default() })]
     #[test]
     fn rotated_pipes_give_the_upright_toolpath(
+        which in 0usize..4,
         ax in -1.0..1.0f64, ay in -1.0..1.0f64, az in -1.0..1.0f64, angle in 0.1..3.1f64,
         tx in -50.0..50.0f64, ty in -50.0..50.0f64, tz in -50.0..50.0f64,
     ) {
         prop_assume!(Vector3::new(ax, ay, az).norm() > 0.1);
-        // the S-bend: non-circular skeleton, so the placement's turn about Z is canonical
-        let spec = paper_fixtures().into_iter().find(|f| f.name == "s_bend").unwrap().with_triangle_count(8000);
-        let upright: Vec<Triangle> = spec.triangles().into_iter().map(|v| Triangle { vertices: v }).collect();
+        let spec = paper_fixtures()
+            .into_iter()
+            .find(|f| f.name == NAMES[which])
+            .unwrap()
+            .with_triangle_count(8000);
+        let upright: Vec<Triangle> =
+            spec.triangles().into_iter().map(|v| Triangle { vertices: v }).collect();
         let iso = Isometry3::from_parts(
             Translation3::new(tx, ty, tz),
-            UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(Vector3::new(ax, ay, az)), angle),
+            UnitQuaternion::from_axis_angle(
+                &nalgebra::Unit::new_normalize(Vector3::new(ax, ay, az)),
+                angle,
+            ),
         );
-        let moved: Vec<Triangle> = upright.iter().map(|t| Triangle { vertices: t.vertices.map(|p| iso * p) }).collect();
-        let a = toolpath_tips(&upright);
-        let b = toolpath_tips(&moved);
-        prop_assert_eq!(a.len(), b.len());
-        let worst = a.iter().zip(&b).map(|(p, q)| (p - q).norm()).fold(0.0f64, f64::max);
-        // Issue 4 asks for 1e-3 mm; measured 0.012 mm worst: the skeleton refinement's ~0.005 mm
-        // jitter, which the Bezier fit (tolerance 0.005 mm) passes on. Held at 0.02 mm here.
-        prop_assert!(worst < 0.02, "worst tip difference {} mm", worst);
+        // through a binary STL file, as a user's export would come: f32 coordinates
+        let soup: Vec<[Point3<f64>; 3]> = upright.iter().map(|t| t.vertices.map(|p| iso * p)).collect();
+        let mut bytes = Vec::new();
+        pipeslice::stl::write_binary_stl(&mut bytes, "solid moved", &soup).unwrap();
+        let moved = pipeslice::stl::read_stl(&bytes[..]).unwrap().triangles;
+        let a = pipeslice::mesh::prepare(&upright, &PrepareOptions::default()).unwrap();
+        // the automatic base is the end lowest in the file's Z, which a rotation may change:
+        // take the same physical end as base
+        let mut b = pipeslice::mesh::prepare(&moved, &PrepareOptions::default()).unwrap();
+        if (base_in_file(&b) - iso * base_in_file(&a)).norm() > 1e-3 {
+            let other = PrepareOptions { base: BaseEnd::Other, scale: None };
+            b = pipeslice::mesh::prepare(&moved, &other).unwrap();
+        }
+        prop_assert!((base_in_file(&b) - iso * base_in_file(&a)).norm() < 1e-3);
+        let (ta, ca) = toolpath(a);
+        let (tb, cb) = toolpath(b);
+        prop_assert_eq!(ta.len(), tb.len());
+        prop_assert_eq!(ca.len(), cb.len());
+        let worst = ta.iter().zip(&tb).map(|(p, q)| (p - q).norm()).fold(0.0f64, f64::max);
+        let worst_c = ca.iter().zip(&cb).map(|(p, q)| (p - q).abs()).fold(0.0f64, f64::max);
+        // issue 4: within 1e-3 mm once placed (measured ≤ 1.1e-5 mm, t_j ≤ 5e-7 rad)
+        eprintln!("{}: {:.2e} mm {:.2e} rad", NAMES[which], worst, worst_c);
+        prop_assert!(worst < 1e-3, "{}: worst tip difference {} mm", NAMES[which], worst);
+        prop_assert!(worst_c < 1e-5, "{}: worst t_j difference {} rad", NAMES[which], worst_c);
     }
 }

@@ -23,8 +23,8 @@
 //!     wall, which merge with the rest of the wall across their smooth edges);
 //! 12. place: base end face (lowest centroid in file Z, or the other one) centred at the origin
 //!     with its outward normal along −Z; rotation about Z canonical (top centre in the +X half
-//!     of the XZ plane; else the base outline's longest principal axis along +X; else the
-//!     minimal rotation taking the base normal to −Z).
+//!     of the XZ plane; else the base outline's longest principal axis along +X; else a peak
+//!     of its lowest angular harmonic, such as a vertex of a regular polygon, on +X).
 
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
@@ -1383,12 +1383,41 @@ fn placement(base: &EndFace, top: &EndFace, diag: f64) -> Isometry3<f64> {
                 -theta
             }
         } else {
-            0.0
+            first_harmonic_phase(&l, &w)
         }
     };
     let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle);
     let rot = rz * r1;
     Isometry3::from_parts(Translation3::from(-(rot * base.centre.coords)), rot)
+}
+
+/// For an outline with no principal axis (a circle, a regular polygon): minus the phase of
+/// its lowest significant angular harmonic k ≥ 3 divided by k, so a peak of that harmonic (a
+/// vertex of a regular polygon) lies on +X. The k such turns give the same placed outline when
+/// the outline has k-fold symmetry, which is when no lower harmonic shows. 0 when no harmonic
+/// stands out (a finely tessellated circle, whose phase does not matter).
+fn first_harmonic_phase(l: &[Point3<f64>], w: &[f64]) -> f64 {
+    let polar: Vec<(f64, f64)> = l
+        .iter()
+        .zip(w)
+        .map(|(p, wi)| (wi * (p.x * p.x + p.y * p.y).sqrt(), p.y.atan2(p.x)))
+        .collect();
+    let total: f64 = polar.iter().map(|q| q.0).sum();
+    if total <= 0.0 {
+        return 0.0;
+    }
+    for k in 3..=l.len().min(360) {
+        let kf = k as f64;
+        let (mut re, mut im) = (0.0, 0.0);
+        for &(wr, phi) in &polar {
+            re += wr * (kf * phi).cos();
+            im += wr * (kf * phi).sin();
+        }
+        if (re * re + im * im).sqrt() > 1e-3 * total {
+            return -im.atan2(re) / kf;
+        }
+    }
+    0.0
 }
 
 /// The box `o + [0,sx]×[0,sy]×[0,sz]`, closed and outward: the one test solid of the mesh,
@@ -1656,6 +1685,37 @@ mod tests {
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+        #[test]
+        fn straight_polygon_tube_placement_ignores_file_orientation(
+            ax in -PI..PI, ay in -PI..PI, az in -PI..PI, sides in 13usize..40,
+        ) {
+            // a straight tube of regular `sides`-gons (13 or more, so the wall is smooth across
+            // its facet edges and the ends are found): no top-centre offset and no principal
+            // axis, so the turn about Z comes from the outline's harmonic; the placed vertex set
+            // must not depend on the file's orientation
+            let f = move |s: f64| (Point3::new(0.0, 0.0, s * 30.0), Vector3::x(), Vector3::y());
+            let t = sweep(&f, 9.0, 6.0, sides, 3);
+            let reference = ok(&t);
+            let iso = Isometry3::new(Vector3::new(3.0, -7.0, 11.0), Vector3::new(ax, ay, az));
+            let tm = moved(&t, &iso);
+            let base = if (iso * Point3::origin()).z <= (iso * Point3::new(0.0, 0.0, 30.0)).z {
+                BaseEnd::Lowest
+            } else {
+                BaseEnd::Other
+            };
+            let p = prepare(&tm, &PrepareOptions { base, scale: None }).unwrap();
+            let key = |v: &Point3<f64>| [v.x, v.y, v.z].map(|c| (c * 1e5).round() as i64);
+            let mut a: Vec<_> = p.mesh.vertices.iter().map(key).collect();
+            let mut b: Vec<_> = reference.mesh.vertices.iter().map(key).collect();
+            a.sort();
+            b.sort();
+            for (x, y) in a.iter().zip(&b) {
+                for k in 0..3 {
+                    prop_assert!((x[k] - y[k]).abs() <= 1, "{:?} vs {:?}", x, y);
+                }
+            }
+        }
+
         #[test]
         fn placement_ignores_file_orientation(
             ax in -PI..PI, ay in -PI..PI, az in -PI..PI,

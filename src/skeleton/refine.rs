@@ -266,6 +266,12 @@ fn section_centroid(
 }
 
 /// Refines `guess` (bottom centre … top centre) to section centroids.
+///
+/// Two rounds: the first starts from stations spread over the (rough) guess and converges to
+/// a curve of centroids; the second spreads the stations again, equally in arc length along
+/// that converged curve, and converges once more. The result therefore depends on the mesh
+/// only, not on where the MCF guess happened to put its nodes: a rotated copy of a model gives
+/// the same curve (issue 4).
 pub(crate) fn refine(
     mesh: &Mesh,
     guess: &[Point3<f64>],
@@ -286,62 +292,94 @@ pub(crate) fn refine(
             );
         }
     }
-    let mut idx = build_index(mesh, &pts, prm.spacing, prm.radius);
-    let h = total / n as f64;
-    let mut pad = 0.3 * prm.radius + 2.0 * h;
-    let m = ((1.0 / h).round() as usize).clamp(1, 4);
     let mut segs = Vec::new();
+    let mut idx = build_index(mesh, &pts, prm.spacing, prm.radius);
+    let mut pad = 0.3 * prm.radius + 2.0 * h0;
+    let rounds = prm.max_iter;
     for it in 0..prm.max_iter {
         if it == prm.max_iter / 2 || it == 3 {
             // stations only move across their planes: re-space them now and then, and index
             // the faces along the better curve with a narrower window
             pts = resample(&pts, n);
             idx = build_index(mesh, &pts, prm.spacing, prm.radius);
-            pad = 0.05 * prm.radius + 2.0 * h;
+            pad = 0.05 * prm.radius + 2.0 * h0;
         }
-        progress("skeleton: refine", it as f64 / prm.max_iter as f64);
-        let mut max_move: f64 = 0.0;
-        let prev = pts.clone();
-        for k in 1..n {
-            let a = prev[k.saturating_sub(m)];
-            let b = prev[(k + m).min(n)];
-            let s = k as f64 * h;
-            // within a radius of an end, lean the plane towards the end face's normal, so it
-            // never cuts the end face while the guess is still rough
-            let mut dir = (b - a).normalize();
-            let wb = (1.0 - s / prm.radius).max(0.0);
-            let wt = (1.0 - (total - s) / prm.radius).max(0.0);
-            dir = dir * (1.0 - wb - wt) + prm.bottom_dir * wb + prm.top_dir * wt;
-            let Some(t) = Unit::try_new(dir, 1e-12) else {
-                continue;
-            };
-            let window = |pad: f64| {
-                let lo = idx.smin.partition_point(|&x| x < s - pad - idx.smax_extent);
-                let hi = idx.smin.partition_point(|&x| x <= s + pad);
-                &idx.order[lo..hi]
-            };
-            let mut c = section_centroid(mesh, window(pad), &prev[k], &t, prm.radius, &mut segs);
-            if c.is_none() {
-                c = section_centroid(
-                    mesh,
-                    window(3.0 * prm.radius + pad),
-                    &prev[k],
-                    &t,
-                    prm.radius,
-                    &mut segs,
-                );
-            }
-            if let Some(c) = c {
-                max_move = max_move.max((c - pts[k]).norm());
-                pts[k] = c;
-            }
+        progress("skeleton: refine", it as f64 / (2 * rounds) as f64);
+        if sweep(mesh, &idx, &mut pts, pad, prm, &mut segs) < prm.tol {
+            break;
         }
-        if max_move < prm.tol {
+    }
+    // second round: stations equally spaced along the converged curve itself
+    let total = length(&pts);
+    let n = ((total / prm.spacing).ceil() as usize).max(2);
+    pts = resample(&pts, n);
+    let h = total / n as f64;
+    idx = build_index(mesh, &pts, prm.spacing, prm.radius);
+    let pad = 0.05 * prm.radius + 2.0 * h;
+    for it in 0..prm.max_iter {
+        progress(
+            "skeleton: refine",
+            (rounds + it) as f64 / (2 * rounds) as f64,
+        );
+        if sweep(mesh, &idx, &mut pts, pad, prm, &mut segs) < 0.01 * prm.tol {
             break;
         }
     }
     progress("skeleton: refine", 1.0);
     smooth_local_quadratic(&pts, ((prm.smooth_mm / h).round() as usize).max(1))
+}
+
+/// One sweep: every interior station moves to the centroid of its section, cut normal to the
+/// chord between its neighbours `m` stations away. Returns the largest move, mm.
+fn sweep(
+    mesh: &Mesh,
+    idx: &FaceIndex,
+    pts: &mut [Point3<f64>],
+    pad: f64,
+    prm: &RefineParams,
+    segs: &mut Vec<Seg>,
+) -> f64 {
+    let n = pts.len() - 1;
+    let total = length(pts);
+    let h = total / n as f64;
+    let m = ((1.0 / h).round() as usize).clamp(1, 4);
+    let mut max_move: f64 = 0.0;
+    let prev = pts.to_vec();
+    for k in 1..n {
+        let a = prev[k.saturating_sub(m)];
+        let b = prev[(k + m).min(n)];
+        let s = k as f64 * h;
+        // within a radius of an end, lean the plane towards the end face's normal, so it
+        // never cuts the end face while the guess is still rough
+        let mut dir = (b - a).normalize();
+        let wb = (1.0 - s / prm.radius).max(0.0);
+        let wt = (1.0 - (total - s) / prm.radius).max(0.0);
+        dir = dir * (1.0 - wb - wt) + prm.bottom_dir * wb + prm.top_dir * wt;
+        let Some(t) = Unit::try_new(dir, 1e-12) else {
+            continue;
+        };
+        let window = |pad: f64| {
+            let lo = idx.smin.partition_point(|&x| x < s - pad - idx.smax_extent);
+            let hi = idx.smin.partition_point(|&x| x <= s + pad);
+            &idx.order[lo..hi]
+        };
+        let mut c = section_centroid(mesh, window(pad), &prev[k], &t, prm.radius, segs);
+        if c.is_none() {
+            c = section_centroid(
+                mesh,
+                window(3.0 * prm.radius + pad),
+                &prev[k],
+                &t,
+                prm.radius,
+                segs,
+            );
+        }
+        if let Some(c) = c {
+            max_move = max_move.max((c - pts[k]).norm());
+            pts[k] = c;
+        }
+    }
+    max_move
 }
 
 /// Local quadratic (Savitzky–Golay) smoothing with half-window `m` samples, shrinking near the
