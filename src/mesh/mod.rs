@@ -183,7 +183,9 @@ pub struct BodyInfo {
 }
 
 fn fmt_p(p: &Point3<f64>) -> String {
-    format!("({:.3}, {:.3}, {:.3})", p.x, p.y, p.z)
+    // never "-0.000": a message should not depend on the sign of a rounding error
+    let f = |v: f64| crate::gcode::fmt_num(v, 3).unwrap_or_else(|| "NaN".to_string());
+    format!("({}, {}, {})", f(p.x), f(p.y), f(p.z))
 }
 
 fn list_bodies(bodies: &[BodyInfo]) -> String {
@@ -307,6 +309,19 @@ pub enum MeshError {
     )]
     NoEndFaces {
         /// What was found instead.
+        found: String,
+    },
+    /// More than two planar end faces between smooth walls: a Y or T piece.
+    #[error(
+        "the model branches (a Y or T piece?): it has {ends} planar end faces, a pipe has \
+         exactly 2; every axial path runs from one end face to the other, so a branch cannot be \
+         printed as one pipe: split the model at the junction in your CAD tool and slice each \
+         arm on its own{found}"
+    )]
+    Branch {
+        /// Number of end faces found.
+        ends: usize,
+        /// Their areas and centres.
         found: String,
     },
 }
@@ -1199,12 +1214,10 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
                 describe(&ends)
             )
         } else {
-            format!(
-                "{} planar end faces, a pipe has exactly 2 (a branch such as a Y or T piece has \
-                 more){}",
-                ends.len(),
-                describe(&ends)
-            )
+            return Err(MeshError::Branch {
+                ends: ends.len(),
+                found: describe(&ends),
+            });
         };
         return Err(MeshError::NoEndFaces { found });
     }
