@@ -41,7 +41,7 @@ const EXPECTED: &[(&str, &str)] = &[
     ("bad/npstl_bwb.stl", "slender slivers"),
     ("bad/npstl_mac_CR.stl", "no two planar end faces found"),
     ("bad/npstl_triamid.stl", "no two planar end faces found"),
-    ("bad/trimesh_busted.stl", "a pipe has exactly 2"),
+    ("bad/trimesh_busted.stl", "the model branches"),
     ("bad/trimesh_empty.stl", "no triangles"),
     ("bad/trimesh_multibody.stl", "2 separate bodies"),
     ("bad/trimesh_shared.stl", "not manifold"),

@@ -228,7 +228,11 @@ fn bad_trimesh_files() {
     }
     let (d, e) = mesh_err("bad/trimesh_busted.stl", StlFormat::Binary, 0);
     assert_eq!(d.triangles.len(), 3878);
-    not_a_pipe(&e, "4 planar end faces");
+    // four tiny planar faces between curved walls: reported as a branch, with where they are
+    match &e {
+        MeshError::Branch { ends: 4, found } => assert_eq!(found.matches("around (").count(), 4),
+        other => panic!("expected Branch with 4 ends, got {other:?}"),
+    }
 
     let (_, e) = mesh_err("bad/trimesh_multibody.stl", StlFormat::Ascii, 1);
     assert!(
