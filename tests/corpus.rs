@@ -25,7 +25,7 @@ const EXPECTED: &[(&str, &str)] = &[
     ),
     (
         "bad/admesh_conveyor_nearby-bad.stl",
-        "no two planar end faces found",
+        "1 hole(s) too large to close",
     ),
     ("bad/npstl_CubeInvalidUnicode.stl", "a box or block"),
     (

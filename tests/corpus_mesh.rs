@@ -164,12 +164,19 @@ fn bad_admesh_blocks() {
 
 #[test]
 fn bad_admesh_conveyor() {
+    // a 305 mm, 4-edge hole, neither flat (its fan is 1.5× its projected area) nor a crack:
+    // refused with its place, not closed blindly
     let (d, e) = mesh_err("bad/admesh_conveyor_nearby-bad.stl", StlFormat::Ascii, 0);
-    let w = repairs(&d);
-    assert_eq!(w.len(), 2, "{w:?}");
-    assert!(w[0].starts_with("dropped 34 degenerate"));
-    assert!(w[1].starts_with("closed 1 small hole(s)"));
-    not_a_pipe(&e, "the wall is split by sharp edges");
+    assert_eq!(d.triangles.len(), 856);
+    match &e {
+        MeshError::LargeHoles {
+            count: 1,
+            perimeter,
+            edges: 4,
+            ..
+        } => assert!((perimeter - 304.875).abs() < 0.01, "{perimeter}"),
+        other => panic!("expected one large hole, got {other:?}"),
+    }
 }
 
 #[test]

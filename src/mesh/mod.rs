@@ -13,7 +13,8 @@
 //! 5. refuse edges shared by more than two faces ([`MeshError::NonManifold`]);
 //! 6. make the winding consistent in every connected body (breadth-first over shared edges);
 //! 7. drop debris: bodies under 2 % of the largest body's area (a printing tab, a stray shell);
-//! 8. close small holes (perimeter ≤ 1 % of the diagonal, or ≤ 8 edges), refuse large ones;
+//! 8. close small holes (perimeter ≤ 1 % of the diagonal; or ≤ 8 edges and either flat, a lost
+//!    facet or two, or a crack between vertices that should have been welded), refuse others;
 //! 9. refuse several bodies (overlapping ones: the export was never merged);
 //! 10. flip all faces when the signed volume is negative (inward normals);
 //! 11. find the two planar end faces: regions of faces joined across smooth edges (dihedral
@@ -263,7 +264,8 @@ pub enum MeshError {
     #[error(
         "the mesh has {count} hole(s) too large to close automatically; the largest (perimeter \
          {perimeter:.2} mm, {edges} edges) is around {}: close it in your CAD tool or export as \
-         a closed solid", fmt_p(.at)
+         a closed solid (holes are closed only when their perimeter is under 1 % of the model's \
+         size, or when they have at most 8 edges and are flat or a crack)", fmt_p(.at)
     )]
     LargeHoles {
         /// Number of large holes.
@@ -922,7 +924,13 @@ fn close_holes(mesh: &mut Mesh, diag: f64, warnings: &mut Vec<String>) -> Result
             (per, Point3::from(c))
         })
         .collect();
-    let small = |i: usize| info[i].0 <= 0.01 * diag || loops[i].len() <= 8;
+    let small = |i: usize| {
+        info[i].0 <= 0.01 * diag
+            || (loops[i].len() <= 8 && {
+                let shape = hole_shape(mesh, &loops[i], &info[i].1);
+                shape.is_planar(info[i].0) || shape.is_crack()
+            })
+    };
     let large: Vec<usize> = (0..loops.len()).filter(|&i| !small(i)).collect();
     if let Some(&big) = large
         .iter()
@@ -961,6 +969,47 @@ fn close_holes(mesh: &mut Mesh, diag: f64, warnings: &mut Vec<String>) -> Result
         fmt_p(&info[worst].1)
     ));
     Ok(())
+}
+
+/// Shape of a hole's boundary loop, seen from the centre of its vertices.
+struct HoleShape {
+    /// |Σ (vᵢ − c) × (vᵢ₊₁ − c)| / 2: the area of the loop projected on its best plane.
+    vector_area: f64,
+    /// Σ |(vᵢ − c) × (vᵢ₊₁ − c)| / 2: the area of the fan that closes it.
+    fan_area: f64,
+    /// Largest distance of a loop vertex from the plane through c normal to the vector area.
+    plane_dev: f64,
+}
+
+impl HoleShape {
+    /// A flat missing piece (a lost facet or two): the fan restores it exactly.
+    fn is_planar(&self, perimeter: f64) -> bool {
+        self.fan_area > 0.0
+            && self.vector_area >= 0.98 * self.fan_area
+            && self.plane_dev <= 1e-3 * perimeter
+    }
+
+    /// A crack between vertices that should have been one (the fan folds flat onto itself).
+    fn is_crack(&self) -> bool {
+        self.vector_area <= 0.1 * self.fan_area
+    }
+}
+
+fn hole_shape(mesh: &Mesh, l: &[usize], c: &Point3<f64>) -> HoleShape {
+    let n = l.len();
+    let tri = |j: usize| (mesh.vertices[l[j]] - c).cross(&(mesh.vertices[l[(j + 1) % n]] - c));
+    let va: Vector3<f64> = (0..n).map(tri).sum::<Vector3<f64>>() * 0.5;
+    let fan_area = (0..n).map(|j| tri(j).norm()).sum::<f64>() * 0.5;
+    let plane_dev = va.try_normalize(1e-300).map_or(f64::INFINITY, |nrm| {
+        l.iter()
+            .map(|&v| (mesh.vertices[v] - c).dot(&nrm).abs())
+            .fold(0.0, f64::max)
+    });
+    HoleShape {
+        vector_area: va.norm(),
+        fan_area,
+        plane_dev,
+    }
 }
 
 /// Generalised winding number of `p` with respect to the faces `faces` of `mesh`.
@@ -1884,6 +1933,36 @@ mod tests {
             reference.mesh.signed_volume(),
             epsilon = 1e-9
         );
+        // one wall quad missing (two triangles, 4 edges, perimeter 25 mm on a 49 mm model):
+        // flat, so the fan restores the wall exactly
+        let quad = |j: usize| 4 * (24 + j); // outer quad (slice 1, segment j): 2 triangles
+        let h: Vec<Triangle> = (0..t.len())
+            .filter(|&f| f != quad(3) && f != quad(3) + 1)
+            .map(|f| t[f].clone())
+            .collect();
+        let p = ok(&h);
+        assert!(
+            p.warnings[0].starts_with("closed 1 small hole"),
+            "{:?}",
+            p.warnings
+        );
+        assert_relative_eq!(
+            p.mesh.signed_volume(),
+            reference.mesh.signed_volume(),
+            epsilon = 1e-9
+        );
+        // two neighbouring quads missing: 6 edges, bent by 15° across the facet edge between
+        // them, so a fan would not restore the wall: refused, although it has only 6 edges
+        let h: Vec<Triangle> = (0..t.len())
+            .filter(|&f| ![quad(3), quad(3) + 1, quad(4), quad(4) + 1].contains(&f))
+            .map(|f| t[f].clone())
+            .collect();
+        match prepare(&h, &PrepareOptions::default()) {
+            Err(MeshError::LargeHoles {
+                count: 1, edges: 6, ..
+            }) => {}
+            other => panic!("{other:?}"),
+        }
         // a whole end cap missing: a hole with perimeter of 2 × 24 edges
         let cap_start = t.len() - 48;
         let open: Vec<Triangle> = t[..cap_start].to_vec();
