@@ -1938,7 +1938,7 @@ mod tests {
         let quad = |j: usize| 4 * (24 + j); // outer quad (slice 1, segment j): 2 triangles
         let h: Vec<Triangle> = (0..t.len())
             .filter(|&f| f != quad(3) && f != quad(3) + 1)
-            .map(|f| t[f].clone())
+            .map(|f| t[f])
             .collect();
         let p = ok(&h);
         assert!(
@@ -1955,7 +1955,7 @@ mod tests {
         // them, so a fan would not restore the wall: refused, although it has only 6 edges
         let h: Vec<Triangle> = (0..t.len())
             .filter(|&f| ![quad(3), quad(3) + 1, quad(4), quad(4) + 1].contains(&f))
-            .map(|f| t[f].clone())
+            .map(|f| t[f])
             .collect();
         match prepare(&h, &PrepareOptions::default()) {
             Err(MeshError::LargeHoles {
