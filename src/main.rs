@@ -525,13 +525,20 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
         .prefix(".pipeslice-")
         .suffix(".tmp")
         .tempfile_in(&dir)
-        .with_context(|| format!("cannot create a temporary file in {}", dir.display()))?;
+        .map_err(|e| {
+            anyhow!(
+                "cannot create a temporary file in {}: {}{}",
+                dir.display(),
+                e,
+                io_hint(&e)
+            )
+        })?;
     if let Ok(mut p) = PENDING.lock() {
         *p = Some(tmp.path().to_path_buf());
     }
     tmp.write_all(bytes)
         .and_then(|_| tmp.as_file().sync_all())
-        .with_context(|| format!("cannot write {}", path.display()))?;
+        .map_err(|e| anyhow!("cannot write {}: {}{}", path.display(), e, io_hint(&e)))?;
     // tempfile creates 0600; give the result the permissions of the file it replaces, or the
     // usual 0644 (less the umask's effect, which we cannot read portably) for a new file
     let perms = match std::fs::metadata(path) {
@@ -545,8 +552,29 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> Result<()> {
     if let Ok(mut p) = PENDING.lock() {
         *p = None;
     }
-    persisted.map_err(|e| anyhow!("cannot write {}: {}", path.display(), e.error))?;
+    persisted.map_err(|e| {
+        anyhow!(
+            "cannot write {}: {}{}",
+            path.display(),
+            e.error,
+            io_hint(&e.error)
+        )
+    })?;
     Ok(())
+}
+
+/// What to do about a failed write, by its kind.
+fn io_hint(e: &std::io::Error) -> &'static str {
+    use std::io::ErrorKind as K;
+    match e.kind() {
+        K::StorageFull => "; the disk is full: free some space or write elsewhere with -o",
+        K::FileTooLarge => "; the file is larger than this system allows (ulimit -f?)",
+        K::PermissionDenied | K::ReadOnlyFilesystem => {
+            "; you may not write there: choose another -o"
+        }
+        K::NotFound => "; the directory does not accept new files: choose another -o",
+        _ => "",
+    }
 }
 
 #[cfg(unix)]

@@ -235,3 +235,106 @@ fn an_interrupt_leaves_no_file() {
         .collect();
     assert!(left.is_empty(), "{left:?}");
 }
+
+/// Files left in `dir` (the output, or a temporary file).
+fn left_in(dir: &std::path::Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect()
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn a_write_error_midway_leaves_no_file() {
+    // the file-size limit stops the write after 64 KiB with EFBIG (SIGXFSZ ignored), as a full
+    // disk stops it with ENOSPC: the same failed write, reachable without privileges
+    let dir = tmpdir("write-error");
+    let out = dir.join("w.gcode");
+    let cmd = format!(
+        "trap '' XFSZ; ulimit -f 64; exec '{}' '{}' -o '{}' -q",
+        bin().display(),
+        fixture_path("straight").display(),
+        out.display()
+    );
+    let o = std::process::Command::new("sh")
+        .args(["-c", &cmd])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let first = err.lines().next().unwrap_or("");
+    assert!(
+        first.starts_with(&format!(
+            "error: cannot write {}: File too large",
+            out.display()
+        )),
+        "{first}"
+    );
+    assert!(first.contains("ulimit -f"), "{first}");
+    assert!(left_in(&dir).is_empty(), "{:?}", left_in(&dir));
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn a_full_disk_leaves_no_file() {
+    // a 64 KiB tmpfs: needs the right to mount (root in CI); without it the write-error test
+    // above covers the same path
+    let dir = tmpdir("disk-full");
+    let mnt = dir.join("mnt");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let mounted = std::process::Command::new("mount")
+        .args([
+            "-t",
+            "tmpfs",
+            "-o",
+            "size=64k",
+            "tmpfs",
+            mnt.to_str().unwrap(),
+        ])
+        .stderr(std::process::Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !mounted {
+        eprintln!("skipped: cannot mount a tmpfs here");
+        return;
+    }
+    let out = mnt.join("full.gcode");
+    let (code, _, err) = run(&[
+        fixture_path("straight").to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    let left = left_in(&mnt);
+    let _ = std::process::Command::new("umount").arg(&mnt).status();
+    assert_eq!(code, 1, "{err}");
+    let first = err.lines().next().unwrap_or("");
+    assert!(first.contains("No space left on device"), "{first}");
+    assert!(
+        first.contains("the disk is full: free some space"),
+        "{first}"
+    );
+    assert!(left.is_empty(), "{left:?}");
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn an_unwritable_directory_is_an_error() {
+    // nobody, not even root, can create a file in /proc
+    let (code, _, err) = run(&[
+        fixture_path("straight").to_str().unwrap(),
+        "-o",
+        "/proc/pipeslice-test.gcode",
+        "-q",
+    ]);
+    assert_eq!(code, 1, "{err}");
+    let first = err.lines().next().unwrap_or("");
+    assert!(
+        first.starts_with("error: cannot create a temporary file in /proc"),
+        "{first}"
+    );
+    assert!(first.contains("choose another -o"), "{first}");
+    assert!(!std::path::Path::new("/proc/pipeslice-test.gcode").exists());
+}
