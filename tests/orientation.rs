@@ -78,3 +78,68 @@ proptest! {
         prop_assert!(worst_c < 1e-5, "{}: worst t_j difference {} rad", NAMES[which], worst_c);
     }
 }
+
+/// Deterministic pseudo-random numbers in [-1, 1) (no RNG dependency in the test's geometry).
+fn noise(i: usize) -> f64 {
+    let mut x = (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03;
+    x ^= x >> 31;
+    x = x.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x ^= x >> 29;
+    (x >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+#[test]
+fn damaged_pipes_give_the_clean_toolpath() {
+    // an export with everything at once: inward normals, a missing wall triangle (a small hole),
+    // duplicated and degenerate triangles, every corner jittered by up to 1e-6 mm
+    for name in ["s_bend", "arc_ellipse"] {
+        let spec = paper_fixtures()
+            .into_iter()
+            .find(|f| f.name == name)
+            .unwrap()
+            .with_triangle_count(8000);
+        let clean: Vec<Triangle> = spec
+            .triangles()
+            .into_iter()
+            .map(|v| Triangle { vertices: v })
+            .collect();
+        let mut bad: Vec<Triangle> = Vec::new();
+        let mut k = 0;
+        for (i, t) in clean.iter().enumerate() {
+            if i == 1001 {
+                continue; // the hole
+            }
+            let [a, b, c] = t.vertices.map(|p| {
+                k += 3;
+                p + Vector3::new(noise(k), noise(k + 1), noise(k + 2)) * 1e-6
+            });
+            bad.push(Triangle {
+                vertices: [a, c, b],
+            }); // inward
+            if i % 97 == 0 {
+                bad.push(Triangle {
+                    vertices: [a, c, b],
+                }); // duplicate
+                bad.push(Triangle {
+                    vertices: [a, a, b],
+                }); // degenerate
+            }
+        }
+        let a = pipeslice::mesh::prepare(&clean, &PrepareOptions::default()).unwrap();
+        let b = pipeslice::mesh::prepare(&bad, &PrepareOptions::default()).unwrap();
+        let w = b.warnings.join(" | ");
+        for what in ["degenerate", "duplicate", "hole", "inward"] {
+            assert!(w.contains(what), "{name}: no {what} warning in {w}");
+        }
+        let (ta, ca) = toolpath(a);
+        let (tb, cb) = toolpath(b);
+        assert_eq!((ta.len(), ca.len()), (tb.len(), cb.len()), "{name}");
+        let worst = ta
+            .iter()
+            .zip(&tb)
+            .map(|(p, q)| (p - q).norm())
+            .fold(0.0f64, f64::max);
+        eprintln!("{name}: damaged vs clean {worst:.2e} mm");
+        assert!(worst < 1e-3, "{name}: worst tip difference {worst} mm");
+    }
+}
