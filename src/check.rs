@@ -822,7 +822,7 @@ pub fn estimate_time(replay: &Replay, profile: &Profile, opts: &CheckOptions) ->
 // ---------------------------------------------------------------------------------------------
 // Head geometry
 
-#[derive(Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Solid {
     Cone,
     Block,
@@ -842,13 +842,9 @@ impl Solid {
 /// A convex solid: which part of the head, vertices, edges (tip frame).
 type Polytope = (Solid, Vec<Vector3<f64>>, Vec<(usize, usize)>);
 
-/// The head in the tip frame.
+/// The head in the tip frame, its solids grown for the check.
 struct HeadGeom {
-    r_tip: f64,
-    r_noz: f64,
-    len: f64,
-    block: [f64; 3],
-    carriage: [f64; 3],
+    head: crate::profile::Head,
     /// Growth of every solid (half a bead width), mm.
     grow: f64,
     /// Material must be more than this above the tip plane, mm.
@@ -857,13 +853,8 @@ struct HeadGeom {
 
 impl HeadGeom {
     fn from_profile(p: &Profile) -> HeadGeom {
-        let h = &p.head;
         HeadGeom {
-            r_tip: 0.5 * h.nozzle_tip_diameter,
-            r_noz: 0.5 * h.nozzle_diameter,
-            len: h.nozzle_length,
-            block: h.heater_block,
-            carriage: h.carriage,
+            head: p.head.clone(),
             grow: 0.5 * p.process.path_width,
             above: p.process.layer_height.max(p.process.support_layer_height),
         }
@@ -872,23 +863,30 @@ impl HeadGeom {
     /// Bounding box of a solid (grown, above the tip plane), tip frame.
     fn bbox(&self, s: Solid) -> (Vector3<f64>, Vector3<f64>) {
         let g = self.grow;
+        let h = &self.head;
         let (hx, hy, z0, z1) = match s {
             Solid::Cone => {
-                let r = self.r_tip.max(self.r_noz) + g;
-                (r, r, 0.0, self.len)
+                let r = 0.5 * h.nozzle_tip_diameter.max(h.nozzle_diameter) + g;
+                (r, r, 0.0, h.nozzle_length)
             }
-            Solid::Block => (
-                0.5 * self.block[0] + g,
-                0.5 * self.block[1] + g,
-                self.len - g,
-                self.len + self.block[2],
-            ),
-            Solid::Carriage => (
-                0.5 * self.carriage[0] + g,
-                0.5 * self.carriage[1] + g,
-                self.len + self.block[2] - g,
-                self.len + self.block[2] + self.carriage[2] + g,
-            ),
+            Solid::Block => {
+                let (z0, z1) = h.block_z();
+                (
+                    0.5 * h.heater_block[0] + g,
+                    0.5 * h.heater_block[1] + g,
+                    z0 - g,
+                    z1,
+                )
+            }
+            Solid::Carriage => {
+                let (z0, z1) = h.carriage_z();
+                (
+                    0.5 * h.carriage[0] + g,
+                    0.5 * h.carriage[1] + g,
+                    z0 - g,
+                    z1 + g,
+                )
+            }
         };
         (
             Vector3::new(-hx, -hy, z0.max(self.above)),
@@ -907,9 +905,7 @@ impl HeadGeom {
         }
         match s {
             Solid::Cone => {
-                let r = self.r_tip
-                    + (self.r_noz - self.r_tip) * (q.z / self.len).clamp(0.0, 1.0)
-                    + self.grow;
+                let r = self.head.cone_radius_at(q.z) + self.grow;
                 q.x * q.x + q.y * q.y <= r * r
             }
             _ => true,
@@ -921,7 +917,12 @@ impl HeadGeom {
         let n = 16;
         let k = 1.0 / (std::f64::consts::PI / n as f64).cos();
         let mut cone = Vec::with_capacity(2 * n);
-        for (z, r) in [(0.0, self.r_tip * k), (self.len, self.r_noz * k)] {
+        let h = &self.head;
+        let len = h.nozzle_length;
+        for (z, r) in [
+            (0.0, h.cone_radius_at(0.0) * k),
+            (len, h.cone_radius_at(len) * k),
+        ] {
             for i in 0..n {
                 let t = std::f64::consts::TAU * i as f64 / n as f64;
                 cone.push(Vector3::new(r * t.cos(), r * t.sin(), z));
@@ -948,10 +949,14 @@ impl HeadGeom {
         };
         vec![
             (Solid::Cone, cone, prism_edges(n)),
-            (Solid::Block, bx(self.block, self.len), prism_edges(4)),
+            (
+                Solid::Block,
+                bx(h.heater_block, h.block_z().0),
+                prism_edges(4),
+            ),
             (
                 Solid::Carriage,
-                bx(self.carriage, self.len + self.block[2]),
+                bx(h.carriage, h.carriage_z().0),
                 prism_edges(4),
             ),
         ]
@@ -1903,6 +1908,38 @@ impl SyntheticPipe {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+        /// The slicer's clearance model never lets the tip down where this check's head would
+        /// touch material: for any point and any travel, the tip at the lowest height the
+        /// planner allows (or anywhere, when it sees no head part over the point) is clean.
+        #[test]
+        fn planner_clearance_satisfies_the_check(
+            qx in -45.0..45.0f64, qy in -45.0..45.0f64, qz in -5.0..80.0f64,
+            bx in -30.0..30.0f64, by in -30.0..30.0f64, moving in proptest::bool::ANY,
+            t in 0.0..1.0f64, dz in 0.0..5.0f64,
+        ) {
+            let profile = Profile::embedded_default();
+            let planner =
+                crate::kinematics::program::Clearance::new(std::iter::empty(), &profile);
+            let head = HeadGeom::from_profile(&profile);
+            let q = Vector3::new(qx, qy, qz);
+            let b = if moving { (bx, by) } else { (0.0, 0.0) };
+            let mut top = f64::NEG_INFINITY;
+            planner.need(&q, (0.0, 0.0), b, &mut top);
+            // the tip somewhere on the travel, at or above the planner's height
+            let tip_xy = (b.0 * t, b.1 * t);
+            let tip_z = if top.is_finite() { top + planner.margin + dz } else { qz - 100.0 + 20.0 * dz };
+            let rel = q - Vector3::new(tip_xy.0, tip_xy.1, tip_z);
+            for s in [Solid::Cone, Solid::Block, Solid::Carriage] {
+                proptest::prop_assert!(
+                    !head.contains(s, &rel),
+                    "{:?} touches {:?} (tip z {}, planner top {})", s, rel, tip_z, top
+                );
+            }
+        }
+    }
     use approx::assert_relative_eq;
 
     #[test]

@@ -211,6 +211,53 @@ pub struct Head {
     pub carriage: [f64; 3],
 }
 
+impl Head {
+    /// Radius of the nozzle cone at height `z` above the tip (clamped to the cone), mm.
+    pub fn cone_radius_at(&self, z: f64) -> f64 {
+        let (r_tip, r_noz) = (0.5 * self.nozzle_tip_diameter, 0.5 * self.nozzle_diameter);
+        let t = if self.nozzle_length > 0.0 {
+            (z / self.nozzle_length).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        r_tip + (r_noz - r_tip) * t
+    }
+
+    /// Lowest height of the nozzle cone above the tip at horizontal distance `d` from the
+    /// axis (0 within the tip flat), or `None` beyond the cone, mm.
+    pub fn cone_height_at(&self, d: f64) -> Option<f64> {
+        let (r_tip, r_noz) = (0.5 * self.nozzle_tip_diameter, 0.5 * self.nozzle_diameter);
+        if d > r_noz.max(r_tip) {
+            None
+        } else if d <= r_tip || r_noz <= r_tip {
+            Some(0.0)
+        } else {
+            Some(self.nozzle_length * (d - r_tip) / (r_noz - r_tip))
+        }
+    }
+
+    /// Bottom and top of the heater block above the tip, mm.
+    pub fn block_z(&self) -> (f64, f64) {
+        (
+            self.nozzle_length,
+            self.nozzle_length + self.heater_block[2],
+        )
+    }
+
+    /// Bottom and top of the carriage box above the tip, mm.
+    pub fn carriage_z(&self) -> (f64, f64) {
+        let z0 = self.block_z().1;
+        (z0, z0 + self.carriage[2])
+    }
+
+    /// Largest horizontal distance of any head part from the nozzle axis, mm.
+    pub fn reach(&self) -> f64 {
+        (0.5 * self.carriage[0].hypot(self.carriage[1]))
+            .max(0.5 * self.heater_block[0].hypot(self.heater_block[1]))
+            .max(0.5 * self.nozzle_diameter.max(self.nozzle_tip_diameter))
+    }
+}
+
 /// `[table]`: the rotary table, a disc on the C axis whose top is the table surface.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]

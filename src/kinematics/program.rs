@@ -230,20 +230,16 @@ impl Builder<'_> {
 /// `nozzle_length`, the heater block box above it and the carriage box above that, all centred on
 /// the nozzle axis. A point at horizontal offset (dx, dy) from the axis needs the tip at least
 /// `clearance` below its height minus the lowest head part above that offset.
-struct Clearance {
+pub(crate) struct Clearance {
     points: Vec<nalgebra::Point3<f64>>,
-    margin: f64,
+    /// Added to the highest need: `process.clearance` plus the voxel's diagonal, mm.
+    pub(crate) margin: f64,
     voxel: f64,
-    r_tip: f64,
-    r_noz: f64,
-    l_noz: f64,
-    heater: [f64; 3],
-    carriage: [f64; 2],
-    reach: f64,
+    head: crate::profile::Head,
 }
 
 impl Clearance {
-    fn new(
+    pub(crate) fn new(
         table_points: impl Iterator<Item = nalgebra::Point3<f64>>,
         profile: &Profile,
     ) -> Clearance {
@@ -260,11 +256,6 @@ impl Clearance {
                 points.push(v);
             }
         }
-        let h = &profile.head;
-        let reach = 0.5
-            * h.carriage[0]
-                .hypot(h.carriage[1])
-                .max(h.heater_block[0].hypot(h.heater_block[1]));
         points.sort_by(|a, b| {
             a.z.total_cmp(&b.z)
                 .then(a.x.total_cmp(&b.x))
@@ -274,12 +265,7 @@ impl Clearance {
             points,
             margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
             voxel: VOXEL,
-            r_tip: 0.5 * h.nozzle_tip_diameter,
-            r_noz: 0.5 * h.nozzle_diameter,
-            l_noz: h.nozzle_length,
-            heater: h.heater_block,
-            carriage: [h.carriage[0], h.carriage[1]],
-            reach: reach.max(0.5 * h.nozzle_diameter),
+            head: profile.head.clone(),
         }
     }
 
@@ -287,20 +273,27 @@ impl Clearance {
     /// a–b (a point when both ends coincide): `m.z` minus the lowest head part that passes over
     /// it — the cone by the point's distance from the segment, the heater block and carriage as
     /// axis-aligned boxes swept along it — all grown by the voxel size.
-    fn need(&self, m: &nalgebra::Vector3<f64>, a: (f64, f64), b: (f64, f64), top: &mut f64) {
+    pub(crate) fn need(
+        &self,
+        m: &nalgebra::Vector3<f64>,
+        a: (f64, f64),
+        b: (f64, f64),
+        top: &mut f64,
+    ) {
         // no head part is below the tip: a point lower than the current need changes nothing
         if m.z <= *top {
             return;
         }
         let (dx, dy) = (b.0 - a.0, b.1 - a.1);
         let v = self.voxel;
+        let hd = &self.head;
+        let reach = hd.reach();
         // quick reject: outside the swept bounding box of the widest head part
-        let (lo_x, hi_x) = (a.0.min(b.0) - self.reach - v, a.0.max(b.0) + self.reach + v);
-        let (lo_y, hi_y) = (a.1.min(b.1) - self.reach - v, a.1.max(b.1) + self.reach + v);
+        let (lo_x, hi_x) = (a.0.min(b.0) - reach - v, a.0.max(b.0) + reach + v);
+        let (lo_y, hi_y) = (a.1.min(b.1) - reach - v, a.1.max(b.1) + reach + v);
         if m.x < lo_x || m.x > hi_x || m.y < lo_y || m.y > hi_y {
             return;
         }
-        let mut h = f64::INFINITY;
         // nozzle cone: radial, by the distance to the segment
         let l2 = dx * dx + dy * dy;
         let t = if l2 > 0.0 {
@@ -309,18 +302,8 @@ impl Clearance {
             0.0
         };
         let (ex, ey) = (m.x - a.0 - t * dx, m.y - a.1 - t * dy);
-        let e2 = ex * ex + ey * ey;
-        let reach_cone = self.r_noz + v;
-        if e2 <= reach_cone * reach_cone {
-            let d = (e2.sqrt() - v).max(0.0);
-            if d <= self.r_noz {
-                h = if d <= self.r_tip || self.r_noz <= self.r_tip {
-                    0.0
-                } else {
-                    self.l_noz * (d - self.r_tip) / (self.r_noz - self.r_tip)
-                };
-            }
-        }
+        let d = ((ex * ex + ey * ey).sqrt() - v).max(0.0);
+        let mut h = hd.cone_height_at(d).unwrap_or(f64::INFINITY);
         let swept = |hx: f64, hy: f64| -> bool {
             let mut lo = 0.0f64;
             let mut hi = 1.0f64;
@@ -338,15 +321,16 @@ impl Clearance {
             }
             lo <= hi
         };
-        if h > self.l_noz
-            && m.z - self.l_noz > *top
-            && swept(0.5 * self.heater[0], 0.5 * self.heater[1])
+        let block_z = hd.block_z().0;
+        if h > block_z
+            && m.z - block_z > *top
+            && swept(0.5 * hd.heater_block[0], 0.5 * hd.heater_block[1])
         {
-            h = self.l_noz;
+            h = block_z;
         }
-        if h > self.l_noz + self.heater[2] && swept(0.5 * self.carriage[0], 0.5 * self.carriage[1])
-        {
-            h = self.l_noz + self.heater[2];
+        let carriage_z = hd.carriage_z().0;
+        if h > carriage_z && swept(0.5 * hd.carriage[0], 0.5 * hd.carriage[1]) {
+            h = carriage_z;
         }
         if h.is_finite() && m.z - h > *top {
             *top = m.z - h;
@@ -374,7 +358,7 @@ impl Clearance {
         // sorted by z, so that is a slice.
         let n = kin.rotation_a(a) * nalgebra::Vector3::z();
         let range = if n.z.abs() < 1e-9 {
-            let r = self.reach + self.voxel;
+            let r = self.head.reach() + self.voxel;
             let a_n = here.0 * n.x + here.1 * n.y - off.dot(&n);
             let b_n = to.x * n.x + to.y * n.y - off.dot(&n);
             let lo = a_n.min(b_n) - r;
