@@ -43,17 +43,15 @@ fn tees_are_refused_as_branches() {
 #[test]
 fn tee_with_a_closed_branch_is_refused() {
     // the branch ends in a cone: two planar end faces remain, so the mesh stage lets it
-    // through; the side arm must still stop the job (today the constant-section check does:
-    // 20 MCF iterations flatten the 38 mm arm into the main path's skeleton)
+    // through; the skeleton's side arm stops the job (MCF shortens the 38 mm arm and folds
+    // part of it into the main path, but it still reaches 18.6 mm off the path)
     let dir = tmpdir("branch-cone");
     let stl = write_tee(&dir, "tee_cone.stl", 0.0, true);
     let out = dir.join("tee_cone.gcode");
     let (code, _, err) = run(&[stl.to_str().unwrap(), "-o", out.to_str().unwrap()]);
     assert_eq!(code, 1, "{err}");
     let first = err.lines().next().unwrap_or("");
-    assert!(
-        first.contains("branches") || first.contains("the section changes"),
-        "{first}"
-    );
+    assert!(first.contains("the pipe branches near"), "{first}");
+    assert!(first.contains("a side branch reaches"), "{first}");
     assert!(!out.exists());
 }

@@ -55,12 +55,15 @@ fn dijkstra(adj: &[Vec<(u32, f64)>], sources: &[u32]) -> (Vec<f64>, Vec<u32>) {
 }
 
 /// Main path from the node nearest `bottom` to the node nearest `top`.
-/// A side branch whose far end is more than `branch_len` from the path is a branch.
+/// A side branch whose far end is more than `branch_reach` from the path is a branch, unless it
+/// hangs from the path within `end_zone` (arc length) of an end: those are the medial axis's
+/// end spurs.
 pub(crate) fn main_path(
     g: &Graph,
     bottom: &Point3<f64>,
     top: &Point3<f64>,
-    branch_len: f64,
+    end_zone: f64,
+    branch_reach: f64,
 ) -> PathOutcome {
     if g.nodes.len() < 2 {
         return PathOutcome::Disconnected;
@@ -112,16 +115,29 @@ pub(crate) fn main_path(
     let total = acc;
     let mut worst: Option<(f64, u32)> = None;
     for v in 0..g.nodes.len() {
-        if on_path[v] || !dpath[v].is_finite() {
+        if on_path[v] {
             continue;
         }
-        // foot: the path node this branch hangs from
+        // foot: the path node this branch hangs from; for a piece the surgery cut off from the
+        // path (MCF can pinch a side arm at its root), the nearest path node
         let mut f = v as u32;
-        while !on_path[f as usize] {
-            f = pred2[f as usize];
-            if f == u32::MAX {
-                break;
+        if dpath[v].is_finite() {
+            while !on_path[f as usize] {
+                f = pred2[f as usize];
+                if f == u32::MAX {
+                    break;
+                }
             }
+        } else {
+            f = path
+                .iter()
+                .copied()
+                .min_by(|&a, &b| {
+                    let da = (g.nodes[a as usize] - g.nodes[v]).norm_squared();
+                    let db = (g.nodes[b as usize] - g.nodes[v]).norm_squared();
+                    da.total_cmp(&db).then(a.cmp(&b))
+                })
+                .unwrap_or(u32::MAX);
         }
         if f == u32::MAX {
             continue;
@@ -129,8 +145,8 @@ pub(crate) fn main_path(
         let reach = (g.nodes[v] - g.nodes[f as usize]).norm();
         // branches at the two ends of the path are end spurs of the medial axis, not branches
         let fa = arc[f as usize];
-        let end_spur = fa < branch_len || fa > total - branch_len;
-        if !end_spur && reach > branch_len && worst.is_none_or(|(w, _)| reach > w) {
+        let end_spur = fa < end_zone || fa > total - end_zone;
+        if !end_spur && reach > branch_reach && worst.is_none_or(|(w, _)| reach > w) {
             worst = Some((reach, f));
         }
     }

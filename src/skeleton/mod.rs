@@ -252,7 +252,10 @@ pub fn extract(
     })?;
     let g = mcf::surgery(&m, &rest);
     // 4. main path
-    let raw = match graph::main_path(&g, &cb, &ct, 2.5 * radius) {
+    // a side arm reaching 1.5 radii off the path is a branch (the worst spur measured on the
+    // test tubes reaches 0.33 radius; the 38 mm arm of a tee of radius 8, which MCF shortens
+    // and partly folds into the main path, still reaches 2.3 radii)
+    let raw = match graph::main_path(&g, &cb, &ct, 2.5 * radius, 1.5 * radius) {
         graph::PathOutcome::Path(p) => p,
         graph::PathOutcome::Disconnected => {
             return Err(SkeletonError::NoMainPath {

@@ -286,7 +286,8 @@ fn main_path_drops_spurs_and_refuses_branches() {
     };
     g.nodes.push(p(3.0, 0.0, 50.0));
     g.edges.push((5, 11));
-    let PathOutcome::Path(path) = main_path(&g, &p(0.0, 0.0, -5.0), &p(0.0, 0.0, 105.0), 25.0)
+    let PathOutcome::Path(path) =
+        main_path(&g, &p(0.0, 0.0, -5.0), &p(0.0, 0.0, 105.0), 25.0, 15.0)
     else {
         panic!("no path");
     };
@@ -294,13 +295,20 @@ fn main_path_drops_spurs_and_refuses_branches() {
     assert!(path.iter().all(|q| q.x == 0.0));
     g.nodes.push(p(40.0, 0.0, 50.0));
     g.edges.push((11, 12));
-    match main_path(&g, &p(0.0, 0.0, -5.0), &p(0.0, 0.0, 105.0), 25.0) {
+    match main_path(&g, &p(0.0, 0.0, -5.0), &p(0.0, 0.0, 105.0), 25.0, 15.0) {
         PathOutcome::Branch { length, .. } => assert!((length - 40.0).abs() < 1e-9),
         o => panic!("{o:?}"),
     }
+    // the arm cut off from the path (MCF can pinch a side arm at its root): still a branch
+    g.edges.retain(|&e| e != (5, 11));
+    match main_path(&g, &p(0.0, 0.0, -5.0), &p(0.0, 0.0, 105.0), 25.0, 15.0) {
+        PathOutcome::Branch { length, .. } => assert!((length - 40.0).abs() < 1e-9),
+        o => panic!("{o:?}"),
+    }
+    g.edges.push((5, 11));
     g.edges.retain(|&e| e != (4, 5));
     assert!(matches!(
-        main_path(&g, &p(0.0, 0.0, -5.0), &p(0.0, 0.0, 105.0), 25.0),
+        main_path(&g, &p(0.0, 0.0, -5.0), &p(0.0, 0.0, 105.0), 25.0, 15.0),
         PathOutcome::Disconnected
     ));
 }
