@@ -236,6 +236,12 @@ pub(crate) struct Clearance {
     pub(crate) margin: f64,
     voxel: f64,
     head: crate::profile::Head,
+    /// `head.reach()`, the cone's largest radius and the heights of the heater block and the
+    /// carriage above the tip, kept: `need` runs millions of times.
+    reach: f64,
+    cone_r: f64,
+    block_z: f64,
+    carriage_z: f64,
 }
 
 impl Clearance {
@@ -266,6 +272,14 @@ impl Clearance {
             margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
             voxel: VOXEL,
             head: profile.head.clone(),
+            reach: profile.head.reach(),
+            cone_r: 0.5
+                * profile
+                    .head
+                    .nozzle_diameter
+                    .max(profile.head.nozzle_tip_diameter),
+            block_z: profile.head.block_z().0,
+            carriage_z: profile.head.carriage_z().0,
         }
     }
 
@@ -287,7 +301,7 @@ impl Clearance {
         let (dx, dy) = (b.0 - a.0, b.1 - a.1);
         let v = self.voxel;
         let hd = &self.head;
-        let reach = hd.reach();
+        let reach = self.reach;
         // quick reject: outside the swept bounding box of the widest head part
         let (lo_x, hi_x) = (a.0.min(b.0) - reach - v, a.0.max(b.0) + reach + v);
         let (lo_y, hi_y) = (a.1.min(b.1) - reach - v, a.1.max(b.1) + reach + v);
@@ -302,8 +316,13 @@ impl Clearance {
             0.0
         };
         let (ex, ey) = (m.x - a.0 - t * dx, m.y - a.1 - t * dy);
-        let d = ((ex * ex + ey * ey).sqrt() - v).max(0.0);
-        let mut h = hd.cone_height_at(d).unwrap_or(f64::INFINITY);
+        let e2 = ex * ex + ey * ey;
+        let mut h = if e2 <= (self.cone_r + v).powi(2) {
+            let d = (e2.sqrt() - v).max(0.0);
+            hd.cone_height_at(d).unwrap_or(f64::INFINITY)
+        } else {
+            f64::INFINITY
+        };
         let swept = |hx: f64, hy: f64| -> bool {
             let mut lo = 0.0f64;
             let mut hi = 1.0f64;
@@ -321,14 +340,14 @@ impl Clearance {
             }
             lo <= hi
         };
-        let block_z = hd.block_z().0;
+        let block_z = self.block_z;
         if h > block_z
             && m.z - block_z > *top
             && swept(0.5 * hd.heater_block[0], 0.5 * hd.heater_block[1])
         {
             h = block_z;
         }
-        let carriage_z = hd.carriage_z().0;
+        let carriage_z = self.carriage_z;
         if h > carriage_z && swept(0.5 * hd.carriage[0], 0.5 * hd.carriage[1]) {
             h = carriage_z;
         }
@@ -358,7 +377,7 @@ impl Clearance {
         // sorted by z, so that is a slice.
         let n = kin.rotation_a(a) * nalgebra::Vector3::z();
         let range = if n.z.abs() < 1e-9 {
-            let r = self.head.reach() + self.voxel;
+            let r = self.reach + self.voxel;
             let a_n = here.0 * n.x + here.1 * n.y - off.dot(&n);
             let b_n = to.x * n.x + to.y * n.y - off.dot(&n);
             let lo = a_n.min(b_n) - r;
