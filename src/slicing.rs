@@ -18,6 +18,10 @@ use crate::mesh::{plane_section, Mesh};
 use nalgebra::{Point2, Point3, Rotation3, Unit, Vector3};
 use thiserror::Error;
 
+/// Overhang of the support tube's planar layers from vertical above which a warning is given,
+/// degrees (unsupported FDM layers sag beyond about 45°).
+pub const MAX_OVERHANG_DEG: f64 = 45.0;
+
 /// Why a pipe cannot be sliced.
 #[derive(Debug, Error)]
 pub enum SlicingError {
@@ -61,17 +65,30 @@ pub enum SlicingError {
         /// Mean radius of the bottom section, mm.
         radius_bottom_mm: f64,
     },
-    /// The support tube would have to be printed with layers that turn back down.
+    /// The support tube would have to be printed with layers that turn back down (the skeleton's
+    /// tangent more than 90° from +Z somewhere).
     #[error(
-        "the skeleton turns downward ({angle_deg:.0}° from +Z at {s_mm:.1} mm along it): the support \
-         tube cannot be printed in planar layers; choose the other end as the base (--base other) \
-         or split the pipe"
+        "the skeleton turns downward ({angle_deg:.1}° from +Z at {s_mm:.1} mm along it): the support \
+         tube cannot be printed in planar layers; {}",
+        if *other_end_deg < 90.0 {
+            format!(
+                "with the other end as the base it turns at most {other_end_deg:.0}° from +Z: \
+                 slice with --base other (or, if you did, without it)"
+            )
+        } else {
+            format!(
+                "from the other end it turns {other_end_deg:.0}° too: split the pipe into pieces \
+                 that each keep rising from their base"
+            )
+        }
     )]
     TurnsDown {
         /// Angle of the tangent from +Z, degrees.
         angle_deg: f64,
         /// Where, mm along the skeleton.
         s_mm: f64,
+        /// Largest angle of the tangent from the other end's +Z, degrees.
+        other_end_deg: f64,
     },
     /// Polygon offsetting of the support failed.
     #[error("the support layer at z = {z_mm:.3} mm has no printable perimeter: {reason}")]
@@ -405,13 +422,26 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
         });
     }
     let k_layers = k_layers as usize;
-    for st in &stations {
-        if st.tangent.z < 0.0 {
-            return Err(SlicingError::TurnsDown {
-                angle_deg: st.theta_rad.to_degrees(),
-                s_mm: st.s,
-            });
-        }
+    // the support tube is printed in planar layers: the skeleton must keep rising from the base
+    // (from the other end, "up" is the top end's inward direction, minus its tangent there)
+    let angle_deg = |c: f64| c.clamp(-1.0, 1.0).acos().to_degrees();
+    let (worst, worst_s) = stations
+        .iter()
+        .map(|st| (angle_deg(st.tangent.z), st.s))
+        .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a });
+    if worst > 90.0 {
+        let t_top = stations
+            .last()
+            .map_or(Vector3::z(), |st| st.tangent.into_inner());
+        let other_end_deg = stations
+            .iter()
+            .map(|st| angle_deg(st.tangent.dot(&t_top)))
+            .fold(0.0, f64::max);
+        return Err(SlicingError::TurnsDown {
+            angle_deg: worst,
+            s_mm: worst_s,
+            other_end_deg,
+        });
     }
     let mut axial = Vec::with_capacity(k_layers);
     for k in (0..k_layers).rev() {
@@ -425,6 +455,13 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
     }
     let support_depth = h * k_layers as f64;
     let mut warnings = Vec::new();
+    if worst > MAX_OVERHANG_DEG {
+        warnings.push(format!(
+            "the support tube's planar layers overhang up to {worst:.0}° from vertical (at \
+             {worst_s:.1} mm along the skeleton); beyond about {MAX_OVERHANG_DEG:.0}° unsupported \
+             FDM layers sag: check the support in the preview"
+        ));
+    }
     let (support, support_bead_width) = support_layers(
         model,
         &stations,

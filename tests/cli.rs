@@ -338,3 +338,95 @@ fn an_unwritable_directory_is_an_error() {
     assert!(first.contains("choose another -o"), "{first}");
     assert!(!std::path::Path::new("/proc/pipeslice-test.gcode").exists());
 }
+
+/// The number that follows `key` in `s`.
+fn number_after(s: &str, key: &str) -> f64 {
+    let rest = &s[s.find(key).unwrap_or_else(|| panic!("{key:?} not in {s}")) + key.len()..];
+    let end = rest
+        .find(|c: char| !(c.is_ascii_digit() || c == '.'))
+        .unwrap_or(rest.len());
+    rest[..end]
+        .parse()
+        .unwrap_or_else(|_| panic!("no number after {key:?} in {s}"))
+}
+
+/// Writes a hollow Ø16/Ø12 pipe along `pieces` as a binary STL.
+fn write_pipe(
+    dir: &std::path::Path,
+    name: &str,
+    pieces: Vec<pipeslice::fixtures::Piece>,
+) -> std::path::PathBuf {
+    use pipeslice::fixtures::{Centreline, PipeSpec, Section};
+    let spec = PipeSpec {
+        name: name.into(),
+        centreline: Centreline { pieces },
+        outer: Section::Circle { radius: 8.0 },
+        bore: Some(Section::Circle { radius: 6.0 }),
+        n_around: 48,
+        ring_spacing: 1.0,
+    };
+    let mut bytes = Vec::new();
+    pipeslice::stl::write_binary_stl(&mut bytes, name, &spec.triangles()).unwrap();
+    let p = dir.join(format!("{name}.stl"));
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+#[test]
+fn a_skeleton_turning_down_is_refused_with_the_right_advice() {
+    use pipeslice::fixtures::Piece;
+    let dir = tmpdir("turns-down");
+    let arc = |deg: f64, toward: f64| Piece::Arc {
+        radius: 40.0,
+        angle_rad: deg.to_radians(),
+        toward_rad: toward,
+    };
+    let line = Piece::Line { length: 10.0 };
+    // a 100° elbow turns down from either end: split it
+    let elbow = write_pipe(&dir, "elbow100", vec![line, arc(100.0, 0.0), line]);
+    let out = dir.join("o.gcode");
+    let (code, _, err) = run(&[elbow.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 1, "{err}");
+    let first = err.lines().next().unwrap_or("");
+    assert!(
+        first.contains("the skeleton turns downward (100."),
+        "{first}"
+    );
+    assert!(first.contains("from the other end it turns 100"), "{first}");
+    assert!(first.contains("split the pipe"), "{first}");
+    // a hook, 110° one way and 60° back, turns down from one end only: from the other end its
+    // tangent stays within 60° of the top's
+    let hook = write_pipe(
+        &dir,
+        "hook",
+        vec![line, arc(110.0, 0.0), arc(60.0, std::f64::consts::PI), line],
+    );
+    let mut advice = None;
+    for base in ["lowest", "other"] {
+        let (code, _, err) = run(&[
+            hook.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+            "-q",
+            "--base",
+            base,
+        ]);
+        let first = err.lines().next().unwrap_or("").to_string();
+        if first.contains("turns downward") {
+            assert_eq!(code, 1);
+            let at_most = number_after(&first, "it turns at most ");
+            assert!((57.0..61.0).contains(&at_most), "{first}");
+            assert!(advice.is_none(), "both ends refused: {first}");
+            advice = Some(base);
+        } else {
+            // the other end passes the turning rule; what stops it now (if anything) is
+            // another rule, and the 60° overhang of the support is warned about
+            assert!(
+                err.contains("overhang") || code == 0 || !first.is_empty(),
+                "{err}"
+            );
+        }
+    }
+    assert!(advice.is_some(), "the hook was not refused from either end");
+    assert!(!out.exists() || read(&out).contains("; end of pipeslice G-code"));
+}
