@@ -1930,7 +1930,11 @@ mod tests {
             planner.need(&q, (0.0, 0.0), b, &mut top);
             // the tip somewhere on the travel, at or above the planner's height
             let tip_xy = (b.0 * t, b.1 * t);
-            let tip_z = if top.is_finite() { top + planner.margin + dz } else { qz - 100.0 + 20.0 * dz };
+            let tip_z = if top.is_finite() {
+                top + planner.margin + dz
+            } else {
+                qz - 100.0 + 20.0 * dz
+            };
             let rel = q - Vector3::new(tip_xy.0, tip_xy.1, tip_z);
             for s in [Solid::Cone, Solid::Block, Solid::Carriage] {
                 proptest::prop_assert!(

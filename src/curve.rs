@@ -458,10 +458,12 @@ pub const MAX_SEGMENTS: usize = 512;
 /// skeleton's points are equally spaced), and the Newton rounds run to convergence rather than
 /// stopping at the first that does not improve: the worst point jumps between near-equal error
 /// peaks when the data move by a micrometre (a rotated, f32-rounded copy of the model), the
-/// middle index does not, so the fitted curve follows its data continuously (issue 4). S(0) = `ends.start`, S(1) = `ends.end` and the end tangent directions are
-/// exact (the end points are added to the data; repeated points are dropped; points listed top
-/// to bottom, i.e. whose first point is nearer `ends.end`, are reversed). Splits until every
-/// point lies within `tol` of the curve, at most [`MAX_SEGMENTS`] segments.
+/// middle index does not, so the fitted curve follows its data continuously (issue 4).
+///
+/// S(0) = `ends.start`, S(1) = `ends.end` and the end tangent directions are exact (the end
+/// points are added to the data; repeated points are dropped; points listed top to bottom, i.e.
+/// whose first point is nearer `ends.end`, are reversed). Splits until every point lies within
+/// `tol` of the curve, at most [`MAX_SEGMENTS`] segments.
 pub fn fit_skeleton(
     points: &[Point3<f64>],
     ends: &EndConstraints,

@@ -422,8 +422,9 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
         });
     }
     let k_layers = k_layers as usize;
-    // the support tube is printed in planar layers: the skeleton must keep rising from the base
-    // (from the other end, "up" is the top end's inward direction, minus its tangent there)
+    // the support tube is printed in planar layers: the skeleton must keep rising from the base.
+    // With the other end as base, "up" is minus the tangent at the top and the curve runs
+    // backwards, so the angles there are those between each tangent and the top's tangent.
     let angle_deg = |c: f64| c.clamp(-1.0, 1.0).acos().to_degrees();
     let (worst, worst_s) = stations
         .iter()

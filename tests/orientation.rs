@@ -53,7 +53,8 @@ proptest! {
             ),
         );
         // through a binary STL file, as a user's export would come: f32 coordinates
-        let soup: Vec<[Point3<f64>; 3]> = upright.iter().map(|t| t.vertices.map(|p| iso * p)).collect();
+        let soup: Vec<[Point3<f64>; 3]> =
+            upright.iter().map(|t| t.vertices.map(|p| iso * p)).collect();
         let mut bytes = Vec::new();
         pipeslice::stl::write_binary_stl(&mut bytes, "solid moved", &soup).unwrap();
         let moved = pipeslice::stl::read_stl(&bytes[..]).unwrap().triangles;
