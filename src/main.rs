@@ -109,10 +109,10 @@ enum Command {
         /// The model: also report the distance of every extruding tip from its surface.
         #[arg(long)]
         model: Option<PathBuf>,
-        /// Which end face of the model was the base (as when slicing).
-        #[arg(long, value_enum, default_value_t = Base::Lowest)]
-        base: Base,
-        /// Scale of the model (as when slicing).
+        /// Which end face of the model was the base; default: as the G-code's header says.
+        #[arg(long, value_enum)]
+        base: Option<Base>,
+        /// Scale of the model; default: as the G-code's header says.
         #[arg(long)]
         scale: Option<f64>,
         /// Machine-readable JSON instead of the table.
@@ -391,7 +391,7 @@ fn run_check(
     gcode: &Path,
     profile: Option<&Path>,
     model: Option<&Path>,
-    base: Base,
+    base: Option<Base>,
     scale: Option<f64>,
     json: bool,
 ) -> Result<()> {
@@ -401,15 +401,40 @@ fn run_check(
     let mesh = match model {
         None => None,
         Some(m) => {
+            // place the model as it was placed for slicing: the header says how, and where
+            // its base centre was, which tells a wrong model or a wrong --base / --scale
+            let placed = pipeslice::pipeline::header_placement(&text);
             let common = ModelArgs {
                 profile: None,
-                base,
-                scale,
+                base: base.unwrap_or(match placed.as_ref().map(|p| p.base) {
+                    Some(BaseEnd::Other) => Base::Other,
+                    _ => Base::Lowest,
+                }),
+                scale: scale.or(placed.as_ref().and_then(|p| p.scale)),
                 quiet: true,
             };
             let opts = options(m, &common)?;
             let (_, part) = pipeslice::pipeline::read_part(open_model(m)?, &opts, &profile)
                 .with_context(|| format!("cannot use the model {}", m.display()))?;
+            if let Some(p) = &placed {
+                let here = part.to_part.inverse() * nalgebra::Point3::origin();
+                // the header prints 3 decimals
+                if (here - p.base_centre).norm() > 2e-3 + 1e-6 * here.coords.norm() {
+                    let f = |q: &nalgebra::Point3<f64>| {
+                        let c = |v: f64| pipeslice::gcode::fmt_num(v, 3).unwrap_or_default();
+                        format!("({}, {}, {})", c(q.x), c(q.y), c(q.z))
+                    };
+                    return Err(anyhow!(
+                        "the model {} does not match {}: the G-code was sliced with the base end \
+                         face centred at {} in the model's file, this model's base is centred at \
+                         {}; give the model that was sliced, with the same --base and --scale",
+                        m.display(),
+                        gcode.display(),
+                        f(&p.base_centre),
+                        f(&here)
+                    ));
+                }
+            }
             Some(table_frame_mesh(&part.mesh, profile.process.standoff))
         }
     };

@@ -304,6 +304,71 @@ pub fn slice(
     Ok(r)
 }
 
+/// How the model was placed when a G-code file was sliced, read back from its header
+/// (the `base end face:` line written by the slicer).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeaderPlacement {
+    /// The base end used.
+    pub base: BaseEnd,
+    /// `--scale`, if one was given.
+    pub scale: Option<f64>,
+    /// Centre of the base end face in the file's frame (after scaling), mm.
+    pub base_centre: nalgebra::Point3<f64>,
+}
+
+/// Reads the placement from the header of pipeslice G-code; `None` when the text has no such
+/// line (another slicer's G-code, or a header cut off).
+pub fn header_placement(gcode: &str) -> Option<HeaderPlacement> {
+    let line = gcode
+        .lines()
+        .take(200)
+        .find_map(|l| l.strip_prefix("; base end face: "))?;
+    let base = if line.starts_with("the other one") {
+        BaseEnd::Other
+    } else if line.starts_with("the one lowest") {
+        BaseEnd::Lowest
+    } else {
+        return None;
+    };
+    let at = line.split("its centre was at (").nth(1)?;
+    let (coords, rest) = at.split_once(')')?;
+    let c: Vec<f64> = coords
+        .split(',')
+        .map(|v| v.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .ok()?;
+    if c.len() != 3 {
+        return None;
+    }
+    let scale = match rest.split("after --scale ").nth(1) {
+        Some(v) => Some(v.trim_end_matches(')').trim().parse::<f64>().ok()?),
+        None => None,
+    };
+    Some(HeaderPlacement {
+        base,
+        scale,
+        base_centre: nalgebra::Point3::new(c[0], c[1], c[2]),
+    })
+}
+
+/// The header line [`header_placement`] reads back (without the "; ").
+fn base_line(base: BaseEnd, file_base: &nalgebra::Point3<f64>, scale: Option<f64>) -> String {
+    format!(
+        "base end face: {} (its centre was at ({}, {}, {}) in the file{})",
+        match base {
+            BaseEnd::Lowest => "the one lowest in the file's Z",
+            BaseEnd::Other => "the other one (--base other)",
+        },
+        f3(file_base.x),
+        f3(file_base.y),
+        f3(file_base.z),
+        match scale {
+            Some(s) => format!(", after --scale {s}"),
+            None => String::new(),
+        }
+    )
+}
+
 #[allow(clippy::too_many_arguments)]
 fn header_lines(
     part: &Part,
@@ -321,20 +386,7 @@ fn header_lines(
     )];
     h.push(format!("model: {}", sanitize(&opts.model_name)));
     let file_base = part.to_part.inverse() * nalgebra::Point3::origin();
-    h.push(format!(
-        "base end face: {} (its centre was at ({}, {}, {}) in the file{})",
-        match part.base {
-            BaseEnd::Lowest => "the one lowest in the file's Z",
-            BaseEnd::Other => "the other one (--base other)",
-        },
-        f3(file_base.x),
-        f3(file_base.y),
-        f3(file_base.z),
-        match opts.scale {
-            Some(s) => format!(", after --scale {s}"),
-            None => String::new(),
-        }
-    ));
+    h.push(base_line(part.base, &file_base, opts.scale));
     h.push(format!("profile: {}", sanitize(&profile.name)));
     h.push(format!(
         "skeleton: S = {:.3} mm, {} tangent-plane slices, S_m = {:.4} mm, {} Bezier segments",
@@ -391,4 +443,35 @@ fn sanitize(s: &str) -> String {
     s.chars()
         .map(|c| if c.is_control() { ' ' } else { c })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn header_placement_reads_back_the_base_line() {
+        for (base, scale) in [
+            (BaseEnd::Lowest, None),
+            (BaseEnd::Other, Some(25.4)),
+            (BaseEnd::Lowest, Some(0.001)),
+        ] {
+            let c = nalgebra::Point3::new(-12.5, 0.0004, 1234.5678);
+            let text = format!(
+                "; pipeslice\n; model: x.stl\n; {}\nG28\n",
+                base_line(base, &c, scale)
+            );
+            let p = header_placement(&text).unwrap();
+            assert_eq!(p.base, base);
+            assert_eq!(p.scale, scale);
+            assert!((p.base_centre - c).norm() < 1e-3, "{:?}", p.base_centre);
+        }
+        assert_eq!(header_placement("G28\nG1 X1\n"), None);
+        assert_eq!(
+            header_placement(
+                "; base end face: the other one (its centre was at (1, 2) in the file)\n"
+            ),
+            None
+        );
+    }
 }

@@ -430,3 +430,43 @@ fn a_skeleton_turning_down_is_refused_with_the_right_advice() {
     assert!(advice.is_some(), "the hook was not refused from either end");
     assert!(!out.exists() || read(&out).contains("; end of pipeslice G-code"));
 }
+
+#[test]
+fn check_places_the_model_as_the_header_says_and_refuses_the_wrong_one() {
+    let dir = tmpdir("check-placement");
+    let g = dir.join("other.gcode");
+    let model = fixture_path("s_bend");
+    let (code, _, err) = run(&[
+        model.to_str().unwrap(),
+        "-o",
+        g.to_str().unwrap(),
+        "--base",
+        "other",
+        "-q",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    // no --base: taken from the header, so the model sits where it was sliced
+    let (code, out, err) = run(&[
+        "check",
+        g.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(String::from_utf8_lossy(&out).contains("CLEAN"));
+    // a contradicting --base, or another model: refused, naming both base centres
+    for (m, extra) in [
+        (model.clone(), Some("lowest")),
+        (fixture_path("arc_circle"), None),
+    ] {
+        let mut args = vec!["check", g.to_str().unwrap(), "--model", m.to_str().unwrap()];
+        if let Some(b) = extra {
+            args.extend(["--base", b]);
+        }
+        let (code, _, err) = run(&args);
+        assert_eq!(code, 1, "{err}");
+        let first = err.lines().next().unwrap_or("");
+        assert!(first.contains("does not match"), "{first}");
+        assert!(first.contains("(2.622, 0.000, 44.949)"), "{first}");
+    }
+}
