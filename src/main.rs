@@ -184,10 +184,29 @@ fn main() -> ExitCode {
             for context in chain.iter().rev().skip(1) {
                 let _ = writeln!(err, "  while: {context}");
             }
+            if let Some(d) = e.chain().find_map(|c| c.downcast_ref::<WithDetails>()) {
+                let _ = write!(err, "{}", d.details);
+            }
             ExitCode::from(1)
         }
     }
 }
+
+/// An error whose one-line reason goes first and whose long details (a check report) follow
+/// the context lines.
+#[derive(Debug)]
+struct WithDetails {
+    reason: String,
+    details: String,
+}
+
+impl std::fmt::Display for WithDetails {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.reason)
+    }
+}
+
+impl std::error::Error for WithDetails {}
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
@@ -346,12 +365,19 @@ fn run_slice(
         pipeslice::check::check(&String::from_utf8_lossy(&text), &profile, Some(&table_mesh));
     if !report.is_clean() {
         if !force {
-            eprint!("{}", report.to_table());
-            return Err(anyhow!(
-                "the G-code would collide or leave the machine's limits ({} findings above); nothing was written. \
-                 Change the profile (pivot, standoff, clearance, head) or pass --force to write it anyway",
-                report.violations.len()
-            ));
+            let first = &report.violations[0];
+            return Err(WithDetails {
+                reason: format!(
+                    "the G-code would collide or leave the machine's limits ({} findings, the \
+                     first at line {}: {}); nothing was written. Change the profile (pivot, \
+                     standoff, clearance, head) or pass --force to write it anyway",
+                    report.violations.len(),
+                    first.line,
+                    first.message
+                ),
+                details: report.to_table(),
+            }
+            .into());
         }
         let mut header = result.header.clone();
         header.insert(

@@ -1,0 +1,82 @@
+//! Issue 4: every input ends in G-code or in one clear error. Random exact pipes (lines, arcs
+//! and helices of random size and direction, circular or elliptic sections, hollow or solid)
+//! through the binary: exit 0 with a complete file, or exit 1 with one `error:` line and no
+//! file; never a panic (exit 101) or anything else. The outcomes of one run are printed
+//! (`-- --nocapture`).
+
+mod common;
+
+use common::*;
+use pipeslice::fixtures::{Centreline, Piece, PipeSpec, Section};
+use proptest::prelude::*;
+
+fn piece() -> impl Strategy<Value = Piece> {
+    prop_oneof![
+        (2.0..40.0f64).prop_map(|length| Piece::Line { length }),
+        (20.0..300.0f64, 0.02..0.6f64, 0.0..std::f64::consts::TAU).prop_map(
+            |(radius, angle_rad, toward_rad)| {
+                Piece::Arc {
+                    radius,
+                    angle_rad,
+                    toward_rad,
+                }
+            }
+        ),
+        (
+            15.0..60.0f64,
+            100.0..600.0f64,
+            0.3..2.0f64,
+            0.0..std::f64::consts::TAU
+        )
+            .prop_map(|(radius, pitch, angle_rad, toward_rad)| Piece::Helix {
+                radius,
+                pitch,
+                angle_rad,
+                toward_rad,
+            }),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 10, .. ProptestConfig::default() })]
+    #[test]
+    fn random_pipes_end_in_gcode_or_one_clear_error(
+        pieces in proptest::collection::vec(piece(), 1..4),
+        r in 4.0..12.0f64, aspect in 0.6..1.0f64, wall in 0.8..4.0f64, hollow in proptest::bool::weighted(0.8),
+        n_around in 24usize..64,
+    ) {
+        let ellipse = aspect < 0.85;
+        let outer = if ellipse { Section::Ellipse { a: r, b: r * aspect } } else { Section::Circle { radius: r } };
+        let bore = hollow.then(|| if ellipse {
+            Section::Ellipse { a: r - wall, b: (r * aspect - wall).max(0.5) }
+        } else {
+            Section::Circle { radius: r - wall }
+        });
+        let spec = PipeSpec {
+            name: "random".into(),
+            centreline: Centreline { pieces },
+            outer,
+            bore,
+            n_around,
+            ring_spacing: 1.0,
+        };
+        let dir = tmpdir("random");
+        let stl = dir.join("p.stl");
+        let out = dir.join("p.gcode");
+        let _ = std::fs::remove_file(&out);
+        let mut bytes = Vec::new();
+        pipeslice::stl::write_binary_stl(&mut bytes, "random", &spec.triangles()).unwrap();
+        std::fs::write(&stl, bytes).unwrap();
+        let (code, _, err) = run(&[stl.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
+        eprintln!("exit {code}: {}", err.lines().next().unwrap_or("").chars().take(150).collect::<String>());
+        match code {
+            0 => prop_assert!(read(&out).contains("; end of pipeslice G-code"), "incomplete file"),
+            1 => {
+                let first = err.lines().next().unwrap_or("");
+                prop_assert!(first.starts_with("error: ") && first.len() > 40, "unclear: {}", err);
+                prop_assert!(!out.exists(), "a file was left after: {}", first);
+            }
+            _ => prop_assert!(false, "exit {}: {}", code, err),
+        }
+    }
+}
