@@ -35,11 +35,11 @@ const EXPECTED: &[(&str, &str)] = &[
     ("bad/npstl_ascii_HalfDonut.stl", "only 1 planar end face"),
     (
         "bad/npstl_ascii_Moon_Chinese.stl",
-        "no two planar end faces found",
+        "this is a disc, not a pipe",
     ),
     ("bad/npstl_bin_HalfDonut.stl", "only 1 planar end face"),
     ("bad/npstl_bwb.stl", "slender slivers"),
-    ("bad/npstl_mac_CR.stl", "no two planar end faces found"),
+    ("bad/npstl_mac_CR.stl", "this is a disc, not a pipe"),
     ("bad/npstl_triamid.stl", "no two planar end faces found"),
     ("bad/trimesh_busted.stl", "the model branches"),
     ("bad/trimesh_empty.stl", "no triangles"),

@@ -202,12 +202,24 @@ fn bad_numpy_stl_files() {
         }
     }
     // the moon, CR-only line ends and a non-ASCII name: same triangles, a crescent prism
-    let (m, e) = mesh_err("bad/npstl_mac_CR.stl", StlFormat::Ascii, 0);
-    not_a_pipe(&e, "the wall is split by sharp edges");
-    let (c, e) = mesh_err("bad/npstl_ascii_Moon_Chinese.stl", StlFormat::Ascii, 0);
-    not_a_pipe(&e, "the wall is split by sharp edges");
-    assert_eq!(m.triangles.len(), 116);
-    assert_eq!(m.triangles, c.triangles);
+    // 0.35 mm thick. Its horns are sharp, so its wall is not one smooth region, but its two
+    // flat faces border the curved wall with sharp rims and are compact: the coarse-wall rule
+    // takes them as end faces, and the skeleton stage refuses the plate ("a disc, not a pipe",
+    // tests/corpus.rs)
+    for rel in ["bad/npstl_mac_CR.stl", "bad/npstl_ascii_Moon_Chinese.stl"] {
+        match run(rel) {
+            Outcome::Part(p) => {
+                assert!(
+                    (p.top.centre.z - 0.35).abs() < 1e-3,
+                    "{rel}: {:?}",
+                    p.top.centre
+                );
+                assert_eq!(p.mesh.faces.len(), 116, "{rel}");
+            }
+            Outcome::Mesh(_, e) => panic!("{rel}: {e}"),
+            Outcome::Read(e) => panic!("{rel}: {e}"),
+        }
+    }
     // the wing: two planar faces (root and tip) between a smooth skin, but airfoil-shaped
     let (d, e) = mesh_err("bad/npstl_bwb.stl", StlFormat::Ascii, 0);
     assert_eq!(d.triangles.len(), 4464);

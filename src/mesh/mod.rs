@@ -1128,6 +1128,9 @@ struct FoundEnd {
 
 /// Dihedral angle above which an edge is sharp, degrees.
 const SHARP_DEG: f64 = 30.0;
+/// Smallest dihedral angle along the whole rim of an end face found among planar strips of a
+/// coarse wall, degrees (an end face cut obliquely by up to 45° still qualifies).
+const RIM_DEG: f64 = 45.0;
 /// Largest deviation of a face normal from a planar region's normal, degrees.
 const PLANAR_DEG: f64 = 0.5;
 
@@ -1207,7 +1210,7 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
         })
         .collect();
     // ... whose every boundary loop runs along one single smooth wall region
-    let loops_of: BTreeMap<usize, Vec<RegionLoop>> = between
+    let mut loops_of: BTreeMap<usize, Vec<RegionLoop>> = between
         .iter()
         .map(|&r| (r, region_loops(mesh, adj, &regions[r], &region)))
         .collect();
@@ -1217,11 +1220,52 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
         .filter(|r| loops_of[r].iter().all(|(_, nb)| nb.len() == 1))
         .collect();
     let biggest = tubular.iter().map(|&r| region_area(r)).fold(0.0, f64::max);
-    let ends: Vec<usize> = tubular
+    let mut ends: Vec<usize> = tubular
         .iter()
         .copied()
         .filter(|&r| region_area(r) >= 0.01 * biggest)
         .collect();
+    if ends.len() < 2 {
+        // A coarse mesh of a curved wall (OpenSCAD's default makes a Ø4 bore a hexagon) has
+        // facet edges sharper than SHARP_DEG, so the wall falls apart into planar strips and
+        // the end faces border planar regions. Then take as end faces the planar regions that
+        // border a curved region, whose whole rim is sharp (≥ RIM_DEG: a strip's long edges
+        // are the facet turning, an end face meets the wall near 90°) and that are compact
+        // (a strip along the pipe is slender).
+        let mut rim_min = vec![180.0f64; regions.len()];
+        for f in 0..n {
+            for g in adj[f].iter().flatten() {
+                if region[f] != region[*g] {
+                    let d = unit[f].dot(&unit[*g]).clamp(-1.0, 1.0).acos().to_degrees();
+                    rim_min[region[f]] = rim_min[region[f]].min(d);
+                }
+            }
+        }
+        let coarse: Vec<usize> = (0..regions.len())
+            .filter(|&r| {
+                planar[r]
+                    && region_area(r) >= min_area
+                    && nbrs[r].iter().any(|&o| !planar[o])
+                    && rim_min[r] >= RIM_DEG
+                    && section_aspect(mesh, &regions[r], &face_centre(mesh, &regions[r]))
+                        <= MAX_ASPECT
+            })
+            .collect();
+        let biggest = coarse.iter().map(|&r| region_area(r)).fold(0.0, f64::max);
+        let coarse: Vec<usize> = coarse
+            .into_iter()
+            .filter(|&r| region_area(r) >= 0.01 * biggest)
+            .collect();
+        // only a clean pair: anything else keeps the strict rule's diagnosis
+        if coarse.len() == 2 {
+            for &r in &coarse {
+                loops_of
+                    .entry(r)
+                    .or_insert_with(|| region_loops(mesh, adj, &regions[r], &region));
+            }
+            ends = coarse;
+        }
+    }
     if ends.len() != 2 {
         let describe = |list: &[usize]| {
             let mut s = String::new();
