@@ -470,3 +470,38 @@ fn check_places_the_model_as_the_header_says_and_refuses_the_wrong_one() {
         assert!(first.contains("(2.622, 0.000, 44.949)"), "{first}");
     }
 }
+
+#[test]
+fn a_stubby_pipe_is_refused_as_too_short_for_its_width() {
+    // found by tests/random_pipes.rs: a solid 23 × 14 mm elliptic rod only 11.4 mm long; the
+    // skeleton found no axis and the message blamed "separate shells"
+    use pipeslice::fixtures::{Centreline, Piece, PipeSpec, Section};
+    let spec = PipeSpec {
+        name: "stubby".into(),
+        centreline: Centreline {
+            pieces: vec![Piece::Arc {
+                radius: 83.5336724662471,
+                angle_rad: 0.13741924677657769,
+                toward_rad: 6.04624461550506,
+            }],
+        },
+        outer: Section::Ellipse {
+            a: 11.480216956257358,
+            b: 7.153138230828261,
+        },
+        bore: None,
+        n_around: 30,
+        ring_spacing: 1.0,
+    };
+    let dir = tmpdir("stubby");
+    let stl = dir.join("stubby.stl");
+    let mut bytes = Vec::new();
+    pipeslice::stl::write_binary_stl(&mut bytes, "stubby", &spec.triangles()).unwrap();
+    std::fs::write(&stl, bytes).unwrap();
+    let out = dir.join("s.gcode");
+    let (code, _, err) = run(&[stl.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 1, "{err}");
+    let first = err.lines().next().unwrap_or("");
+    assert!(first.contains("too stubby"), "{first}");
+    assert!(!out.exists());
+}

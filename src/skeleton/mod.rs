@@ -89,6 +89,20 @@ pub enum SkeletonError {
         /// Length between the end faces, mm.
         length: f64,
     },
+    /// The pipe is so short for its width that the skeleton found no axis.
+    #[error(
+        "the pipe is only {length:.3} mm long between its end faces for a section {w:.3} mm \
+         across: too stubby for the skeleton to find its axis (mean curvature flow shrinks it to \
+         a blob first); axial slicing needs a pipe at least about as long as its section is \
+         wide (slice this part with a planar slicer)",
+        w = 2.0 * half_width
+    )]
+    Stubby {
+        /// Distance between the end-face centres, mm.
+        length: f64,
+        /// Largest distance of an end face's outline from its centre, mm.
+        half_width: f64,
+    },
     /// An end face has no outer boundary.
     #[error(
         "the {which} end face has no outer boundary loop: the mesh preparation must find two \
@@ -258,6 +272,18 @@ pub fn extract(
     let raw = match graph::main_path(&g, &cb, &ct, 2.5 * radius, 1.5 * radius) {
         graph::PathOutcome::Path(p) => p,
         graph::PathOutcome::Disconnected => {
+            // in a pipe hardly longer than it is wide the flow shrinks the tube to a blob
+            // before it becomes a line: say that, not "separate shells"
+            let half_width = [&part.bottom, &part.top]
+                .iter()
+                .flat_map(|f| f.outer.iter().map(|p| (p - f.centre).norm()))
+                .fold(radius, f64::max);
+            if chord < 2.0 * half_width {
+                return Err(SkeletonError::Stubby {
+                    length: chord,
+                    half_width,
+                });
+            }
             return Err(SkeletonError::NoMainPath {
                 bx: cb.x,
                 by: cb.y,
@@ -265,7 +291,7 @@ pub fn extract(
                 tx: ct.x,
                 ty: ct.y,
                 tz: ct.z,
-            })
+            });
         }
         graph::PathOutcome::Branch { at, length } => {
             return Err(SkeletonError::Branch {
