@@ -722,6 +722,10 @@ const PANELS: usize = 8;
 /// Harmonics are added until every vertex is fitted within this, mm.
 pub const CONTOUR_FIT_TOL: f64 = 1e-4;
 
+/// A contour fitted no closer than this to its vertices is refused, mm (a twentieth of a
+/// 0.2 mm layer).
+pub const CONTOUR_FIT_LIMIT: f64 = 0.01;
+
 impl ClosedCurve {
     /// r(t), r′(t), r″(t).
     fn radius_derivs(&self, t: f64) -> (f64, f64, f64) {
@@ -887,6 +891,25 @@ impl ClosedCurve {
             .map(|p| (self.radius(p.y.atan2(p.x)) - p.coords.norm()).abs())
             .fold(0.0, f64::max)
     }
+
+    /// Whether the curve wanders off the closed polygon `points` between its vertices: at a
+    /// quarter, half or three quarters along an edge, by more than it misses the edge's ends
+    /// plus a quarter of the edge's length. The true curve bulges from a chord by its sagitta,
+    /// an eighth of the chord times the facet's turn (a 60° facet: 0.13 of it); a
+    /// least-squares series through unevenly spaced polar angles can swing by the pipe's size
+    /// between two vertices.
+    pub fn oscillates(&self, points: &[Point2<f64>]) -> bool {
+        let n = points.len();
+        let miss = |p: &Point2<f64>| (self.radius(p.y.atan2(p.x)) - p.coords.norm()).abs();
+        (0..n).any(|i| {
+            let (p, q) = (points[i], points[(i + 1) % n]);
+            let bound = 0.25 * (q - p).norm() + miss(&p).max(miss(&q)) + CONTOUR_FIT_TOL;
+            [0.25, 0.5, 0.75].iter().any(|&s| {
+                let m = p + (q - p) * s;
+                (self.radius(m.y.atan2(m.x)) - m.coords.norm()).abs() > bound
+            })
+        })
+    }
 }
 
 /// Least-squares Fourier series with `k` harmonics through (θ_i, r_i).
@@ -921,7 +944,9 @@ fn fourier_fit(theta: &[f64], r: &[f64], k: usize) -> Option<ClosedCurve> {
 /// vertices, which lie on the true curve): r(t) as a Fourier series by least squares, the
 /// harmonic count raised (one at a time to 16, then by 25 %) until every vertex is within
 /// [`CONTOUR_FIT_TOL`] radially, at most n/3 and [`MAX_HARMONICS`] harmonics (the best fit
-/// found is returned if the tolerance is not reached). Errors if fewer than 3 points, non-finite points, or a loop that is not
+/// found is returned if the tolerance is not reached). A fit that swings away from the loop
+/// between its vertices ([`ClosedCurve::oscillates`]: unevenly spaced polar angles, as on a
+/// flat ellipse) is never taken. Errors if fewer than 3 points, non-finite points, or a loop that is not
 /// star-shaped about the origin (polar angle not strictly monotone, or not one full turn).
 pub fn fit_contour(points: &[Point2<f64>]) -> Result<ClosedCurve, CurveError> {
     if let Some(index) = points
@@ -985,7 +1010,7 @@ pub fn fit_contour(points: &[Point2<f64>]) -> Result<ClosedCurve, CurveError> {
     let mut best: Option<(f64, ClosedCurve)> = None;
     let mut k = 0;
     loop {
-        if let Some(c) = fourier_fit(&theta, &r, k) {
+        if let Some(c) = fourier_fit(&theta, &r, k).filter(|c| !c.oscillates(&pts)) {
             let res = c.max_residual(&pts);
             let better = best.as_ref().is_none_or(|(b, _)| res < *b);
             if better {
@@ -1000,8 +1025,22 @@ pub fn fit_contour(points: &[Point2<f64>]) -> Result<ClosedCurve, CurveError> {
         }
         k = if k < 16 { k + 1 } else { (k + k / 4).min(kmax) };
     }
-    best.map(|(_, c)| c)
-        .ok_or_else(|| CurveError::Fit("the contour fit failed: the points are degenerate".into()))
+    let (res, c) = best.ok_or_else(|| {
+        CurveError::Fit(
+            "the contour fit failed: every Fourier series swings off the loop between its \
+             vertices; the section is too flat or too unevenly tessellated for a polar curve \
+             r(t) (paper eq. 4): re-export it with a finer, more even tessellation"
+                .into(),
+        )
+    })?;
+    if res > CONTOUR_FIT_LIMIT {
+        return Err(CurveError::Fit(format!(
+            "the contour can be fitted as a polar curve r(t) (paper eq. 4) only within {res:.3} \
+             mm of its vertices (at most {CONTOUR_FIT_LIMIT} mm is accepted): the section is too \
+             flat or too unevenly tessellated; re-export it with a finer, more even tessellation"
+        )));
+    }
+    Ok(c)
 }
 
 #[cfg(test)]
@@ -1283,6 +1322,34 @@ mod tests {
             assert!((ell.signed_distance(c.offset_point(t, 2.0)) + 2.0).abs() < 2e-4);
         }
         assert!((c.offset_length(2.0) - (ell.perimeter() - TAU * 2.0)).abs() < 1e-3);
+    }
+
+    #[test]
+    fn flat_unevenly_sampled_contour_is_refused_not_swung() {
+        // a 2.744 × 0.5 mm ellipse, 49 vertices equally spaced in its parameter (so very
+        // unevenly in polar angle): least squares through the vertices swung to 139 mm between
+        // them; now every such fit is rejected and the remaining ones miss the vertices by far
+        // more than the limit, so the fit is refused
+        let pts: Vec<Point2<f64>> = (0..49)
+            .map(|i| {
+                let t = TAU * i as f64 / 49.0;
+                Point2::new(2.744 * t.cos(), 0.5 * t.sin())
+            })
+            .collect();
+        match fit_contour(&pts) {
+            Err(CurveError::Fit(msg)) => assert!(msg.contains("too flat"), "{msg}"),
+            other => panic!("{other:?}"),
+        }
+        // a milder ellipse, evenly enough sampled, still fits within the tolerance
+        let pts: Vec<Point2<f64>> = (0..64)
+            .map(|i| {
+                let t = TAU * i as f64 / 64.0;
+                Point2::new(5.0 * t.cos(), 3.5 * t.sin())
+            })
+            .collect();
+        let c = fit_contour(&pts).unwrap();
+        assert!(c.max_residual(&pts) <= CONTOUR_FIT_TOL);
+        assert!(!c.oscillates(&pts));
     }
 
     #[test]
