@@ -1,7 +1,7 @@
 //! Issue 4: every input ends in G-code or in one clear error. Random exact pipes (lines, arcs
 //! and helices of random size and direction, circular or elliptic sections, hollow or solid)
 //! through the binary: exit 0 with a complete file, or exit 1 with one `error:` line and no
-//! file; never a panic (exit 101) or anything else. The outcomes of one run are printed
+//! file; never a panic (exit 101) or anything else. The outcomes of a run are printed
 //! (`-- --nocapture`).
 
 mod common;
@@ -37,8 +37,24 @@ fn piece() -> impl Strategy<Value = Piece> {
     ]
 }
 
+/// Ten cases from a fixed seed, so CI runs the same pipes every time; set `PROPTEST_RNG_SEED`
+/// (any u64) and `PROPTEST_CASES` to explore others.
+fn config() -> ProptestConfig {
+    let mut c = ProptestConfig {
+        cases: 10,
+        ..ProptestConfig::default()
+    };
+    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+        c.rng_seed = proptest::test_runner::RngSeed::Fixed(20_261_213);
+    }
+    if std::env::var_os("PROPTEST_CASES").is_some() {
+        c.cases = ProptestConfig::default().cases;
+    }
+    c
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 10, .. ProptestConfig::default() })]
+    #![proptest_config(config())]
     #[test]
     fn random_pipes_end_in_gcode_or_one_clear_error(
         pieces in proptest::collection::vec(piece(), 1..4),
