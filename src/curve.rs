@@ -886,10 +886,12 @@ impl ClosedCurve {
 
     /// Largest |r(θ_i) − |p_i|| over `points` (radial fit residual), mm.
     pub fn max_residual(&self, points: &[Point2<f64>]) -> f64 {
-        points
-            .iter()
-            .map(|p| (self.radius(p.y.atan2(p.x)) - p.coords.norm()).abs())
-            .fold(0.0, f64::max)
+        points.iter().map(|p| self.miss(p)).fold(0.0, f64::max)
+    }
+
+    /// Radial distance of `p` from the curve, along the ray from the origin through it.
+    fn miss(&self, p: &Point2<f64>) -> f64 {
+        (self.radius(p.y.atan2(p.x)) - p.coords.norm()).abs()
     }
 
     /// Whether the curve wanders off the closed polygon `points` between its vertices: at a
@@ -900,14 +902,12 @@ impl ClosedCurve {
     /// between two vertices.
     pub fn oscillates(&self, points: &[Point2<f64>]) -> bool {
         let n = points.len();
-        let miss = |p: &Point2<f64>| (self.radius(p.y.atan2(p.x)) - p.coords.norm()).abs();
         (0..n).any(|i| {
             let (p, q) = (points[i], points[(i + 1) % n]);
-            let bound = 0.25 * (q - p).norm() + miss(&p).max(miss(&q)) + CONTOUR_FIT_TOL;
-            [0.25, 0.5, 0.75].iter().any(|&s| {
-                let m = p + (q - p) * s;
-                (self.radius(m.y.atan2(m.x)) - m.coords.norm()).abs() > bound
-            })
+            let bound = 0.25 * (q - p).norm() + self.miss(&p).max(self.miss(&q)) + CONTOUR_FIT_TOL;
+            [0.25, 0.5, 0.75]
+                .iter()
+                .any(|&s| self.miss(&(p + (q - p) * s)) > bound)
         })
     }
 }

@@ -425,10 +425,9 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
     // the support tube is printed in planar layers: the skeleton must keep rising from the base.
     // With the other end as base, "up" is minus the tangent at the top and the curve runs
     // backwards, so the angles there are those between each tangent and the top's tangent.
-    let angle_deg = |c: f64| c.clamp(-1.0, 1.0).acos().to_degrees();
     let (worst, worst_s) = stations
         .iter()
-        .map(|st| (angle_deg(st.tangent.z), st.s))
+        .map(|st| (st.theta_rad.to_degrees(), st.s))
         .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a });
     if worst > 90.0 {
         let t_top = stations
@@ -436,7 +435,7 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
             .map_or(Vector3::z(), |st| st.tangent.into_inner());
         let other_end_deg = stations
             .iter()
-            .map(|st| angle_deg(st.tangent.dot(&t_top)))
+            .map(|st| st.tangent.dot(&t_top).clamp(-1.0, 1.0).acos().to_degrees())
             .fold(0.0, f64::max);
         return Err(SlicingError::TurnsDown {
             angle_deg: worst,
