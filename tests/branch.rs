@@ -6,18 +6,17 @@ mod common;
 use common::*;
 
 fn write_tee(dir: &std::path::Path, name: &str, r_in: f64, cone: bool) -> std::path::PathBuf {
-    let soup = pipeslice::fixtures::tee_triangles(8.0, r_in, 30.0, 48, cone);
-    let mut bytes = Vec::new();
-    pipeslice::stl::write_binary_stl(&mut bytes, "tee", &soup).unwrap();
-    let p = dir.join(name);
-    std::fs::write(&p, bytes).unwrap();
-    p
+    write_stl(
+        dir,
+        name,
+        &pipeslice::fixtures::tee_triangles(8.0, r_in, 30.0, 48, cone),
+    )
 }
 
 #[test]
 fn tees_are_refused_as_branches() {
     let dir = tmpdir("branch");
-    for (name, r_in) in [("tee_hollow.stl", 6.0), ("tee_solid.stl", 0.0)] {
+    for (name, r_in) in [("tee_hollow", 6.0), ("tee_solid", 0.0)] {
         let stl = write_tee(&dir, name, r_in, false);
         let out = dir.join(format!("{name}.gcode"));
         let (code, _, err) = run(&[stl.to_str().unwrap(), "-o", out.to_str().unwrap()]);
@@ -46,7 +45,7 @@ fn tee_with_a_closed_branch_is_refused() {
     // through; the skeleton's side arm stops the job (MCF shortens the 38 mm arm and folds
     // part of it into the main path, but it still reaches 18.6 mm off the path)
     let dir = tmpdir("branch-cone");
-    let stl = write_tee(&dir, "tee_cone.stl", 0.0, true);
+    let stl = write_tee(&dir, "tee_cone", 0.0, true);
     let out = dir.join("tee_cone.gcode");
     let (code, _, err) = run(&[stl.to_str().unwrap(), "-o", out.to_str().unwrap()]);
     assert_eq!(code, 1, "{err}");

@@ -365,11 +365,7 @@ fn write_pipe(
         n_around: 48,
         ring_spacing: 1.0,
     };
-    let mut bytes = Vec::new();
-    pipeslice::stl::write_binary_stl(&mut bytes, name, &spec.triangles()).unwrap();
-    let p = dir.join(format!("{name}.stl"));
-    std::fs::write(&p, bytes).unwrap();
-    p
+    write_stl(dir, name, &spec.triangles())
 }
 
 #[test]
@@ -494,10 +490,7 @@ fn a_stubby_pipe_is_refused_as_too_short_for_its_width() {
         ring_spacing: 1.0,
     };
     let dir = tmpdir("stubby");
-    let stl = dir.join("stubby.stl");
-    let mut bytes = Vec::new();
-    pipeslice::stl::write_binary_stl(&mut bytes, "stubby", &spec.triangles()).unwrap();
-    std::fs::write(&stl, bytes).unwrap();
+    let stl = write_stl(&dir, "stubby", &spec.triangles());
     let out = dir.join("s.gcode");
     let (code, _, err) = run(&[stl.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
     assert_eq!(code, 1, "{err}");

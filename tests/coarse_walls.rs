@@ -73,14 +73,6 @@ fn openscad_tube(
     out
 }
 
-fn write(dir: &std::path::Path, name: &str, soup: &[[Point3<f64>; 3]]) -> std::path::PathBuf {
-    let mut bytes = Vec::new();
-    pipeslice::stl::write_binary_stl(&mut bytes, name, soup).unwrap();
-    let p = dir.join(format!("{name}.stl"));
-    std::fs::write(&p, bytes).unwrap();
-    p
-}
-
 #[test]
 fn openscad_pipes_with_polygon_bores_slice() {
     assert_eq!(
@@ -109,7 +101,7 @@ fn openscad_pipes_with_polygon_bores_slice() {
         ),
         ("scad_bent_bore4", openscad_tube(&bent, 8.0, 2.0, 36)),
     ] {
-        let stl = write(&dir, name, &soup);
+        let stl = write_stl(&dir, name, &soup);
         let part = pipeslice::mesh::prepare(
             &pipeslice::stl::read_stl(&std::fs::read(&stl).unwrap()[..])
                 .unwrap()

@@ -77,12 +77,9 @@ proptest! {
             ring_spacing: 1.0,
         };
         let dir = tmpdir("random");
-        let stl = dir.join("p.stl");
         let out = dir.join("p.gcode");
         let _ = std::fs::remove_file(&out);
-        let mut bytes = Vec::new();
-        pipeslice::stl::write_binary_stl(&mut bytes, "random", &spec.triangles()).unwrap();
-        std::fs::write(&stl, bytes).unwrap();
+        let stl = write_stl(&dir, "p", &spec.triangles());
         let (code, _, err) = run(&[stl.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
         eprintln!("exit {code}: {}", err.lines().next().unwrap_or("").chars().take(150).collect::<String>());
         match code {

@@ -16,6 +16,15 @@ pub fn corpus() -> PathBuf {
     root().join("..").join("shared").join("corpus")
 }
 
+/// Writes a triangle soup as `dir/<name>.stl` (binary) and returns the path.
+pub fn write_stl(dir: &Path, name: &str, soup: &[[nalgebra::Point3<f64>; 3]]) -> PathBuf {
+    let mut bytes = Vec::new();
+    pipeslice::stl::write_binary_stl(&mut bytes, name, soup).unwrap();
+    let p = dir.join(format!("{name}.stl"));
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
 pub fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("pipeslice-test-{}-{}", name, std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
