@@ -1,4 +1,4 @@
-//! Every file of ../shared/corpus through the binary: each ends in G-code or in one clear error
+//! Every corpus file (vendored in tests/data/corpus, plus those of `PIPESLICE_CORPUS` when given) through the binary: each ends in G-code or in one clear error
 //! (exit 1, the reason on the first line), never a panic, a hang or a partial output file.
 
 mod common;
@@ -56,32 +56,34 @@ const EXPECTED: &[(&str, &str)] = &[
 
 #[test]
 fn every_corpus_file_has_its_expected_outcome() {
-    let dir = corpus();
-    // every file in the corpus is listed
-    let mut on_disk: Vec<String> = ["real", "bad"]
-        .iter()
-        .flat_map(|sub| {
-            std::fs::read_dir(dir.join(sub))
-                .unwrap()
-                .filter_map(|e| e.ok())
-                .map(move |e| format!("{sub}/{}", e.file_name().to_string_lossy()))
-        })
-        .filter(|n| n.ends_with(".stl"))
-        .collect();
-    on_disk.sort();
-    let mut listed: Vec<String> = EXPECTED.iter().map(|(f, _)| f.to_string()).collect();
-    listed.sort();
-    assert_eq!(on_disk, listed, "the corpus and the expectations differ");
+    let listed: Vec<String> = {
+        let mut v: Vec<String> = EXPECTED.iter().map(|(f, _)| f.to_string()).collect();
+        v.sort();
+        v
+    };
+    // every vendored file is listed, and with the whole corpus, every file of it
+    for f in corpus_listing(&vendored_corpus()) {
+        assert!(listed.contains(&f), "vendored {f} has no expectation");
+    }
+    if let Some(dir) = external_corpus() {
+        assert_eq!(
+            corpus_listing(&dir),
+            listed,
+            "the corpus and the expectations differ"
+        );
+    }
     let out_dir = tmpdir("corpus");
+    let mut skipped = Vec::new();
+    let mut ran = 0;
     for (file, expect) in EXPECTED {
+        let Some(path) = corpus_file(file) else {
+            skipped.push(*file);
+            continue;
+        };
+        ran += 1;
         let out = out_dir.join("out.gcode");
         let t0 = Instant::now();
-        let (code, _, err) = run(&[
-            dir.join(file).to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "-q",
-        ]);
+        let (code, _, err) = run(&[path.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
         let secs = t0.elapsed().as_secs_f64();
         assert_eq!(code, 1, "{file}: exit {code}: {err}");
         let first = err.lines().next().unwrap_or("");
@@ -93,4 +95,7 @@ fn every_corpus_file_has_its_expected_outcome() {
         assert!(!out.exists(), "{file}: a partial output file was left");
         assert!(secs < 10.0, "{file}: {secs:.1} s");
     }
+    // the vendored files alone: 17 of the 26
+    assert!(ran >= 17, "only {ran} corpus files ran");
+    say_skipped("every_corpus_file_has_its_expected_outcome", &skipped);
 }

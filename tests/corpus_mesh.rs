@@ -1,10 +1,23 @@
-//! Every file of the shared corpus (`../shared/corpus`, see its SOURCES.md) through
+//! Every corpus file (vendored in `tests/data/corpus`, see its SOURCES.md; the others from
+//! `PIPESLICE_CORPUS` when given, else skipped with a note) through
 //! `read_stl`, `repair` and `prepare`, each with its expected outcome written out.
 
 use pipeslice::mesh::{prepare, repair, MeshError, Part, PrepareOptions};
 use pipeslice::stl::{read_stl, StlData, StlError, StlFormat};
 
-const CORPUS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/corpus/");
+mod common;
+
+/// True (and a note on stderr) when a file the test needs is not vendored and no
+/// `PIPESLICE_CORPUS` is given: the test then skips.
+fn skip(test: &str, files: &[&str]) -> bool {
+    let missing: Vec<&str> = files
+        .iter()
+        .copied()
+        .filter(|f| common::corpus_file(f).is_none())
+        .collect();
+    common::say_skipped(test, &missing);
+    !missing.is_empty()
+}
 
 #[derive(Debug)]
 enum Outcome {
@@ -15,8 +28,9 @@ enum Outcome {
 
 fn run(rel: &str) -> Outcome {
     let t0 = std::time::Instant::now();
-    let path = format!("{CORPUS}{rel}");
-    let f = std::fs::File::open(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let path = common::corpus_file(rel)
+        .unwrap_or_else(|| panic!("{rel}: not vendored; the test should have skipped it"));
+    let f = std::fs::File::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let out = match read_stl(std::io::BufReader::new(f)) {
         Err(e) => Outcome::Read(e),
         Ok(d) => match prepare(&d.triangles, &PrepareOptions::default()) {
@@ -67,6 +81,9 @@ const BOX: &str = "each borders another planar region";
 
 #[test]
 fn real_gliax_eartube() {
+    if skip("real_gliax_eartube", &["real/gliax_eartube.stl"]) {
+        return;
+    }
     // A flat-printing model: a tube of stadium section (flat strips top and bottom, z = ±3.33
     // outside, ±1.90 in the bore), so its wall has sharp edges along its length. The end near
     // (168, 63, 0) is a planar annulus (normal (-0.34, 0.94, 0), 24.6 mm², an 8-edge bore) but
@@ -88,6 +105,9 @@ fn real_gliax_eartube() {
 
 #[test]
 fn real_gliax_y_piece() {
+    if skip("real_gliax_y_piece", &["real/gliax_y_piece.stl"]) {
+        return;
+    }
     // A Y branch whose ends carry printing tabs: one clean planar end, not a pipe.
     let (d, e) = mesh_err("real/gliax_y_piece.stl", StlFormat::Ascii, 0);
     assert_eq!(d.triangles.len(), 5198);
@@ -98,6 +118,12 @@ fn real_gliax_y_piece() {
 
 #[test]
 fn real_nozzles_never_merged() {
+    if skip(
+        "real_nozzles_never_merged",
+        &["real/nozzle_tube.stl", "real/nozzle_elbow.stl"],
+    ) {
+        return;
+    }
     for (rel, n) in [
         ("real/nozzle_tube.stl", 6848),
         ("real/nozzle_elbow.stl", 6468),
@@ -122,6 +148,17 @@ fn real_torus_binary_with_solid_header() {
 
 #[test]
 fn bad_admesh_blocks() {
+    if skip(
+        "bad_admesh_blocks",
+        &[
+            "bad/admesh_block_fill-holes-bad.stl",
+            "bad/admesh_block_nearby-good.stl",
+            "bad/admesh_block_normal-directions-bad.stl",
+            "bad/admesh_block_remove-unconnected-bad.stl",
+        ],
+    ) {
+        return;
+    }
     let (d, e) = mesh_err("bad/admesh_block_fill-holes-bad.stl", StlFormat::Ascii, 0);
     let w = repairs(&d);
     assert_eq!(w.len(), 1);
@@ -164,6 +201,12 @@ fn bad_admesh_blocks() {
 
 #[test]
 fn bad_admesh_conveyor() {
+    if skip(
+        "bad_admesh_conveyor",
+        &["bad/admesh_conveyor_nearby-bad.stl"],
+    ) {
+        return;
+    }
     // a 305 mm, 4-edge hole, neither flat (its fan is 1.5× its projected area) nor a crack:
     // refused with its place, not closed blindly
     let (d, e) = mesh_err("bad/admesh_conveyor_nearby-bad.stl", StlFormat::Ascii, 0);
@@ -285,22 +328,20 @@ fn bad_trimesh_files() {
     );
 }
 
-/// Every file in the corpus is covered by a test above.
+/// Every file in the corpus is covered by a test above; the vendored files are the 17 MIT/BSD
+/// ones.
 #[test]
 fn every_corpus_file_is_listed() {
     let src = include_str!("corpus_mesh.rs");
-    let mut n = 0;
-    for dir in ["real", "bad"] {
-        for e in std::fs::read_dir(format!("{CORPUS}{dir}")).unwrap() {
-            let name = e.unwrap().file_name().into_string().unwrap();
-            if name.ends_with(".stl") {
-                assert!(
-                    src.contains(&format!("\"{dir}/{name}\"")),
-                    "{dir}/{name} has no test"
-                );
-                n += 1;
-            }
+    let check = |dir: &std::path::Path| {
+        let files = common::corpus_listing(dir);
+        for f in &files {
+            assert!(src.contains(&format!("\"{f}\"")), "{f} has no test");
         }
+        files.len()
+    };
+    assert_eq!(check(&common::vendored_corpus()), 17);
+    if let Some(dir) = common::external_corpus() {
+        assert_eq!(check(&dir), 26);
     }
-    assert_eq!(n, 26);
 }

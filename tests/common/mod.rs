@@ -12,8 +12,71 @@ pub fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-pub fn corpus() -> PathBuf {
-    root().join("..").join("shared").join("corpus")
+/// The corpus files vendored in the repository (MIT and BSD licences, notices beside them).
+pub fn vendored_corpus() -> PathBuf {
+    root().join("tests").join("data").join("corpus")
+}
+
+/// The whole corpus (with the files under licences the repository does not vendor), when the
+/// environment variable `PIPESLICE_CORPUS` names it; `.ci/run` sets it to `../shared/corpus`.
+pub fn external_corpus() -> Option<PathBuf> {
+    let dir = PathBuf::from(std::env::var_os("PIPESLICE_CORPUS")?);
+    assert!(
+        dir.join("real").is_dir() && dir.join("bad").is_dir(),
+        "PIPESLICE_CORPUS={} has no real/ and bad/ folders",
+        dir.display()
+    );
+    Some(dir)
+}
+
+/// Where the corpus file `rel` (e.g. `bad/npstl_bwb.stl`) is: vendored, or in the external
+/// corpus; `None` when it is only in an external corpus that was not given (the caller skips it
+/// and says so).
+pub fn corpus_file(rel: &str) -> Option<PathBuf> {
+    let v = vendored_corpus().join(rel);
+    if v.is_file() {
+        return Some(v);
+    }
+    let p = external_corpus()?.join(rel);
+    assert!(
+        p.is_file(),
+        "{} is missing from PIPESLICE_CORPUS",
+        p.display()
+    );
+    Some(p)
+}
+
+/// Says on stderr that a test skipped corpus files for want of `PIPESLICE_CORPUS`.
+pub fn say_skipped(test: &str, files: &[&str]) {
+    if !files.is_empty() {
+        // written to the stderr handle itself, not through eprintln!, which the test harness
+        // captures and shows only for failing tests: a skip must be seen
+        use std::io::Write;
+        let _ = writeln!(
+            std::io::stderr(),
+            "{test}: skipped {} corpus file(s) not vendored in the repository (set PIPESLICE_CORPUS \
+             to a folder with them, e.g. ../shared/corpus): {}",
+            files.len(),
+            files.join(", ")
+        );
+    }
+}
+
+/// The `.stl` files of a corpus folder, as `real/…` and `bad/…`, sorted.
+pub fn corpus_listing(dir: &Path) -> Vec<String> {
+    let mut v: Vec<String> = ["real", "bad"]
+        .iter()
+        .flat_map(|sub| {
+            std::fs::read_dir(dir.join(sub))
+                .into_iter()
+                .flatten()
+                .filter_map(|e| e.ok())
+                .map(move |e| format!("{sub}/{}", e.file_name().to_string_lossy()))
+        })
+        .filter(|n| n.ends_with(".stl"))
+        .collect();
+    v.sort();
+    v
 }
 
 /// Writes a triangle soup as `dir/<name>.stl` (binary) and returns the path.
