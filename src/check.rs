@@ -6,8 +6,8 @@
 //!   warnings);
 //! - **limit**: a move whose end lies outside `[limits]` (X Y Z of the tip, A, and C when
 //!   bounded); moves are linear in X Y Z A C, so the ends are the extremes;
-//! - **extrude_while_turning**: filament fed while A or C turns (every path of this method
-//!   prints at a fixed A and C);
+//! - extrusion while A or C turn is *not* a finding: axial paths turn A and C with the surface
+//!   normal, and every move is replayed as Marlin interpolates it (X Y Z A C linearly together);
 //! - **mode_slip**: filament deltas no sane move has — more than 5× the bead volume of the move
 //!   plus 2 mm, more than 50 mm in one move, or a retraction during motion longer than
 //!   max(2 × `retraction.length`, 2 mm) — the signature of absolute E values read under `M83`
@@ -26,7 +26,10 @@
 //! (sampled every `process.path_width`), stored in the PART frame (inverse kinematics at the
 //! move's A/C) and moved back through the forward kinematics at the current A/C — each sample
 //! is the top of its bead. A sample hits the head when it lies inside a head solid grown by half a
-//! bead width *and* more than one layer height (the larger of `process.layer_height` and
+//! bead width (the nozzle cone by half the width of the bead's flat top, (w − h)/2: the bead is
+//! the rectangle with semicircular sides of the E rule, so only its flat top stands at the sample's
+//! height, and a leaning nozzle sees the beads of the surface it prints on rise beside it) *and*
+//! more than one layer height (the larger of `process.layer_height` and
 //! `process.support_layer_height`) above the tip plane: the bead under the nozzle and the beads
 //! beside it touch the nozzle by design and lie at or below the tip plane. Samples of the path
 //! being printed within its last `nozzle_diameter/2 + path_width` mm are ignored. The table is the
@@ -63,8 +66,6 @@ pub enum FindingKind {
     Parse,
     /// A position outside `[limits]` (violation).
     Limit,
-    /// Filament fed while A or C turns (violation).
-    ExtrudeWhileTurning,
     /// Implausible filament deltas: an E-mode slip (violation).
     ModeSlip,
     /// The head hits deposited material (violation).
@@ -87,7 +88,6 @@ impl FindingKind {
         match self {
             FindingKind::Parse => "parse",
             FindingKind::Limit => "limit",
-            FindingKind::ExtrudeWhileTurning => "extrude_while_turning",
             FindingKind::ModeSlip => "mode_slip",
             FindingKind::Collision => "collision",
             FindingKind::TableCollision => "table_collision",
@@ -604,14 +604,6 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
                 format!("{}{hint}", out.join(", "))
             });
         }
-        if m.kind == ReplayKind::Extrude && m.turns() {
-            f.push(m.line, FindingKind::ExtrudeWhileTurning, || {
-                format!(
-                    "extrudes {:.4} mm while A {:.3}→{:.3} C {:.3}→{:.3} turns: each path must print at a fixed A and C; rotate with E0 between paths",
-                    m.e, m.from.a, m.to.a, m.from.c, m.to.c
-                )
-            });
-        }
         // mode slips
         let mode = if m.relative_e {
             "relative (M83/G91)"
@@ -847,6 +839,8 @@ struct HeadGeom {
     head: crate::profile::Head,
     /// Growth of every solid (half a bead width), mm.
     grow: f64,
+    /// Growth of the nozzle cone: half the width of the bead's flat top, (w − h)/2, mm.
+    grow_cone: f64,
     /// Material must be more than this above the tip plane, mm.
     above: f64,
 }
@@ -856,6 +850,10 @@ impl HeadGeom {
         HeadGeom {
             head: p.head.clone(),
             grow: 0.5 * p.process.path_width,
+            grow_cone: 0.5
+                * (p.process.path_width
+                    - p.process.layer_height.min(p.process.support_layer_height))
+                .max(0.0),
             above: p.process.layer_height.max(p.process.support_layer_height),
         }
     }
@@ -905,7 +903,7 @@ impl HeadGeom {
         }
         match s {
             Solid::Cone => {
-                let r = self.head.cone_radius_at(q.z) + self.grow;
+                let r = self.head.cone_radius_at(q.z) + self.grow_cone;
                 q.x * q.x + q.y * q.y <= r * r
             }
             _ => true,

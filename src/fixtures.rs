@@ -993,6 +993,86 @@ pub fn paper_fixtures() -> Vec<PipeSpec> {
     ]
 }
 
+/// The paper's bent cases with real bends (Fig. 14 and 16), and elbows, for the simultaneous A/C
+/// planner: outer circle radius 8 and bore radius 6 unless said.
+///
+/// - `bend60`: a plane arc of 60° on R 60 (Ø16/Ø12);
+/// - `ellipse45`: the 10 × 7 mm ellipse (bore 8 × 5) on a 45° arc of R 80;
+/// - `s_bend30`: 10 mm line, ±30° arcs of R 60, 10 mm line;
+/// - `helix`: 5 mm line and one turn of a helix of radius 10 and pitch 150;
+/// - `multi_segment`: a plane curve of lines and arcs of 20°, 20° and 15° (R 50, 50, 70), bending
+///   both ways;
+/// - `elbow45`, `elbow90`: OD 20, ID 16 on a bend radius of 2.5 × OD (50 mm).
+pub fn bent_fixtures() -> Vec<PipeSpec> {
+    let o = circle(8.0);
+    let b = circle(6.0);
+    let arc = |radius: f64, deg: f64, toward_rad: f64| Piece::Arc {
+        radius,
+        angle_rad: deg.to_radians(),
+        toward_rad,
+    };
+    let line = |length: f64| Piece::Line { length };
+    vec![
+        paper_spec("bend60", vec![arc(60.0, 60.0, 0.0)], o, b),
+        paper_spec(
+            "ellipse45",
+            vec![arc(80.0, 45.0, 0.0)],
+            Section::Ellipse { a: 10.0, b: 7.0 },
+            Section::Ellipse { a: 8.0, b: 5.0 },
+        ),
+        paper_spec(
+            "s_bend30",
+            vec![
+                line(10.0),
+                arc(60.0, 30.0, 0.0),
+                arc(60.0, 30.0, PI),
+                line(10.0),
+            ],
+            o,
+            b,
+        ),
+        paper_spec(
+            "helix",
+            vec![
+                line(5.0),
+                Piece::Helix {
+                    radius: 10.0,
+                    pitch: 150.0,
+                    angle_rad: TAU,
+                    toward_rad: 0.0,
+                },
+            ],
+            o,
+            b,
+        ),
+        paper_spec(
+            "multi_segment",
+            vec![
+                line(8.0),
+                arc(50.0, 20.0, 0.0),
+                line(8.0),
+                arc(50.0, 20.0, PI),
+                arc(70.0, 15.0, 0.0),
+                line(8.0),
+            ],
+            o,
+            b,
+        ),
+        paper_spec(
+            "elbow45",
+            vec![arc(50.0, 45.0, 0.0)],
+            circle(10.0),
+            circle(8.0),
+        ),
+        paper_spec(
+            "elbow90",
+            vec![arc(50.0, 90.0, 0.0)],
+            circle(10.0),
+            circle(8.0),
+        ),
+    ]
+}
+
 /// The 16 skeletonizer test tubes: outer radius 10, solid or hollow (bore radius 8); straight,
 /// 90° bend, S-bend and helix; each at about 5k and 50k triangles. Names like
 /// `straight_solid_5k`.

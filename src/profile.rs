@@ -250,6 +250,33 @@ impl Head {
         (z0, z0 + self.carriage[2])
     }
 
+    /// Half-angle of the nozzle cone's side from the nozzle axis, degrees.
+    pub fn cone_half_angle_deg(&self) -> f64 {
+        let dr = 0.5 * (self.nozzle_diameter - self.nozzle_tip_diameter);
+        if self.nozzle_length > 0.0 {
+            dr.max(0.0).atan2(self.nozzle_length).to_degrees()
+        } else {
+            90.0
+        }
+    }
+
+    /// The largest lean of the nozzle off the surface normal that a layer of `layer_height`
+    /// tolerates, degrees: where the edge of the tilted flat drops by (flat/2)·sin τ = 3/4 of a
+    /// layer height (the planner lifts the tip by that drop, so the flat's centre then stands up
+    /// to 3/4 of a layer above the bead it lays: beyond that the bead is laid rather than
+    /// pressed), or where the cone's side comes within 5° of the layer surface (90° − its
+    /// half-angle − 5°), whichever is smaller. 22° for a 0.8 mm flat and 0.2 mm layers.
+    pub fn lean_budget_deg(&self, layer_height: f64) -> f64 {
+        let r = 0.5 * self.nozzle_tip_diameter;
+        let drop = 0.75 * layer_height;
+        let flat = if r > drop {
+            (drop / r).asin().to_degrees()
+        } else {
+            90.0
+        };
+        flat.min(85.0 - self.cone_half_angle_deg()).max(0.0)
+    }
+
     /// Largest horizontal distance of any head part from the nozzle axis, mm.
     pub fn reach(&self) -> f64 {
         (0.5 * self.carriage[0].hypot(self.carriage[1]))

@@ -5,7 +5,9 @@
 //! M83 (or M82 with G92 E0), G28, the profile's start code, the moves, the end code.
 //!
 //! - Linear moves print only the axes that changed (at the printed precision): `G0` for travel,
-//!   `G1` with E for extrusion. Pure rotary moves are `G0 A… C…` with F in degrees/min (Marlin's
+//!   `G1` with E for extrusion; an axial path's moves carry A and C too where they turn (the
+//!   nozzle follows the surface normal), with F the X/Y/Z feed that makes the tip cross the part
+//!   at `speed.axial` (see [`crate::kinematics::program`]). Pure rotary moves are `G0 A… C…` with F in degrees/min (Marlin's
 //!   rule when only rotary axes move). F is printed whenever it changes (Marlin's F is modal and
 //!   shared by G0 and G1).
 //! - Fixed decimals: X Y Z A C 3, E 5, F 0. Never NaN, never `-0.000`: a non-finite number is an
@@ -167,8 +169,10 @@ fn axis_strings(a: &Axes) -> io::Result<[String; 5]> {
     ])
 }
 
+/// The linear axes that changed, then A and C when they turn with them (simultaneous 5-axis
+/// moves of the axial paths: Marlin interpolates X Y Z A C together and F is the X/Y/Z feed).
 fn push_linear(line: &mut String, vals: &[String; 5], last: &[Option<String>; 5]) {
-    for (k, name) in [(0usize, 'X'), (1, 'Y'), (2, 'Z')] {
+    for (k, name) in [(0usize, 'X'), (1, 'Y'), (2, 'Z'), (3, 'A'), (4, 'C')] {
         if last[k].as_deref() != Some(vals[k].as_str()) {
             line.push(' ');
             line.push(name);

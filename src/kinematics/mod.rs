@@ -16,6 +16,7 @@
 //! `pivot + R_a·(0,0,table_offset)` plays the role of the paper's point H (eq. 15).
 //! This is LinuxCNC's `xyzac-trt` model without its y offset.
 
+pub mod orient;
 pub mod program;
 pub use program::{build_program, ProgramError, ProgramStats};
 

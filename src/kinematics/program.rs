@@ -11,6 +11,7 @@
 //! Every extruding move feeds E = length × bead cross-section ÷ filament cross-section, with the
 //! bead a rectangle of width w and height h with semicircular sides: (w − h)·h + π h²/4.
 
+use super::orient::{orient_path, Oriented, TiltSide};
 use super::{nearest_turn, Axes, Item, Kinematics, MachineProgram, Move, MoveKind};
 use crate::mesh::Mesh;
 use crate::profile::Profile;
@@ -50,13 +51,63 @@ pub enum ProgramError {
         /// Path.
         j: usize,
     },
-    /// The C range is too small.
-    #[error("the axial paths need C to sweep {span_deg:.1}° but limits.c allows only {allowed_deg:.1}°; widen limits.c (at least 360°) or remove it for a slip ring")]
+    /// One path's C range does not fit `limits.c` in any whole turn.
+    #[error(
+        "path {j} of axial layer {k} turns C over {lo_deg:.1}°…{hi_deg:.1}° (a sweep of {:.1}°), \
+         which fits limits.c = [{min_deg}, {max_deg}] in no whole turn (short by {:.1}°); widen \
+         limits.c or remove it for a slip ring",
+        hi_deg - lo_deg,
+        c_shortfall(*lo_deg, *hi_deg, [*min_deg, *max_deg])
+    )]
     CRange {
-        /// Needed sweep.
-        span_deg: f64,
-        /// Allowed sweep.
-        allowed_deg: f64,
+        /// Layer.
+        k: usize,
+        /// Path.
+        j: usize,
+        /// Lowest C of the path, degrees.
+        lo_deg: f64,
+        /// Highest C of the path, degrees.
+        hi_deg: f64,
+        /// limits.c lower.
+        min_deg: f64,
+        /// limits.c upper.
+        max_deg: f64,
+    },
+    /// Part of the pipe needs the nozzle to lean further off the surface normal than the head
+    /// allows, because the A range cannot turn the normal up the nozzle there.
+    #[error(
+        "part of the pipe cannot be reached: from {s_from_mm:.1} to {s_to_mm:.1} mm along the \
+         skeleton, at section angles {t_from_deg:.0}°…{t_to_deg:.0}° (the {side}), the surface \
+         normal points up to {normal_deg:.1}° from the C axis, but limits.a reaches {a_max_deg:.1}°, \
+         so the nozzle would lean {lean_deg:.1}° off the normal; this head allows {budget_deg:.1}° \
+         (where its {flat_mm:.2} mm flat's edge drops one layer height, or its cone's side nears \
+         the surface). To print it, the A range must reach {needed_deg:.1}° (limits.a; e.g. \
+         profiles/wide-trunnion.toml), or the bend must be gentler, or the pipe split where it \
+         bends"
+    )]
+    Unreachable {
+        /// Start of the region along the skeleton, mm.
+        s_from_mm: f64,
+        /// End of the region, mm.
+        s_to_mm: f64,
+        /// Section angles (polar angle of the bottom contour) of the region, degrees.
+        t_from_deg: f64,
+        /// See `t_from_deg`.
+        t_to_deg: f64,
+        /// Which side, in words.
+        side: &'static str,
+        /// Largest angle of the normal from the C axis there, degrees.
+        normal_deg: f64,
+        /// The A range, degrees.
+        a_max_deg: f64,
+        /// The lean it forces, degrees.
+        lean_deg: f64,
+        /// The lean the head allows, degrees.
+        budget_deg: f64,
+        /// The nozzle flat, mm.
+        flat_mm: f64,
+        /// The A range that would print it, degrees.
+        needed_deg: f64,
     },
 }
 
@@ -81,7 +132,135 @@ pub struct ProgramStats {
     pub axial_safe_z: f64,
     /// Clearance height for tilting (machine Z), mm.
     pub tilt_safe_z: f64,
+    /// Axial moves added by halving stretches whose interpolated tip strayed from the chord.
+    pub axial_splits: usize,
+    /// Axial path length printed slower than `speed.axial` because an axis' feed limit binds, mm.
+    pub axial_slowed_mm: f64,
+    /// Largest lean of the nozzle off the surface normal, degrees.
+    pub max_lean_deg: f64,
+    /// Largest lean beyond the least the A range forces, degrees.
+    pub max_excess_lean_deg: f64,
 }
+
+/// How far the C range `lo..hi` overshoots `lim` in the best whole turn, degrees (0 if it fits).
+fn c_shortfall(lo: f64, hi: f64, lim: [f64; 2]) -> f64 {
+    let span = hi - lo;
+    (span - (lim[1] - lim[0])).max(0.0)
+}
+
+/// The whole turns (a multiple of 360°) to add to a path whose C runs over `lo..hi` so that it
+/// lies inside `lim`, the one nearest `c_ref`; `None` when no turn fits.
+fn fit_turn(lo: f64, hi: f64, lim: [f64; 2], c_ref: f64) -> Option<f64> {
+    let tol = 1e-6;
+    let k_lo = ((lim[0] - lo - tol) / 360.0).ceil() as i64;
+    let k_hi = ((lim[1] - hi + tol) / 360.0).floor() as i64;
+    (k_lo..=k_hi).map(|k| 360.0 * k as f64).min_by(|a, b| {
+        let da = (lo + a - c_ref).abs().min((hi + a - c_ref).abs());
+        let db = (lo + b - c_ref).abs().min((hi + b - c_ref).abs());
+        da.total_cmp(&db)
+    })
+}
+
+/// Lowest and highest C of an oriented path.
+fn c_span(path: &[Oriented]) -> (f64, f64) {
+    path.iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), o| {
+            (lo.min(o.c_deg), hi.max(o.c_deg))
+        })
+}
+
+/// The whole turn nearest `c` (inside `limits.c` when given): where C goes back at the end.
+fn home_turn(c: f64, lim: Option<[f64; 2]>) -> f64 {
+    let k = (c / 360.0).round();
+    match lim {
+        None => 360.0 * k,
+        Some(l) => {
+            let candidates = [k - 1.0, k, k + 1.0].map(|k| 360.0 * k);
+            candidates
+                .into_iter()
+                .filter(|v| *v >= l[0] - 1e-6 && *v <= l[1] + 1e-6)
+                .min_by(|a, b| (a - c).abs().total_cmp(&(b - c).abs()))
+                .unwrap_or(0.0)
+        }
+    }
+}
+
+/// Refuses a pipe where the least lean the A range forces exceeds the head's lean budget,
+/// naming the region (along the skeleton, around the section) and the A range that would do.
+fn unreachable_region(
+    toolpath: &Toolpath,
+    oriented: &[Vec<Vec<Oriented>>],
+    side: TiltSide,
+    budget_deg: f64,
+) -> Result<(), ProgramError> {
+    let mut s_rng = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut ts: Vec<f64> = Vec::new();
+    let mut worst: Option<&Oriented> = None;
+    for (layer, ol) in toolpath.axial.iter().zip(oriented) {
+        for (path, op) in layer.paths.iter().zip(ol) {
+            for (i, o) in op.iter().enumerate() {
+                if o.forced_lean_deg > budget_deg + LEAN_SLACK_DEG {
+                    let s = toolpath.stations.get(i).map_or(0.0, |st| st.s);
+                    s_rng = (s_rng.0.min(s), s_rng.1.max(s));
+                    ts.push(path.t_rad.to_degrees().rem_euclid(360.0));
+                    if worst.is_none_or(|w| o.forced_lean_deg > w.forced_lean_deg) {
+                        worst = Some(o);
+                    }
+                }
+            }
+        }
+    }
+    let Some(w) = worst else {
+        return Ok(());
+    };
+    // the section angles as an arc of the circle: the complement of the widest gap
+    ts.sort_by(f64::total_cmp);
+    ts.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    let mut t_rng = (ts[0], ts[ts.len() - 1]);
+    let mut gap = 360.0 - (ts[ts.len() - 1] - ts[0]);
+    for w2 in ts.windows(2) {
+        if w2[1] - w2[0] > gap {
+            gap = w2[1] - w2[0];
+            t_rng = (w2[1], w2[0] + 360.0);
+        }
+    }
+    let t_rng = if t_rng.0 > 180.0 {
+        (t_rng.0 - 360.0, t_rng.1 - 360.0)
+    } else {
+        t_rng
+    };
+    Err(ProgramError::Unreachable {
+        s_from_mm: s_rng.0,
+        s_to_mm: s_rng.1,
+        t_from_deg: t_rng.0,
+        t_to_deg: t_rng.1,
+        side: "inner side of the bend, whose normal turns back toward the table",
+        normal_deg: w.normal_from_c_axis_deg,
+        a_max_deg: side.a_max_deg,
+        lean_deg: w.forced_lean_deg,
+        budget_deg,
+        flat_mm: 2.0 * toolpath_flat_radius(w),
+        needed_deg: w.normal_from_c_axis_deg - budget_deg,
+    })
+}
+
+/// The flat radius an oriented point was planned with (its tip offset over sin(lean)).
+fn toolpath_flat_radius(o: &Oriented) -> f64 {
+    let s = o.lean_deg.to_radians().sin();
+    if s > 1e-9 {
+        (o.tip - o.surface).norm() / s
+    } else {
+        0.0
+    }
+}
+
+/// Forced lean tolerated beyond the head's budget, degrees: the angular error of the fitted
+/// skeleton's tangent (its 0.005 mm fit tolerance over 1 mm slices), so a bend exactly at the
+/// budget is not refused by rounding.
+pub const LEAN_SLACK_DEG: f64 = 0.25;
+
+/// Tip deviation allowed inside a move from the straight path between its end points, mm.
+pub const TIP_TOLERANCE_MM: f64 = 0.01;
 
 /// Bead cross-section, mm²: width `w`, height `h`, semicircular sides.
 pub fn bead_area(w: f64, h: f64) -> f64 {
@@ -205,6 +384,92 @@ impl Builder<'_> {
             )?;
         }
         Ok(())
+    }
+
+    /// One stretch of an axial path from `o0` (where the machine is) to `o1`, with A and C
+    /// turning along. Marlin interpolates X Y Z A C linearly together, so the tip's path over
+    /// the part is not the chord o0→o1: the stretch is halved until the tip, replayed as the
+    /// firmware moves it, stays within [`TIP_TOLERANCE_MM`] of the chord. F is the X/Y/Z feed in
+    /// which the tip crosses the part at `v` mm/s, slowed (the move planned longer) where an
+    /// axis' own `machine.max_feed` would bind; E is from the part-frame length.
+    fn axial_segment(
+        &mut self,
+        o0: &Oriented,
+        o1: &Oriented,
+        lift: nalgebra::Vector3<f64>,
+        e_per_mm: f64,
+        v: f64,
+        depth: usize,
+    ) -> Result<(), ProgramError> {
+        let kin = &self.kin;
+        let m0 = kin.forward(&(o0.tip + lift), o0.a_deg, o0.c_deg);
+        let m1 = kin.forward(&(o1.tip + lift), o1.a_deg, o1.c_deg);
+        let part_len = (o1.tip - o0.tip).norm();
+        let mut dev = 0.0f64;
+        for t in [0.25, 0.5, 0.75] {
+            let m = m0 + (m1 - m0) * t;
+            let a = o0.a_deg + (o1.a_deg - o0.a_deg) * t;
+            let c = o0.c_deg + (o1.c_deg - o0.c_deg) * t;
+            let p = kin.inverse(&m, a, c) - lift;
+            let want = o0.tip + (o1.tip - o0.tip) * t;
+            dev = dev.max((p - want).norm());
+        }
+        if dev > TIP_TOLERANCE_MM && depth < 12 && part_len > 1e-3 {
+            let mid = Oriented {
+                tip: nalgebra::center(&o0.tip, &o1.tip),
+                surface: nalgebra::center(&o0.surface, &o1.surface),
+                normal: (o0.normal + o1.normal)
+                    .try_normalize(1e-12)
+                    .unwrap_or(o0.normal),
+                a_deg: 0.5 * (o0.a_deg + o1.a_deg),
+                c_deg: 0.5 * (o0.c_deg + o1.c_deg),
+                lean_deg: 0.5 * (o0.lean_deg + o1.lean_deg),
+                forced_lean_deg: o0.forced_lean_deg.max(o1.forced_lean_deg),
+                normal_from_c_axis_deg: 0.5
+                    * (o0.normal_from_c_axis_deg + o1.normal_from_c_axis_deg),
+            };
+            self.stats.axial_splits += 1;
+            self.axial_segment(o0, &mid, lift, e_per_mm, v, depth + 1)?;
+            return self.axial_segment(&mid, o1, lift, e_per_mm, v, depth + 1);
+        }
+        let d = [
+            m1.x - m0.x,
+            m1.y - m0.y,
+            m1.z - m0.z,
+            o1.a_deg - o0.a_deg,
+            o1.c_deg - o0.c_deg,
+            part_len * e_per_mm,
+        ];
+        let nominal = part_len / v;
+        let mut t = nominal;
+        for (di, mf) in d.iter().zip(self.profile.machine.max_feed) {
+            if mf > 0.0 {
+                t = t.max(di.abs() / mf);
+            }
+        }
+        if t > nominal * (1.0 + 1e-9) {
+            self.stats.axial_slowed_mm += part_len;
+        }
+        let xyz = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        // Marlin's rule: F is the X/Y/Z feed when they move, else the rotary one
+        let feed = if xyz > 1e-4 {
+            xyz / t * 60.0
+        } else {
+            d[3].hypot(d[4]) / t * 60.0
+        };
+        self.stats.max_lean_deg = self.stats.max_lean_deg.max(o1.lean_deg);
+        self.stats.max_excess_lean_deg = self
+            .stats
+            .max_excess_lean_deg
+            .max(o1.lean_deg - o1.forced_lean_deg);
+        let to = Axes {
+            x: m1.x,
+            y: m1.y,
+            z: m1.z,
+            a: o1.a_deg,
+            c: o1.c_deg,
+        };
+        self.push(MoveKind::Axial, to, part_len * e_per_mm, feed, "axial path")
     }
 
     fn rotate(&mut self, a: f64, c: f64, what: &str) -> Result<(), ProgramError> {
@@ -356,27 +621,29 @@ impl Clearance {
         }
     }
 
-    /// Lowest safe tip Z to turn C from `from.c` to `c` at `from`'s XY, travel to `to`'s XY and
-    /// descend there.
+    /// Lowest safe tip Z to turn A and C from `from`'s to `(a, c)` at `from`'s XY, travel to
+    /// `to`'s XY and descend there.
     fn transition_z(
         &self,
         kin: &Kinematics,
-        a: f64,
         from: Axes,
-        c: f64,
+        (a, c): (f64, f64),
         to: &nalgebra::Point3<f64>,
     ) -> f64 {
-        let steps = ((c - from.c).abs().ceil() as usize).max(1);
-        let off =
-            kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset);
+        let turn = (c - from.c).abs().max((a - from.a).abs());
+        let steps = (turn.ceil() as usize).max(1);
+        let off_at = |a: f64| {
+            kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset)
+        };
         let here = (from.x, from.y);
         let mut top = f64::NEG_INFINITY;
         // Only points near the head matter. A point's machine coordinate along the table normal
-        // n = R_a·ez is off·n + p.z whatever C is; with n horizontal (A = ±90°) a point farther
-        // than the head's reach from the travel along n cannot be under the head. The points are
-        // sorted by z, so that is a slice.
+        // n = R_a·ez is off·n + p.z whatever C is; with n horizontal (A = ±90° throughout) a
+        // point farther than the head's reach from the travel along n cannot be under the head.
+        // The points are sorted by z, so that is a slice.
         let n = kin.rotation_a(a) * nalgebra::Vector3::z();
-        let range = if n.z.abs() < 1e-9 {
+        let range = if n.z.abs() < 1e-9 && (a - from.a).abs() < 1e-9 {
+            let off = off_at(a);
             let r = self.reach + self.voxel;
             let a_n = here.0 * n.x + here.1 * n.y - off.dot(&n);
             let b_n = to.x * n.x + to.y * n.y - off.dot(&n);
@@ -389,16 +656,19 @@ impl Clearance {
             0..self.points.len()
         };
         let pts = &self.points[range];
-        // the C turn at the current XY, in steps of at most 1° (the last step is the new C)
+        // the turn at the current XY, in steps of at most 1° (the last step is the new A, C)
         for s in 0..steps {
-            let cs = from.c + (c - from.c) * s as f64 / steps as f64;
-            let r = kin.rotation(a, cs);
+            let f = s as f64 / steps as f64;
+            let (as_, cs) = (from.a + (a - from.a) * f, from.c + (c - from.c) * f);
+            let r = kin.rotation(as_, cs);
+            let off = off_at(as_);
             for p in pts {
                 self.need(&(r * p.coords + off), here, here, &mut top);
             }
         }
-        // at the new C: the end of the turn, the travel over the segment, and the descent
+        // at the new A, C: the end of the turn, the travel over the segment, and the descent
         let r = kin.rotation(a, c);
+        let off = off_at(a);
         for p in pts {
             self.need(&(r * p.coords + off), here, (to.x, to.y), &mut top);
         }
@@ -412,45 +682,48 @@ impl Clearance {
 
 /// The order in which a layer's paths are printed.
 ///
-/// Each path prints at its own fixed C, so along a bent pipe the surface under the nozzle tilts
-/// sideways and one neighbouring path lies higher than the tip, the other lower. A path printed
-/// next to a neighbour that is already there and higher would drag the nozzle through it, so:
-/// when neighbour j+1, seen at path j's C, rises more than `rise_limit` above path j's tips, j
-/// must be printed before j+1 (and likewise for j−1). The paths form a ring of such precedences;
-/// Kahn's algorithm orders them, always taking the next allowed path in the sweep direction `dir`
-/// (+1: increasing C).
-/// A straight pipe has no precedences and prints in order around the ring.
+/// On a bent pipe the surface under the nozzle can tilt sideways even with the nozzle on the
+/// normal (where the A range forces a lean, and through the section's own curvature), so one
+/// neighbouring path may lie higher than the tip. A path printed next to a neighbour that is
+/// already there and higher would drag the nozzle through it, so: when neighbour j+1, seen at
+/// path j's own A and C at each point, rises more than `rise_limit` above path j's tip, j must be
+/// printed before j+1 (and likewise for j−1). The paths form a ring of such precedences; Kahn's
+/// algorithm orders them, always taking the next allowed path in the sweep direction `dir` (+1:
+/// increasing C) from `c_start`, by its start C `cs[j]`: modulo a turn when C is unbounded
+/// (`wrap`), else straight along the bounded C range (turning back only when nothing is left
+/// ahead). A straight pipe has no precedences and prints in order around the ring.
 #[allow(clippy::too_many_arguments)] // one call site; the arguments are the layer and its context
 fn path_order(
     kin: &Kinematics,
-    tilt: f64,
-    layer: &crate::slicing::AxialLayer,
+    paths: &[Vec<Oriented>],
     cs: &[f64],
     lift: nalgebra::Vector3<f64>,
     rise_limit: f64,
     c_start: f64,
     dir: f64,
-) -> Vec<(usize, f64)> {
-    let n = layer.paths.len();
+    wrap: bool,
+) -> Vec<usize> {
+    let n = paths.len();
     if n == 0 {
         return Vec::new();
     }
-    // rise[j][0]: neighbour j−1 above path j (at C_j); rise[j][1]: neighbour j+1.
-    let z_at = |j: usize, c: f64, i: usize| -> f64 {
-        let p = &layer.paths[j].points;
-        kin.forward(&(p[i.min(p.len() - 1)].tip + lift), tilt, c).z
-    };
+    // rise[j][0]: neighbour j−1 above path j (at path j's axes); rise[j][1]: neighbour j+1.
     let mut rise = vec![[0.0f64; 2]; n];
     for j in 0..n {
-        let m = layer.paths[j].points.len();
         let (jm, jp) = ((j + n - 1) % n, (j + 1) % n);
-        for i in 0..m {
-            let z0 = z_at(j, cs[j], i);
-            rise[j][0] = rise[j][0].max(z_at(jm, cs[j], i) - z0);
-            rise[j][1] = rise[j][1].max(z_at(jp, cs[j], i) - z0);
+        for (i, o) in paths[j].iter().enumerate() {
+            let z = |q: &Oriented| kin.forward(&(q.tip + lift), o.a_deg, o.c_deg).z;
+            let z0 = z(o);
+            let at = |k: usize| paths[k].get(i).or(paths[k].last());
+            if let Some(q) = at(jm) {
+                rise[j][0] = rise[j][0].max(z(q) - z0);
+            }
+            if let Some(q) = at(jp) {
+                rise[j][1] = rise[j][1].max(z(q) - z0);
+            }
         }
     }
-    // precedence edges on the ring: before[j] lists paths that must come after j
+    // precedence edges on the ring: after[j] lists paths that must come after j
     let mut indeg = vec![0usize; n];
     let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
     if n > 2 {
@@ -479,7 +752,16 @@ fn path_order(
                 .filter(|&j| !done[j] && (!need_free || indeg[j] == 0))
                 .min_by(|&x, &y| {
                     // the next allowed path in the sweep direction (C runs one way per layer)
-                    let step = |j: usize| ((cs[j] - c_now) * dir).rem_euclid(360.0);
+                    let step = |j: usize| {
+                        let d = (cs[j] - c_now) * dir;
+                        if wrap {
+                            d.rem_euclid(360.0)
+                        } else if d >= -1e-9 {
+                            d
+                        } else {
+                            1e6 - d
+                        }
+                    };
                     step(x).total_cmp(&step(y)).then(x.cmp(&y))
                 })
         };
@@ -490,8 +772,12 @@ fn path_order(
         for &k in &after[j] {
             indeg[k] = indeg[k].saturating_sub(1);
         }
-        c_now = nearest_turn(cs[j], c_now);
-        order.push((j, cs[j]));
+        c_now = if wrap {
+            nearest_turn(cs[j], c_now)
+        } else {
+            cs[j]
+        };
+        order.push(j);
     }
     order
 }
@@ -545,8 +831,35 @@ pub fn build_program(
         reach_max = reach_max.max(rho.hypot(v.z + to));
         top0 = top0.max(v.z + to);
     }
-    let (s, c) = tilt.to_radians().sin_cos();
-    let axial_top = kin.pivot.z + rho_max * s.abs() + (top0.max(0.0)) * c.abs();
+    // ---- orientation of every axial path point (the nozzle on the normal where A reaches)
+    let side = TiltSide::new(tilt, profile.limits.a);
+    let flat_r = 0.5 * profile.head.nozzle_tip_diameter;
+    let budget = profile.head.lean_budget_deg(profile.process.layer_height);
+    let oriented: Vec<Vec<Vec<Oriented>>> = toolpath
+        .axial
+        .iter()
+        .map(|layer| {
+            layer
+                .paths
+                .iter()
+                .map(|p| orient_path(&kin, &p.points, side, flat_r, 0.0))
+                .collect()
+        })
+        .collect();
+    unreachable_region(toolpath, &oriented, side, budget)?;
+    // |A| used by the axial phase
+    let (mut a_lo, mut a_hi) = (tilt.abs(), tilt.abs());
+    for o in oriented.iter().flatten().flatten() {
+        a_lo = a_lo.min(o.a_deg.abs());
+        a_hi = a_hi.max(o.a_deg.abs());
+    }
+    let steps = ((a_hi - a_lo).ceil() as usize).max(1);
+    let axial_top = (0..=steps)
+        .map(|k| {
+            let a = (a_lo + (a_hi - a_lo) * k as f64 / steps as f64).to_radians();
+            kin.pivot.z + rho_max * a.sin().abs() + (top0.max(0.0)) * a.cos().abs()
+        })
+        .fold(f64::NEG_INFINITY, f64::max);
     let axial_safe_z = axial_top + clearance;
     let tilt_safe_z = kin.pivot.z + reach_max + clearance;
     let pos0 = Axes {
@@ -644,60 +957,66 @@ pub fn build_program(
     b.lift_to(tilt_safe_z.max(b.pos.z), "lift before tilting")?;
     b.rotate(tilt, 0.0, "tilt")?;
 
-    // ---- axial phase: C for every path, unwrapped serpentine
+    // ---- axial phase: A and C follow the normal along every path; paths serpentine in C
     b.comment("PHASE:axial");
     let e_axial = bead_area(w, profile.process.layer_height) / fil;
-    let mut plan: Vec<(usize, usize, f64)> = Vec::new(); // (layer idx, path idx, C)
-    let mut c_prev = 0.0;
     let rise_limit = 0.5 * profile.process.layer_height;
-    for (li, layer) in toolpath.axial.iter().enumerate() {
-        let mut cs = Vec::with_capacity(layer.paths.len());
-        for (j, path) in layer.paths.iter().enumerate() {
-            let Some(p0) = path.points.first() else {
-                return Err(ProgramError::NoC { k: layer.k, j });
+    let c_lim = profile.limits.c;
+    // (layer, path, whole turns added to the path's C)
+    let mut plan: Vec<(usize, usize, f64)> = Vec::new();
+    let mut c_prev = 0.0;
+    for (li, layer) in oriented.iter().enumerate() {
+        // each path's turn: nearest the C so far when C is unbounded; with limits.c, the turn
+        // that puts the path's whole C range inside them
+        let mut shifts = Vec::with_capacity(layer.len());
+        for (j, path) in layer.iter().enumerate() {
+            let (lo, hi) = c_span(path);
+            let shift = match c_lim {
+                None => 0.0,
+                Some(lim) => fit_turn(lo, hi, lim, c_prev).ok_or_else(|| ProgramError::CRange {
+                    k: toolpath.axial[li].k,
+                    j,
+                    lo_deg: lo,
+                    hi_deg: hi,
+                    min_deg: lim[0],
+                    max_deg: lim[1],
+                })?,
             };
-            cs.push(
-                b.kin
-                    .c_for_normal(&p0.normal, tilt)
-                    .ok_or(ProgramError::NoC { k: layer.k, j })?,
-            );
+            shifts.push(shift);
         }
+        let cs: Vec<f64> = layer
+            .iter()
+            .zip(&shifts)
+            .map(|(p, sh)| p.first().map_or(0.0, |o| o.c_deg) + sh)
+            .collect();
         // serpentine: C sweeps up on even layers and back down on odd ones, so it stays within
         // about one turn
         let dir = if li % 2 == 0 { 1.0 } else { -1.0 };
-        for (j, c) in path_order(&b.kin, tilt, layer, &cs, lift, rise_limit, c_prev, dir) {
-            // consecutive paths are a fraction of a degree apart: unwrap to the nearest turn
-            let c = nearest_turn(c, c_prev);
-            c_prev = c;
-            plan.push((li, j, c));
-        }
-    }
-    // shift by whole turns to respect a bounded C
-    if let (Some(lim), false) = (profile.limits.c, plan.is_empty()) {
-        let lo = plan.iter().map(|p| p.2).fold(f64::INFINITY, f64::min);
-        let hi = plan.iter().map(|p| p.2).fold(f64::NEG_INFINITY, f64::max);
-        if hi - lo > lim[1] - lim[0] {
-            return Err(ProgramError::CRange {
-                span_deg: hi - lo,
-                allowed_deg: lim[1] - lim[0],
-            });
-        }
-        let mid = 0.5 * (lim[0] + lim[1]) - 0.5 * (lo + hi);
-        let turns = (mid / 360.0).round();
-        let mut shift = turns * 360.0;
-        if lo + shift < lim[0] {
-            shift += 360.0;
-        }
-        if hi + shift > lim[1] {
-            shift -= 360.0;
-        }
-        for p in &mut plan {
-            p.2 += shift;
+        let order = path_order(
+            &b.kin,
+            layer,
+            &cs,
+            lift,
+            rise_limit,
+            c_prev,
+            dir,
+            c_lim.is_none(),
+        );
+        for j in order {
+            let shift = if c_lim.is_none() {
+                // consecutive paths are a few degrees apart: the turn nearest the last one
+                nearest_turn(cs[j], c_prev) - cs[j] + shifts[j]
+            } else {
+                shifts[j]
+            };
+            c_prev = layer[j].last().map_or(c_prev, |o| o.c_deg + shift);
+            plan.push((li, j, shift));
         }
     }
     b.stats.axial_layers = toolpath.axial.len();
+    let v_axial = profile.speed.axial;
     let mut current_layer = usize::MAX;
-    for &(li, j, c) in &plan {
+    for &(li, j, shift) in &plan {
         let layer = &toolpath.axial[li];
         if li != current_layer {
             b.comment(format!(
@@ -709,43 +1028,34 @@ pub fn build_program(
             ));
             current_layer = li;
         }
-        let path = &layer.paths[j];
-        b.stats.axial_paths += 1;
-        b.comment(format!("PATH:{} {} c={:.3}", layer.k, j, c));
-        let ms: Vec<_> = path
-            .points
+        let pts: Vec<Oriented> = oriented[li][j]
             .iter()
-            .map(|p| b.kin.forward(&(p.tip + lift), tilt, c))
+            .map(|o| Oriented {
+                c_deg: o.c_deg + shift,
+                ..*o
+            })
             .collect();
-        let Some(first) = ms.first().copied() else {
+        let Some(o0) = pts.first().copied() else {
             continue;
         };
+        b.stats.axial_paths += 1;
+        b.comment(format!(
+            "PATH:{} {} c={:.3} a={:.3}",
+            layer.k, j, o0.c_deg, o0.a_deg
+        ));
+        let first = b.kin.forward(&(o0.tip + lift), o0.a_deg, o0.c_deg);
         b.retract()?;
         let safe = clear
-            .transition_z(&b.kin, tilt, b.pos, c, &first)
+            .transition_z(&b.kin, b.pos, (o0.a_deg, o0.c_deg), &first)
             .min(axial_safe_z)
             .max(b.pos.z);
-        b.lift_to(safe, "lift before turning C")?;
-        b.rotate(tilt, c, "C turn")?;
+        b.lift_to(safe, "lift before turning A and C")?;
+        b.rotate(o0.a_deg, o0.c_deg, "A/C turn to the path start")?;
         b.travel_xy(first.x, first.y, "travel over the path start")?;
         b.lift_to(first.z, "descent to the path start")?;
         b.unretract()?;
-        for m in ms.iter().skip(1) {
-            let len = (m - b.pos.xyz()).norm();
-            let to = Axes {
-                x: m.x,
-                y: m.y,
-                z: m.z,
-                a: tilt,
-                c,
-            };
-            b.push(
-                MoveKind::Axial,
-                to,
-                len * e_axial,
-                profile.speed.axial * 60.0,
-                "axial path",
-            )?;
+        for w2 in pts.windows(2) {
+            b.axial_segment(&w2[0], &w2[1], lift, e_axial, v_axial, 0)?;
         }
     }
 
@@ -756,8 +1066,11 @@ pub fn build_program(
         tilt_safe_z.max(axial_safe_z).max(b.pos.z),
         "lift before tilting back",
     )?;
-    b.rotate(b.pos.a, 0.0, "C back to 0")?;
-    b.rotate(0.0, 0.0, "tilt back")?;
+    // C back to the nearest whole turn (the same table position as C = 0: the way back is
+    // short; a G92 would not unwind the machine's C anyway)
+    let c_home = home_turn(b.pos.c, c_lim);
+    b.rotate(b.pos.a, c_home, "C back to a whole turn")?;
+    b.rotate(0.0, c_home, "tilt back")?;
     b.stats.mass_g = b.stats.filament_mm * fil * profile.filament.density / 1000.0;
     Ok((MachineProgram { items: b.items }, b.stats))
 }
