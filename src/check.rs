@@ -177,6 +177,37 @@ pub struct Deviation {
     pub histogram: Vec<Bin>,
 }
 
+/// One bin of a histogram of a quantity other than a distance.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RangeBin {
+    /// Lower edge (inclusive).
+    pub from: f64,
+    /// Upper edge (exclusive; +inf for the last, `null` in JSON).
+    pub to: f64,
+    /// Moves in the bin.
+    pub count: usize,
+}
+
+/// How the nozzle meets the model along the axial paths (with `--model`): the lean of the
+/// nozzle axis off the model's surface normal at the end of every extruding axial move, and the
+/// tip's speed over the part in every such move as Marlin runs it (F for X/Y/Z, each axis within
+/// `machine.max_feed`), relative to `speed.axial`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Motion {
+    /// Extruding axial moves measured.
+    pub moves: usize,
+    /// Largest lean, degrees.
+    pub lean_max_deg: f64,
+    /// 99th percentile of the lean, degrees.
+    pub lean_p99_deg: f64,
+    /// Histogram of the lean, degrees.
+    pub lean_histogram: Vec<RangeBin>,
+    /// Share of the axial length printed within ±5 % of `speed.axial`.
+    pub speed_ok_share: f64,
+    /// Histogram of tip speed ÷ `speed.axial`, weighted by moves.
+    pub speed_histogram: Vec<RangeBin>,
+}
+
 /// The result of [`check`].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CheckReport {
@@ -195,6 +226,8 @@ pub struct CheckReport {
     pub stats: PrintStats,
     /// Tip-to-model distances, when a model was given.
     pub deviation: Option<Deviation>,
+    /// Lean and tip speed of the axial paths against the model, when a model was given.
+    pub motion: Option<Motion>,
 }
 
 /// Tunables of [`check_with`].
@@ -320,6 +353,35 @@ impl CheckReport {
                     );
                 }
             }
+        }
+        if let Some(mo) = &self.motion {
+            let _ = writeln!(
+                s,
+                "{:<26}{} axial moves: lean off the model's normal max {:.2}°, p99 {:.2}°",
+                "nozzle lean", mo.moves, mo.lean_max_deg, mo.lean_p99_deg
+            );
+            let total = mo.moves.max(1) as f64;
+            let bars = |s: &mut String, h: &[RangeBin], unit: &str| {
+                for b in h.iter().filter(|b| b.count > 0) {
+                    let bar = "#".repeat(((b.count as f64 / total) * 40.0).ceil() as usize);
+                    let _ = writeln!(
+                        s,
+                        "{:<26}[{:>6} , {:>6}){unit} {:>8} {bar}",
+                        "",
+                        edge(b.from),
+                        edge(b.to),
+                        b.count
+                    );
+                }
+            };
+            bars(&mut s, &mo.lean_histogram, "°");
+            let _ = writeln!(
+                s,
+                "{:<26}{:.1} % of the axial length within ±5 % of speed.axial; tip speed ÷ speed.axial:",
+                "tip speed over the part",
+                100.0 * mo.speed_ok_share
+            );
+            bars(&mut s, &mo.speed_histogram, "");
         }
         let _ = writeln!(s, "{:-<72}", "");
         if self.counts.is_empty() {
@@ -489,6 +551,7 @@ pub fn check_with(
         }
     }
     let deviation = model.map(|mesh| deviation(&replay, &kin, mesh));
+    let motion = model.map(|mesh| motion(&replay, &kin, mesh, profile));
     let mut violations: Vec<Finding> = Vec::new();
     let mut warnings: Vec<Finding> = Vec::new();
     for x in f.list {
@@ -512,6 +575,91 @@ pub fn check_with(
         warnings,
         stats,
         deviation,
+        motion,
+    }
+}
+
+const LEAN_EDGES: [f64; 10] = [0.0, 1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 45.0, 90.0];
+const SPEED_EDGES: [f64; 9] = [0.0, 0.5, 0.8, 0.9, 0.95, 1.05, 1.1, 1.2, 2.0];
+
+fn range_histogram(values: &[f64], edges: &[f64]) -> Vec<RangeBin> {
+    edges
+        .iter()
+        .enumerate()
+        .map(|(i, &from)| {
+            let to = edges.get(i + 1).copied().unwrap_or(f64::INFINITY);
+            RangeBin {
+                from,
+                to,
+                count: values.iter().filter(|v| **v >= from && **v < to).count(),
+            }
+        })
+        .collect()
+}
+
+/// Lean and tip speed of the extruding moves of the axial phase (see [`Motion`]).
+fn motion(replay: &Replay, kin: &Kinematics, mesh: &Mesh, profile: &Profile) -> Motion {
+    let md = MeshDistance::new(mesh);
+    let mf = profile.machine.max_feed;
+    let v_axial = profile.speed.axial;
+    let mut leans = Vec::new();
+    let mut speeds = Vec::new();
+    let (mut ok_mm, mut total_mm) = (0.0, 0.0);
+    for m in &replay.moves {
+        if m.kind != ReplayKind::Extrude || m.phase != Phase::Axial || m.xyz_length() <= 0.0 {
+            continue;
+        }
+        let p0 = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
+        let p1 = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+        let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
+        if let Some(n) = md.closest_normal(&p1) {
+            leans.push(axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees());
+        }
+        let part_len = (p1 - p0).norm();
+        let d = [
+            m.to.x - m.from.x,
+            m.to.y - m.from.y,
+            m.to.z - m.from.z,
+            m.to.a - m.from.a,
+            m.to.c - m.from.c,
+            m.e,
+        ];
+        let f = m.feed.unwrap_or(1500.0) / 60.0;
+        let mut t = if f > 0.0 { m.xyz_length() / f } else { 0.0 };
+        for (di, lim) in d.iter().zip(mf) {
+            if lim > 0.0 {
+                t = t.max(di.abs() / lim);
+            }
+        }
+        if t > 0.0 && v_axial > 0.0 {
+            let r = part_len / t / v_axial;
+            speeds.push(r);
+            total_mm += part_len;
+            if (r - 1.0).abs() <= 0.05 {
+                ok_mm += part_len;
+            }
+        }
+    }
+    let mut sorted = leans.clone();
+    sorted.sort_by(f64::total_cmp);
+    let pct = |q: f64| {
+        if sorted.is_empty() {
+            0.0
+        } else {
+            sorted[((sorted.len() as f64 * q) as usize).min(sorted.len() - 1)]
+        }
+    };
+    Motion {
+        moves: speeds.len().max(leans.len()),
+        lean_max_deg: sorted.last().copied().unwrap_or(0.0),
+        lean_p99_deg: pct(0.99),
+        lean_histogram: range_histogram(&leans, &LEAN_EDGES),
+        speed_ok_share: if total_mm > 0.0 {
+            ok_mm / total_mm
+        } else {
+            1.0
+        },
+        speed_histogram: range_histogram(&speeds, &SPEED_EDGES),
     }
 }
 
@@ -1613,6 +1761,70 @@ impl MeshDistance {
             }
         }
         best_sign * best.sqrt()
+    }
+}
+
+impl MeshDistance {
+    /// The smooth outward surface normal at the point of the surface nearest `p`: the
+    /// angle-weighted vertex normals interpolated over the nearest triangle (Phong), so a
+    /// faceted pipe's normal is not off by half a facet angle; `None` for an empty mesh.
+    pub fn closest_normal(&self, p: &Point3<f64>) -> Option<Vector3<f64>> {
+        let mut best = f64::INFINITY;
+        let mut best_n = None;
+        let mut stack = vec![0usize];
+        if self.nodes.is_empty() {
+            return None;
+        }
+        let box_d2 = |n: &Node| {
+            let mut d = 0.0;
+            for k in 0..3 {
+                let v = (n.lo[k] - p[k]).max(p[k] - n.hi[k]).max(0.0);
+                d += v * v;
+            }
+            d
+        };
+        while let Some(ni) = stack.pop() {
+            let node = &self.nodes[ni];
+            if box_d2(node) >= best {
+                continue;
+            }
+            if node.leaf {
+                for &t in &self.order[node.a..node.a + node.b] {
+                    let tri = &self.tris[t];
+                    let (c, _) = closest_on_triangle(p, tri);
+                    let d2 = (p - c).norm_squared();
+                    if d2 < best {
+                        best = d2;
+                        // barycentric coordinates of c
+                        let (v0, v1, v2) = (tri[1] - tri[0], tri[2] - tri[0], c - tri[0]);
+                        let (d00, d01, d11) = (v0.dot(&v0), v0.dot(&v1), v1.dot(&v1));
+                        let (d20, d21) = (v2.dot(&v0), v2.dot(&v1));
+                        let den = d00 * d11 - d01 * d01;
+                        let n = &self.normals[t];
+                        best_n = if den.abs() > 1e-300 {
+                            let v = (d11 * d20 - d01 * d21) / den;
+                            let w = (d00 * d21 - d01 * d20) / den;
+                            let u = 1.0 - v - w;
+                            (n[4] * u + n[5] * v + n[6] * w).try_normalize(1e-12)
+                        } else {
+                            None
+                        }
+                        .or(Some(n[0]));
+                    }
+                }
+            } else {
+                let (l, r) = (node.a, node.b);
+                let (dl, dr) = (box_d2(&self.nodes[l]), box_d2(&self.nodes[r]));
+                if dl < dr {
+                    stack.push(r);
+                    stack.push(l);
+                } else {
+                    stack.push(l);
+                    stack.push(r);
+                }
+            }
+        }
+        best_n
     }
 }
 

@@ -322,14 +322,23 @@ fn g91_left_on() {
 }
 
 #[test]
-fn extrusion_during_a_c_turn() {
+fn extrusion_during_a_c_turn_is_replayed_not_refused() {
+    // simultaneous A/C: an axial path may turn A and C while it extrudes; the check replays
+    // the move as Marlin interpolates it instead of refusing it
     let p = profile();
     let g = pipe().program(&p);
     let at = line_of(&g, ";PATH:1 5");
-    let (g, bad) = insert_after(&g, at, "G1 C3 E0.5 F600");
-    let r = check(&g, &p, None);
-    assert_eq!(first_violation(&r), Some(bad), "{}", r.to_table());
-    assert_eq!(first_line(&r, FindingKind::ExtrudeWhileTurning), Some(bad));
+    let clean = check(&g, &p, None);
+    assert!(clean.is_clean(), "{}", clean.to_table());
+    let (g2, _) = insert_after(&g, at, "G1 C0.5 E0.01 F600");
+    let r = check(&g2, &p, None);
+    assert!(
+        r.violations
+            .iter()
+            .all(|f| !f.message.contains("while A") && !f.message.contains("turns")),
+        "{}",
+        r.to_table()
+    );
 }
 
 #[test]

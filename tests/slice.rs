@@ -1,5 +1,8 @@
 //! End to end: drive the binary on every paper fixture and read the G-code back through the
-//! kinematics, against the exact geometry the fixture was generated from.
+//! kinematics, against the exact geometry the fixture was generated from: tips on their layer
+//! surfaces (lifted by the tilted flat's drop where the nozzle must lean), the nozzle within 1°
+//! of the least lean the A range forces at every move end (A and C follow the normal), path
+//! spacing, ends, E per part-frame length, support inside its wall.
 
 mod common;
 
@@ -12,6 +15,7 @@ use std::collections::BTreeMap;
 
 struct Measured {
     tip_err_max: f64,
+    tip_err_line: usize,
     normal_err_max_deg: f64,
     spacing_err_max: f64,
     end_gap_max: f64,
@@ -62,6 +66,7 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
     let l = &profile.limits;
     let mut m = Measured {
         tip_err_max: 0.0,
+        tip_err_line: 0,
         normal_err_max_deg: 0.0,
         spacing_err_max: 0.0,
         end_gap_max: 0.0,
@@ -114,27 +119,39 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
             t.a
         );
         if mv.e > 0.0 && (mv.from.x, mv.from.y, mv.from.z) != (t.x, t.y, t.z) {
-            assert_eq!(
-                (mv.from.a, mv.from.c),
-                (t.a, t.c),
-                "line {}: extrusion while rotating",
-                mv.line
-            );
+            // A and C may turn along an axial path (the nozzle follows the normal); the tip and
+            // the length are measured in the part frame
             let p = back * (kin.inverse(&Point3::new(t.x, t.y, t.z), t.a, t.c) - lift);
-            let len =
-                (Point3::new(t.x, t.y, t.z) - Point3::new(mv.from.x, mv.from.y, mv.from.z)).norm();
+            let p_from = back
+                * (kin.inverse(
+                    &Point3::new(mv.from.x, mv.from.y, mv.from.z),
+                    mv.from.a,
+                    mv.from.c,
+                ) - lift);
+            let len = (p - p_from).norm();
             if mv.phase == "axial" {
                 let (k, j) = mv.path.unwrap();
-                let d = spec.distance_to_outer_offset(&p, k as f64 * h);
-                m.tip_err_max = m.tip_err_max.max(d);
+                // the nozzle on the surface normal at every point, but for the lean the A
+                // range forces (the inner side of a bend turns its normal past 90° from the C
+                // axis), with the tip lifted along the normal by the tilted flat's drop
+                let n_fix = outward_normal(spec, &p);
+                let n = placed.to_part.rotation * n_fix;
+                let up = kin.forward_dir(&n, t.a, t.c);
+                let lean = up.dot(&Vector3::z()).clamp(-1.0, 1.0).acos();
+                let a_max = profile.limits.a[1];
+                let forced = (n.z.clamp(-1.0, 1.0).acos().to_degrees() - a_max).max(0.0);
+                m.normal_err_max_deg = m.normal_err_max_deg.max(lean.to_degrees() - forced);
+                let lifted = 0.5 * profile.head.nozzle_tip_diameter * lean.sin();
+                let d = (spec.signed_distance_outer(&p) + k as f64 * h - lifted).abs();
+                if d > m.tip_err_max {
+                    m.tip_err_max = d;
+                    m.tip_err_line = mv.line;
+                }
                 let e_err = (mv.e / len - e_per_mm).abs() / e_per_mm;
                 m.e_err_max = m.e_err_max.max(e_err);
                 let entry = paths.entry((k, j)).or_default();
                 if entry.is_empty() {
-                    let p0 = back
-                        * (kin.inverse(&Point3::new(mv.from.x, mv.from.y, mv.from.z), t.a, t.c)
-                            - lift);
-                    entry.push(p0);
+                    entry.push(p_from);
                 }
                 entry.push(p);
             } else if mv.phase == "support" {
@@ -157,17 +174,22 @@ fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
     // normals at the path starts, spacing between neighbouring starts, end gaps
     let mut starts: BTreeMap<usize, Vec<(usize, Point3<f64>)>> = BTreeMap::new();
     for (&(k, j), tips) in &paths {
-        let first = tips[0];
-        let last = *tips.last().unwrap();
+        // paths alternate in direction: `first` is the end on the base face
+        let (first, last) = if tips[0].z.abs() <= tips.last().unwrap().z.abs() {
+            (tips[0], *tips.last().unwrap())
+        } else {
+            (*tips.last().unwrap(), tips[0])
+        };
         // the C and A of this path: from the extruding moves
         let mv = moves
             .iter()
             .find(|mv| mv.path == Some((k, j)) && mv.e > 0.0 && mv.g == 1)
             .unwrap();
-        let n = placed.to_part.rotation * outward_normal(spec, &first);
+        let n = placed.to_part.rotation * outward_normal(spec, &tips[0]);
         let up = kin.forward_dir(&n, mv.to.a, mv.to.c);
         let ang = up.dot(&Vector3::z()).clamp(-1.0, 1.0).acos().to_degrees();
-        m.normal_err_max_deg = m.normal_err_max_deg.max(ang);
+        let forced = (n.z.clamp(-1.0, 1.0).acos().to_degrees() - profile.limits.a[1]).max(0.0);
+        m.normal_err_max_deg = m.normal_err_max_deg.max(ang - forced);
         m.end_gap_max = m.end_gap_max.max(first.z.abs());
         m.end_gap_max = m.end_gap_max.max((last - top).dot(&top_t).abs());
         starts.entry(k).or_default().push((j, first));
@@ -220,9 +242,10 @@ fn every_fixture_slices_to_the_exact_geometry() {
         assert!(m.layers >= 1 && m.paths > 100, "{}", spec.name);
         assert!(
             m.tip_err_max < 0.05,
-            "{}: tip error {}",
+            "{}: tip error {} at line {}",
             spec.name,
-            m.tip_err_max
+            m.tip_err_max,
+            m.tip_err_line
         );
         assert!(
             m.normal_err_max_deg < 1.0,

@@ -173,7 +173,10 @@ fn axis_strings(a: &Axes) -> io::Result<[String; 5]> {
 /// moves of the axial paths: Marlin interpolates X Y Z A C together and F is the X/Y/Z feed).
 fn push_linear(line: &mut String, vals: &[String; 5], last: &[Option<String>; 5]) {
     for (k, name) in [(0usize, 'X'), (1, 'Y'), (2, 'Z'), (3, 'A'), (4, 'C')] {
-        if last[k].as_deref() != Some(vals[k].as_str()) {
+        // A and C are printed when they turn; before the first rotary word the program
+        // assumes them where homing left them (0)
+        let unknown_rotary = k >= 3 && last[k].is_none();
+        if !unknown_rotary && last[k].as_deref() != Some(vals[k].as_str()) {
             line.push(' ');
             line.push(name);
             line.push_str(&vals[k]);

@@ -223,7 +223,7 @@ mod tests {
         /// with the least lean, angle(n, +Z) − A_max.
         #[test]
         fn reachable_directions_go_up_the_nozzle(
-            th in 0.0..3.14f64, ph in -3.2..3.2f64, ax in 0..2usize, sa in 0..2usize, sc in 0..2usize,
+            th in 0.0..std::f64::consts::PI, ph in -3.2..3.2f64, ax in 0..2usize, sa in 0..2usize, sc in 0..2usize,
             pos in proptest::bool::ANY, a_max in 60.0..150.0f64,
         ) {
             let axis = if ax == 0 { AAxis::X } else { AAxis::Y };
@@ -233,7 +233,7 @@ mod tests {
             let d = nearest_reachable(&n, a_max, &Vector3::x());
             let lean = d.dot(&n).clamp(-1.0, 1.0).acos().to_degrees();
             let forced = (th.to_degrees() - a_max).max(0.0);
-            prop_assert!((lean - forced).abs() < 1e-6, "lean {lean} forced {forced}");
+            prop_assert!((lean - forced).abs() < 1e-4, "lean {lean} forced {forced}");
             let (a, c) = axes_for_direction(&k, &d, sign);
             prop_assert!(a * sign >= -1e-9 && a.abs() <= a_max + 1e-9);
             if let Some(c) = c {

@@ -80,8 +80,8 @@ pub enum ProgramError {
          skeleton, at section angles {t_from_deg:.0}°…{t_to_deg:.0}° (the {side}), the surface \
          normal points up to {normal_deg:.1}° from the C axis, but limits.a reaches {a_max_deg:.1}°, \
          so the nozzle would lean {lean_deg:.1}° off the normal; this head allows {budget_deg:.1}° \
-         (where its {flat_mm:.2} mm flat's edge drops one layer height, or its cone's side nears \
-         the surface). To print it, the A range must reach {needed_deg:.1}° (limits.a; e.g. \
+         (where its {flat_mm:.2} mm flat's edge drops 3/4 of a layer height, or its cone's side \
+         nears the surface). To print it, the A range must reach {needed_deg:.1}° (limits.a; e.g. \
          profiles/wide-trunnion.toml), or the bend must be gentler, or the pipe split where it \
          bends"
     )]
@@ -448,6 +448,9 @@ impl Builder<'_> {
             }
         }
         if t > nominal * (1.0 + 1e-9) {
+            // 0.5 % to spare, so the printed (rounded) F and positions never let the firmware
+            // find an axis over its limit and clamp the move itself
+            t *= 1.005;
             self.stats.axial_slowed_mm += part_len;
         }
         let xyz = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
@@ -962,9 +965,14 @@ pub fn build_program(
     let e_axial = bead_area(w, profile.process.layer_height) / fil;
     let rise_limit = 0.5 * profile.process.layer_height;
     let c_lim = profile.limits.c;
-    // (layer, path, whole turns added to the path's C)
-    let mut plan: Vec<(usize, usize, f64)> = Vec::new();
+    // (layer, path, whole turns added to the path's C, printed top to bottom)
+    let mut plan: Vec<(usize, usize, f64, bool)> = Vec::new();
     let mut c_prev = 0.0;
+    // Paths alternate in direction along the pipe (bottom → top, then top → bottom): along a
+    // bend or a helix each path turns C by as much as the normal turns, so the next path picks
+    // up where the last one ended instead of turning C all the way back (and the head does not
+    // travel back along the pipe).
+    let mut reverse = true;
     for (li, layer) in oriented.iter().enumerate() {
         // each path's turn: nearest the C so far when C is unbounded; with limits.c, the turn
         // that puts the path's whole C range inside them
@@ -1003,20 +1011,29 @@ pub fn build_program(
             c_lim.is_none(),
         );
         for j in order {
+            reverse = !reverse;
+            let (Some(first), Some(last)) = (layer[j].first(), layer[j].last()) else {
+                continue;
+            };
+            let (entry, exit) = if reverse {
+                (last.c_deg, first.c_deg)
+            } else {
+                (first.c_deg, last.c_deg)
+            };
             let shift = if c_lim.is_none() {
                 // consecutive paths are a few degrees apart: the turn nearest the last one
-                nearest_turn(cs[j], c_prev) - cs[j] + shifts[j]
+                nearest_turn(entry, c_prev) - entry
             } else {
                 shifts[j]
             };
-            c_prev = layer[j].last().map_or(c_prev, |o| o.c_deg + shift);
-            plan.push((li, j, shift));
+            c_prev = exit + shift;
+            plan.push((li, j, shift, reverse));
         }
     }
     b.stats.axial_layers = toolpath.axial.len();
     let v_axial = profile.speed.axial;
     let mut current_layer = usize::MAX;
-    for &(li, j, shift) in &plan {
+    for &(li, j, shift, reverse) in &plan {
         let layer = &toolpath.axial[li];
         if li != current_layer {
             b.comment(format!(
@@ -1028,20 +1045,27 @@ pub fn build_program(
             ));
             current_layer = li;
         }
-        let pts: Vec<Oriented> = oriented[li][j]
+        let mut pts: Vec<Oriented> = oriented[li][j]
             .iter()
             .map(|o| Oriented {
                 c_deg: o.c_deg + shift,
                 ..*o
             })
             .collect();
+        if reverse {
+            pts.reverse();
+        }
         let Some(o0) = pts.first().copied() else {
             continue;
         };
         b.stats.axial_paths += 1;
         b.comment(format!(
-            "PATH:{} {} c={:.3} a={:.3}",
-            layer.k, j, o0.c_deg, o0.a_deg
+            "PATH:{} {} c={:.3} a={:.3} from={}",
+            layer.k,
+            j,
+            o0.c_deg,
+            o0.a_deg,
+            if reverse { "top" } else { "bottom" }
         ));
         let first = b.kin.forward(&(o0.tip + lift), o0.a_deg, o0.c_deg);
         b.retract()?;
