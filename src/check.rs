@@ -71,6 +71,9 @@ pub enum FindingKind {
     Collision,
     /// The head hits the table (violation).
     TableCollision,
+    /// With a model: a tip of the pipe's layers outside the model's surface by more than the
+    /// tolerance, or deeper inside it than its wall (violation).
+    Deviation,
     /// A command the checker does not replay (warning).
     Unsupported,
     /// A move without any `F` so far (warning; Marlin's default feed is assumed).
@@ -91,6 +94,7 @@ impl FindingKind {
             FindingKind::ModeSlip => "mode_slip",
             FindingKind::Collision => "collision",
             FindingKind::TableCollision => "table_collision",
+            FindingKind::Deviation => "deviation",
             FindingKind::Unsupported => "unsupported",
             FindingKind::NoFeed => "no_feed",
         }
@@ -119,7 +123,10 @@ pub struct PrintStats {
     pub support_time_s: f64,
     /// Motion time of the axial phase, s.
     pub axial_time_s: f64,
-    /// Net filament fed, mm.
+    /// Filament used, mm: the highest net E reached (the high-water mark of the feed), so a
+    /// retraction still pending at the end is not subtracted (PrusaSlicer counts the same: net
+    /// E plus the outstanding retraction). For pipeslice's G-code this is the sum of the
+    /// extruding moves' E, the slicer's own `filament:` figure.
     pub filament_mm: f64,
     /// Filament volume, cm³.
     pub filament_cm3: f64,
@@ -235,6 +242,16 @@ impl CheckReport {
     /// No violation (warnings allowed).
     pub fn is_clean(&self) -> bool {
         self.violations.is_empty()
+    }
+
+    /// All violations found, including those beyond the
+    /// [`CheckOptions::max_findings_per_kind`] kept in [`CheckReport::violations`].
+    pub fn violation_count(&self) -> usize {
+        self.counts
+            .iter()
+            .filter(|(k, _)| !matches!(k.as_str(), "unsupported" | "no_feed"))
+            .map(|(_, n)| *n)
+            .sum()
     }
 
     /// A human-readable table.
@@ -488,7 +505,7 @@ pub fn check_with(
             });
         }
     }
-    let deviation = model.map(|mesh| deviation(&replay, &kin, mesh));
+    let deviation = model.map(|mesh| deviation(&replay, &kin, mesh, profile, text, &mut f));
     let mut violations: Vec<Finding> = Vec::new();
     let mut warnings: Vec<Finding> = Vec::new();
     for x in f.list {
@@ -540,6 +557,7 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
         ..PrintStats::default()
     };
     let mut last_g91: Option<usize> = None;
+    let mut net_e = 0.0f64;
     let mut mode_iter = replay.modes.iter().peekable();
     for m in &replay.moves {
         while let Some(mc) = mode_iter.peek() {
@@ -567,7 +585,8 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
             ReplayKind::Travel => st.travel_mm += len,
             _ => {}
         }
-        st.filament_mm += m.e;
+        net_e += m.e;
+        st.filament_mm = st.filament_mm.max(net_e);
         // limits
         let mut out: Vec<String> = Vec::new();
         for (name, v, r) in [
@@ -1665,18 +1684,79 @@ fn closest_on_triangle(p: &Point3<f64>, t: &[Point3<f64>; 3]) -> (Point3<f64>, u
 
 const HIST_EDGES: [f64; 11] = [-2.0, -1.0, -0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5, 1.0, 2.0];
 
-fn deviation(replay: &Replay, kin: &Kinematics, mesh: &Mesh) -> Deviation {
+/// How far outside the model's surface a tip may lie, mm: 0.1 mm plus half a bead
+/// (`process.path_width`), the nozzle tip being the top of its bead.
+pub fn deviation_tolerance_mm(profile: &Profile) -> f64 {
+    0.1 + 0.5 * profile.process.path_width
+}
+
+/// The `thinnest wall` the slicer wrote in the header, mm.
+fn header_wall_mm(text: &str) -> Option<f64> {
+    text.lines()
+        .take(200)
+        .filter(|l| l.starts_with(';'))
+        .find_map(|l| l.split("thinnest wall ").nth(1))
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|v| v.is_finite() && *v > 0.0)
+}
+
+/// Distances of the extruding tips from the model, and a `deviation` finding for every tip of
+/// the pipe's layers (every tip except the support's below the pipe's base face, the standoff
+/// tube, `process.standoff` high) that lies outside the surface by more than
+/// [`deviation_tolerance_mm`] or, when the header gives the thinnest wall, deeper inside than
+/// that wall plus the tolerance.
+fn deviation(
+    replay: &Replay,
+    kin: &Kinematics,
+    mesh: &Mesh,
+    profile: &Profile,
+    text: &str,
+    f: &mut Findings,
+) -> Deviation {
     let md = MeshDistance::new(mesh);
+    let tol = deviation_tolerance_mm(profile);
+    let wall = header_wall_mm(text);
+    let base_z = profile.process.standoff;
     let mut ds: Vec<(f64, usize)> = Vec::new();
     let mut prev_extrude = false;
+    let mut judge = |p: &Point3<f64>, d: f64, line: usize, support: bool| {
+        if !d.is_finite() || (support && p.z < base_z - 1e-3) {
+            return;
+        }
+        if d > tol {
+            f.push(line, FindingKind::Deviation, || {
+                format!(
+                    "tip {d:.3} mm outside the model's surface (tolerance {tol:.3} mm: 0.1 mm + half \
+                     a bead): this G-code does not print this model; give the model it was sliced \
+                     from, with the same --base and --scale"
+                )
+            });
+        } else if let Some(w) = wall.filter(|w| -d > w + tol) {
+            f.push(line, FindingKind::Deviation, || {
+                format!(
+                    "tip {:.3} mm inside the model's surface, deeper than its wall ({w:.3} mm, as \
+                     the header says) plus {tol:.3} mm: this G-code does not print this model; give \
+                     the model it was sliced from",
+                    -d
+                )
+            });
+        }
+    };
     for m in &replay.moves {
         if m.kind == ReplayKind::Extrude {
+            let support =
+                m.phase == Phase::Support || (m.phase == Phase::Unknown && m.to.a.abs() < 1e-6);
             if !prev_extrude && m.from_known {
                 let p = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
-                ds.push((md.signed_distance(&p), m.line));
+                let d = md.signed_distance(&p);
+                judge(&p, d, m.line, support);
+                ds.push((d, m.line));
             }
             let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
-            ds.push((md.signed_distance(&p), m.line));
+            let d = md.signed_distance(&p);
+            judge(&p, d, m.line, support);
+            ds.push((d, m.line));
             prev_extrude = true;
         } else if m.kind != ReplayKind::Unretract {
             prev_extrude = false;

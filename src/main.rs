@@ -118,6 +118,10 @@ enum Command {
         /// Machine-readable JSON instead of the table.
         #[arg(long)]
         json: bool,
+        /// Check even though the G-code's header records another profile than the one given
+        /// (its findings may be false).
+        #[arg(long)]
+        ignore_profile_mismatch: bool,
     },
     /// Render the toolpath of a G-code file in the part frame and the machine frame (PNG or SVG).
     Preview {
@@ -169,7 +173,10 @@ fn main() -> ExitCode {
         eprintln!("interrupted: nothing was written");
         std::process::exit(130);
     });
-    match run(cli) {
+    // warnings of a job that then fails are printed after its error, so the first line of
+    // stderr is always the `error:` line
+    let mut warnings: Vec<String> = Vec::new();
+    match run(cli, &mut warnings) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             let mut err = std::io::stderr().lock();
@@ -187,10 +194,30 @@ fn main() -> ExitCode {
             if let Some(d) = e.chain().find_map(|c| c.downcast_ref::<WithDetails>()) {
                 let _ = write!(err, "{}", d.details);
             }
-            ExitCode::from(1)
+            for w in &warnings {
+                let _ = writeln!(err, "warning: {w}");
+            }
+            if e.chain().any(|c| c.downcast_ref::<Usage>().is_some()) {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(1)
+            }
         }
     }
 }
+
+/// A usage error found after parsing (conflicting outputs, an unknown picture format): exit 2,
+/// like clap's own.
+#[derive(Debug)]
+struct Usage(String);
+
+impl std::fmt::Display for Usage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for Usage {}
 
 /// An error whose one-line reason goes first and whose long details (a check report) follow
 /// the context lines.
@@ -208,7 +235,7 @@ impl std::fmt::Display for WithDetails {
 
 impl std::error::Error for WithDetails {}
 
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Cli, warnings: &mut Vec<String>) -> Result<()> {
     match cli.command {
         Some(Command::Profile) => {
             let mut out = std::io::stdout().lock();
@@ -228,6 +255,7 @@ fn run(cli: Cli) -> Result<()> {
             base,
             scale,
             json,
+            ignore_profile_mismatch,
         }) => run_check(
             &gcode,
             profile.as_deref(),
@@ -235,6 +263,7 @@ fn run(cli: Cli) -> Result<()> {
             base,
             scale,
             json,
+            ignore_profile_mismatch,
         ),
         Some(Command::Preview {
             gcode,
@@ -243,17 +272,41 @@ fn run(cli: Cli) -> Result<()> {
             view,
             phase,
         }) => {
+            let format = picture_format(&output)?;
             let profile = load_profile(profile.as_deref())?;
             let text = std::fs::read_to_string(&gcode)
                 .map_err(|e| anyhow!("cannot read the G-code {}: {e}", gcode.display()))?;
-            write_preview(&text, &profile, &output, view, phase)
+            // mark what `check` finds, unless the G-code was sliced for another printer
+            let marks = match pipeslice::pipeline::profile_mismatch(&text, &profile) {
+                Some(m) => {
+                    eprintln!("warning: {m}; collisions are not marked in the preview");
+                    Vec::new()
+                }
+                None => violation_lines(&pipeslice::check::check_with(
+                    &text,
+                    &profile,
+                    None,
+                    &pipeslice::check::CheckOptions {
+                        max_findings_per_kind: usize::MAX,
+                        ..pipeslice::check::CheckOptions::default()
+                    },
+                )),
+            };
+            write_preview(&text, &profile, &output, format, view, phase, marks)
         }
         None => {
             let a = cli.slice;
             let (Some(model), Some(output)) = (a.model, a.output) else {
                 return Err(anyhow!("a model and -o OUTPUT are required (see --help)"));
             };
-            run_slice(&model, &output, &a.common, a.preview.as_deref(), a.force)
+            run_slice(
+                &model,
+                &output,
+                &a.common,
+                a.preview.as_deref(),
+                a.force,
+                warnings,
+            )
         }
     }
 }
@@ -346,23 +399,30 @@ fn run_slice(
     common: &ModelArgs,
     preview: Option<&Path>,
     force: bool,
+    warnings: &mut Vec<String>,
 ) -> Result<()> {
     refuse_overwriting_input(model, output)?;
-    if let Some(p) = preview {
-        refuse_overwriting_input(model, p)?;
-    }
-    let (profile, result) = compute(model, common)?;
-    if !common.quiet {
-        for w in &result.warnings {
-            eprintln!("warning: {w}");
+    let preview_format = match preview {
+        Some(p) => {
+            if p == Path::new("-") && output == Path::new("-") {
+                return Err(Usage(
+                    "-o - and --preview - would both write to stdout, mixing the picture into \
+                     the G-code: write one of them to a file"
+                        .into(),
+                )
+                .into());
+            }
+            refuse_overwriting_input(model, p)?;
+            Some(picture_format(p)?)
         }
-    }
-    let mut text = Vec::with_capacity(1 << 22);
-    pipeslice::gcode::write_gcode(&mut text, &result.program, &profile, &result.header)?;
-    // Pre-flight: the same check as `pipeslice check`, on the very text to be written.
+        None => None,
+    };
+    let (profile, result) = compute(model, common)?;
+    warnings.extend(result.warnings.iter().cloned());
+    // Pre-flight: the same check as `pipeslice check`, on the very text to be written; the
+    // final text carries its verdict and estimates in the header.
     let table_mesh = table_frame_mesh(&result.part.mesh, profile.process.standoff);
-    let report =
-        pipeslice::check::check(&String::from_utf8_lossy(&text), &profile, Some(&table_mesh));
+    let (text, report) = pipeslice::pipeline::write_checked(&result, &profile, Some(&table_mesh))?;
     if !report.is_clean() {
         if !force {
             let first = &report.violations[0];
@@ -371,7 +431,7 @@ fn run_slice(
                     "the G-code would collide or leave the machine's limits ({} findings, the \
                      first at line {}: {}); nothing was written. Change the profile (pivot, \
                      standoff, clearance, head) or pass --force to write it anyway",
-                    report.violations.len(),
+                    report.violation_count(),
                     first.line,
                     first.message
                 ),
@@ -379,29 +439,87 @@ fn run_slice(
             }
             .into());
         }
-        let mut header = result.header.clone();
-        header.insert(
-            1,
-            format!(
-                "WARNING: written with --force although the pre-flight check found {} violations",
-                report.violations.len()
-            ),
-        );
-        text.clear();
-        pipeslice::gcode::write_gcode(&mut text, &result.program, &profile, &header)?;
-        eprintln!("warning: --force: writing G-code that fails the pre-flight check");
+        warnings.push(format!(
+            "--force: writing G-code that fails the pre-flight check ({} violations, the first at \
+             line {})",
+            report.violation_count(),
+            report.violations[0].line
+        ));
     }
     write_atomically(output, &text)?;
-    if let Some(p) = preview {
+    if let (Some(p), Some(format)) = (preview, preview_format) {
         write_preview(
             &String::from_utf8_lossy(&text),
             &profile,
             p,
+            format,
             ViewArg::Iso,
             PhaseArg::All,
+            violation_lines(&report),
         )?;
     }
+    if !common.quiet {
+        let mut err = std::io::stderr().lock();
+        for w in warnings.drain(..) {
+            let _ = writeln!(err, "warning: {w}");
+        }
+        let _ = write!(err, "{}", summary(output, &result, &report, &text));
+    }
+    warnings.clear();
     Ok(())
+}
+
+/// The lines stderr shows after a successful slice.
+fn summary(
+    output: &Path,
+    result: &SliceResult,
+    report: &pipeslice::check::CheckReport,
+    text: &[u8],
+) -> String {
+    let st = &report.stats;
+    let name = if output == Path::new("-") {
+        "stdout".to_string()
+    } else {
+        output.display().to_string()
+    };
+    let lines = text.iter().filter(|b| **b == b'\n').count();
+    let t = if st.time_s.is_finite() {
+        st.time_s.max(0.0).round() as u64
+    } else {
+        0
+    };
+    let n_warn = result.warnings.len() + usize::from(!report.is_clean());
+    format!(
+        "wrote {name}: {lines} lines\n  \
+         layers     {} support, {} axial ({} paths)\n  \
+         time       {} (estimated)\n  \
+         filament   {:.2} m, {:.1} g\n  \
+         warnings   {}\n",
+        result.stats.support_layers,
+        result.stats.axial_layers,
+        result.stats.axial_paths,
+        pipeslice::pipeline::dhms(t),
+        st.filament_mm / 1000.0,
+        st.filament_g,
+        if n_warn == 0 {
+            "none".to_string()
+        } else if report.is_clean() {
+            format!("{n_warn} (above)")
+        } else {
+            format!(
+                "{n_warn} (above; NOT CLEAN: {} pre-flight violations)",
+                report.violation_count()
+            )
+        }
+    )
+}
+
+/// Lines of the report's violations, for the preview's red marks.
+fn violation_lines(report: &pipeslice::check::CheckReport) -> Vec<usize> {
+    let mut v: Vec<usize> = report.violations.iter().map(|f| f.line).collect();
+    v.sort_unstable();
+    v.dedup();
+    v
 }
 
 /// The part mesh lifted by the standoff onto the table frame, where `check` maps the tips back.
@@ -420,10 +538,20 @@ fn run_check(
     base: Option<Base>,
     scale: Option<f64>,
     json: bool,
+    ignore_profile_mismatch: bool,
 ) -> Result<()> {
     let profile = load_profile(profile)?;
     let text = std::fs::read_to_string(gcode)
         .with_context(|| format!("cannot read the G-code {}", gcode.display()))?;
+    if let Some(m) = pipeslice::pipeline::profile_mismatch(&text, &profile) {
+        if !ignore_profile_mismatch {
+            return Err(anyhow::Error::new(m).context(format!(
+                "cannot check {} with this profile",
+                gcode.display()
+            )));
+        }
+        eprintln!("warning: {m} (checking anyway: --ignore-profile-mismatch)");
+    }
     let mesh = match model {
         None => None,
         Some(m) => {
@@ -478,8 +606,37 @@ fn run_check(
         Err(anyhow!(
             "{}: {} violations",
             gcode.display(),
-            report.violations.len()
+            report.violation_count()
         ))
+    }
+}
+
+/// A picture format, chosen by the output's extension.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PictureFormat {
+    Png,
+    Svg,
+}
+
+/// `.png` or `.svg` (any case); `-` (stdout) is PNG; anything else is a usage error rather
+/// than a PNG under another name.
+fn picture_format(path: &Path) -> Result<PictureFormat> {
+    if path == Path::new("-") {
+        return Ok(PictureFormat::Png);
+    }
+    match path.extension().and_then(|e| e.to_str()) {
+        Some(e) if e.eq_ignore_ascii_case("png") => Ok(PictureFormat::Png),
+        Some(e) if e.eq_ignore_ascii_case("svg") => Ok(PictureFormat::Svg),
+        other => Err(Usage(format!(
+            "cannot write the preview {}: {} is not a picture format pipeslice writes; name \
+             the file .png or .svg",
+            path.display(),
+            match other {
+                Some(e) => format!(".{e}"),
+                None => "a name without an extension".to_string(),
+            }
+        ))
+        .into()),
     }
 }
 
@@ -487,8 +644,10 @@ fn write_preview(
     text: &str,
     profile: &Profile,
     output: &Path,
+    format: PictureFormat,
     view: ViewArg,
     phase: PhaseArg,
+    marks: Vec<usize>,
 ) -> Result<()> {
     use pipeslice::preview::{render, PhaseFilter, PreviewOptions, View};
     let opts = PreviewOptions {
@@ -503,16 +662,13 @@ fn write_preview(
             PhaseArg::Axial => PhaseFilter::Axial,
             PhaseArg::All => PhaseFilter::All,
         },
+        marks,
         ..PreviewOptions::default()
     };
     let pic = render(text, profile, &opts)?;
-    let svg = output
-        .extension()
-        .is_some_and(|e| e.eq_ignore_ascii_case("svg"));
-    let bytes = if svg {
-        pic.svg_string().into_bytes()
-    } else {
-        pic.png_bytes()?
+    let bytes = match format {
+        PictureFormat::Svg => pic.svg_string().into_bytes(),
+        PictureFormat::Png => pic.png_bytes()?,
     };
     write_atomically(output, &bytes)
 }

@@ -304,6 +304,146 @@ pub fn slice(
     Ok(r)
 }
 
+/// The header tag of the profile's hash ([`Profile::hash_hex`]), without the leading "; ".
+pub const PROFILE_HASH_TAG: &str = "profile_hash = ";
+
+/// The profile a pipeslice G-code file was sliced with, read back from its header.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct HeaderProfile {
+    /// The `; profile:` line's name ("" when absent).
+    pub name: String,
+    /// The `; profile_hash = 0x…` value.
+    pub hash: u64,
+}
+
+/// Reads the profile's name and hash from the header of pipeslice G-code; `None` without a
+/// `; profile_hash = 0x…` line (another slicer's G-code, or one from before the hash).
+pub fn header_profile(gcode: &str) -> Option<HeaderProfile> {
+    let mut name = String::new();
+    for l in gcode.lines().take(200) {
+        if let Some(n) = l.strip_prefix("; profile: ") {
+            name = n.trim().to_string();
+        } else if let Some(v) = l
+            .strip_prefix("; ")
+            .and_then(|r| r.strip_prefix(PROFILE_HASH_TAG))
+        {
+            let hex = v.trim().strip_prefix("0x")?;
+            let hash = u64::from_str_radix(hex, 16).ok()?;
+            return Some(HeaderProfile { name, hash });
+        }
+    }
+    None
+}
+
+/// A G-code file sliced with another profile than the one given to `check`.
+#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[error(
+    "the G-code was sliced with the profile \"{sliced_name}\" (profile_hash 0x{sliced_hash:016x}), \
+     not with this one, \"{given_name}\" (0x{given_hash:016x}): its findings would be false; pass \
+     the profile it was sliced with (--profile), or --ignore-profile-mismatch to check it anyway"
+)]
+pub struct ProfileMismatch {
+    /// Name in the G-code's header.
+    pub sliced_name: String,
+    /// Hash in the G-code's header.
+    pub sliced_hash: u64,
+    /// Name of the profile given.
+    pub given_name: String,
+    /// Its hash.
+    pub given_hash: u64,
+}
+
+/// `Some` when the G-code's header records a profile hash that differs from `profile`'s.
+pub fn profile_mismatch(gcode: &str, profile: &Profile) -> Option<ProfileMismatch> {
+    let h = header_profile(gcode)?;
+    let given_hash = profile.hash();
+    (h.hash != given_hash).then(|| ProfileMismatch {
+        sliced_name: h.name,
+        sliced_hash: h.hash,
+        given_name: sanitize(&profile.name),
+        given_hash,
+    })
+}
+
+/// Writes the G-code of `result`, runs the pre-flight check ([`crate::check::check`]) on that
+/// text with `model` (the part mesh in the table frame), then writes it again with the check's
+/// verdict and estimates in the header: line 2 `pre-flight check: clean` or a `WARNING` with
+/// the number of violations, and after the `filament:` line the tags host software reads
+/// ([`estimate_lines`]). Only comment lines differ between the two texts and their line count
+/// is the same, so the report's line numbers are those of the returned text.
+pub fn write_checked(
+    result: &SliceResult,
+    profile: &Profile,
+    model: Option<&crate::mesh::Mesh>,
+) -> std::io::Result<(Vec<u8>, crate::check::CheckReport)> {
+    let draft = final_header(&result.header, None, &crate::check::PrintStats::default());
+    let mut text = Vec::with_capacity(1 << 22);
+    crate::gcode::write_gcode(&mut text, &result.program, profile, &draft)?;
+    let report = crate::check::check(&String::from_utf8_lossy(&text), profile, model);
+    let header = final_header(
+        &result.header,
+        Some(report.violation_count()),
+        &report.stats,
+    );
+    text.clear();
+    crate::gcode::write_gcode(&mut text, &result.program, profile, &header)?;
+    Ok((text, report))
+}
+
+fn final_header(
+    header: &[String],
+    violations: Option<usize>,
+    stats: &crate::check::PrintStats,
+) -> Vec<String> {
+    let mut h = header.to_vec();
+    let verdict = match violations {
+        None | Some(0) => "pre-flight check: clean (pipeslice check found no violations)".into(),
+        Some(n) => format!(
+            "WARNING: written with --force although the pre-flight check found {n} violations"
+        ),
+    };
+    h.insert(1.min(h.len()), verdict);
+    let at = h
+        .iter()
+        .position(|l| l.starts_with("filament: "))
+        .map_or(h.len(), |i| i + 1);
+    let est = estimate_lines(stats.time_s, stats.filament_mm, stats.filament_g);
+    h.splice(at..at, est);
+    h
+}
+
+/// The estimate in the tags host software reads: PrusaSlicer's `estimated printing time
+/// (normal mode) = 1h 2m 3s`, `filament used [mm] = …`, `filament used [g] = …`, and Cura's
+/// `;TIME:<s>` and `;Filament used: <m>m` (written without the leading "; ").
+pub fn estimate_lines(time_s: f64, filament_mm: f64, filament_g: f64) -> Vec<String> {
+    let t = if time_s.is_finite() {
+        time_s.max(0.0).round() as u64
+    } else {
+        0
+    };
+    vec![
+        format!("estimated printing time (normal mode) = {}", dhms(t)),
+        format!("filament used [mm] = {filament_mm:.1}"),
+        format!("filament used [g] = {filament_g:.2}"),
+        format!(";TIME:{t}"),
+        format!(";Filament used: {:.5}m", filament_mm / 1000.0),
+    ]
+}
+
+/// PrusaSlicer's time format: `1d 2h 3m 4s`, leading zero units left out.
+pub fn dhms(t: u64) -> String {
+    let (d, h, m, s) = (t / 86400, (t / 3600) % 24, (t / 60) % 60, t % 60);
+    if d > 0 {
+        format!("{d}d {h}h {m}m {s}s")
+    } else if h > 0 {
+        format!("{h}h {m}m {s}s")
+    } else if m > 0 {
+        format!("{m}m {s}s")
+    } else {
+        format!("{s}s")
+    }
+}
+
 /// How the model was placed when a G-code file was sliced, read back from its header
 /// (the `base end face:` line written by the slicer).
 #[derive(Debug, Clone, PartialEq)]
@@ -388,6 +528,7 @@ fn header_lines(
     let file_base = part.to_part.inverse() * nalgebra::Point3::origin();
     h.push(base_line(part.base, &file_base, opts.scale));
     h.push(format!("profile: {}", sanitize(&profile.name)));
+    h.push(format!("{PROFILE_HASH_TAG}{}", profile.hash_hex()));
     h.push(format!(
         "skeleton: S = {:.3} mm, {} tangent-plane slices, S_m = {:.4} mm, {} Bezier segments",
         tp.skeleton_length,
@@ -448,6 +589,48 @@ fn sanitize(s: &str) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn time_format_and_estimate_tags() {
+        assert_eq!(dhms(0), "0s");
+        assert_eq!(dhms(59), "59s");
+        assert_eq!(dhms(60), "1m 0s");
+        assert_eq!(dhms(3723), "1h 2m 3s");
+        assert_eq!(dhms(90061), "1d 1h 1m 1s");
+        let l = estimate_lines(3722.6, 2211.44, 6.651);
+        assert_eq!(
+            l,
+            vec![
+                "estimated printing time (normal mode) = 1h 2m 3s",
+                "filament used [mm] = 2211.4",
+                "filament used [g] = 6.65",
+                ";TIME:3723",
+                ";Filament used: 2.21144m",
+            ]
+        );
+    }
+
+    #[test]
+    fn header_profile_reads_back_name_and_hash() {
+        let p = Profile::embedded_default();
+        let text = format!(
+            "; pipeslice\n; profile: {}\n; {PROFILE_HASH_TAG}{}\nG28\n",
+            p.name,
+            p.hash_hex()
+        );
+        let h = header_profile(&text).unwrap();
+        assert_eq!(h.hash, p.hash());
+        assert_eq!(h.name, p.name);
+        assert_eq!(profile_mismatch(&text, &p), None);
+        let mut q = p.clone();
+        q.process.standoff = 20.0;
+        let m = profile_mismatch(&text, &q).unwrap();
+        assert_eq!(m.sliced_hash, p.hash());
+        assert!(m.to_string().contains("--ignore-profile-mismatch"), "{m}");
+        assert_eq!(header_profile("G28\n"), None);
+        assert_eq!(profile_mismatch("; profile: x\nG28\n", &q), None);
+        assert_eq!(header_profile("; profile_hash = 0xnothex\n"), None);
+    }
 
     #[test]
     fn header_placement_reads_back_the_base_line() {

@@ -57,6 +57,11 @@ pub struct PreviewOptions {
     pub phase: PhaseFilter,
     /// Draw travels (light grey, machine panel).
     pub travels: bool,
+    /// Lines of the G-code to mark in red: the violations `pipeslice check` found (collisions,
+    /// limits...). Extruding and travel moves on these lines are drawn red in both panels
+    /// (extruding ones) or the machine panel, other moves (rotations, retractions) as a red
+    /// cross at the nozzle tip.
+    pub marks: Vec<usize>,
 }
 
 impl Default for PreviewOptions {
@@ -67,6 +72,7 @@ impl Default for PreviewOptions {
             view: View::Iso,
             phase: PhaseFilter::All,
             travels: true,
+            marks: Vec::new(),
         }
     }
 }
@@ -127,6 +133,12 @@ const INK: Rgb = Rgb(30, 30, 30);
 const GREY: Rgb = Rgb(120, 120, 120);
 const TRAVEL: Rgb = Rgb(205, 205, 205);
 const SUPPORT: Rgb = Rgb(96, 132, 186);
+/// Violations (`PreviewOptions::marks`).
+pub const MARK: Rgb = Rgb(230, 0, 0);
+/// The rotary table's outline, machine panel.
+pub const TABLE: Rgb = Rgb(150, 110, 60);
+/// The print head's outline, machine panel.
+pub const HEAD: Rgb = Rgb(70, 70, 70);
 const AXIS_COLORS: [Rgb; 3] = [Rgb(210, 40, 40), Rgb(30, 150, 50), Rgb(40, 70, 210)];
 /// Axial layer colour ramp (warm: violet → red → orange → yellow).
 const RAMP: [Rgb; 4] = [
@@ -326,7 +338,7 @@ impl Picture {
         segs: &[Seg],
         view: View,
         legend: &[(Rgb, String)],
-        ramp_layers: Option<u32>,
+        ramp_layers: Option<(u32, u32)>,
     ) {
         let (right, up) = view_axes(view);
         let proj = |p: &Point3<f64>| (p.coords.dot(&right), p.coords.dot(&up));
@@ -380,14 +392,16 @@ impl Picture {
             self.text(lx + 34.0, ly, 2.0, label, INK);
             lx += 34.0 + text_width(label, 2.0) + 28.0;
         }
-        if let Some(n) = ramp_layers {
-            // layer ramp
+        if let Some((first, last)) = ramp_layers {
+            // layer ramp, labelled with the layer numbers of the `;LAYER:axial k` comments
             ly += 24.0;
             lx = x0 + 24.0;
             self.text(lx, ly, 2.0, "AXIAL LAYER", INK);
             let rx = lx + text_width("AXIAL LAYER", 2.0) + 14.0;
-            self.text(rx, ly, 2.0, "1", INK);
-            let bx = rx + 20.0;
+            let first = first.to_string();
+            self.text(rx, ly, 2.0, &first, INK);
+            let bx = rx + text_width(&first, 2.0) + 8.0;
+            let n = last;
             let steps = 40;
             for i in 0..steps {
                 let t = i as f64 / (steps - 1) as f64;
@@ -439,17 +453,36 @@ impl Picture {
         flush(cur, cur_color, cur_width, depth_sum, &mut runs);
         let (dmin, dmax) = runs
             .iter()
-            .filter(|r| r.1 != TRAVEL)
+            .filter(|r| r.1 != TRAVEL && !matches!(r.1, MARK | TABLE | HEAD))
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), r| {
                 (lo.min(r.3), hi.max(r.3))
             });
+        // travels first, then the beads far to near, then the outlines and the marks on top
+        let overlay = |c: Rgb| matches!(c, MARK | TABLE | HEAD);
+        let layer = |c: Rgb| {
+            if c == TRAVEL {
+                0u8
+            } else if !overlay(c) {
+                1
+            } else if c == MARK {
+                3
+            } else {
+                2
+            }
+        };
         runs.sort_by(|x, y| {
-            let kx = (x.1 != TRAVEL) as u8;
-            let ky = (y.1 != TRAVEL) as u8;
-            kx.cmp(&ky).then(x.3.total_cmp(&y.3)).then(x.4.cmp(&y.4))
+            layer(x.1)
+                .cmp(&layer(y.1))
+                .then(x.3.total_cmp(&y.3))
+                .then(x.4.cmp(&y.4))
         });
         for (pts, color, width, d, _) in runs {
-            let color = if color == TRAVEL || dmax.is_nan() || dmin.is_nan() || dmax <= dmin {
+            let color = if color == TRAVEL
+                || overlay(color)
+                || dmax.is_nan()
+                || dmin.is_nan()
+                || dmax <= dmin
+            {
                 color
             } else {
                 // far runs up to 45 % towards white
@@ -693,11 +726,14 @@ pub fn render(
             PhaseFilter::Axial => "axial",
         }));
     }
-    let max_layer = extrude
-        .iter()
-        .filter(|m| phase_of(m) == Phase::Axial)
-        .filter_map(|m| m.layer)
-        .max();
+    let axial_layers = || {
+        extrude
+            .iter()
+            .filter(|m| phase_of(m) == Phase::Axial)
+            .filter_map(|m| m.layer)
+    };
+    let max_layer = axial_layers().max();
+    let min_layer = axial_layers().min();
     let n_axial = extrude
         .iter()
         .filter(|m| phase_of(m) == Phase::Axial)
@@ -708,13 +744,41 @@ pub fn render(
     let mut k_axial = 0usize;
     let (w_half, height) = (opts.width as f32 / 2.0, opts.height as f32);
     let bead = (1.4f32 * opts.width as f32 / 1600.0).max(0.8);
+    let marked = |line: usize| opts.marks.binary_search(&line).is_ok();
+    let mut n_marked = 0usize;
+    // where the head and the table are drawn: the first marked move, else the last extruding one
+    let mut head_at: Option<&parse::ReplayMove> = None;
     for m in &replay.moves {
         let ph = phase_of(m);
+        let is_marked = marked(m.line) && wanted(ph);
+        if is_marked {
+            n_marked += 1;
+            if head_at.is_none_or(|h| !marked(h.line)) {
+                head_at = Some(m);
+            }
+        }
+        if is_marked && !matches!(m.kind, ReplayKind::Extrude | ReplayKind::Travel) {
+            // a rotation or a retraction: a cross at the tip
+            let t = m.to.xyz();
+            for d in [Vector3::new(1.5, 0.0, 1.5), Vector3::new(1.5, 0.0, -1.5)] {
+                machine.push(Seg {
+                    a: t - d,
+                    b: t + d,
+                    color: MARK,
+                    width: 2.0 * bead,
+                });
+            }
+        }
         if m.kind == ReplayKind::Extrude && wanted(ph) {
+            if head_at.is_none_or(|h| !marked(h.line)) {
+                head_at = Some(m);
+            }
             let color = if ph == Phase::Axial {
-                let t = match (m.layer, max_layer) {
-                    (Some(l), Some(n)) if n > 1 => (l.saturating_sub(1)) as f64 / (n - 1) as f64,
-                    (Some(_), Some(_)) => 0.0,
+                let t = match (m.layer, min_layer, max_layer) {
+                    (Some(l), Some(lo), Some(hi)) if hi > lo => {
+                        (l.saturating_sub(lo)) as f64 / (hi - lo) as f64
+                    }
+                    (Some(_), Some(_), Some(_)) => 0.0,
                     _ => k_axial as f64 / n_axial as f64,
                 };
                 k_axial += 1;
@@ -722,29 +786,37 @@ pub fn render(
             } else {
                 SUPPORT
             };
+            let color = if is_marked { MARK } else { color };
+            let width = if is_marked { 2.0 * bead } else { bead };
             let pa = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
             let pb = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
             part.push(Seg {
                 a: pa,
                 b: pb,
                 color,
-                width: bead,
+                width,
             });
             machine.push(Seg {
                 a: m.from.xyz(),
                 b: m.to.xyz(),
                 color,
-                width: bead,
+                width,
             });
-        } else if opts.travels && m.from_known && matches!(m.kind, ReplayKind::Travel) && wanted(ph)
+        } else if m.from_known
+            && matches!(m.kind, ReplayKind::Travel)
+            && wanted(ph)
+            && (opts.travels || is_marked)
         {
             machine.push(Seg {
                 a: m.from.xyz(),
                 b: m.to.xyz(),
-                color: TRAVEL,
-                width: 0.7,
+                color: if is_marked { MARK } else { TRAVEL },
+                width: if is_marked { 2.0 * bead } else { 0.7 },
             });
         }
+    }
+    if let Some(h) = head_at {
+        machine_outlines(&mut machine, &kin, profile, h);
     }
     let mut pic = Picture::new(opts.width, opts.height);
     let phase_label = match opts.phase {
@@ -759,10 +831,13 @@ pub fn render(
         legend.push((SUPPORT, "SUPPORT".into()));
     }
     let ramp_n = if has_axial {
-        Some(max_layer.unwrap_or(1))
+        Some((min_layer.unwrap_or(0), max_layer.unwrap_or(0)))
     } else {
         None
     };
+    if n_marked > 0 {
+        legend.push((MARK, format!("VIOLATIONS {n_marked}")));
+    }
     let sub = format!(
         "VIEW {}  PHASE {}  {} EXTRUDING MOVES",
         view_name(opts.view),
@@ -784,6 +859,8 @@ pub fn render(
     if opts.travels {
         legend_m.push((TRAVEL, "TRAVEL".into()));
     }
+    legend_m.push((TABLE, "TABLE".into()));
+    legend_m.push((HEAD, "HEAD".into()));
     let a_vals: Vec<f64> = extrude.iter().map(|m| m.to.a).collect();
     let a_min = a_vals.iter().copied().fold(f64::INFINITY, f64::min);
     let a_max = a_vals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -805,6 +882,90 @@ pub fn render(
         ramp_n,
     );
     Ok(pic)
+}
+
+/// The rotary table (disc `[table]` at the move's A and C) and the print head (`[head]`: nozzle
+/// cone, heater block, carriage, at the move's tip) as machine-frame outlines.
+fn machine_outlines(
+    segs: &mut Vec<Seg>,
+    kin: &Kinematics,
+    profile: &Profile,
+    at: &parse::ReplayMove,
+) {
+    let (a, c) = (at.to.a, at.to.c);
+    let r = 0.5 * profile.table.diameter;
+    let n = 48;
+    let circle = |z: f64, k: usize| {
+        let t = k as f64 * std::f64::consts::TAU / n as f64;
+        kin.forward(&Point3::new(r * t.cos(), r * t.sin(), z), a, c)
+    };
+    let bottom = -profile.table.thickness;
+    for k in 0..n {
+        for z in [0.0, bottom] {
+            segs.push(Seg {
+                a: circle(z, k),
+                b: circle(z, k + 1),
+                color: TABLE,
+                width: 1.2,
+            });
+        }
+        if k % 6 == 0 {
+            segs.push(Seg {
+                a: circle(0.0, k),
+                b: circle(bottom, k),
+                color: TABLE,
+                width: 1.2,
+            });
+        }
+    }
+    // the C axis through the table's centre
+    segs.push(Seg {
+        a: kin.forward(&Point3::new(0.0, 0.0, bottom), a, c),
+        b: kin.forward(&Point3::new(0.0, 0.0, 0.3 * r), a, c),
+        color: TABLE,
+        width: 1.2,
+    });
+    let h = &profile.head;
+    let tip = at.to.xyz();
+    let mut push = |p: Point3<f64>, q: Point3<f64>| {
+        segs.push(Seg {
+            a: p,
+            b: q,
+            color: HEAD,
+            width: 1.2,
+        })
+    };
+    // nozzle cone: two circles and four generators
+    let (r0, r1) = (0.5 * h.nozzle_tip_diameter, 0.5 * h.nozzle_diameter);
+    let ring = |rad: f64, z: f64, k: usize| {
+        let t = k as f64 * std::f64::consts::TAU / 24.0;
+        tip + Vector3::new(rad * t.cos(), rad * t.sin(), z)
+    };
+    for k in 0..24 {
+        push(ring(r0, 0.0, k), ring(r0, 0.0, k + 1));
+        push(
+            ring(r1, h.nozzle_length, k),
+            ring(r1, h.nozzle_length, k + 1),
+        );
+        if k % 6 == 0 {
+            push(ring(r0, 0.0, k), ring(r1, h.nozzle_length, k));
+        }
+    }
+    // heater block and carriage: boxes centred on the nozzle axis
+    let (b0, b1) = h.block_z();
+    let (c0, c1) = h.carriage_z();
+    for (size, z0, z1) in [(h.heater_block, b0, b1), (h.carriage, c0, c1)] {
+        let (hx, hy) = (0.5 * size[0], 0.5 * size[1]);
+        let corner = |i: usize, z: f64| {
+            let (sx, sy) = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)][i % 4];
+            tip + Vector3::new(sx * hx, sy * hy, z)
+        };
+        for i in 0..4 {
+            push(corner(i, z0), corner(i + 1, z0));
+            push(corner(i, z1), corner(i + 1, z1));
+            push(corner(i, z0), corner(i, z1));
+        }
+    }
 }
 
 #[cfg(test)]

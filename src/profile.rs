@@ -8,7 +8,7 @@
 //! Every table uses `deny_unknown_fields`, and [`Profile::from_toml_str`] validates every value
 //! once, at load, so later stages can trust the numbers.
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// The embedded default profile: the paper's machine (see `profiles/default.toml`).
@@ -31,7 +31,7 @@ pub enum ProfileError {
 }
 
 /// Which machine axis the A axis is parallel to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum AAxis {
     /// A rotates about machine +X.
@@ -41,7 +41,7 @@ pub enum AAxis {
 }
 
 /// How E values are written.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ExtrusionMode {
     /// `M83`: every E is the filament length of its own move.
@@ -51,7 +51,7 @@ pub enum ExtrusionMode {
 }
 
 /// `[filament]`
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Filament {
     /// Filament diameter, mm.
@@ -66,7 +66,7 @@ fn default_density() -> f64 {
 }
 
 /// `[temperature]`
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Temperature {
     /// Nozzle temperature, °C.
@@ -78,7 +78,7 @@ pub struct Temperature {
 
 /// `[kinematics]`: the table-tilting chain
 /// `m = pivot + R_a(a_sign·A) · ( R_z(c_sign·C) · p + (0, 0, table_offset) )`.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct KinematicsConfig {
     /// Axis the A rotation is about.
@@ -94,7 +94,7 @@ pub struct KinematicsConfig {
 }
 
 /// `[limits]`: travel of the nozzle tip in the machine frame, and of the rotary axes.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Limits {
     /// X range, mm.
@@ -111,7 +111,7 @@ pub struct Limits {
 }
 
 /// `[process]`
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Process {
     /// Radial thickness of one axial layer, mm.
@@ -158,7 +158,7 @@ fn default_extrusion() -> ExtrusionMode {
 }
 
 /// `[speed]`: mm/s, rotary deg/s.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Speed {
     /// Support perimeters, mm/s.
@@ -176,7 +176,7 @@ pub struct Speed {
 }
 
 /// `[retraction]`
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Retraction {
     /// Filament length pulled back before travels, mm; 0 disables.
@@ -186,7 +186,7 @@ pub struct Retraction {
 }
 
 /// `[machine]`: firmware feed and acceleration limits (M203, M201), X Y Z A C E.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Machine {
     /// Maximum feed per axis: X Y Z mm/s, A C deg/s, E mm/s.
@@ -196,7 +196,7 @@ pub struct Machine {
 }
 
 /// `[head]`: the print head in the nozzle-tip frame (tip at the origin, +Z up the nozzle).
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Head {
     /// Diameter of the flat at the nozzle tip, mm.
@@ -259,7 +259,7 @@ impl Head {
 }
 
 /// `[table]`: the rotary table, a disc on the C axis whose top is the table surface.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Table {
     /// Diameter of the table disc, mm.
@@ -269,9 +269,14 @@ pub struct Table {
 }
 
 /// `[gcode]`: user G-code.
-#[derive(Debug, Clone, Deserialize, Default)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GcodeConfig {
+    /// The homing G-code, written after the heating and mode lines. `G28` homes every axis,
+    /// A and C included, which needs endstops on both; a machine without them homes X Y Z
+    /// and sets A and C, e.g. `"G28 X Y Z\nG92 A0 C0"`.
+    #[serde(default = "default_home")]
+    pub home: String,
     /// After homing and heating.
     #[serde(default)]
     pub start: String,
@@ -280,8 +285,60 @@ pub struct GcodeConfig {
     pub end: String,
 }
 
+fn default_home() -> String {
+    "G28".to_string()
+}
+
+impl Default for GcodeConfig {
+    fn default() -> Self {
+        GcodeConfig {
+            home: default_home(),
+            start: String::new(),
+            end: String::new(),
+        }
+    }
+}
+
+/// `[fan]`: the part-cooling fan (M106 / M107).
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fan {
+    /// Fan speed once on, percent (M106 S = speed × 2.55); 0 writes no fan commands at all.
+    #[serde(default = "default_fan_speed")]
+    pub speed: f64,
+    /// Layers printed with the fan off, counted from the first support layer (support layers,
+    /// then axial layers, as the `;LAYER:` comments number them); the fan goes on at the start
+    /// of the next one.
+    #[serde(default = "default_fan_off_layers")]
+    pub off_layers: u32,
+}
+
+fn default_fan_speed() -> f64 {
+    100.0
+}
+fn default_fan_off_layers() -> u32 {
+    1
+}
+
+impl Default for Fan {
+    fn default() -> Self {
+        Fan {
+            speed: default_fan_speed(),
+            off_layers: default_fan_off_layers(),
+        }
+    }
+}
+
+impl Fan {
+    /// The `S` word of M106, 0–255, or `None` when the fan is disabled (speed 0).
+    pub fn pwm(&self) -> Option<u32> {
+        let s = (self.speed * 2.55).round().clamp(0.0, 255.0) as u32;
+        (s > 0).then_some(s)
+    }
+}
+
 /// A whole printer profile.
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Profile {
     /// Human-readable name, written in the G-code header.
@@ -307,6 +364,9 @@ pub struct Profile {
     pub head: Head,
     /// `[table]`
     pub table: Table,
+    /// `[fan]`; absent: full speed after the first layer.
+    #[serde(default)]
+    pub fan: Fan,
     /// `[gcode]`
     #[serde(default)]
     pub gcode: GcodeConfig,
@@ -565,13 +625,66 @@ impl Profile {
                 return Err(bad("table", name, format!("must be positive, not {v}")));
             }
         }
+        let fan = &self.fan;
+        if !(fan.speed.is_finite() && (0.0..=100.0).contains(&fan.speed)) {
+            return Err(bad(
+                "fan",
+                "speed",
+                format!("must be 0–100 % (0 = no fan commands), not {}", fan.speed),
+            ));
+        }
+        if fan.off_layers > 100_000 {
+            return Err(bad(
+                "fan",
+                "off_layers",
+                format!(
+                    "must be a number of layers up to 100000, not {}",
+                    fan.off_layers
+                ),
+            ));
+        }
+        if self.gcode.home.trim().is_empty() {
+            return Err(bad(
+                "gcode",
+                "home",
+                "must not be empty: the machine must know where it is before it moves; write \
+                 \"G28\" or, without endstops on A and C, \"G28 X Y Z\\nG92 A0 C0\""
+                    .into(),
+            ));
+        }
         Ok(())
+    }
+
+    /// A hash of the profile's effective values (every key after defaults are filled in,
+    /// except `name`): 64-bit FNV-1a of the canonical JSON serialisation (keys in declaration
+    /// order, numbers in Rust's shortest round-trip form), so the same values give the same hash
+    /// on every run and machine, whatever the TOML's formatting, key order or comments.
+    pub fn hash(&self) -> u64 {
+        let mut unnamed = self.clone();
+        unnamed.name = String::new();
+        let canonical = serde_json::to_string(&unnamed).unwrap_or_default();
+        fnv1a64(canonical.as_bytes())
+    }
+
+    /// [`Profile::hash`] as written in the G-code header: `0x` and 16 hex digits.
+    pub fn hash_hex(&self) -> String {
+        format!("0x{:016x}", self.hash())
     }
 
     /// Cross-section of the filament, mm².
     pub fn filament_area(&self) -> f64 {
         std::f64::consts::PI * 0.25 * self.filament.diameter * self.filament.diameter
     }
+}
+
+/// 64-bit FNV-1a.
+fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
 }
 
 #[cold]
@@ -587,7 +700,12 @@ fn find_key_line(text: &str, table: &str, key: &str) -> usize {
     for (i, line) in text.lines().enumerate() {
         let t = line.trim();
         if t.starts_with('[') {
-            current = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            // `[table]   # a comment`
+            let header = t.split('#').next().unwrap_or(t).trim();
+            current = header
+                .trim_matches(|c| c == '[' || c == ']')
+                .trim()
+                .to_string();
             continue;
         }
         if current == table {
@@ -655,6 +773,84 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("kinematics.pivot"));
+    }
+
+    #[test]
+    fn fnv1a_known_vectors() {
+        assert_eq!(fnv1a64(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a64(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a64(b"foobar"), 0x8594_4171_f739_67e8);
+    }
+
+    #[test]
+    fn hash_is_of_the_effective_values() {
+        let p = Profile::embedded_default();
+        let h = p.hash();
+        assert_eq!(p.hash_hex(), format!("0x{h:016x}"));
+        assert_eq!(p.hash_hex().len(), 18);
+        // comments, formatting and the name do not matter
+        let text = DEFAULT_PROFILE_TOML
+            .replace("nozzle = 195 ", "nozzle   =   195.0 ")
+            .replace("Zhang et al. 2020", "another name for");
+        let q = Profile::from_toml_str(&text, "p").unwrap();
+        assert_eq!(q.hash(), h);
+        // a default filled in equals the value written out
+        let text = DEFAULT_PROFILE_TOML.replace("standoff = 30.0 ", "# standoff = 30.0 ");
+        assert_eq!(Profile::from_toml_str(&text, "p").unwrap().hash(), h);
+        // any value changes it
+        for (a, b) in [
+            ("nozzle = 195 ", "nozzle = 196 "),
+            (
+                "pivot = [100.0, 150.0, 50.0]",
+                "pivot = [100.0, 150.0, 51.0]",
+            ),
+            ("off_layers = 1 ", "off_layers = 2 "),
+            ("home = \"G28\"", "home = \"G28 X Y Z\""),
+        ] {
+            assert!(DEFAULT_PROFILE_TOML.contains(a), "{a}");
+            let text = DEFAULT_PROFILE_TOML.replace(a, b);
+            assert_ne!(Profile::from_toml_str(&text, "p").unwrap().hash(), h, "{b}");
+        }
+    }
+
+    #[test]
+    fn fan_and_home_are_validated() {
+        let p = Profile::embedded_default();
+        assert_eq!(p.fan.pwm(), Some(255));
+        assert_eq!(p.fan.off_layers, 1);
+        assert_eq!(p.gcode.home, "G28");
+        for (a, b, key) in [
+            ("speed = 100 ", "speed = 120 ", "fan.speed"),
+            ("speed = 100 ", "speed = -1 ", "fan.speed"),
+            ("home = \"G28\"", "home = \" \"", "gcode.home"),
+        ] {
+            let text = DEFAULT_PROFILE_TOML.replace(a, b);
+            match Profile::from_toml_str(&text, "p").unwrap_err() {
+                ProfileError::Invalid { key: k, line, .. } => {
+                    assert_eq!(k, key);
+                    assert!(line > 0, "{key}");
+                }
+                other => panic!("{other}"),
+            }
+        }
+        let text = DEFAULT_PROFILE_TOML.replace("off_layers = 1 ", "off_layers = \"one\" ");
+        let e = Profile::from_toml_str(&text, "p").unwrap_err().to_string();
+        assert!(e.contains("line"), "{e}");
+        let text = DEFAULT_PROFILE_TOML.replace("off_layers = 1 ", "off_layrs = 1 ");
+        let e = Profile::from_toml_str(&text, "p").unwrap_err().to_string();
+        assert!(e.contains("off_layrs"), "{e}");
+        // a profile without [fan] gets the default fan
+        let start = DEFAULT_PROFILE_TOML.find("[fan]").unwrap();
+        let end = DEFAULT_PROFILE_TOML.find("[gcode]").unwrap();
+        let text = format!(
+            "{}{}",
+            &DEFAULT_PROFILE_TOML[..start],
+            &DEFAULT_PROFILE_TOML[end..]
+        );
+        let q = Profile::from_toml_str(&text, "p").unwrap();
+        assert_eq!(q.fan.pwm(), Some(255));
+        let text = DEFAULT_PROFILE_TOML.replace("speed = 100 ", "speed = 0 ");
+        assert_eq!(Profile::from_toml_str(&text, "p").unwrap().fan.pwm(), None);
     }
 
     #[test]

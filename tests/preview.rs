@@ -94,6 +94,7 @@ fn views_and_phases() {
                 view,
                 phase,
                 travels: false,
+                marks: Vec::new(),
             };
             let png = render(&g, &p, &o).unwrap().png_bytes().unwrap();
             let (l, _, _) = ink(&png, 0, 400);

@@ -2,7 +2,10 @@
 //!
 //! The writer prints a [`MachineProgram`] for Marlin 2.1 with `AXIS4_NAME 'A'` and
 //! `AXIS5_NAME 'C'` (both `ROTATES`): header comments, heating (M140/M104/M190/M109), G21, G90,
-//! M83 (or M82 with G92 E0), G28, the profile's start code, the moves, the end code.
+//! M83 (or M82 with G92 E0), the profile's homing code (`gcode.home`, default `G28`), `M107`,
+//! the profile's start code, the moves (with `M106` after the `;LAYER:` comment of layer
+//! `fan.off_layers`, counting support then axial layers from 0), `M107`, the end code. The
+//! fan commands are left out when `fan.speed` is 0.
 //!
 //! - Linear moves print only the axes that changed (at the printed precision): `G0` for travel,
 //!   `G1` with E for extrusion. Pure rotary moves are `G0 A… C…` with F in degrees/min (Marlin's
@@ -40,7 +43,8 @@ fn num(v: f64, decimals: usize, what: &str) -> io::Result<String> {
     })
 }
 
-/// Writes the whole G-code file. `header` lines become `; ` comments at the top.
+/// Writes the whole G-code file. `header` lines become `; ` comments at the top; a line that
+/// already starts with `;` is written as it is (tags such as Cura's `;TIME:`).
 pub fn write_gcode(
     mut w: impl Write,
     program: &MachineProgram,
@@ -48,7 +52,12 @@ pub fn write_gcode(
     header: &[String],
 ) -> io::Result<()> {
     for line in header {
-        writeln!(w, "; {line}")?;
+        if line.starts_with(';') {
+            // a tag host software reads as it is (Cura's `;TIME:`)
+            writeln!(w, "{line}")?;
+        } else {
+            writeln!(w, "; {line}")?;
+        }
     }
     let t = &profile.temperature;
     if t.bed > 0.0 {
@@ -75,12 +84,23 @@ pub fn write_gcode(
     } else {
         writeln!(w, "M83 ; relative E")?;
     }
-    writeln!(w, "G28 ; home all axes")?;
+    for line in profile.gcode.home.lines() {
+        writeln!(w, "{line}")?;
+    }
     if absolute {
         writeln!(w, "G92 E0")?;
     }
+    let fan = profile.fan.pwm();
+    if fan.is_some() {
+        writeln!(w, "M107 ; fan off for the first layers")?;
+    }
     for line in profile.gcode.start.lines() {
         writeln!(w, "{line}")?;
+    }
+    let fan_on = |w: &mut dyn Write, s: u32| writeln!(w, "M106 S{s} ; fan on");
+    let mut layers_started = 0u32;
+    if let (Some(s), 0) = (fan, profile.fan.off_layers) {
+        fan_on(&mut w, s)?;
     }
     // what the machine was last told, as printed text
     let mut last: [Option<String>; 5] = [None, None, None, None, None];
@@ -88,7 +108,17 @@ pub fn write_gcode(
     let mut e_total = 0.0f64;
     for item in &program.items {
         match item {
-            Item::Comment(c) => writeln!(w, ";{c}")?,
+            Item::Comment(c) => {
+                writeln!(w, ";{c}")?;
+                if c.starts_with("LAYER:") {
+                    if let Some(s) = fan {
+                        if layers_started == profile.fan.off_layers && layers_started > 0 {
+                            fan_on(&mut w, s)?;
+                        }
+                    }
+                    layers_started = layers_started.saturating_add(1);
+                }
+            }
             Item::LiftZ { z, feed } => {
                 let zs = num(*z, 3, "Z")?;
                 let fs = num(*feed, 0, "feed")?;
@@ -149,6 +179,9 @@ pub fn write_gcode(
                 }
             }
         }
+    }
+    if fan.is_some() {
+        writeln!(w, "M107 ; fan off")?;
     }
     for line in profile.gcode.end.lines() {
         writeln!(w, "{line}")?;
@@ -238,6 +271,76 @@ mod tests {
         assert!(text.contains("G0 Z2.000 F600\nG0 X0.000 Y1.000 F3600\nG1 X1.000 E0.50000 F1200\nG1 X2.000 E0.50000\nG0 A90.000 F1800\n"), "{text}");
         assert!(text.starts_with("; test\n"));
         assert!(text.contains("M83"));
+    }
+
+    #[test]
+    fn fan_after_the_first_layers_and_homing_from_the_profile() {
+        let mut p = Profile::embedded_default();
+        let mv = |x: f64| {
+            Item::Move(Move {
+                kind: MoveKind::Support,
+                to: Axes {
+                    x,
+                    y: 1.0,
+                    z: 2.0,
+                    a: 0.0,
+                    c: 0.0,
+                },
+                e: 0.1,
+                feed: 1200.0,
+            })
+        };
+        let prog = MachineProgram {
+            items: vec![
+                Item::Comment("PHASE:support".into()),
+                Item::Comment("LAYER:support 0 z=0.2".into()),
+                mv(1.0),
+                Item::Comment("LAYER:support 1 z=0.4".into()),
+                mv(2.0),
+                Item::Comment("PHASE:axial".into()),
+                Item::Comment("LAYER:axial 0 depth=0".into()),
+                mv(3.0),
+            ],
+        };
+        let text = |p: &Profile| {
+            let mut out = Vec::new();
+            write_gcode(&mut out, &prog, p, &[";TIME:12".into(), "x".into()]).unwrap();
+            String::from_utf8(out).unwrap()
+        };
+        let t = text(&p);
+        assert!(t.starts_with(";TIME:12\n; x\n"), "{t}");
+        assert!(
+            t.contains("\nG28\nM107 ; fan off for the first layers\n"),
+            "{t}"
+        );
+        assert!(
+            t.contains(";LAYER:support 1 z=0.4\nM106 S255 ; fan on\nG1 X2.000"),
+            "{t}"
+        );
+        assert_eq!(t.matches("M106").count(), 1, "{t}");
+        assert!(t.contains("M107 ; fan off\nM104 S0"), "{t}");
+        p.fan.off_layers = 2;
+        p.fan.speed = 50.0;
+        let t = text(&p);
+        assert!(
+            t.contains(";LAYER:axial 0 depth=0\nM106 S127 ; fan on\n"),
+            "{t}"
+        );
+        p.fan.off_layers = 0;
+        let t = text(&p);
+        assert!(
+            t.contains("M107 ; fan off for the first layers\nM106 S127 ; fan on\n;PHASE:support"),
+            "{t}"
+        );
+        p.fan.speed = 0.0;
+        p.gcode.home = "G28 X Y Z\nG92 A0 C0".into();
+        let t = text(&p);
+        assert!(!t.contains("M106") && !t.contains("M107"), "{t}");
+        assert!(
+            t.contains("M83 ; relative E\nG28 X Y Z\nG92 A0 C0\n"),
+            "{t}"
+        );
+        assert!(!t.contains("G28\n"), "{t}");
     }
 
     #[test]
