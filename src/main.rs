@@ -286,10 +286,7 @@ fn run(cli: Cli, warnings: &mut Vec<String>) -> Result<()> {
                     &text,
                     &profile,
                     None,
-                    &pipeslice::check::CheckOptions {
-                        max_findings_per_kind: usize::MAX,
-                        ..pipeslice::check::CheckOptions::default()
-                    },
+                    &marking_check(),
                 )),
             };
             write_preview(&text, &profile, &output, format, view, phase, marks)
@@ -422,7 +419,8 @@ fn run_slice(
     // Pre-flight: the same check as `pipeslice check`, on the very text to be written; the
     // final text carries its verdict and estimates in the header.
     let table_mesh = table_frame_mesh(&result.part.mesh, profile.process.standoff);
-    let (text, report) = pipeslice::pipeline::write_checked(&result, &profile, Some(&table_mesh))?;
+    let (text, report) =
+        pipeslice::pipeline::write_checked(&result, &profile, Some(&table_mesh), &marking_check())?;
     if !report.is_clean() {
         if !force {
             let first = &report.violations[0];
@@ -512,6 +510,15 @@ fn summary(
             )
         }
     )
+}
+
+/// The check whose findings the preview marks: the default one keeping up to 100 000
+/// findings of each kind (the table lists the first few of each either way).
+fn marking_check() -> pipeslice::check::CheckOptions {
+    pipeslice::check::CheckOptions {
+        max_findings_per_kind: 100_000,
+        ..pipeslice::check::CheckOptions::default()
+    }
 }
 
 /// Lines of the report's violations, for the preview's red marks.

@@ -365,7 +365,7 @@ pub fn profile_mismatch(gcode: &str, profile: &Profile) -> Option<ProfileMismatc
     })
 }
 
-/// Writes the G-code of `result`, runs the pre-flight check ([`crate::check::check`]) on that
+/// Writes the G-code of `result`, runs the pre-flight check ([`crate::check::check_with`]) on that
 /// text with `model` (the part mesh in the table frame), then writes it again with the check's
 /// verdict and estimates in the header: line 2 `pre-flight check: clean` or a `WARNING` with
 /// the number of violations, and after the `filament:` line the tags host software reads
@@ -375,11 +375,12 @@ pub fn write_checked(
     result: &SliceResult,
     profile: &Profile,
     model: Option<&crate::mesh::Mesh>,
+    opts: &crate::check::CheckOptions,
 ) -> std::io::Result<(Vec<u8>, crate::check::CheckReport)> {
     let draft = final_header(&result.header, None, &crate::check::PrintStats::default());
     let mut text = Vec::with_capacity(1 << 22);
     crate::gcode::write_gcode(&mut text, &result.program, profile, &draft)?;
-    let report = crate::check::check(&String::from_utf8_lossy(&text), profile, model);
+    let report = crate::check::check_with(&String::from_utf8_lossy(&text), profile, model, opts);
     let header = final_header(
         &result.header,
         Some(report.violation_count()),

@@ -727,3 +727,93 @@ fn sample_table() {
     };
     println!("{}", check(&g, &p, Some(&model)).to_table());
 }
+
+/// Issue 11 item 13: with a model, tips of the pipe's layers off its surface are violations.
+#[test]
+fn tips_off_the_model_are_deviation_violations() {
+    let mut p = profile();
+    p.process.standoff = 0.0;
+    let sp = SyntheticPipe {
+        axial_layers: 0,
+        ..pipe()
+    };
+    let g = sp.program(&p);
+    let w = p.process.path_width;
+    let opts = CheckOptions {
+        collisions: false,
+        ..CheckOptions::default()
+    };
+    let deviations = |g: &str, p: &Profile, model: &Mesh| {
+        let r = check_with(g, p, Some(model), &opts);
+        let n = r.counts.get("deviation").copied().unwrap_or(0);
+        (n, r)
+    };
+    // its own model: every tip within half a bead
+    let own = tube(sp.radius, sp.radius - 2.0 * w, sp.height, 720);
+    let (n, r) = deviations(&g, &p, &own);
+    assert_eq!(n, 0, "{}", r.to_table());
+    assert!(r.is_clean());
+    // a pipe 1 mm thinner outside: the outer perimeter's tips are 0.8 mm outside it
+    let thin = tube(sp.radius - 1.0, sp.radius - 2.0 * w - 1.0, sp.height, 720);
+    let (n, r) = deviations(&g, &p, &thin);
+    assert!(n > 100, "{}", r.to_table());
+    assert!(!r.is_clean());
+    let f = r
+        .violations
+        .iter()
+        .find(|f| f.kind == FindingKind::Deviation)
+        .unwrap();
+    assert!(
+        f.message.contains("outside the model's surface"),
+        "{}",
+        f.message
+    );
+    // the tips below the base face (the standoff tube) are not the pipe's
+    let mut q = p.clone();
+    q.process.standoff = sp.height + 1.0;
+    assert_eq!(deviations(&g, &q, &thin).0, 0);
+    // a much thicker pipe: the tips lie 5 mm deep, deeper than the wall the header gives
+    let thick = tube(sp.radius + 5.0, sp.radius - 2.0 * w - 5.0, sp.height, 720);
+    assert_eq!(
+        deviations(&g, &p, &thick).0,
+        0,
+        "no wall in the header: not judged"
+    );
+    let with_wall = format!(
+        "; section: outer perimeter L = 62.832 mm, hollow, thinnest wall {:.3} mm\n{g}",
+        2.0 * w
+    );
+    let (n, r) = deviations(&with_wall, &p, &thick);
+    assert!(n > 100, "{}", r.to_table());
+    assert!(
+        r.violations[0].message.contains("deeper than its wall"),
+        "{}",
+        r.violations[0].message
+    );
+    assert_eq!(deviations(&with_wall, &p, &own).0, 0);
+}
+
+/// Issue 11 item 4: the filament used is the high-water mark of E, not net E, so a retraction
+/// left pending at the end does not make it shorter than the slicer's sum of extrusions.
+#[test]
+fn filament_used_does_not_subtract_the_last_retraction() {
+    let p = profile();
+    let g = "G90\nM83\nG1 X0 Y0 Z1 F600\nG1 X10 E1\nG1 E-1 F1800\nG0 X20 F3000\nG1 E1 F1800\n\
+             G1 X30 E0.5 F600\nG1 E-1 F1800\n";
+    let r = check_with(
+        g,
+        &p,
+        None,
+        &CheckOptions {
+            collisions: false,
+            ..CheckOptions::default()
+        },
+    );
+    assert!(
+        (r.stats.filament_mm - 1.5).abs() < 1e-9,
+        "{}",
+        r.stats.filament_mm
+    );
+    let area = p.filament_area();
+    assert!((r.stats.filament_cm3 - 1.5 * area / 1000.0).abs() < 1e-12);
+}

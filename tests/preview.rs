@@ -178,3 +178,43 @@ fn speed_on_a_100k_line_program() {
         .unwrap();
     }
 }
+
+/// Issue 11 item 14: the layer ramp is labelled with the layers' own numbers (the slicer
+/// numbers axial layers from 0).
+#[test]
+fn layer_legend_shows_the_layer_numbers() {
+    let (g, p) = program();
+    let svg = |g: &str| {
+        render(g, &p, &PreviewOptions::default())
+            .unwrap()
+            .svg_string()
+    };
+    let labels = |s: &str| -> Vec<String> {
+        let titles: Vec<&str> = s
+            .split("<title>")
+            .skip(1)
+            .map(|t| t.split("</title>").next().unwrap())
+            .collect();
+        let i = titles.iter().position(|t| *t == "AXIAL LAYER").unwrap();
+        vec![titles[i + 1].to_string(), titles[i + 2].to_string()]
+    };
+    // the synthetic program numbers its three layers 1..3
+    assert_eq!(labels(&svg(&g)), ["1", "3"]);
+    // the slicer's 0..2
+    let zero_based: String = g
+        .lines()
+        .map(|l| {
+            for tag in [";LAYER:axial ", ";PATH:"] {
+                if let Some(rest) = l.strip_prefix(tag) {
+                    let (n, tail) = rest.split_once(' ').unwrap_or((rest, ""));
+                    let n: u32 = n.parse().unwrap();
+                    let sep = if tail.is_empty() { "" } else { " " };
+                    return format!("{tag}{}{sep}{tail}\n", n - 1);
+                }
+            }
+            format!("{l}\n")
+        })
+        .collect();
+    assert_ne!(zero_based, g);
+    assert_eq!(labels(&svg(&zero_based)), ["0", "2"]);
+}

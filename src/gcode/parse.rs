@@ -614,12 +614,11 @@ fn g_command(num: f64, params: &[Word<'_>], line: usize, st: &mut State, out: &m
             out.modes.push(ModeChange { line, kind: ModeKind::SetPosition });
         }
         280 => {
-            let Some(vals) = params_of(params, None, "G28", line, out) else {
-                return;
-            };
-            let named: Vec<usize> = vals
+            // the axis words of G28 are flags, written without numbers (`G28 X Y Z`) as often as
+            // with (`G28 X0`); other words (Marlin's O, R, L) are options that move nothing here
+            let named: Vec<usize> = params
                 .iter()
-                .filter_map(|(l, _)| AXIS_LETTERS.iter().position(|c| c == l))
+                .filter_map(|w| AXIS_LETTERS.iter().position(|c| *c == w.letter))
                 .collect();
             let all = named.is_empty();
             for i in 0..5 {
@@ -762,6 +761,14 @@ fn linear_move(vals: &[(char, f64)], rapid: bool, line: usize, st: &mut State, o
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    #[test]
+    fn g28_takes_bare_axis_letters() {
+        let r = parse("G28 X Y Z\nG92 A0 C0\nG90\nG1 X1 Y1 Z1 F100\nG28 X0\n");
+        assert!(r.issues.is_empty(), "{:?}", r.issues);
+        assert_eq!(r.moves.len(), 1);
+        assert_eq!(r.moves[0].to.x, 1.0);
+    }
 
     #[test]
     fn words_with_and_without_spaces() {
