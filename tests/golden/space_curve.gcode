@@ -1,14 +1,21 @@
 ; pipeslice 0.1.0: axial 5-axis G-code (Zhang et al., Applied Sciences 2020, 10(13):4680)
+; pre-flight check: clean (pipeslice check found no violations)
 ; input: 21120 triangles, binary STL
 ; model: space_curve.stl
 ; base end face: the one lowest in the file's Z (its centre was at (0.000, 0.000, 0.000) in the file)
 ; profile: Zhang et al. 2020 5-axis MEX platform (Marlin RUMBA, ATMEGA2560)
+; profile_hash = 0xc0cdde8ee6dacced
 ; skeleton: S = 53.045 mm, 54 tangent-plane slices, S_m = 1.0009 mm, 4 Bezier segments
 ; section: outer perimeter L = 50.265 mm, hollow, thinnest wall 2.000 mm, sections within 0.004 mm of the swept bottom section
 ; support: 420 planar layers of 0.200 mm, 827 perimeters, bead 0.500 mm, wall 1.000 mm
 ; axial: 5 layers of 0.200 mm, 597 paths, path spacing 0.4003/0.4008/0.4013/0.3984/0.3989
 ; clearance heights: axial phase Z 105.000, tilting Z 139.410; tilt A = 90.0
 ; filament: 2229.1 mm, 6.70 g (115845 extruding moves)
+; estimated printing time (normal mode) = 1h 41m 51s
+; filament used [mm] = 2229.2
+; filament used [g] = 6.70
+;TIME:6111
+;Filament used: 2.22916m
 ; warning: the support tube's top 0.15 mm (above z = 54.00 mm, at an oblique end face) is thinner than a bead and is not printed
 M140 S50 ; bed
 M104 S195 ; nozzle
@@ -17,7 +24,8 @@ M109 S195 ; wait for the nozzle
 G21 ; millimetres
 G90 ; absolute positions
 M83 ; relative E
-G28 ; home all axes
+G28
+M107 ; fan off for the first layers
 ;PHASE:support
 G0 Z139.410 F600
 G0 X100.000 Y150.000 F3600
@@ -234,6 +242,7 @@ G1 X95.552 Y154.390 E0.01537
 G1 X95.822 Y154.648 E0.01418
 G1 X96.118 Y154.898 E0.01473
 ;LAYER:support 1 z=-29.600
+M106 S255 ; fan on
 G1 E-1.00000 F1800
 G0 Z50.800 F600
 G0 X95.815 Y155.296 F3600
@@ -124612,6 +124621,7 @@ G1 E-1.00000 F1800
 G0 Z139.410 F600
 G0 C0.000 F1800
 G0 A0.000
+M107 ; fan off
 M104 S0
 M140 S0
 M84

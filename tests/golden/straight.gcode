@@ -1,14 +1,21 @@
 ; pipeslice 0.1.0: axial 5-axis G-code (Zhang et al., Applied Sciences 2020, 10(13):4680)
+; pre-flight check: clean (pipeslice check found no violations)
 ; input: 23424 triangles, binary STL
 ; model: straight.stl
 ; base end face: the one lowest in the file's Z (its centre was at (0.000, 0.000, 0.000) in the file)
 ; profile: Zhang et al. 2020 5-axis MEX platform (Marlin RUMBA, ATMEGA2560)
+; profile_hash = 0xc0cdde8ee6dacced
 ; skeleton: S = 60.000 mm, 61 tangent-plane slices, S_m = 1.0000 mm, 1 Bezier segments
 ; section: outer perimeter L = 50.265 mm, hollow, thinnest wall 2.000 mm, sections within 0.000 mm of the swept bottom section
 ; support: 450 planar layers of 0.200 mm, 900 perimeters, bead 0.500 mm, wall 1.000 mm
 ; axial: 5 layers of 0.200 mm, 597 paths, path spacing 0.4003/0.4008/0.4013/0.3984/0.3989
 ; clearance heights: axial phase Z 105.000, tilting Z 145.355; tilt A = 90.0
 ; filament: 2467.2 mm, 7.42 g (128174 extruding moves)
+; estimated printing time (normal mode) = 1h 47m 29s
+; filament used [mm] = 2467.2
+; filament used [g] = 7.42
+;TIME:6449
+;Filament used: 2.46722m
 M140 S50 ; bed
 M104 S195 ; nozzle
 M190 S50 ; wait for the bed
@@ -16,7 +23,8 @@ M109 S195 ; wait for the nozzle
 G21 ; millimetres
 G90 ; absolute positions
 M83 ; relative E
-G28 ; home all axes
+G28
+M107 ; fan off for the first layers
 ;PHASE:support
 G0 Z145.355 F600
 G0 X100.000 Y150.000 F3600
@@ -233,6 +241,7 @@ G1 X95.552 Y154.390 E0.01537
 G1 X95.822 Y154.648 E0.01418
 G1 X96.118 Y154.898 E0.01473
 ;LAYER:support 1 z=-29.600
+M106 S255 ; fan on
 G1 E-1.00000 F1800
 G0 Z50.800 F600
 G0 X95.815 Y155.296 F3600
@@ -137335,6 +137344,7 @@ G1 E-1.00000 F1800
 G0 Z145.355 F600
 G0 C0.000 F1800
 G0 A0.000
+M107 ; fan off
 M104 S0
 M140 S0
 M84
