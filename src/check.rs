@@ -15,8 +15,14 @@
 //! - **collision** of the print head with material already deposited, and **table_collision**
 //!   with the table disc (see below), checked along every move, rotations included;
 //!
-//! plus the estimated print time, the filament length, volume and mass, and with a model mesh
-//! the signed distance of every extruding tip from the model's surface.
+//! - **deviation** (with a model mesh): a tip of the pipe's layers outside the model's surface by
+//!   more than 0.1 mm + half a bead, or deeper inside than the header's `thinnest wall` plus that
+//!   tolerance; the support's tips below the base face (the `process.standoff` tube) are not
+//!   judged;
+//!
+//! plus the estimated print time, the filament used (the high-water mark of E: see
+//! [`PrintStats::filament_mm`]), its volume and mass, and with a model mesh the signed distance
+//! of every extruding tip from the model's surface.
 //!
 //! ## Collision model
 //! The head, in the nozzle-tip frame (tip at the origin, machine +Z up the nozzle): a cone frustum

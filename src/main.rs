@@ -491,7 +491,7 @@ fn summary(
         "wrote {name}: {lines} lines\n  \
          layers     {} support, {} axial ({} paths)\n  \
          time       {} (estimated)\n  \
-         filament   {:.2} m, {:.1} g\n  \
+         filament   {:.2} m, {:.2} g\n  \
          warnings   {}\n",
         result.stats.support_layers,
         result.stats.axial_layers,

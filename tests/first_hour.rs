@@ -69,7 +69,7 @@ fn a_successful_slice_prints_a_summary_and_q_silences_it() {
     let mm: f64 = header_value(&g, "; filament used [mm] = ").parse().unwrap();
     let grams: f64 = header_value(&g, "; filament used [g] = ").parse().unwrap();
     assert!(
-        err.contains(&format!("filament   {:.2} m, {:.1} g", mm / 1000.0, grams)),
+        err.contains(&format!("filament   {:.2} m, {:.2} g", mm / 1000.0, grams)),
         "{err}"
     );
     assert!(err.contains("warnings   none"), "{err}");

@@ -63,7 +63,9 @@ pub enum ProgramError {
 /// Totals of a machine program.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ProgramStats {
-    /// Filament fed (retractions excluded), mm.
+    /// Filament used, mm: the sum of the extruding moves' E, retractions and un-retractions
+    /// excluded; the same figure as `check`'s [`crate::check::PrintStats::filament_mm`] (the
+    /// high-water mark of E), the last retraction not subtracted.
     pub filament_mm: f64,
     /// Filament mass, g.
     pub mass_g: f64,
