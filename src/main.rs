@@ -279,7 +279,7 @@ fn run(cli: Cli, warnings: &mut Vec<String>) -> Result<()> {
             // mark what `check` finds, unless the G-code was sliced for another printer
             let marks = match pipeslice::pipeline::profile_mismatch(&text, &profile) {
                 Some(m) => {
-                    eprintln!("warning: {m}; collisions are not marked in the preview");
+                    warnings.push(format!("{m}; collisions are not marked in the preview"));
                     Vec::new()
                 }
                 None => violation_lines(&pipeslice::check::check_with(
@@ -289,7 +289,11 @@ fn run(cli: Cli, warnings: &mut Vec<String>) -> Result<()> {
                     &marking_check(),
                 )),
             };
-            write_preview(&text, &profile, &output, format, view, phase, marks)
+            write_preview(&text, &profile, &output, format, view, phase, marks)?;
+            for w in warnings.drain(..) {
+                eprintln!("warning: {w}");
+            }
+            Ok(())
         }
         None => {
             let a = cli.slice;

@@ -275,6 +275,20 @@ fn check_with_another_profile_says_so_first_and_exits_1() {
     assert_eq!(code, 0, "{err}");
     assert_eq!(err, "");
     assert!(String::from_utf8_lossy(&stdout).contains("no findings: CLEAN"));
+    // preview draws it, without marks, and says why
+    let svg = dir.join("other.svg");
+    let (code, _, err) = run(&[
+        "preview",
+        out.to_str().unwrap(),
+        "-o",
+        svg.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.starts_with("warning: the G-code was sliced with the profile")
+            && err.contains("collisions are not marked"),
+        "{err}"
+    );
     // the same values under another name and layout are the same profile
     let renamed = profile_file(
         &dir,
