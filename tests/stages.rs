@@ -80,7 +80,7 @@ fn axial_tips_lie_on_their_offset_surfaces_and_normals_point_up() {
             }
         }
         assert!(worst < 0.01, "{}: tip error {worst}", spec.name);
-        // machine program: every path's first extrusion at the C that turns the normal up
+        // machine program: every path's first extrusion with A and C that turn the normal up
         let mesh = spec.mesh();
         let t3 = std::time::Instant::now();
         let (prog, stats) = build_program(&tp, &mesh, &profile).unwrap();
@@ -108,9 +108,18 @@ fn axial_tips_lie_on_their_offset_surfaces_and_normals_point_up() {
                         f(tip + Vector3::y() * h) - f(tip - Vector3::y() * h),
                         f(tip + Vector3::z() * h) - f(tip - Vector3::z() * h),
                     );
-                    let up = kin.forward_dir(&g.normalize(), m.to.a, m.to.c);
+                    let n = g.normalize();
+                    let up = kin.forward_dir(&n, m.to.a, m.to.c);
                     let ang = up.dot(&Vector3::z()).clamp(-1.0, 1.0).acos().to_degrees();
-                    assert!(ang < 0.5, "{}: normal {ang}° off", spec.name);
+                    // paths start at either end; at the top of a bend's inner side the A range
+                    // forces a lean of angle(n, +Z) − A_max
+                    let forced =
+                        (n.z.clamp(-1.0, 1.0).acos().to_degrees() - profile.limits.a[1]).max(0.0);
+                    assert!(
+                        ang < forced + 0.5,
+                        "{}: normal {ang}° off (forced {forced}°)",
+                        spec.name
+                    );
                     path_starts += 1;
                 }
             }

@@ -1,0 +1,219 @@
+//! The feasibility map: which plane bends (bend angle × bend radius / pipe radius) print on the
+//! default profile and on `profiles/wide-trunnion.toml`, each cell computed by the whole
+//! pipeline and its pre-flight check on an exact Ø16/Ø12 arc.
+//!
+//! `cargo run --release --example feasibility -- [docs/feasibility.svg]` writes the picture and
+//! prints the table (Markdown) on stdout.
+
+use pipeslice::fixtures::{Centreline, Piece, PipeSpec, Section};
+use pipeslice::profile::Profile;
+use std::fmt::Write as _;
+
+const ANGLES: [f64; 7] = [10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 90.0];
+const RATIOS: [f64; 4] = [3.0, 4.0, 6.0, 10.0];
+const R_PIPE: f64 = 8.0;
+
+#[derive(Clone, Copy, PartialEq)]
+enum Outcome {
+    Prints,
+    Lean,
+    Collision,
+    Fit,
+    Other,
+}
+
+impl Outcome {
+    fn word(self) -> &'static str {
+        match self {
+            Outcome::Prints => "prints",
+            Outcome::Lean => "lean",
+            Outcome::Collision => "collides",
+            Outcome::Fit => "too big",
+            Outcome::Other => "refused",
+        }
+    }
+    fn colour(self) -> &'static str {
+        match self {
+            Outcome::Prints => "#4caf50",
+            Outcome::Lean => "#ff9800",
+            Outcome::Collision => "#e53935",
+            Outcome::Fit => "#9e9e9e",
+            Outcome::Other => "#616161",
+        }
+    }
+}
+
+fn run(profile: &Profile, angle_deg: f64, ratio: f64) -> (Outcome, String) {
+    let spec = PipeSpec {
+        name: format!("arc{angle_deg}_{ratio}"),
+        centreline: Centreline {
+            pieces: vec![Piece::Arc {
+                radius: ratio * R_PIPE,
+                angle_rad: angle_deg.to_radians(),
+                toward_rad: 0.0,
+            }],
+        },
+        outer: Section::Circle { radius: R_PIPE },
+        bore: Some(Section::Circle { radius: 6.0 }),
+        n_around: 96,
+        ring_spacing: 1.0,
+    };
+    let mut stl = Vec::new();
+    if pipeslice::stl::write_binary_stl(&mut stl, "feasibility", &spec.triangles()).is_err() {
+        return (Outcome::Other, "cannot write the STL".into());
+    }
+    let opts = pipeslice::SliceOptions::default();
+    let result = match pipeslice::slice(&stl[..], profile, &opts, &mut |_, _| {}) {
+        Ok(r) => r,
+        Err(e) => {
+            let msg = e.to_string();
+            let o = if msg.starts_with("part of the pipe cannot be reached") {
+                Outcome::Lean
+            } else if msg.contains("does not fit the machine") {
+                Outcome::Fit
+            } else {
+                Outcome::Other
+            };
+            return (o, msg);
+        }
+    };
+    let lift = nalgebra::Vector3::new(0.0, 0.0, profile.process.standoff);
+    let mesh = pipeslice::mesh::Mesh {
+        vertices: result.part.mesh.vertices.iter().map(|v| v + lift).collect(),
+        faces: result.part.mesh.faces.clone(),
+    };
+    match pipeslice::pipeline::write_checked(
+        &result,
+        profile,
+        Some(&mesh),
+        &pipeslice::check::CheckOptions::default(),
+    ) {
+        Ok((_, report)) if report.is_clean() => (Outcome::Prints, String::new()),
+        Ok((_, report)) => (
+            Outcome::Collision,
+            report
+                .violations
+                .first()
+                .map(|f| f.message.clone())
+                .unwrap_or_default(),
+        ),
+        Err(e) => (Outcome::Other, e.to_string()),
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let out = std::env::args()
+        .nth(1)
+        .unwrap_or_else(|| "docs/feasibility.svg".into());
+    let wide_path = concat!(env!("CARGO_MANIFEST_DIR"), "/profiles/wide-trunnion.toml");
+    let profiles = [
+        ("default (A ±90°)", Profile::embedded_default()),
+        (
+            "wide-trunnion (A ±130°)",
+            Profile::from_toml_str(&std::fs::read_to_string(wide_path)?, wide_path)?,
+        ),
+    ];
+    let (cw, ch, left, top, gap) = (70.0, 34.0, 90.0, 60.0, 60.0);
+    let panel_w = left + cw * ANGLES.len() as f64;
+    let width = 2.0 * panel_w + gap + 20.0;
+    let height = top + ch * RATIOS.len() as f64 + 90.0;
+    let mut svg = String::new();
+    let _ = writeln!(
+        svg,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{width}" height="{height}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = writeln!(
+        svg,
+        r##"<rect width="100%" height="100%" fill="#ffffff"/>"##
+    );
+    let mut md = String::from("| profile | R/r | ");
+    for a in ANGLES {
+        let _ = write!(md, "{a}° | ");
+    }
+    md.push('\n');
+    md.push_str(&format!("|---|---|{}\n", "---|".repeat(ANGLES.len())));
+    for (pi, (pname, profile)) in profiles.iter().enumerate() {
+        let x0 = 10.0 + pi as f64 * (panel_w + gap);
+        let _ = writeln!(
+            svg,
+            r#"<text x="{}" y="20" font-size="14" font-weight="bold">{pname}</text>"#,
+            x0
+        );
+        let _ = writeln!(
+            svg,
+            r#"<text x="{}" y="40">bend angle →   (Ø16/Ø12 arc; rows: bend radius ÷ pipe radius)</text>"#,
+            x0 + left
+        );
+        for (ri, &ratio) in RATIOS.iter().enumerate() {
+            let y = top + ri as f64 * ch;
+            let _ = writeln!(
+                svg,
+                r#"<text x="{}" y="{}">R/r = {ratio}</text>"#,
+                x0,
+                y + ch * 0.6
+            );
+            let _ = write!(md, "| {pname} | {ratio} | ");
+            for (ai, &angle) in ANGLES.iter().enumerate() {
+                let (o, why) = run(profile, angle, ratio);
+                eprintln!("{pname} {angle}° R/r {ratio}: {} {}", o.word(), why);
+                let x = x0 + left + ai as f64 * cw;
+                let _ = writeln!(
+                    svg,
+                    r##"<rect x="{x}" y="{y}" width="{}" height="{}" fill="{}" stroke="#ffffff"/>"##,
+                    cw - 2.0,
+                    ch - 2.0,
+                    o.colour()
+                );
+                let _ = writeln!(
+                    svg,
+                    r##"<text x="{}" y="{}" fill="#ffffff" text-anchor="middle">{}</text>"##,
+                    x + cw / 2.0,
+                    y + ch * 0.6,
+                    o.word()
+                );
+                let _ = write!(md, "{} | ", o.word());
+            }
+            md.push('\n');
+        }
+        for (ai, &angle) in ANGLES.iter().enumerate() {
+            let _ = writeln!(
+                svg,
+                r#"<text x="{}" y="{}" text-anchor="middle">{angle}°</text>"#,
+                x0 + left + ai as f64 * cw + cw / 2.0,
+                top + ch * RATIOS.len() as f64 + 16.0
+            );
+        }
+    }
+    let ly = top + ch * RATIOS.len() as f64 + 45.0;
+    for (i, o) in [
+        Outcome::Prints,
+        Outcome::Lean,
+        Outcome::Collision,
+        Outcome::Fit,
+        Outcome::Other,
+    ]
+    .iter()
+    .enumerate()
+    {
+        let x = 10.0 + i as f64 * 230.0;
+        let what = match o {
+            Outcome::Prints => "prints clean (pre-flight check)",
+            Outcome::Lean => "refused: lean beyond the head's budget",
+            Outcome::Collision => "refused: head meets part/support/table",
+            Outcome::Fit => "refused: does not fit the machine",
+            Outcome::Other => "refused: other reason",
+        };
+        let _ = writeln!(
+            svg,
+            r#"<rect x="{x}" y="{}" width="14" height="14" fill="{}"/><text x="{}" y="{}">{what}</text>"#,
+            ly - 11.0,
+            o.colour(),
+            x + 18.0,
+            ly
+        );
+    }
+    svg.push_str("</svg>\n");
+    std::fs::write(&out, svg)?;
+    print!("{md}");
+    Ok(())
+}
