@@ -1,6 +1,6 @@
 //! The feasibility map: which plane bends (bend angle × bend radius / pipe radius) print on the
 //! default profile and on `profiles/wide-trunnion.toml`, each cell computed by the whole
-//! pipeline and its pre-flight check on an exact Ø16/Ø12 arc.
+//! pipeline and its pre-flight check on an exact Ø16/Ø12 elbow: 10 mm legs and an arc between.
 //!
 //! `cargo run --release --example feasibility -- [docs/feasibility.svg]` writes the picture and
 //! prints the table (Markdown) on stdout.
@@ -9,9 +9,13 @@ use pipeslice::fixtures::{Centreline, Piece, PipeSpec, Section};
 use pipeslice::profile::Profile;
 use std::fmt::Write as _;
 
-const ANGLES: [f64; 7] = [10.0, 20.0, 30.0, 45.0, 60.0, 75.0, 90.0];
-const RATIOS: [f64; 4] = [3.0, 4.0, 6.0, 10.0];
+const ANGLES: [f64; 11] = [
+    10.0, 15.0, 20.0, 25.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0,
+];
+const RATIOS: [f64; 5] = [2.5, 3.75, 5.0, 7.5, 12.5];
 const R_PIPE: f64 = 8.0;
+/// Straight legs before and after the arc, mm (an elbow with its spigots).
+const LEG: f64 = 10.0;
 
 #[derive(Clone, Copy, PartialEq)]
 enum Outcome {
@@ -19,6 +23,7 @@ enum Outcome {
     Lean,
     Collision,
     Fit,
+    Support,
     Other,
 }
 
@@ -29,6 +34,7 @@ impl Outcome {
             Outcome::Lean => "lean",
             Outcome::Collision => "collides",
             Outcome::Fit => "too big",
+            Outcome::Support => "support",
             Outcome::Other => "refused",
         }
     }
@@ -38,6 +44,7 @@ impl Outcome {
             Outcome::Lean => "#ff9800",
             Outcome::Collision => "#e53935",
             Outcome::Fit => "#9e9e9e",
+            Outcome::Support => "#8e24aa",
             Outcome::Other => "#616161",
         }
     }
@@ -47,11 +54,15 @@ fn run(profile: &Profile, angle_deg: f64, ratio: f64) -> (Outcome, String) {
     let spec = PipeSpec {
         name: format!("arc{angle_deg}_{ratio}"),
         centreline: Centreline {
-            pieces: vec![Piece::Arc {
-                radius: ratio * R_PIPE,
-                angle_rad: angle_deg.to_radians(),
-                toward_rad: 0.0,
-            }],
+            pieces: vec![
+                Piece::Line { length: LEG },
+                Piece::Arc {
+                    radius: ratio * R_PIPE,
+                    angle_rad: angle_deg.to_radians(),
+                    toward_rad: 0.0,
+                },
+                Piece::Line { length: LEG },
+            ],
         },
         outer: Section::Circle { radius: R_PIPE },
         bore: Some(Section::Circle { radius: 6.0 }),
@@ -71,6 +82,8 @@ fn run(profile: &Profile, angle_deg: f64, ratio: f64) -> (Outcome, String) {
                 Outcome::Lean
             } else if msg.contains("does not fit the machine") {
                 Outcome::Fit
+            } else if msg.contains("turns downward") {
+                Outcome::Support
             } else {
                 Outcome::Other
             };
@@ -113,10 +126,10 @@ fn main() -> anyhow::Result<()> {
             Profile::from_toml_str(&std::fs::read_to_string(wide_path)?, wide_path)?,
         ),
     ];
-    let (cw, ch, left, top, gap) = (70.0, 34.0, 90.0, 60.0, 60.0);
+    let (cw, ch, left, top, gap) = (58.0, 30.0, 90.0, 60.0, 40.0);
     let panel_w = left + cw * ANGLES.len() as f64;
     let width = 2.0 * panel_w + gap + 20.0;
-    let height = top + ch * RATIOS.len() as f64 + 90.0;
+    let height = top + ch * RATIOS.len() as f64 + 100.0;
     let mut svg = String::new();
     let _ = writeln!(
         svg,
@@ -141,7 +154,7 @@ fn main() -> anyhow::Result<()> {
         );
         let _ = writeln!(
             svg,
-            r#"<text x="{}" y="40">bend angle →   (Ø16/Ø12 arc; rows: bend radius ÷ pipe radius)</text>"#,
+            r#"<text x="{}" y="40">bend angle →   (Ø16/Ø12 elbow, 10 mm legs; rows: bend radius ÷ pipe radius)</text>"#,
             x0 + left
         );
         for (ri, &ratio) in RATIOS.iter().enumerate() {
@@ -190,17 +203,20 @@ fn main() -> anyhow::Result<()> {
         Outcome::Lean,
         Outcome::Collision,
         Outcome::Fit,
+        Outcome::Support,
         Outcome::Other,
     ]
     .iter()
     .enumerate()
     {
-        let x = 10.0 + i as f64 * 230.0;
+        let x = 10.0 + (i % 3) as f64 * 290.0;
+        let ly = ly + (i / 3) as f64 * 20.0;
         let what = match o {
             Outcome::Prints => "prints clean (pre-flight check)",
             Outcome::Lean => "refused: lean beyond the head's budget",
             Outcome::Collision => "refused: head meets part/support/table",
             Outcome::Fit => "refused: does not fit the machine",
+            Outcome::Support => "refused: planar support cannot follow",
             Outcome::Other => "refused: other reason",
         };
         let _ = writeln!(

@@ -153,9 +153,10 @@ fn c_shortfall(lo: f64, hi: f64, lim: [f64; 2]) -> f64 {
 /// The whole turns (a multiple of 360°) to add to a path whose C runs over `lo..hi` so that it
 /// lies inside `lim`, the one nearest `c_ref`; `None` when no turn fits.
 fn fit_turn(lo: f64, hi: f64, lim: [f64; 2], c_ref: f64) -> Option<f64> {
+    // strictly inside by a micro-degree, so rounding never puts a move past a limit
     let tol = 1e-6;
-    let k_lo = ((lim[0] - lo - tol) / 360.0).ceil() as i64;
-    let k_hi = ((lim[1] - hi + tol) / 360.0).floor() as i64;
+    let k_lo = ((lim[0] + tol - lo) / 360.0).ceil() as i64;
+    let k_hi = ((lim[1] - tol - hi) / 360.0).floor() as i64;
     (k_lo..=k_hi).map(|k| 360.0 * k as f64).min_by(|a, b| {
         let da = (lo + a - c_ref).abs().min((hi + a - c_ref).abs());
         let db = (lo + b - c_ref).abs().min((hi + b - c_ref).abs());
