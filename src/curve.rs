@@ -723,8 +723,42 @@ const PANELS: usize = 8;
 pub const CONTOUR_FIT_TOL: f64 = 1e-4;
 
 /// A contour fitted no closer than this to its vertices is refused, mm (a twentieth of a
-/// 0.2 mm layer).
+/// 0.2 mm layer), unless the tessellation itself is coarser: see [`chordal_deviation`].
 pub const CONTOUR_FIT_LIMIT: f64 = 0.01;
+
+/// The tessellation's chordal deviation raises the fit limit at most to this, mm (a quarter
+/// of a 0.2 mm layer): a contour with true corners is not a polar curve however it is meshed.
+pub const CONTOUR_CHORDAL_CAP: f64 = 0.05;
+
+/// The chordal deviation of a closed polygon whose vertices lie on a smooth curve: how far the
+/// curve between two vertices can be from the chord, estimated at every vertex from the circle
+/// through it and its neighbours and its shorter edge (the sagitta R − √(R² − c²/4); exact
+/// for a regular polygon, about zero on a straight run), the largest over the loop, mm.
+/// A fit to the vertices cannot be asked to be closer than the mesh knows the curve.
+pub fn chordal_deviation(points: &[Point2<f64>]) -> f64 {
+    let n = points.len();
+    if n < 3 {
+        return 0.0;
+    }
+    let mut worst = 0.0f64;
+    for i in 0..n {
+        let (a, b, c) = (points[(i + n - 1) % n], points[i], points[(i + 1) % n]);
+        let (ab, bc, ca) = ((b - a).norm(), (c - b).norm(), (a - c).norm());
+        let cross = ((b - a).perp(&(c - a))).abs();
+        if cross <= 1e-300 || ab == 0.0 || bc == 0.0 {
+            continue;
+        }
+        let r = ab * bc * ca / (2.0 * cross);
+        let half = 0.5 * ab.min(bc);
+        let sag = if half >= r {
+            r
+        } else {
+            r - (r * r - half * half).sqrt()
+        };
+        worst = worst.max(sag);
+    }
+    worst
+}
 
 impl ClosedCurve {
     /// r(t), r′(t), r″(t).
@@ -1033,11 +1067,15 @@ pub fn fit_contour(points: &[Point2<f64>]) -> Result<ClosedCurve, CurveError> {
                 .into(),
         )
     })?;
-    if res > CONTOUR_FIT_LIMIT {
+    let chordal = chordal_deviation(&pts);
+    let limit = CONTOUR_FIT_LIMIT.max(chordal.min(CONTOUR_CHORDAL_CAP));
+    if res > limit {
         return Err(CurveError::Fit(format!(
             "the contour can be fitted as a polar curve r(t) (paper eq. 4) only within {res:.3} \
-             mm of its vertices (at most {CONTOUR_FIT_LIMIT} mm is accepted): the section is too \
-             flat or too unevenly tessellated; re-export it with a finer, more even tessellation"
+             mm of its vertices (at most {limit:.3} mm is accepted: {CONTOUR_FIT_LIMIT} mm, or \
+             the tessellation's own chordal deviation, {chordal:.3} mm here, up to \
+             {CONTOUR_CHORDAL_CAP} mm): the section is too flat, has corners or is too unevenly \
+             tessellated; re-export it with a finer, more even tessellation"
         )));
     }
     Ok(c)
@@ -1049,6 +1087,46 @@ mod tests {
     use crate::fixtures::{paper_fixtures, skeleton_tubes, PipeSpec};
     use approx::assert_relative_eq;
     use proptest::prelude::*;
+
+    #[test]
+    fn a_coarse_rounded_square_fits_within_its_chordal_deviation() {
+        // side 30, corners of radius 5 in 8 segments: sagitta 5·(1 − cos 5.625°) = 0.024 mm;
+        // the polar fit reaches the vertices within 0.017 mm
+        let ring: Vec<Point2<f64>> = crate::fixtures::rounded_square_ring(30.0, 5.0, 8, 0.0)
+            .iter()
+            .map(|p| Point2::new(p.x, p.y))
+            .collect();
+        let sag = 5.0 * (1.0 - (std::f64::consts::FRAC_PI_4 / 8.0).cos());
+        assert_relative_eq!(chordal_deviation(&ring), sag, max_relative = 1e-9);
+        fit_contour(&ring).unwrap();
+        // a regular polygon: exactly its sagitta
+        let n = 24;
+        let poly: Vec<Point2<f64>> = (0..n)
+            .map(|k| {
+                let a = TAU * k as f64 / n as f64;
+                Point2::new(10.0 * a.cos(), 10.0 * a.sin())
+            })
+            .collect();
+        let sag = 10.0 * (1.0 - (std::f64::consts::PI / n as f64).cos());
+        assert_relative_eq!(chordal_deviation(&poly), sag, max_relative = 1e-9);
+        // a square with true corners is no polar curve, however it is meshed: still refused
+        let mut sq = Vec::new();
+        for (q, (x0, y0, dx, dy)) in [
+            (15.0, -15.0, 0.0, 1.0),
+            (15.0, 15.0, -1.0, 0.0),
+            (-15.0, 15.0, 0.0, -1.0),
+            (-15.0, -15.0, 1.0, 0.0),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let _ = q;
+            for i in 0..30 {
+                sq.push(Point2::new(x0 + dx * i as f64, y0 + dy * i as f64));
+            }
+        }
+        assert!(fit_contour(&sq).is_err());
+    }
 
     #[test]
     fn integrate_and_solve() {

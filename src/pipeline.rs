@@ -39,6 +39,9 @@ pub enum Error {
     /// The machine cannot run it.
     #[error(transparent)]
     Program(#[from] ProgramError),
+    /// The part is too big for the machine.
+    #[error(transparent)]
+    Fit(#[from] crate::kinematics::FitError),
     /// The model's size is implausible for the printer: wrong units.
     #[error(
         "the model is {size_mm:.4} mm across, implausibly {adjective} for this printer (its \
@@ -55,6 +58,19 @@ pub enum Error {
         unit: &'static str,
         /// Suggested scale.
         scale: &'static str,
+    },
+    /// A wall too thin, on a model small enough to be in inches.
+    #[error(
+        "{wall}; the whole model is only {size_mm:.2} mm across: if the file is in inches, \
+         pass --scale 25.4 (the wall would then be {wall_inch_mm:.2} mm)"
+    )]
+    ThinWallInches {
+        /// The wall error.
+        wall: SlicingError,
+        /// Size of the model (bounding-box diagonal), mm.
+        size_mm: f64,
+        /// The wall after --scale 25.4, mm.
+        wall_inch_mm: f64,
     },
     /// The bottom face has several bores.
     #[error("the bottom end face has {holes} holes; a pipe has one bore (or none): the model is not a pipe")]
@@ -228,6 +244,9 @@ pub fn slice_part(
     opts: &SliceOptions,
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<SliceResult, Error> {
+    // the part's size decides whether it fits: refuse before any stage allocates in proportion
+    // to it
+    crate::kinematics::check_fit(&part, profile)?;
     progress("skeleton", 0.0);
     let skeleton = crate::skeleton::extract(&part, &opts.skeleton, progress)?;
     progress("fitting", 0.0);
@@ -247,9 +266,16 @@ pub fn slice_part(
         })
         .sum::<f64>()
         / 360.0;
-    let section_tol = (0.02 * mean_r).max(0.1);
+    // a facet of the mesh lies up to its chordal deviation inside the smooth fitted section
+    let bottom2: Vec<Point2<f64>> = part
+        .bottom
+        .outer
+        .iter()
+        .map(|p| Point2::new(p.x, p.y))
+        .collect();
+    let section_tol = (0.02 * mean_r).max(0.1) + crate::curve::chordal_deviation(&bottom2);
     let section_deviation = check_sections(&part.mesh, &model, &stations, section_tol)?;
-    let toolpath = plan(&model, &params)?;
+    let toolpath = plan(&model, &params).map_err(|e| inches_hint(e, &part, opts, profile))?;
     progress("machine moves", 0.0);
     let (program, stats) = build_program(&toolpath, &part.mesh, profile)?;
     progress("done", 1.0);
@@ -276,6 +302,34 @@ pub fn slice_part(
         header,
         warnings,
     })
+}
+
+/// A wall too thin on a model that would fit the machine 25.4 times larger, and whose wall
+/// would then be thick enough, was probably drawn in inches: say so.
+fn inches_hint(e: SlicingError, part: &Part, opts: &SliceOptions, profile: &Profile) -> Error {
+    let SlicingError::WallTooThin {
+        wall_mm,
+        support_mm,
+        layer_mm,
+    } = e
+    else {
+        return e.into();
+    };
+    let (lo, hi) = part.bbox();
+    let size = (hi - lo).norm();
+    let l = &profile.limits;
+    let machine =
+        ((l.x[1] - l.x[0]).powi(2) + (l.y[1] - l.y[0]).powi(2) + (l.z[1] - l.z[0]).powi(2)).sqrt();
+    let inch = 25.4;
+    if opts.scale.is_none() && wall_mm * inch >= support_mm + layer_mm && size * inch <= machine {
+        Error::ThinWallInches {
+            wall: e,
+            size_mm: size,
+            wall_inch_mm: wall_mm * inch,
+        }
+    } else {
+        e.into()
+    }
 }
 
 /// Reads an STL and runs the whole pipeline.

@@ -648,8 +648,8 @@ mod tests {
             .to_string()
             .contains("limits.a"));
         let text = DEFAULT_PROFILE_TOML.replace(
-            "pivot = [100.0, 150.0, 50.0]",
-            "pivot = [300.0, 100.0, 50.0]",
+            "pivot = [150.0, 200.0, 100.0]",
+            "pivot = [400.0, 100.0, 50.0]",
         );
         assert!(Profile::from_toml_str(&text, "p")
             .unwrap_err()

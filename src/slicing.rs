@@ -22,6 +22,13 @@ use thiserror::Error;
 /// degrees (unsupported FDM layers sag beyond about 45°).
 pub const MAX_OVERHANG_DEG: f64 = 45.0;
 
+/// A skeleton tangent this far past horizontal still counts as horizontal, degrees.
+pub const TURN_SLACK_DEG: f64 = 1.0;
+
+/// Most moves (axial path points plus support perimeter points) a toolpath may have: about
+/// 300 MB of G-code, and the memory to plan it stays around a gigabyte.
+pub const MAX_MOVES: usize = 8_000_000;
+
 /// Why a pipe cannot be sliced.
 #[derive(Debug, Error)]
 pub enum SlicingError {
@@ -89,6 +96,29 @@ pub enum SlicingError {
         s_mm: f64,
         /// Largest angle of the tangent from the other end's +Z, degrees.
         other_end_deg: f64,
+    },
+    /// The toolpath would be too large to plan in memory.
+    #[error(
+        "the toolpath would have about {moves} moves ({axial} on {layers} axial layers of \
+         {paths} paths × {stations} slices, {support} in the support), more than the {limit} \
+         pipeslice plans at once: check the model's units (--scale), or raise \
+         process.slice_spacing, process.path_width or process.layer_height"
+    )]
+    TooLarge {
+        /// Estimated moves in all.
+        moves: usize,
+        /// Of which axial.
+        axial: usize,
+        /// Of which support.
+        support: usize,
+        /// Axial layers.
+        layers: usize,
+        /// Paths of the outermost layer.
+        paths: usize,
+        /// Slices.
+        stations: usize,
+        /// The limit.
+        limit: usize,
     },
     /// Polygon offsetting of the support failed.
     #[error("the support layer at z = {z_mm:.3} mm has no printable perimeter: {reason}")]
@@ -422,6 +452,37 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
         });
     }
     let k_layers = k_layers as usize;
+    // bound the memory before allocating: every layer has about perimeter / path_width paths of
+    // one point per station; the support about (standoff + height) / layer height layers of
+    // perimeters with points at least 0.5 mm apart
+    {
+        let perim = model.outer.length();
+        let paths = ((perim / params.path_width).round() as usize).max(3);
+        let axial = k_layers
+            .saturating_mul(paths)
+            .saturating_mul(stations.len());
+        let zmax = stations.iter().map(|st| st.point.z).fold(0.0, f64::max);
+        let support_layers = (params.standoff + zmax) / params.support_layer_height;
+        let support_loops = ((wall - h * k_layers as f64) / params.path_width).max(1.0);
+        let support = support_layers * support_loops * (perim / 0.5 + 4.0);
+        let support = if support.is_finite() && support < usize::MAX as f64 {
+            support as usize
+        } else {
+            usize::MAX
+        };
+        let moves = axial.saturating_add(support);
+        if moves > MAX_MOVES {
+            return Err(SlicingError::TooLarge {
+                moves,
+                axial,
+                support,
+                layers: k_layers,
+                paths,
+                stations: stations.len(),
+                limit: MAX_MOVES,
+            });
+        }
+    }
     // the support tube is printed in planar layers: the skeleton must keep rising from the base.
     // With the other end as base, "up" is minus the tangent at the top and the curve runs
     // backwards, so the angles there are those between each tangent and the top's tangent.
@@ -429,7 +490,9 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
         .iter()
         .map(|st| (st.theta_rad.to_degrees(), st.s))
         .fold((0.0, 0.0), |a, b| if b.0 > a.0 { b } else { a });
-    if worst > 90.0 {
+    // a tangent within TURN_SLACK_DEG of horizontal is a horizontal end (an elbow's), not one
+    // that turns down: the fitted curve's tangent wobbles by that much about the true one
+    if worst > 90.0 + TURN_SLACK_DEG {
         let t_top = stations
             .last()
             .map_or(Vector3::z(), |st| st.tangent.into_inner());

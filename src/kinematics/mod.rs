@@ -16,7 +16,9 @@
 //! `pivot + R_a·(0,0,table_offset)` plays the role of the paper's point H (eq. 15).
 //! This is LinuxCNC's `xyzac-trt` model without its y offset.
 
+pub mod fit;
 pub mod program;
+pub use fit::{check_fit, part_extent, FitError, PartExtent};
 pub use program::{build_program, ProgramError, ProgramStats};
 
 use crate::profile::{AAxis, KinematicsConfig};

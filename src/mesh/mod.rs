@@ -313,6 +313,23 @@ pub enum MeshError {
         /// What was found instead.
         found: String,
     },
+    /// More than two planar faces between smooth walls, all parallel and stacked along one
+    /// axis: the shoulders of collars or flanges, not a branch.
+    #[error(
+        "the section changes along the pipe (a collar, a flange or a step?): it has {faces} \
+         planar faces between its walls, all parallel and centred on one axis ({stations}), \
+         where a pipe of constant section has only its 2 end faces; pipeslice prints pipes of \
+         constant section only: remove the collars in your CAD tool and slice the plain tube \
+         (print the collars separately){found}"
+    )]
+    SectionSteps {
+        /// Number of planar faces found.
+        faces: usize,
+        /// Where they are along the axis.
+        stations: String,
+        /// Their areas and centres.
+        found: String,
+    },
     /// More than two planar end faces between smooth walls: a Y or T piece.
     #[error(
         "the model branches (a Y or T piece?): it has {ends} planar end faces, a pipe has \
@@ -466,6 +483,31 @@ pub fn repair(
     }
     if dup > 0 {
         warnings.push(format!("removed {dup} duplicate face(s)"));
+    }
+    // 4b. cracks: exporters that tessellate every CAD face on its own leave the vertices of a
+    // shared edge up to ~1e-3 mm apart, far more than the weld tolerance
+    let crack_tol = CRACK_MM.max(CRACK_REL * diag);
+    let (snapped, widest) = snap_cracks(&mut mesh, crack_tol);
+    if snapped > 0 {
+        let before = mesh.faces.len();
+        let mut seen: HashMap<[usize; 3], (), FxBuild> = HashMap::default();
+        mesh.faces.retain(|f| {
+            let mut k = *f;
+            k.sort_unstable();
+            f[0] != f[1] && f[1] != f[2] && f[0] != f[2] && seen.insert(k, ()).is_none()
+        });
+        warnings.push(format!(
+            "welded {snapped} vertices across cracks up to {widest:.4} mm wide along open edges \
+             (faces tessellated separately by the exporter){}",
+            if before > mesh.faces.len() {
+                format!(
+                    "; {} face(s) collapsed and dropped",
+                    before - mesh.faces.len()
+                )
+            } else {
+                String::new()
+            }
+        ));
     }
     // 5. manifold edges
     let adj = adjacency(&mesh)?;
@@ -628,6 +670,96 @@ fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usize>) {
         idx.push(r);
     }
     (reps, idx)
+}
+
+/// Cracks up to this wide are welded along open edges, mm (CAD exporters: ~1e-3 mm) …
+const CRACK_MM: f64 = 2.5e-3;
+/// … or this fraction of the model's diagonal, if larger.
+const CRACK_REL: f64 = 1e-5;
+
+/// Welds the vertices of open (boundary) edges to a nearby vertex of another open edge: within
+/// `tol`, and within a quarter of the shorter of the two vertices' shortest edges (so no
+/// facet collapses), never the two ends of one edge; the earlier vertex wins (deterministic).
+/// Returns the number of vertices merged and the widest crack closed, mm.
+fn snap_cracks(mesh: &mut Mesh, tol: f64) -> (usize, f64) {
+    let mut uses: BTreeMap<(usize, usize), u32> = BTreeMap::new();
+    let nv = mesh.vertices.len();
+    let mut shortest = vec![f64::INFINITY; nv];
+    for f in &mesh.faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            *uses.entry(ekey(a, b)).or_insert(0) += 1;
+            let l = (mesh.vertices[a] - mesh.vertices[b]).norm();
+            shortest[a] = shortest[a].min(l);
+            shortest[b] = shortest[b].min(l);
+        }
+    }
+    let mut open: BTreeSet<usize> = BTreeSet::new();
+    let mut edges: BTreeSet<(usize, usize)> = BTreeSet::new();
+    for (&(a, b), &n) in &uses {
+        if n == 1 {
+            open.insert(a);
+            open.insert(b);
+        }
+        edges.insert((a, b));
+    }
+    if open.is_empty() {
+        return (0, 0.0);
+    }
+    let cell = |p: &Point3<f64>| {
+        [
+            (p.x / tol).floor() as i64,
+            (p.y / tol).floor() as i64,
+            (p.z / tol).floor() as i64,
+        ]
+    };
+    let mut grid: HashMap<[i64; 3], Vec<usize>, FxBuild> = HashMap::default();
+    let mut target: Vec<usize> = (0..nv).collect();
+    let mut merged = 0usize;
+    let mut widest = 0.0f64;
+    for &v in &open {
+        let p = mesh.vertices[v];
+        let k = cell(&p);
+        let mut best: Option<(usize, f64)> = None;
+        for dx in -1i64..=1 {
+            for dy in -1i64..=1 {
+                for dz in -1i64..=1 {
+                    let kk = [
+                        k[0].saturating_add(dx),
+                        k[1].saturating_add(dy),
+                        k[2].saturating_add(dz),
+                    ];
+                    let Some(list) = grid.get(&kk) else { continue };
+                    for &r in list {
+                        let d = (mesh.vertices[r] - p).norm();
+                        let lim = tol.min(0.25 * shortest[r].min(shortest[v]));
+                        if d <= lim
+                            && !edges.contains(&ekey(r, v))
+                            && best.is_none_or(|(b, _)| r < b)
+                        {
+                            best = Some((r, d));
+                        }
+                    }
+                }
+            }
+        }
+        match best {
+            Some((r, d)) => {
+                target[v] = r;
+                merged += 1;
+                widest = widest.max(d);
+            }
+            None => grid.entry(k).or_default().push(v),
+        }
+    }
+    if merged > 0 {
+        for f in &mut mesh.faces {
+            for c in f.iter_mut() {
+                *c = target[*c];
+            }
+        }
+    }
+    (merged, widest)
 }
 
 fn ekey(a: usize, b: usize) -> (usize, usize) {
@@ -1290,9 +1422,24 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
                 regions.len()
             )
         } else if between.is_empty() {
+            let curved = regions.len() - nplanar;
             format!(
-                "{nplanar} planar region(s), but each borders another planar region (a box or \
-                 block?), none lies between curved walls"
+                "{nplanar} planar region(s), but each borders another planar region and none \
+                 lies between curved walls{}",
+                if curved == 0 && nplanar <= 12 {
+                    " (a box or block?)".to_string()
+                } else {
+                    format!(
+                        ": the surface is faceted ({nplanar} planar facets meeting at edges \
+                         sharper than {SHARP_DEG:.0}°{}) and has no flat end face (a closed \
+                         vessel, or a pipe whose ends are not cut flat?)",
+                        if curved > 0 {
+                            format!(", and {curved} curved region(s)")
+                        } else {
+                            String::new()
+                        }
+                    )
+                }
             )
         } else if ends.is_empty() {
             format!(
@@ -1306,6 +1453,12 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
                 "only 1 planar end face (a closed-off tube, a cup or a dome?){}",
                 describe(&ends)
             )
+        } else if let Some(stations) = coaxial_stack(mesh, &regions, &normals, &ends, diag) {
+            return Err(MeshError::SectionSteps {
+                faces: ends.len(),
+                stations,
+                found: describe(&ends),
+            });
         } else {
             return Err(MeshError::Branch {
                 ends: ends.len(),
@@ -1375,6 +1528,48 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
         });
     }
     Ok(found)
+}
+
+/// When the planar regions `ends` are all parallel (within 1°) and their centres lie on one line
+/// along their normal (within 1e-3 × the diagonal), the positions of their centres along that
+/// axis, as text (from the lowest); `None` otherwise (a branch: its end faces point apart).
+fn coaxial_stack(
+    mesh: &Mesh,
+    regions: &[Vec<usize>],
+    normals: &[Vector3<f64>],
+    ends: &[usize],
+    diag: f64,
+) -> Option<String> {
+    let &first = ends.first()?;
+    let axis = normals[first].try_normalize(1e-300)?;
+    let cos_par = 1f64.to_radians().cos();
+    if ends.iter().any(|&r| {
+        normals[r]
+            .try_normalize(1e-300)
+            .map_or(true, |n| n.dot(&axis).abs() < cos_par)
+    }) {
+        return None;
+    }
+    let c0 = face_centre(mesh, &regions[first]);
+    let mut along = Vec::with_capacity(ends.len());
+    for &r in ends {
+        let d = face_centre(mesh, &regions[r]) - c0;
+        let h = d.dot(&axis);
+        if (d - axis * h).norm() > 1e-3 * diag {
+            return None;
+        }
+        along.push(h);
+    }
+    along.sort_by(f64::total_cmp);
+    let lo = along[0];
+    Some(format!(
+        "at {} mm along it",
+        along
+            .iter()
+            .map(|h| format!("{:.1}", h - lo))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ))
 }
 
 /// Largest ratio of the principal radii of gyration of an end face accepted as a pipe section.
