@@ -108,7 +108,7 @@ fn move_past_a_limit() {
     let p = profile();
     let g = pipe().program(&p);
     let at = line_of(&g, ";PHASE:axial");
-    let (g, bad) = insert_after(&g, at, "G0 X250 F3000");
+    let (g, bad) = insert_after(&g, at, "G0 X350 F3000");
     let r = check(&g, &p, None);
     assert_eq!(
         first_line(&r, FindingKind::Limit),
@@ -122,7 +122,7 @@ fn move_past_a_limit() {
         .iter()
         .find(|f| f.kind == FindingKind::Limit)
         .unwrap();
-    assert!(f.message.contains("X = 250.000"), "{}", f.message);
+    assert!(f.message.contains("X = 350.000"), "{}", f.message);
 }
 
 #[test]
@@ -690,7 +690,7 @@ fn sample_table() {
     let (g, _) = insert_after(&g, at, "G1 C3 E0.5 F600");
     let at = line_of(&g, ";LAYER:support 3") + 3;
     let (g, _) = insert_after(&g, at, "G1 X1.2.3 E0.1");
-    let (g, _) = insert_after(&g, at + 2, "G1 X250 E0.1");
+    let (g, _) = insert_after(&g, at + 2, "G1 X350 E0.1");
     let model = {
         let w = p.process.path_width;
         let n = 360;
