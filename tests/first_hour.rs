@@ -262,3 +262,35 @@ fn a_pipe_with_cad_cracks_welds_and_slices() {
         "no repair warning in the header"
     );
 }
+
+// ---- item 8: a helix of constant section is not a section change
+
+#[test]
+fn a_coiled_helix_is_not_a_section_change() {
+    // R 20, pitch 40: one turn comes back below its base face's plane, which made the
+    // skeleton's first guess cut across the coil (a 0.30 mm "section change"); its true
+    // problem is that its tangent turns 145° from the base's +Z (2 × the 72.4° between the
+    // tangent and the helix axis)
+    let dir = tmpdir("first-hour-helix");
+    for (name, turns) in [("helix_1", 1.0), ("helix_quarter", 0.25)] {
+        let spec = tube(
+            name,
+            vec![Piece::Helix {
+                radius: 20.0,
+                pitch: 40.0,
+                angle_rad: std::f64::consts::TAU * turns,
+                toward_rad: 0.0,
+            }],
+            8.0,
+            6.0,
+            1.0,
+        );
+        let stl = write_stl(&dir, name, &spec.triangles());
+        let (_, err, _) = slice(&dir, &stl, &["--force"]);
+        assert!(!err.contains("section changes"), "{name}: {err}");
+        if turns == 1.0 {
+            let e = first_line(&err);
+            assert!(e.contains("the skeleton turns downward (144."), "{e}");
+        }
+    }
+}

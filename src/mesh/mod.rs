@@ -1423,10 +1423,12 @@ fn find_end_faces(mesh: &Mesh, adj: &Adjacency, diag: f64) -> Result<[FoundEnd; 
             )
         } else if between.is_empty() {
             let curved = regions.len() - nplanar;
+            // a few flat faces (a block, perhaps with rounded edges); many: a faceted body
+            let blocky = nplanar <= 12;
             format!(
                 "{nplanar} planar region(s), but each borders another planar region and none \
                  lies between curved walls{}",
-                if curved == 0 && nplanar <= 12 {
+                if blocky {
                     " (a box or block?)".to_string()
                 } else {
                     format!(

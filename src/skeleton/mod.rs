@@ -314,13 +314,22 @@ pub fn extract(
     // 5. refinement: first guess from the end centres through the MCF curve
     let nb = -part.bottom.normal.into_inner();
     let nt = -part.top.normal.into_inner();
+    // Drop the MCF path's ends near the end faces (the flow rounds them off), but only at the
+    // ends: a coiled pipe (a helix) comes back below its base face's plane or beyond its top
+    // face's, and dropping those points in the middle would make the guess cut across the coil.
+    let pts = &raw.points;
+    let i0 = pts
+        .iter()
+        .position(|p| (*p - cb).dot(&nb) > 0.75 * radius)
+        .unwrap_or(pts.len());
+    let i1 = pts
+        .iter()
+        .rposition(|p| (*p - ct).dot(&nt) > 0.75 * radius)
+        .map_or(0, |i| i + 1);
     let mut guess = vec![cb];
-    guess.extend(
-        raw.points
-            .iter()
-            .filter(|p| (*p - cb).dot(&nb) > 0.75 * radius && (*p - ct).dot(&nt) > 0.75 * radius)
-            .copied(),
-    );
+    if i0 < i1 {
+        guess.extend_from_slice(&pts[i0..i1]);
+    }
     guess.push(ct);
     let prm = refine::RefineParams {
         spacing: opts.spacing_mm.max(1e-3),
