@@ -1596,6 +1596,8 @@ pub enum LoftFace {
     Bottom,
     /// The end face at the last rings.
     Top,
+    /// A second face of the outer wall (see [`split_wall_tube_triangles`]).
+    OuterB,
 }
 
 /// A closed, outward pipe lofted through rings: `outer[i]` and `bore[i]` are closed loops
@@ -1731,4 +1733,98 @@ pub fn cracked(soup: &[(LoftFace, [Point3<f64>; 3])], crack: f64) -> Vec<[Point3
     soup.iter()
         .map(|(f, t)| [jitter(&t[0], *f), jitter(&t[1], *f), jitter(&t[2], *f)])
         .collect()
+}
+
+/// A straight tube whose outer wall is two B-rep faces, the half-cylinders y ≥ 0 and y ≤ 0,
+/// tessellated on their own: rings every `dz_a` mm on the first, every `dz_b` on the second, so
+/// along the two straight seams (x = ±r_out) the vertices of one face lie on the edges of the
+/// other (T-junctions). `n` vertices around (even); the bore and the end annuli follow the
+/// first half's rings; `length` should be a multiple of both spacings.
+pub fn split_wall_tube_triangles(
+    r_out: f64,
+    r_in: f64,
+    length: f64,
+    n: usize,
+    dz_a: f64,
+    dz_b: f64,
+) -> Vec<(LoftFace, [Point3<f64>; 3])> {
+    let n = n.max(8) / 2 * 2;
+    let half = n / 2;
+    let at = |r: f64, k: usize, z: f64| {
+        let a = TAU * k as f64 / n as f64;
+        Point3::new(r * a.cos(), r * a.sin(), z)
+    };
+    let rings = |dz: f64| ((length / dz).round() as usize).max(1);
+    let mut out: Vec<(LoftFace, [Point3<f64>; 3])> = Vec::new();
+    let mut push =
+        |face: LoftFace, q: [Point3<f64>; 4], outward: &dyn Fn(&Point3<f64>) -> Vector3<f64>| {
+            let mut tris = Vec::new();
+            quad(&mut tris, q, outward);
+            out.extend(tris.into_iter().map(|t| (face, t)));
+        };
+    let radial = |p: &Point3<f64>| Vector3::new(p.x, p.y, 0.0);
+    let inward = |p: &Point3<f64>| -Vector3::new(p.x, p.y, 0.0);
+    for (face, k0, dz) in [(LoftFace::Outer, 0, dz_a), (LoftFace::OuterB, half, dz_b)] {
+        let m = rings(dz);
+        for i in 0..m {
+            let (z0, z1) = (
+                length * i as f64 / m as f64,
+                length * (i + 1) as f64 / m as f64,
+            );
+            for k in k0..k0 + half {
+                push(
+                    face,
+                    [
+                        at(r_out, k, z0),
+                        at(r_out, k + 1, z0),
+                        at(r_out, k + 1, z1),
+                        at(r_out, k, z1),
+                    ],
+                    &radial,
+                );
+            }
+        }
+    }
+    let m = rings(dz_a);
+    for i in 0..m {
+        let (z0, z1) = (
+            length * i as f64 / m as f64,
+            length * (i + 1) as f64 / m as f64,
+        );
+        for k in 0..n {
+            push(
+                LoftFace::Bore,
+                [
+                    at(r_in, k, z0),
+                    at(r_in, k + 1, z0),
+                    at(r_in, k + 1, z1),
+                    at(r_in, k, z1),
+                ],
+                &inward,
+            );
+        }
+    }
+    for k in 0..n {
+        push(
+            LoftFace::Bottom,
+            [
+                at(r_in, k, 0.0),
+                at(r_out, k, 0.0),
+                at(r_out, k + 1, 0.0),
+                at(r_in, k + 1, 0.0),
+            ],
+            &|_| -Vector3::z(),
+        );
+        push(
+            LoftFace::Top,
+            [
+                at(r_in, k, length),
+                at(r_out, k, length),
+                at(r_out, k + 1, length),
+                at(r_in, k + 1, length),
+            ],
+            &|_| Vector3::z(),
+        );
+    }
+    out
 }

@@ -6,8 +6,8 @@ mod common;
 use common::*;
 use nalgebra::Point3;
 use pipeslice::fixtures::{
-    circle_ring, collar_tube_triangles, cracked, loft_triangles, rounded_square_ring, Centreline,
-    Piece, PipeSpec, Section,
+    circle_ring, collar_tube_triangles, cracked, loft_triangles, rounded_square_ring,
+    split_wall_tube_triangles, Centreline, Piece, PipeSpec, Section,
 };
 
 fn tube(name: &str, pieces: Vec<Piece>, r_out: f64, r_in: f64, ring: f64) -> PipeSpec {
@@ -293,4 +293,26 @@ fn a_coiled_helix_is_not_a_section_change() {
             assert!(e.contains("the skeleton turns downward (144."), "{e}");
         }
     }
+}
+
+#[test]
+fn a_pipe_with_t_junctions_along_its_seams_slices() {
+    // the outer wall as two half-cylinders meshed on their own (rings every 1 mm and every
+    // 3 mm): along both 60 mm seams the vertices of one face lie on the other's edges; and
+    // every face moved by up to 1e-3 mm on top
+    let dir = tmpdir("first-hour-tjunctions");
+    let soup = cracked(
+        &split_wall_tube_triangles(8.0, 6.0, 60.0, 96, 1.0, 3.0),
+        1e-3,
+    );
+    let stl = write_stl(&dir, "tjunctions", &soup);
+    let (code, err, written) = slice(&dir, &stl, &[]);
+    assert_eq!(code, 0, "{err}");
+    assert!(written);
+    let text = read(&dir.join("tjunctions.gcode"));
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("; warning: split") && l.contains("T-junctions")),
+        "no T-junction warning in the header"
+    );
 }

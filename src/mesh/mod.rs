@@ -509,6 +509,21 @@ pub fn repair(
             }
         ));
     }
+    // 4c. T-junctions along such cracks: a vertex of one face's open edge lying on another's
+    let mut tsplit = 0;
+    for _ in 0..3 {
+        let n = split_t_junctions(&mut mesh, crack_tol);
+        if n == 0 {
+            break;
+        }
+        tsplit += n;
+    }
+    if tsplit > 0 {
+        warnings.push(format!(
+            "split {tsplit} face(s) at T-junctions along open edges (a vertex of one face lying \
+             on the edge of another), so the faces meet"
+        ));
+    }
     // 5. manifold edges
     let adj = adjacency(&mesh)?;
     // 6. consistent winding per body
@@ -760,6 +775,87 @@ fn snap_cracks(mesh: &mut Mesh, tol: f64) -> (usize, f64) {
         }
     }
     (merged, widest)
+}
+
+/// Open edges at most this many are searched for T-junctions (the search is quadratic).
+const MAX_T_JUNCTION_EDGES: usize = 5000;
+
+/// Splits every face whose open (boundary) edge has vertices of other open edges lying on it
+/// (within `tol`, strictly inside the edge) into a fan through them, so the faces on both sides
+/// of the edge share its vertices. Returns the number of faces split.
+fn split_t_junctions(mesh: &mut Mesh, tol: f64) -> usize {
+    let mut uses: BTreeMap<(usize, usize), u32> = BTreeMap::new();
+    for f in &mesh.faces {
+        for k in 0..3 {
+            *uses.entry(ekey(f[k], f[(k + 1) % 3])).or_insert(0) += 1;
+        }
+    }
+    let open: Vec<(usize, usize)> = uses
+        .iter()
+        .filter(|(_, &n)| n == 1)
+        .map(|(&e, _)| e)
+        .collect();
+    if open.is_empty() || open.len() > MAX_T_JUNCTION_EDGES {
+        return 0;
+    }
+    let verts: BTreeSet<usize> = open.iter().flat_map(|&(a, b)| [a, b]).collect();
+    let v = &mesh.vertices;
+    let mut mids: BTreeMap<(usize, usize), Vec<usize>> = BTreeMap::new();
+    for &(a, b) in &open {
+        let ab = v[b] - v[a];
+        let l2 = ab.norm_squared();
+        if l2 <= 0.0 {
+            continue;
+        }
+        let l = l2.sqrt();
+        for &m in &verts {
+            if m == a || m == b {
+                continue;
+            }
+            let t = (v[m] - v[a]).dot(&ab) / l2;
+            // strictly inside, by more than the tolerance from either end
+            if t * l <= tol || (1.0 - t) * l <= tol {
+                continue;
+            }
+            if (v[a] + ab * t - v[m]).norm() <= tol {
+                mids.entry((a, b)).or_default().push(m);
+            }
+        }
+    }
+    if mids.is_empty() {
+        return 0;
+    }
+    let mut out = Vec::with_capacity(mesh.faces.len() + 2 * mids.len());
+    let mut split = 0usize;
+    for f in std::mem::take(&mut mesh.faces) {
+        let hit = (0..3).find(|&k| mids.contains_key(&ekey(f[k], f[(k + 1) % 3])));
+        let Some(k) = hit else {
+            out.push(f);
+            continue;
+        };
+        let (a, b, c) = (f[k], f[(k + 1) % 3], f[(k + 2) % 3]);
+        let mut m: Vec<usize> = mids[&ekey(a, b)]
+            .iter()
+            .copied()
+            .filter(|&x| x != c)
+            .collect();
+        m.sort_unstable_by(|&x, &y| {
+            (v[x] - v[a])
+                .norm()
+                .total_cmp(&(v[y] - v[a]).norm())
+                .then(x.cmp(&y))
+        });
+        m.dedup();
+        let mut chain = vec![a];
+        chain.extend(m);
+        chain.push(b);
+        for w in chain.windows(2) {
+            out.push([w[0], w[1], c]);
+        }
+        split += 1;
+    }
+    mesh.faces = out;
+    split
 }
 
 fn ekey(a: usize, b: usize) -> (usize, usize) {
