@@ -1644,7 +1644,7 @@ fn coaxial_stack(
     if ends.iter().any(|&r| {
         normals[r]
             .try_normalize(1e-300)
-            .map_or(true, |n| n.dot(&axis).abs() < cos_par)
+            .is_none_or(|n| n.dot(&axis).abs() < cos_par)
     }) {
         return None;
     }
