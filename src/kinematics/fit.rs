@@ -193,9 +193,10 @@ pub fn check_fit(part: &Part, profile: &Profile) -> Result<(), FitError> {
         ] {
             let m = kin.forward(&Point3::new(0.0, 0.0, z + s), tilt, 0.0);
             let v = m[k];
-            let excess = if v < range[0] {
+            // the program's own tolerance
+            let excess = if v < range[0] - 1e-9 {
                 range[0] - v
-            } else if v > range[1] {
+            } else if v > range[1] + 1e-9 {
                 v - range[1]
             } else {
                 continue;
