@@ -828,8 +828,8 @@ mod tests {
         for (a, b) in [
             ("nozzle = 195 ", "nozzle = 196 "),
             (
-                "pivot = [100.0, 150.0, 50.0]",
-                "pivot = [100.0, 150.0, 51.0]",
+                "pivot = [150.0, 200.0, 100.0]",
+                "pivot = [150.0, 200.0, 101.0]",
             ),
             ("off_layers = 1 ", "off_layers = 2 "),
             ("home = \"G28\"", "home = \"G28 X Y Z\""),

@@ -227,8 +227,13 @@ fn the_fan_goes_on_after_the_first_layers_and_homing_is_the_profiles() {
     let (code, _, err) = slice_straight(&dir, "badfan", &["--profile", p.to_str().unwrap()]);
     assert_eq!(code, 1);
     assert!(err.starts_with("error: profile "), "{err}");
+    let line = DEFAULT_PROFILE_TOML
+        .lines()
+        .position(|l| l.starts_with("speed = 100 "))
+        .unwrap()
+        + 1;
     assert!(
-        err.contains("`fan.speed`") && err.contains("line 70"),
+        err.contains("`fan.speed`") && err.contains(&format!("line {line}")),
         "{err}"
     );
 }
