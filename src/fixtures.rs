@@ -927,9 +927,8 @@ fn paper_spec(name: &str, pieces: Vec<Piece>, outer: Section, bore: Section) -> 
 }
 
 /// The five paper-style fixtures: outer circle radius 8 and bore radius 6 unless said,
-/// bends mild enough (the surface normal turns ≤ 12° along any path) that the default profile's
-/// head clears the concave side of every bend and its nozzle flat clears the neighbouring beads
-/// while each path prints at fixed A and C (the paper's method),
+/// bends mild (the surface normal turns ≤ 12° along any path: they were chosen when each path
+/// printed at fixed A and C, the paper's method; [`bent_fixtures`] has real bends),
 /// 96 vertices a ring, rings ≈ 1 mm apart (wider where needed to stay ≲ 25k triangles).
 /// Every fixture's z rises monotonically along the centreline and every surface generator line.
 pub fn paper_fixtures() -> Vec<PipeSpec> {

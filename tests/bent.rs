@@ -339,3 +339,79 @@ fn bent_fixtures_print_true_or_are_refused_with_the_region() {
     use std::io::Write;
     let _ = std::io::stderr().write_all(report.as_bytes());
 }
+
+/// `limits.c` (issue 11, item 3): with c = [-180, 180] every path is put in the whole turn that
+/// fits it, so the straight fixture slices with every C inside (it was refused as "beyond by
+/// 179.2°" though its paths need 359.2° of the 360°); a range narrower than a path's own C
+/// sweep is refused naming the path and the shortfall.
+#[test]
+fn c_limits_are_met_by_whole_turns() {
+    let dir = tmpdir("climits");
+    let base = read(&root().join("profiles").join("default.toml"));
+    let with_c = |c: &str| {
+        let text = base.replacen("\n[process]", &format!("c = {c}\n\n[process]"), 1);
+        assert!(text.contains(&format!("c = {c}")));
+        text
+    };
+    let p1 = dir.join("c180.toml");
+    std::fs::write(&p1, with_c("[-180.0, 180.0]")).unwrap();
+    let out = dir.join("straight.gcode");
+    let (code, _, err) = run(&[
+        fixture_path("straight").to_str().unwrap(),
+        "--profile",
+        p1.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let moves = replay(&read(&out));
+    let (lo, hi) = moves
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |a, m| {
+            (a.0.min(m.to.c), a.1.max(m.to.c))
+        });
+    assert!(lo >= -180.0 && hi <= 180.0, "C {lo}…{hi}");
+    assert!(hi - lo > 350.0, "the paths go all round: C {lo}…{hi}");
+    // the bent multi-segment pipe turns C along its paths: it fits too
+    let spec = bent_fixtures()
+        .into_iter()
+        .find(|s| s.name == "multi_segment")
+        .unwrap();
+    let stl = write_stl(&dir, "multi_segment", &spec.triangles());
+    let (code, _, err) = run(&[
+        stl.to_str().unwrap(),
+        "--profile",
+        p1.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for m in replay(&read(&out)) {
+        assert!(
+            m.to.c >= -180.0 && m.to.c <= 180.0,
+            "line {}: C {}",
+            m.line,
+            m.to.c
+        );
+    }
+    // a C range of 10° cannot hold a path of a bend whose C changes along it by more
+    let p2 = dir.join("c10.toml");
+    std::fs::write(&p2, with_c("[-5.0, 5.0]")).unwrap();
+    let (code, _, err) = run(&[
+        stl.to_str().unwrap(),
+        "--profile",
+        p2.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(code, 1);
+    let first = err.lines().next().unwrap();
+    assert!(
+        first.starts_with("error: path ")
+            && first.contains("fits limits.c = [-5, 5] in no whole turn (it overshoots them by"),
+        "{first}"
+    );
+}

@@ -54,8 +54,9 @@ pub enum ProgramError {
     /// One path's C range does not fit `limits.c` in any whole turn.
     #[error(
         "path {j} of axial layer {k} turns C over {lo_deg:.1}°…{hi_deg:.1}° (a sweep of {:.1}°), \
-         which fits limits.c = [{min_deg}, {max_deg}] in no whole turn (short by {:.1}°); widen \
-         limits.c or remove it for a slip ring",
+         which fits limits.c = [{min_deg}, {max_deg}] in no whole turn (it overshoots them by \
+         {:.1}° at best); widen limits.c (a full turn of paths needs 360°) or remove it for a slip \
+         ring",
         hi_deg - lo_deg,
         c_shortfall(*lo_deg, *hi_deg, [*min_deg, *max_deg])
     )]
@@ -146,17 +147,23 @@ pub struct ProgramStats {
 
 /// How far the C range `lo..hi` overshoots `lim` in the best whole turn, degrees (0 if it fits).
 fn c_shortfall(lo: f64, hi: f64, lim: [f64; 2]) -> f64 {
-    let span = hi - lo;
-    (span - (lim[1] - lim[0])).max(0.0)
+    let k0 = ((lim[0] - lo) / 360.0).floor() as i64;
+    (k0 - 1..=k0 + 2)
+        .map(|k| {
+            let sh = 360.0 * k as f64;
+            (lim[0] - (lo + sh)).max(0.0) + ((hi + sh) - lim[1]).max(0.0)
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The whole turns (a multiple of 360°) to add to a path whose C runs over `lo..hi` so that it
 /// lies inside `lim`, the one nearest `c_ref`; `None` when no turn fits.
 fn fit_turn(lo: f64, hi: f64, lim: [f64; 2], c_ref: f64) -> Option<f64> {
-    // strictly inside by a micro-degree, so rounding never puts a move past a limit
+    // a micro-degree over is allowed here and clamped when the path is emitted (a path lying
+    // on the limit, C = 180 ± 1e-7, must not be refused by rounding)
     let tol = 1e-6;
-    let k_lo = ((lim[0] + tol - lo) / 360.0).ceil() as i64;
-    let k_hi = ((lim[1] - tol - hi) / 360.0).floor() as i64;
+    let k_lo = ((lim[0] - tol - lo) / 360.0).ceil() as i64;
+    let k_hi = ((lim[1] + tol - hi) / 360.0).floor() as i64;
     (k_lo..=k_hi).map(|k| 360.0 * k as f64).min_by(|a, b| {
         let da = (lo + a - c_ref).abs().min((hi + a - c_ref).abs());
         let db = (lo + b - c_ref).abs().min((hi + b - c_ref).abs());
@@ -1051,7 +1058,11 @@ pub fn build_program(
         let mut pts: Vec<Oriented> = oriented[li][j]
             .iter()
             .map(|o| Oriented {
-                c_deg: o.c_deg + shift,
+                c_deg: match c_lim {
+                    // within 1e-6° of the limits by `fit_turn`
+                    Some(l) => (o.c_deg + shift).clamp(l[0], l[1]),
+                    None => o.c_deg + shift,
+                },
                 ..*o
             })
             .collect();
@@ -1117,8 +1128,13 @@ mod tests {
         assert_eq!(fit_turn(0.0, 10.0, [-720.0, 720.0], 350.0), Some(360.0));
         assert_eq!(fit_turn(0.0, 10.0, [-720.0, 720.0], -300.0), Some(-360.0));
         // the shortfall of a path wider than the limits
-        assert!((c_shortfall(0.0, 400.0, [-180.0, 180.0]) - 40.0).abs() < 1e-12);
-        assert_eq!(c_shortfall(0.0, 300.0, [-180.0, 180.0]), 0.0);
+        // 400° of C: at best 180° over (one turn down: −360…40)
+        assert!((c_shortfall(0.0, 400.0, [-180.0, 180.0]) - 180.0).abs() < 1e-12);
+        // 0…300° fits no whole turn of [-180, 180] either: 120° over at best
+        assert!((c_shortfall(0.0, 300.0, [-180.0, 180.0]) - 120.0).abs() < 1e-12);
+        assert_eq!(c_shortfall(-100.0, 100.0, [-180.0, 180.0]), 0.0);
+        // a path at 85…95° reaches 90° past [-5, 5] at the best turn
+        assert!((c_shortfall(85.0, 95.0, [-5.0, 5.0]) - 90.0).abs() < 1e-12);
     }
 
     #[test]
