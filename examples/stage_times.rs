@@ -1,7 +1,10 @@
 //! Times each stage of the pipeline on one STL: `cargo run --release --example stage_times -- M.stl`,
-//! or on a generated fixture: `… -- fixture:s_bend:50000` (name, triangle count).
+//! or on a generated fixture: `… -- fixture:s_bend:50000` (name, triangle count), optionally
+//! made a solid rod: `fixture:straight:50000:solid` (concentric-ring end caps) or
+//! `fixture:straight:50000:fan` (end caps fanned from the centre, as many CAD exporters write).
 //! Prints the wall time spent in each stage (read+place, skeleton, fit, slicing, machine moves,
-//! G-code text, pre-flight check), so performance work starts from measurements.
+//! G-code text, pre-flight check), so performance work starts from measurements, and the
+//! process's peak resident memory (`VmHWM` from /proc/self/status, Linux only).
 
 use pipeslice::profile::Profile;
 use pipeslice::SliceOptions;
@@ -15,13 +18,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut it = spec.split(':');
         let name = it.next().unwrap_or("straight");
         let n: usize = it.next().unwrap_or("50000").parse()?;
-        let fx = pipeslice::fixtures::paper_fixtures()
+        let caps = it.next().unwrap_or("");
+        let mut fx = pipeslice::fixtures::paper_fixtures()
             .into_iter()
             .find(|f| f.name == name)
-            .ok_or("no such fixture")?
-            .with_triangle_count(n);
+            .ok_or("no such fixture")?;
+        if caps == "solid" || caps == "fan" {
+            fx.bore = None;
+        }
+        let fx = fx.with_triangle_count(n);
+        let tris = if caps == "fan" {
+            fx.triangles_fan_caps()
+        } else {
+            fx.triangles()
+        };
         let mut b = Vec::new();
-        pipeslice::stl::write_binary_stl(&mut b, name, &fx.triangles())?;
+        pipeslice::stl::write_binary_stl(&mut b, name, &tris)?;
+        drop(tris);
         b
     } else {
         std::fs::read(&path)?
@@ -68,5 +81,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     );
     println!("{:16} {:8.3} s", "total", (t3 - t0).as_secs_f64());
+    println!(
+        "{:16} {} lines, {} triangles in",
+        "size",
+        text.iter().filter(|&&c| c == b'\n').count(),
+        bytes.len().saturating_sub(84) / 50
+    );
+    if let Some(hwm) = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmHWM:"))
+                .map(str::to_string)
+        })
+    {
+        println!(
+            "{:16} {}",
+            "peak RSS",
+            hwm.trim_start_matches("VmHWM:").trim()
+        );
+    }
     Ok(())
 }

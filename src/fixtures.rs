@@ -561,7 +561,31 @@ impl PipeSpec {
     /// Every vertex lies on the exact surface. Vertex order: outer rings (ring k, vertex i at
     /// index k·n + i), then bore rings likewise, then bottom-cap then top-cap interior vertices.
     pub fn mesh(&self) -> Mesh {
-        let lay = self.layout();
+        self.mesh_with_caps(false)
+    }
+
+    /// As [`PipeSpec::mesh`], but a solid rod's end caps are fans from the centre vertex to every
+    /// wall-ring vertex (one vertex of valence `n_around + 2`, long thin triangles), as many CAD
+    /// exporters write them. Used by the benchmarks: the skeleton must not slow down on such caps.
+    /// A hollow pipe's mesh is the same as [`PipeSpec::mesh`].
+    pub fn mesh_fan_caps(&self) -> Mesh {
+        self.mesh_with_caps(true)
+    }
+
+    /// [`PipeSpec::mesh_fan_caps`] as a triangle soup.
+    pub fn triangles_fan_caps(&self) -> Vec<[Point3<f64>; 3]> {
+        let m = self.mesh_fan_caps();
+        m.faces
+            .iter()
+            .map(|f| [m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]]])
+            .collect()
+    }
+
+    fn mesh_with_caps(&self, fan: bool) -> Mesh {
+        let mut lay = self.layout();
+        if fan {
+            lay.cap_rings.clear();
+        }
         let n = lay.outer_params.len();
         let nr = lay.s.len();
         let starts = self.centreline.starts();

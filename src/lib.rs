@@ -24,6 +24,7 @@ pub mod fixtures;
 pub mod gcode;
 pub mod kinematics;
 pub mod mesh;
+pub mod par;
 pub mod pipeline;
 pub mod preview;
 pub mod profile;

@@ -145,6 +145,8 @@ pub struct SliceParams {
     pub support_layer_height: f64,
     /// Support tube between the table (z = −standoff) and the base face (z = 0), mm.
     pub standoff: f64,
+    /// Worker threads for the support fill (0: one per core). The output does not depend on it.
+    pub threads: usize,
 }
 
 impl SliceParams {
@@ -157,6 +159,7 @@ impl SliceParams {
             slice_spacing: p.process.slice_spacing,
             support_layer_height: p.process.support_layer_height,
             standoff: p.process.standoff,
+            threads: 0,
         }
     }
 }
@@ -781,6 +784,78 @@ fn simplify_ring(r: &Ring, tol: f64, min_seg: f64) -> Ring {
     }
 }
 
+/// An upper bound on the radius of any disk inside the region bounded by `rings`: the disk lies
+/// inside one ring, so its area is at most that ring's and its width in every direction at most
+/// the ring's width (checked in 90 directions).
+fn inradius_bound(rings: &[Ring]) -> f64 {
+    rings
+        .iter()
+        .map(|r| {
+            let by_area = (ring_area(r).abs() / std::f64::consts::PI).sqrt();
+            let by_width = (0..90)
+                .map(|k| {
+                    let (sn, cs) = (k as f64 * std::f64::consts::PI / 90.0).sin_cos();
+                    let (lo, hi) =
+                        r.iter()
+                            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                                let x = p[0] * cs + p[1] * sn;
+                                (lo.min(x), hi.max(x))
+                            });
+                    0.5 * (hi - lo)
+                })
+                .fold(f64::INFINITY, f64::min);
+            by_area.min(by_width)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The closed perimeters filling one support section bounded by `rings`: successive inward
+/// erosions by (r + ½)·`bead`, `rounds` of them at most (until nothing is left for a solid
+/// section), the odd middle perimeter of a hollow one kept only where it is an outer loop;
+/// outermost erosion first.
+fn fill_section(
+    rings: &[Ring],
+    solid: bool,
+    p_count: usize,
+    rounds: usize,
+    support_thickness: f64,
+    bead: f64,
+) -> Vec<Ring> {
+    // An erosion deeper than the largest inscribed disk's radius leaves nothing; skipping it
+    // saves most of a solid rod's slicing time (that last, empty erosion costs ten times the
+    // others: all the offset edges cross one another).
+    let deepest = inradius_bound(rings) * (1.0 + 1e-6) + 1e-6;
+    let mut loops = Vec::new();
+    let mut r = 0usize;
+    while r < rounds {
+        let odd_middle = !solid && p_count % 2 == 1 && r == p_count / 2;
+        let d = if odd_middle {
+            0.5 * support_thickness - 0.05 * bead
+        } else {
+            (r as f64 + 0.5) * bead
+        };
+        if d > deepest {
+            break; // what `erode` would find, at a fraction of the cost
+        }
+        let eroded = erode(rings, d);
+        if eroded.is_empty() {
+            break;
+        }
+        for ring in eroded {
+            if odd_middle && ring_area(&ring) < 0.0 {
+                continue;
+            }
+            let ring = simplify_ring(&ring, 0.005, 0.5);
+            loops.push(ring);
+        }
+        r += 1;
+        if r > 10_000 {
+            break;
+        }
+    }
+    loops
+}
+
 /// The planar support layers: slices of the support tube at the middle of each layer, filled
 /// with closed perimeters offset inward from the support's boundary.
 fn support_layers(
@@ -808,11 +883,12 @@ fn support_layers(
     } else {
         p_count.div_ceil(2)
     };
-    let mut layers = Vec::new();
-    let mut last_xy = [0.0f64, 0.0f64];
-    let mut index = 0usize;
+    // The sections of every layer (cheap), then their fills (the erosions: most of a solid
+    // rod's slicing time) on worker threads, then the layers in order. Each fill is a pure
+    // function of its section, so the output is the same whatever the thread count.
+    let mut sections: Vec<Vec<Ring>> = Vec::new();
     loop {
-        let z_top = hs * (index + 1) as f64 - params.standoff;
+        let z_top = hs * (sections.len() + 1) as f64 - params.standoff;
         let z_mid = z_top - 0.5 * hs;
         if z_mid >= zmax {
             break;
@@ -824,31 +900,15 @@ fn support_layers(
         if rings.is_empty() {
             break;
         }
-        let mut loops = Vec::new();
-        let mut r = 0usize;
-        while r < rounds {
-            let odd_middle = !solid && p_count % 2 == 1 && r == p_count / 2;
-            let d = if odd_middle {
-                0.5 * support_thickness - 0.05 * bead
-            } else {
-                (r as f64 + 0.5) * bead
-            };
-            let eroded = erode(&rings, d);
-            if eroded.is_empty() {
-                break;
-            }
-            for ring in eroded {
-                if odd_middle && ring_area(&ring) < 0.0 {
-                    continue;
-                }
-                let ring = simplify_ring(&ring, 0.005, 0.5);
-                loops.push(ring);
-            }
-            r += 1;
-            if r > 10_000 {
-                break;
-            }
-        }
+        sections.push(rings);
+    }
+    let fill =
+        |rings: &Vec<Ring>| fill_section(rings, solid, p_count, rounds, support_thickness, bead);
+    let fills = crate::par::map_ordered(&sections, params.threads, fill);
+    let mut layers = Vec::new();
+    let mut last_xy = [0.0f64, 0.0f64];
+    for (index, loops) in fills.into_iter().enumerate() {
+        let z_top = hs * (index + 1) as f64 - params.standoff;
         if loops.is_empty() {
             // The slice is thinner than a bead: only at an oblique end face, where the support's
             // section shrinks as z rises, so nothing above is printable either.
@@ -891,7 +951,6 @@ fn support_layers(
             z: z_top,
             loops: ordered,
         });
-        index += 1;
     }
     if layers.is_empty() {
         warnings.push("the support tube has no layer".to_string());
