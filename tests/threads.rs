@@ -13,11 +13,7 @@ fn slice_with_threads(stl: &std::path::Path, out: &std::path::Path, threads: usi
         .env("PIPESLICE_THREADS", threads.to_string())
         .output()
         .expect("run pipeslice");
-    assert!(
-        o.status.success(),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     std::fs::read(out).expect("read G-code")
 }
 
@@ -43,6 +39,9 @@ fn same_bytes_with_one_and_three_threads() {
         let one = slice_with_threads(&stl, &dir.path().join(format!("{name}_1.gcode")), 1);
         let three = slice_with_threads(&stl, &dir.path().join(format!("{name}_3.gcode")), 3);
         assert!(!one.is_empty());
-        assert!(one == three, "{name}: G-code differs between 1 and 3 threads");
+        assert!(
+            one == three,
+            "{name}: G-code differs between 1 and 3 threads"
+        );
     }
 }

@@ -1,0 +1,126 @@
+//! One benchmark per target of issue 12 (speed and scale). `cargo bench --bench targets`
+//! (optionally `-- FILTER`) prints criterion's medians; sample counts are kept at criterion's
+//! minimum so the whole run takes a few minutes on 2 cores.
+//!
+//! - `job_50k/*`: the whole job (STL bytes → G-code text → pre-flight `check`) on 50k-triangle
+//!   pipes: hollow straight, hollow S-bend, and a solid straight rod whose end caps are fans
+//!   from the centre (target < 0.5 s each).
+//! - `skeleton/*`: `skeleton::extract` after reading, on 5k and 50k meshes, hollow and solid
+//!   with fan caps (target ≤ 0.3 s, nearly independent of triangle count and cap style).
+//! - `gcode_text` and `check`: on the program of the 50k hollow straight pipe; criterion's
+//!   throughput is in lines, so time per 100k lines = 100 000 / (lines per second)
+//!   (targets ≤ 30 ms and ≤ 0.15 s per 100k lines).
+//!
+//! The 1M-triangle whole job and its peak memory are measured by the `scale` bench
+//! (`cargo bench --bench scale`), one run in its own process so `VmHWM` means that job alone.
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use pipeslice::fixtures::{paper_fixtures, PipeSpec};
+use pipeslice::profile::Profile;
+use pipeslice::SliceOptions;
+use std::time::Duration;
+
+/// A paper fixture at about `n` triangles; `solid_fan`: without bore, end caps fanned.
+fn stl(name: &str, n: usize, solid_fan: bool) -> Vec<u8> {
+    let mut spec: PipeSpec = paper_fixtures()
+        .into_iter()
+        .find(|f| f.name == name)
+        .expect("fixture");
+    if solid_fan {
+        spec.bore = None;
+    }
+    let spec = spec.with_triangle_count(n);
+    let tris = if solid_fan {
+        spec.triangles_fan_caps()
+    } else {
+        spec.triangles()
+    };
+    let mut out = Vec::new();
+    pipeslice::stl::write_binary_stl(&mut out, name, &tris).expect("write STL");
+    out
+}
+
+fn whole_job(stl: &[u8], profile: &Profile) -> usize {
+    let r =
+        pipeslice::slice(stl, profile, &SliceOptions::default(), &mut |_, _| {}).expect("slice");
+    let mut out = Vec::with_capacity(1 << 23);
+    pipeslice::gcode::write_gcode(&mut out, &r.program, profile, &r.header).expect("G-code");
+    let text = String::from_utf8(out).expect("UTF-8");
+    let report = pipeslice::check::check(&text, profile, None);
+    text.len() + usize::from(report.is_clean())
+}
+
+fn jobs(c: &mut Criterion) {
+    let profile = Profile::embedded_default();
+    let mut g = c.benchmark_group("job_50k");
+    g.sample_size(10).warm_up_time(Duration::from_millis(500));
+    for (label, name, solid) in [
+        ("hollow_straight", "straight", false),
+        ("hollow_s_bend", "s_bend", false),
+        ("solid_fan_straight", "straight", true),
+    ] {
+        let bytes = stl(name, 50_000, solid);
+        g.bench_function(label, |b| b.iter(|| whole_job(&bytes, &profile)));
+    }
+    g.finish();
+}
+
+fn skeletons(c: &mut Criterion) {
+    let profile = Profile::embedded_default();
+    let opts = SliceOptions::default();
+    let mut g = c.benchmark_group("skeleton");
+    g.sample_size(10).warm_up_time(Duration::from_millis(500));
+    for (label, n, solid) in [
+        ("hollow_5k", 5_000, false),
+        ("hollow_50k", 50_000, false),
+        ("solid_fan_5k", 5_000, true),
+        ("solid_fan_50k", 50_000, true),
+    ] {
+        let bytes = stl("straight", n, solid);
+        let (_, part) = pipeslice::pipeline::read_part(&bytes[..], &opts, &profile).expect("part");
+        g.bench_function(label, |b| {
+            b.iter(|| {
+                pipeslice::skeleton::extract(&part, &opts.skeleton, &mut |_, _| {})
+                    .expect("skeleton")
+                    .refined
+                    .points
+                    .len()
+            })
+        });
+    }
+    g.finish();
+}
+
+fn text_and_check(c: &mut Criterion) {
+    let profile = Profile::embedded_default();
+    let bytes = stl("straight", 50_000, false);
+    let r = pipeslice::slice(
+        &bytes[..],
+        &profile,
+        &SliceOptions::default(),
+        &mut |_, _| {},
+    )
+    .expect("slice");
+    let mut out = Vec::new();
+    pipeslice::gcode::write_gcode(&mut out, &r.program, &profile, &r.header).expect("G-code");
+    let text = String::from_utf8(out).expect("UTF-8");
+    let lines = text.lines().count() as u64;
+    let mut g = c.benchmark_group("lines");
+    g.sample_size(10).warm_up_time(Duration::from_millis(500));
+    g.throughput(Throughput::Elements(lines));
+    g.bench_function("gcode_text", |b| {
+        b.iter(|| {
+            let mut out = Vec::with_capacity(text.len());
+            pipeslice::gcode::write_gcode(&mut out, &r.program, &profile, &r.header)
+                .expect("G-code");
+            out.len()
+        })
+    });
+    g.bench_function("check", |b| {
+        b.iter(|| pipeslice::check::check(&text, &profile, None).is_clean())
+    });
+    g.finish();
+}
+
+criterion_group!(benches, jobs, skeletons, text_and_check);
+criterion_main!(benches);
