@@ -28,12 +28,55 @@ pub fn fmt_num(v: f64, decimals: usize) -> Option<String> {
     if !v.is_finite() {
         return None;
     }
+    if let Some(s) = fmt_fixed_fast(v, decimals) {
+        return Some(s);
+    }
     let s = format!("{v:.decimals$}");
     if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
         Some(s[1..].to_string())
     } else {
         Some(s)
     }
+}
+
+/// The common case of [`fmt_num`] without the formatting machinery (most of the G-code
+/// writer's time): the same text as `format!("{v:.decimals$}")` with the `-0` rule, or `None`
+/// when it cannot be sure and the exact formatter must decide. For |v|·10^d < 2³¹ the product
+/// is within 2⁻²² of the exact one, so away from a tie (fraction within 10⁻⁵ of ½) its nearest
+/// integer is the correctly rounded one.
+fn fmt_fixed_fast(v: f64, decimals: usize) -> Option<String> {
+    const POW10: [u64; 7] = [1, 10, 100, 1_000, 10_000, 100_000, 1_000_000];
+    let unit = *POW10.get(decimals)?;
+    let p = v.abs() * unit as f64;
+    if !(p < 2_147_483_648.0) {
+        return None;
+    }
+    if (p - p.floor() - 0.5).abs() < 1e-5 {
+        return None;
+    }
+    let n = p.round() as u64;
+    let mut digits = [0u8; 24];
+    let mut len = 0;
+    let mut m = n;
+    loop {
+        digits[len] = b'0' + (m % 10) as u8;
+        len += 1;
+        m /= 10;
+        if m == 0 && len > decimals {
+            break;
+        }
+    }
+    let mut s = String::with_capacity(len + 2);
+    if v < 0.0 && n != 0 {
+        s.push('-');
+    }
+    for (i, &d) in digits[..len].iter().enumerate().rev() {
+        s.push(char::from(d));
+        if i == decimals && decimals > 0 {
+            s.push('.');
+        }
+    }
+    Some(s)
 }
 
 fn num(v: f64, decimals: usize, what: &str) -> io::Result<String> {
@@ -230,6 +273,42 @@ mod tests {
         assert_eq!(fmt_num(12.3456, 3).unwrap(), "12.346");
         assert!(fmt_num(f64::NAN, 3).is_none());
         assert!(fmt_num(f64::INFINITY, 3).is_none());
+        assert_eq!(fmt_num(1500.0, 0).unwrap(), "1500");
+        assert_eq!(fmt_num(0.04, 5).unwrap(), "0.04000");
+        assert_eq!(fmt_num(-3.2, 3).unwrap(), "-3.200");
+    }
+
+    /// The fast path prints exactly what the formatter prints, over many magnitudes, ties and
+    /// near-ties included.
+    #[test]
+    fn fast_fixed_matches_format() {
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut vals = vec![
+            0.0, -0.0, 0.5, 1.5, 2.5, -0.0005, 0.0015, 999.9995, 2.0e6, -2.2e6,
+        ];
+        for _ in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+            let mag = 10f64.powi((x % 13) as i32 - 6);
+            let v = (u - 0.5) * mag;
+            vals.push(v);
+            vals.push((v * 1000.0).round() / 1000.0 + 0.0005);
+        }
+        for v in vals {
+            for d in [0usize, 1, 3, 5] {
+                let want = {
+                    let s = format!("{v:.d$}");
+                    if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
+                        s[1..].to_string()
+                    } else {
+                        s
+                    }
+                };
+                assert_eq!(fmt_num(v, d).unwrap(), want, "{v:e} with {d} decimals");
+            }
+        }
     }
 
     #[test]
