@@ -48,7 +48,8 @@ fn fmt_fixed_fast(v: f64, decimals: usize) -> Option<String> {
     const POW10: [u64; 7] = [1, 10, 100, 1_000, 10_000, 100_000, 1_000_000];
     let unit = *POW10.get(decimals)?;
     let p = v.abs() * unit as f64;
-    if !(p < 2_147_483_648.0) {
+    if p >= 2_147_483_648.0 {
+        // (v is finite, so p is never NaN)
         return None;
     }
     if (p - p.floor() - 0.5).abs() < 1e-5 {
