@@ -2,11 +2,15 @@
 //!
 //! 1. Support phase at A = 0, C = 0: planar perimeters, first layer on the table.
 //! 2. Lift above everything the tilt can sweep, turn A to the profile's `process.tilt` (±90°).
-//! 3. Axial phase: for each layer (inside-out), for each path (serpentine in C from layer to
-//!    layer, so C stays within one turn): retract, lift to the clearance height, turn C so the
-//!    path's starting surface normal points up the nozzle (machine +Z), travel over the start,
-//!    come down, un-retract, extrude from the bottom end face to the top end face.
-//! 4. Lift, turn A and C back to 0.
+//! 3. Axial phase: every path point is oriented ([`super::orient`]: the nozzle on the surface
+//!    normal where the A range reaches, the least lean elsewhere; a pipe needing more lean than
+//!    the head allows is refused with the region). For each layer (inside-out), for each path
+//!    (serpentine in C from layer to layer; paths alternating bottom → top and top → bottom):
+//!    retract, lift to the clearance height, turn A and C to the path's first point, travel over
+//!    it, come down, un-retract, extrude along the pipe with A and C following the normal, each
+//!    stretch split until the firmware's linear X Y Z A C interpolation keeps the tip within
+//!    0.01 mm of the chord, F set for `speed.axial` over the part.
+//! 4. Lift, turn C to the nearest whole turn and A back to 0.
 //!
 //! Every extruding move feeds E = length × bead cross-section ÷ filament cross-section, with the
 //! bead a rectangle of width w and height h with semicircular sides: (w − h)·h + π h²/4.
@@ -42,14 +46,6 @@ pub enum ProgramError {
         max: f64,
         /// By how much.
         excess: f64,
-    },
-    /// C cannot turn the path's normal up.
-    #[error("path {j} of axial layer {k} starts with a surface normal that has a component along the pipe's axis; no C turns it up the nozzle (internal error: please report it with the model)")]
-    NoC {
-        /// Layer.
-        k: usize,
-        /// Path.
-        j: usize,
     },
     /// One path's C range does not fit `limits.c` in any whole turn.
     #[error(
