@@ -1742,13 +1742,13 @@ impl MeshDistance {
         id
     }
 
-    /// Signed distance of `p` from the surface (negative inside); +inf for an empty mesh.
-    pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
+    /// The nearest surface point to `p`: (triangle, point, region of [`closest_on_triangle`],
+    /// squared distance); `None` for an empty mesh. The one BVH traversal of every query.
+    fn nearest(&self, p: &Point3<f64>) -> Option<(usize, Point3<f64>, usize, f64)> {
         if self.nodes.is_empty() {
-            return f64::INFINITY;
+            return None;
         }
-        let mut best = f64::INFINITY;
-        let mut best_sign = 1.0;
+        let mut best: Option<(usize, Point3<f64>, usize, f64)> = None;
         let mut stack = vec![0usize];
         let box_d2 = |n: &Node| {
             let mut d = 0.0;
@@ -1760,17 +1760,16 @@ impl MeshDistance {
         };
         while let Some(ni) = stack.pop() {
             let node = &self.nodes[ni];
-            if box_d2(node) >= best {
+            let bound = best.map_or(f64::INFINITY, |b| b.3);
+            if box_d2(node) >= bound {
                 continue;
             }
             if node.leaf {
                 for &t in &self.order[node.a..node.a + node.b] {
                     let (c, region) = closest_on_triangle(p, &self.tris[t]);
                     let d2 = (p - c).norm_squared();
-                    if d2 < best {
-                        best = d2;
-                        let n = self.normals[t][region];
-                        best_sign = if (p - c).dot(&n) < 0.0 { -1.0 } else { 1.0 };
+                    if best.is_none_or(|b| d2 < b.3) {
+                        best = Some((t, c, region, d2));
                     }
                 }
             } else {
@@ -1785,71 +1784,42 @@ impl MeshDistance {
                 }
             }
         }
-        best_sign * best.sqrt()
+        best
     }
-}
 
-impl MeshDistance {
+    /// Signed distance of `p` from the surface (negative inside); +inf for an empty mesh.
+    pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
+        match self.nearest(p) {
+            None => f64::INFINITY,
+            Some((t, c, region, d2)) => {
+                let n = self.normals[t][region];
+                let sign = if (p - c).dot(&n) < 0.0 { -1.0 } else { 1.0 };
+                sign * d2.sqrt()
+            }
+        }
+    }
+
     /// The smooth outward surface normal at the point of the surface nearest `p`: the
     /// angle-weighted vertex normals interpolated over the nearest triangle (Phong), so a
     /// faceted pipe's normal is not off by half a facet angle; `None` for an empty mesh.
     pub fn closest_normal(&self, p: &Point3<f64>) -> Option<Vector3<f64>> {
-        let mut best = f64::INFINITY;
-        let mut best_n = None;
-        let mut stack = vec![0usize];
-        if self.nodes.is_empty() {
-            return None;
-        }
-        let box_d2 = |n: &Node| {
-            let mut d = 0.0;
-            for k in 0..3 {
-                let v = (n.lo[k] - p[k]).max(p[k] - n.hi[k]).max(0.0);
-                d += v * v;
-            }
-            d
+        let (t, c, _, _) = self.nearest(p)?;
+        let tri = &self.tris[t];
+        // barycentric coordinates of c
+        let (v0, v1, v2) = (tri[1] - tri[0], tri[2] - tri[0], c - tri[0]);
+        let (d00, d01, d11) = (v0.dot(&v0), v0.dot(&v1), v1.dot(&v1));
+        let (d20, d21) = (v2.dot(&v0), v2.dot(&v1));
+        let den = d00 * d11 - d01 * d01;
+        let n = &self.normals[t];
+        let smooth = if den.abs() > 1e-300 {
+            let v = (d11 * d20 - d01 * d21) / den;
+            let w = (d00 * d21 - d01 * d20) / den;
+            let u = 1.0 - v - w;
+            (n[4] * u + n[5] * v + n[6] * w).try_normalize(1e-12)
+        } else {
+            None
         };
-        while let Some(ni) = stack.pop() {
-            let node = &self.nodes[ni];
-            if box_d2(node) >= best {
-                continue;
-            }
-            if node.leaf {
-                for &t in &self.order[node.a..node.a + node.b] {
-                    let tri = &self.tris[t];
-                    let (c, _) = closest_on_triangle(p, tri);
-                    let d2 = (p - c).norm_squared();
-                    if d2 < best {
-                        best = d2;
-                        // barycentric coordinates of c
-                        let (v0, v1, v2) = (tri[1] - tri[0], tri[2] - tri[0], c - tri[0]);
-                        let (d00, d01, d11) = (v0.dot(&v0), v0.dot(&v1), v1.dot(&v1));
-                        let (d20, d21) = (v2.dot(&v0), v2.dot(&v1));
-                        let den = d00 * d11 - d01 * d01;
-                        let n = &self.normals[t];
-                        best_n = if den.abs() > 1e-300 {
-                            let v = (d11 * d20 - d01 * d21) / den;
-                            let w = (d00 * d21 - d01 * d20) / den;
-                            let u = 1.0 - v - w;
-                            (n[4] * u + n[5] * v + n[6] * w).try_normalize(1e-12)
-                        } else {
-                            None
-                        }
-                        .or(Some(n[0]));
-                    }
-                }
-            } else {
-                let (l, r) = (node.a, node.b);
-                let (dl, dr) = (box_d2(&self.nodes[l]), box_d2(&self.nodes[r]));
-                if dl < dr {
-                    stack.push(r);
-                    stack.push(l);
-                } else {
-                    stack.push(l);
-                    stack.push(r);
-                }
-            }
-        }
-        best_n
+        smooth.or(Some(n[0]))
     }
 }
 

@@ -13,17 +13,6 @@ use pipeslice::fixtures::{bent_fixtures, PipeSpec};
 use pipeslice::kinematics::{program::bead_area, Kinematics};
 use pipeslice::profile::Profile;
 
-fn outward_normal(spec: &PipeSpec, p: &Point3<f64>) -> Vector3<f64> {
-    let h = 1e-5;
-    let f = |q: Point3<f64>| spec.signed_distance_outer(&q);
-    Vector3::new(
-        f(p + Vector3::x() * h) - f(p - Vector3::x() * h),
-        f(p + Vector3::y() * h) - f(p - Vector3::y() * h),
-        f(p + Vector3::z() * h) - f(p - Vector3::z() * h),
-    )
-    .normalize()
-}
-
 #[derive(Debug, Default)]
 struct Measured {
     moves: usize,
@@ -43,6 +32,23 @@ struct Measured {
     worst_layer_sweep_deg: f64,
 }
 
+/// Slices `stl` with the profile file into `out`, quietly: (exit code, stderr).
+fn slice_quietly(
+    stl: &std::path::Path,
+    profile: &std::path::Path,
+    out: &std::path::Path,
+) -> (i32, String) {
+    let (code, _, err) = run(&[
+        stl.to_str().unwrap(),
+        "--profile",
+        profile.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    (code, err)
+}
+
 fn profile_of(name: &str) -> Profile {
     let path = root().join("profiles").join(format!("{name}.toml"));
     Profile::from_toml_str(&read(&path), name).unwrap()
@@ -52,12 +58,7 @@ fn measure(spec: &PipeSpec, profile: &Profile, text: &str) -> Measured {
     let kin = Kinematics::from_config(&profile.kinematics);
     let lift = Vector3::new(0.0, 0.0, profile.process.standoff);
     // the slicer's part frame → the fixture's own frame
-    let tris: Vec<pipeslice::stl::Triangle> = spec
-        .triangles()
-        .into_iter()
-        .map(|v| pipeslice::stl::Triangle { vertices: v })
-        .collect();
-    let placed = pipeslice::mesh::prepare(&tris, &Default::default()).unwrap();
+    let placed = placed(spec);
     let back = placed.to_part.inverse();
     let h = profile.process.layer_height;
     let e_per_mm = bead_area(profile.process.path_width, h) / profile.filament_area();
@@ -245,14 +246,7 @@ fn bent_fixtures_print_true_or_are_refused_with_the_region() {
         let stl = write_stl(&dir, name, &spec.triangles());
         let profile_path = root().join("profiles").join(format!("{prof}.toml"));
         let out = dir.join(format!("{name}-{prof}.gcode"));
-        let (code, _, err) = run(&[
-            stl.to_str().unwrap(),
-            "--profile",
-            profile_path.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-            "-q",
-        ]);
+        let (code, err) = slice_quietly(&stl, &profile_path, &out);
         if !prints {
             assert_eq!(code, 1, "{name} on {prof} should be refused: {err}");
             let first = err.lines().next().unwrap();
@@ -356,14 +350,7 @@ fn c_limits_are_met_by_whole_turns() {
     let p1 = dir.join("c180.toml");
     std::fs::write(&p1, with_c("[-180.0, 180.0]")).unwrap();
     let out = dir.join("straight.gcode");
-    let (code, _, err) = run(&[
-        fixture_path("straight").to_str().unwrap(),
-        "--profile",
-        p1.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "-q",
-    ]);
+    let (code, err) = slice_quietly(&fixture_path("straight"), &p1, &out);
     assert_eq!(code, 0, "{err}");
     let moves = replay(&read(&out));
     let (lo, hi) = moves
@@ -379,14 +366,7 @@ fn c_limits_are_met_by_whole_turns() {
         .find(|s| s.name == "multi_segment")
         .unwrap();
     let stl = write_stl(&dir, "multi_segment", &spec.triangles());
-    let (code, _, err) = run(&[
-        stl.to_str().unwrap(),
-        "--profile",
-        p1.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "-q",
-    ]);
+    let (code, err) = slice_quietly(&stl, &p1, &out);
     assert_eq!(code, 0, "{err}");
     for m in replay(&read(&out)) {
         assert!(
@@ -399,14 +379,7 @@ fn c_limits_are_met_by_whole_turns() {
     // a C range of 10° cannot hold a path of a bend whose C changes along it by more
     let p2 = dir.join("c10.toml");
     std::fs::write(&p2, with_c("[-5.0, 5.0]")).unwrap();
-    let (code, _, err) = run(&[
-        stl.to_str().unwrap(),
-        "--profile",
-        p2.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-        "-q",
-    ]);
+    let (code, err) = slice_quietly(&stl, &p2, &out);
     assert_eq!(code, 1);
     let first = err.lines().next().unwrap();
     assert!(

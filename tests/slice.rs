@@ -25,29 +25,13 @@ struct Measured {
     layers: usize,
 }
 
-fn outward_normal(spec: &PipeSpec, p: &Point3<f64>) -> Vector3<f64> {
-    let h = 1e-5;
-    let f = |q: Point3<f64>| spec.signed_distance_outer(&q);
-    let g = Vector3::new(
-        f(p + Vector3::x() * h) - f(p - Vector3::x() * h),
-        f(p + Vector3::y() * h) - f(p - Vector3::y() * h),
-        f(p + Vector3::z() * h) - f(p - Vector3::z() * h),
-    );
-    g.normalize()
-}
-
 fn slice_fixture(spec: &PipeSpec) -> (String, Measured) {
     let profile = Profile::embedded_default();
     let kin = Kinematics::from_config(&profile.kinematics);
     // the kinematics work in the table frame; the part frame is the standoff lower
     let lift = Vector3::new(0.0, 0.0, profile.process.standoff);
     // the part frame the slicer chose (canonical rotation about Z) → the fixture's own frame
-    let tris: Vec<pipeslice::stl::Triangle> = spec
-        .triangles()
-        .into_iter()
-        .map(|v| pipeslice::stl::Triangle { vertices: v })
-        .collect();
-    let placed = pipeslice::mesh::prepare(&tris, &Default::default()).unwrap();
+    let placed = placed(spec);
     let back = placed.to_part.inverse();
     let dir = tmpdir(&spec.name);
     let out = dir.join("part.gcode");

@@ -228,7 +228,8 @@ mod tests {
     use approx::assert_relative_eq;
     use proptest::prelude::*;
 
-    fn kin(axis: AAxis, a_sign: f64, c_sign: f64) -> Kinematics {
+    /// A test machine: pivot (100, 90, 50), table 3 mm above it (used by `orient`'s tests too).
+    pub(crate) fn kin(axis: AAxis, a_sign: f64, c_sign: f64) -> Kinematics {
         Kinematics {
             a_axis: axis,
             pivot: Vector3::new(100.0, 90.0, 50.0),

@@ -204,18 +204,9 @@ pub fn orient_path(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinematics::tests::kin;
     use nalgebra::Unit;
     use proptest::prelude::*;
-
-    fn kin(axis: AAxis, a_sign: f64, c_sign: f64) -> Kinematics {
-        Kinematics {
-            a_axis: axis,
-            pivot: Vector3::new(100.0, 90.0, 50.0),
-            table_offset: 3.0,
-            a_sign,
-            c_sign,
-        }
-    }
 
     proptest! {
         #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(9), ..ProptestConfig::default() })]

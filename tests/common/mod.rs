@@ -216,3 +216,31 @@ pub fn fixture_path(name: &str) -> PathBuf {
 pub fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap()
 }
+
+/// The outward normal of a fixture's outer surface at `p` (its own frame), by central
+/// differences of the exact signed distance.
+pub fn outward_normal(
+    spec: &pipeslice::fixtures::PipeSpec,
+    p: &nalgebra::Point3<f64>,
+) -> nalgebra::Vector3<f64> {
+    use nalgebra::Vector3;
+    let h = 1e-5;
+    let f = |q: nalgebra::Point3<f64>| spec.signed_distance_outer(&q);
+    Vector3::new(
+        f(p + Vector3::x() * h) - f(p - Vector3::x() * h),
+        f(p + Vector3::y() * h) - f(p - Vector3::y() * h),
+        f(p + Vector3::z() * h) - f(p - Vector3::z() * h),
+    )
+    .normalize()
+}
+
+/// The fixture placed as the slicer places it: the part frame (canonical rotation about Z) it
+/// slices in; `to_part.inverse()` takes part-frame points back to the fixture's own frame.
+pub fn placed(spec: &pipeslice::fixtures::PipeSpec) -> pipeslice::mesh::Part {
+    let tris: Vec<pipeslice::stl::Triangle> = spec
+        .triangles()
+        .into_iter()
+        .map(|v| pipeslice::stl::Triangle { vertices: v })
+        .collect();
+    pipeslice::mesh::prepare(&tris, &Default::default()).unwrap()
+}
