@@ -283,9 +283,14 @@ fn output_is_deterministic() {
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
 }
 
-/// Golden G-code, compared number by number within 1e-3 (UPDATE_GOLDEN=1 refreshes).
+/// Golden summaries (issue 13: small goldens): for each paper fixture a snapshot of the program
+/// (`tests/golden/NAME.summary`, a few kB): per phase the line and move counts, extents of every
+/// axis, E, travel and extrusion lengths and a checksum of its lines, plus every 1000th line of
+/// the file. Any change of the output shows as a changed checksum, and the counts, extents and
+/// sampled lines say where. `UPDATE_GOLDEN=1 cargo test --release --test slice golden` refreshes
+/// them; never by hand.
 #[test]
-fn golden_gcode() {
+fn golden_summaries() {
     let update = std::env::var("UPDATE_GOLDEN").is_ok_and(|v| v == "1");
     let dir = tmpdir("golden");
     for spec in paper_fixtures() {
@@ -297,11 +302,11 @@ fn golden_gcode() {
             "-q",
         ]);
         assert_eq!(code, 0, "{err}");
-        let got = read(&out);
+        let got = summary(&spec.name, &read(&out));
         let golden = root()
             .join("tests")
             .join("golden")
-            .join(format!("{}.gcode", spec.name));
+            .join(format!("{}.summary", spec.name));
         if update {
             std::fs::create_dir_all(golden.parent().unwrap()).unwrap();
             std::fs::write(&golden, &got).unwrap();
@@ -309,51 +314,165 @@ fn golden_gcode() {
         }
         let want = std::fs::read_to_string(&golden)
             .unwrap_or_else(|_| panic!("missing {}; run with UPDATE_GOLDEN=1", golden.display()));
-        compare_numbers(&spec.name, &want, &got);
+        // the first differing line says where the output changed
+        for (i, (w, g)) in want.lines().zip(got.lines()).enumerate() {
+            assert_eq!(w, g, "{}: summary line {} differs", spec.name, i + 1);
+        }
+        assert_eq!(
+            want.lines().count(),
+            got.lines().count(),
+            "{}: summary length differs",
+            spec.name
+        );
     }
 }
 
-fn compare_numbers(name: &str, want: &str, got: &str) {
-    let wl: Vec<&str> = want.lines().collect();
-    let gl: Vec<&str> = got.lines().collect();
-    assert_eq!(wl.len(), gl.len(), "{name}: line count differs");
-    for (i, (w, g)) in wl.iter().zip(&gl).enumerate() {
-        if w.starts_with(';') || g.starts_with(';') {
+/// FNV-1a, 64 bits: a checksum that needs no crate and never changes.
+fn fnv1a(hash: &mut u64, bytes: &[u8]) {
+    for &b in bytes {
+        *hash ^= u64::from(b);
+        *hash = hash.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+}
+
+#[derive(Default)]
+struct PhaseSummary {
+    lines: usize,
+    g0: usize,
+    g1: usize,
+    e_mm: f64,
+    travel_mm: f64,
+    extrude_mm: f64,
+    /// min and max of X Y Z A C over the phase's move ends
+    lo: [f64; 5],
+    hi: [f64; 5],
+    hash: u64,
+}
+
+/// The snapshot [`golden_summaries`] compares (see there).
+fn summary(name: &str, text: &str) -> String {
+    const AXES: [char; 5] = ['X', 'Y', 'Z', 'A', 'C'];
+    let mut out = format!(
+        "# golden summary of {name}.gcode: UPDATE_GOLDEN=1 cargo test --release --test slice golden\n"
+    );
+    let mut phases: Vec<(String, PhaseSummary)> = Vec::new();
+    let new_phase = |name: &str| {
+        (
+            name.to_string(),
+            PhaseSummary {
+                lo: [f64::INFINITY; 5],
+                hi: [f64::NEG_INFINITY; 5],
+                hash: 0xcbf2_9ce4_8422_2325,
+                ..PhaseSummary::default()
+            },
+        )
+    };
+    phases.push(new_phase("header"));
+    let mut pos = [f64::NAN; 5];
+    let mut total = 0u64;
+    let mut samples = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if let Some(p) = line.strip_prefix(";PHASE:") {
+            phases.push(new_phase(p));
+        }
+        if i % 1000 == 0 {
+            samples.push(format!("{:>7} {line}", i + 1));
+        }
+        let Some((_, ph)) = phases.last_mut() else {
+            unreachable!("the header phase is always there")
+        };
+        ph.lines += 1;
+        fnv1a(&mut ph.hash, line.as_bytes());
+        fnv1a(&mut ph.hash, b"\n");
+        total += 1;
+        let code = line.split(';').next().unwrap_or("");
+        let mut words = code.split_whitespace();
+        let g = words.next().unwrap_or("");
+        if g != "G0" && g != "G1" {
             continue;
         }
-        let wt: Vec<&str> = w.split(';').next().unwrap().split_whitespace().collect();
-        let gt: Vec<&str> = g.split(';').next().unwrap().split_whitespace().collect();
-        assert_eq!(wt.len(), gt.len(), "{name} line {}: {w} vs {g}", i + 1);
-        for (a, b) in wt.iter().zip(&gt) {
-            assert_eq!(
-                a.chars().next(),
-                b.chars().next(),
-                "{name} line {}: {w} vs {g}",
-                i + 1
-            );
-            match (a[1..].parse::<f64>(), b[1..].parse::<f64>()) {
-                (Ok(x), Ok(y)) => assert!(
-                    (x - y).abs() <= 1e-3 + 1e-9,
-                    "{name} line {}: {w} vs {g}",
-                    i + 1
-                ),
-                _ => assert_eq!(a, b, "{name} line {}", i + 1),
+        let before = pos;
+        let mut e = 0.0;
+        for w in words {
+            let (k, v) = w.split_at(1);
+            let v: f64 = v
+                .parse()
+                .unwrap_or_else(|_| panic!("{name} line {}: {line}", i + 1));
+            if let Some(ax) = AXES.iter().position(|a| k.starts_with(*a)) {
+                pos[ax] = v;
+            } else if k == "E" {
+                e = v;
+            }
+        }
+        // an axis not yet named counts as not moving
+        let step = |k: usize| {
+            let d = pos[k] - before[k];
+            if d.is_nan() {
+                0.0
+            } else {
+                d * d
+            }
+        };
+        let d = (step(0) + step(1) + step(2)).sqrt();
+        if g == "G0" {
+            ph.g0 += 1;
+            ph.travel_mm += d;
+        } else {
+            ph.g1 += 1;
+            if e > 0.0 {
+                ph.extrude_mm += d;
+            } else {
+                ph.travel_mm += d;
+            }
+        }
+        ph.e_mm += e;
+        for k in 0..5 {
+            if !pos[k].is_nan() {
+                ph.lo[k] = ph.lo[k].min(pos[k]);
+                ph.hi[k] = ph.hi[k].max(pos[k]);
             }
         }
     }
+    out += &format!("lines {total}\n");
+    for (name, p) in &phases {
+        out += &format!(
+            "phase {name}: {} lines, {} G0, {} G1, E {:.3}, extruding {:.3} mm, other {:.3} mm, checksum {:016x}\n",
+            p.lines, p.g0, p.g1, p.e_mm, p.extrude_mm, p.travel_mm, p.hash
+        );
+        if p.g0 + p.g1 > 0 {
+            for k in 0..5 {
+                out += &if p.lo[k] <= p.hi[k] {
+                    format!("  {} {:.3} … {:.3}\n", AXES[k], p.lo[k], p.hi[k])
+                } else {
+                    format!("  {} not named\n", AXES[k])
+                };
+            }
+        }
+    }
+    out += "every 1000th line:\n";
+    for s in samples {
+        out += &s;
+        out += "\n";
+    }
+    out
 }
 
 /// Issue 5: `pipeslice check` is clean on every fixture's G-code, with the model.
 #[test]
 fn check_is_clean_on_every_fixture() {
+    let dir = tmpdir("check_clean");
     for spec in paper_fixtures() {
-        let golden = root()
-            .join("tests")
-            .join("golden")
-            .join(format!("{}.gcode", spec.name));
+        let gcode = dir.join(format!("{}.gcode", spec.name));
+        let (code, _, err) = run(&[
+            fixture_path(&spec.name).to_str().unwrap(),
+            "-o",
+            gcode.to_str().unwrap(),
+            "-q",
+        ]);
+        assert_eq!(code, 0, "{}: {err}", spec.name);
         let (code, out, err) = run(&[
             "check",
-            golden.to_str().unwrap(),
+            gcode.to_str().unwrap(),
             "--model",
             fixture_path(&spec.name).to_str().unwrap(),
         ]);
