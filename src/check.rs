@@ -1906,9 +1906,10 @@ fn deviation(
     let base_z = profile.process.standoff;
     let mut ds: Vec<(f64, usize)> = Vec::new();
     let mut prev_extrude = false;
-    let mut judge = |p: &Point3<f64>, d: f64, line: usize, support: bool| {
+    // one finding per line at most: the move's end, else its start (both off would repeat it)
+    let mut judge = |p: &Point3<f64>, d: f64, line: usize, support: bool| -> bool {
         if !d.is_finite() || (support && p.z < base_z - 1e-3) {
-            return;
+            return false;
         }
         if d > tol {
             f.push(line, FindingKind::Deviation, || {
@@ -1927,22 +1928,27 @@ fn deviation(
                     -d
                 )
             });
+        } else {
+            return false;
         }
+        true
     };
     for m in &replay.moves {
         if m.kind == ReplayKind::Extrude {
             let support =
                 m.phase == Phase::Support || (m.phase == Phase::Unknown && m.to.a.abs() < 1e-6);
+            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+            let d_end = md.signed_distance(&p);
+            let end_off = judge(&p, d_end, m.line, support);
             if !prev_extrude && m.from_known {
                 let p = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
                 let d = md.signed_distance(&p);
-                judge(&p, d, m.line, support);
+                if !end_off {
+                    judge(&p, d, m.line, support);
+                }
                 ds.push((d, m.line));
             }
-            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
-            let d = md.signed_distance(&p);
-            judge(&p, d, m.line, support);
-            ds.push((d, m.line));
+            ds.push((d_end, m.line));
             prev_extrude = true;
         } else if m.kind != ReplayKind::Unretract {
             prev_extrude = false;
@@ -2176,7 +2182,7 @@ mod tests {
     use super::*;
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(2000))]
+        #![proptest_config(crate::proptest_config(2000))]
         /// The slicer's clearance model never lets the tip down where this check's head would
         /// touch material: for any point and any travel, the tip at the lowest height the
         /// planner allows (or anywhere, when it sees no head part over the point) is clean.

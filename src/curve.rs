@@ -1294,7 +1294,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(32))]
+        #![proptest_config(crate::proptest_config(32))]
         #[test]
         fn u_at_length_inverts_length_to(f in 0.0f64..1.0) {
             let c = helix_curve();

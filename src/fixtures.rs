@@ -1669,7 +1669,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(64))]
+        #![proptest_config(crate::proptest_config(64))]
         #[test]
         fn project_round_trips(idx in 0usize..5, f in 0.0f64..1.0, r in 0.0f64..1.0, th in 0.0f64..TAU) {
             let spec = &paper_fixtures()[idx];

@@ -33,3 +33,17 @@ pub mod slicing;
 pub mod stl;
 
 pub use pipeline::{slice, slice_part, Error, SliceOptions, SliceResult};
+
+/// Property-test settings for the unit tests: `cases` cases from a fixed seed, so every run
+/// tests the same inputs; `PROPTEST_RNG_SEED` (any u64) explores others.
+#[cfg(test)]
+pub(crate) fn proptest_config(cases: u32) -> proptest::test_runner::Config {
+    let mut c = proptest::test_runner::Config {
+        cases,
+        ..proptest::test_runner::Config::default()
+    };
+    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+        c.rng_seed = proptest::test_runner::RngSeed::Fixed(20_261_216);
+    }
+    c
+}

@@ -1063,6 +1063,7 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
+        #![proptest_config(crate::proptest_config(256))]
         #[test]
         fn paper_rotation_takes_z_onto_the_tangent(x in -1.0..1.0f64, y in -1.0..1.0f64, z in 0.05..1.0f64) {
             let d = Vector3::new(x, y, z);

@@ -634,7 +634,7 @@ mod tests {
     }
 
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig { cases: 256, ..Default::default() })]
+        #![proptest_config(crate::proptest_config(256))]
         /// Damaged files give an answer, never a panic; a successful read is never empty.
         #[test]
         fn damaged_files_never_panic(

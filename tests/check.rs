@@ -489,32 +489,6 @@ fn distance_of_the_support_tips_from_the_tube_model() {
     assert!(d.mean_mm < 0.0 && d.mean_mm > -0.5 * w - 1e-3);
 }
 
-/// `cargo test --release --test check -- --ignored --nocapture speed`: a ~100k-line program.
-#[test]
-#[ignore]
-fn speed_on_a_100k_line_program() {
-    let p = profile();
-    let sp = SyntheticPipe {
-        radius: 10.0,
-        height: 68.0,
-        support_perimeters: 3,
-        axial_layers: 3,
-        axial_start: 2.0,
-        segment: 1.0,
-    };
-    let g = sp.program(&p);
-    let t0 = std::time::Instant::now();
-    let r = check(&g, &p, None);
-    let dt = t0.elapsed().as_secs_f64();
-    println!("{}", r.to_table());
-    println!("{} lines checked in {dt:.2} s", g.lines().count());
-    let d = Profile::embedded_default();
-    let t0 = std::time::Instant::now();
-    let r = check(&g, &d, None);
-    println!("{}", r.to_table());
-    println!("default profile: {:.2} s", t0.elapsed().as_secs_f64());
-}
-
 #[test]
 fn the_writers_output_replays_to_its_moves() {
     use pipeslice::gcode::parse::{parse, ReplayKind};
@@ -646,23 +620,46 @@ fn the_writers_output_replays_to_its_moves() {
         .any(|m| m.phase == pipeslice::gcode::parse::Phase::Tilt));
 }
 
+/// The head meets the table when axial paths start near the base face, and the finding names
+/// the part of the head that reaches into it: the closer to the table, the lower the part (the
+/// default head's cone is 2 mm wide at the tip and 6 mm long, the heater block 20 mm wide, the
+/// carriage 60 mm). Far enough from the base, nothing reaches it.
 #[test]
-#[ignore]
-fn explore_default_table() {
+fn table_collisions_name_the_head_part_and_vanish_away_from_the_base() {
     let p = Profile::embedded_default();
-    for start in [2.0, 5.0, 10.0, 20.0, 26.0, 30.0] {
+    let mut last = usize::MAX;
+    for (start, part) in [
+        (2.0, Some("nozzle cone")),
+        (5.0, Some("heater block")),
+        (10.0, Some("carriage")),
+        (20.0, Some("carriage")),
+        (26.0, None),
+        (30.0, None),
+    ] {
         let sp = SyntheticPipe {
             height: 40.0,
             axial_start: start,
             ..pipe()
         };
         let r = check(&sp.program(&p), &p, None);
-        let first = r
-            .violations
-            .first()
-            .map(|f| f.message.clone())
-            .unwrap_or_default();
-        println!("start {start}: {:?} {}", r.counts, first);
+        let n = r.counts.get("table_collision").copied().unwrap_or(0);
+        match part {
+            Some(part) => {
+                let first = r
+                    .violations
+                    .iter()
+                    .find(|f| f.kind == FindingKind::TableCollision)
+                    .map(|f| f.message.clone())
+                    .unwrap_or_default();
+                assert!(
+                    first.starts_with(&format!("the {part} reaches")),
+                    "start {start}: {first}"
+                );
+                assert!(n > 0 && n <= last, "start {start}: {n} after {last}");
+                last = n;
+            }
+            None => assert!(r.is_clean(), "start {start}: {}", r.to_table()),
+        }
     }
 }
 
@@ -685,10 +682,11 @@ fn a_runaway_g91_program_is_reported_quickly() {
     assert_eq!(r.counts["limit"], 4999);
 }
 
-/// `cargo test --release --test check -- --ignored --nocapture sample_table`
+/// A program with one of each kind of fault planted (a parse error, a limit, a lift into the
+/// support, an extruding C turn into the neighbours, a model it does not print) gives a table
+/// with each kind; `-- --nocapture` prints it.
 #[test]
-#[ignore]
-fn sample_table() {
+fn a_faulty_program_reports_every_kind_it_has() {
     let p = profile();
     let sp = pipe();
     let g = sp.program(&p);
@@ -734,7 +732,26 @@ fn sample_table() {
         }
         Mesh { vertices, faces }
     };
-    println!("{}", check(&g, &p, Some(&model)).to_table());
+    let r = check(&g, &p, Some(&model));
+    let table = r.to_table();
+    println!("{table}");
+    for kind in ["parse", "limit", "collision", "deviation"] {
+        assert!(
+            r.counts.get(kind).copied().unwrap_or(0) > 0,
+            "{kind}: {table}"
+        );
+    }
+    assert!(table.contains("NOT CLEAN"), "{table}");
+    // each finding once per line and kind
+    let mut seen = std::collections::BTreeSet::new();
+    for f in &r.violations {
+        assert!(
+            seen.insert((f.line, f.kind, f.message.clone())),
+            "line {} repeated: {}",
+            f.line,
+            f.message
+        );
+    }
 }
 
 /// Issue 11 item 13: with a model, tips of the pipe's layers off its surface are violations.

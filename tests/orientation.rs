@@ -8,6 +8,8 @@ use pipeslice::stl::Triangle;
 use pipeslice::SliceOptions;
 use proptest::prelude::*;
 
+mod common;
+
 /// Every axial tip and every path's contour parameter t_j (rad), in print order.
 fn toolpath(part: Part) -> (Vec<Point3<f64>>, Vec<f64>) {
     let profile = Profile::embedded_default();
@@ -30,7 +32,7 @@ fn base_in_file(p: &Part) -> Point3<f64> {
 const NAMES: [&str; 4] = ["s_bend", "space_curve", "arc_ellipse", "straight"];
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 12, .. ProptestConfig::default() })]
+    #![proptest_config(common::seeded_proptest(12))]
     #[test]
     fn rotated_pipes_give_the_upright_toolpath(
         which in 0usize..4,

@@ -139,46 +139,6 @@ fn errors() {
     ));
 }
 
-/// `cargo test --release --test preview -- --ignored --nocapture`: render time of ~100k lines.
-#[test]
-#[ignore]
-fn speed_on_a_100k_line_program() {
-    let (_, p) = program();
-    let sp = SyntheticPipe {
-        radius: 10.0,
-        height: 68.0,
-        support_perimeters: 3,
-        axial_layers: 3,
-        ..SyntheticPipe::default()
-    };
-    let g = sp.program(&p);
-    let t0 = std::time::Instant::now();
-    let pic = render(&g, &p, &PreviewOptions::default()).unwrap();
-    let png = pic.png_bytes().unwrap();
-    let t1 = t0.elapsed().as_secs_f64();
-    let svg = pic.svg_string();
-    println!(
-        "{} lines: PNG {} bytes + SVG {} bytes in {t1:.2} s (PNG) / {:.2} s (both)",
-        g.lines().count(),
-        png.len(),
-        svg.len(),
-        t0.elapsed().as_secs_f64()
-    );
-    if let Ok(dir) = std::env::var("PIPESLICE_PREVIEW_DIR") {
-        std::fs::write(format!("{dir}/preview-100k.png"), &png).unwrap();
-        let o = PreviewOptions {
-            view: View::Top,
-            phase: PhaseFilter::Axial,
-            ..PreviewOptions::default()
-        };
-        std::fs::write(
-            format!("{dir}/preview-top-axial.png"),
-            render(&g, &p, &o).unwrap().png_bytes().unwrap(),
-        )
-        .unwrap();
-    }
-}
-
 /// Issue 11 item 14: the layer ramp is labelled with the layers' own numbers (the slicer
 /// numbers axial layers from 0).
 #[test]

@@ -37,36 +37,44 @@ fn piece() -> impl Strategy<Value = Piece> {
     ]
 }
 
-/// Ten cases from a fixed seed, so CI runs the same pipes every time; set `PROPTEST_RNG_SEED`
-/// (any u64) and `PROPTEST_CASES` to explore others.
-fn config() -> ProptestConfig {
-    let mut c = ProptestConfig {
-        cases: 10,
-        ..ProptestConfig::default()
-    };
-    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
-        c.rng_seed = proptest::test_runner::RngSeed::Fixed(20_261_213);
-    }
-    if std::env::var_os("PROPTEST_CASES").is_some() {
-        c.cases = ProptestConfig::default().cases;
-    }
-    c
-}
-
-proptest! {
-    #![proptest_config(config())]
-    #[test]
-    fn random_pipes_end_in_gcode_or_one_clear_error(
-        pieces in proptest::collection::vec(piece(), 1..4),
-        r in 4.0..12.0f64, aspect in 0.6..1.0f64, wall in 0.8..4.0f64, hollow in proptest::bool::weighted(0.8),
-        n_around in 24usize..64,
-    ) {
+/// Ten cases from a fixed seed (`common::seeded_proptest`), so CI runs the same pipes every
+/// time; set `PROPTEST_RNG_SEED` (any u64) and `PROPTEST_CASES` to explore others. Besides the
+/// outcome of each pipe, the run counts them: a slicer that refused every pipe with a clear
+/// message would pass each case, so enough of them must print.
+#[test]
+fn random_pipes_end_in_gcode_or_one_clear_error() {
+    use proptest::test_runner::TestRunner;
+    use std::cell::Cell;
+    let printed = Cell::new(0usize);
+    let refused = Cell::new(0usize);
+    let strategy = (
+        proptest::collection::vec(piece(), 1..4),
+        4.0..12.0f64,
+        0.6..1.0f64,
+        0.8..4.0f64,
+        proptest::bool::weighted(0.8),
+        24usize..64,
+    );
+    let mut runner = TestRunner::new(seeded_proptest(10));
+    let result = runner.run(&strategy, |(pieces, r, aspect, wall, hollow, n_around)| {
         let ellipse = aspect < 0.85;
-        let outer = if ellipse { Section::Ellipse { a: r, b: r * aspect } } else { Section::Circle { radius: r } };
-        let bore = hollow.then(|| if ellipse {
-            Section::Ellipse { a: r - wall, b: (r * aspect - wall).max(0.5) }
+        let outer = if ellipse {
+            Section::Ellipse {
+                a: r,
+                b: r * aspect,
+            }
         } else {
-            Section::Circle { radius: r - wall }
+            Section::Circle { radius: r }
+        };
+        let bore = hollow.then(|| {
+            if ellipse {
+                Section::Ellipse {
+                    a: r - wall,
+                    b: (r * aspect - wall).max(0.5),
+                }
+            } else {
+                Section::Circle { radius: r - wall }
+            }
         });
         let spec = PipeSpec {
             name: "random".into(),
@@ -81,15 +89,46 @@ proptest! {
         let _ = std::fs::remove_file(&out);
         let stl = write_stl(&dir, "p", &spec.triangles());
         let (code, _, err) = run(&[stl.to_str().unwrap(), "-o", out.to_str().unwrap(), "-q"]);
-        eprintln!("exit {code}: {}", err.lines().next().unwrap_or("").chars().take(150).collect::<String>());
+        eprintln!(
+            "exit {code}: {}",
+            err.lines()
+                .next()
+                .unwrap_or("")
+                .chars()
+                .take(150)
+                .collect::<String>()
+        );
         match code {
-            0 => prop_assert!(read(&out).contains("; end of pipeslice G-code"), "incomplete file"),
+            0 => {
+                prop_assert!(
+                    read(&out).contains("; end of pipeslice G-code"),
+                    "incomplete file"
+                );
+                printed.set(printed.get() + 1);
+            }
             1 => {
                 let first = err.lines().next().unwrap_or("");
-                prop_assert!(first.starts_with("error: ") && first.len() > 40, "unclear: {}", err);
+                prop_assert!(
+                    first.starts_with("error: ") && first.len() > 40,
+                    "unclear: {}",
+                    err
+                );
                 prop_assert!(!out.exists(), "a file was left after: {}", first);
+                refused.set(refused.get() + 1);
             }
             _ => prop_assert!(false, "exit {}: {}", code, err),
         }
+        Ok(())
+    });
+    if let Err(e) = result {
+        panic!("{e}");
     }
+    let (p, n) = (printed.get(), printed.get() + refused.get());
+    eprintln!("{p} of {n} random pipes printed, {} refused", n - p);
+    // measured: 2 of the seed's 10 print on the default profile; most random bends turn more
+    // than the ±90° A range reaches (about 20°, docs/feasibility.svg) and are refused for it
+    assert!(
+        5 * p >= n,
+        "only {p} of {n} random pipes printed: the slicer refuses too much"
+    );
 }

@@ -426,10 +426,10 @@ fn summary(name: &str, text: &str) -> String {
             }
         }
         ph.e_mm += e;
-        for k in 0..5 {
-            if !pos[k].is_nan() {
-                ph.lo[k] = ph.lo[k].min(pos[k]);
-                ph.hi[k] = ph.hi[k].max(pos[k]);
+        for (k, v) in pos.iter().enumerate() {
+            if !v.is_nan() {
+                ph.lo[k] = ph.lo[k].min(*v);
+                ph.hi[k] = ph.hi[k].max(*v);
             }
         }
     }
@@ -440,11 +440,11 @@ fn summary(name: &str, text: &str) -> String {
             p.lines, p.g0, p.g1, p.e_mm, p.extrude_mm, p.travel_mm, p.hash
         );
         if p.g0 + p.g1 > 0 {
-            for k in 0..5 {
+            for (k, axis) in AXES.iter().enumerate() {
                 out += &if p.lo[k] <= p.hi[k] {
-                    format!("  {} {:.3} … {:.3}\n", AXES[k], p.lo[k], p.hi[k])
+                    format!("  {axis} {:.3} … {:.3}\n", p.lo[k], p.hi[k])
                 } else {
-                    format!("  {} not named\n", AXES[k])
+                    format!("  {axis} not named\n")
                 };
             }
         }

@@ -258,6 +258,7 @@ mod tests {
     }
 
     proptest! {
+        #![proptest_config(crate::proptest_config(256))]
         #[test]
         fn forward_inverse_round_trip(
             x in -50.0..50.0f64, y in -50.0..50.0f64, z in 0.0..100.0f64,

@@ -209,7 +209,7 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
-        #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(9), ..ProptestConfig::default() })]
+        #![proptest_config(crate::proptest_config(256))]
         /// Any direction within A_max of +Z is put exactly on machine +Z; any other is reached
         /// with the least lean, angle(n, +Z) − A_max.
         #[test]

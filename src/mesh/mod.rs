@@ -2083,7 +2083,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+        #![proptest_config(crate::proptest_config(24))]
         #[test]
         fn straight_polygon_tube_placement_ignores_file_orientation(
             ax in -PI..PI, ay in -PI..PI, az in -PI..PI, sides in 13usize..40,
@@ -2455,39 +2455,5 @@ mod tests {
         for (a, b) in p.mesh.vertices.iter().zip(&reference.mesh.vertices) {
             assert!((a - b).norm() < 1e-4, "{a} vs {b}");
         }
-    }
-
-    /// Timing of a large tube through the STL writer, reader and `prepare`
-    /// (`cargo test --release -- --ignored --nocapture large_tube_timing`).
-    #[test]
-    #[ignore]
-    fn large_tube_timing() {
-        let f = |s: f64| {
-            let a = s * 2.0;
-            (
-                Point3::new(80.0 * (1.0 - a.cos()), 0.0, 80.0 * a.sin()),
-                Vector3::new(a.cos(), 0.0, -a.sin()),
-                Vector3::y(),
-            )
-        };
-        let t = sweep(&f, 10.0, 8.0, 256, 400);
-        let soup: Vec<[Point3<f64>; 3]> = t.iter().map(|t| t.vertices).collect();
-        let mut bytes = Vec::new();
-        crate::stl::write_binary_stl(&mut bytes, "big", &soup).unwrap();
-        let t0 = std::time::Instant::now();
-        let d = crate::stl::read_stl(&bytes[..]).unwrap();
-        let t1 = std::time::Instant::now();
-        let p = ok(&d.triangles);
-        let t2 = std::time::Instant::now();
-        println!(
-            "{} triangles, {} bytes: read {:.3} s, prepare {:.3} s, {} vertices, warnings {:?}",
-            d.triangles.len(),
-            bytes.len(),
-            (t1 - t0).as_secs_f64(),
-            (t2 - t1).as_secs_f64(),
-            p.mesh.vertices.len(),
-            p.warnings
-        );
-        assert_eq!(p.mesh.vertices.len(), 2 * 256 * 401);
     }
 }

@@ -244,3 +244,22 @@ pub fn placed(spec: &pipeslice::fixtures::PipeSpec) -> pipeslice::mesh::Part {
         .collect();
     pipeslice::mesh::prepare(&tris, &Default::default()).unwrap()
 }
+
+/// Property-test settings: `cases` cases from a fixed seed, so CI tests the same inputs every
+/// time; `PROPTEST_RNG_SEED` (any u64) explores others, `PROPTEST_CASES` sets the count.
+pub fn seeded_proptest(cases: u32) -> proptest::test_runner::Config {
+    let mut c = proptest::test_runner::Config {
+        cases,
+        ..proptest::test_runner::Config::default()
+    };
+    if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+        c.rng_seed = proptest::test_runner::RngSeed::Fixed(20_261_213);
+    }
+    if let Some(n) = std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        c.cases = n;
+    }
+    c
+}
