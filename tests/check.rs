@@ -492,13 +492,13 @@ fn distance_of_the_support_tips_from_the_tube_model() {
 #[test]
 fn the_writers_output_replays_to_its_moves() {
     use pipeslice::gcode::parse::{parse, ReplayKind};
-    use pipeslice::kinematics::{Axes, Item, MachineProgram, Move, MoveKind};
+    use pipeslice::kinematics::{Axes, Item, MachineProgram, Mark, Move, MoveKind, Phase};
     let p = profile();
     let ax = |x: f64, y: f64, z: f64, a: f64, c: f64| Axes { x, y, z, a, c };
     let mv = |kind, to, e, feed| Item::Move(Move { kind, to, e, feed });
     let prog = MachineProgram {
         items: vec![
-            Item::Comment("PHASE:support".into()),
+            Item::Mark(Mark::Phase(Phase::Support)),
             Item::LiftZ {
                 z: 80.0,
                 feed: 600.0,
@@ -533,7 +533,7 @@ fn the_writers_output_replays_to_its_moves() {
                 -1.0,
                 1800.0,
             ),
-            Item::Comment("PHASE:tilt".into()),
+            Item::Mark(Mark::Phase(Phase::Tilt)),
             Item::LiftZ {
                 z: 90.0,
                 feed: 600.0,
@@ -544,9 +544,20 @@ fn the_writers_output_replays_to_its_moves() {
                 0.0,
                 1800.0,
             ),
-            Item::Comment("PHASE:axial".into()),
-            Item::Comment("LAYER:axial 1".into()),
-            Item::Comment("PATH:1 0 c=12.5".into()),
+            Item::Mark(Mark::Phase(Phase::Axial)),
+            Item::Mark(Mark::AxialLayer {
+                k: 1,
+                depth_mm: 0.2,
+                paths: 1,
+                spacing_mm: 0.4,
+            }),
+            Item::Mark(Mark::Path {
+                k: 1,
+                j: 0,
+                c_deg: 12.5,
+                a_deg: 90.0,
+                from_top: false,
+            }),
             mv(
                 MoveKind::Travel,
                 ax(100.0, 98.0, 60.4, 90.0, 12.5),
@@ -591,7 +602,7 @@ fn the_writers_output_replays_to_its_moves() {
                 },
                 0.0,
             )),
-            Item::Comment(_) => None,
+            Item::Comment(_) | Item::Mark(_) => None,
         })
         .collect();
     // the first lift follows G28 (unknown XY): the replay knows only its Z

@@ -15,11 +15,14 @@
 //!   shared by G0 and G1).
 //! - Fixed decimals: X Y Z A C 3, E 5, F 0. Never NaN, never `-0.000`: a non-finite number is an
 //!   error, and a value that prints as zero prints without a sign.
-//! - Structure comments: `;PHASE:support|tilt|axial|end`, `;LAYER:…`, `;PATH:k j c=…`.
+//! - Structure comments, rendered from the program's typed [`Mark`]s (this module owns their
+//!   words; [`parse`] reads them back): `;PHASE:support|tilt|axial|end`,
+//!   `;LAYER:support n z=…`, `;LAYER:axial k depth=… paths=… spacing=…`,
+//!   `;PATH:k j c=… a=… from=bottom|top`.
 
 pub mod parse;
 
-use crate::kinematics::{Axes, Item, MachineProgram, MoveKind};
+use crate::kinematics::{Axes, Item, MachineProgram, Mark, MoveKind, Phase};
 use crate::profile::{ExtrusionMode, Profile};
 use std::io::{self, Write};
 
@@ -78,6 +81,55 @@ fn fmt_fixed_fast(v: f64, decimals: usize) -> Option<String> {
         }
     }
     Some(s)
+}
+
+// The structure comments: the words of the dialect that `parse` reads back.
+
+/// Tag of a phase comment, `;PHASE:support`.
+pub(crate) const PHASE_TAG: &str = "PHASE:";
+/// Tag of a layer comment, `;LAYER:support 3 z=0.800` or `;LAYER:axial 2 …`.
+pub(crate) const LAYER_TAG: &str = "LAYER:";
+/// Tag of a path comment, `;PATH:2 17 c=… a=… from=bottom`.
+pub(crate) const PATH_TAG: &str = "PATH:";
+
+/// The word for a phase in `;PHASE:` and `;LAYER:` comments.
+pub(crate) fn phase_word(p: Phase) -> &'static str {
+    match p {
+        Phase::Support => "support",
+        Phase::Tilt => "tilt",
+        Phase::Axial => "axial",
+        Phase::End => "end",
+    }
+}
+
+/// The comment line (without `;`) for a structure mark.
+fn mark_text(m: &Mark) -> String {
+    match *m {
+        Mark::Phase(p) => format!("{PHASE_TAG}{}", phase_word(p)),
+        Mark::SupportLayer { index, z_mm } => format!(
+            "{LAYER_TAG}{} {index} z={z_mm:.3}",
+            phase_word(Phase::Support)
+        ),
+        Mark::AxialLayer {
+            k,
+            depth_mm,
+            paths,
+            spacing_mm,
+        } => format!(
+            "{LAYER_TAG}{} {k} depth={depth_mm:.3} paths={paths} spacing={spacing_mm:.4}",
+            phase_word(Phase::Axial)
+        ),
+        Mark::Path {
+            k,
+            j,
+            c_deg,
+            a_deg,
+            from_top,
+        } => format!(
+            "{PATH_TAG}{k} {j} c={c_deg:.3} a={a_deg:.3} from={}",
+            if from_top { "top" } else { "bottom" }
+        ),
+    }
 }
 
 fn num(v: f64, decimals: usize, what: &str) -> io::Result<String> {
@@ -154,9 +206,10 @@ pub fn write_gcode(
     let mut e_total = 0.0f64;
     for item in &program.items {
         match item {
-            Item::Comment(c) => {
-                writeln!(w, ";{c}")?;
-                if c.starts_with("LAYER:") {
+            Item::Comment(c) => writeln!(w, ";{c}")?,
+            Item::Mark(m) => {
+                writeln!(w, ";{}", mark_text(m))?;
+                if matches!(m, Mark::SupportLayer { .. } | Mark::AxialLayer { .. }) {
                     if let Some(s) = fan {
                         if layers_started == profile.fan.off_layers && layers_started > 0 {
                             fan_on(&mut w, s)?;
@@ -379,13 +432,26 @@ mod tests {
         };
         let prog = MachineProgram {
             items: vec![
-                Item::Comment("PHASE:support".into()),
-                Item::Comment("LAYER:support 0 z=0.2".into()),
+                Item::Mark(Mark::Phase(Phase::Support)),
+                Item::Mark(Mark::SupportLayer {
+                    index: 0,
+                    z_mm: 0.2,
+                }),
                 mv(1.0),
-                Item::Comment("LAYER:support 1 z=0.4".into()),
+                Item::Mark(Mark::SupportLayer {
+                    index: 1,
+                    z_mm: 0.4,
+                }),
                 mv(2.0),
-                Item::Comment("PHASE:axial".into()),
-                Item::Comment("LAYER:axial 0 depth=0".into()),
+                Item::Mark(Mark::Phase(Phase::Axial)),
+                // free text is not a layer, even when it looks like one
+                Item::Comment("LAYER:none".into()),
+                Item::Mark(Mark::AxialLayer {
+                    k: 0,
+                    depth_mm: 0.0,
+                    paths: 1,
+                    spacing_mm: 0.4,
+                }),
                 mv(3.0),
             ],
         };
@@ -401,7 +467,7 @@ mod tests {
             "{t}"
         );
         assert!(
-            t.contains(";LAYER:support 1 z=0.4\nM106 S255 ; fan on\nG1 X2.000"),
+            t.contains(";LAYER:support 1 z=0.400\nM106 S255 ; fan on\nG1 X2.000"),
             "{t}"
         );
         assert_eq!(t.matches("M106").count(), 1, "{t}");
@@ -410,7 +476,7 @@ mod tests {
         p.fan.speed = 50.0;
         let t = text(&p);
         assert!(
-            t.contains(";LAYER:axial 0 depth=0\nM106 S127 ; fan on\n"),
+            t.contains(";LAYER:none\n;LAYER:axial 0 depth=0.000 paths=1 spacing=0.4000\nM106 S127 ; fan on\n"),
             "{t}"
         );
         p.fan.off_layers = 0;

@@ -344,26 +344,30 @@ impl State {
 /// Reads the structure comments of pipeslice's writer.
 fn structure_comment(comment: &str, st: &mut State) {
     let c = comment.trim();
-    if let Some(rest) = c.strip_prefix("PHASE:") {
-        st.phase = match rest.trim().to_ascii_lowercase().as_str() {
-            "support" => Phase::Support,
-            "tilt" => Phase::Tilt,
-            "axial" => Phase::Axial,
-            "end" => Phase::End,
-            _ => st.phase,
-        };
+    let word = |w: &str| {
+        use crate::kinematics::Phase as P;
+        [
+            (P::Support, Phase::Support),
+            (P::Tilt, Phase::Tilt),
+            (P::Axial, Phase::Axial),
+            (P::End, Phase::End),
+        ]
+        .into_iter()
+        .find(|(p, _)| super::phase_word(*p).eq_ignore_ascii_case(w))
+        .map(|(_, q)| q)
+    };
+    if let Some(rest) = c.strip_prefix(super::PHASE_TAG) {
+        st.phase = word(rest.trim()).unwrap_or(st.phase);
         st.layer = None;
         st.path = None;
-    } else if let Some(rest) = c.strip_prefix("LAYER:") {
+    } else if let Some(rest) = c.strip_prefix(super::LAYER_TAG) {
         let mut it = rest.split_whitespace();
         let first = it.next().unwrap_or("");
         let num = match first.parse::<u32>() {
             Ok(n) => Some(n),
             Err(_) => {
-                match first.to_ascii_lowercase().as_str() {
-                    "support" => st.phase = Phase::Support,
-                    "axial" => st.phase = Phase::Axial,
-                    _ => {}
+                if let Some(p @ (Phase::Support | Phase::Axial)) = word(first) {
+                    st.phase = p;
                 }
                 it.next().and_then(|s| s.parse::<u32>().ok())
             }
@@ -372,7 +376,7 @@ fn structure_comment(comment: &str, st: &mut State) {
             st.layer = num;
             st.path = None;
         }
-    } else if let Some(rest) = c.strip_prefix("PATH:") {
+    } else if let Some(rest) = c.strip_prefix(super::PATH_TAG) {
         let v: Vec<u32> = rest
             .split_whitespace()
             .filter_map(|s| s.parse::<u32>().ok())

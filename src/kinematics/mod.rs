@@ -188,11 +188,65 @@ pub struct Move {
     pub feed: f64,
 }
 
+/// The phases of an axial print, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Phase {
+    /// The support tube, table flat.
+    Support,
+    /// Lifting over everything the tilt sweeps and tilting the table.
+    Tilt,
+    /// The axial layers.
+    Axial,
+    /// Back to A = 0 and the nearest whole turn of C.
+    End,
+}
+
+/// Where a layer or path starts: the program's structure, which the G-code writer renders as
+/// comments (`gcode`'s dialect owns the words) and `check` and `preview` read back.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mark {
+    /// A phase begins.
+    Phase(Phase),
+    /// A planar support layer begins: its index from the table up and its part-frame height.
+    SupportLayer {
+        /// Index, 0 on the table.
+        index: usize,
+        /// Height of its top in the part frame, mm.
+        z_mm: f64,
+    },
+    /// An axial layer begins.
+    AxialLayer {
+        /// The paper's layer index k (1 innermost).
+        k: usize,
+        /// Depth of its surface below the outer surface, mm.
+        depth_mm: f64,
+        /// Paths in the layer.
+        paths: usize,
+        /// Arc-length spacing of its paths, mm.
+        spacing_mm: f64,
+    },
+    /// An axial path begins.
+    Path {
+        /// Its layer's k.
+        k: usize,
+        /// Its index j around the section.
+        j: usize,
+        /// C at its first point, degrees.
+        c_deg: f64,
+        /// A at its first point, degrees.
+        a_deg: f64,
+        /// Printed from the top end face down (else from the bottom up).
+        from_top: bool,
+    },
+}
+
 /// One item of the machine program.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Item {
-    /// A comment line (without the leading `;`).
+    /// Free text for the reader (the writer prints it as a comment line).
     Comment(String),
+    /// The program's structure: a phase, layer or path begins.
+    Mark(Mark),
     /// A move.
     Move(Move),
     /// The first move after homing: Z alone (X and Y are wherever homing left them), so the
@@ -217,7 +271,7 @@ impl MachineProgram {
     pub fn moves(&self) -> impl Iterator<Item = &Move> {
         self.items.iter().filter_map(|i| match i {
             Item::Move(m) => Some(m),
-            Item::Comment(_) | Item::LiftZ { .. } => None,
+            Item::Comment(_) | Item::Mark(_) | Item::LiftZ { .. } => None,
         })
     }
 }

@@ -16,7 +16,7 @@
 //! bead a rectangle of width w and height h with semicircular sides: (w − h)·h + π h²/4.
 
 use super::orient::{orient_path, Oriented, TiltSide};
-use super::{nearest_turn, Axes, Item, Kinematics, MachineProgram, Move, MoveKind};
+use super::{nearest_turn, Axes, Item, Kinematics, MachineProgram, Mark, Move, MoveKind, Phase};
 use crate::mesh::Mesh;
 use crate::profile::Profile;
 use crate::slicing::Toolpath;
@@ -336,8 +336,8 @@ impl Builder<'_> {
         Ok(())
     }
 
-    fn comment(&mut self, s: impl Into<String>) {
-        self.items.push(Item::Comment(s.into()));
+    fn mark(&mut self, m: Mark) {
+        self.items.push(Item::Mark(m));
     }
 
     fn retract(&mut self) -> Result<(), ProgramError> {
@@ -895,7 +895,7 @@ pub fn build_program(
     let w = profile.process.path_width;
 
     // ---- support phase
-    b.comment("PHASE:support");
+    b.mark(Mark::Phase(Phase::Support));
     b.check(&pos0, "the start position over the pivot")?;
     b.items.push(Item::LiftZ {
         z: pos0.z,
@@ -912,7 +912,10 @@ pub fn build_program(
     let e_support = bead_area(toolpath.support_bead_width, hs) / fil;
     b.stats.support_layers = toolpath.support.len();
     for layer in &toolpath.support {
-        b.comment(format!("LAYER:support {} z={:.3}", layer.index, layer.z));
+        b.mark(Mark::SupportLayer {
+            index: layer.index,
+            z_mm: layer.z,
+        });
         let feed = if layer.index == 0 {
             profile.speed.first_layer
         } else {
@@ -961,13 +964,13 @@ pub fn build_program(
     }
 
     // ---- tilt
-    b.comment("PHASE:tilt");
+    b.mark(Mark::Phase(Phase::Tilt));
     b.retract()?;
     b.lift_to(tilt_safe_z.max(b.pos.z), "lift before tilting")?;
     b.rotate(tilt, 0.0, "tilt")?;
 
     // ---- axial phase: A and C follow the normal along every path; paths serpentine in C
-    b.comment("PHASE:axial");
+    b.mark(Mark::Phase(Phase::Axial));
     let e_axial = bead_area(w, profile.process.layer_height) / fil;
     let rise_limit = 0.5 * profile.process.layer_height;
     let c_lim = profile.limits.c;
@@ -1042,13 +1045,12 @@ pub fn build_program(
     for &(li, j, shift, reverse) in &plan {
         let layer = &toolpath.axial[li];
         if li != current_layer {
-            b.comment(format!(
-                "LAYER:axial {} depth={:.3} paths={} spacing={:.4}",
-                layer.k,
-                layer.depth,
-                layer.paths.len(),
-                layer.spacing
-            ));
+            b.mark(Mark::AxialLayer {
+                k: layer.k,
+                depth_mm: layer.depth,
+                paths: layer.paths.len(),
+                spacing_mm: layer.spacing,
+            });
             current_layer = li;
         }
         let mut pts: Vec<Oriented> = oriented[li][j]
@@ -1069,14 +1071,13 @@ pub fn build_program(
             continue;
         };
         b.stats.axial_paths += 1;
-        b.comment(format!(
-            "PATH:{} {} c={:.3} a={:.3} from={}",
-            layer.k,
+        b.mark(Mark::Path {
+            k: layer.k,
             j,
-            o0.c_deg,
-            o0.a_deg,
-            if reverse { "top" } else { "bottom" }
-        ));
+            c_deg: o0.c_deg,
+            a_deg: o0.a_deg,
+            from_top: reverse,
+        });
         let first = b.kin.forward(&(o0.tip + lift), o0.a_deg, o0.c_deg);
         b.retract()?;
         let safe = clear
@@ -1094,7 +1095,7 @@ pub fn build_program(
     }
 
     // ---- back to A = 0, C = 0
-    b.comment("PHASE:end");
+    b.mark(Mark::Phase(Phase::End));
     b.retract()?;
     b.lift_to(
         tilt_safe_z.max(axial_safe_z).max(b.pos.z),
