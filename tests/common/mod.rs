@@ -126,87 +126,53 @@ pub struct Mv {
     pub support_layer: Option<usize>,
 }
 
-/// A minimal replay of pipeslice's own G-code (G0/G1, M82/M83, G92 E, comments).
+/// pipeslice's own G-code replayed by the library's reader (`pipeslice::gcode::parse`, the one
+/// place besides the writer that knows the dialect's words), as the tests' moves. Panics on
+/// anything the reader flags: our own output must read back cleanly.
 pub fn replay(text: &str) -> Vec<Mv> {
-    let mut pos = Pos::default();
-    let mut e_abs = false;
-    let mut e_last = 0.0;
-    let mut phase = String::new();
-    let mut path = None;
-    let mut support_layer = None;
-    let mut out = Vec::new();
-    for (i, raw) in text.lines().enumerate() {
-        let line_no = i + 1;
-        if let Some(c) = raw.strip_prefix(';') {
-            if let Some(p) = c.strip_prefix("PHASE:") {
-                phase = p.trim().to_string();
-                path = None;
-            } else if let Some(p) = c.strip_prefix("PATH:") {
-                let mut it = p.split_whitespace();
-                let k = it.next().unwrap().parse().unwrap();
-                let j = it.next().unwrap().parse().unwrap();
-                path = Some((k, j));
-            } else if let Some(p) = c.strip_prefix("LAYER:support ") {
-                support_layer = Some(p.split_whitespace().next().unwrap().parse().unwrap());
+    use pipeslice::gcode::parse::{parse, Phase};
+    let r = parse(text);
+    assert!(
+        r.issues.is_empty(),
+        "the G-code does not read back: {:?}",
+        &r.issues[..r.issues.len().min(5)]
+    );
+    let pos = |a: &pipeslice::kinematics::Axes| Pos {
+        x: a.x,
+        y: a.y,
+        z: a.z,
+        a: a.a,
+        c: a.c,
+    };
+    r.moves
+        .iter()
+        .map(|m| {
+            for v in [m.to.x, m.to.y, m.to.z, m.to.a, m.to.c, m.e] {
+                assert!(v.is_finite(), "line {}: a non-finite position", m.line);
             }
-            continue;
-        }
-        let code = raw.split(';').next().unwrap().trim();
-        if code.is_empty() {
-            continue;
-        }
-        let mut words = code.split_whitespace();
-        let cmd = words.next().unwrap();
-        match cmd {
-            "M82" => e_abs = true,
-            "M83" => e_abs = false,
-            "G92" => {
-                for w in words {
-                    if let Some(v) = w.strip_prefix('E') {
-                        e_last = v.parse().unwrap();
-                    }
+            Mv {
+                line: m.line,
+                g: if m.rapid { 0 } else { 1 },
+                from: pos(&m.from),
+                to: pos(&m.to),
+                e: m.e,
+                phase: match m.phase {
+                    Phase::Unknown => "",
+                    Phase::Support => "support",
+                    Phase::Tilt => "tilt",
+                    Phase::Axial => "axial",
+                    Phase::End => "end",
                 }
+                .to_string(),
+                path: m.path.map(|(k, j)| (k as usize, j as usize)),
+                support_layer: if m.phase == Phase::Support {
+                    m.layer.map(|l| l as usize)
+                } else {
+                    None
+                },
             }
-            "G0" | "G1" => {
-                let from = pos;
-                let mut e = 0.0;
-                for w in words {
-                    let (k, v) = w.split_at(1);
-                    let v: f64 = v.parse().unwrap();
-                    assert!(v.is_finite(), "line {line_no}: {raw}");
-                    match k {
-                        "X" => pos.x = v,
-                        "Y" => pos.y = v,
-                        "Z" => pos.z = v,
-                        "A" => pos.a = v,
-                        "C" => pos.c = v,
-                        "E" => {
-                            if e_abs {
-                                e = v - e_last;
-                                e_last = v;
-                            } else {
-                                e = v;
-                            }
-                        }
-                        "F" => {}
-                        _ => panic!("line {line_no}: unexpected word {w}"),
-                    }
-                }
-                out.push(Mv {
-                    line: line_no,
-                    g: if cmd == "G0" { 0 } else { 1 },
-                    from,
-                    to: pos,
-                    e,
-                    phase: phase.clone(),
-                    path,
-                    support_layer,
-                });
-            }
-            _ => {}
-        }
-    }
-    out
+        })
+        .collect()
 }
 
 pub fn fixture_path(name: &str) -> PathBuf {
