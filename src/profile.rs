@@ -721,34 +721,44 @@ fn unreachable_default(e: ProfileError) -> Profile {
     panic!("embedded default profile is invalid: {e}")
 }
 
-/// 1-based line of `key` inside `[table]` in `text`, or 0 when it is absent (a default value).
+/// 1-based line of `key` inside `[table]` in `text`, or 0 when it is absent (a default value),
+/// from the spans of the TOML parser (`[table]`, dotted keys and inline tables alike).
 fn find_key_line(text: &str, table: &str, key: &str) -> usize {
-    let mut current = String::new();
-    for (i, line) in text.lines().enumerate() {
-        let t = line.trim();
-        if t.starts_with('[') {
-            // `[table]   # a comment`
-            let header = t.split('#').next().unwrap_or(t).trim();
-            current = header
-                .trim_matches(|c| c == '[' || c == ']')
-                .trim()
-                .to_string();
-            continue;
-        }
-        if current == table {
-            if let Some(rest) = t.strip_prefix(key) {
-                if rest.trim_start().starts_with('=') {
-                    return i + 1;
-                }
-            }
-        }
-    }
-    0
+    use toml::de::{DeTable, DeValue};
+    let Ok(doc) = DeTable::parse(text) else {
+        return 0;
+    };
+    let Some(DeValue::Table(t)) = doc
+        .get_ref()
+        .iter()
+        .find(|(k, _)| k.get_ref().as_ref() == table)
+        .map(|(_, v)| v.get_ref())
+    else {
+        return 0;
+    };
+    t.iter()
+        .find(|(k, _)| k.get_ref().as_ref() == key)
+        .map_or(0, |(k, _)| {
+            1 + text[..k.span().start.min(text.len())].matches('\n').count()
+        })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn key_lines_come_from_the_parser() {
+        let t = "# c\n[process]  # p\nlayer_height = 0.2\n\n[head]\nnozzle_length = 6\n";
+        assert_eq!(find_key_line(t, "process", "layer_height"), 3);
+        assert_eq!(find_key_line(t, "head", "nozzle_length"), 6);
+        assert_eq!(find_key_line(t, "head", "layer_height"), 0);
+        // dotted keys and inline tables, which a line scanner misses
+        let t = "process.layer_height = 0.2\nhead = { nozzle_length = 6 }\n";
+        assert_eq!(find_key_line(t, "process", "layer_height"), 1);
+        assert_eq!(find_key_line(t, "head", "nozzle_length"), 2);
+        assert_eq!(find_key_line("not = [toml", "process", "x"), 0);
+    }
 
     #[test]
     fn embedded_default_is_valid() {
