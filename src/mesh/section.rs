@@ -6,7 +6,6 @@
 
 use super::Mesh;
 use nalgebra::{Point3, Unit, Vector3};
-use std::collections::BTreeMap;
 
 /// One chain of a plane section.
 #[derive(Debug, Clone, PartialEq)]
@@ -73,87 +72,87 @@ impl SectionLoop {
 }
 
 /// An undirected edge, as its two vertex indices in increasing order.
-type EdgeKey = (usize, usize);
+pub(crate) type EdgeKey = (usize, usize);
 
-/// Cuts `mesh` with the plane through `origin` with normal `normal`.
-///
-/// Loops come out in a deterministic order (by their first edge).
-pub fn plane_section(
+/// One face's piece of a plane section: (start edge, end edge, start point), oriented so that
+/// the material is on the left seen from the side the plane normal points to.
+pub(crate) type Cut = (EdgeKey, EdgeKey, Point3<f64>);
+
+/// The cut of `face` by a plane, given each vertex's signed distance `sd` from it (vertices on
+/// the plane count as above), or `None` when the plane misses the face.
+pub(crate) fn face_cut(
     mesh: &Mesh,
-    origin: &Point3<f64>,
+    face: &[usize; 3],
     normal: &Unit<Vector3<f64>>,
-) -> Vec<SectionLoop> {
-    let sd: Vec<f64> = mesh
-        .vertices
-        .iter()
-        .map(|v| (v - origin).dot(normal))
-        .collect();
-    let above = |i: usize| sd[i] >= 0.0;
-    // segment start-edge -> (end-edge, start point)
-    let mut next: BTreeMap<EdgeKey, (EdgeKey, Point3<f64>)> = BTreeMap::new();
-    let crossing = |a: usize, b: usize| -> Point3<f64> {
-        let (da, db) = (sd[a], sd[b]);
-        let t = da / (da - db);
-        let pa = mesh.vertices[a];
-        let pb = mesh.vertices[b];
-        pa + (pb - pa) * t
-    };
-    let key = |a: usize, b: usize| if a < b { (a, b) } else { (b, a) };
-    for f in &mesh.faces {
-        let ab = [above(f[0]), above(f[1]), above(f[2])];
-        if ab[0] == ab[1] && ab[1] == ab[2] {
-            continue;
-        }
-        let mut edges = Vec::with_capacity(2);
-        for k in 0..3 {
-            let (a, b) = (f[k], f[(k + 1) % 3]);
-            if above(a) != above(b) {
-                edges.push((a, b));
-            }
-        }
-        if edges.len() != 2 {
-            continue;
-        }
-        let p0 = crossing(edges[0].0, edges[0].1);
-        let p1 = crossing(edges[1].0, edges[1].1);
-        let fa = mesh.vertices[f[0]];
-        let fnorm = (mesh.vertices[f[1]] - fa).cross(&(mesh.vertices[f[2]] - fa));
-        let dir = normal.cross(&fnorm);
-        let (s, e, ps) = if (p1 - p0).dot(&dir) >= 0.0 {
-            (key(edges[0].0, edges[0].1), key(edges[1].0, edges[1].1), p0)
-        } else {
-            (key(edges[1].0, edges[1].1), key(edges[0].0, edges[0].1), p1)
-        };
-        next.insert(s, (e, ps));
+    sd: impl Fn(usize) -> f64,
+) -> Option<Cut> {
+    let d = [sd(face[0]), sd(face[1]), sd(face[2])];
+    let above = [d[0] >= 0.0, d[1] >= 0.0, d[2] >= 0.0];
+    if above[0] == above[1] && above[1] == above[2] {
+        return None;
     }
-    // Chain. Start open chains at edges that are nobody's end.
-    let ends: std::collections::BTreeSet<(usize, usize)> = next.values().map(|(e, _)| *e).collect();
-    let mut starts: Vec<(usize, usize)> =
-        next.keys().filter(|k| !ends.contains(k)).copied().collect();
-    let mut loops = Vec::new();
-    let mut used = std::collections::BTreeSet::new();
+    let key = |a: usize, b: usize| if a < b { (a, b) } else { (b, a) };
+    let mut edges = [(0usize, 0usize); 2];
+    let mut pts = [Point3::origin(); 2];
+    let mut m = 0;
+    for k in 0..3 {
+        let k2 = (k + 1) % 3;
+        if above[k] != above[k2] && m < 2 {
+            let (pa, pb) = (mesh.vertices[face[k]], mesh.vertices[face[k2]]);
+            pts[m] = pa + (pb - pa) * (d[k] / (d[k] - d[k2]));
+            edges[m] = key(face[k], face[k2]);
+            m += 1;
+        }
+    }
+    let fa = mesh.vertices[face[0]];
+    let fnorm = (mesh.vertices[face[1]] - fa).cross(&(mesh.vertices[face[2]] - fa));
+    let dir = normal.cross(&fnorm);
+    Some(if (pts[1] - pts[0]).dot(&dir) >= 0.0 {
+        (edges[0], edges[1], pts[0])
+    } else {
+        (edges[1], edges[0], pts[1])
+    })
+}
+
+/// Chains cuts into loops by edge identity: open chains first (from edges that end no other
+/// cut), then closed loops, each from its smallest start edge, in the order of those edges.
+/// Of two cuts with the same start edge (a non-manifold edge) the later one counts. Sorts
+/// `cuts` in place.
+pub(crate) fn chain(cuts: &mut Vec<Cut>) -> Vec<SectionLoop> {
+    // later cuts first, a stable sort, the first of each start edge kept: the later one
+    cuts.reverse();
+    cuts.sort_by_key(|c| c.0);
+    cuts.dedup_by_key(|c| c.0);
+    let find = |k: EdgeKey| cuts.binary_search_by(|c| c.0.cmp(&k)).ok();
+    let mut ends: Vec<EdgeKey> = cuts.iter().map(|c| c.1).collect();
+    ends.sort_unstable();
+    let mut starts: Vec<usize> = (0..cuts.len())
+        .filter(|&i| ends.binary_search(&cuts[i].0).is_err())
+        .collect();
     let open_count = starts.len();
-    starts.extend(next.keys().copied());
+    starts.extend(0..cuts.len());
+    let mut used = vec![false; cuts.len()];
+    let mut loops = Vec::new();
     for (idx, start) in starts.into_iter().enumerate() {
-        if used.contains(&start) {
+        if used[start] {
             continue;
         }
         let mut pts = Vec::new();
         let mut cur = start;
         let mut closed = false;
-        while let Some((e, p)) = next.get(&cur) {
-            if !used.insert(cur) {
+        while !used[cur] {
+            used[cur] = true;
+            pts.push(cuts[cur].2);
+            let Some(next) = find(cuts[cur].1) else {
                 break;
-            }
-            pts.push(*p);
-            cur = *e;
-            if cur == start {
+            };
+            if next == start {
                 closed = true;
                 break;
             }
+            cur = next;
         }
         if idx < open_count || !closed {
-            // an open chain: add its last point (on the end edge) when we know it
             closed = false;
         }
         if pts.len() >= 2 {
@@ -164,6 +163,27 @@ pub fn plane_section(
         }
     }
     loops
+}
+
+/// Cuts `mesh` with the plane through `origin` with normal `normal`.
+///
+/// Loops come out in a deterministic order (by their first edge, see [`chain`]).
+pub fn plane_section(
+    mesh: &Mesh,
+    origin: &Point3<f64>,
+    normal: &Unit<Vector3<f64>>,
+) -> Vec<SectionLoop> {
+    let sd: Vec<f64> = mesh
+        .vertices
+        .iter()
+        .map(|v| (v - origin).dot(normal))
+        .collect();
+    let mut cuts: Vec<Cut> = mesh
+        .faces
+        .iter()
+        .filter_map(|f| face_cut(mesh, f, normal, |i| sd[i]))
+        .collect();
+    chain(&mut cuts)
 }
 
 #[cfg(test)]

@@ -129,7 +129,7 @@ fn build_index(mesh: &Mesh, guess: &[Point3<f64>], spacing: f64, radius: f64) ->
 }
 
 /// One oriented section segment: (start edge, end edge, start point).
-type Seg = ((usize, usize), (usize, usize), Point3<f64>);
+type Seg = crate::mesh::section::Cut;
 
 /// Section loop of the faces `cand` by the plane (p, n): the centroid of the ccw loop around p.
 fn section_centroid(
@@ -141,45 +141,12 @@ fn section_centroid(
     segs: &mut Vec<Seg>,
 ) -> Option<Point3<f64>> {
     segs.clear();
-    let key = |a: usize, b: usize| if a < b { (a, b) } else { (b, a) };
-    for &f in cand {
-        let t = mesh.faces[f as usize];
-        let pv = [
-            mesh.vertices[t[0]],
-            mesh.vertices[t[1]],
-            mesh.vertices[t[2]],
-        ];
-        let sd = [(pv[0] - p).dot(n), (pv[1] - p).dot(n), (pv[2] - p).dot(n)];
-        let ab = [sd[0] >= 0.0, sd[1] >= 0.0, sd[2] >= 0.0];
-        if ab[0] == ab[1] && ab[1] == ab[2] {
-            continue;
-        }
-        let mut e = [(0usize, 0usize); 2];
-        let mut pts = [Point3::origin(); 2];
-        let mut m = 0;
-        for k in 0..3 {
-            let k2 = (k + 1) % 3;
-            if ab[k] != ab[k2] && m < 2 {
-                let tt = sd[k] / (sd[k] - sd[k2]);
-                pts[m] = pv[k] + (pv[k2] - pv[k]) * tt;
-                e[m] = key(t[k], t[k2]);
-                m += 1;
-            }
-        }
-        if m != 2 {
-            continue;
-        }
-        let fnorm = (pv[1] - pv[0]).cross(&(pv[2] - pv[0]));
-        let dir = n.cross(&fnorm);
-        if (pts[1] - pts[0]).dot(&dir) >= 0.0 {
-            segs.push((e[0], e[1], pts[0]));
-        } else {
-            segs.push((e[1], e[0], pts[1]));
-        }
-    }
-    segs.sort_unstable_by_key(|a| a.0);
-    let find = |k: (usize, usize), segs: &[Seg]| segs.binary_search_by(|s| s.0.cmp(&k)).ok();
-    let mut used = vec![false; segs.len()];
+    let sd = |i: usize| (mesh.vertices[i] - p).dot(n);
+    segs.extend(
+        cand.iter()
+            .filter_map(|&f| crate::mesh::section::face_cut(mesh, &mesh.faces[f as usize], n, sd)),
+    );
+    let loops = crate::mesh::section::chain(segs);
     // in-plane basis
     let u = n
         .cross(&if n.x.abs() < 0.9 {
@@ -190,30 +157,9 @@ fn section_centroid(
         .normalize();
     let w = n.cross(&u);
     let mut best: Option<(bool, f64, Point3<f64>)> = None;
-    let mut poly: Vec<Point3<f64>> = Vec::new();
-    for start in 0..segs.len() {
-        if used[start] {
-            continue;
-        }
-        poly.clear();
-        let mut cur = start;
-        let mut closed = false;
-        loop {
-            if used[cur] {
-                break;
-            }
-            used[cur] = true;
-            poly.push(segs[cur].2);
-            let Some(nx) = find(segs[cur].1, segs) else {
-                break;
-            };
-            if nx == start {
-                closed = true;
-                break;
-            }
-            cur = nx;
-        }
-        if !closed || poly.len() < 3 {
+    for lp in &loops {
+        let poly = &lp.points;
+        if !lp.closed || poly.len() < 3 {
             continue;
         }
         // area, centroid (2D, relative to p) and containment of p
