@@ -15,7 +15,8 @@
 //! | machine coordinates (eq. 15–16) | [`kinematics`] | [`kinematics::MachineProgram`] |
 //! | Marlin G-code | [`gcode`] | text |
 //!
-//! plus [`profile`] (printer description), [`preview`] (pictures) and [`fixtures`] (exact pipe
+//! plus [`profile`] (printer description), [`preview`] (pictures), [`specimen`] (the paper's flat
+//! tensile and bending test specimens, planar programs) and [`fixtures`] (exact pipe
 //! meshes for tests and examples). Geometry never does I/O; progress goes through a callback.
 
 pub mod check;
@@ -30,6 +31,7 @@ pub mod preview;
 pub mod profile;
 pub mod skeleton;
 pub mod slicing;
+pub mod specimen;
 pub mod stl;
 
 pub use pipeline::{slice, slice_part, Error, SliceOptions, SliceResult};

@@ -96,6 +96,14 @@ enum PhaseArg {
     All,
 }
 
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum SpecimenArg {
+    /// ISO 527-2 type 1A dumbbell (the tensile test).
+    Tensile,
+    /// ISO 178 bar 80 × 10 mm (the three-point bending test).
+    Bending,
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Replay any G-code through the kinematics and Marlin's feed rule: limits, parse errors,
@@ -142,6 +150,30 @@ enum Command {
     },
     /// Print the embedded default profile as commented TOML, to start one's own.
     Profile,
+    /// Write the program of the paper's flat test specimens (section 4.2.2): ISO 527-2 type 1A
+    /// dumbbells or ISO 178 bars, 4 mm thick, printed table-flat, the lower layers with radial
+    /// beads (across), the last N with axial beads (along the specimen).
+    Specimen {
+        /// Which specimen.
+        #[arg(long, value_enum)]
+        kind: SpecimenArg,
+        /// Axial layers (the last ones) of each specimen: one number, or a series such as
+        /// 0,5,10,15,20 (one specimen, or --count specimens, per number).
+        #[arg(long, value_delimiter = ',', required = true, num_args = 1..)]
+        axial_layers: Vec<usize>,
+        /// Specimens of each --axial-layers number, side by side on the table.
+        #[arg(long, default_value_t = 1)]
+        count: usize,
+        /// Output G-code file; `-` writes to stdout.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Printer profile (TOML); default: the embedded one.
+        #[arg(long)]
+        profile: Option<PathBuf>,
+        /// No summary on stderr.
+        #[arg(short, long)]
+        quiet: bool,
+    },
     /// Write the skeleton curve S(u) sampled at the slice points (part frame, `x y z` per line).
     Skeleton {
         /// The pipe model (STL).
@@ -241,6 +273,24 @@ fn run(cli: Cli, warnings: &mut Vec<String>) -> Result<()> {
             let mut out = std::io::stdout().lock();
             out.write_all(DEFAULT_PROFILE_TOML.as_bytes())?;
             Ok(())
+        }
+        Some(Command::Specimen {
+            kind,
+            axial_layers,
+            count,
+            output,
+            profile,
+            quiet,
+        }) => {
+            let job = pipeslice::specimen::SpecimenJob {
+                kind: match kind {
+                    SpecimenArg::Tensile => pipeslice::specimen::SpecimenKind::Tensile,
+                    SpecimenArg::Bending => pipeslice::specimen::SpecimenKind::Bending,
+                },
+                axial_layers,
+                count,
+            };
+            run_specimen(&job, &output, profile.as_deref(), quiet)
         }
         Some(Command::Skeleton {
             model,
@@ -468,6 +518,68 @@ fn run_slice(
         let _ = write!(err, "{}", summary(output, &result, &report, &text));
     }
     warnings.clear();
+    Ok(())
+}
+
+/// `pipeslice specimen`: plan, check (without a model), write, summarise.
+fn run_specimen(
+    job: &pipeslice::specimen::SpecimenJob,
+    output: &Path,
+    profile: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
+    let profile = load_profile(profile)?;
+    let plan =
+        pipeslice::specimen::plan_specimens(job, &profile).context("cannot plan the specimens")?;
+    let (text, report) = pipeslice::pipeline::write_checked_program(
+        &plan.program,
+        &plan.header,
+        &profile,
+        None,
+        &marking_check(),
+    )?;
+    if let Some(first) = report.violations.first() {
+        return Err(WithDetails {
+            reason: format!(
+                "the specimen program would collide or leave the machine's limits ({} findings,                  the first at line {}: {}); nothing was written. Change the profile (pivot,                  clearance, head) or print fewer specimens",
+                report.violation_count(),
+                first.line,
+                first.message
+            ),
+            details: report.to_table(),
+        }
+        .into());
+    }
+    write_atomically(output, &text)?;
+    if !quiet {
+        let st = &report.stats;
+        let lines = text.iter().filter(|b| **b == b'\n').count();
+        let t = st.time_s.max(0.0).round() as u64;
+        eprint!(
+            "wrote {}: {lines} lines\n  \
+             specimens  {} ({})\n  \
+             layers     {} of {:.3} mm\n  \
+             time       {} (estimated)\n  \
+             filament   {:.2} m, {:.2} g (expected mass {:.2} g)\n",
+            if output == Path::new("-") {
+                "stdout".to_string()
+            } else {
+                output.display().to_string()
+            },
+            plan.specimens.len(),
+            plan.specimens
+                .iter()
+                .map(|s| format!("{} axial", s.axial_layers))
+                .collect::<Vec<_>>()
+                .join(", "),
+            plan.layers,
+            profile.process.layer_height,
+            pipeslice::pipeline::dhms(t),
+            st.filament_mm / 1000.0,
+            st.filament_g,
+            plan.expected_mass_g
+        );
+    }
     Ok(())
 }
 

@@ -431,17 +431,25 @@ pub fn write_checked(
     model: Option<&crate::mesh::Mesh>,
     opts: &crate::check::CheckOptions,
 ) -> std::io::Result<(Vec<u8>, crate::check::CheckReport)> {
-    let draft = final_header(&result.header, None, &crate::check::PrintStats::default());
+    write_checked_program(&result.program, &result.header, profile, model, opts)
+}
+
+/// [`write_checked`] for any machine program and its header lines (e.g. a
+/// [`crate::specimen`] program, checked without a model).
+pub fn write_checked_program(
+    program: &MachineProgram,
+    header: &[String],
+    profile: &Profile,
+    model: Option<&crate::mesh::Mesh>,
+    opts: &crate::check::CheckOptions,
+) -> std::io::Result<(Vec<u8>, crate::check::CheckReport)> {
+    let draft = final_header(header, None, &crate::check::PrintStats::default());
     let mut text = Vec::with_capacity(1 << 22);
-    crate::gcode::write_gcode(&mut text, &result.program, profile, &draft)?;
+    crate::gcode::write_gcode(&mut text, program, profile, &draft)?;
     let report = crate::check::check_with(&String::from_utf8_lossy(&text), profile, model, opts);
-    let header = final_header(
-        &result.header,
-        Some(report.violation_count()),
-        &report.stats,
-    );
+    let header = final_header(header, Some(report.violation_count()), &report.stats);
     text.clear();
-    crate::gcode::write_gcode(&mut text, &result.program, profile, &header)?;
+    crate::gcode::write_gcode(&mut text, program, profile, &header)?;
     Ok((text, report))
 }
 
@@ -635,7 +643,7 @@ fn f3(v: f64) -> String {
     crate::gcode::fmt_num(v, 3).unwrap_or_else(|| "?".into())
 }
 
-fn sanitize(s: &str) -> String {
+pub(crate) fn sanitize(s: &str) -> String {
     s.chars()
         .map(|c| if c.is_control() { ' ' } else { c })
         .collect()

@@ -10,7 +10,8 @@
 //! (three-quarter, default), [`View::Front`] (X right, Z up), [`View::Top`] (X right, Y up),
 //! [`View::Side`] (Y right, Z up). The picture is a display list rendered to PNG with tiny-skia
 //! or written as SVG text; text uses a built-in 5×7 bitmap font. Same input → same bytes.
-//! Phases come from the writer's `;PHASE:` comments, else from A (A = 0: support).
+//! Phases come from the writer's `;PHASE:` comments, else from A (A = 0: support). A specimen
+//! program's `;TYPE:perimeter|radial|axial` comments colour its beads by direction.
 
 use crate::gcode::parse::{self, Phase, ReplayKind};
 use crate::kinematics::Kinematics;
@@ -133,6 +134,38 @@ const INK: Rgb = Rgb(30, 30, 30);
 const GREY: Rgb = Rgb(120, 120, 120);
 const TRAVEL: Rgb = Rgb(205, 205, 205);
 const SUPPORT: Rgb = Rgb(96, 132, 186);
+/// Specimen programs ([`crate::specimen`], `;TYPE:` comments): radial beads (across the
+/// specimen, like the support tube's planar layers), axial beads (along it), perimeters.
+pub const SPECIMEN_RADIAL: Rgb = SUPPORT;
+/// See [`SPECIMEN_RADIAL`].
+pub const SPECIMEN_AXIAL: Rgb = Rgb(232, 128, 32);
+/// See [`SPECIMEN_RADIAL`].
+pub const SPECIMEN_PERIMETER: Rgb = Rgb(150, 150, 150);
+
+/// The colour of each line's bead type from the `;TYPE:perimeter|radial|axial` comments of a
+/// specimen program (index: 1-based line number; empty without such comments).
+fn bead_type_colors(text: &str) -> Vec<Option<Rgb>> {
+    if !text.contains(";TYPE:") {
+        return Vec::new();
+    }
+    let mut cur = None;
+    let mut v = vec![None];
+    for l in text.lines() {
+        if let Some(t) = l.trim().strip_prefix(";TYPE:") {
+            cur = match t.trim() {
+                "perimeter" => Some(SPECIMEN_PERIMETER),
+                "radial" => Some(SPECIMEN_RADIAL),
+                "axial" => Some(SPECIMEN_AXIAL),
+                _ => None,
+            };
+        } else if l.starts_with(";PHASE:") || l.starts_with(";LAYER:") {
+            cur = None;
+        }
+        v.push(cur);
+    }
+    v
+}
+
 /// Violations (`PreviewOptions::marks`).
 pub const MARK: Rgb = Rgb(230, 0, 0);
 /// The rotary table's outline, machine panel.
@@ -739,6 +772,7 @@ pub fn render(
         .filter(|m| phase_of(m) == Phase::Axial)
         .count()
         .max(1);
+    let bead_types = bead_type_colors(text);
     let mut part = Vec::new();
     let mut machine = Vec::new();
     let mut k_axial = 0usize;
@@ -784,7 +818,7 @@ pub fn render(
                 k_axial += 1;
                 ramp(t)
             } else {
-                SUPPORT
+                bead_types.get(m.line).copied().flatten().unwrap_or(SUPPORT)
             };
             let color = if is_marked { MARK } else { color };
             let width = if is_marked { 2.0 * bead } else { bead };
@@ -827,7 +861,11 @@ pub fn render(
     let has_support = extrude.iter().any(|m| phase_of(m) == Phase::Support);
     let has_axial = extrude.iter().any(|m| phase_of(m) == Phase::Axial);
     let mut legend: Vec<(Rgb, String)> = Vec::new();
-    if has_support {
+    if !bead_types.is_empty() {
+        legend.push((SPECIMEN_RADIAL, "RADIAL BEADS".into()));
+        legend.push((SPECIMEN_AXIAL, "AXIAL BEADS".into()));
+        legend.push((SPECIMEN_PERIMETER, "PERIMETER".into()));
+    } else if has_support {
         legend.push((SUPPORT, "SUPPORT".into()));
     }
     let ramp_n = if has_axial {

@@ -675,7 +675,8 @@ pub fn support_mesh(model: &PipeModel, stations: &[Station], depth: f64, standof
     Mesh { vertices, faces }
 }
 
-type Ring = Vec<[f64; 2]>;
+/// A closed polygon, `[x, y]` points (outer CCW, holes CW).
+pub(crate) type Ring = Vec<[f64; 2]>;
 
 fn loops_2d(mesh: &Mesh, z: f64) -> Vec<Ring> {
     let n = Unit::new_unchecked(Vector3::z());
@@ -686,7 +687,8 @@ fn loops_2d(mesh: &Mesh, z: f64) -> Vec<Ring> {
         .collect()
 }
 
-fn ring_area(r: &Ring) -> f64 {
+/// Signed area (positive CCW).
+pub(crate) fn ring_area(r: &Ring) -> f64 {
     let n = r.len();
     let mut a = 0.0;
     for i in 0..n {
@@ -698,7 +700,7 @@ fn ring_area(r: &Ring) -> f64 {
 }
 
 /// Erodes the region bounded by `rings` (outer CCW, holes CW) by `d`.
-fn erode(rings: &[Ring], d: f64) -> Vec<Ring> {
+pub(crate) fn erode(rings: &[Ring], d: f64) -> Vec<Ring> {
     use i_overlay::mesh::float::outline::offset::OutlineOffset;
     use i_overlay::mesh::float::style::{LineJoin, OutlineStyle};
     let style = OutlineStyle::new(-d).line_join(LineJoin::Bevel);

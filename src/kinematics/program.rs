@@ -277,7 +277,9 @@ pub fn bead_area(w: f64, h: f64) -> f64 {
     }
 }
 
-struct Builder<'a> {
+/// Sequences machine moves, checking each against `[limits]` (also used by
+/// [`crate::specimen`] for its planar program).
+pub(crate) struct Builder<'a> {
     kin: Kinematics,
     profile: &'a Profile,
     items: Vec<Item>,
@@ -287,7 +289,7 @@ struct Builder<'a> {
 }
 
 impl Builder<'_> {
-    fn check(&self, to: &Axes, what: &str) -> Result<(), ProgramError> {
+    pub(crate) fn check(&self, to: &Axes, what: &str) -> Result<(), ProgramError> {
         let l = &self.profile.limits;
         let tol = 1e-9;
         let axes: [(&'static str, &'static str, f64, [f64; 2]); 4] = [
@@ -318,7 +320,7 @@ impl Builder<'_> {
         Ok(())
     }
 
-    fn push(
+    pub(crate) fn push(
         &mut self,
         kind: MoveKind,
         to: Axes,
@@ -336,11 +338,11 @@ impl Builder<'_> {
         Ok(())
     }
 
-    fn comment(&mut self, s: impl Into<String>) {
+    pub(crate) fn comment(&mut self, s: impl Into<String>) {
         self.items.push(Item::Comment(s.into()));
     }
 
-    fn retract(&mut self) -> Result<(), ProgramError> {
+    pub(crate) fn retract(&mut self) -> Result<(), ProgramError> {
         let r = &self.profile.retraction;
         if !self.retracted && r.length > 0.0 {
             self.push(
@@ -355,7 +357,7 @@ impl Builder<'_> {
         Ok(())
     }
 
-    fn unretract(&mut self) -> Result<(), ProgramError> {
+    pub(crate) fn unretract(&mut self) -> Result<(), ProgramError> {
         let r = &self.profile.retraction;
         if self.retracted && r.length > 0.0 {
             self.push(
@@ -370,7 +372,7 @@ impl Builder<'_> {
         Ok(())
     }
 
-    fn lift_to(&mut self, z: f64, what: &str) -> Result<(), ProgramError> {
+    pub(crate) fn lift_to(&mut self, z: f64, what: &str) -> Result<(), ProgramError> {
         if (self.pos.z - z).abs() > 1e-9 {
             let to = Axes { z, ..self.pos };
             self.push(MoveKind::Travel, to, 0.0, self.profile.speed.z * 60.0, what)?;
@@ -378,7 +380,7 @@ impl Builder<'_> {
         Ok(())
     }
 
-    fn travel_xy(&mut self, x: f64, y: f64, what: &str) -> Result<(), ProgramError> {
+    pub(crate) fn travel_xy(&mut self, x: f64, y: f64, what: &str) -> Result<(), ProgramError> {
         if (self.pos.x - x).abs() > 1e-9 || (self.pos.y - y).abs() > 1e-9 {
             let to = Axes { x, y, ..self.pos };
             self.push(
@@ -493,6 +495,50 @@ impl Builder<'_> {
             )?;
         }
         Ok(())
+    }
+}
+
+impl<'a> Builder<'a> {
+    /// A builder for a planar program at A = C = 0 starting over `start` (machine
+    /// coordinates): the first item lifts Z there ([`Item::LiftZ`]), then X and Y travel to it.
+    pub(crate) fn planar(profile: &'a Profile, start: Axes) -> Result<Builder<'a>, ProgramError> {
+        let mut b = Builder {
+            kin: Kinematics::from_config(&profile.kinematics),
+            profile,
+            items: Vec::new(),
+            pos: start,
+            retracted: false,
+            stats: ProgramStats::default(),
+        };
+        b.check(&start, "the start position")?;
+        b.items.push(Item::LiftZ {
+            z: start.z,
+            feed: profile.speed.z * 60.0,
+        });
+        b.push(
+            MoveKind::Travel,
+            start,
+            0.0,
+            profile.speed.travel * 60.0,
+            "start position",
+        )?;
+        Ok(b)
+    }
+
+    /// Where the machine is.
+    pub(crate) fn pos(&self) -> Axes {
+        self.pos
+    }
+
+    /// The program and its totals (the mass from the filament used), with `layers` planar
+    /// layers and `loops` perimeters counted as the support phase's.
+    pub(crate) fn finish(mut self, layers: usize, loops: usize) -> (MachineProgram, ProgramStats) {
+        self.stats.support_layers = layers;
+        self.stats.support_loops = loops;
+        self.stats.mass_g =
+            self.stats.filament_mm * self.profile.filament_area() * self.profile.filament.density
+                / 1000.0;
+        (MachineProgram { items: self.items }, self.stats)
     }
 }
 
