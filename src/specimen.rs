@@ -789,22 +789,31 @@ mod tests {
             axial_layers,
             count,
         };
-        let e = plan_specimens(&job(SpecimenKind::Tensile, vec![0], 1), &p).unwrap_err();
+        let e = plan_specimens(&job(SpecimenKind::Tensile, vec![0], 1), &p)
+            .map(|_| ())
+            .unwrap_err();
         assert!(matches!(e, SpecimenError::OffTable { .. }), "{e}");
         assert!(
             e.to_string().contains("table.diameter of at least 172"),
             "{e}"
         );
-        let e = plan_specimens(&job(SpecimenKind::Bending, vec![21], 1), &p).unwrap_err();
+        let e = plan_specimens(&job(SpecimenKind::Bending, vec![21], 1), &p)
+            .map(|_| ())
+            .unwrap_err();
         assert!(e.to_string().contains("give 0 to 20"), "{e}");
-        let e = plan_specimens(&job(SpecimenKind::Bending, vec![], 1), &p).unwrap_err();
+        let e = plan_specimens(&job(SpecimenKind::Bending, vec![], 1), &p)
+            .map(|_| ())
+            .unwrap_err();
         assert!(matches!(e, SpecimenError::Empty));
-        let e =
-            plan_specimens(&job(SpecimenKind::Bending, vec![0, 5, 10, 15, 20], 5), &p).unwrap_err();
+        let e = plan_specimens(&job(SpecimenKind::Bending, vec![0, 5, 10, 15, 20], 5), &p)
+            .map(|_| ())
+            .unwrap_err();
         assert!(e.to_string().contains("at most 4"), "{e}");
         let mut q = p.clone();
-        q.process.layer_height = 0.35;
-        let e = plan_specimens(&job(SpecimenKind::Bending, vec![0], 1), &q).unwrap_err();
+        q.process.layer_height = 0.9; // 4 layers = 3.6 mm
+        let e = plan_specimens(&job(SpecimenKind::Bending, vec![0], 1), &q)
+            .map(|_| ())
+            .unwrap_err();
         assert!(matches!(e, SpecimenError::Thickness { .. }), "{e}");
     }
 
