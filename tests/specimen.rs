@@ -103,8 +103,9 @@ fn dumbbell_area() -> f64 {
 }
 
 struct Measured {
-    /// Per specimen: perimeter points (x, y − centre), fill moves (layer, type, dx, dy), E.
-    perimeter: BTreeMap<usize, Vec<[f64; 2]>>,
+    /// Per specimen: perimeter moves (x, y − centre at both ends), fill moves (layer, type,
+    /// dx, dy), E.
+    perimeter: BTreeMap<usize, Vec<[[f64; 2]; 2]>>,
     fills: BTreeMap<usize, Vec<(usize, String, f64, f64)>>,
     e: BTreeMap<usize, f64>,
     layers_z: Vec<f64>,
@@ -163,9 +164,10 @@ fn measure(j: &Job) -> Measured {
         }
         assert!((a[2] - b[2]).abs() < 1e-9, "planar moves");
         if ty == "perimeter" {
-            let p = m.perimeter.entry(s).or_default();
-            p.push([a[0], a[1] - cy]);
-            p.push([b[0], b[1] - cy]);
+            m.perimeter
+                .entry(s)
+                .or_default()
+                .push([[a[0], a[1] - cy], [b[0], b[1] - cy]]);
         } else {
             m.fills
                 .entry(s)
@@ -177,10 +179,11 @@ fn measure(j: &Job) -> Measured {
     m
 }
 
-fn extent(pts: &[[f64; 2]], k: usize, keep: impl Fn(&[f64; 2]) -> bool) -> f64 {
-    let (lo, hi) = pts
+/// The extent along coordinate `k` of the moves' ends.
+fn extent(segs: &[[[f64; 2]; 2]], k: usize) -> f64 {
+    let (lo, hi) = segs
         .iter()
-        .filter(|p| keep(p))
+        .flatten()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
             (lo.min(p[k]), hi.max(p[k]))
         });
@@ -285,14 +288,27 @@ fn tensile_series_0_10_20_measures_as_iso_527_2_type_1a() {
     let m = measure(&j);
     common_checks(&m, &j, dumbbell_area(), &[(1, 0), (2, 10), (3, 20)]);
     let w = j.profile.process.path_width;
-    for (s, pts) in &m.perimeter {
+    for (s, segs) in &m.perimeter {
         // the outline is the perimeter's centreline offset outward by half a bead
-        let l3 = extent(pts, 0, |_| true) + w;
-        let b2 = extent(pts, 1, |_| true) + w;
-        let b1 = extent(pts, 1, |p| p[0].abs() < 35.0) + w;
-        let l1 = extent(pts, 0, |p| (p[1].abs() - (5.0 - 0.5 * w)).abs() < 0.005);
-        let radii: Vec<f64> = pts
+        let l3 = extent(segs, 0) + w;
+        let b2 = extent(segs, 1) + w;
+        // the width across the middle: where the perimeter crosses x = 0
+        let ys: Vec<f64> = segs
             .iter()
+            .filter(|g| (g[0][0] <= 0.0) != (g[1][0] <= 0.0))
+            .map(|g| g[0][1] + (g[1][1] - g[0][1]) * (0.0 - g[0][0]) / (g[1][0] - g[0][0]))
+            .collect();
+        assert_eq!(ys.len(), 2, "{ys:?}");
+        let b1 = (ys[0] - ys[1]).abs() + w;
+        // the narrow portion: the straight moves along its edges
+        let l1 = segs
+            .iter()
+            .filter(|g| (g[0][1] - g[1][1]).abs() < 1e-6 && g[0][1].abs() < 5.0)
+            .map(|g| (g[1][0] - g[0][0]).abs())
+            .fold(0.0, f64::max);
+        let radii: Vec<f64> = segs
+            .iter()
+            .flatten()
             .filter(|p| p[0].abs() > 41.0 && p[0].abs() < 53.0)
             .map(|p| (p[0].abs() - 40.0).hypot(29.0 - p[1].abs()) - 0.5 * w)
             .collect();
@@ -364,9 +380,9 @@ fn bending_bars_on_the_default_profile_measure_as_iso_178() {
     for p in ys.windows(2) {
         assert!((p[1] - p[0] - 15.0).abs() < 1e-3, "bars 5 mm apart: {ys:?}");
     }
-    for (s, pts) in &m.perimeter {
-        let l = extent(pts, 0, |_| true) + w;
-        let b = extent(pts, 1, |_| true) + w;
+    for (s, segs) in &m.perimeter {
+        let l = extent(segs, 0) + w;
+        let b = extent(segs, 1) + w;
         eprintln!("bar {s}: {l:.3} × {b:.3} mm");
         // ISO 178: l 80 ± 2, b 10.0 ± 0.2
         assert!(
