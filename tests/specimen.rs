@@ -298,8 +298,10 @@ fn tensile_series_0_10_20_measures_as_iso_527_2_type_1a() {
             .filter(|g| (g[0][0] <= 0.0) != (g[1][0] <= 0.0))
             .map(|g| g[0][1] + (g[1][1] - g[0][1]) * (0.0 - g[0][0]) / (g[1][0] - g[0][0]))
             .collect();
-        assert_eq!(ys.len(), 2, "{ys:?}");
-        let b1 = (ys[0] - ys[1]).abs() + w;
+        assert_eq!(ys.len(), 40, "twice per layer: {ys:?}");
+        let b1 = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+            - ys.iter().copied().fold(f64::INFINITY, f64::min)
+            + w;
         // the narrow portion: the straight moves along its edges
         let l1 = segs
             .iter()
