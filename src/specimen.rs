@@ -763,6 +763,37 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig {
+            cases: 48,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(14),
+            ..proptest::prelude::ProptestConfig::default()
+        })]
+        /// Any bead (w, h) and any bar: the fill lines' bands cover the fill region within 1 %,
+        /// each line along its direction, spaced within 1/(2n) of s₀ = bead_area / h.
+        #[test]
+        fn fill_bands_cover_any_bar(
+            w in 0.25..0.8f64, hf in 0.2..0.9f64, lx in 20.0..120.0f64, ly in 5.0..30.0f64,
+            axial in proptest::bool::ANY,
+        ) {
+            let h = w * hf;
+            let s0 = bead_area(w, h) / h;
+            let bar: Ring = vec![[0.0, 0.0], [lx, 0.0], [lx, ly], [0.0, ly]];
+            let region = erode(std::slice::from_ref(&bar), s0);
+            let area: f64 = region.iter().map(ring_area).sum();
+            let beads = if axial { Beads::Axial } else { Beads::Radial };
+            let (segs, s) = fill_lines(&region, beads, s0);
+            let width = if axial { ly } else { lx } - 2.0 * s0;
+            let n = (width / s0).round();
+            proptest::prop_assert!((s - s0).abs() <= 0.5 * s0 / n + 1e-9, "s {s} s0 {s0}");
+            let covered: f64 = segs
+                .iter()
+                .map(|g| (g[1][0] - g[0][0]).hypot(g[1][1] - g[0][1]) * s)
+                .sum();
+            proptest::prop_assert!((covered / area - 1.0).abs() < 0.01, "{covered} of {area}");
+        }
+    }
+
     #[test]
     fn greedy_order_visits_every_segment_once() {
         let segs = vec![
