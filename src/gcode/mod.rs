@@ -22,7 +22,7 @@
 
 pub mod parse;
 
-use crate::kinematics::{Axes, Item, MachineProgram, Mark, MoveKind, Phase};
+use crate::kinematics::{Axes, BeadRole, Item, MachineProgram, Mark, MoveKind, Phase};
 use crate::profile::{ExtrusionMode, Profile};
 use std::io::{self, Write};
 
@@ -92,6 +92,20 @@ pub(crate) const LAYER_TAG: &str = "LAYER:";
 /// Tag of a path comment, `;PATH:2 17 c=… a=… from=bottom`.
 pub(crate) const PATH_TAG: &str = "PATH:";
 
+/// Tag of a specimen comment, `;SPECIMEN:2 layer=7 beads=radial`.
+pub(crate) const SPECIMEN_TAG: &str = "SPECIMEN:";
+/// Tag of a bead-type comment, `;TYPE:perimeter|radial|axial` (Cura's word).
+pub(crate) const TYPE_TAG: &str = "TYPE:";
+
+/// The word for a bead role in `;TYPE:` and `;SPECIMEN:` comments.
+pub(crate) fn bead_word(b: BeadRole) -> &'static str {
+    match b {
+        BeadRole::Perimeter => "perimeter",
+        BeadRole::Radial => "radial",
+        BeadRole::Axial => "axial",
+    }
+}
+
 /// The word for a phase in `;PHASE:` and `;LAYER:` comments.
 pub(crate) fn phase_word(p: Phase) -> &'static str {
     match p {
@@ -129,6 +143,19 @@ fn mark_text(m: &Mark) -> String {
             "{PATH_TAG}{k} {j} c={c_deg:.3} a={a_deg:.3} from={}",
             if from_top { "top" } else { "bottom" }
         ),
+        Mark::Specimen {
+            label,
+            layer,
+            axial,
+        } => format!(
+            "{SPECIMEN_TAG}{label} layer={layer} beads={}",
+            bead_word(if axial {
+                BeadRole::Axial
+            } else {
+                BeadRole::Radial
+            })
+        ),
+        Mark::Bead(b) => format!("{TYPE_TAG}{}", bead_word(b)),
     }
 }
 

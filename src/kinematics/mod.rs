@@ -238,6 +238,28 @@ pub enum Mark {
         /// Printed from the top end face down (else from the bottom up).
         from_top: bool,
     },
+    /// One specimen's part of a planar layer begins ([`crate::specimen`]).
+    Specimen {
+        /// 1-based label, as in the header.
+        label: usize,
+        /// Layer index, 0 on the table.
+        layer: usize,
+        /// The layer's fill runs along the long axis (else across it).
+        axial: bool,
+    },
+    /// The beads that follow are of this kind.
+    Bead(BeadRole),
+}
+
+/// What the beads that follow are, in a planar program of flat specimens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BeadRole {
+    /// The perimeter round the outline.
+    Perimeter,
+    /// Fill across the long axis (as the support tube's layers run round a pipe).
+    Radial,
+    /// Fill along the long axis (as the axial paths run along a pipe).
+    Axial,
 }
 
 /// One item of the machine program.
