@@ -3,7 +3,8 @@
 //! pipeline and its pre-flight check on an exact Ø16/Ø12 elbow: 10 mm legs and an arc between.
 //!
 //! `cargo run --release --example feasibility -- [docs/feasibility.svg]` writes the picture and
-//! prints the table (Markdown) on stdout.
+//! prints the table (Markdown) on stdout; `-- --cell ANGLE RATIO 0|1` runs one cell on the
+//! default (0) or the wide-trunnion (1) profile and prints its outcome and reason.
 
 use pipeslice::fixtures::{Centreline, Piece, PipeSpec, Section};
 use pipeslice::profile::Profile;
@@ -80,6 +81,9 @@ fn run(profile: &Profile, angle_deg: f64, ratio: f64) -> (Outcome, String) {
             let msg = e.to_string();
             let o = if msg.starts_with("part of the pipe cannot be reached") {
                 Outcome::Lean
+            } else if msg.starts_with("part of the pipe cannot be printed clear of the head") {
+                // the planner found no orientation within the lean budget clear of collisions
+                Outcome::Collision
             } else if msg.contains("does not fit the machine") {
                 Outcome::Fit
             } else if msg.contains("turns downward") {
@@ -101,7 +105,19 @@ fn run(profile: &Profile, angle_deg: f64, ratio: f64) -> (Outcome, String) {
         Some(&mesh),
         &pipeslice::check::CheckOptions::default(),
     ) {
-        Ok((_, report)) if report.is_clean() => (Outcome::Prints, String::new()),
+        Ok((_, report)) if report.is_clean() => (
+            Outcome::Prints,
+            if result.stats.avoided_paths > 0 {
+                format!(
+                    "(collision avoidance: {} paths, {} points, up to {:.1}° beyond the least lean)",
+                    result.stats.avoided_paths,
+                    result.stats.avoided_points,
+                    result.stats.max_avoid_lean_deg
+                )
+            } else {
+                String::new()
+            },
+        ),
         Ok((_, report)) => (
             Outcome::Collision,
             report
@@ -126,6 +142,17 @@ fn main() -> anyhow::Result<()> {
             Profile::from_toml_str(&std::fs::read_to_string(wide_path)?, wide_path)?,
         ),
     ];
+    // `--cell ANGLE RATIO PROFILE_INDEX`: one cell only, its outcome and reason on stdout
+    let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("--cell") {
+        let num = |i: usize| -> anyhow::Result<f64> {
+            Ok(args.get(i).map_or(Ok(0.0), |a| a.parse::<f64>())?)
+        };
+        let pi = (num(4)? as usize).min(1);
+        let (o, why) = run(&profiles[pi].1, num(2)?, num(3)?);
+        println!("{}: {} {why}", profiles[pi].0, o.word());
+        return Ok(());
+    }
     let (cw, ch, left, top, gap) = (58.0, 30.0, 90.0, 60.0, 40.0);
     let panel_w = left + cw * ANGLES.len() as f64;
     let width = 2.0 * panel_w + gap + 20.0;

@@ -621,6 +621,13 @@ fn header_lines(
         "clearance heights: axial phase Z {:.3}, tilting Z {:.3}; tilt A = {:.1}",
         stats.axial_safe_z, stats.tilt_safe_z, profile.process.tilt
     ));
+    if stats.avoided_paths > 0 {
+        h.push(format!(
+            "collision avoidance: {} axial paths ({} points) oriented off the least lean to keep \
+             the head clear, by up to {:.1} deg beyond it (;AVOID lines)",
+            stats.avoided_paths, stats.avoided_points, stats.max_avoid_lean_deg
+        ));
+    }
     h.push(format!(
         "filament: {:.1} mm, {:.2} g ({} extruding moves)",
         stats.filament_mm, stats.mass_g, stats.extrusions

@@ -17,6 +17,7 @@
 //! This is LinuxCNC's `xyzac-trt` model without its y offset.
 
 pub mod fit;
+pub mod head;
 pub mod orient;
 pub mod program;
 pub use fit::{check_fit, part_extent, FitError, PartExtent};

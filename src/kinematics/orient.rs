@@ -132,22 +132,54 @@ pub fn orient_path(
     flat_radius: f64,
     c_ref_deg: f64,
 ) -> Vec<Oriented> {
+    orient_directions(
+        kin,
+        points,
+        &nearest_directions(points, side),
+        side,
+        flat_radius,
+        c_ref_deg,
+    )
+}
+
+/// The reachable direction nearest the normal at every point of a path (the least lean).
+pub fn nearest_directions(points: &[PathPoint], side: TiltSide) -> Vec<Vector3<f64>> {
+    let mut last_h = Vector3::x();
+    points
+        .iter()
+        .map(|p| {
+            let n = p.normal.into_inner();
+            if let Some(h) = Vector3::new(n.x, n.y, 0.0).try_normalize(1e-6) {
+                last_h = h;
+            }
+            nearest_reachable(&n, side.a_max_deg, &last_h)
+        })
+        .collect()
+}
+
+/// Orients every point of one path with the nozzle along the given part-frame directions
+/// `dirs` (one per point, unit, reachable): A and C from [`axes_for_direction`], C unwrapped
+/// along the path from the turn nearest `c_ref_deg` and interpolated across the C singularity,
+/// the tip raised along the normal by the flat's drop `flat_radius·sin(lean)`.
+pub fn orient_directions(
+    kin: &Kinematics,
+    points: &[PathPoint],
+    dirs: &[Vector3<f64>],
+    side: TiltSide,
+    flat_radius: f64,
+    c_ref_deg: f64,
+) -> Vec<Oriented> {
     let n_pts = points.len();
     let mut a = Vec::with_capacity(n_pts);
     let mut c: Vec<Option<f64>> = Vec::with_capacity(n_pts);
     let mut forced = Vec::with_capacity(n_pts);
     let mut from_axis = Vec::with_capacity(n_pts);
-    let mut last_h = Vector3::x();
-    for p in points {
+    for (p, d) in points.iter().zip(dirs) {
         let n = p.normal.into_inner();
         let theta = n.z.clamp(-1.0, 1.0).acos().to_degrees();
         from_axis.push(theta);
         forced.push((theta - side.a_max_deg).max(0.0));
-        if let Some(h) = Vector3::new(n.x, n.y, 0.0).try_normalize(1e-6) {
-            last_h = h;
-        }
-        let d = nearest_reachable(&n, side.a_max_deg, &last_h);
-        let (ai, ci) = axes_for_direction(kin, &d, side.sign);
+        let (ai, ci) = axes_for_direction(kin, d, side.sign);
         a.push(ai);
         c.push(ci);
     }

@@ -15,7 +15,12 @@
 //! Every extruding move feeds E = length × bead cross-section ÷ filament cross-section, with the
 //! bead a rectangle of width w and height h with semicircular sides: (w − h)·h + π h²/4.
 
-use super::orient::{orient_path, Oriented, TiltSide};
+use super::head::{
+    avoid_path, table_points, Blocked, HeadShape, ObstacleKind, Obstacles, PoseTest, AZIMUTHS,
+    TILTS,
+};
+pub(crate) use super::head::Clearance;
+use super::orient::{nearest_directions, orient_directions, orient_path, Oriented, TiltSide};
 use super::{nearest_turn, Axes, Item, Kinematics, MachineProgram, Move, MoveKind};
 use crate::mesh::Mesh;
 use crate::profile::Profile;
@@ -106,6 +111,41 @@ pub enum ProgramError {
         /// The A range that would print it, degrees.
         needed_deg: f64,
     },
+    /// Somewhere along the pipe every orientation of the nozzle within the head's lean budget
+    /// makes the head meet the table, the support or what is printed already.
+    #[error(
+        "part of the pipe cannot be printed clear of the head: from {s_from_mm:.1} to \
+         {s_to_mm:.1} mm along the skeleton, at section angles {t_from_deg:.0}°…{t_to_deg:.0}° of \
+         axial layer {k}, the {part} meets {what} ({above_mm:.1} mm above the tip, \
+         {off_axis_mm:.1} mm off the nozzle axis) in every orientation within the head's lean \
+         budget of {budget_deg:.1}° ({samples} sampled around the normal at each point); {fix}"
+    )]
+    Collides {
+        /// Start of the region along the skeleton, mm.
+        s_from_mm: f64,
+        /// End of the region, mm.
+        s_to_mm: f64,
+        /// Section angles of the region, degrees.
+        t_from_deg: f64,
+        /// See `t_from_deg`.
+        t_to_deg: f64,
+        /// The axial layer (0 = outermost).
+        k: usize,
+        /// The head part, in words.
+        part: &'static str,
+        /// What it meets, in words.
+        what: &'static str,
+        /// Height of the hit above the tip at the least-lean orientation, mm.
+        above_mm: f64,
+        /// Its distance from the nozzle axis, mm.
+        off_axis_mm: f64,
+        /// The lean the head allows, degrees.
+        budget_deg: f64,
+        /// Orientations sampled per point.
+        samples: usize,
+        /// What would make it printable.
+        fix: String,
+    },
 }
 
 /// Totals of a machine program.
@@ -139,6 +179,12 @@ pub struct ProgramStats {
     pub max_lean_deg: f64,
     /// Largest lean beyond the least the A range forces, degrees.
     pub max_excess_lean_deg: f64,
+    /// Axial paths re-oriented around a collision of the least-lean orientation.
+    pub avoided_paths: usize,
+    /// Path points oriented off the least lean to avoid a collision.
+    pub avoided_points: usize,
+    /// Largest lean chosen beyond the forced minimum to avoid a collision, degrees.
+    pub max_avoid_lean_deg: f64,
 }
 
 /// How far the C range `lo..hi` overshoots `lim` in the best whole turn, degrees (0 if it fits).
@@ -219,22 +265,7 @@ fn unreachable_region(
     let Some(w) = worst else {
         return Ok(());
     };
-    // the section angles as an arc of the circle: the complement of the widest gap
-    ts.sort_by(f64::total_cmp);
-    ts.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
-    let mut t_rng = (ts[0], ts[ts.len() - 1]);
-    let mut gap = 360.0 - (ts[ts.len() - 1] - ts[0]);
-    for w2 in ts.windows(2) {
-        if w2[1] - w2[0] > gap {
-            gap = w2[1] - w2[0];
-            t_rng = (w2[1], w2[0] + 360.0);
-        }
-    }
-    let t_rng = if t_rng.0 > 180.0 {
-        (t_rng.0 - 360.0, t_rng.1 - 360.0)
-    } else {
-        t_rng
-    };
+    let t_rng = section_arc(ts);
     Err(ProgramError::Unreachable {
         s_from_mm: s_rng.0,
         s_to_mm: s_rng.1,
@@ -496,199 +527,6 @@ impl Builder<'_> {
     }
 }
 
-/// Obstacles for clearance heights, in the *table frame* (the part frame shifted up by the
-/// standoff, so the table surface is z = 0): the part's surface, the support tube, and the table
-/// disc, decimated to one representative per voxel.
-///
-/// The head is modelled as in `[head]`: a nozzle cone from the tip flat to `nozzle_diameter` at
-/// `nozzle_length`, the heater block box above it and the carriage box above that, all centred on
-/// the nozzle axis. A point at horizontal offset (dx, dy) from the axis needs the tip at least
-/// `clearance` below its height minus the lowest head part above that offset.
-pub(crate) struct Clearance {
-    points: Vec<nalgebra::Point3<f64>>,
-    /// Added to the highest need: `process.clearance` plus the voxel's diagonal, mm.
-    pub(crate) margin: f64,
-    voxel: f64,
-    head: crate::profile::Head,
-    /// `head.reach()`, the cone's largest radius and the heights of the heater block and the
-    /// carriage above the tip, kept: `need` runs millions of times.
-    reach: f64,
-    cone_r: f64,
-    block_z: f64,
-    carriage_z: f64,
-}
-
-impl Clearance {
-    pub(crate) fn new(
-        table_points: impl Iterator<Item = nalgebra::Point3<f64>>,
-        profile: &Profile,
-    ) -> Clearance {
-        const VOXEL: f64 = 1.0;
-        let mut seen = std::collections::BTreeSet::new();
-        let mut points = Vec::new();
-        for v in table_points {
-            let key = (
-                (v.x / VOXEL).floor() as i64,
-                (v.y / VOXEL).floor() as i64,
-                (v.z / VOXEL).floor() as i64,
-            );
-            if seen.insert(key) {
-                points.push(v);
-            }
-        }
-        points.sort_by(|a, b| {
-            a.z.total_cmp(&b.z)
-                .then(a.x.total_cmp(&b.x))
-                .then(a.y.total_cmp(&b.y))
-        });
-        Clearance {
-            points,
-            margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
-            voxel: VOXEL,
-            head: profile.head.clone(),
-            reach: profile.head.reach(),
-            cone_r: 0.5
-                * profile
-                    .head
-                    .nozzle_diameter
-                    .max(profile.head.nozzle_tip_diameter),
-            block_z: profile.head.block_z().0,
-            carriage_z: profile.head.carriage_z().0,
-        }
-    }
-
-    /// Raises `top` to what point `m` needs when the nozzle axis passes over the segment
-    /// a–b (a point when both ends coincide): `m.z` minus the lowest head part that passes over
-    /// it — the cone by the point's distance from the segment, the heater block and carriage as
-    /// axis-aligned boxes swept along it — all grown by the voxel size.
-    pub(crate) fn need(
-        &self,
-        m: &nalgebra::Vector3<f64>,
-        a: (f64, f64),
-        b: (f64, f64),
-        top: &mut f64,
-    ) {
-        // no head part is below the tip: a point lower than the current need changes nothing
-        if m.z <= *top {
-            return;
-        }
-        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-        let v = self.voxel;
-        let hd = &self.head;
-        let reach = self.reach;
-        // quick reject: outside the swept bounding box of the widest head part
-        let (lo_x, hi_x) = (a.0.min(b.0) - reach - v, a.0.max(b.0) + reach + v);
-        let (lo_y, hi_y) = (a.1.min(b.1) - reach - v, a.1.max(b.1) + reach + v);
-        if m.x < lo_x || m.x > hi_x || m.y < lo_y || m.y > hi_y {
-            return;
-        }
-        // nozzle cone: radial, by the distance to the segment
-        let l2 = dx * dx + dy * dy;
-        let t = if l2 > 0.0 {
-            (((m.x - a.0) * dx + (m.y - a.1) * dy) / l2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        let (ex, ey) = (m.x - a.0 - t * dx, m.y - a.1 - t * dy);
-        let e2 = ex * ex + ey * ey;
-        let mut h = if e2 <= (self.cone_r + v).powi(2) {
-            let d = (e2.sqrt() - v).max(0.0);
-            hd.cone_height_at(d).unwrap_or(f64::INFINITY)
-        } else {
-            f64::INFINITY
-        };
-        let swept = |hx: f64, hy: f64| -> bool {
-            let mut lo = 0.0f64;
-            let mut hi = 1.0f64;
-            for (mk, ak, dk, hk) in [(m.x, a.0, dx, hx + v), (m.y, a.1, dy, hy + v)] {
-                if dk == 0.0 {
-                    if (mk - ak).abs() > hk {
-                        return false;
-                    }
-                } else {
-                    let t0 = (mk - ak - hk) / dk;
-                    let t1 = (mk - ak + hk) / dk;
-                    lo = lo.max(t0.min(t1));
-                    hi = hi.min(t0.max(t1));
-                }
-            }
-            lo <= hi
-        };
-        let block_z = self.block_z;
-        if h > block_z
-            && m.z - block_z > *top
-            && swept(0.5 * hd.heater_block[0], 0.5 * hd.heater_block[1])
-        {
-            h = block_z;
-        }
-        let carriage_z = self.carriage_z;
-        if h > carriage_z && swept(0.5 * hd.carriage[0], 0.5 * hd.carriage[1]) {
-            h = carriage_z;
-        }
-        if h.is_finite() && m.z - h > *top {
-            *top = m.z - h;
-        }
-    }
-
-    /// Lowest safe tip Z to turn A and C from `from`'s to `(a, c)` at `from`'s XY, travel to
-    /// `to`'s XY and descend there.
-    fn transition_z(
-        &self,
-        kin: &Kinematics,
-        from: Axes,
-        (a, c): (f64, f64),
-        to: &nalgebra::Point3<f64>,
-    ) -> f64 {
-        let turn = (c - from.c).abs().max((a - from.a).abs());
-        let steps = (turn.ceil() as usize).max(1);
-        let off_at = |a: f64| {
-            kin.pivot + kin.rotation_a(a) * nalgebra::Vector3::new(0.0, 0.0, kin.table_offset)
-        };
-        let here = (from.x, from.y);
-        let mut top = f64::NEG_INFINITY;
-        // Only points near the head matter. A point's machine coordinate along the table normal
-        // n = R_a·ez is off·n + p.z whatever C is; with n horizontal (A = ±90° throughout) a
-        // point farther than the head's reach from the travel along n cannot be under the head.
-        // The points are sorted by z, so that is a slice.
-        let n = kin.rotation_a(a) * nalgebra::Vector3::z();
-        let range = if n.z.abs() < 1e-9 && (a - from.a).abs() < 1e-9 {
-            let off = off_at(a);
-            let r = self.reach + self.voxel;
-            let a_n = here.0 * n.x + here.1 * n.y - off.dot(&n);
-            let b_n = to.x * n.x + to.y * n.y - off.dot(&n);
-            let lo = a_n.min(b_n) - r;
-            let hi = a_n.max(b_n) + r;
-            let i0 = self.points.partition_point(|p| p.z < lo);
-            let i1 = self.points.partition_point(|p| p.z <= hi);
-            i0..i1.max(i0)
-        } else {
-            0..self.points.len()
-        };
-        let pts = &self.points[range];
-        // the turn at the current XY, in steps of at most 1° (the last step is the new A, C)
-        for s in 0..steps {
-            let f = s as f64 / steps as f64;
-            let (as_, cs) = (from.a + (a - from.a) * f, from.c + (c - from.c) * f);
-            let r = kin.rotation(as_, cs);
-            let off = off_at(as_);
-            for p in pts {
-                self.need(&(r * p.coords + off), here, here, &mut top);
-            }
-        }
-        // at the new A, C: the end of the turn, the travel over the segment, and the descent
-        let r = kin.rotation(a, c);
-        let off = off_at(a);
-        for p in pts {
-            self.need(&(r * p.coords + off), here, (to.x, to.y), &mut top);
-        }
-        if top.is_finite() {
-            top + self.margin
-        } else {
-            f64::NEG_INFINITY
-        }
-    }
-}
-
 /// The order in which a layer's paths are printed.
 ///
 /// On a bent pipe the surface under the nozzle can tilt sideways even with the nozzle on the
@@ -791,6 +629,297 @@ fn path_order(
     order
 }
 
+/// One axial path in print order: (layer index, path index, whole turns added to its C,
+/// printed top to bottom).
+type PlanEntry = (usize, usize, f64, bool);
+
+/// What the collision-aware orientation changed.
+#[derive(Debug, Clone, Copy, Default)]
+struct AvoidStats {
+    paths: usize,
+    points: usize,
+    max_excess_deg: f64,
+}
+
+/// Each path's whole turn (nearest the C so far when C is unbounded; with `limits.c`, the turn
+/// that puts the path's whole C range inside them) and its start C with that turn.
+fn layer_turns(
+    layer: &[Vec<Oriented>],
+    c_lim: Option<[f64; 2]>,
+    c_prev: f64,
+    k: usize,
+) -> Result<(Vec<f64>, Vec<f64>), ProgramError> {
+    let mut shifts = Vec::with_capacity(layer.len());
+    for (j, path) in layer.iter().enumerate() {
+        let (lo, hi) = c_span(path);
+        let shift = match c_lim {
+            None => 0.0,
+            Some(lim) => fit_turn(lo, hi, lim, c_prev).ok_or(ProgramError::CRange {
+                k,
+                j,
+                lo_deg: lo,
+                hi_deg: hi,
+                min_deg: lim[0],
+                max_deg: lim[1],
+            })?,
+        };
+        shifts.push(shift);
+    }
+    let cs = layer
+        .iter()
+        .zip(&shifts)
+        .map(|(p, sh)| p.first().map_or(0.0, |o| o.c_deg) + sh)
+        .collect();
+    Ok((shifts, cs))
+}
+
+/// The section angles of a set of paths as an arc of the circle (the complement of the widest
+/// gap), degrees, the start in (−180, 180].
+fn section_arc(mut ts: Vec<f64>) -> (f64, f64) {
+    if ts.is_empty() {
+        return (0.0, 0.0);
+    }
+    ts.sort_by(f64::total_cmp);
+    ts.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    let mut t_rng = (ts[0], ts[ts.len() - 1]);
+    let mut gap = 360.0 - (ts[ts.len() - 1] - ts[0]);
+    for w2 in ts.windows(2) {
+        if w2[1] - w2[0] > gap {
+            gap = w2[1] - w2[0];
+            t_rng = (w2[1], w2[0] + 360.0);
+        }
+    }
+    if t_rng.0 > 180.0 {
+        (t_rng.0 - 360.0, t_rng.1 - 360.0)
+    } else {
+        t_rng
+    }
+}
+
+/// The refusal for points of a layer where no orientation within the lean budget is clear.
+fn collision_refusal(
+    toolpath: &Toolpath,
+    li: usize,
+    blocked: &[(usize, Blocked)],
+    profile: &Profile,
+    budget_deg: f64,
+    samples: usize,
+) -> ProgramError {
+    let layer = &toolpath.axial[li];
+    let mut s_rng = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut ts = Vec::new();
+    for (j, b) in blocked {
+        let s = toolpath.stations.get(b.index).map_or(0.0, |st| st.s);
+        s_rng = (s_rng.0.min(s), s_rng.1.max(s));
+        if let Some(p) = layer.paths.get(*j) {
+            ts.push(p.t_rad.to_degrees().rem_euclid(360.0));
+        }
+    }
+    let t_rng = section_arc(ts);
+    // the hit reported: the one needing the longest nozzle (none at all first)
+    let worst = blocked
+        .iter()
+        .map(|(_, b)| b)
+        .max_by(|x, y| {
+            let key = |b: &Blocked| b.nozzle_length_mm.unwrap_or(f64::INFINITY);
+            key(x).total_cmp(&key(y))
+        })
+        .cloned();
+    let Some(w) = worst else {
+        return ProgramError::Collides {
+            s_from_mm: s_rng.0,
+            s_to_mm: s_rng.1,
+            t_from_deg: t_rng.0,
+            t_to_deg: t_rng.1,
+            k: layer.k,
+            part: "head",
+            what: "an obstacle",
+            above_mm: 0.0,
+            off_axis_mm: 0.0,
+            budget_deg,
+            samples,
+            fix: String::new(),
+        };
+    };
+    let now = profile.head.nozzle_length;
+    let fix = match w.nozzle_length_mm {
+        Some(l) => format!(
+            "a nozzle at least {l:.1} mm long (head.nozzle_length, now {now:.1} mm: the heater \
+             block and carriage that far above the tip) would clear it; or a slimmer {} \
+             (it meets it {:.1} mm off the nozzle axis)",
+            w.part.name(),
+            w.q.x.hypot(w.q.y)
+        ),
+        None => format!(
+            "no nozzle length clears it (the {} is in the way right above the tip); a gentler \
+             bend or the pipe split there would",
+            w.part.name()
+        ),
+    };
+    ProgramError::Collides {
+        s_from_mm: s_rng.0,
+        s_to_mm: s_rng.1,
+        t_from_deg: t_rng.0,
+        t_to_deg: t_rng.1,
+        k: layer.k,
+        part: w.part.name(),
+        what: w.kind.name(),
+        above_mm: w.q.z,
+        off_axis_mm: w.q.x.hypot(w.q.y),
+        budget_deg,
+        samples,
+        fix,
+    }
+}
+
+/// The print order of every axial path, and orientations clear of collisions.
+///
+/// Per layer (inside-out): the paths' order ([`path_order`], serpentine in C), then along that
+/// order every path's least-lean orientation is tested against what is there when it is printed
+/// — the table, the support tube, the earlier layers, the paths of this layer printed before it
+/// and its own earlier stretch — and re-planned around collisions ([`avoid_path`]). The order is
+/// recomputed with the new orientations; when it changes, the layer is re-planned once in the
+/// new order (which is then kept). A point with no clear orientation within the lean budget
+/// refuses the pipe ([`ProgramError::Collides`]).
+fn plan_axial(
+    toolpath: &Toolpath,
+    oriented: &mut [Vec<Vec<Oriented>>],
+    kin: &Kinematics,
+    profile: &Profile,
+    lift: nalgebra::Vector3<f64>,
+    stats: &mut AvoidStats,
+    avoided: &mut Vec<Vec<Option<(usize, f64)>>>,
+) -> Result<Vec<PlanEntry>, ProgramError> {
+    avoided.clear();
+    avoided.extend(oriented.iter().map(|l| vec![None; l.len()]));
+    let rise_limit = 0.5 * profile.process.layer_height;
+    let c_lim = profile.limits.c;
+    let side = TiltSide::new(profile.process.tilt, profile.limits.a);
+    let flat_r = 0.5 * profile.head.nozzle_tip_diameter;
+    let budget = profile.head.lean_budget_deg(profile.process.layer_height);
+    let shape = HeadShape::new(profile);
+    let test = PoseTest {
+        kin,
+        shape: &shape,
+        lift,
+        side,
+        flat_r,
+        budget_deg: budget,
+        ignore_mm: 0.5 * profile.head.nozzle_diameter + profile.process.path_width,
+    };
+    // what is there before the first axial path: the table and the support tube
+    let mut base = Obstacles::new();
+    for p in table_points(profile, 1.0, true) {
+        base.insert(p.coords, ObstacleKind::Table);
+    }
+    for layer in &toolpath.support {
+        for lp in &layer.loops {
+            let mut pts: Vec<_> = lp.points.iter().map(|p| (p + lift).coords).collect();
+            if let Some(p0) = pts.first().copied() {
+                pts.push(p0);
+            }
+            base.insert_polyline(&pts, 0.5, ObstacleKind::Support);
+        }
+    }
+    let mut plan: Vec<PlanEntry> = Vec::new();
+    let mut c_prev = 0.0;
+    // Paths alternate in direction along the pipe (bottom → top, then top → bottom): along a
+    // bend or a helix each path turns C by as much as the normal turns, so the next path picks
+    // up where the last one ended instead of turning C all the way back (and the head does not
+    // travel back along the pipe).
+    let mut reverse = true;
+    for li in 0..oriented.len() {
+        let k = toolpath.axial[li].k;
+        // serpentine: C sweeps up on even layers and back down on odd ones, so it stays within
+        // about one turn
+        let dir = if li % 2 == 0 { 1.0 } else { -1.0 };
+        let order_of = |layer: &[Vec<Oriented>]| -> Result<Vec<usize>, ProgramError> {
+            let (_, cs) = layer_turns(layer, c_lim, c_prev, k)?;
+            Ok(path_order(
+                kin,
+                layer,
+                &cs,
+                lift,
+                rise_limit,
+                c_prev,
+                dir,
+                c_lim.is_none(),
+            ))
+        };
+        let nominal = oriented[li].clone();
+        let mut order = order_of(&nominal)?;
+        let mut layer_grid = Obstacles::new();
+        for attempt in 0..2 {
+            oriented[li].clone_from(&nominal);
+            layer_grid = Obstacles::new();
+            let mut layer_stats = AvoidStats::default();
+            avoided[li].iter_mut().for_each(|a| *a = None);
+            let mut blocked: Vec<(usize, Blocked)> = Vec::new();
+            let mut rev = reverse;
+            for &j in &order {
+                rev = !rev;
+                let points = &toolpath.axial[li].paths[j].points;
+                let dirs = nearest_directions(points, side);
+                match avoid_path(&test, &nominal[j], &dirs, rev, &[&base, &layer_grid]) {
+                    Ok(None) => {}
+                    Ok(Some(av)) => {
+                        oriented[li][j] = orient_directions(kin, points, &av.dirs, side, flat_r, 0.0);
+                        avoided[li][j] = Some((av.moved, av.max_excess_deg));
+                        layer_stats.paths += 1;
+                        layer_stats.points += av.moved;
+                        layer_stats.max_excess_deg = layer_stats.max_excess_deg.max(av.max_excess_deg);
+                    }
+                    Err(b) => blocked.extend(b.into_iter().map(|b| (j, b))),
+                }
+                let tips: Vec<_> = oriented[li][j].iter().map(|o| (o.tip + lift).coords).collect();
+                layer_grid.insert_polyline(&tips, 0.5, ObstacleKind::EarlierPath);
+            }
+            if !blocked.is_empty() {
+                let samples = 1 + AZIMUTHS * TILTS;
+                return Err(collision_refusal(toolpath, li, &blocked, profile, budget, samples));
+            }
+            let changed = layer_stats.paths > 0;
+            if attempt == 1 || !changed {
+                stats.paths += layer_stats.paths;
+                stats.points += layer_stats.points;
+                stats.max_excess_deg = stats.max_excess_deg.max(layer_stats.max_excess_deg);
+                break;
+            }
+            let again = order_of(&oriented[li])?;
+            if again == order {
+                stats.paths += layer_stats.paths;
+                stats.points += layer_stats.points;
+                stats.max_excess_deg = stats.max_excess_deg.max(layer_stats.max_excess_deg);
+                break;
+            }
+            order = again;
+        }
+        base.absorb(&layer_grid, ObstacleKind::EarlierLayer);
+        let layer = &oriented[li];
+        let (shifts, _) = layer_turns(layer, c_lim, c_prev, k)?;
+        for j in order {
+            reverse = !reverse;
+            let (Some(first), Some(last)) = (layer[j].first(), layer[j].last()) else {
+                continue;
+            };
+            let (entry, exit) = if reverse {
+                (last.c_deg, first.c_deg)
+            } else {
+                (first.c_deg, last.c_deg)
+            };
+            let shift = if c_lim.is_none() {
+                // consecutive paths are a few degrees apart: the turn nearest the last one
+                nearest_turn(entry, c_prev) - entry
+            } else {
+                shifts[j]
+            };
+            c_prev = exit + shift;
+            plan.push((li, j, shift, reverse));
+        }
+    }
+    Ok(plan)
+}
+
 /// Sequences a part-frame toolpath into machine moves through the profile's kinematics.
 ///
 /// `mesh` is the part (part frame); with the support and the table it bounds the clearance
@@ -816,19 +945,7 @@ pub fn build_program(
             obstacles.extend(lp.points.iter().map(|p| p + lift));
         }
     }
-    let table = &profile.table;
-    let rt = 0.5 * table.diameter;
-    let rings = (rt / 2.0).ceil() as usize;
-    for i in 0..=rings {
-        let r = rt * i as f64 / rings as f64;
-        let n = ((std::f64::consts::TAU * r / 2.0).ceil() as usize).max(1);
-        for k in 0..n {
-            let phi = std::f64::consts::TAU * k as f64 / n as f64;
-            for z in [0.0, -table.thickness] {
-                obstacles.push(nalgebra::Point3::new(r * phi.cos(), r * phi.sin(), z));
-            }
-        }
-    }
+    obstacles.extend(table_points(profile, 2.0, false));
     // Highest machine Z anything reaches: during the axial phase (A = tilt, any C) and while
     // tilting (any A between 0 and tilt, any C).
     let mut rho_max = 0.0f64;
@@ -844,7 +961,7 @@ pub fn build_program(
     let side = TiltSide::new(tilt, profile.limits.a);
     let flat_r = 0.5 * profile.head.nozzle_tip_diameter;
     let budget = profile.head.lean_budget_deg(profile.process.layer_height);
-    let oriented: Vec<Vec<Vec<Oriented>>> = toolpath
+    let mut oriented: Vec<Vec<Vec<Oriented>>> = toolpath
         .axial
         .iter()
         .map(|layer| {
@@ -856,6 +973,18 @@ pub fn build_program(
         })
         .collect();
     unreachable_region(toolpath, &oriented, side, budget)?;
+    // ---- the order of the paths, and orientations clear of what is already there
+    let mut avoid_stats = AvoidStats::default();
+    let mut avoided = Vec::new();
+    let plan = plan_axial(
+        toolpath,
+        &mut oriented,
+        &kin,
+        profile,
+        lift,
+        &mut avoid_stats,
+        &mut avoided,
+    )?;
     // |A| used by the axial phase
     let (mut a_lo, mut a_hi) = (tilt.abs(), tilt.abs());
     for o in oriented.iter().flatten().flatten() {
@@ -888,6 +1017,9 @@ pub fn build_program(
         stats: ProgramStats {
             axial_safe_z,
             tilt_safe_z,
+            avoided_paths: avoid_stats.paths,
+            avoided_points: avoid_stats.points,
+            max_avoid_lean_deg: avoid_stats.max_excess_deg,
             ..ProgramStats::default()
         },
     };
@@ -969,73 +1101,7 @@ pub fn build_program(
     // ---- axial phase: A and C follow the normal along every path; paths serpentine in C
     b.comment("PHASE:axial");
     let e_axial = bead_area(w, profile.process.layer_height) / fil;
-    let rise_limit = 0.5 * profile.process.layer_height;
     let c_lim = profile.limits.c;
-    // (layer, path, whole turns added to the path's C, printed top to bottom)
-    let mut plan: Vec<(usize, usize, f64, bool)> = Vec::new();
-    let mut c_prev = 0.0;
-    // Paths alternate in direction along the pipe (bottom → top, then top → bottom): along a
-    // bend or a helix each path turns C by as much as the normal turns, so the next path picks
-    // up where the last one ended instead of turning C all the way back (and the head does not
-    // travel back along the pipe).
-    let mut reverse = true;
-    for (li, layer) in oriented.iter().enumerate() {
-        // each path's turn: nearest the C so far when C is unbounded; with limits.c, the turn
-        // that puts the path's whole C range inside them
-        let mut shifts = Vec::with_capacity(layer.len());
-        for (j, path) in layer.iter().enumerate() {
-            let (lo, hi) = c_span(path);
-            let shift = match c_lim {
-                None => 0.0,
-                Some(lim) => fit_turn(lo, hi, lim, c_prev).ok_or_else(|| ProgramError::CRange {
-                    k: toolpath.axial[li].k,
-                    j,
-                    lo_deg: lo,
-                    hi_deg: hi,
-                    min_deg: lim[0],
-                    max_deg: lim[1],
-                })?,
-            };
-            shifts.push(shift);
-        }
-        let cs: Vec<f64> = layer
-            .iter()
-            .zip(&shifts)
-            .map(|(p, sh)| p.first().map_or(0.0, |o| o.c_deg) + sh)
-            .collect();
-        // serpentine: C sweeps up on even layers and back down on odd ones, so it stays within
-        // about one turn
-        let dir = if li % 2 == 0 { 1.0 } else { -1.0 };
-        let order = path_order(
-            &b.kin,
-            layer,
-            &cs,
-            lift,
-            rise_limit,
-            c_prev,
-            dir,
-            c_lim.is_none(),
-        );
-        for j in order {
-            reverse = !reverse;
-            let (Some(first), Some(last)) = (layer[j].first(), layer[j].last()) else {
-                continue;
-            };
-            let (entry, exit) = if reverse {
-                (last.c_deg, first.c_deg)
-            } else {
-                (first.c_deg, last.c_deg)
-            };
-            let shift = if c_lim.is_none() {
-                // consecutive paths are a few degrees apart: the turn nearest the last one
-                nearest_turn(entry, c_prev) - entry
-            } else {
-                shifts[j]
-            };
-            c_prev = exit + shift;
-            plan.push((li, j, shift, reverse));
-        }
-    }
     b.stats.axial_layers = toolpath.axial.len();
     let v_axial = profile.speed.axial;
     let mut current_layer = usize::MAX;
@@ -1077,6 +1143,12 @@ pub fn build_program(
             o0.a_deg,
             if reverse { "top" } else { "bottom" }
         ));
+        if let Some((n, x)) = avoided[li][j] {
+            b.comment(format!(
+                "AVOID: {n} points oriented off the least lean to keep the head clear, up to \
+                 {x:.3} deg beyond it"
+            ));
+        }
         let first = b.kin.forward(&(o0.tip + lift), o0.a_deg, o0.c_deg);
         b.retract()?;
         let safe = clear
