@@ -9,7 +9,7 @@ mod common;
 
 use common::*;
 use nalgebra::{Point3, Vector3};
-use pipeslice::fixtures::{bent_fixtures, PipeSpec};
+use pipeslice::fixtures::{bent_fixtures, Centreline, Piece, PipeSpec, Section};
 use pipeslice::kinematics::{program::bead_area, Kinematics};
 use pipeslice::profile::Profile;
 
@@ -17,7 +17,15 @@ use pipeslice::profile::Profile;
 struct Measured {
     moves: usize,
     tip_dev_max: f64,
+    /// lean beyond the least the A range forces, at every quarter of every move of the paths
+    /// oriented on the least lean
     excess_lean: Vec<f64>,
+    /// the same on the paths the planner re-oriented around a collision (`;AVOID`): deliberate
+    avoid_excess_lean: Vec<f64>,
+    /// on those, the largest lean inside a move beyond the larger of its two ends' (what the
+    /// firmware's interpolation adds to the chosen orientations), degrees
+    avoid_interp_max: f64,
+    avoided_paths: usize,
     speed_ok_mm: f64,
     speed_total_mm: f64,
     speed_err_max: f64,
@@ -84,6 +92,20 @@ fn measure(spec: &PipeSpec, profile: &Profile, text: &str) -> Measured {
         }
     }
     m.layers = depth_at.len();
+    // the paths the planner re-oriented around a collision: `;AVOID` after their `;PATH`
+    let mut avoided: std::collections::BTreeSet<(usize, usize)> = Default::default();
+    let mut last_path = None;
+    for l in text.lines() {
+        if let Some(p) = l.strip_prefix(";PATH:") {
+            let mut it = p.split_whitespace();
+            let k: usize = it.next().unwrap().parse().unwrap();
+            let j: usize = it.next().unwrap().parse().unwrap();
+            last_path = Some((k, j));
+        } else if l.starts_with(";AVOID:") {
+            avoided.insert(last_path.unwrap());
+        }
+    }
+    m.avoided_paths = avoided.len();
     let moves = replay(text);
     // the F in force at each line (modal)
     let mut feed_at = vec![0.0f64; text.lines().count() + 2];
@@ -154,16 +176,29 @@ fn measure(spec: &PipeSpec, profile: &Profile, text: &str) -> Measured {
         let (p0, _) = part(0.0);
         let (p1, _) = part(1.0);
         let part_len = (p1 - p0).norm();
+        let deliberate = mv.path.is_some_and(|kj| avoided.contains(&kj));
+        let mut leans = [0.0f64; 5];
         for k in 0..=4 {
             let (p, axis) = part(k as f64 / 4.0);
             let n = outward_normal(spec, &p);
             let lean = axis.dot(&n).clamp(-1.0, 1.0).acos();
+            leans[k] = lean.to_degrees();
             let forced = (n.z.clamp(-1.0, 1.0).acos().to_degrees() - side_max).max(0.0);
-            m.excess_lean.push(lean.to_degrees() - forced);
+            if deliberate {
+                m.avoid_excess_lean.push(lean.to_degrees() - forced);
+            } else {
+                m.excess_lean.push(lean.to_degrees() - forced);
+            }
             // on the layer surface, lifted along the normal by the tilted flat's drop
             let want = flat_r * lean.sin();
             let d = -(spec.signed_distance_outer(&p) + depth);
             m.tip_dev_max = m.tip_dev_max.max((d + want).abs());
+        }
+        if deliberate {
+            let ends = leans[0].max(leans[4]);
+            for l in &leans[1..4] {
+                m.avoid_interp_max = m.avoid_interp_max.max(l - ends);
+            }
         }
         // speed over the part as Marlin runs the move: F for X/Y/Z, each axis within its limit
         let d = [
@@ -216,6 +251,105 @@ fn p99(v: &mut [f64]) -> (f64, f64) {
     (v[(n * 99 / 100).min(n - 1)], v[n - 1])
 }
 
+/// Measures a printed program move by move (see the module doc), asserts it true, runs
+/// `check --model` on it (clean), and returns the figures as one line.
+fn measure_printed(
+    spec: &PipeSpec,
+    name: &str,
+    prof: &str,
+    profile: &Profile,
+    profile_path: &std::path::Path,
+    stl: &std::path::Path,
+    out: &std::path::Path,
+) -> String {
+        let text = read(&out);
+    let mut m = measure(spec, &profile, &text);
+    let (lean99, lean_max) = p99(&mut m.excess_lean);
+    let share = m.speed_ok_mm / m.speed_total_mm;
+    let mut line = format!(
+        "{name} / {prof}: printed, {} axial moves, tip dev max {:.4} mm, excess lean p99 {:.3}° max {:.3}°, \
+         speed ok {:.1}% of length (fast by ≤ {:.2}%), E err max {:.2}%, C {:.0}…{:.0}° travel {:.0}° ({:.1} turns/layer), final C {:.0}\n",
+        m.moves,
+        m.tip_dev_max,
+        lean99,
+        lean_max,
+        100.0 * share,
+        100.0 * m.speed_err_max,
+        100.0 * m.e_err_max,
+        m.c_range.0,
+        m.c_range.1,
+        m.c_travel_deg,
+        m.c_travel_deg / 360.0 / m.layers as f64,
+        m.final_c
+    );
+    if m.avoided_paths > 0 {
+        let (a99, a_max) = p99(&mut m.avoid_excess_lean);
+        line.push_str(&format!(
+            "    collision avoidance on {} paths: lean beyond the forced minimum p99 {a99:.2}° max \
+             {a_max:.2}° (deliberate), inside moves at most {:.3}° beyond the ends' lean\n",
+            m.avoided_paths, m.avoid_interp_max
+        ));
+        // the chosen orientations stay within the head's lean budget, and the firmware's
+        // interpolation between them adds no more than 1°
+        let budget = profile
+            .head
+            .lean_budget_deg(profile.process.layer_height);
+        assert!(a_max <= budget + 1.0, "{name}/{prof}: avoiding lean {a_max:.2}°");
+        assert!(
+            m.avoid_interp_max <= 1.0,
+            "{name}/{prof}: lean inside moves {:.3}° beyond the ends'",
+            m.avoid_interp_max
+        );
+    }
+    // the skeleton fit (≤ 0.007 mm on the paper fixtures) plus the 0.01 mm inside moves
+    assert!(
+        m.tip_dev_max < 0.02,
+        "{name}/{prof}: tip {:.4}",
+        m.tip_dev_max
+    );
+    assert!(lean_max <= 1.0, "{name}/{prof}: excess lean {lean_max:.3}°");
+    assert!(m.e_err_max <= 0.05, "{name}/{prof}: E {:.3}", m.e_err_max);
+    assert!(m.speed_err_max <= 0.05, "{name}/{prof}: speed");
+    // every move is at speed.axial ±5 % or planned slower where an axis' own limit binds
+    // (asserted move by move in `measure`); the share at speed is reported
+    // C never spins: between two paths it turns by no more than the last path turned along
+    // itself plus a few path spacings, and by about one turn per layer in all (the rest of
+    // the C travel is along the paths, following the normal); at the end C goes back to
+    // the nearest whole turn
+    assert!(
+        m.worst_return_excess_deg <= 15.0,
+        "{name}/{prof}: a C turn between paths exceeds the last path's own C change by {:.1}°",
+        m.worst_return_excess_deg
+    );
+    assert!(
+        m.worst_layer_sweep_deg <= 370.0,
+        "{name}/{prof}: C turns {:.1}° between the paths of a layer",
+        m.worst_layer_sweep_deg
+    );
+    assert!((m.final_c / 360.0 - (m.final_c / 360.0).round()).abs() < 1e-6);
+    assert!(
+        m.final_c.abs() <= 360.0 * 2.0,
+        "{name}/{prof}: ends at C {}",
+        m.final_c
+    );
+    // and the check, with the model, finds nothing
+    let (code, out_c, err_c) = run(&[
+        "check",
+        out.to_str().unwrap(),
+        "--profile",
+        profile_path.to_str().unwrap(),
+        "--model",
+        stl.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        code,
+        0,
+        "{name}/{prof}: {}{err_c}",
+        String::from_utf8_lossy(&out_c)
+    );
+    line
+}
+
 /// (fixture, profile, prints): which bent fixture prints on which profile. The default's A
 /// stops at 90°, so the inner side of a bend turns its normal past the A range by the bend
 /// angle; the head tolerates 22° of lean (its 0.8 mm flat's edge dropping 3/4 of a layer).
@@ -246,7 +380,9 @@ fn bent_fixtures_print_true_or_are_refused_with_the_region() {
         let stl = write_stl(&dir, name, &spec.triangles());
         let profile_path = root().join("profiles").join(format!("{prof}.toml"));
         let out = dir.join(format!("{name}-{prof}.gcode"));
+        let t0 = std::time::Instant::now();
         let (code, err) = slice_quietly(&stl, &profile_path, &out);
+        let secs = t0.elapsed().as_secs_f64();
         if !prints {
             assert_eq!(code, 1, "{name} on {prof} should be refused: {err}");
             let first = err.lines().next().unwrap();
@@ -262,76 +398,102 @@ fn bent_fixtures_print_true_or_are_refused_with_the_region() {
         }
         assert_eq!(code, 0, "{name} on {prof}: {err}");
         let profile = profile_of(prof);
-        let text = read(&out);
-        let mut m = measure(spec, &profile, &text);
-        let (lean99, lean_max) = p99(&mut m.excess_lean);
-        let share = m.speed_ok_mm / m.speed_total_mm;
-        report.push_str(&format!(
-            "{name} / {prof}: printed, {} axial moves, tip dev max {:.4} mm, excess lean p99 {:.3}° max {:.3}°, \
-             speed ok {:.1}% of length (fast by ≤ {:.2}%), E err max {:.2}%, C {:.0}…{:.0}° travel {:.0}° ({:.1} turns/layer), final C {:.0}\n",
-            m.moves,
-            m.tip_dev_max,
-            lean99,
-            lean_max,
-            100.0 * share,
-            100.0 * m.speed_err_max,
-            100.0 * m.e_err_max,
-            m.c_range.0,
-            m.c_range.1,
-            m.c_travel_deg,
-            m.c_travel_deg / 360.0 / m.layers as f64,
-            m.final_c
+        report.push_str(&format!("[slice {secs:.1} s] "));
+        report.push_str(&measure_printed(
+            spec,
+            name,
+            prof,
+            &profile,
+            &profile_path,
+            &stl,
+            &out,
         ));
-        // the skeleton fit (≤ 0.007 mm on the paper fixtures) plus the 0.01 mm inside moves
-        assert!(
-            m.tip_dev_max < 0.02,
-            "{name}/{prof}: tip {:.4}",
-            m.tip_dev_max
-        );
-        assert!(lean_max <= 1.0, "{name}/{prof}: excess lean {lean_max:.3}°");
-        assert!(m.e_err_max <= 0.05, "{name}/{prof}: E {:.3}", m.e_err_max);
-        assert!(m.speed_err_max <= 0.05, "{name}/{prof}: speed");
-        // every move is at speed.axial ±5 % or planned slower where an axis' own limit binds
-        // (asserted move by move in `measure`); the share at speed is reported
-        // C never spins: between two paths it turns by no more than the last path turned along
-        // itself plus a few path spacings, and by about one turn per layer in all (the rest of
-        // the C travel is along the paths, following the normal); at the end C goes back to
-        // the nearest whole turn
-        assert!(
-            m.worst_return_excess_deg <= 15.0,
-            "{name}/{prof}: a C turn between paths exceeds the last path's own C change by {:.1}°",
-            m.worst_return_excess_deg
-        );
-        assert!(
-            m.worst_layer_sweep_deg <= 370.0,
-            "{name}/{prof}: C turns {:.1}° between the paths of a layer",
-            m.worst_layer_sweep_deg
-        );
-        assert!((m.final_c / 360.0 - (m.final_c / 360.0).round()).abs() < 1e-6);
-        assert!(
-            m.final_c.abs() <= 360.0 * 2.0,
-            "{name}/{prof}: ends at C {}",
-            m.final_c
-        );
-        // and the check, with the model, finds nothing
-        let (code, out_c, err_c) = run(&[
-            "check",
-            out.to_str().unwrap(),
-            "--profile",
-            profile_path.to_str().unwrap(),
-            "--model",
-            stl.to_str().unwrap(),
-        ]);
-        assert_eq!(
-            code,
-            0,
-            "{name}/{prof}: {}{err_c}",
-            String::from_utf8_lossy(&out_c)
-        );
     }
     // the figures, for the record (cargo test -- --nocapture)
     use std::io::Write;
     let _ = std::io::stderr().write_all(report.as_bytes());
+}
+
+/// Collision-aware orientation (issue 9, item 2). A 60° bend on R = 3.75 r (the feasibility
+/// map's Ø16/Ø12 elbow with 10 mm legs) on the wide trunnion: at the least lean the carriage
+/// meets the layers already printed on the inner side, so the planner leans the nozzle around
+/// them (`;AVOID` paths); the program is measured like the fixtures and `check --model` finds it
+/// clean. With the heater block 2 mm above the tip (`head.nozzle_length = 2`) no orientation
+/// within the lean budget is clear: refused with the region, the head part, what it meets and
+/// the nozzle length that would clear it, and with that length it prints.
+#[test]
+fn a_tight_bend_prints_by_leaning_around_the_head() {
+    let dir = tmpdir("bent-avoid");
+    let spec = PipeSpec {
+        name: "tight60".into(),
+        centreline: Centreline {
+            pieces: vec![
+                Piece::Line { length: 10.0 },
+                Piece::Arc {
+                    radius: 30.0,
+                    angle_rad: 60f64.to_radians(),
+                    toward_rad: 0.0,
+                },
+                Piece::Line { length: 10.0 },
+            ],
+        },
+        outer: Section::Circle { radius: 8.0 },
+        bore: Some(Section::Circle { radius: 6.0 }),
+        n_around: 96,
+        ring_spacing: 1.0,
+    };
+    let stl = write_stl(&dir, "tight60", &spec.triangles());
+    let prof = "wide-trunnion";
+    let profile_path = root().join("profiles").join(format!("{prof}.toml"));
+    let out = dir.join("tight60.gcode");
+    let (code, err) = slice_quietly(&stl, &profile_path, &out);
+    assert_eq!(code, 0, "{err}");
+    let text = read(&out);
+    assert!(text.contains(";AVOID: "), "no path needed avoiding");
+    assert!(text.contains("; collision avoidance: "));
+    let line = measure_printed(
+        &spec,
+        "tight60",
+        prof,
+        &profile_of(prof),
+        &profile_path,
+        &stl,
+        &out,
+    );
+    assert!(line.contains("collision avoidance on "), "{line}");
+    // the heater block 2 mm above the tip: refused, saying which nozzle length would do
+    let base = read(&profile_path);
+    let with_length = |l: &str| {
+        let t = base.replacen("nozzle_length = 6.0", &format!("nozzle_length = {l}"), 1);
+        assert!(t.contains(&format!("nozzle_length = {l}")));
+        t
+    };
+    let short = dir.join("short.toml");
+    std::fs::write(&short, with_length("2.0")).unwrap();
+    let (code, err) = slice_quietly(&stl, &short, &out);
+    assert_eq!(code, 1, "{err}");
+    let first = err.lines().next().unwrap();
+    assert!(
+        first.starts_with("error: part of the pipe cannot be printed clear of the head: from ")
+            && first.contains("mm along the skeleton, at section angles")
+            && first.contains("in every orientation within the head's lean budget"),
+        "{first}"
+    );
+    let needed: f64 = first
+        .split("a nozzle at least ")
+        .nth(1)
+        .and_then(|r| r.split(" mm long").next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no nozzle length in: {first}"));
+    // the length that clears the least-lean orientation: more than the 6 mm with which the
+    // planner finds a way by leaning
+    assert!(needed > 2.0 && needed < 30.0, "{first}");
+    let fixed = dir.join("fixed.toml");
+    std::fs::write(&fixed, with_length(&format!("{needed:.1}"))).unwrap();
+    let (code, err) = slice_quietly(&stl, &fixed, &out);
+    assert_eq!(code, 0, "with the nozzle length it asked for ({needed} mm): {err}");
+    use std::io::Write;
+    let _ = std::io::stderr().write_all(format!("{line}short nozzle: {first}\n").as_bytes());
 }
 
 /// `limits.c` (issue 11, item 3): with c = [-180, 180] every path is put in the whole turn that
