@@ -96,6 +96,14 @@ enum PhaseArg {
     All,
 }
 
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+enum ColorArg {
+    /// Axial layers shaded by layer.
+    Layer,
+    /// Axial moves by the nozzle's lean off the model's surface normal (needs --model).
+    Lean,
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Replay any G-code through the kinematics and Marlin's feed rule: limits, parse errors,
@@ -139,6 +147,18 @@ enum Command {
         /// Which phases to draw.
         #[arg(long, value_enum, default_value_t = PhaseArg::All)]
         phase: PhaseArg,
+        /// What the colours of the axial moves say.
+        #[arg(long, value_enum, default_value_t = ColorArg::Layer)]
+        color: ColorArg,
+        /// The model, for `--color lean` (placed as for `check --model`).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Which end face of the model was the base; default: as the G-code's header says.
+        #[arg(long, value_enum)]
+        base: Option<Base>,
+        /// Scale of the model; default: as the G-code's header says.
+        #[arg(long)]
+        scale: Option<f64>,
     },
     /// Print the embedded default profile as commented TOML, to start one's own.
     Profile,
@@ -271,11 +291,30 @@ fn run(cli: Cli, warnings: &mut Vec<String>) -> Result<()> {
             profile,
             view,
             phase,
+            color,
+            model,
+            base,
+            scale,
         }) => {
             let format = picture_format(&output)?;
+            if color == ColorArg::Lean && model.is_none() {
+                return Err(Usage(
+                    "--color lean needs the model (--model M.stl): the lean is measured off its \
+                     surface normal"
+                        .to_string(),
+                )
+                .into());
+            }
             let profile = load_profile(profile.as_deref())?;
             let text = std::fs::read_to_string(&gcode)
                 .map_err(|e| anyhow!("cannot read the G-code {}: {e}", gcode.display()))?;
+            let lean = match (color, model) {
+                (ColorArg::Lean, Some(m)) => {
+                    let mesh = placed_model(&text, &gcode, &m, base, scale, &profile)?;
+                    Some(pipeslice::preview::lean_per_move(&text, &profile, &mesh))
+                }
+                _ => None,
+            };
             // mark what `check` finds, unless the G-code was sliced for another printer
             let marks = match pipeslice::pipeline::profile_mismatch(&text, &profile) {
                 Some(m) => {
@@ -289,7 +328,7 @@ fn run(cli: Cli, warnings: &mut Vec<String>) -> Result<()> {
                     &marking_check(),
                 )),
             };
-            write_preview(&text, &profile, &output, format, view, phase, marks)?;
+            write_preview(&text, &profile, &output, format, view, phase, marks, lean)?;
             for w in warnings.drain(..) {
                 eprintln!("warning: {w}");
             }
@@ -458,6 +497,7 @@ fn run_slice(
             ViewArg::Iso,
             PhaseArg::All,
             violation_lines(&report),
+            None,
         )?;
     }
     if !common.quiet {
@@ -542,6 +582,53 @@ fn table_frame_mesh(mesh: &pipeslice::mesh::Mesh, standoff: f64) -> pipeslice::m
     }
 }
 
+/// The model placed in the table frame as the G-code's header says it was placed for slicing
+/// (`--base`/`--scale` unless given), refused when its base centre is not where the header says.
+fn placed_model(
+    text: &str,
+    gcode: &Path,
+    m: &Path,
+    base: Option<Base>,
+    scale: Option<f64>,
+    profile: &Profile,
+) -> Result<pipeslice::mesh::Mesh> {
+    // place the model as it was placed for slicing: the header says how, and where
+    // its base centre was, which tells a wrong model or a wrong --base / --scale
+    let placed = pipeslice::pipeline::header_placement(text);
+    let common = ModelArgs {
+        profile: None,
+        base: base.unwrap_or(match placed.as_ref().map(|p| p.base) {
+            Some(BaseEnd::Other) => Base::Other,
+            _ => Base::Lowest,
+        }),
+        scale: scale.or(placed.as_ref().and_then(|p| p.scale)),
+        quiet: true,
+    };
+    let opts = options(m, &common)?;
+    let (_, part) = pipeslice::pipeline::read_part(open_model(m)?, &opts, profile)
+        .with_context(|| format!("cannot use the model {}", m.display()))?;
+    if let Some(p) = &placed {
+        let here = part.to_part.inverse() * nalgebra::Point3::origin();
+        // the header prints 3 decimals
+        if (here - p.base_centre).norm() > 2e-3 + 1e-6 * here.coords.norm() {
+            let f = |q: &nalgebra::Point3<f64>| {
+                let c = |v: f64| pipeslice::gcode::fmt_num(v, 3).unwrap_or_default();
+                format!("({}, {}, {})", c(q.x), c(q.y), c(q.z))
+            };
+            return Err(anyhow!(
+                "the model {} does not match {}: the G-code was sliced with the base end \
+                 face centred at {} in the model's file, this model's base is centred at \
+                 {}; give the model that was sliced, with the same --base and --scale",
+                m.display(),
+                gcode.display(),
+                f(&p.base_centre),
+                f(&here)
+            ));
+        }
+    }
+    Ok(table_frame_mesh(&part.mesh, profile.process.standoff))
+}
+
 fn run_check(
     gcode: &Path,
     profile: Option<&Path>,
@@ -565,43 +652,7 @@ fn run_check(
     }
     let mesh = match model {
         None => None,
-        Some(m) => {
-            // place the model as it was placed for slicing: the header says how, and where
-            // its base centre was, which tells a wrong model or a wrong --base / --scale
-            let placed = pipeslice::pipeline::header_placement(&text);
-            let common = ModelArgs {
-                profile: None,
-                base: base.unwrap_or(match placed.as_ref().map(|p| p.base) {
-                    Some(BaseEnd::Other) => Base::Other,
-                    _ => Base::Lowest,
-                }),
-                scale: scale.or(placed.as_ref().and_then(|p| p.scale)),
-                quiet: true,
-            };
-            let opts = options(m, &common)?;
-            let (_, part) = pipeslice::pipeline::read_part(open_model(m)?, &opts, &profile)
-                .with_context(|| format!("cannot use the model {}", m.display()))?;
-            if let Some(p) = &placed {
-                let here = part.to_part.inverse() * nalgebra::Point3::origin();
-                // the header prints 3 decimals
-                if (here - p.base_centre).norm() > 2e-3 + 1e-6 * here.coords.norm() {
-                    let f = |q: &nalgebra::Point3<f64>| {
-                        let c = |v: f64| pipeslice::gcode::fmt_num(v, 3).unwrap_or_default();
-                        format!("({}, {}, {})", c(q.x), c(q.y), c(q.z))
-                    };
-                    return Err(anyhow!(
-                        "the model {} does not match {}: the G-code was sliced with the base end \
-                         face centred at {} in the model's file, this model's base is centred at \
-                         {}; give the model that was sliced, with the same --base and --scale",
-                        m.display(),
-                        gcode.display(),
-                        f(&p.base_centre),
-                        f(&here)
-                    ));
-                }
-            }
-            Some(table_frame_mesh(&part.mesh, profile.process.standoff))
-        }
+        Some(m) => Some(placed_model(&text, gcode, m, base, scale, &profile)?),
     };
     let report = pipeslice::check::check(&text, &profile, mesh.as_ref());
     let mut out = std::io::stdout().lock();
@@ -651,6 +702,7 @@ fn picture_format(path: &Path) -> Result<PictureFormat> {
     }
 }
 
+#[allow(clippy::too_many_arguments)] // the preview command's options, passed through
 fn write_preview(
     text: &str,
     profile: &Profile,
@@ -659,6 +711,7 @@ fn write_preview(
     view: ViewArg,
     phase: PhaseArg,
     marks: Vec<usize>,
+    lean_deg: Option<Vec<(usize, f64)>>,
 ) -> Result<()> {
     use pipeslice::preview::{render, PhaseFilter, PreviewOptions, View};
     let opts = PreviewOptions {
@@ -674,6 +727,7 @@ fn write_preview(
             PhaseArg::All => PhaseFilter::All,
         },
         marks,
+        lean_deg,
         ..PreviewOptions::default()
     };
     let pic = render(text, profile, &opts)?;

@@ -62,6 +62,34 @@ pub struct PreviewOptions {
     /// (extruding ones) or the machine panel, other moves (rotations, retractions) as a red
     /// cross at the nozzle tip.
     pub marks: Vec<usize>,
+    /// Colour the axial moves by the nozzle's lean off the model's surface normal instead of by
+    /// layer: (G-code line, lean in degrees) of the extruding axial moves, sorted by line
+    /// ([`lean_per_move`]); the ramp runs from 0° to the head's lean budget (a larger lean is
+    /// drawn in its last colour).
+    pub lean_deg: Option<Vec<(usize, f64)>>,
+}
+
+/// The lean of the nozzle off the model's surface normal at the end of every extruding move of
+/// the axial phase, (G-code line, degrees), sorted by line: the figure `pipeslice check
+/// --model` makes its lean histogram of. `mesh` is the model in the table frame (as `check`
+/// takes it).
+pub fn lean_per_move(text: &str, profile: &Profile, mesh: &crate::mesh::Mesh) -> Vec<(usize, f64)> {
+    let replay = parse::parse(text);
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let md = crate::check::MeshDistance::new(mesh);
+    let mut out: Vec<(usize, f64)> = replay
+        .moves
+        .iter()
+        .filter(|m| m.kind == ReplayKind::Extrude && m.phase == Phase::Axial)
+        .filter_map(|m| {
+            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+            let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
+            let n = md.closest_normal(&p)?;
+            Some((m.line, axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees()))
+        })
+        .collect();
+    out.sort_by_key(|x| x.0);
+    out
 }
 
 impl Default for PreviewOptions {
@@ -73,6 +101,7 @@ impl Default for PreviewOptions {
             phase: PhaseFilter::All,
             travels: true,
             marks: Vec::new(),
+            lean_deg: None,
         }
     }
 }
@@ -338,7 +367,7 @@ impl Picture {
         segs: &[Seg],
         view: View,
         legend: &[(Rgb, String)],
-        ramp_layers: Option<(u32, u32)>,
+        ramp_legend: Option<&(&str, String, String)>,
     ) {
         let (right, up) = view_axes(view);
         let proj = |p: &Point3<f64>| (p.coords.dot(&right), p.coords.dot(&up));
@@ -392,22 +421,20 @@ impl Picture {
             self.text(lx + 34.0, ly, 2.0, label, INK);
             lx += 34.0 + text_width(label, 2.0) + 28.0;
         }
-        if let Some((first, last)) = ramp_layers {
-            // layer ramp, labelled with the layer numbers of the `;LAYER:axial k` comments
+        if let Some((what, first, last)) = ramp_legend {
+            // the colour ramp: the layer numbers of the `;LAYER:axial k` comments, or the lean
             ly += 24.0;
             lx = x0 + 24.0;
-            self.text(lx, ly, 2.0, "AXIAL LAYER", INK);
-            let rx = lx + text_width("AXIAL LAYER", 2.0) + 14.0;
-            let first = first.to_string();
-            self.text(rx, ly, 2.0, &first, INK);
-            let bx = rx + text_width(&first, 2.0) + 8.0;
-            let n = last;
+            self.text(lx, ly, 2.0, what, INK);
+            let rx = lx + text_width(what, 2.0) + 14.0;
+            self.text(rx, ly, 2.0, first, INK);
+            let bx = rx + text_width(first, 2.0) + 8.0;
             let steps = 40;
             for i in 0..steps {
                 let t = i as f64 / (steps - 1) as f64;
                 self.rect(bx + i as f32 * 4.0, ly, 4.0, 14.0, ramp(t));
             }
-            self.text(bx + steps as f32 * 4.0 + 8.0, ly, 2.0, &n.to_string(), INK);
+            self.text(bx + steps as f32 * 4.0 + 8.0, ly, 2.0, last, INK);
         }
         // content: merge connected runs of one colour into polylines, then paint them far to
         // near (by mean depth), beads lightened with distance so the form reads
@@ -739,6 +766,12 @@ pub fn render(
         .filter(|m| phase_of(m) == Phase::Axial)
         .count()
         .max(1);
+    // the lean ramp: 0° to the head's lean budget (more is drawn in the ramp's last colour: at
+    // the end faces the nearest surface normal is the face's own, along the pipe)
+    let lean_scale = profile
+        .head
+        .lean_budget_deg(profile.process.layer_height)
+        .max(1.0);
     let mut part = Vec::new();
     let mut machine = Vec::new();
     let mut k_axial = 0usize;
@@ -773,7 +806,12 @@ pub fn render(
             if head_at.is_none_or(|h| !marked(h.line)) {
                 head_at = Some(m);
             }
-            let color = if ph == Phase::Axial {
+            let color = if let (Phase::Axial, Some(leans)) = (ph, &opts.lean_deg) {
+                match leans.binary_search_by_key(&m.line, |x| x.0) {
+                    Ok(i) => ramp(leans[i].1 / lean_scale),
+                    Err(_) => GREY,
+                }
+            } else if ph == Phase::Axial {
                 let t = match (m.layer, min_layer, max_layer) {
                     (Some(l), Some(lo), Some(hi)) if hi > lo => {
                         (l.saturating_sub(lo)) as f64 / (hi - lo) as f64
@@ -830,10 +868,14 @@ pub fn render(
     if has_support {
         legend.push((SUPPORT, "SUPPORT".into()));
     }
-    let ramp_n = if has_axial {
-        Some((min_layer.unwrap_or(0), max_layer.unwrap_or(0)))
-    } else {
-        None
+    let ramp_n = match (has_axial, &opts.lean_deg) {
+        (false, _) => None,
+        (true, None) => Some((
+            "AXIAL LAYER",
+            min_layer.unwrap_or(0).to_string(),
+            max_layer.unwrap_or(0).to_string(),
+        )),
+        (true, Some(_)) => Some(("LEAN OFF NORMAL", "0°".to_string(), format!("{lean_scale:.0}°+"))),
     };
     if n_marked > 0 {
         legend.push((MARK, format!("VIOLATIONS {n_marked}")));
@@ -853,7 +895,7 @@ pub fn render(
         &part,
         opts.view,
         &legend,
-        ramp_n,
+        ramp_n.as_ref(),
     );
     let mut legend_m = legend.clone();
     if opts.travels {
@@ -879,7 +921,7 @@ pub fn render(
         &machine,
         opts.view,
         &legend_m,
-        ramp_n,
+        ramp_n.as_ref(),
     );
     Ok(pic)
 }
