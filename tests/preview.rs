@@ -95,6 +95,7 @@ fn views_and_phases() {
                 phase,
                 travels: false,
                 marks: Vec::new(),
+                lean_deg: None,
             };
             let png = render(&g, &p, &o).unwrap().png_bytes().unwrap();
             let (l, _, _) = ink(&png, 0, 400);
@@ -217,4 +218,73 @@ fn layer_legend_shows_the_layer_numbers() {
         .collect();
     assert_ne!(zero_based, g);
     assert_eq!(labels(&svg(&zero_based)), ["0", "2"]);
+}
+
+/// `lean_deg` colours the axial moves by their lean: 0° at the ramp's first colour, the head's
+/// lean budget (and beyond) at its last; support moves keep theirs; the legend's ramp is there.
+#[test]
+fn lean_colours_follow_the_lean() {
+    let (g, p) = program();
+    let replay = pipeslice::gcode::parse::parse(&g);
+    let axial: Vec<usize> = replay
+        .moves
+        .iter()
+        .filter(|m| {
+            m.kind == pipeslice::gcode::parse::ReplayKind::Extrude
+                && m.phase == pipeslice::gcode::parse::Phase::Axial
+        })
+        .map(|m| m.line)
+        .collect();
+    assert!(!axial.is_empty());
+    let svg = |lean: f64| {
+        let opts = PreviewOptions {
+            lean_deg: Some(axial.iter().map(|&l| (l, lean)).collect()),
+            ..PreviewOptions::default()
+        };
+        render(&g, &p, &opts).unwrap().svg_string()
+    };
+    // the beads' stroke colours, lightened with depth toward white: the ramp's first colour
+    // (violet, 110 30 110) keeps blue above green, its last (yellow, 245 190 30) green above blue
+    let families = |s: &str| {
+        let (mut violet, mut yellow) = (0usize, 0usize);
+        for part in s.split("<polyline stroke=\"#").skip(1) {
+            let hex = |i: usize| u8::from_str_radix(&part[i..i + 2], 16).unwrap();
+            let (r, g, b) = (hex(0), hex(2), hex(4));
+            if b > g && r > g {
+                violet += 1;
+            } else if g > b && r > g {
+                yellow += 1;
+            }
+        }
+        (violet, yellow)
+    };
+    let upright = svg(0.0);
+    let leaning = svg(40.0);
+    let (uv, uy) = families(&upright);
+    let (lv, ly) = families(&leaning);
+    assert!(uv > lv + 10 && ly > uy + 10, "upright {uv}/{uy}, leaning {lv}/{ly}");
+    // without lean figures the axial layers are shaded by layer as before
+    let by_layer = render(&g, &p, &PreviewOptions::default())
+        .unwrap()
+        .svg_string();
+    assert_ne!(by_layer, upright);
+}
+
+#[test]
+fn color_lean_needs_the_model() {
+    let dir = std::env::temp_dir().join(format!("pipeslice-preview-lean-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (g, _) = program();
+    let gcode = dir.join("p.gcode");
+    std::fs::write(&gcode, g).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pipeslice"))
+        .args(["preview", gcode.to_str().unwrap(), "-o"])
+        .arg(dir.join("p.svg"))
+        .args(["--color", "lean"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--color lean needs the model (--model"), "{err}");
+    assert!(!dir.join("p.svg").exists());
 }
