@@ -2210,6 +2210,25 @@ mod tests {
             }
         }
     }
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4000))]
+        /// The planner's head (kinematics/head.rs) holds this check's: any tip-frame point of
+        /// material inside a solid of the check's head is inside the planner's too, so a pose
+        /// the planner finds clear is clear here.
+        #[test]
+        fn planner_head_holds_the_checks(
+            qx in -45.0..45.0f64, qy in -45.0..45.0f64, qz in -1.0..70.0f64,
+        ) {
+            let profile = Profile::embedded_default();
+            let planner = crate::kinematics::head::HeadShape::new(&profile);
+            let head = HeadGeom::from_profile(&profile);
+            let q = Vector3::new(qx, qy, qz);
+            let check_hits = [Solid::Cone, Solid::Block, Solid::Carriage]
+                .iter()
+                .any(|s| head.contains(*s, &q));
+            proptest::prop_assert!(!check_hits || planner.hit(&q).is_some(), "{:?}", q);
+        }
+    }
     use approx::assert_relative_eq;
 
     #[test]
