@@ -875,7 +875,11 @@ pub fn render(
             min_layer.unwrap_or(0).to_string(),
             max_layer.unwrap_or(0).to_string(),
         )),
-        (true, Some(_)) => Some(("LEAN OFF NORMAL", "0°".to_string(), format!("{lean_scale:.0}°+"))),
+        (true, Some(_)) => Some((
+            "LEAN OFF NORMAL",
+            "0°".to_string(),
+            format!("{lean_scale:.0}°+"),
+        )),
     };
     if n_marked > 0 {
         legend.push((MARK, format!("VIOLATIONS {n_marked}")));

@@ -178,11 +178,11 @@ fn measure(spec: &PipeSpec, profile: &Profile, text: &str) -> Measured {
         let part_len = (p1 - p0).norm();
         let deliberate = mv.path.is_some_and(|kj| avoided.contains(&kj));
         let mut leans = [0.0f64; 5];
-        for k in 0..=4 {
+        for (k, lean_k) in leans.iter_mut().enumerate() {
             let (p, axis) = part(k as f64 / 4.0);
             let n = outward_normal(spec, &p);
             let lean = axis.dot(&n).clamp(-1.0, 1.0).acos();
-            leans[k] = lean.to_degrees();
+            *lean_k = lean.to_degrees();
             let forced = (n.z.clamp(-1.0, 1.0).acos().to_degrees() - side_max).max(0.0);
             if deliberate {
                 m.avoid_excess_lean.push(lean.to_degrees() - forced);
@@ -262,8 +262,8 @@ fn measure_printed(
     stl: &std::path::Path,
     out: &std::path::Path,
 ) -> String {
-        let text = read(&out);
-    let mut m = measure(spec, &profile, &text);
+    let text = read(out);
+    let mut m = measure(spec, profile, &text);
     let (lean99, lean_max) = p99(&mut m.excess_lean);
     let share = m.speed_ok_mm / m.speed_total_mm;
     let mut line = format!(
@@ -291,10 +291,11 @@ fn measure_printed(
         ));
         // the chosen orientations stay within the head's lean budget, and the firmware's
         // interpolation between them adds no more than 1°
-        let budget = profile
-            .head
-            .lean_budget_deg(profile.process.layer_height);
-        assert!(a_max <= budget + 1.0, "{name}/{prof}: avoiding lean {a_max:.2}°");
+        let budget = profile.head.lean_budget_deg(profile.process.layer_height);
+        assert!(
+            a_max <= budget + 1.0,
+            "{name}/{prof}: avoiding lean {a_max:.2}°"
+        );
         assert!(
             m.avoid_interp_max <= 1.0,
             "{name}/{prof}: lean inside moves {:.3}° beyond the ends'",
@@ -491,7 +492,10 @@ fn a_tight_bend_prints_by_leaning_around_the_head() {
     let fixed = dir.join("fixed.toml");
     std::fs::write(&fixed, with_length(&format!("{needed:.1}"))).unwrap();
     let (code, err) = slice_quietly(&stl, &fixed, &out);
-    assert_eq!(code, 0, "with the nozzle length it asked for ({needed} mm): {err}");
+    assert_eq!(
+        code, 0,
+        "with the nozzle length it asked for ({needed} mm): {err}"
+    );
     use std::io::Write;
     let _ = std::io::stderr().write_all(format!("{line}short nozzle: {first}\n").as_bytes());
 }

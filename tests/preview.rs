@@ -262,7 +262,10 @@ fn lean_colours_follow_the_lean() {
     let leaning = svg(40.0);
     let (uv, uy) = families(&upright);
     let (lv, ly) = families(&leaning);
-    assert!(uv > lv + 10 && ly > uy + 10, "upright {uv}/{uy}, leaning {lv}/{ly}");
+    assert!(
+        uv > lv + 10 && ly > uy + 10,
+        "upright {uv}/{uy}, leaning {lv}/{ly}"
+    );
     // without lean figures the axial layers are shaded by layer as before
     let by_layer = render(&g, &p, &PreviewOptions::default())
         .unwrap()
@@ -285,6 +288,9 @@ fn color_lean_needs_the_model() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("--color lean needs the model (--model"), "{err}");
+    assert!(
+        err.contains("--color lean needs the model (--model"),
+        "{err}"
+    );
     assert!(!dir.join("p.svg").exists());
 }

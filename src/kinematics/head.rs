@@ -87,13 +87,7 @@ impl Clearance {
     /// a–b (a point when both ends coincide): `m.z` minus the lowest head part that passes over
     /// it — the cone by the point's distance from the segment, the heater block and carriage as
     /// axis-aligned boxes swept along it — all grown by the voxel size.
-    pub(crate) fn need(
-        &self,
-        m: &Vector3<f64>,
-        a: (f64, f64),
-        b: (f64, f64),
-        top: &mut f64,
-    ) {
+    pub(crate) fn need(&self, m: &Vector3<f64>, a: (f64, f64), b: (f64, f64), top: &mut f64) {
         // no head part is below the tip: a point lower than the current need changes nothing
         if m.z <= *top {
             return;
@@ -167,9 +161,8 @@ impl Clearance {
     ) -> f64 {
         let turn = (c - from.c).abs().max((a - from.a).abs());
         let steps = (turn.ceil() as usize).max(1);
-        let off_at = |a: f64| {
-            kin.pivot + kin.rotation_a(a) * Vector3::new(0.0, 0.0, kin.table_offset)
-        };
+        let off_at =
+            |a: f64| kin.pivot + kin.rotation_a(a) * Vector3::new(0.0, 0.0, kin.table_offset);
         let here = (from.x, from.y);
         let mut top = f64::NEG_INFINITY;
         // Only points near the head matter. A point's machine coordinate along the table normal
@@ -330,9 +323,8 @@ impl HeadShape {
     pub fn new(profile: &Profile) -> HeadShape {
         let p = &profile.process;
         let grow = 0.5 * p.path_width + BOX_MARGIN_MM;
-        let grow_cone =
-            0.5 * (p.path_width - p.layer_height.min(p.support_layer_height)).max(0.0)
-                + CONE_MARGIN_MM;
+        let grow_cone = 0.5 * (p.path_width - p.layer_height.min(p.support_layer_height)).max(0.0)
+            + CONE_MARGIN_MM;
         let above = p.layer_height.max(p.support_layer_height);
         HeadShape::with_head(profile.head.clone(), grow, grow_cone, above)
     }
@@ -347,7 +339,9 @@ impl HeadShape {
             (
                 above,
                 head.nozzle_length,
-                head.cone_radius_at(f64::INFINITY).max(head.cone_radius_at(0.0)) + grow_cone,
+                head.cone_radius_at(f64::INFINITY)
+                    .max(head.cone_radius_at(0.0))
+                    + grow_cone,
             ),
             (b0 - grow, b1 + grow, half_diag(head.heater_block)),
             (c0 - grow, c1 + grow, half_diag(head.carriage)),
@@ -903,7 +897,7 @@ pub fn avoid_path(
             k += 1;
         }
         let k1 = k; // exclusive
-        // the clear samples at every point of the stretch
+                    // the clear samples at every point of the stretch
         let mut layers: Vec<Vec<Candidate>> = Vec::with_capacity(k1 - k0);
         for kk in k0..k1 {
             let i = order[kk];
@@ -963,7 +957,10 @@ pub fn avoid_path(
                     .zip(&cost[li - 1])
                     .enumerate()
                     .map(|(pi, (p, pc))| (pc + step_cost(p, c), pi))
-                    .fold((f64::INFINITY, 0), |acc, x| if x.0 < acc.0 { x } else { acc });
+                    .fold(
+                        (f64::INFINITY, 0),
+                        |acc, x| if x.0 < acc.0 { x } else { acc },
+                    );
                 cl.push(best + node);
                 fl.push(arg);
             }
@@ -974,13 +971,16 @@ pub fn avoid_path(
         let mut arg = cost[last]
             .iter()
             .enumerate()
-            .fold((0, f64::INFINITY), |acc, (i, c)| {
-                if *c < acc.1 {
-                    (i, *c)
-                } else {
-                    acc
-                }
-            })
+            .fold(
+                (0, f64::INFINITY),
+                |acc, (i, c)| {
+                    if *c < acc.1 {
+                        (i, *c)
+                    } else {
+                        acc
+                    }
+                },
+            )
             .0;
         for li in (0..=last).rev() {
             let c = layers[li][arg];
@@ -1067,7 +1067,10 @@ mod tests {
         assert_eq!(s.hit(&Vector3::new(x + 2e-6, 0.0, z)), None);
         // the carriage, and a longer nozzle lifts it
         let zc = h.carriage_z().0 + 1.0;
-        assert_eq!(s.hit(&Vector3::new(25.0, 0.0, zc)), Some(HeadPart::Carriage));
+        assert_eq!(
+            s.hit(&Vector3::new(25.0, 0.0, zc)),
+            Some(HeadPart::Carriage)
+        );
         let longer = s.with_nozzle_length(h.nozzle_length + 5.0);
         assert_eq!(longer.hit(&Vector3::new(25.0, 0.0, zc)), None);
     }
@@ -1103,7 +1106,10 @@ mod tests {
         };
         // nothing there: the nominal stays
         let empty = Obstacles::new();
-        assert_eq!(avoid_path(&test, &nominal, &dirs, false, &[&empty]), Ok(None));
+        assert_eq!(
+            avoid_path(&test, &nominal, &dirs, false, &[&empty]),
+            Ok(None)
+        );
         // a post 8 mm off the tip, from 6 mm to 8 mm above the surface at z = 20: inside the
         // heater block of the upright nozzle, not of one leaning away from it
         let mut post = Obstacles::new();
@@ -1112,7 +1118,10 @@ mod tests {
         for k in 0..=10 {
             let h = 6.5 + 0.2 * k as f64;
             for dz in [-0.5, 0.0, 0.5] {
-                post.insert(Vector3::new(10.0 + h, 8.5, 20.0 + dz), ObstacleKind::EarlierPath);
+                post.insert(
+                    Vector3::new(10.0 + h, 8.5, 20.0 + dz),
+                    ObstacleKind::EarlierPath,
+                );
             }
         }
         let av = avoid_path(&test, &nominal, &dirs, false, &[&post])
@@ -1120,16 +1129,31 @@ mod tests {
             .expect("the nominal collides");
         assert!(av.moved > 0 && av.max_excess_deg <= budget + 1e-9);
         // every chosen pose is clear, and the change from point to point is gradual
-        let chosen = crate::kinematics::orient::orient_directions(&kin, &points, &av.dirs, side, flat_r, 0.0);
+        let chosen = crate::kinematics::orient::orient_directions(
+            &kin, &points, &av.dirs, side, flat_r, 0.0,
+        );
         for (i, o) in chosen.iter().enumerate() {
             let lean = o.lean_deg.to_radians();
             assert!(
-                test.hit(&shape, &nominal[i], lean, o.a_deg, o.c_deg, &[&post], &[], 0.0).is_none(),
+                test.hit(
+                    &shape,
+                    &nominal[i],
+                    lean,
+                    o.a_deg,
+                    o.c_deg,
+                    &[&post],
+                    &[],
+                    0.0
+                )
+                .is_none(),
                 "point {i}"
             );
         }
         for w in chosen.windows(2) {
-            assert!((w[1].lean_deg - w[0].lean_deg).abs() <= 2.0 * budget / TILTS as f64, "{w:?}");
+            assert!(
+                (w[1].lean_deg - w[0].lean_deg).abs() <= 2.0 * budget / TILTS as f64,
+                "{w:?}"
+            );
         }
         // far from the post the nozzle is back on the normal
         assert!(chosen[0].lean_deg < 1e-9 && chosen[40].lean_deg < 1e-9);

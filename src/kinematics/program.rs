@@ -4,7 +4,10 @@
 //! 2. Lift above everything the tilt can sweep, turn A to the profile's `process.tilt` (±90°).
 //! 3. Axial phase: every path point is oriented ([`super::orient`]: the nozzle on the surface
 //!    normal where the A range reaches, the least lean elsewhere; a pipe needing more lean than
-//!    the head allows is refused with the region). For each layer (inside-out), for each path
+//!    the head allows is refused with the region); along the print order, orientations whose
+//!    head meets the table, the support or what is printed already are re-planned around it
+//!    ([`super::head::avoid_path`]), or the pipe is refused naming the region, the head part and
+//!    the nozzle length that would clear it. For each layer (inside-out), for each path
 //!    (serpentine in C from layer to layer; paths alternating bottom → top and top → bottom):
 //!    retract, lift to the clearance height, turn A and C to the path's first point, travel over
 //!    it, come down, un-retract, extrude along the pipe with A and C following the normal, each
@@ -15,11 +18,11 @@
 //! Every extruding move feeds E = length × bead cross-section ÷ filament cross-section, with the
 //! bead a rectangle of width w and height h with semicircular sides: (w − h)·h + π h²/4.
 
-use super::head::{
-    avoid_path, table_points, Blocked, HeadShape, ObstacleKind, Obstacles, PoseTest, AZIMUTHS,
-    TILTS,
-};
 pub(crate) use super::head::Clearance;
+use super::head::{
+    avoid_path, table_points, Blocked, HeadPart, HeadShape, ObstacleKind, Obstacles, PoseTest,
+    AZIMUTHS, TILTS,
+};
 use super::orient::{nearest_directions, orient_directions, orient_path, Oriented, TiltSide};
 use super::{nearest_turn, Axes, Item, Kinematics, MachineProgram, Move, MoveKind};
 use crate::mesh::Mesh;
@@ -116,9 +119,11 @@ pub enum ProgramError {
     #[error(
         "part of the pipe cannot be printed clear of the head: from {s_from_mm:.1} to \
          {s_to_mm:.1} mm along the skeleton, at section angles {t_from_deg:.0}°…{t_to_deg:.0}° of \
-         axial layer {k}, the {part} meets {what} ({above_mm:.1} mm above the tip, \
+         axial layer {k}, the {} meets {} ({above_mm:.1} mm above the tip, \
          {off_axis_mm:.1} mm off the nozzle axis) in every orientation within the head's lean \
-         budget of {budget_deg:.1}° ({samples} sampled around the normal at each point); {fix}"
+         budget of {budget_deg:.1}° ({samples} sampled around the normal at each point); {fix}",
+        part.name(),
+        what.name()
     )]
     Collides {
         /// Start of the region along the skeleton, mm.
@@ -131,10 +136,10 @@ pub enum ProgramError {
         t_to_deg: f64,
         /// The axial layer (0 = outermost).
         k: usize,
-        /// The head part, in words.
-        part: &'static str,
-        /// What it meets, in words.
-        what: &'static str,
+        /// The head part.
+        part: HeadPart,
+        /// What it meets.
+        what: ObstacleKind,
         /// Height of the hit above the tip at the least-lean orientation, mm.
         above_mm: f64,
         /// Its distance from the nozzle axis, mm.
@@ -732,8 +737,8 @@ fn collision_refusal(
             t_from_deg: t_rng.0,
             t_to_deg: t_rng.1,
             k: layer.k,
-            part: "head",
-            what: "an obstacle",
+            part: HeadPart::Cone,
+            what: ObstacleKind::Table,
             above_mm: 0.0,
             off_axis_mm: 0.0,
             budget_deg,
@@ -762,8 +767,8 @@ fn collision_refusal(
         t_from_deg: t_rng.0,
         t_to_deg: t_rng.1,
         k: layer.k,
-        part: w.part.name(),
-        what: w.kind.name(),
+        part: w.part,
+        what: w.kind,
         above_mm: w.q.z,
         off_axis_mm: w.q.x.hypot(w.q.y),
         budget_deg,
@@ -863,20 +868,27 @@ fn plan_axial(
                 match avoid_path(&test, &nominal[j], &dirs, rev, &[&base, &layer_grid]) {
                     Ok(None) => {}
                     Ok(Some(av)) => {
-                        oriented[li][j] = orient_directions(kin, points, &av.dirs, side, flat_r, 0.0);
+                        oriented[li][j] =
+                            orient_directions(kin, points, &av.dirs, side, flat_r, 0.0);
                         avoided[li][j] = Some((av.moved, av.max_excess_deg));
                         layer_stats.paths += 1;
                         layer_stats.points += av.moved;
-                        layer_stats.max_excess_deg = layer_stats.max_excess_deg.max(av.max_excess_deg);
+                        layer_stats.max_excess_deg =
+                            layer_stats.max_excess_deg.max(av.max_excess_deg);
                     }
                     Err(b) => blocked.extend(b.into_iter().map(|b| (j, b))),
                 }
-                let tips: Vec<_> = oriented[li][j].iter().map(|o| (o.tip + lift).coords).collect();
+                let tips: Vec<_> = oriented[li][j]
+                    .iter()
+                    .map(|o| (o.tip + lift).coords)
+                    .collect();
                 layer_grid.insert_polyline(&tips, 0.5, ObstacleKind::EarlierPath);
             }
             if !blocked.is_empty() {
                 let samples = 1 + AZIMUTHS * TILTS;
-                return Err(collision_refusal(toolpath, li, &blocked, profile, budget, samples));
+                return Err(collision_refusal(
+                    toolpath, li, &blocked, profile, budget, samples,
+                ));
             }
             let changed = layer_stats.paths > 0;
             if attempt == 1 || !changed {
