@@ -660,7 +660,8 @@ struct Candidate {
 impl PoseTest<'_> {
     /// The first obstacle the head meets with the nozzle along `dir` (lean `lean_rad` off the
     /// normal) at A, C over `o`'s layer point; `own` are this path's earlier samples
-    /// (table frame, machine length along the path) and `s_here` the length at this point.
+    /// (table frame, machine length along the path; oldest first) and `s_here` the length at
+    /// this point.
     #[allow(clippy::too_many_arguments)]
     fn hit(
         &self,
@@ -682,10 +683,12 @@ impl PoseTest<'_> {
             }
         }
         let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
-        for (p, s) in own {
-            if s_here - s <= self.ignore_mm {
-                break;
-            }
+        // newest first: the stretch `check` ignores comes first
+        for (p, _) in own
+            .iter()
+            .rev()
+            .skip_while(|(_, s)| s_here - s <= self.ignore_mm)
+        {
             let d = p - tp;
             if d.dot(&up) <= shape.above {
                 continue;
@@ -839,18 +842,14 @@ pub fn avoid_path(
         own.push((tp, s));
         prev = Some((tp, m));
     }
-    // samples behind position k: the newest first, so the scan stops at the ignored stretch
-    let own_before = |k: usize| -> Vec<(Vector3<f64>, f64)> {
+    // the samples behind position k (`own` runs in print order)
+    let own_before = |k: usize| -> &[(Vector3<f64>, f64)] {
         let s_k = s_at[k];
-        own.iter()
-            .filter(|(_, s)| *s < s_k)
-            .rev()
-            .copied()
-            .collect()
+        &own[..own.partition_point(|(_, s)| *s < s_k)]
     };
     let shape = t.shape;
     let mut colliding = vec![false; n];
-    let mut owns: Vec<Vec<(Vector3<f64>, f64)>> = Vec::with_capacity(n);
+    let mut owns: Vec<&[(Vector3<f64>, f64)]> = Vec::with_capacity(n);
     for (k, &i) in order.iter().enumerate() {
         let o = &nominal[i];
         let ob = own_before(k);
@@ -862,7 +861,7 @@ pub fn avoid_path(
                 o.a_deg,
                 o.c_deg,
                 grids,
-                &ob,
+                ob,
                 s_at[k],
             )
             .is_some();
@@ -909,21 +908,21 @@ pub fn avoid_path(
                 .take(if pinned { 1 } else { usize::MAX })
                 .filter(|c| {
                     let lean = c.dir.dot(&o.normal).clamp(-1.0, 1.0).acos();
-                    t.hit(shape, o, lean, c.a, c.c_pose, grids, &owns[kk], s_at[kk])
+                    t.hit(shape, o, lean, c.a, c.c_pose, grids, owns[kk], s_at[kk])
                         .is_none()
                 })
                 .collect();
             if clear.is_empty() {
                 let lean = o.lean_deg.to_radians();
                 let (part, kind, q) = t
-                    .hit(shape, o, lean, o.a_deg, o.c_deg, grids, &owns[kk], s_at[kk])
+                    .hit(shape, o, lean, o.a_deg, o.c_deg, grids, owns[kk], s_at[kk])
                     .unwrap_or((HeadPart::Cone, ObstacleKind::ThisPath, Vector3::zeros()));
                 blocked.push(Blocked {
                     index: i,
                     part,
                     kind,
                     q,
-                    nozzle_length_mm: t.clearing_length(o, grids, &owns[kk], s_at[kk]),
+                    nozzle_length_mm: t.clearing_length(o, grids, owns[kk], s_at[kk]),
                 });
             }
             layers.push(clear);
