@@ -1167,4 +1167,54 @@ mod tests {
             .iter()
             .all(|b| b.part == HeadPart::Cone && b.kind == ObstacleKind::Support));
     }
+
+    /// A path around half a circle with the normals inward (the inner side of a very tight
+    /// bend): at its end its own start stands 20 mm up the nozzle axis, in the carriage, and the
+    /// planner sees it (nothing else is there).
+    #[test]
+    fn a_path_meets_its_own_earlier_stretch() {
+        let profile = Profile::embedded_default();
+        let kin = Kinematics::from_config(&profile.kinematics);
+        let side = TiltSide {
+            sign: 1.0,
+            a_max_deg: 180.0,
+        };
+        let shape = HeadShape::new(&profile);
+        let flat_r = 0.5 * profile.head.nozzle_tip_diameter;
+        let points: Vec<PathPoint> = (0..=31)
+            .map(|i| {
+                let phi = std::f64::consts::PI * i as f64 / 31.0;
+                let (c, s) = (phi.cos(), phi.sin());
+                PathPoint {
+                    // centred off the rotary axes, so the machine tip moves along the path
+                    // (the stretch ignored is measured in machine X/Y/Z, as `check` does)
+                    tip: Point3::new(10.0 * c, 0.0, 40.0 + 10.0 * s),
+                    normal: Unit::new_normalize(Vector3::new(-c, 0.0, -s)),
+                }
+            })
+            .collect();
+        let nominal = orient_path(&kin, &points, side, flat_r, 0.0);
+        let dirs = nearest_directions(&points, side);
+        let test = PoseTest {
+            kin: &kin,
+            shape: &shape,
+            lift: Vector3::zeros(),
+            side,
+            flat_r,
+            budget_deg: profile.head.lean_budget_deg(profile.process.layer_height),
+            ignore_mm: 5.0,
+        };
+        let empty = Obstacles::new();
+        match avoid_path(&test, &nominal, &dirs, false, &[&empty]) {
+            Ok(None) => panic!("the path's own stretch was not seen"),
+            Ok(Some(av)) => assert!(av.moved > 0),
+            Err(blocked) => {
+                assert!(
+                    blocked.iter().all(|b| b.kind == ObstacleKind::ThisPath),
+                    "{blocked:?}"
+                );
+                assert!(blocked.iter().any(|b| b.index == 31));
+            }
+        }
+    }
 }
