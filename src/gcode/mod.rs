@@ -92,6 +92,8 @@ pub(crate) const LAYER_TAG: &str = "LAYER:";
 /// Tag of a path comment, `;PATH:2 17 c=… a=… from=bottom`.
 pub(crate) const PATH_TAG: &str = "PATH:";
 
+/// Tag of a collision-avoidance comment after a `;PATH:`, `;AVOID: 12 points oriented …`.
+pub(crate) const AVOID_TAG: &str = "AVOID: ";
 /// Tag of a specimen comment, `;SPECIMEN:2 layer=7 beads=radial`.
 pub(crate) const SPECIMEN_TAG: &str = "SPECIMEN:";
 /// Tag of a bead-type comment, `;TYPE:perimeter|radial|axial` (Cura's word).
@@ -156,6 +158,10 @@ fn mark_text(m: &Mark) -> String {
             })
         ),
         Mark::Bead(b) => format!("{TYPE_TAG}{}", bead_word(b)),
+        Mark::Avoided { points, beyond_deg } => format!(
+            "{AVOID_TAG}{points} points oriented off the least lean to keep the head clear, up to \
+             {beyond_deg:.3} deg beyond it"
+        ),
     }
 }
 

@@ -17,6 +17,7 @@
 //! This is LinuxCNC's `xyzac-trt` model without its y offset.
 
 pub mod fit;
+pub mod head;
 pub mod orient;
 pub mod program;
 pub use fit::{check_fit, part_extent, FitError, PartExtent};
@@ -249,6 +250,14 @@ pub enum Mark {
     },
     /// The beads that follow are of this kind.
     Bead(BeadRole),
+    /// The path just begun was re-oriented around a collision: `points` of its points lean
+    /// off the least lean the A range forces, by up to `beyond_deg`.
+    Avoided {
+        /// Points re-oriented.
+        points: usize,
+        /// Largest lean beyond the least lean, degrees.
+        beyond_deg: f64,
+    },
 }
 
 /// What the beads that follow are, in a planar program of flat specimens.
