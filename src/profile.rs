@@ -136,6 +136,11 @@ pub struct Process {
     /// the tilted table.
     #[serde(default = "default_standoff")]
     pub standoff: f64,
+    /// Largest overhang of the support tube's wall from its layers' build direction, degrees:
+    /// while the planar layers' wall overhangs by at most this, the support is printed in planar
+    /// layers at A = C = 0; beyond it, in layers tilted toward the skeleton's tangent.
+    #[serde(default = "default_support_overhang")]
+    pub support_overhang: f64,
     /// Relative (M83) or absolute (M82) E.
     #[serde(default = "default_extrusion")]
     pub extrusion: ExtrusionMode,
@@ -152,6 +157,9 @@ fn default_clearance() -> f64 {
 }
 fn default_standoff() -> f64 {
     30.0
+}
+fn default_support_overhang() -> f64 {
+    45.0
 }
 fn default_extrusion() -> ExtrusionMode {
     ExtrusionMode::Relative
@@ -547,6 +555,20 @@ impl Profile {
                 format!(
                     "({}) must not exceed process.path_width ({})",
                     p.support_layer_height, p.path_width
+                ),
+            ));
+        }
+        if !(p.support_overhang.is_finite()
+            && p.support_overhang >= 5.0
+            && p.support_overhang <= 80.0)
+        {
+            return Err(bad(
+                "process",
+                "support_overhang",
+                format!(
+                    "must lie within [5, 80] degrees (the overhang FDM layers bear without sagging, \
+                     45 for most filaments), not {}",
+                    p.support_overhang
                 ),
             ));
         }

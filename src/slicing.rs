@@ -18,9 +18,16 @@ use crate::mesh::{plane_section, Mesh};
 use nalgebra::{Point2, Point3, Rotation3, Unit, Vector3};
 use thiserror::Error;
 
-/// Overhang of the support tube's planar layers from vertical above which a warning is given,
-/// degrees (unsupported FDM layers sag beyond about 45°).
-pub const MAX_OVERHANG_DEG: f64 = 45.0;
+/// The tilted support layers start where the skeleton's tangent first comes within this much of
+/// `process.support_overhang` from +Z, degrees: the wedge between the last planar layer and the
+/// first tilted one is then small, and the layers have turned toward the tangent before the wall
+/// overhangs them by the limit.
+pub const SUPPORT_RAMP_MARGIN_DEG: f64 = 2.0;
+
+/// The band of local support layer thickness, in `process.support_layer_height`: a tilted
+/// layer's thickness at every point (the distance along its normal down to the layer below) lies
+/// within it.
+pub const SUPPORT_BAND: [f64; 2] = [0.5, 1.5];
 
 /// A skeleton tangent this far past horizontal still counts as horizontal, degrees.
 pub const TURN_SLACK_DEG: f64 = 1.0;
@@ -120,6 +127,37 @@ pub enum SlicingError {
         /// The limit.
         limit: usize,
     },
+    /// The support's tilted layers cannot turn toward the skeleton's tangent fast enough: the
+    /// bend is too tight for the thickness band.
+    #[error(
+        "the support tube cannot follow the bend from {s_from_mm:.1} to {s_to_mm:.1} mm along the \
+         skeleton: its tilted layers turn at most {step_deg:.2}° per layer (so that their \
+         thickness stays within {band_lo}–{band_hi} × process.support_layer_height across the \
+         {radius_mm:.1} mm wide tube), the tangent turns faster, and the wall would overhang the \
+         layers by {lag_deg:.1}°, beyond process.support_overhang = {overhang_deg:.1}°; a gentler \
+         bend (a bend radius of at least about {needed_radius_mm:.0} mm), a larger \
+         support_overhang, or splitting the pipe at the bend would print it"
+    )]
+    SupportTooTight {
+        /// Where the tilted layers start, mm along the skeleton.
+        s_from_mm: f64,
+        /// Where the overhang exceeds the limit, mm along the skeleton.
+        s_to_mm: f64,
+        /// The turn per layer the band allows there, degrees.
+        step_deg: f64,
+        /// Band, lower factor.
+        band_lo: f64,
+        /// Band, upper factor.
+        band_hi: f64,
+        /// Largest distance of the layer's section from the skeleton, mm.
+        radius_mm: f64,
+        /// The overhang the layer would have, degrees.
+        lag_deg: f64,
+        /// process.support_overhang, degrees.
+        overhang_deg: f64,
+        /// A bend radius the layers could follow, mm.
+        needed_radius_mm: f64,
+    },
     /// Polygon offsetting of the support failed.
     #[error("the support layer at z = {z_mm:.3} mm has no printable perimeter: {reason}")]
     Support {
@@ -145,6 +183,9 @@ pub struct SliceParams {
     pub support_layer_height: f64,
     /// Support tube between the table (z = −standoff) and the base face (z = 0), mm.
     pub standoff: f64,
+    /// Largest overhang of the support's wall from its layers' build direction, degrees
+    /// (`process.support_overhang`).
+    pub support_overhang_deg: f64,
     /// Worker threads for the support fill (0: one per core). The output does not depend on it.
     pub threads: usize,
 }
@@ -159,6 +200,7 @@ impl SliceParams {
             slice_spacing: p.process.slice_spacing,
             support_layer_height: p.process.support_layer_height,
             standoff: p.process.standoff,
+            support_overhang_deg: p.process.support_overhang,
             threads: 0,
         }
     }
@@ -235,19 +277,40 @@ pub struct AxialLayer {
 /// One closed perimeter of the support.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SupportLoop {
-    /// Points (first not repeated), part frame, all at the layer's tip height.
+    /// Points (first not repeated), part frame, all in the layer's plane (the nozzle tip, the
+    /// top of the layer).
     pub points: Vec<Point3<f64>>,
+    /// The local layer thickness at each point: its distance along the layer's normal down to
+    /// the plane of the layer below (the table for the first), mm. `support_layer_height` on
+    /// planar layers.
+    pub thickness: Vec<f64>,
 }
 
-/// One planar layer of the support tube.
+/// One layer of the support tube: planar (normal +Z, printed at A = C = 0) or tilted (its plane
+/// across the skeleton, printed with A and C bringing its normal onto the nozzle axis).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SupportLayer {
     /// Index from the table.
     pub index: usize,
-    /// Height of the nozzle tip (top of the layer), mm.
+    /// Height of the nozzle tip (top of the layer) on a planar layer; on a tilted one the
+    /// height of its plane's point on the skeleton, mm.
     pub z: f64,
+    /// A point of the layer's plane (its skeleton point on a tilted layer), part frame.
+    pub origin: Point3<f64>,
+    /// Unit normal of the layer's plane: the build direction (+Z on planar layers).
+    pub normal: Unit<Vector3<f64>>,
+    /// On a tilted layer, the arc length along the skeleton of its plane's skeleton point (the
+    /// skeleton extended straight past its top end), mm; `None` on a planar layer.
+    pub s: Option<f64>,
     /// Perimeters, in print order.
     pub loops: Vec<SupportLoop>,
+}
+
+impl SupportLayer {
+    /// Whether the layer is tilted (printed with A/C off zero).
+    pub fn is_tilted(&self) -> bool {
+        self.s.is_some()
+    }
 }
 
 /// Everything to print, part frame.
@@ -521,13 +584,6 @@ pub fn plan(model: &PipeModel, params: &SliceParams) -> Result<Toolpath, Slicing
     }
     let support_depth = h * k_layers as f64;
     let mut warnings = Vec::new();
-    if worst > MAX_OVERHANG_DEG {
-        warnings.push(format!(
-            "the support tube's planar layers overhang up to {worst:.0}° from vertical (at \
-             {worst_s:.1} mm along the skeleton); beyond about {MAX_OVERHANG_DEG:.0}° unsupported \
-             FDM layers sag: check the support in the preview"
-        ));
-    }
     let (support, support_bead_width) = support_layers(
         model,
         &stations,
@@ -856,8 +912,10 @@ fn fill_section(
     loops
 }
 
-/// The planar support layers: slices of the support tube at the middle of each layer, filled
-/// with closed perimeters offset inward from the support's boundary.
+/// The support layers: planar slices of the support tube at the middle of each layer, filled
+/// with closed perimeters offset inward from the support's boundary, up to where the skeleton's
+/// tangent comes within [`SUPPORT_RAMP_MARGIN_DEG`] of `support_overhang` from +Z; above, tilted
+/// layers ([`tilted_layers`]).
 fn support_layers(
     model: &PipeModel,
     stations: &[Station],
@@ -883,6 +941,25 @@ fn support_layers(
     } else {
         p_count.div_ceil(2)
     };
+    // Where the planar layers stop: below every point of the support's wall at a station whose
+    // tangent is steeper than the ramp's start (a planar layer there would overhang the wall by
+    // nearly support_overhang).
+    let ramp_deg = params.support_overhang_deg - SUPPORT_RAMP_MARGIN_DEG;
+    let z_limit = stations
+        .iter()
+        .filter(|st| st.theta_rad.to_degrees() > ramp_deg)
+        .map(|st| {
+            (0..64)
+                .map(|k| {
+                    let q = model
+                        .outer
+                        .offset_point(k as f64 * std::f64::consts::TAU / 64.0, depth);
+                    (st.point + st.frame * Vector3::new(q.x, q.y, 0.0)).z
+                })
+                .fold(f64::INFINITY, f64::min)
+        })
+        .fold(f64::INFINITY, f64::min);
+    let tilted = z_limit.is_finite();
     // The sections of every layer (cheap), then their fills (the erosions: most of a solid
     // rod's slicing time) on worker threads, then the layers in order. Each fill is a pure
     // function of its section, so the output is the same whatever the thread count.
@@ -890,7 +967,7 @@ fn support_layers(
     loop {
         let z_top = hs * (sections.len() + 1) as f64 - params.standoff;
         let z_mid = z_top - 0.5 * hs;
-        if z_mid >= zmax {
+        if z_mid >= zmax || (tilted && z_top > z_limit) {
             break;
         }
         let rings: Vec<Ring> = loops_2d(&mesh, z_mid)
@@ -927,35 +1004,408 @@ fn support_layers(
             ));
             break;
         }
-        // print order: as produced (outermost erosion first); start each loop near the nozzle
-        let mut ordered = Vec::with_capacity(loops.len());
-        for ring in loops {
-            let start = (0..ring.len())
-                .min_by(|&a, &b| {
-                    let da = (ring[a][0] - last_xy[0]).hypot(ring[a][1] - last_xy[1]);
-                    let db = (ring[b][0] - last_xy[0]).hypot(ring[b][1] - last_xy[1]);
-                    da.total_cmp(&db).then(a.cmp(&b))
-                })
-                .unwrap_or(0);
-            let pts: Vec<Point3<f64>> = (0..ring.len())
-                .map(|i| {
-                    let p = ring[(start + i) % ring.len()];
-                    Point3::new(p[0], p[1], z_top)
-                })
-                .collect();
-            last_xy = [pts[0].x, pts[0].y];
-            ordered.push(SupportLoop { points: pts });
-        }
+        let origin = Point3::new(0.0, 0.0, z_top);
+        let ordered = order_loops(loops, &mut last_xy, |p| Point3::new(p[0], p[1], z_top));
         layers.push(SupportLayer {
             index,
             z: z_top,
-            loops: ordered,
+            origin,
+            normal: Vector3::z_axis(),
+            s: None,
+            loops: ordered
+                .into_iter()
+                .map(|points| SupportLoop {
+                    thickness: vec![hs; points.len()],
+                    points,
+                })
+                .collect(),
         });
     }
     if layers.is_empty() {
         warnings.push("the support tube has no layer".to_string());
+    } else if tilted {
+        let z_last = layers.last().map_or(-params.standoff, |l| l.z);
+        let fill_tilted = |rings: &[Ring]| fill_section(rings, true, p_count, usize::MAX, 0.0, bead);
+        let more = tilted_layers(
+            model,
+            &mesh,
+            z_last,
+            layers.len(),
+            params,
+            fill_tilted,
+            warnings,
+        )?;
+        layers.extend(more);
     }
     Ok((layers, bead))
+}
+
+/// Puts the loops of one layer in print order (as produced: outermost erosion first), each
+/// starting at its point nearest the nozzle, as 3-D points by `to3`.
+fn order_loops(
+    loops: Vec<Ring>,
+    last_xy: &mut [f64; 2],
+    to3: impl Fn(&[f64; 2]) -> Point3<f64>,
+) -> Vec<Vec<Point3<f64>>> {
+    let mut ordered = Vec::with_capacity(loops.len());
+    for ring in loops {
+        let start = (0..ring.len())
+            .min_by(|&a, &b| {
+                let da = (ring[a][0] - last_xy[0]).hypot(ring[a][1] - last_xy[1]);
+                let db = (ring[b][0] - last_xy[0]).hypot(ring[b][1] - last_xy[1]);
+                da.total_cmp(&db).then(a.cmp(&b))
+            })
+            .unwrap_or(0);
+        let pts: Vec<Point3<f64>> = (0..ring.len())
+            .map(|i| to3(&ring[(start + i) % ring.len()]))
+            .collect();
+        *last_xy = ring[start];
+        ordered.push(pts);
+    }
+    ordered
+}
+
+/// A support layer's plane: its point on the skeleton (at arc length `s`, the skeleton extended
+/// straight past its top end) and its unit normal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupportPlane {
+    /// Arc length of the skeleton point, mm.
+    pub s: f64,
+    /// The skeleton point, part frame.
+    pub origin: Point3<f64>,
+    /// Unit normal (the build direction).
+    pub normal: Vector3<f64>,
+}
+
+impl SupportPlane {
+    /// Local thickness at `p` of a layer with normal `n` lying on this plane: the distance from
+    /// `p` along −`n` down to this plane, mm.
+    pub fn thickness_below(&self, p: &Point3<f64>, n: &Vector3<f64>) -> f64 {
+        (p - self.origin).dot(&self.normal) / n.dot(&self.normal)
+    }
+}
+
+/// S(s) and the unit tangent T(s) at arc length `s`, the skeleton extended straight past its ends.
+fn skeleton_at(curve: &SkeletonCurve, total: f64, s: f64) -> (Point3<f64>, Vector3<f64>) {
+    let tangent = |u: f64| curve.d1(u).try_normalize(1e-300).unwrap_or_else(Vector3::z);
+    if s >= total {
+        let t = tangent(1.0);
+        (curve.point(1.0) + t * (s - total), t)
+    } else if s <= 0.0 {
+        let t = tangent(0.0);
+        (curve.point(0.0) + t * s, t)
+    } else {
+        let u = curve.u_at_length(s);
+        (curve.point(u), tangent(u))
+    }
+}
+
+/// `n` turned toward `t` (both unit) by at most `max_rad`, in their common plane.
+pub fn turn_toward(n: &Vector3<f64>, t: &Vector3<f64>, max_rad: f64) -> Vector3<f64> {
+    let ang = n.angle(t);
+    if ang <= max_rad {
+        return *t;
+    }
+    match Unit::try_new(n.cross(t), 1e-12) {
+        Some(axis) => Rotation3::from_axis_angle(&axis, max_rad) * n,
+        None => *n,
+    }
+}
+
+/// The section of `mesh` by the plane through `origin` with unit normal `n`, shifted back along
+/// `n` by `back`, as rings in the plane's own frame (`q` takes `n` onto +Z about `origin`): the
+/// mesh near the origin (within `reach`) is turned so the plane is horizontal and cut by the
+/// planar sectioner. Only the part of the section around the skeleton is kept: the outer rings
+/// that contain the origin (or, where none does, at an oblique end, the nearest one within
+/// `keep` of it) and the holes inside them.
+fn plane_rings(
+    mesh: &Mesh,
+    origin: &Point3<f64>,
+    n: &Vector3<f64>,
+    back: f64,
+    reach: f64,
+    keep: f64,
+) -> (Rotation3<f64>, Vec<Ring>) {
+    let q = Rotation3::rotation_between(n, &Vector3::z()).unwrap_or_else(|| {
+        Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    });
+    let r2 = reach * reach;
+    let mut map = vec![usize::MAX; mesh.vertices.len()];
+    let mut local = Mesh {
+        vertices: Vec::new(),
+        faces: Vec::new(),
+    };
+    for f in &mesh.faces {
+        if f
+            .iter()
+            .all(|&i| (mesh.vertices[i] - origin).norm_squared() <= r2)
+        {
+            let mut g = [0usize; 3];
+            for (k, &i) in f.iter().enumerate() {
+                if map[i] == usize::MAX {
+                    map[i] = local.vertices.len();
+                    local
+                        .vertices
+                        .push(Point3::from(q * (mesh.vertices[i] - origin)));
+                }
+                g[k] = map[i];
+            }
+            local.faces.push(g);
+        }
+    }
+    let rings: Vec<Ring> = loops_2d(&local, -back)
+        .iter()
+        .map(|r| simplify_ring(r, 0.002, 0.0))
+        .collect();
+    let o = [0.0, 0.0];
+    let outers: Vec<&Ring> = rings.iter().filter(|r| ring_area(r) > 0.0).collect();
+    let mut kept: Vec<&Ring> = outers
+        .iter()
+        .copied()
+        .filter(|r| ring_contains(r, &o))
+        .collect();
+    if kept.is_empty() {
+        let dist = |r: &Ring| r.iter().map(|p| p[0].hypot(p[1])).fold(f64::INFINITY, f64::min);
+        if let Some(r) = outers
+            .iter()
+            .copied()
+            .filter(|r| dist(r) <= keep)
+            .min_by(|a, b| dist(a).total_cmp(&dist(b)))
+        {
+            kept.push(r);
+        }
+    }
+    let mut out: Vec<Ring> = kept.iter().map(|r| (*r).clone()).collect();
+    for h in rings.iter().filter(|r| ring_area(r) < 0.0) {
+        if kept.iter().any(|r| ring_contains(r, &h[0])) {
+            out.push(h.clone());
+        }
+    }
+    (q, out)
+}
+
+fn ring_contains(poly: &Ring, q: &[f64; 2]) -> bool {
+    let n = poly.len();
+    let mut inside = false;
+    let mut j = n - 1;
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[j]);
+        if (a[1] > q[1]) != (b[1] > q[1])
+            && q[0] < (b[0] - a[0]) * (q[1] - a[1]) / (b[1] - a[1]) + a[0]
+        {
+            inside = !inside;
+        }
+        j = i;
+    }
+    inside
+}
+
+/// The tilted support layers above the last planar one (top at `z_last`), indices from
+/// `first_index`.
+///
+/// Each layer lies on a plane P_i through the skeleton point S(s_i) with unit normal n_i; its
+/// perimeters fill the section of the support mesh by P_i (taken half a layer below it, in P_i's
+/// own frame, by the planar sectioner and the same fill). The sequence is greedy from the last
+/// planar layer P_0 (z = `z_last`, n_0 = +Z): n_{i+1} is n_i turned toward the tangent
+/// T(s_{i+1}) by at most δ, and s_{i+1} is chosen (bisection) so the layer is one
+/// `support_layer_height` thick at the skeleton. δ starts at the turn that keeps the wedge's
+/// thickness within [`SUPPORT_BAND`] across the previous section, and is halved until the
+/// thickness measured at every point of the new section (the distance along n_{i+1} down to
+/// P_i) lies in the band. Once caught up, n_i = T(s_i): the paper's tangent planes (eq. 10–11),
+/// and the last layer lies on the top end face. A layer whose normal lags the tangent by more
+/// than `support_overhang` (a bend too tight for the band) is refused.
+fn tilted_layers(
+    model: &PipeModel,
+    mesh: &Mesh,
+    z_last: f64,
+    first_index: usize,
+    params: &SliceParams,
+    fill: impl Fn(&[Ring]) -> Vec<Ring>,
+    warnings: &mut Vec<String>,
+) -> Result<Vec<SupportLayer>, SlicingError> {
+    let curve = &model.skeleton;
+    let total = curve.length();
+    let hs = params.support_layer_height;
+    let band = [SUPPORT_BAND[0] * hs, SUPPORT_BAND[1] * hs];
+    let overhang = params.support_overhang_deg.to_radians();
+    // the support's largest radius about the skeleton (in a plane across it)
+    let r_out = (0..256)
+        .map(|k| {
+            model
+                .outer
+                .point(k as f64 * std::f64::consts::TAU / 256.0)
+                .coords
+                .norm()
+        })
+        .fold(0.0, f64::max);
+    // a section across the tube at up to support_overhang from the tangent stays within `keep`
+    let keep = r_out / overhang.cos().max(0.1) + 2.0 * hs;
+    let reach = keep + r_out + 4.0 * hs + 2.0;
+    // P_0: the top of the last planar layer, through the skeleton point at that height
+    let s0 = {
+        let (mut lo, mut hi) = (0.0f64, total);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if skeleton_at(curve, total, mid).0.z < z_last {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    };
+    let mut prev = SupportPlane {
+        s: s0,
+        origin: skeleton_at(curve, total, s0).0,
+        normal: Vector3::z(),
+    };
+    // distance of the previous section from its skeleton point
+    let mut rho = r_out / (prev.normal.dot(&skeleton_at(curve, total, s0).1)).max(0.1);
+    let mut layers = Vec::new();
+    let mut last_xy = [0.0f64, 0.0f64];
+    let mut at_end_face = false;
+    for index in first_index..first_index + 1_000_000 {
+        // the plane at arc length s with the turn limited to dmax
+        let plane_at = |s: f64, dmax: f64| {
+            let (o, t) = skeleton_at(curve, total, s);
+            SupportPlane {
+                s,
+                origin: o,
+                normal: turn_toward(&prev.normal, &t, dmax),
+            }
+        };
+        let centre = |pl: &SupportPlane| prev.thickness_below(&pl.origin, &pl.normal);
+        let mut dmax = (0.5 * (band[1] - band[0]) * 0.9 / rho).atan();
+        let mut chosen = None;
+        for _attempt in 0..12 {
+            // finish on the top end face when it is within reach of one layer
+            let end = plane_at(total, dmax);
+            let t_end = centre(&end);
+            let target = if t_end <= band[1] && t_end >= band[0] && prev.s < total {
+                None
+            } else if t_end > band[1] && t_end < 2.0 * hs && prev.s < total {
+                Some(0.5 * t_end)
+            } else {
+                Some(hs)
+            };
+            let cand = match target {
+                None => end,
+                Some(target) => {
+                    let (mut lo, mut hi) = (prev.s, prev.s + hs);
+                    let mut grow = 0;
+                    while centre(&plane_at(hi, dmax)) < target && grow < 40 {
+                        lo = hi;
+                        hi = prev.s + (hi - prev.s) * 2.0;
+                        grow += 1;
+                    }
+                    for _ in 0..50 {
+                        let mid = 0.5 * (lo + hi);
+                        if centre(&plane_at(mid, dmax)) < target {
+                            lo = mid;
+                        } else {
+                            hi = mid;
+                        }
+                    }
+                    plane_at(0.5 * (lo + hi), dmax)
+                }
+            };
+            let tc = centre(&cand);
+            let (q, rings) = plane_rings(mesh, &cand.origin, &cand.normal, 0.5 * tc, reach, keep);
+            let back = q.inverse();
+            let thick = |p: &[f64; 2]| {
+                let top = cand.origin + back * Vector3::new(p[0], p[1], 0.0);
+                prev.thickness_below(&top, &cand.normal)
+            };
+            let (lo_t, hi_t) = rings
+                .iter()
+                .flatten()
+                .map(thick)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), t| {
+                    (a.min(t), b.max(t))
+                });
+            let in_band = rings.is_empty() || (lo_t >= band[0] - 1e-9 && hi_t <= band[1] + 1e-9);
+            if in_band || dmax < 1e-7 {
+                chosen = Some((cand, q, rings));
+                break;
+            }
+            dmax *= 0.5;
+        }
+        let Some((plane, q, rings)) = chosen else {
+            break;
+        };
+        if rings.is_empty() {
+            break;
+        }
+        let t_here = skeleton_at(curve, total, plane.s.min(total)).1;
+        let lag = plane.normal.angle(&t_here);
+        if lag > overhang + 1e-9 {
+            // the layers turn about (band half-width / radius) per layer while the skeleton
+            // advances one layer: they keep up with a bend radius of about radius² / (half
+            // band) · (1 / layer height)… expressed per unit length: R ≥ ρ·hs / (0.45·Δ)
+            let step = (0.5 * (band[1] - band[0]) * 0.9 / rho).atan();
+            return Err(SlicingError::SupportTooTight {
+                s_from_mm: layers
+                    .first()
+                    .and_then(|l: &SupportLayer| l.s)
+                    .unwrap_or(plane.s),
+                s_to_mm: plane.s,
+                step_deg: step.to_degrees(),
+                band_lo: SUPPORT_BAND[0],
+                band_hi: SUPPORT_BAND[1],
+                radius_mm: rho,
+                lag_deg: lag.to_degrees(),
+                overhang_deg: params.support_overhang_deg,
+                needed_radius_mm: hs / step.max(1e-9),
+            });
+        }
+        let back = q.inverse();
+        let loops = fill(&rings);
+        if loops.is_empty() {
+            break;
+        }
+        let to3 = |p: &[f64; 2]| plane.origin + back * Vector3::new(p[0], p[1], 0.0);
+        let ordered = order_loops(loops, &mut last_xy, to3);
+        rho = rings
+            .iter()
+            .flatten()
+            .map(|p| p[0].hypot(p[1]))
+            .fold(0.0, f64::max)
+            .max(1e-3);
+        let normal = Unit::new_normalize(plane.normal);
+        layers.push(SupportLayer {
+            index,
+            z: plane.origin.z,
+            origin: plane.origin,
+            normal,
+            s: Some(plane.s),
+            loops: ordered
+                .into_iter()
+                .map(|points| SupportLoop {
+                    thickness: points
+                        .iter()
+                        .map(|p| prev.thickness_below(p, &plane.normal))
+                        .collect(),
+                    points,
+                })
+                .collect(),
+        });
+        let t_end = skeleton_at(curve, total, total).1;
+        if (plane.s - total).abs() < 1e-9 && plane.normal.angle(&t_end) < 1e-9 {
+            at_end_face = true;
+            break;
+        }
+        prev = plane;
+    }
+    if !at_end_face {
+        let s_last = layers.last().and_then(|l| l.s).unwrap_or(s0);
+        warnings.push(format!(
+            "the support tube's tilted layers end at {s_last:.2} mm along the skeleton, still \
+             turning toward the top end face's normal: a sliver of support up to {:.2} mm thick \
+             there is not printed",
+            band[1]
+        ));
+    }
+    Ok(layers)
 }
 
 /// Checks that the model's cross-sections match the bottom section swept along the skeleton:

@@ -106,6 +106,32 @@ pub enum ProgramError {
         /// The A range that would print it, degrees.
         needed_deg: f64,
     },
+    /// A tilted support layer's normal is beyond the A range.
+    #[error(transparent)]
+    SupportUnreachable(#[from] SupportUnreachable),
+}
+
+/// Why a tilted support layer cannot be printed: its normal is beyond the A range.
+#[derive(Debug, Error)]
+#[error(
+    "the support tube's tilted layer {index} ({s_mm:.1} mm along the skeleton) needs its normal, \
+     {normal_deg:.1}° from the C axis, on the nozzle axis, but limits.a = [{a_min:.1}, {a_max:.1}] \
+     reaches {reach_deg:.1}° at most; widen limits.a (e.g. profiles/wide-trunnion.toml), or print \
+     the pipe from its other end (--base other) or in pieces"
+)]
+pub struct SupportUnreachable {
+    /// Support layer index.
+    pub index: usize,
+    /// Its skeleton point, mm along the skeleton.
+    pub s_mm: f64,
+    /// Angle of its normal from the part's +Z (the C axis), degrees.
+    pub normal_deg: f64,
+    /// limits.a lower, degrees.
+    pub a_min: f64,
+    /// limits.a upper, degrees.
+    pub a_max: f64,
+    /// The largest |A| of either side, degrees.
+    pub reach_deg: f64,
 }
 
 /// Totals of a machine program.
@@ -121,6 +147,8 @@ pub struct ProgramStats {
     pub support_layers: usize,
     /// Support perimeters.
     pub support_loops: usize,
+    /// Of the support layers, the tilted ones (printed with A/C off zero).
+    pub support_tilted_layers: usize,
     /// Axial layers.
     pub axial_layers: usize,
     /// Axial paths.
@@ -165,6 +193,42 @@ fn fit_turn(lo: f64, hi: f64, lim: [f64; 2], c_ref: f64) -> Option<f64> {
         let db = (lo + b - c_ref).abs().min((hi + b - c_ref).abs());
         da.total_cmp(&db)
     })
+}
+
+/// A and C of a tilted support layer: its normal `n` (part frame, unit) on the nozzle axis, A on
+/// the tilt's side when it reaches, else on the other; C (exact, [`Kinematics::c_for_normal`])
+/// in the whole turn nearest `c_now` (inside `limits.c` when given), `c_now` itself where C is
+/// undefined (the normal on the C axis).
+fn support_axes(
+    kin: &Kinematics,
+    n: &nalgebra::Vector3<f64>,
+    tilt: f64,
+    limits_a: [f64; 2],
+    c_lim: Option<[f64; 2]>,
+    c_now: f64,
+) -> Option<(f64, f64)> {
+    let theta = n.z.clamp(-1.0, 1.0).acos().to_degrees();
+    let first = if tilt >= 0.0 { 1.0 } else { -1.0 };
+    let a = [first, -first]
+        .into_iter()
+        .map(|sign| sign * theta)
+        .find(|a| *a >= limits_a[0] - 1e-9 && *a <= limits_a[1] + 1e-9)?;
+    let c = match kin.c_for_normal(n, a) {
+        None => c_now,
+        Some(c) => match c_lim {
+            None => nearest_turn(c, c_now),
+            Some(l) => {
+                let k0 = ((c_now - c) / 360.0).round();
+                [k0, k0 - 1.0, k0 + 1.0, k0 - 2.0, k0 + 2.0]
+                    .into_iter()
+                    .map(|k| c + 360.0 * k)
+                    .filter(|v| *v >= l[0] - 1e-9 && *v <= l[1] + 1e-9)
+                    .min_by(|x, y| (x - c_now).abs().total_cmp(&(y - c_now).abs()))
+                    .unwrap_or(c)
+            }
+        },
+    };
+    Some((a, c))
 }
 
 /// Lowest and highest C of an oriented path.
@@ -264,6 +328,10 @@ fn toolpath_flat_radius(o: &Oriented) -> f64 {
 /// skeleton's tangent (its 0.005 mm fit tolerance over 1 mm slices), so a bend exactly at the
 /// budget is not refused by rounding.
 pub const LEAN_SLACK_DEG: f64 = 0.25;
+
+/// Support layers below a tilted one whose material the turn to it must clear (older layers lie
+/// farther below its plane).
+pub const SUPPORT_CLEAR_LAYERS: usize = 25;
 
 /// Tip deviation allowed inside a move from the straight path between its end points, mm.
 pub const TIP_TOLERANCE_MM: f64 = 0.01;
@@ -817,6 +885,7 @@ pub fn build_program(
         }
     }
     let table = &profile.table;
+    let mut table_points = Vec::new();
     let rt = 0.5 * table.diameter;
     let rings = (rt / 2.0).ceil() as usize;
     for i in 0..=rings {
@@ -825,10 +894,11 @@ pub fn build_program(
         for k in 0..n {
             let phi = std::f64::consts::TAU * k as f64 / n as f64;
             for z in [0.0, -table.thickness] {
-                obstacles.push(nalgebra::Point3::new(r * phi.cos(), r * phi.sin(), z));
+                table_points.push(nalgebra::Point3::new(r * phi.cos(), r * phi.sin(), z));
             }
         }
     }
+    obstacles.extend(table_points.iter().copied());
     // Highest machine Z anything reaches: during the axial phase (A = tilt, any C) and while
     // tilting (any A between 0 and tilt, any C).
     let mut rho_max = 0.0f64;
@@ -909,21 +979,82 @@ pub fn build_program(
         "start position",
     )?;
     let hs = profile.process.support_layer_height;
-    let e_support = bead_area(toolpath.support_bead_width, hs) / fil;
+    let bead_w = toolpath.support_bead_width;
+    let e_support = bead_area(bead_w, hs) / fil;
     b.stats.support_layers = toolpath.support.len();
-    for layer in &toolpath.support {
-        b.comment(format!("LAYER:support {} z={:.3}", layer.index, layer.z));
+    for (li, layer) in toolpath.support.iter().enumerate() {
+        let (a_l, c_l) = if layer.is_tilted() {
+            let n = layer.normal.into_inner();
+            support_axes(
+                &b.kin,
+                &n,
+                tilt,
+                profile.limits.a,
+                profile.limits.c,
+                b.pos.c,
+            )
+            .ok_or_else(|| SupportUnreachable {
+                index: layer.index,
+                s_mm: layer.s.unwrap_or(0.0),
+                normal_deg: n.z.clamp(-1.0, 1.0).acos().to_degrees(),
+                a_min: profile.limits.a[0],
+                a_max: profile.limits.a[1],
+                reach_deg: profile.limits.a[1].max(-profile.limits.a[0]),
+            })?
+        } else {
+            (0.0, 0.0)
+        };
+        if layer.is_tilted() {
+            b.stats.support_tilted_layers += 1;
+            b.comment(format!(
+                "LAYER:support {} z={:.3} s={:.3} a={:.3} c={:.3} tilted",
+                layer.index,
+                layer.z,
+                layer.s.unwrap_or(0.0),
+                a_l,
+                c_l
+            ));
+        } else {
+            b.comment(format!("LAYER:support {} z={:.3}", layer.index, layer.z));
+        }
         let feed = if layer.index == 0 {
             profile.speed.first_layer
         } else {
             profile.speed.support
         } * 60.0;
+        if (a_l - b.pos.a).abs() > 1e-9 || (c_l - b.pos.c).abs() > 1e-9 {
+            // a tilted layer: lift clear of what is printed (the last layers below it and the
+            // table), turn A and C, travel over the layer's start, descend
+            let Some(p0) = layer.loops.first().and_then(|lp| lp.points.first()) else {
+                continue;
+            };
+            let first = b.kin.forward(&(p0 + lift), a_l, c_l);
+            let below = Clearance::new(
+                toolpath.support[li.saturating_sub(SUPPORT_CLEAR_LAYERS)..li]
+                    .iter()
+                    .flat_map(|l| l.loops.iter().flat_map(|lp| lp.points.iter()))
+                    .map(|p| p + lift)
+                    .chain(table_points.iter().copied()),
+                profile,
+            );
+            b.retract()?;
+            let safe = below
+                .transition_z(&b.kin, b.pos, (a_l, c_l), &first)
+                .max(first.z + 2.0 * hs)
+                .min(tilt_safe_z)
+                .max(b.pos.z);
+            b.lift_to(safe, "lift before turning A and C to a tilted support layer")?;
+            b.rotate(a_l, c_l, "A/C turn to a tilted support layer")?;
+            b.travel_xy(first.x, first.y, "travel over the support layer's start")?;
+            b.lift_to(first.z, "descent to the support layer")?;
+            b.unretract()?;
+        }
         for lp in &layer.loops {
             b.stats.support_loops += 1;
             let ms: Vec<_> = lp
                 .points
                 .iter()
-                .map(|p| b.kin.forward(&(p + lift), 0.0, 0.0))
+                .map(|p| b.kin.forward(&(p + lift), a_l, c_l))
                 .collect();
             let Some(first) = ms.first().copied() else {
                 continue;
@@ -940,19 +1071,29 @@ pub fn build_program(
                 b.lift_to(first.z, "support descent")?;
                 b.unretract()?;
             }
-            for m in ms.iter().skip(1).chain(std::iter::once(&first)) {
+            let n = ms.len();
+            for k in 1..=n {
+                let m = ms[k % n];
                 let len = (m - b.pos.xyz()).norm();
                 let to = Axes {
                     x: m.x,
                     y: m.y,
                     z: m.z,
-                    a: 0.0,
-                    c: 0.0,
+                    a: a_l,
+                    c: c_l,
+                };
+                // E from the local thickness, the mean of the move's ends (planar layers:
+                // support_layer_height everywhere)
+                let e_per_mm = if layer.is_tilted() {
+                    let t = 0.5 * (lp.thickness[k - 1] + lp.thickness[k % n]);
+                    bead_area(bead_w, t) / fil
+                } else {
+                    e_support
                 };
                 b.push(
                     MoveKind::Support,
                     to,
-                    len * e_support,
+                    len * e_per_mm,
                     feed,
                     "support perimeter",
                 )?;

@@ -1,0 +1,246 @@
+//! The support tube of the bent fixtures (issue 10): planar layers at A = C = 0 while the wall
+//! overhangs them by at most `process.support_overhang`, then layers tilted toward the
+//! skeleton's tangent, each printed with A and C bringing its normal onto the nozzle axis.
+//!
+//! The support phase is built on its own (the toolpath's axial layers dropped), so it is measured
+//! even where the axial phase is refused (the 90° elbow), and every support move of the machine
+//! program is read back through the kinematics and measured against the fixture's exact
+//! geometry: the tip inside the support wall, the local layer thickness (the distance along the
+//! layer's normal down to the plane of the layer below) within the band, E from that thickness,
+//! the build direction within `support_overhang` of the exact tangent, and the first tilted
+//! layer resting on the last planar one.
+
+mod common;
+
+use common::*;
+use nalgebra::{Point3, Vector3};
+use pipeslice::fixtures::{bent_fixtures, PipeSpec};
+use pipeslice::kinematics::{build_program, program::bead_area, Item, Kinematics, MoveKind};
+use pipeslice::profile::Profile;
+use pipeslice::slicing::{plan, SliceParams, SUPPORT_BAND};
+
+fn profile_of(name: &str) -> Profile {
+    let path = root().join("profiles").join(format!("{name}.toml"));
+    Profile::from_toml_str(&read(&path), name).unwrap()
+}
+
+#[derive(Debug, Default)]
+struct Measured {
+    planar: usize,
+    tilted: usize,
+    moves: usize,
+    /// local thickness range over every support tip, mm
+    t_min: f64,
+    t_max: f64,
+    /// largest angle between a layer's normal and the exact tangent at its tips, degrees
+    worst_overhang_deg: f64,
+    /// least depth of a tip inside the support wall (negative: outside), mm
+    wall_margin_min: f64,
+    /// largest relative error of E against the bead of the local thickness
+    e_err_max: f64,
+    /// the first tilted layer's thickness range over the last planar layer, mm
+    first_tilted_on_planar: Option<(f64, f64)>,
+    /// largest distance of the last layer's tips from the top end face's plane, mm
+    top_gap: f64,
+    /// largest A of a support layer, degrees
+    a_max: f64,
+    support_time_s: f64,
+    collisions: usize,
+}
+
+/// The support phase of `spec` on `profile`, measured.
+fn measure(spec: &PipeSpec, profile: &Profile) -> Measured {
+    let part = placed(spec);
+    let skeleton =
+        pipeslice::skeleton::extract(&part, &Default::default(), &mut |_, _| {}).unwrap();
+    let model = pipeslice::pipeline::fit_model(&part, &skeleton, 0.005).unwrap();
+    let params = SliceParams::from_profile(profile);
+    let mut toolpath = plan(&model, &params).unwrap();
+    toolpath.axial.clear();
+    let (program, _) = build_program(&toolpath, &part.mesh, profile).unwrap();
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let lift = Vector3::new(0.0, 0.0, toolpath.standoff);
+    let back = part.to_part.inverse();
+    let hs = profile.process.support_layer_height;
+    let band = [SUPPORT_BAND[0] * hs, SUPPORT_BAND[1] * hs];
+    let fil = profile.filament_area();
+    let bead = toolpath.support_bead_width;
+    let overhang = profile.process.support_overhang;
+    let mut m = Measured {
+        t_min: f64::INFINITY,
+        wall_margin_min: f64::INFINITY,
+        ..Measured::default()
+    };
+    // the plane of the layer below (origin, normal): the table first
+    let mut below = (Point3::new(0.0, 0.0, -toolpath.standoff), Vector3::z());
+    let mut current: Option<(Point3<f64>, Vector3<f64>)> = None;
+    let mut current_tilted = false;
+    let mut last_planar = true;
+    let mut first_tilted: Option<(f64, f64)> = None;
+    let mut in_first_tilted = false;
+    let mut last_layer_tips: Vec<Point3<f64>> = Vec::new();
+    let mut pos = None;
+    let mut in_support = false;
+    for item in &program.items {
+        match item {
+            Item::Comment(c) if c.starts_with("PHASE:") => in_support = c == "PHASE:support",
+            Item::Comment(c) if c.starts_with("LAYER:support") => {
+                if let Some(cur) = current.take() {
+                    below = cur;
+                }
+                let tilted = c.ends_with("tilted");
+                in_first_tilted = tilted && last_planar;
+                if tilted {
+                    m.tilted += 1;
+                } else {
+                    m.planar += 1;
+                }
+                last_planar = !tilted;
+                current_tilted = tilted;
+                last_layer_tips.clear();
+            }
+            Item::Move(mv) => {
+                let from = pos.replace(mv.to);
+                if !in_support || mv.kind != MoveKind::Support {
+                    continue;
+                }
+                let Some(from) = from else { continue };
+                let (a, c) = (mv.to.a, mv.to.c);
+                assert_eq!((from.a, from.c), (a, c), "A/C turn inside a support layer");
+                m.a_max = m.a_max.max(a.abs());
+                let tip = |x: &pipeslice::kinematics::Axes| {
+                    kin.inverse(&Point3::new(x.x, x.y, x.z), a, c) - lift
+                };
+                let (p0, p1) = (tip(&from), tip(&mv.to));
+                let n = kin.inverse_dir(&Vector3::z(), a, c);
+                if !current_tilted {
+                    assert!((n - Vector3::z()).norm() < 1e-12, "a planar layer off A = C = 0");
+                }
+                let cur = *current.get_or_insert((p1, n));
+                assert!(
+                    (p1 - cur.0).dot(&cur.1).abs() < 1e-9,
+                    "a support tip off its layer's plane"
+                );
+                let thick = |p: &Point3<f64>| (p - below.0).dot(&below.1) / n.dot(&below.1);
+                let (t0, t1) = (thick(&p0), thick(&p1));
+                for t in [t0, t1] {
+                    m.t_min = m.t_min.min(t);
+                    m.t_max = m.t_max.max(t);
+                    if in_first_tilted {
+                        let r = first_tilted.get_or_insert((t, t));
+                        *r = (r.0.min(t), r.1.max(t));
+                    }
+                }
+                let len = (p1 - p0).norm();
+                if len > 1e-6 {
+                    m.moves += 1;
+                    let want = len * bead_area(bead, 0.5 * (t0 + t1)) / fil;
+                    m.e_err_max = m.e_err_max.max((mv.e / want - 1.0).abs());
+                }
+                last_layer_tips.push(p1);
+                // against the exact geometry, in the fixture's own frame
+                let q = back * p1;
+                let depth = toolpath.support_depth;
+                let inside_outer = -spec.signed_distance_outer(&q) - depth;
+                let inside_bore = spec.signed_distance_bore(&q);
+                m.wall_margin_min = m.wall_margin_min.min(inside_outer.min(inside_bore));
+                if p1.z > 0.0 {
+                    let (s, _) = spec.project(&q);
+                    let t = spec.centreline.tangent(s);
+                    let nb = back.transform_vector(&n);
+                    let ang = nb.dot(&t).clamp(-1.0, 1.0).acos().to_degrees();
+                    m.worst_overhang_deg = m.worst_overhang_deg.max(ang);
+                }
+            }
+            _ => {}
+        }
+    }
+    m.first_tilted_on_planar = first_tilted;
+    // the last layer on the top end face (in the fixture's frame)
+    let l = spec.centreline.length();
+    let (ct, tt) = (spec.centreline.point(l), spec.centreline.tangent(l));
+    m.top_gap = last_layer_tips
+        .iter()
+        .map(|p| ((back * p) - ct).dot(&tt).abs())
+        .fold(0.0, f64::max);
+    let mut text = Vec::new();
+    pipeslice::gcode::write_gcode(&mut text, &program, profile, &[]).unwrap();
+    let report = pipeslice::check::check(std::str::from_utf8(&text).unwrap(), profile, None);
+    m.support_time_s = report.stats.support_time_s;
+    m.collisions = report.counts.get("collision").copied().unwrap_or(0)
+        + report.counts.get("table_collision").copied().unwrap_or(0)
+        + report.counts.get("limit").copied().unwrap_or(0);
+    let _ = overhang;
+    m
+}
+
+/// Every bent fixture's support, on both profiles, measured against the exact geometry.
+#[test]
+fn the_support_of_every_bent_fixture_is_true() {
+    for profile_name in ["default", "wide-trunnion"] {
+        let profile = profile_of(profile_name);
+        let hs = profile.process.support_layer_height;
+        let overhang = profile.process.support_overhang;
+        for spec in bent_fixtures() {
+            let m = measure(&spec, &profile);
+            eprintln!(
+                "{:>13} {profile_name:>13}: {} planar + {} tilted layers, thickness {:.3}…{:.3} mm, \
+                 worst overhang {:.1}°, A up to {:.1}°, wall margin {:.3} mm, E err {:.2e}, \
+                 first tilted on planar {:?}, top gap {:.4} mm, support {:.0} s, {} collisions",
+                spec.name,
+                m.planar,
+                m.tilted,
+                m.t_min,
+                m.t_max,
+                m.worst_overhang_deg,
+                m.a_max,
+                m.wall_margin_min,
+                m.e_err_max,
+                m.first_tilted_on_planar,
+                m.top_gap,
+                m.support_time_s,
+                m.collisions
+            );
+            let name = &spec.name;
+            assert!(m.moves > 1000, "{name}: {} support moves", m.moves);
+            // inside the support wall (the tip is half a bead inside its boundary in the
+            // layer's plane; the exact wall is a smooth surface the mesh's chords lie within)
+            assert!(m.wall_margin_min > -0.01, "{name}: a support tip {:.3} mm outside the support wall", -m.wall_margin_min);
+            assert!(
+                m.t_min >= SUPPORT_BAND[0] * hs - 1e-6 && m.t_max <= SUPPORT_BAND[1] * hs + 1e-6,
+                "{name}: thickness {:.4}…{:.4} mm outside the band",
+                m.t_min,
+                m.t_max
+            );
+            // the exact tangent differs from the fitted skeleton's by a fraction of a degree
+            assert!(
+                m.worst_overhang_deg <= overhang + 0.5,
+                "{name}: the wall overhangs a layer by {:.2}°",
+                m.worst_overhang_deg
+            );
+            assert!(m.e_err_max < 1e-9, "{name}: E off the local bead by {:.2e}", m.e_err_max);
+            assert_eq!(m.collisions, 0, "{name}: the support phase collides or leaves the limits");
+            // the exact tangent's largest angle from +Z decides whether tilted layers are due
+            let l = spec.centreline.length();
+            let steepest = (0..=1000)
+                .map(|i| {
+                    let t = spec.centreline.tangent(l * i as f64 / 1000.0);
+                    t.z.clamp(-1.0, 1.0).acos().to_degrees()
+                })
+                .fold(0.0, f64::max);
+            let bends_far = steepest > overhang - pipeslice::slicing::SUPPORT_RAMP_MARGIN_DEG;
+            if bends_far {
+                assert!(m.tilted > 0, "{name}: no tilted layers");
+                let (lo, hi) = m.first_tilted_on_planar.unwrap();
+                assert!(
+                    lo >= SUPPORT_BAND[0] * hs - 1e-6 && hi <= SUPPORT_BAND[1] * hs + 1e-6,
+                    "{name}: the first tilted layer does not rest on the last planar one ({lo:.3}…{hi:.3} mm)"
+                );
+                // the last layer lies on the top end face, where the layers have caught up
+                assert!(m.top_gap < 0.02, "{name}: the last layer is {:.3} mm off the top end face", m.top_gap);
+            } else {
+                assert_eq!(m.tilted, 0, "{name}: gentle bends stay planar");
+            }
+        }
+    }
+}
