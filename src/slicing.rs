@@ -945,9 +945,10 @@ fn support_layers(
     // tangent is steeper than the ramp's start (a planar layer there would overhang the wall by
     // nearly support_overhang).
     let ramp_deg = params.support_overhang_deg - SUPPORT_RAMP_MARGIN_DEG;
+    let s_ramp = ramp_start(model, stations, params);
     let z_limit = stations
         .iter()
-        .filter(|st| st.theta_rad.to_degrees() > ramp_deg)
+        .filter(|st| st.theta_rad.to_degrees() > ramp_deg || st.s >= s_ramp)
         .map(|st| {
             (0..64)
                 .map(|k| {
@@ -1025,7 +1026,13 @@ fn support_layers(
         warnings.push("the support tube has no layer".to_string());
     } else if tilted {
         let z_last = layers.last().map_or(-params.standoff, |l| l.z);
-        let fill_tilted = |rings: &[Ring]| fill_section(rings, true, p_count, usize::MAX, 0.0, bead);
+        // fill the whole section (a tilted section across an oblique wall is wider than the
+        // wall), dropping the specks the last erosions leave in the middle of the wall
+        let fill_tilted = |rings: &[Ring]| {
+            let mut loops = fill_section(rings, true, p_count, usize::MAX, 0.0, bead);
+            loops.retain(|r| ring_area(r).abs() >= bead * bead);
+            loops
+        };
         let more = tilted_layers(
             model,
             &mesh,
@@ -1038,6 +1045,42 @@ fn support_layers(
         layers.extend(more);
     }
     Ok((layers, bead))
+}
+
+/// Where the tilted layers must start at the latest, mm along the skeleton: far enough before
+/// the top end that, turning by at most the band's turn per layer (less what the tangent turns
+/// meanwhile), they reach the top end face's normal — so a pipe that ends in a steep bend gets
+/// its last layer on its end face. Infinite when the top end is within the ramp's angle of +Z.
+fn ramp_start(model: &PipeModel, stations: &[Station], params: &SliceParams) -> f64 {
+    let (Some(first), Some(last)) = (stations.first(), stations.last()) else {
+        return f64::INFINITY;
+    };
+    let ramp_deg = params.support_overhang_deg - SUPPORT_RAMP_MARGIN_DEG;
+    let theta_end = last.theta_rad;
+    if theta_end.to_degrees() <= ramp_deg {
+        return f64::INFINITY;
+    }
+    let hs = params.support_layer_height;
+    let r_out = (0..256)
+        .map(|k| {
+            model
+                .outer
+                .point(k as f64 * std::f64::consts::TAU / 256.0)
+                .coords
+                .norm()
+        })
+        .fold(0.0, f64::max);
+    let rho = r_out / params.support_overhang_deg.to_radians().cos().max(0.1);
+    let step = (0.5 * (SUPPORT_BAND[1] - SUPPORT_BAND[0]) * hs * 0.9 / rho).atan();
+    // the tangent's fastest turn per layer
+    let turn = stations
+        .windows(2)
+        .map(|w| w[0].tangent.angle(&w[1].tangent) / (w[1].s - w[0].s).max(1e-9))
+        .fold(0.0, f64::max)
+        * hs;
+    let gain = (step - turn).max(0.25 * step);
+    let length = 1.25 * theta_end / gain * hs;
+    (last.s - length).max(first.s)
 }
 
 /// Puts the loops of one layer in print order (as produced: outermost erosion first), each
