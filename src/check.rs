@@ -15,6 +15,9 @@
 //! - **collision** of the print head with material already deposited, and **table_collision**
 //!   with the table disc (see below), checked along every move, rotations included;
 //!
+//! - **support_gap**: a support layer that does not rest on the one below (see
+//!   [`support_rest`]: a tip farther from the plane of the layer below, along its own layer's
+//!   normal, than the thickness band allows; tilted support layers included);
 //! - **deviation** (with a model mesh): a tip of the pipe's layers outside the model's surface by
 //!   more than 0.1 mm + half a bead, or deeper inside than the header's `thinnest wall` plus that
 //!   tolerance; the support's tips below the base face (the `process.standoff` tube) are not
@@ -81,6 +84,10 @@ pub enum FindingKind {
     /// With a model: a tip of the pipe's layers outside the model's surface by more than the
     /// tolerance, or deeper inside it than its wall (violation).
     Deviation,
+    /// A support layer that does not rest on the one below: a tip farther from the plane of the
+    /// layer below (along its own layer's normal) than the band of `support_layer_height`
+    /// allows, or nearer (violation).
+    SupportGap,
     /// A command the checker does not replay (warning).
     Unsupported,
     /// A move without any `F` so far (warning; Marlin's default feed is assumed).
@@ -101,6 +108,7 @@ impl FindingKind {
             FindingKind::Collision => "collision",
             FindingKind::TableCollision => "table_collision",
             FindingKind::Deviation => "deviation",
+            FindingKind::SupportGap => "support_gap",
             FindingKind::Unsupported => "unsupported",
             FindingKind::NoFeed => "no_feed",
         }
@@ -550,6 +558,7 @@ pub fn check_with(
         f.push(i.line, kind, || i.message.clone());
     }
     let stats_partial = per_move_checks(&replay, profile, &mut f);
+    support_rest(&replay, profile, &kin, &mut f);
     let mut stats = stats_partial;
     if opts.collisions {
         let (samples, queries) = collisions(&replay, profile, &kin, opts, &mut f);
@@ -599,6 +608,65 @@ pub fn check_with(
         stats,
         deviation,
         motion,
+    }
+}
+
+/// Each support layer rests on the one below: the layer's plane is recovered from its moves (the
+/// tips of its extruding moves, A and C fixed during a layer; its normal is the nozzle axis in
+/// the table frame), and every extruding tip of the next layer must lie, along that layer's own
+/// normal, within [`crate::slicing::SUPPORT_BAND`] × `support_layer_height` (± 0.005 mm for the
+/// G-code's rounding) of the plane below — the table for the first layer. A layer is the run of
+/// moves under one `;LAYER:` number of the support phase; G-code without them is not judged.
+fn support_rest(replay: &Replay, profile: &Profile, kin: &Kinematics, f: &mut Findings) {
+    let hs = profile.process.support_layer_height;
+    let band = crate::slicing::SUPPORT_BAND;
+    let tol = 0.005;
+    let (lo, hi) = (band[0] * hs - tol, band[1] * hs + tol);
+    // (layer number, a point of its plane, its normal)
+    let mut below: (Option<u32>, Point3<f64>, Vector3<f64>) = (None, Point3::origin(), Vector3::z());
+    let mut current: Option<(u32, Point3<f64>, Vector3<f64>)> = None;
+    for m in &replay.moves {
+        if m.phase != Phase::Support || m.kind != ReplayKind::Extrude || m.xyz_length() <= 0.0 {
+            continue;
+        }
+        let Some(layer) = m.layer else { continue };
+        let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+        let n = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
+        match current {
+            Some((l, _, _)) if l == layer => {}
+            _ => {
+                if let Some((l, o, nn)) = current {
+                    below = (Some(l), o, nn);
+                }
+                current = Some((layer, p, n));
+            }
+        }
+        let denom = n.dot(&below.2);
+        let t = if denom > 1e-9 {
+            (p - below.1).dot(&below.2) / denom
+        } else {
+            f64::INFINITY
+        };
+        if !(lo..=hi).contains(&t) {
+            f.push(m.line, FindingKind::SupportGap, || {
+                let on = match below.0 {
+                    Some(l) => format!("the plane of support layer {l}"),
+                    None => "the table".to_string(),
+                };
+                format!(
+                    "support layer {layer}: this tip lies {t:.3} mm from {on} along the layer's \
+                     normal, outside {lo:.3}–{hi:.3} mm ({}–{} × process.support_layer_height): \
+                     the layer {}; re-slice the model with this profile",
+                    band[0],
+                    band[1],
+                    if t > hi {
+                        "would be laid into the air"
+                    } else {
+                        "would dig into the one below"
+                    }
+                )
+            });
+        }
     }
 }
 
