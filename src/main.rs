@@ -17,7 +17,7 @@ use std::process::ExitCode;
     version,
     about = "Axial 5-axis slicer for pipes: STL in, Marlin G-code with A and C words out",
     long_about = "Axial 5-axis slicer for pipes (Zhang et al., Applied Sciences 2020, 10(13):4680).\n\n\
-        pipeslice MODEL.stl -o part.gcode prints a support tube in planar layers, tilts the table \
+        pipeslice MODEL.stl -o part.gcode prints a support tube (planar layers, tilted beyond process.support_overhang), tilts the table \
         (A) so the pipe lies horizontal, and lays every path along the pipe from end face to end \
         face, turning C so each path's surface normal points up the nozzle.\n\n\
         Exit codes: 0 success; 1 the model, profile or output cannot be used (one line saying \
@@ -493,11 +493,15 @@ fn summary(
     let n_warn = result.warnings.len() + usize::from(!report.is_clean());
     format!(
         "wrote {name}: {lines} lines\n  \
-         layers     {} support, {} axial ({} paths)\n  \
+         layers     {} support{}, {} axial ({} paths)\n  \
          time       {} (estimated)\n  \
          filament   {:.2} m, {:.2} g\n  \
          warnings   {}\n",
         result.stats.support_layers,
+        match result.stats.support_tilted_layers {
+            0 => String::new(),
+            n => format!(" ({n} tilted)"),
+        },
         result.stats.axial_layers,
         result.stats.axial_paths,
         pipeslice::pipeline::dhms(t),

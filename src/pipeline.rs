@@ -598,9 +598,17 @@ fn header_lines(
         tp.wall,
         section_deviation
     ));
+    let tilted = if stats.support_tilted_layers > 0 {
+        format!(
+            " and {} tilted ones (beyond process.support_overhang = {}°)",
+            stats.support_tilted_layers, profile.process.support_overhang
+        )
+    } else {
+        String::new()
+    };
     h.push(format!(
-        "support: {} planar layers of {:.3} mm, {} perimeters, bead {:.3} mm, wall {:.3} mm",
-        stats.support_layers,
+        "support: {} planar layers of {:.3} mm{tilted}, {} perimeters, bead {:.3} mm, wall {:.3} mm",
+        stats.support_layers - stats.support_tilted_layers,
         profile.process.support_layer_height,
         stats.support_loops,
         tp.support_bead_width,
