@@ -50,6 +50,8 @@ struct Measured {
     short_of_top: bool,
     /// tips more than 0.01 mm outside the support wall
     outside_tips: usize,
+    /// the support phase's G-code
+    gcode: String,
     /// where the wall margin is least
     worst_tip: String,
 }
@@ -71,7 +73,6 @@ fn measure(spec: &PipeSpec, profile: &Profile) -> Measured {
     let kin = Kinematics::from_config(&profile.kinematics);
     let lift = Vector3::new(0.0, 0.0, toolpath.standoff);
     let back = part.to_part.inverse();
-    let hs = profile.process.support_layer_height;
     let fil = profile.filament_area();
     let bead = toolpath.support_bead_width;
     let overhang = profile.process.support_overhang;
@@ -188,9 +189,11 @@ fn measure(spec: &PipeSpec, profile: &Profile) -> Measured {
     let report = pipeslice::check::check(std::str::from_utf8(&text).unwrap(), profile, None);
     m.support_time_s = report.stats.support_time_s;
     m.collisions = report.counts.get("collision").copied().unwrap_or(0)
+        + report.counts.get("support_gap").copied().unwrap_or(0)
         + report.counts.get("table_collision").copied().unwrap_or(0)
         + report.counts.get("limit").copied().unwrap_or(0);
     let _ = overhang;
+    m.gcode = String::from_utf8(text).unwrap();
     m
 }
 
@@ -256,7 +259,33 @@ fn the_support_of_every_bent_fixture_is_true() {
                 m.worst_overhang_deg
             );
             assert!(m.e_err_max < 1e-9, "{name}: E off the local bead by {:.2e}", m.e_err_max);
-            assert_eq!(m.collisions, 0, "{name}: the support phase collides or leaves the limits");
+            assert_eq!(
+                m.collisions, 0,
+                "{name}: the support phase collides, leaves the limits or has a support_gap"
+            );
+            if name == "elbow90" && profile_name == "default" {
+                // `check` sees a tilted layer taken out: the next one lies in the air
+                let text = &m.gcode;
+                let starts: Vec<usize> = text
+                    .match_indices(";LAYER:support")
+                    .map(|(i, _)| i)
+                    .collect();
+                let k = starts
+                    .iter()
+                    .position(|&i| text[i..].lines().next().unwrap().ends_with("tilted"))
+                    .unwrap()
+                    + 100;
+                let cut = format!("{}{}", &text[..starts[k]], &text[starts[k + 1]..]);
+                let report = pipeslice::check::check(&cut, &profile, None);
+                let gaps = report.counts.get("support_gap").copied().unwrap_or(0);
+                assert!(gaps > 100, "{name}: {gaps} support_gap findings without layer {k}");
+                let f = report
+                    .violations
+                    .iter()
+                    .find(|f| f.kind == pipeslice::check::FindingKind::SupportGap)
+                    .unwrap();
+                assert!(f.message.contains("laid into the air"), "{}", f.message);
+            }
             // the exact tangent's largest angle from +Z decides whether tilted layers are due
             let l = spec.centreline.length();
             let steepest = (0..=1000)
