@@ -623,7 +623,8 @@ fn support_rest(replay: &Replay, profile: &Profile, kin: &Kinematics, f: &mut Fi
     let tol = 0.005;
     let (lo, hi) = (band[0] * hs - tol, band[1] * hs + tol);
     // (layer number, a point of its plane, its normal)
-    let mut below: (Option<u32>, Point3<f64>, Vector3<f64>) = (None, Point3::origin(), Vector3::z());
+    let mut below: (Option<u32>, Point3<f64>, Vector3<f64>) =
+        (None, Point3::origin(), Vector3::z());
     let mut current: Option<(u32, Point3<f64>, Vector3<f64>)> = None;
     for m in &replay.moves {
         if m.phase != Phase::Support || m.kind != ReplayKind::Extrude || m.xyz_length() <= 0.0 {

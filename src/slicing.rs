@@ -1169,9 +1169,8 @@ fn plane_rings(
     reach: f64,
     keep: f64,
 ) -> (Rotation3<f64>, Vec<Ring>) {
-    let q = Rotation3::rotation_between(n, &Vector3::z()).unwrap_or_else(|| {
-        Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
-    });
+    let q = Rotation3::rotation_between(n, &Vector3::z())
+        .unwrap_or_else(|| Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
     let r2 = reach * reach;
     let mut map = vec![usize::MAX; mesh.vertices.len()];
     let mut local = Mesh {
@@ -1179,8 +1178,7 @@ fn plane_rings(
         faces: Vec::new(),
     };
     for f in &mesh.faces {
-        if f
-            .iter()
+        if f.iter()
             .all(|&i| (mesh.vertices[i] - origin).norm_squared() <= r2)
         {
             let mut g = [0usize; 3];
@@ -1208,7 +1206,11 @@ fn plane_rings(
         .filter(|r| ring_contains(r, &o))
         .collect();
     if kept.is_empty() {
-        let dist = |r: &Ring| r.iter().map(|p| p[0].hypot(p[1])).fold(f64::INFINITY, f64::min);
+        let dist = |r: &Ring| {
+            r.iter()
+                .map(|p| p[0].hypot(p[1]))
+                .fold(f64::INFINITY, f64::min)
+        };
         if let Some(r) = outers
             .iter()
             .copied()
@@ -1581,7 +1583,11 @@ mod tests {
         let n_arc = (radius * arc / 0.5).ceil() as usize;
         for i in 0..=n_arc {
             let a = arc * i as f64 / n_arc as f64;
-            pts.push(Point3::new(radius * (1.0 - a.cos()), 0.0, leg + radius * a.sin()));
+            pts.push(Point3::new(
+                radius * (1.0 - a.cos()),
+                0.0,
+                leg + radius * a.sin(),
+            ));
         }
         let (top, dir) = (pts[pts.len() - 1], Vector3::new(arc.sin(), 0.0, arc.cos()));
         for i in 1..=n_leg {
@@ -1630,7 +1636,11 @@ mod tests {
         let hs = p.support_layer_height;
         let planar = tp.support.iter().filter(|l| !l.is_tilted()).count();
         let tilted: Vec<&SupportLayer> = tp.support.iter().filter(|l| l.is_tilted()).collect();
-        assert!(planar > 20 && tilted.len() > 100, "{planar} planar, {}", tilted.len());
+        assert!(
+            planar > 20 && tilted.len() > 100,
+            "{planar} planar, {}",
+            tilted.len()
+        );
         // planar first, then tilted: never back
         assert!(tp.support[..planar].iter().all(|l| !l.is_tilted()));
         let total = model.skeleton.length();
@@ -1665,7 +1675,11 @@ mod tests {
         let last = tilted[tilted.len() - 1];
         assert_relative_eq!(last.s.unwrap(), total, epsilon = 1e-9);
         assert!(last.normal.angle(&Vector3::x()).to_degrees() < 0.1);
-        assert!(!tp.warnings.iter().any(|w| w.contains("tilted")), "{:?}", tp.warnings);
+        assert!(
+            !tp.warnings.iter().any(|w| w.contains("tilted")),
+            "{:?}",
+            tp.warnings
+        );
     }
 
     #[test]
@@ -1677,7 +1691,9 @@ mod tests {
         assert!(tp.support.len() > 100);
         assert!(tp.support.iter().all(|l| !l.is_tilted()
             && l.normal.into_inner() == Vector3::z()
-            && l.loops.iter().all(|lp| lp.thickness.iter().all(|t| *t == 0.2))));
+            && l.loops
+                .iter()
+                .all(|lp| lp.thickness.iter().all(|t| *t == 0.2))));
         // with 20° allowed it is tilted
         let tp = plan(&gentle, &params(20.0)).unwrap();
         assert!(tp.support.iter().any(|l| l.is_tilted()));
@@ -1702,7 +1718,11 @@ mod tests {
         let t = Vector3::new(1.0, 0.0, 1.0).normalize();
         let n = turn_toward(&z, &t, 0.1);
         assert_relative_eq!(n.angle(&z), 0.1, epsilon = 1e-12);
-        assert_relative_eq!(n.angle(&t), std::f64::consts::FRAC_PI_4 - 0.1, epsilon = 1e-12);
+        assert_relative_eq!(
+            n.angle(&t),
+            std::f64::consts::FRAC_PI_4 - 0.1,
+            epsilon = 1e-12
+        );
         assert_eq!(turn_toward(&z, &t, 1.0), t);
     }
 

@@ -124,7 +124,10 @@ fn measure(spec: &PipeSpec, profile: &Profile) -> Measured {
                 let (p0, p1) = (tip(&from), tip(&mv.to));
                 let n = kin.inverse_dir(&Vector3::z(), a, c);
                 if !current_tilted {
-                    assert!((n - Vector3::z()).norm() < 1e-12, "a planar layer off A = C = 0");
+                    assert!(
+                        (n - Vector3::z()).norm() < 1e-12,
+                        "a planar layer off A = C = 0"
+                    );
                 }
                 let cur = *current.get_or_insert((p1, n));
                 assert!(
@@ -258,7 +261,11 @@ fn the_support_of_every_bent_fixture_is_true() {
                 "{name}: the wall overhangs a layer by {:.2}°",
                 m.worst_overhang_deg
             );
-            assert!(m.e_err_max < 1e-9, "{name}: E off the local bead by {:.2e}", m.e_err_max);
+            assert!(
+                m.e_err_max < 1e-9,
+                "{name}: E off the local bead by {:.2e}",
+                m.e_err_max
+            );
             assert_eq!(
                 m.collisions, 0,
                 "{name}: the support phase collides, leaves the limits or has a support_gap"
@@ -278,7 +285,10 @@ fn the_support_of_every_bent_fixture_is_true() {
                 let cut = format!("{}{}", &text[..starts[k]], &text[starts[k + 1]..]);
                 let report = pipeslice::check::check(&cut, &profile, None);
                 let gaps = report.counts.get("support_gap").copied().unwrap_or(0);
-                assert!(gaps > 100, "{name}: {gaps} support_gap findings without layer {k}");
+                assert!(
+                    gaps > 100,
+                    "{name}: {gaps} support_gap findings without layer {k}"
+                );
                 let f = report
                     .violations
                     .iter()
@@ -305,7 +315,11 @@ fn the_support_of_every_bent_fixture_is_true() {
                 // the last layer lies on the top end face, where the layers have caught up
                 // the last layer lies on the top end face where the layers have caught up with
                 // its normal; else (warned) the sliver left is thinner than the band's top
-                let gap = if m.short_of_top { SUPPORT_BAND[1] * hs } else { 0.02 };
+                let gap = if m.short_of_top {
+                    SUPPORT_BAND[1] * hs
+                } else {
+                    0.02
+                };
                 assert!(
                     m.top_gap < gap,
                     "{name}: the last layer is {:.3} mm off the top end face",

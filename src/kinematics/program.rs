@@ -1043,7 +1043,10 @@ pub fn build_program(
                 .max(first.z + 2.0 * hs)
                 .min(tilt_safe_z)
                 .max(b.pos.z);
-            b.lift_to(safe, "lift before turning A and C to a tilted support layer")?;
+            b.lift_to(
+                safe,
+                "lift before turning A and C to a tilted support layer",
+            )?;
             b.rotate(a_l, c_l, "A/C turn to a tilted support layer")?;
             b.travel_xy(first.x, first.y, "travel over the support layer's start")?;
             b.lift_to(first.z, "descent to the support layer")?;
