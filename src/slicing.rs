@@ -1323,13 +1323,14 @@ fn tilted_layers(
         let mut dmax = (0.5 * (band[1] - band[0]) * 0.9 / rho).atan();
         let mut chosen = None;
         for _attempt in 0..12 {
-            // finish on the top end face when it is within reach of one layer
+            // the top end face, with the turn allowed now
             let end = plane_at(total, dmax);
             let t_end = centre(&end);
-            let target = if t_end <= band[1] && t_end >= band[0] && prev.s < total {
-                None
-            } else if t_end > band[1] && t_end < 2.0 * hs && prev.s < total {
-                Some(0.5 * t_end)
+            // within three layers of it, the layers left share the rest evenly, so the last
+            // one is not a sliver the wedge would push out of the band
+            let target = if prev.s < total && t_end > 0.0 && t_end < 3.0 * hs {
+                let k = (t_end / hs).round().max(1.0);
+                (k > 1.0).then(|| t_end / k)
             } else {
                 Some(hs)
             };
