@@ -1385,9 +1385,9 @@ fn tilted_layers(
         let t_here = skeleton_at(curve, total, plane.s.min(total)).1;
         let lag = plane.normal.angle(&t_here);
         if lag > overhang + 1e-9 {
-            // the layers turn about (band half-width / radius) per layer while the skeleton
-            // advances one layer: they keep up with a bend radius of about radius² / (half
-            // band) · (1 / layer height)… expressed per unit length: R ≥ ρ·hs / (0.45·Δ)
+            // the layers turn at most `step` per layer while the skeleton advances about one
+            // layer height: they keep up with a curvature of step / hs, a bend radius of
+            // hs / step
             let step = (0.5 * (band[1] - band[0]) * 0.9 / rho).atan();
             return Err(SlicingError::SupportTooTight {
                 s_from_mm: layers

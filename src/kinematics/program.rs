@@ -1,6 +1,10 @@
 //! The machine program: the part-frame toolpath sequenced into machine moves.
 //!
-//! 1. Support phase at A = 0, C = 0: planar perimeters, first layer on the table.
+//! 1. Support phase: planar perimeters at A = 0, C = 0, first layer on the table; then the tilted
+//!    layers (beyond `process.support_overhang`), each at the fixed A and C that put its plane's
+//!    normal on the nozzle axis (`support_axes`), entered by retract, lift clear of the last
+//!    [`SUPPORT_CLEAR_LAYERS`] layers and the table, turn, travel, descend; E of every move from
+//!    the local thickness of the layer.
 //! 2. Lift above everything the tilt can sweep, turn A to the profile's `process.tilt` (±90°).
 //! 3. Axial phase: every path point is oriented ([`super::orient`]: the nozzle on the surface
 //!    normal where the A range reaches, the least lean elsewhere; a pipe needing more lean than
