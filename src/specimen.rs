@@ -568,7 +568,11 @@ pub fn plan_specimens(
     let hop = 2.0 * h;
     for i in 0..layers {
         let z = (i + 1) as f64 * h;
-        b.mark(Mark::SupportLayer { index: i, z_mm: z });
+        b.mark(Mark::SupportLayer {
+            index: i,
+            z_mm: z,
+            tilted: None,
+        });
         let feed = if i == 0 {
             profile.speed.first_layer
         } else {

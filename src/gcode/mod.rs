@@ -89,6 +89,8 @@ fn fmt_fixed_fast(v: f64, decimals: usize) -> Option<String> {
 pub(crate) const PHASE_TAG: &str = "PHASE:";
 /// Tag of a layer comment, `;LAYER:support 3 z=0.800` or `;LAYER:axial 2 …`.
 pub(crate) const LAYER_TAG: &str = "LAYER:";
+/// Last word of a tilted support layer's comment, `;LAYER:support 200 z=… s=… a=… c=… tilted`.
+pub(crate) const TILTED_WORD: &str = "tilted";
 /// Tag of a path comment, `;PATH:2 17 c=… a=… from=bottom`.
 pub(crate) const PATH_TAG: &str = "PATH:";
 
@@ -122,9 +124,24 @@ pub(crate) fn phase_word(p: Phase) -> &'static str {
 fn mark_text(m: &Mark) -> String {
     match *m {
         Mark::Phase(p) => format!("{PHASE_TAG}{}", phase_word(p)),
-        Mark::SupportLayer { index, z_mm } => format!(
+        Mark::SupportLayer {
+            index,
+            z_mm,
+            tilted: None,
+        } => format!(
             "{LAYER_TAG}{} {index} z={z_mm:.3}",
             phase_word(Phase::Support)
+        ),
+        Mark::SupportLayer {
+            index,
+            z_mm,
+            tilted: Some(t),
+        } => format!(
+            "{LAYER_TAG}{} {index} z={z_mm:.3} s={:.3} a={:.3} c={:.3} {TILTED_WORD}",
+            phase_word(Phase::Support),
+            t.s_mm,
+            t.a_deg,
+            t.c_deg
         ),
         Mark::AxialLayer {
             k,
@@ -469,11 +486,13 @@ mod tests {
                 Item::Mark(Mark::SupportLayer {
                     index: 0,
                     z_mm: 0.2,
+                    tilted: None,
                 }),
                 mv(1.0),
                 Item::Mark(Mark::SupportLayer {
                     index: 1,
                     z_mm: 0.4,
+                    tilted: None,
                 }),
                 mv(2.0),
                 Item::Mark(Mark::Phase(Phase::Axial)),

@@ -202,18 +202,34 @@ pub enum Phase {
     End,
 }
 
+/// A tilted support layer: its skeleton point and the fixed A and C that put its normal on the
+/// nozzle axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TiltedLayer {
+    /// Arc length of its skeleton point, mm.
+    pub s_mm: f64,
+    /// A while it is printed, degrees.
+    pub a_deg: f64,
+    /// C while it is printed, degrees.
+    pub c_deg: f64,
+}
+
 /// Where a layer or path starts: the program's structure, which the G-code writer renders as
 /// comments (`gcode`'s dialect owns the words) and `check` and `preview` read back.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Mark {
     /// A phase begins.
     Phase(Phase),
-    /// A planar support layer begins: its index from the table up and its part-frame height.
+    /// A support layer begins: its index from the table up and its part-frame height (of a
+    /// tilted layer: of its skeleton point).
     SupportLayer {
         /// Index, 0 on the table.
         index: usize,
         /// Height of its top in the part frame, mm.
         z_mm: f64,
+        /// For a layer in a plane across the skeleton (not horizontal): where and how it is
+        /// turned; `None` for a planar layer at A = C = 0.
+        tilted: Option<TiltedLayer>,
     },
     /// An axial layer begins.
     AxialLayer {
