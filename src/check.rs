@@ -1139,6 +1139,11 @@ impl HeadGeom {
 
 const COARSE: usize = 4;
 
+/// Samples per run: consecutive samples of one cell (a short stretch of one path) share a
+/// bounding box, so a query skips a run of beads lying beside or below the tip without testing
+/// each sample.
+const RUN: usize = 8;
+
 struct Material {
     origin: Vector3<f64>,
     cell: f64,
@@ -1149,6 +1154,9 @@ struct Material {
     s: Vec<f64>,
     line: Vec<usize>,
     cells: Vec<Vec<u32>>,
+    /// Per cell, its runs in order: (end in `cells[i]`, bounds of the run's samples). A run is
+    /// up to [`RUN`] consecutive samples (indices n, n+1, …), so the runs keep the cell's order.
+    runs: Vec<Vec<(u32, [f64; 6])>>,
     bounds: Vec<[f64; 6]>,
     cbounds: Vec<[f64; 6]>,
     ccount: Vec<u32>,
@@ -1200,6 +1208,7 @@ impl Material {
             s: Vec::new(),
             line: Vec::new(),
             cells: vec![Vec::new(); nc],
+            runs: vec![Vec::new(); nc],
             bounds: vec![EMPTY_BOUNDS; nc],
             cbounds: vec![EMPTY_BOUNDS; ncc],
             ccount: vec![0; ncc],
@@ -1228,21 +1237,43 @@ impl Material {
         self.path.push(path);
         self.s.push(s);
         self.line.push(line);
-        self.cells[i].push(idx);
+        let cell = &mut self.cells[i];
+        let runs = &mut self.runs[i];
+        let start = runs.len().checked_sub(2).map_or(0, |k| runs[k].0 as usize);
+        let extend = match (cell.last(), runs.last()) {
+            (Some(&last), Some(run)) => last + 1 == idx && run.0 as usize - start < RUN,
+            _ => false,
+        };
+        cell.push(idx);
+        match runs.last_mut() {
+            Some(run) if extend => {
+                run.0 += 1;
+                grow_bounds(&mut run.1, &p);
+            }
+            _ => {
+                let mut b = EMPTY_BOUNDS;
+                grow_bounds(&mut b, &p);
+                runs.push((cell.len() as u32, b));
+            }
+        }
         grow_bounds(&mut self.bounds[i], &p);
         grow_bounds(&mut self.cbounds[ci], &p);
         self.ccount[ci] += 1;
     }
 
-    /// First sample inside the tip-frame box [lo, hi] passing `test`, with the head at part-frame
-    /// tip `tp` and rotation `r` (part → machine directions).
+    /// First sample passing `test` (which must only pass samples inside the tip-frame box
+    /// [lo, hi]), with the head at part-frame tip `tp` and rotation `r` (part → machine
+    /// directions). Samples are visited coarse cell by coarse cell, cell by cell (z, y, x) and in
+    /// insertion order within a cell; cells and runs whose bounds cannot reach the box are
+    /// skipped (conservatively: a run's test has a margin far above rounding, so a sample
+    /// `test` would pass is never skipped).
     fn query(
         &self,
         lo: &Vector3<f64>,
         hi: &Vector3<f64>,
         r: &Matrix3<f64>,
         tp: &Vector3<f64>,
-        test: &mut dyn FnMut(&Vector3<f64>, usize) -> bool,
+        mut test: impl FnMut(&Vector3<f64>, usize) -> bool,
     ) -> Option<usize> {
         if self.pts.is_empty() {
             return None;
@@ -1276,11 +1307,25 @@ impl Material {
             let qe = rabs * e;
             (0..3).all(|k| qc[k] + qe[k] >= lo[k] && qc[k] - qe[k] <= hi[k])
         };
+        // Whether bounds reach the box's floor (tip-frame z ≥ lo.z, the test that rejects the
+        // beads beside and below the tip), with a margin of 1e-6 mm far above rounding: a
+        // cheap first test before `overlaps` (which it never contradicts), and the test of a
+        // run.
+        let (nz, az) = (r.row(2).transpose(), rabs.row(2).transpose());
+        let floor = lo.z - 1e-6 + nz.dot(tp);
+        let near = |bb: &[f64; 6]| -> bool {
+            let (c, e) = (
+                Vector3::new(bb[0] + bb[3], bb[1] + bb[4], bb[2] + bb[5]),
+                Vector3::new(bb[3] - bb[0], bb[4] - bb[1], bb[5] - bb[2]),
+            );
+            0.5 * (nz.dot(&c) + az.dot(&e)) >= floor
+        };
         for cz in a[2] / COARSE..=b[2] / COARSE {
             for cy in a[1] / COARSE..=b[1] / COARSE {
                 for cx in a[0] / COARSE..=b[0] / COARSE {
                     let ci = cx + self.cdims[0] * (cy + self.cdims[1] * cz);
-                    if self.ccount[ci] == 0 || !overlaps(&self.cbounds[ci]) {
+                    let cb = &self.cbounds[ci];
+                    if self.ccount[ci] == 0 || !near(cb) || !overlaps(cb) {
                         continue;
                     }
                     for z in (cz * COARSE).max(a[2])..=(cz * COARSE + COARSE - 1).min(b[2]) {
@@ -1288,14 +1333,25 @@ impl Material {
                             for x in (cx * COARSE).max(a[0])..=(cx * COARSE + COARSE - 1).min(b[0])
                             {
                                 let i = x + self.dims[0] * (y + self.dims[1] * z);
-                                if self.cells[i].is_empty() || !overlaps(&self.bounds[i]) {
+                                let bb = &self.bounds[i];
+                                if self.cells[i].is_empty() || !near(bb) || !overlaps(bb) {
                                     continue;
                                 }
-                                for &pi in &self.cells[i] {
-                                    let pi = pi as usize;
-                                    let q = r * (self.pts[pi] - tp);
-                                    if test(&q, pi) {
-                                        return Some(pi);
+                                let cell = &self.cells[i];
+                                let mut start = 0usize;
+                                for (end, bb) in &self.runs[i] {
+                                    let end = *end as usize;
+                                    let run = &cell[start..end];
+                                    start = end;
+                                    if !near(bb) {
+                                        continue;
+                                    }
+                                    for &pi in run {
+                                        let pi = pi as usize;
+                                        let q = r * (self.pts[pi] - tp);
+                                        if test(&q, pi) {
+                                            return Some(pi);
+                                        }
                                     }
                                 }
                             }
