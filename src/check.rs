@@ -573,8 +573,18 @@ pub fn check_with(
             });
         }
     }
-    let deviation = model.map(|mesh| deviation(&replay, &kin, mesh, profile, text, &mut f));
-    let motion = model.map(|mesh| motion(&replay, &kin, mesh, profile));
+    let (deviation, motion) = match model {
+        Some(mesh) => {
+            let md = MeshDistance::new(mesh);
+            let tips = extruding_tips(&replay, &kin);
+            let nearest = nearest_all(&md, &tips);
+            (
+                Some(deviation(&md, &tips, &nearest, profile, text, &mut f)),
+                Some(motion(&replay, &kin, &md, &tips, &nearest, profile)),
+            )
+        }
+        None => (None, None),
+    };
     let mut violations: Vec<Finding> = Vec::new();
     let mut warnings: Vec<Finding> = Vec::new();
     for x in f.list {
@@ -621,21 +631,32 @@ fn range_histogram(values: &[f64], edges: &[f64]) -> Vec<RangeBin> {
 }
 
 /// Lean and tip speed of the extruding moves of the axial phase (see [`Motion`]).
-fn motion(replay: &Replay, kin: &Kinematics, mesh: &Mesh, profile: &Profile) -> Motion {
-    let md = MeshDistance::new(mesh);
+/// Lean and tip speed of the axial moves; the surface normal at each move's end is taken from
+/// `nearest`, the answers for `tips` (whose end tip of a move is the point the lean is
+/// measured at).
+fn motion(
+    replay: &Replay,
+    kin: &Kinematics,
+    md: &MeshDistance,
+    tips: &Tips,
+    nearest: &[Option<Nearest>],
+    profile: &Profile,
+) -> Motion {
     let mf = profile.machine.max_feed;
     let v_axial = profile.speed.axial;
     let mut leans = Vec::new();
     let mut speeds = Vec::new();
     let (mut ok_mm, mut total_mm) = (0.0, 0.0);
-    for m in &replay.moves {
+    for (i, m) in replay.moves.iter().enumerate() {
         if m.kind != ReplayKind::Extrude || m.phase != Phase::Axial || m.xyz_length() <= 0.0 {
             continue;
         }
         let p0 = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
-        let p1 = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+        // the move's end tip, as `extruding_tips` computed it
+        let end = tips.end_of_move[i];
+        let p1 = tips.tips[end].0;
         let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
-        if let Some(n) = md.closest_normal(&p1) {
+        if let Some(n) = nearest[end].and_then(|near| md.normal_at(near)) {
             leans.push(axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees());
         }
         let part_len = (p1 - p0).norm();
@@ -1672,6 +1693,10 @@ pub struct MeshDistance {
     order: Vec<usize>,
 }
 
+/// A [`MeshDistance::nearest`] answer: (triangle, closest point, region of
+/// [`closest_on_triangle`], squared distance).
+type Nearest = (usize, Point3<f64>, usize, f64);
+
 struct Node {
     lo: Vector3<f64>,
     hi: Vector3<f64>,
@@ -1800,12 +1825,27 @@ impl MeshDistance {
 
     /// The nearest surface point to `p`: (triangle, point, region of [`closest_on_triangle`],
     /// squared distance); `None` for an empty mesh. The one BVH traversal of every query.
-    fn nearest(&self, p: &Point3<f64>) -> Option<(usize, Point3<f64>, usize, f64)> {
+    fn nearest(&self, p: &Point3<f64>) -> Option<Nearest> {
+        self.nearest_hinted(p, None)
+    }
+
+    /// [`MeshDistance::nearest`], with the search bounded from the start by the distance to
+    /// triangle `hint` (the previous query's, for a nearby point), so it skips the subtrees a
+    /// cold search visits before it gets that close. Same answer as without the hint: the bound
+    /// is the hint's squared distance plus a relative 1e-9, so it never cuts off a triangle
+    /// the cold search could return; the traversal order and the rule for taking a triangle
+    /// (strictly nearer than the best so far) are unchanged, and once a triangle nearer than
+    /// the bound is found both searches hold the same best.
+    fn nearest_hinted(&self, p: &Point3<f64>, hint: Option<usize>) -> Option<Nearest> {
         if self.nodes.is_empty() {
             return None;
         }
-        let mut best: Option<(usize, Point3<f64>, usize, f64)> = None;
-        let mut stack = vec![0usize];
+        let hint_bound = hint
+            .and_then(|t| self.tris.get(t))
+            .map(|tri| (p - closest_on_triangle(p, tri).0).norm_squared() * (1.0 + 1e-9) + 1e-18)
+            .filter(|b| b.is_finite())
+            .unwrap_or(f64::INFINITY);
+        let mut best: Option<Nearest> = None;
         let box_d2 = |n: &Node| {
             let mut d = 0.0;
             for k in 0..3 {
@@ -1814,10 +1854,13 @@ impl MeshDistance {
             }
             d
         };
-        while let Some(ni) = stack.pop() {
+        // (node, its box's squared distance from p), computed once per node
+        let mut stack: Vec<(usize, f64)> = Vec::with_capacity(64);
+        stack.push((0, box_d2(&self.nodes[0])));
+        while let Some((ni, node_d2)) = stack.pop() {
             let node = &self.nodes[ni];
-            let bound = best.map_or(f64::INFINITY, |b| b.3);
-            if box_d2(node) >= bound {
+            let bound = best.map_or(hint_bound, |b| b.3.min(hint_bound));
+            if node_d2 >= bound {
                 continue;
             }
             if node.leaf {
@@ -1832,11 +1875,11 @@ impl MeshDistance {
                 let (l, r) = (node.a, node.b);
                 let (dl, dr) = (box_d2(&self.nodes[l]), box_d2(&self.nodes[r]));
                 if dl < dr {
-                    stack.push(r);
-                    stack.push(l);
+                    stack.push((r, dr));
+                    stack.push((l, dl));
                 } else {
-                    stack.push(l);
-                    stack.push(r);
+                    stack.push((l, dl));
+                    stack.push((r, dr));
                 }
             }
         }
@@ -1845,7 +1888,12 @@ impl MeshDistance {
 
     /// Signed distance of `p` from the surface (negative inside); +inf for an empty mesh.
     pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
-        match self.nearest(p) {
+        self.signed(p, self.nearest(p))
+    }
+
+    /// The signed distance of `p` given its [`MeshDistance::nearest`] answer.
+    fn signed(&self, p: &Point3<f64>, nearest: Option<Nearest>) -> f64 {
+        match nearest {
             None => f64::INFINITY,
             Some((t, c, region, d2)) => {
                 let n = self.normals[t][region];
@@ -1859,7 +1907,12 @@ impl MeshDistance {
     /// angle-weighted vertex normals interpolated over the nearest triangle (Phong), so a
     /// faceted pipe's normal is not off by half a facet angle; `None` for an empty mesh.
     pub fn closest_normal(&self, p: &Point3<f64>) -> Option<Vector3<f64>> {
-        let (t, c, _, _) = self.nearest(p)?;
+        self.normal_at(self.nearest(p)?)
+    }
+
+    /// The smooth normal at a [`MeshDistance::nearest`] answer.
+    fn normal_at(&self, nearest: Nearest) -> Option<Vector3<f64>> {
+        let (t, c, _, _) = nearest;
         let tri = &self.tris[t];
         // barycentric coordinates of c
         let (v0, v1, v2) = (tri[1] - tri[0], tri[2] - tri[0], c - tri[0]);
@@ -1948,20 +2001,73 @@ fn header_wall_mm(text: &str) -> Option<f64> {
 /// tube, `process.standoff` high) that lies outside the surface by more than
 /// [`deviation_tolerance_mm`] or, when the header gives the thinnest wall, deeper inside than
 /// that wall plus the tolerance.
+/// The extruding tips the deviation judges, in the order it judges them, and for each move
+/// the index of its end tip among them (`usize::MAX`: not an extruding move).
+struct Tips {
+    /// (part-frame tip, line, support phase)
+    tips: Vec<(Point3<f64>, usize, bool)>,
+    end_of_move: Vec<usize>,
+}
+
+fn extruding_tips(replay: &Replay, kin: &Kinematics) -> Tips {
+    let mut tips = Vec::new();
+    let mut end_of_move = vec![usize::MAX; replay.moves.len()];
+    let mut prev_extrude = false;
+    for (i, m) in replay.moves.iter().enumerate() {
+        if m.kind == ReplayKind::Extrude {
+            let support =
+                m.phase == Phase::Support || (m.phase == Phase::Unknown && m.to.a.abs() < 1e-6);
+            if !prev_extrude && m.from_known {
+                let p = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
+                tips.push((p, m.line, support));
+            }
+            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+            end_of_move[i] = tips.len();
+            tips.push((p, m.line, support));
+            prev_extrude = true;
+        } else if m.kind != ReplayKind::Unretract {
+            prev_extrude = false;
+        }
+    }
+    Tips { tips, end_of_move }
+}
+
+/// Tips per parallel task of [`nearest_all`] (fixed, so the split does not depend on the thread
+/// count; the answers do not depend on it either).
+const TIPS_PER_TASK: usize = 4096;
+
+/// [`MeshDistance::nearest`] of every tip, on [`crate::par::default_threads`] threads, each
+/// query starting from the previous tip's triangle.
+fn nearest_all(md: &MeshDistance, tips: &Tips) -> Vec<Option<Nearest>> {
+    let tasks: Vec<&[(Point3<f64>, usize, bool)]> = tips.tips.chunks(TIPS_PER_TASK).collect();
+    crate::par::map_ordered(&tasks, 0, |chunk| {
+        let mut hint = None;
+        chunk
+            .iter()
+            .map(|(p, _, _)| {
+                let n = md.nearest_hinted(p, hint);
+                hint = n.map(|n| n.0);
+                n
+            })
+            .collect::<Vec<_>>()
+    })
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
 fn deviation(
-    replay: &Replay,
-    kin: &Kinematics,
-    mesh: &Mesh,
+    md: &MeshDistance,
+    tips: &Tips,
+    nearest: &[Option<Nearest>],
     profile: &Profile,
     text: &str,
     f: &mut Findings,
 ) -> Deviation {
-    let md = MeshDistance::new(mesh);
     let tol = deviation_tolerance_mm(profile);
     let wall = header_wall_mm(text);
     let base_z = profile.process.standoff;
-    let mut ds: Vec<(f64, usize)> = Vec::new();
-    let mut prev_extrude = false;
+    let mut ds: Vec<(f64, usize)> = Vec::with_capacity(tips.tips.len());
     let mut judge = |p: &Point3<f64>, d: f64, line: usize, support: bool| {
         if !d.is_finite() || (support && p.z < base_z - 1e-3) {
             return;
@@ -1985,24 +2091,10 @@ fn deviation(
             });
         }
     };
-    for m in &replay.moves {
-        if m.kind == ReplayKind::Extrude {
-            let support =
-                m.phase == Phase::Support || (m.phase == Phase::Unknown && m.to.a.abs() < 1e-6);
-            if !prev_extrude && m.from_known {
-                let p = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
-                let d = md.signed_distance(&p);
-                judge(&p, d, m.line, support);
-                ds.push((d, m.line));
-            }
-            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
-            let d = md.signed_distance(&p);
-            judge(&p, d, m.line, support);
-            ds.push((d, m.line));
-            prev_extrude = true;
-        } else if m.kind != ReplayKind::Unretract {
-            prev_extrude = false;
-        }
+    for (&(p, line, support), near) in tips.tips.iter().zip(nearest) {
+        let d = md.signed(&p, *near);
+        judge(&p, d, line, support);
+        ds.push((d, line));
     }
     let ds: Vec<(f64, usize)> = ds.into_iter().filter(|(d, _)| d.is_finite()).collect();
     let n = ds.len();
