@@ -424,7 +424,8 @@ pub fn profile_mismatch(gcode: &str, profile: &Profile) -> Option<ProfileMismatc
 /// verdict and estimates in the header: line 2 `pre-flight check: clean` or a `WARNING` with
 /// the number of violations, and after the `filament:` line the tags host software reads
 /// ([`estimate_lines`]). Only comment lines differ between the two texts and their line count
-/// is the same, so the report's line numbers are those of the returned text.
+/// is the same, so the report's line numbers are those of the returned text. The body after the
+/// header is written once: the final text is the final header followed by the draft's body.
 pub fn write_checked(
     result: &SliceResult,
     profile: &Profile,
@@ -440,9 +441,17 @@ pub fn write_checked(
         Some(report.violation_count()),
         &report.stats,
     );
-    text.clear();
-    crate::gcode::write_gcode(&mut text, &result.program, profile, &header)?;
-    Ok((text, report))
+    let mut draft_header = Vec::new();
+    crate::gcode::write_header(&mut draft_header, &draft)?;
+    let mut out = Vec::with_capacity(text.len() + 512);
+    match text.strip_prefix(draft_header.as_slice()) {
+        Some(body) => {
+            crate::gcode::write_header(&mut out, &header)?;
+            out.extend_from_slice(body);
+        }
+        None => crate::gcode::write_gcode(&mut out, &result.program, profile, &header)?,
+    }
+    Ok((out, report))
 }
 
 fn final_header(

@@ -89,6 +89,19 @@ fn num(v: f64, decimals: usize, what: &str) -> io::Result<String> {
     })
 }
 
+/// The header comment lines [`write_gcode`] starts with: `; ` before each line, a line starting
+/// with `;` as it is (a tag host software reads, such as Cura's `;TIME:`).
+pub fn write_header(mut w: impl Write, header: &[String]) -> io::Result<()> {
+    for line in header {
+        if line.starts_with(';') {
+            writeln!(w, "{line}")?;
+        } else {
+            writeln!(w, "; {line}")?;
+        }
+    }
+    Ok(())
+}
+
 /// Writes the whole G-code file. `header` lines become `; ` comments at the top; a line that
 /// already starts with `;` is written as it is (tags such as Cura's `;TIME:`).
 pub fn write_gcode(
@@ -97,14 +110,7 @@ pub fn write_gcode(
     profile: &Profile,
     header: &[String],
 ) -> io::Result<()> {
-    for line in header {
-        if line.starts_with(';') {
-            // a tag host software reads as it is (Cura's `;TIME:`)
-            writeln!(w, "{line}")?;
-        } else {
-            writeln!(w, "; {line}")?;
-        }
-    }
+    write_header(&mut w, header)?;
     let t = &profile.temperature;
     if t.bed > 0.0 {
         writeln!(w, "M140 S{} ; bed", num(t.bed, 0, "temperature")?)?;
