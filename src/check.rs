@@ -1726,7 +1726,10 @@ impl MeshDistance {
         }
         let nv = mesh.vertices.len();
         let mut vnorm = vec![Vector3::zeros(); nv];
-        let mut enorm: BTreeMap<(usize, usize), Vector3<f64>> = BTreeMap::new();
+        // lookups only (each edge's sum is accumulated in face order whatever the map)
+        let mut enorm: rustc_hash::FxHashMap<(usize, usize), Vector3<f64>> =
+            rustc_hash::FxHashMap::default();
+        enorm.reserve(3 * tris.len() / 2 + 1);
         let mut fnorm = Vec::with_capacity(tris.len());
         for (t, f) in tris.iter().zip(&idx) {
             let n = (t[1] - t[0]).cross(&(t[2] - t[0])).normalize();
@@ -1760,20 +1763,29 @@ impl MeshDistance {
                 ]
             })
             .collect();
+        // per triangle, the sum of its corners' coordinates: the split key of `build`
+        let key: Vec<[f64; 3]> = tris
+            .iter()
+            .map(|t| std::array::from_fn(|k| t[0][k] + t[1][k] + t[2][k]))
+            .collect();
         let mut md = MeshDistance {
             order: (0..tris.len()).collect(),
             tris,
             normals,
-            nodes: Vec::new(),
+            nodes: Vec::with_capacity(key.len() / 2 + 1),
         };
         if !md.tris.is_empty() {
             let n = md.tris.len();
-            md.build(0, n);
+            md.build(0, n, &key);
         }
         md
     }
 
-    fn build(&mut self, start: usize, end: usize) -> usize {
+    /// Builds the node of `order[start..end]` and below it; returns its index. A node of more
+    /// than 4 triangles splits at the median of the key along the longest axis of its
+    /// centroids (ties by triangle index), a leaf keeps its triangles in that order of its
+    /// parent's axis: `select_nth_unstable` for the split, a sort only in the leaves.
+    fn build(&mut self, start: usize, end: usize, key: &[[f64; 3]]) -> usize {
         let mut lo = Vector3::repeat(f64::INFINITY);
         let mut hi = Vector3::repeat(f64::NEG_INFINITY);
         let mut clo = lo;
@@ -1807,12 +1819,19 @@ impl MeshDistance {
         } else {
             2
         };
-        let tris = &self.tris;
-        let key = |t: usize| tris[t][0][axis] + tris[t][1][axis] + tris[t][2][axis];
+        let cmp = |a: &usize, b: &usize| key[*a][axis].total_cmp(&key[*b][axis]).then(a.cmp(b));
         let mid = (start + end) / 2;
-        self.order[start..end].sort_by(|&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
-        let l = self.build(start, mid);
-        let r = self.build(mid, end);
+        let range = &mut self.order[start..end];
+        range.select_nth_unstable_by(mid - start, cmp);
+        // children that will be leaves get the order the full sort gave them
+        let (left, right) = range.split_at_mut(mid - start);
+        for half in [left, right] {
+            if half.len() <= 4 {
+                half.sort_unstable_by(cmp);
+            }
+        }
+        let l = self.build(start, mid, key);
+        let r = self.build(mid, end, key);
         self.nodes[id] = Node {
             lo,
             hi,

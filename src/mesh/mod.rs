@@ -28,7 +28,8 @@
 //!     of its lowest angular harmonic, such as a vertex of a regular polygon, on +X).
 
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
-use std::collections::{BTreeMap, BTreeSet, HashMap, VecDeque};
+use rustc_hash::{FxHashMap, FxHashSet};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use thiserror::Error;
 
 /// An indexed triangle mesh, outward-oriented (counter-clockwise seen from outside).
@@ -469,13 +470,13 @@ pub fn repair(
         ));
     }
     // 4. duplicates
-    let mut seen: HashMap<[usize; 3], (), FxBuild> = HashMap::default();
+    let mut seen: FxHashSet<[usize; 3]> = FxHashSet::default();
     let mut dup = 0usize;
     mesh.faces = Vec::with_capacity(faces.len());
     for f in faces {
         let mut k = f;
         k.sort_unstable();
-        if seen.insert(k, ()).is_some() {
+        if !seen.insert(k) {
             dup += 1;
         } else {
             mesh.faces.push(f);
@@ -490,11 +491,11 @@ pub fn repair(
     let (snapped, widest) = snap_cracks(&mut mesh, crack_tol);
     if snapped > 0 {
         let before = mesh.faces.len();
-        let mut seen: HashMap<[usize; 3], (), FxBuild> = HashMap::default();
+        let mut seen: FxHashSet<[usize; 3]> = FxHashSet::default();
         mesh.faces.retain(|f| {
             let mut k = *f;
             k.sort_unstable();
-            f[0] != f[1] && f[1] != f[2] && f[0] != f[2] && seen.insert(k, ()).is_none()
+            f[0] != f[1] && f[1] != f[2] && f[0] != f[2] && seen.insert(k)
         });
         warnings.push(format!(
             "welded {snapped} vertices across cracks up to {widest:.4} mm wide along open edges \
@@ -606,38 +607,12 @@ impl Mesh {
     }
 }
 
-/// A small multiply-rotate hasher (FxHash-like) for integer keys: deterministic and fast.
-#[derive(Default, Clone, Copy)]
-struct FxHasher(u64);
-
-impl std::hash::Hasher for FxHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for b in bytes {
-            self.write_u64(u64::from(*b));
-        }
-    }
-    fn write_u64(&mut self, x: u64) {
-        self.0 = (self.0.rotate_left(5) ^ x).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-    fn write_i64(&mut self, x: i64) {
-        self.write_u64(x as u64);
-    }
-    fn write_usize(&mut self, x: usize) {
-        self.write_u64(x as u64);
-    }
-}
-
-type FxBuild = std::hash::BuildHasherDefault<FxHasher>;
-
 /// Grid-hash weld: each point maps to the earliest representative within `tol` (bit-identical
 /// repeats are looked up directly).
 fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usize>) {
     // HashMaps used for lookups only: their iteration order never reaches the output.
-    let mut exact: HashMap<[u64; 3], usize, FxBuild> = HashMap::default();
-    let mut grid: HashMap<[i64; 3], Vec<usize>, FxBuild> = HashMap::default();
+    let mut exact: FxHashMap<[u64; 3], usize> = FxHashMap::default();
+    let mut grid: FxHashMap<[i64; 3], Vec<usize>> = FxHashMap::default();
     let mut reps: Vec<Point3<f64>> = Vec::new();
     let mut idx = Vec::with_capacity(pts.len());
     let cell = |p: &Point3<f64>| {
@@ -697,30 +672,30 @@ const CRACK_REL: f64 = 1e-5;
 /// facet collapses), never the two ends of one edge; the earlier vertex wins (deterministic).
 /// Returns the number of vertices merged and the widest crack closed, mm.
 fn snap_cracks(mesh: &mut Mesh, tol: f64) -> (usize, f64) {
-    let mut uses: BTreeMap<(usize, usize), u32> = BTreeMap::new();
+    let uses = edge_uses(&mesh.faces);
+    // vertices of open edges, ascending
+    let mut open: Vec<usize> = uses
+        .iter()
+        .filter(|(_, n)| *n == 1)
+        .flat_map(|(e, _)| [e.0, e.1])
+        .collect();
+    if open.is_empty() {
+        return (0, 0.0);
+    }
+    open.sort_unstable();
+    open.dedup();
     let nv = mesh.vertices.len();
     let mut shortest = vec![f64::INFINITY; nv];
     for f in &mesh.faces {
         for k in 0..3 {
             let (a, b) = (f[k], f[(k + 1) % 3]);
-            *uses.entry(ekey(a, b)).or_insert(0) += 1;
             let l = (mesh.vertices[a] - mesh.vertices[b]).norm();
             shortest[a] = shortest[a].min(l);
             shortest[b] = shortest[b].min(l);
         }
     }
-    let mut open: BTreeSet<usize> = BTreeSet::new();
-    let mut edges: BTreeSet<(usize, usize)> = BTreeSet::new();
-    for (&(a, b), &n) in &uses {
-        if n == 1 {
-            open.insert(a);
-            open.insert(b);
-        }
-        edges.insert((a, b));
-    }
-    if open.is_empty() {
-        return (0, 0.0);
-    }
+    // every edge, ascending (binary search)
+    let edges: Vec<(usize, usize)> = uses.iter().map(|(e, _)| *e).collect();
     let cell = |p: &Point3<f64>| {
         [
             (p.x / tol).floor() as i64,
@@ -728,7 +703,7 @@ fn snap_cracks(mesh: &mut Mesh, tol: f64) -> (usize, f64) {
             (p.z / tol).floor() as i64,
         ]
     };
-    let mut grid: HashMap<[i64; 3], Vec<usize>, FxBuild> = HashMap::default();
+    let mut grid: FxHashMap<[i64; 3], Vec<usize>> = FxHashMap::default();
     let mut target: Vec<usize> = (0..nv).collect();
     let mut merged = 0usize;
     let mut widest = 0.0f64;
@@ -749,7 +724,7 @@ fn snap_cracks(mesh: &mut Mesh, tol: f64) -> (usize, f64) {
                         let d = (mesh.vertices[r] - p).norm();
                         let lim = tol.min(0.25 * shortest[r].min(shortest[v]));
                         if d <= lim
-                            && !edges.contains(&ekey(r, v))
+                            && edges.binary_search(&ekey(r, v)).is_err()
                             && best.is_none_or(|(b, _)| r < b)
                         {
                             best = Some((r, d));
@@ -784,16 +759,10 @@ const MAX_T_JUNCTION_EDGES: usize = 5000;
 /// (within `tol`, strictly inside the edge) into a fan through them, so the faces on both sides
 /// of the edge share its vertices. Returns the number of faces split.
 fn split_t_junctions(mesh: &mut Mesh, tol: f64) -> usize {
-    let mut uses: BTreeMap<(usize, usize), u32> = BTreeMap::new();
-    for f in &mesh.faces {
-        for k in 0..3 {
-            *uses.entry(ekey(f[k], f[(k + 1) % 3])).or_insert(0) += 1;
-        }
-    }
-    let open: Vec<(usize, usize)> = uses
-        .iter()
-        .filter(|(_, &n)| n == 1)
-        .map(|(&e, _)| e)
+    let open: Vec<(usize, usize)> = edge_uses(&mesh.faces)
+        .into_iter()
+        .filter(|(_, n)| *n == 1)
+        .map(|(e, _)| e)
         .collect();
     if open.is_empty() || open.len() > MAX_T_JUNCTION_EDGES {
         return 0;
@@ -856,6 +825,49 @@ fn split_t_junctions(mesh: &mut Mesh, tol: f64) -> usize {
     }
     mesh.faces = out;
     split
+}
+
+/// `items` in ascending order, for items whose first sort key is a small index (`first(x)`, a
+/// vertex): a counting sort on it, then each bucket sorted on its own — the order a full sort
+/// gives (`T`'s order must begin with `first`), in linear time for meshes.
+fn sort_by_vertex<T: Ord + Copy>(items: &[T], first: impl Fn(&T) -> usize) -> Vec<T> {
+    let n = items.iter().map(|x| first(x) + 1).max().unwrap_or(0);
+    let mut start = vec![0usize; n + 1];
+    for x in items {
+        start[first(x) + 1] += 1;
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut out = items.to_vec();
+    for x in items {
+        let k = &mut fill[first(x)];
+        out[*k] = *x;
+        *k += 1;
+    }
+    for w in start.windows(2) {
+        out[w[0]..w[1]].sort_unstable();
+    }
+    out
+}
+
+/// Every edge of `faces` once, as [`ekey`] (a < b), in ascending order, with the number of
+/// faces using it: what counting into a `BTreeMap<(usize, usize), u32>` iterates.
+fn edge_uses(faces: &[[usize; 3]]) -> Vec<((usize, usize), u32)> {
+    let keys: Vec<(usize, usize)> = faces
+        .iter()
+        .flat_map(|f| (0..3).map(move |k| ekey(f[k], f[(k + 1) % 3])))
+        .collect();
+    let keys = sort_by_vertex(&keys, |e| e.0);
+    let mut out: Vec<((usize, usize), u32)> = Vec::with_capacity(keys.len() / 2 + 1);
+    for e in keys {
+        match out.last_mut() {
+            Some((last, n)) if *last == e => *n += 1,
+            _ => out.push((e, 1)),
+        }
+    }
+    out
 }
 
 fn ekey(a: usize, b: usize) -> (usize, usize) {
@@ -963,7 +975,7 @@ fn adjacency(mesh: &Mesh) -> Result<Adjacency, MeshError> {
             edges.push((a, b, fi, k as u8));
         }
     }
-    edges.sort_unstable();
+    let edges = sort_by_vertex(&edges, |e| e.0);
     let mut adj = vec![[None; 3]; mesh.faces.len()];
     let mut bad = 0usize;
     let mut first: Option<(usize, usize, usize)> = None;

@@ -330,28 +330,8 @@ pub(crate) fn closest_on_triangle(
 
 type Cell = (i64, i64, i64);
 
-/// A fast multiplicative hasher for grid cells (lookups only; order never reaches results).
-#[derive(Default, Clone, Copy)]
-pub(crate) struct CellHasher(u64);
-
-impl std::hash::Hasher for CellHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(b as u64);
-        }
-    }
-    fn write_i64(&mut self, i: i64) {
-        self.write_u64(i as u64);
-    }
-    fn write_u64(&mut self, i: u64) {
-        self.0 = (self.0.rotate_left(5) ^ i).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
-    }
-}
-
-type CellMap = std::collections::HashMap<Cell, Vec<u32>, std::hash::BuildHasherDefault<CellHasher>>;
+/// Grid cells → triangles (lookups only: the map's order never reaches the results).
+type CellMap = rustc_hash::FxHashMap<Cell, Vec<u32>>;
 
 fn cell_of(p: &Point3<f64>, h: f64) -> Cell {
     (
