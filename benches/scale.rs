@@ -1,5 +1,5 @@
-//! The 1M-triangle target of issue 12: the whole job (STL bytes → G-code → pre-flight check)
-//! on a hollow straight pipe of about a million triangles, once, in its own process, printing
+//! The 1M-triangle target of issue 12: the whole job as the CLI runs it (STL bytes → slice →
+//! G-code → pre-flight check with the model) on a hollow straight pipe of about a million triangles, once, in its own process, printing
 //! the wall time of each part and the peak resident memory (`VmHWM`, Linux) — the target is
 //! < 5 s and < 1 GB. `cargo bench --bench scale` (`-- COUNT` for another triangle count).
 
@@ -37,18 +37,22 @@ fn main() {
     let r = pipeslice::slice(&stl[..], &profile, &SliceOptions::default(), &mut |_, _| {})
         .expect("slice");
     let t1 = Instant::now();
-    let mut out = Vec::new();
-    pipeslice::gcode::write_gcode(&mut out, &r.program, &profile, &r.header).expect("G-code");
+    // the pre-flight as the CLI runs it: G-code text, check against the model, final header
+    let model = pipeslice::pipeline::table_frame_mesh(&r.part.mesh, profile.process.standoff);
+    let opts = pipeslice::check::CheckOptions {
+        max_findings_per_kind: 100_000,
+        ..Default::default()
+    };
+    let (out, report) =
+        pipeslice::pipeline::write_checked(&r, &profile, Some(&model), &opts).expect("G-code");
+    let clean = report.is_clean();
     let text = String::from_utf8(out).expect("UTF-8");
-    let t2 = Instant::now();
-    let clean = pipeslice::check::check(&text, &profile, None).is_clean();
     let t3 = Instant::now();
     println!(
-        "scale/{}_triangles: slice {:.3} s, G-code text {:.3} s, check {:.3} s ({}), total {:.3} s; {} lines; peak RSS {} (after building the STL: {})",
+        "scale/{}_triangles: slice {:.3} s, G-code text + pre-flight check with the model {:.3} s ({}), total {:.3} s; {} lines; peak RSS {} (after building the STL: {})",
         (stl.len() - 84) / 50,
         (t1 - t0).as_secs_f64(),
-        (t2 - t1).as_secs_f64(),
-        (t3 - t2).as_secs_f64(),
+        (t3 - t1).as_secs_f64(),
         if clean { "clean" } else { "NOT clean" },
         (t3 - t0).as_secs_f64(),
         text.lines().count(),

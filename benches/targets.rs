@@ -2,12 +2,14 @@
 //! (optionally `-- FILTER`) prints criterion's medians; sample counts are kept at criterion's
 //! minimum so the whole run takes a few minutes on 2 cores.
 //!
-//! - `job_50k/*`: the whole job (STL bytes → G-code text → pre-flight `check`) on 50k-triangle
-//!   pipes: hollow straight, hollow S-bend, and a solid straight rod whose end caps are fans
-//!   from the centre (target < 0.5 s each).
+//! - `job_50k/*`: the whole job as the CLI runs it (STL bytes → slice → G-code text →
+//!   pre-flight `check` with the model) on 50k-triangle pipes: hollow straight, hollow S-bend,
+//!   hollow arc, and a solid straight rod whose end caps are fans from the centre (target
+//!   < 0.5 s each).
 //! - `skeleton/*`: `skeleton::extract` after reading, on 5k and 50k meshes, hollow and solid
 //!   with fan caps (target ≤ 0.3 s, nearly independent of triangle count and cap style).
-//! - `gcode_text` and `check`: on the program of the 50k hollow straight pipe; criterion's
+//! - `gcode_text`, `check` and `check_with_model`: on the program of the 50k hollow straight
+//!   pipe; criterion's
 //!   throughput is in lines, so time per 100k lines = 100 000 / (lines per second)
 //!   (targets ≤ 30 ms and ≤ 0.15 s per 100k lines).
 //!
@@ -40,13 +42,18 @@ fn stl(name: &str, n: usize, solid_fan: bool) -> Vec<u8> {
     out
 }
 
+/// What `pipeslice MODEL.stl -o OUT` computes: the slice, then the G-code with its pre-flight
+/// check against the model (deviation and lean included), as the CLI runs it.
 fn whole_job(stl: &[u8], profile: &Profile) -> usize {
     let r =
         pipeslice::slice(stl, profile, &SliceOptions::default(), &mut |_, _| {}).expect("slice");
-    let mut out = Vec::with_capacity(1 << 23);
-    pipeslice::gcode::write_gcode(&mut out, &r.program, profile, &r.header).expect("G-code");
-    let text = String::from_utf8(out).expect("UTF-8");
-    let report = pipeslice::check::check(&text, profile, None);
+    let model = pipeslice::pipeline::table_frame_mesh(&r.part.mesh, profile.process.standoff);
+    let opts = pipeslice::check::CheckOptions {
+        max_findings_per_kind: 100_000,
+        ..Default::default()
+    };
+    let (text, report) =
+        pipeslice::pipeline::write_checked(&r, profile, Some(&model), &opts).expect("G-code");
     text.len() + usize::from(report.is_clean())
 }
 
@@ -57,6 +64,7 @@ fn jobs(c: &mut Criterion) {
     for (label, name, solid) in [
         ("hollow_straight", "straight", false),
         ("hollow_s_bend", "s_bend", false),
+        ("hollow_arc", "arc_circle", false),
         ("solid_fan_straight", "straight", true),
     ] {
         let bytes = stl(name, 50_000, solid);
@@ -118,6 +126,11 @@ fn text_and_check(c: &mut Criterion) {
     });
     g.bench_function("check", |b| {
         b.iter(|| pipeslice::check::check(&text, &profile, None).is_clean())
+    });
+    // `pipeslice check --model`: deviation and lean against the model as well
+    let model = pipeslice::pipeline::table_frame_mesh(&r.part.mesh, profile.process.standoff);
+    g.bench_function("check_with_model", |b| {
+        b.iter(|| pipeslice::check::check(&text, &profile, Some(&model)).is_clean())
     });
     g.finish();
 }

@@ -3,7 +3,7 @@
 //! made a solid rod: `fixture:straight:50000:solid` (concentric-ring end caps) or
 //! `fixture:straight:50000:fan` (end caps fanned from the centre, as many CAD exporters write).
 //! Prints the wall time spent in each stage (read+place, skeleton, fit, slicing, machine moves,
-//! G-code text, pre-flight check), so performance work starts from measurements, and the
+//! G-code text, pre-flight check with the model), so performance work starts from measurements, and the
 //! process's peak resident memory (`VmHWM` from /proc/self/status, Linux only).
 
 use pipeslice::profile::Profile;
@@ -64,7 +64,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut text = Vec::new();
     pipeslice::gcode::write_gcode(&mut text, &result.program, &profile, &result.header)?;
     let t2 = Instant::now();
-    let report = pipeslice::check::check(&String::from_utf8_lossy(&text), &profile, None);
+    // the pre-flight check as the CLI runs it: with the model (deviation, lean)
+    let model = pipeslice::pipeline::table_frame_mesh(&result.part.mesh, profile.process.standoff);
+    let opts = pipeslice::check::CheckOptions {
+        max_findings_per_kind: 100_000,
+        ..Default::default()
+    };
+    let report = pipeslice::check::check_with(
+        &String::from_utf8_lossy(&text),
+        &profile,
+        Some(&model),
+        &opts,
+    );
     let t3 = Instant::now();
     for (name, secs) in stages {
         println!("{name:16} {secs:8.3} s");

@@ -422,7 +422,8 @@ fn run_slice(
     warnings.extend(result.warnings.iter().cloned());
     // Pre-flight: the same check as `pipeslice check`, on the very text to be written; the
     // final text carries its verdict and estimates in the header.
-    let table_mesh = table_frame_mesh(&result.part.mesh, profile.process.standoff);
+    let table_mesh =
+        pipeslice::pipeline::table_frame_mesh(&result.part.mesh, profile.process.standoff);
     let (text, report) =
         pipeslice::pipeline::write_checked(&result, &profile, Some(&table_mesh), &marking_check())?;
     if !report.is_clean() {
@@ -533,15 +534,6 @@ fn violation_lines(report: &pipeslice::check::CheckReport) -> Vec<usize> {
     v
 }
 
-/// The part mesh lifted by the standoff onto the table frame, where `check` maps the tips back.
-fn table_frame_mesh(mesh: &pipeslice::mesh::Mesh, standoff: f64) -> pipeslice::mesh::Mesh {
-    let lift = nalgebra::Vector3::new(0.0, 0.0, standoff);
-    pipeslice::mesh::Mesh {
-        vertices: mesh.vertices.iter().map(|v| v + lift).collect(),
-        faces: mesh.faces.clone(),
-    }
-}
-
 fn run_check(
     gcode: &Path,
     profile: Option<&Path>,
@@ -600,7 +592,10 @@ fn run_check(
                     ));
                 }
             }
-            Some(table_frame_mesh(&part.mesh, profile.process.standoff))
+            Some(pipeslice::pipeline::table_frame_mesh(
+                &part.mesh,
+                profile.process.standoff,
+            ))
         }
     };
     let report = pipeslice::check::check(&text, &profile, mesh.as_ref());

@@ -419,6 +419,16 @@ pub fn profile_mismatch(gcode: &str, profile: &Profile) -> Option<ProfileMismatc
     })
 }
 
+/// The part mesh lifted by the standoff onto the table frame, where `check` maps the tips back
+/// (the model of the pre-flight check and of `pipeslice check --model`).
+pub fn table_frame_mesh(mesh: &crate::mesh::Mesh, standoff: f64) -> crate::mesh::Mesh {
+    let lift = nalgebra::Vector3::new(0.0, 0.0, standoff);
+    crate::mesh::Mesh {
+        vertices: mesh.vertices.iter().map(|v| v + lift).collect(),
+        faces: mesh.faces.clone(),
+    }
+}
+
 /// Writes the G-code of `result`, runs the pre-flight check ([`crate::check::check_with`]) on that
 /// text with `model` (the part mesh in the table frame), then writes it again with the check's
 /// verdict and estimates in the header: line 2 `pre-flight check: clean` or a `WARNING` with
