@@ -42,8 +42,9 @@
 //! disc `[table]` (top = table surface = part z 0, `thickness` below), a hit when any head solid
 //! reaches more than 0.05 mm into it. Positions are checked every 0.5 mm of tip motion and every
 //! 0.5 mm of motion of the farthest material point during rotations. Samples live in a two-level
-//! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples), so a query
-//! only looks at the few cells near the head that reach above the tip plane.
+//! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples; within a cell,
+//! runs of up to 8 consecutive samples of one stretch of path with theirs), so a query only looks
+//! at the few cells and runs near the head that reach above the tip plane.
 //!
 //! ## Time model
 //! Marlin's planner without its look-ahead subtleties: each move is a trapezoid (accelerate,
