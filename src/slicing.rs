@@ -973,8 +973,11 @@ pub fn check_sections(
     if m < 3 {
         return Ok(0.0);
     }
-    // skip the stations right at the end faces (the cut there runs through the caps)
-    for st in &stations[1..m - 1] {
+    // skip the stations right at the end faces (the cut there runs through the caps); the
+    // stations are cut on one thread per core, then judged in order (the first one off is the
+    // error, whatever the thread count)
+    let inner = &stations[1..m - 1];
+    let measured = crate::par::map_ordered(inner, 0, |st| {
         let loops = plane_section(mesh, &st.point, &st.tangent);
         // the loop with the largest area that contains the skeleton point: the outer wall
         let inv = st.frame.inverse();
@@ -996,7 +999,7 @@ pub fn check_sections(
                 best = Some((area, pts));
             }
         }
-        let Some((_, pts)) = best else { continue };
+        let (_, pts) = best?;
         let mut dev = 0.0f64;
         let mut rsum = 0.0;
         for p in &pts {
@@ -1006,12 +1009,18 @@ pub fn check_sections(
             dev = dev.max((r_model - r_swept).abs());
             rsum += r_model;
         }
+        Some((dev, rsum / pts.len() as f64))
+    });
+    for (st, m) in inner.iter().zip(measured) {
+        let Some((dev, radius_here_mm)) = m else {
+            continue;
+        };
         worst = worst.max(dev);
         if dev > tol {
             return Err(SlicingError::SectionChanges {
                 s_mm: st.s,
                 deviation_mm: dev,
-                radius_here_mm: rsum / pts.len() as f64,
+                radius_here_mm,
                 radius_bottom_mm: bottom_r,
             });
         }
