@@ -45,8 +45,9 @@
 //! disc `[table]` (top = table surface = part z 0, `thickness` below), a hit when any head solid
 //! reaches more than 0.05 mm into it. Positions are checked every 0.5 mm of tip motion and every
 //! 0.5 mm of motion of the farthest material point during rotations. Samples live in a two-level
-//! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples), so a query
-//! only looks at the few cells near the head that reach above the tip plane.
+//! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples; within a cell,
+//! runs of up to 8 consecutive samples of one stretch of path with theirs), so a query only looks
+//! at the few cells and runs near the head that reach above the tip plane.
 //!
 //! ## Time model
 //! Marlin's planner without its look-ahead subtleties: each move is a trapezoid (accelerate,
@@ -582,8 +583,18 @@ pub fn check_with(
             });
         }
     }
-    let deviation = model.map(|mesh| deviation(&replay, &kin, mesh, profile, text, &mut f));
-    let motion = model.map(|mesh| motion(&replay, &kin, mesh, profile));
+    let (deviation, motion) = match model {
+        Some(mesh) => {
+            let md = MeshDistance::new(mesh);
+            let tips = extruding_tips(&replay, &kin);
+            let nearest = nearest_all(&md, &tips);
+            (
+                Some(deviation(&md, &tips, &nearest, profile, text, &mut f)),
+                Some(motion(&replay, &kin, &md, &tips, &nearest, profile)),
+            )
+        }
+        None => (None, None),
+    };
     let mut violations: Vec<Finding> = Vec::new();
     let mut warnings: Vec<Finding> = Vec::new();
     for x in f.list {
@@ -690,21 +701,32 @@ fn range_histogram(values: &[f64], edges: &[f64]) -> Vec<RangeBin> {
 }
 
 /// Lean and tip speed of the extruding moves of the axial phase (see [`Motion`]).
-fn motion(replay: &Replay, kin: &Kinematics, mesh: &Mesh, profile: &Profile) -> Motion {
-    let md = MeshDistance::new(mesh);
+/// Lean and tip speed of the axial moves; the surface normal at each move's end is taken from
+/// `nearest`, the answers for `tips` (whose end tip of a move is the point the lean is
+/// measured at).
+fn motion(
+    replay: &Replay,
+    kin: &Kinematics,
+    md: &MeshDistance,
+    tips: &Tips,
+    nearest: &[Option<Nearest>],
+    profile: &Profile,
+) -> Motion {
     let mf = profile.machine.max_feed;
     let v_axial = profile.speed.axial;
     let mut leans = Vec::new();
     let mut speeds = Vec::new();
     let (mut ok_mm, mut total_mm) = (0.0, 0.0);
-    for m in &replay.moves {
+    for (i, m) in replay.moves.iter().enumerate() {
         if m.kind != ReplayKind::Extrude || m.phase != Phase::Axial || m.xyz_length() <= 0.0 {
             continue;
         }
         let p0 = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
-        let p1 = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+        // the move's end tip, as `extruding_tips` computed it
+        let end = tips.end_of_move[i];
+        let p1 = tips.tips[end].0;
         let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
-        if let Some(n) = md.closest_normal(&p1) {
+        if let Some(n) = nearest[end].and_then(|near| md.normal_at(near)) {
             leans.push(axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees());
         }
         let part_len = (p1 - p0).norm();
@@ -1208,6 +1230,11 @@ impl HeadGeom {
 
 const COARSE: usize = 4;
 
+/// Samples per run: consecutive samples of one cell (a short stretch of one path) share a
+/// bounding box, so a query skips a run of beads lying beside or below the tip without testing
+/// each sample.
+const RUN: usize = 8;
+
 struct Material {
     origin: Vector3<f64>,
     cell: f64,
@@ -1218,6 +1245,9 @@ struct Material {
     s: Vec<f64>,
     line: Vec<usize>,
     cells: Vec<Vec<u32>>,
+    /// Per cell, its runs in order: (end in `cells[i]`, bounds of the run's samples). A run is
+    /// up to [`RUN`] consecutive samples (indices n, n+1, …), so the runs keep the cell's order.
+    runs: Vec<Vec<(u32, [f64; 6])>>,
     bounds: Vec<[f64; 6]>,
     cbounds: Vec<[f64; 6]>,
     ccount: Vec<u32>,
@@ -1269,6 +1299,7 @@ impl Material {
             s: Vec::new(),
             line: Vec::new(),
             cells: vec![Vec::new(); nc],
+            runs: vec![Vec::new(); nc],
             bounds: vec![EMPTY_BOUNDS; nc],
             cbounds: vec![EMPTY_BOUNDS; ncc],
             ccount: vec![0; ncc],
@@ -1297,21 +1328,43 @@ impl Material {
         self.path.push(path);
         self.s.push(s);
         self.line.push(line);
-        self.cells[i].push(idx);
+        let cell = &mut self.cells[i];
+        let runs = &mut self.runs[i];
+        let start = runs.len().checked_sub(2).map_or(0, |k| runs[k].0 as usize);
+        let extend = match (cell.last(), runs.last()) {
+            (Some(&last), Some(run)) => last + 1 == idx && run.0 as usize - start < RUN,
+            _ => false,
+        };
+        cell.push(idx);
+        match runs.last_mut() {
+            Some(run) if extend => {
+                run.0 += 1;
+                grow_bounds(&mut run.1, &p);
+            }
+            _ => {
+                let mut b = EMPTY_BOUNDS;
+                grow_bounds(&mut b, &p);
+                runs.push((cell.len() as u32, b));
+            }
+        }
         grow_bounds(&mut self.bounds[i], &p);
         grow_bounds(&mut self.cbounds[ci], &p);
         self.ccount[ci] += 1;
     }
 
-    /// First sample inside the tip-frame box [lo, hi] passing `test`, with the head at part-frame
-    /// tip `tp` and rotation `r` (part → machine directions).
+    /// First sample passing `test` (which must only pass samples inside the tip-frame box
+    /// [lo, hi]), with the head at part-frame tip `tp` and rotation `r` (part → machine
+    /// directions). Samples are visited coarse cell by coarse cell, cell by cell (z, y, x) and in
+    /// insertion order within a cell; cells and runs whose bounds cannot reach the box are
+    /// skipped (conservatively: a run's test has a margin far above rounding, so a sample
+    /// `test` would pass is never skipped).
     fn query(
         &self,
         lo: &Vector3<f64>,
         hi: &Vector3<f64>,
         r: &Matrix3<f64>,
         tp: &Vector3<f64>,
-        test: &mut dyn FnMut(&Vector3<f64>, usize) -> bool,
+        mut test: impl FnMut(&Vector3<f64>, usize) -> bool,
     ) -> Option<usize> {
         if self.pts.is_empty() {
             return None;
@@ -1345,11 +1398,25 @@ impl Material {
             let qe = rabs * e;
             (0..3).all(|k| qc[k] + qe[k] >= lo[k] && qc[k] - qe[k] <= hi[k])
         };
+        // Whether bounds reach the box's floor (tip-frame z ≥ lo.z, the test that rejects the
+        // beads beside and below the tip), with a margin of 1e-6 mm far above rounding: a
+        // cheap first test before `overlaps` (which it never contradicts), and the test of a
+        // run.
+        let (nz, az) = (r.row(2).transpose(), rabs.row(2).transpose());
+        let floor = lo.z - 1e-6 + nz.dot(tp);
+        let near = |bb: &[f64; 6]| -> bool {
+            let (c, e) = (
+                Vector3::new(bb[0] + bb[3], bb[1] + bb[4], bb[2] + bb[5]),
+                Vector3::new(bb[3] - bb[0], bb[4] - bb[1], bb[5] - bb[2]),
+            );
+            0.5 * (nz.dot(&c) + az.dot(&e)) >= floor
+        };
         for cz in a[2] / COARSE..=b[2] / COARSE {
             for cy in a[1] / COARSE..=b[1] / COARSE {
                 for cx in a[0] / COARSE..=b[0] / COARSE {
                     let ci = cx + self.cdims[0] * (cy + self.cdims[1] * cz);
-                    if self.ccount[ci] == 0 || !overlaps(&self.cbounds[ci]) {
+                    let cb = &self.cbounds[ci];
+                    if self.ccount[ci] == 0 || !near(cb) || !overlaps(cb) {
                         continue;
                     }
                     for z in (cz * COARSE).max(a[2])..=(cz * COARSE + COARSE - 1).min(b[2]) {
@@ -1357,14 +1424,25 @@ impl Material {
                             for x in (cx * COARSE).max(a[0])..=(cx * COARSE + COARSE - 1).min(b[0])
                             {
                                 let i = x + self.dims[0] * (y + self.dims[1] * z);
-                                if self.cells[i].is_empty() || !overlaps(&self.bounds[i]) {
+                                let bb = &self.bounds[i];
+                                if self.cells[i].is_empty() || !near(bb) || !overlaps(bb) {
                                     continue;
                                 }
-                                for &pi in &self.cells[i] {
-                                    let pi = pi as usize;
-                                    let q = r * (self.pts[pi] - tp);
-                                    if test(&q, pi) {
-                                        return Some(pi);
+                                let cell = &self.cells[i];
+                                let mut start = 0usize;
+                                for (end, bb) in &self.runs[i] {
+                                    let end = *end as usize;
+                                    let run = &cell[start..end];
+                                    start = end;
+                                    if !near(bb) {
+                                        continue;
+                                    }
+                                    for &pi in run {
+                                        let pi = pi as usize;
+                                        let q = r * (self.pts[pi] - tp);
+                                        if test(&q, pi) {
+                                            return Some(pi);
+                                        }
                                     }
                                 }
                             }
@@ -1685,6 +1763,10 @@ pub struct MeshDistance {
     order: Vec<usize>,
 }
 
+/// A [`MeshDistance::nearest`] answer: (triangle, closest point, region of
+/// [`closest_on_triangle`], squared distance).
+type Nearest = (usize, Point3<f64>, usize, f64);
+
 struct Node {
     lo: Vector3<f64>,
     hi: Vector3<f64>,
@@ -1714,7 +1796,10 @@ impl MeshDistance {
         }
         let nv = mesh.vertices.len();
         let mut vnorm = vec![Vector3::zeros(); nv];
-        let mut enorm: BTreeMap<(usize, usize), Vector3<f64>> = BTreeMap::new();
+        // lookups only (each edge's sum is accumulated in face order whatever the map)
+        let mut enorm: rustc_hash::FxHashMap<(usize, usize), Vector3<f64>> =
+            rustc_hash::FxHashMap::default();
+        enorm.reserve(3 * tris.len() / 2 + 1);
         let mut fnorm = Vec::with_capacity(tris.len());
         for (t, f) in tris.iter().zip(&idx) {
             let n = (t[1] - t[0]).cross(&(t[2] - t[0])).normalize();
@@ -1748,20 +1833,29 @@ impl MeshDistance {
                 ]
             })
             .collect();
+        // per triangle, the sum of its corners' coordinates: the split key of `build`
+        let key: Vec<[f64; 3]> = tris
+            .iter()
+            .map(|t| std::array::from_fn(|k| t[0][k] + t[1][k] + t[2][k]))
+            .collect();
         let mut md = MeshDistance {
             order: (0..tris.len()).collect(),
             tris,
             normals,
-            nodes: Vec::new(),
+            nodes: Vec::with_capacity(key.len() / 2 + 1),
         };
         if !md.tris.is_empty() {
             let n = md.tris.len();
-            md.build(0, n);
+            md.build(0, n, &key);
         }
         md
     }
 
-    fn build(&mut self, start: usize, end: usize) -> usize {
+    /// Builds the node of `order[start..end]` and below it; returns its index. A node of more
+    /// than 4 triangles splits at the median of the key along the longest axis of its
+    /// centroids (ties by triangle index), a leaf keeps its triangles in that order of its
+    /// parent's axis: `select_nth_unstable` for the split, a sort only in the leaves.
+    fn build(&mut self, start: usize, end: usize, key: &[[f64; 3]]) -> usize {
         let mut lo = Vector3::repeat(f64::INFINITY);
         let mut hi = Vector3::repeat(f64::NEG_INFINITY);
         let mut clo = lo;
@@ -1795,12 +1889,19 @@ impl MeshDistance {
         } else {
             2
         };
-        let tris = &self.tris;
-        let key = |t: usize| tris[t][0][axis] + tris[t][1][axis] + tris[t][2][axis];
+        let cmp = |a: &usize, b: &usize| key[*a][axis].total_cmp(&key[*b][axis]).then(a.cmp(b));
         let mid = (start + end) / 2;
-        self.order[start..end].sort_by(|&a, &b| key(a).total_cmp(&key(b)).then(a.cmp(&b)));
-        let l = self.build(start, mid);
-        let r = self.build(mid, end);
+        let range = &mut self.order[start..end];
+        range.select_nth_unstable_by(mid - start, cmp);
+        // children that will be leaves get the order the full sort gave them
+        let (left, right) = range.split_at_mut(mid - start);
+        for half in [left, right] {
+            if half.len() <= 4 {
+                half.sort_unstable_by(cmp);
+            }
+        }
+        let l = self.build(start, mid, key);
+        let r = self.build(mid, end, key);
         self.nodes[id] = Node {
             lo,
             hi,
@@ -1813,12 +1914,27 @@ impl MeshDistance {
 
     /// The nearest surface point to `p`: (triangle, point, region of [`closest_on_triangle`],
     /// squared distance); `None` for an empty mesh. The one BVH traversal of every query.
-    fn nearest(&self, p: &Point3<f64>) -> Option<(usize, Point3<f64>, usize, f64)> {
+    fn nearest(&self, p: &Point3<f64>) -> Option<Nearest> {
+        self.nearest_hinted(p, None)
+    }
+
+    /// [`MeshDistance::nearest`], with the search bounded from the start by the distance to
+    /// triangle `hint` (the previous query's, for a nearby point), so it skips the subtrees a
+    /// cold search visits before it gets that close. Same answer as without the hint: the bound
+    /// is the hint's squared distance plus a relative 1e-9, so it never cuts off a triangle
+    /// the cold search could return; the traversal order and the rule for taking a triangle
+    /// (strictly nearer than the best so far) are unchanged, and once a triangle nearer than
+    /// the bound is found both searches hold the same best.
+    fn nearest_hinted(&self, p: &Point3<f64>, hint: Option<usize>) -> Option<Nearest> {
         if self.nodes.is_empty() {
             return None;
         }
-        let mut best: Option<(usize, Point3<f64>, usize, f64)> = None;
-        let mut stack = vec![0usize];
+        let hint_bound = hint
+            .and_then(|t| self.tris.get(t))
+            .map(|tri| (p - closest_on_triangle(p, tri).0).norm_squared() * (1.0 + 1e-9) + 1e-18)
+            .filter(|b| b.is_finite())
+            .unwrap_or(f64::INFINITY);
+        let mut best: Option<Nearest> = None;
         let box_d2 = |n: &Node| {
             let mut d = 0.0;
             for k in 0..3 {
@@ -1827,10 +1943,13 @@ impl MeshDistance {
             }
             d
         };
-        while let Some(ni) = stack.pop() {
+        // (node, its box's squared distance from p), computed once per node
+        let mut stack: Vec<(usize, f64)> = Vec::with_capacity(64);
+        stack.push((0, box_d2(&self.nodes[0])));
+        while let Some((ni, node_d2)) = stack.pop() {
             let node = &self.nodes[ni];
-            let bound = best.map_or(f64::INFINITY, |b| b.3);
-            if box_d2(node) >= bound {
+            let bound = best.map_or(hint_bound, |b| b.3.min(hint_bound));
+            if node_d2 >= bound {
                 continue;
             }
             if node.leaf {
@@ -1845,11 +1964,11 @@ impl MeshDistance {
                 let (l, r) = (node.a, node.b);
                 let (dl, dr) = (box_d2(&self.nodes[l]), box_d2(&self.nodes[r]));
                 if dl < dr {
-                    stack.push(r);
-                    stack.push(l);
+                    stack.push((r, dr));
+                    stack.push((l, dl));
                 } else {
-                    stack.push(l);
-                    stack.push(r);
+                    stack.push((l, dl));
+                    stack.push((r, dr));
                 }
             }
         }
@@ -1858,7 +1977,12 @@ impl MeshDistance {
 
     /// Signed distance of `p` from the surface (negative inside); +inf for an empty mesh.
     pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
-        match self.nearest(p) {
+        self.signed(p, self.nearest(p))
+    }
+
+    /// The signed distance of `p` given its [`MeshDistance::nearest`] answer.
+    fn signed(&self, p: &Point3<f64>, nearest: Option<Nearest>) -> f64 {
+        match nearest {
             None => f64::INFINITY,
             Some((t, c, region, d2)) => {
                 let n = self.normals[t][region];
@@ -1872,7 +1996,12 @@ impl MeshDistance {
     /// angle-weighted vertex normals interpolated over the nearest triangle (Phong), so a
     /// faceted pipe's normal is not off by half a facet angle; `None` for an empty mesh.
     pub fn closest_normal(&self, p: &Point3<f64>) -> Option<Vector3<f64>> {
-        let (t, c, _, _) = self.nearest(p)?;
+        self.normal_at(self.nearest(p)?)
+    }
+
+    /// The smooth normal at a [`MeshDistance::nearest`] answer.
+    fn normal_at(&self, nearest: Nearest) -> Option<Vector3<f64>> {
+        let (t, c, _, _) = nearest;
         let tri = &self.tris[t];
         // barycentric coordinates of c
         let (v0, v1, v2) = (tri[1] - tri[0], tri[2] - tri[0], c - tri[0]);
@@ -1961,21 +2090,74 @@ fn header_wall_mm(text: &str) -> Option<f64> {
 /// tube, `process.standoff` high) that lies outside the surface by more than
 /// [`deviation_tolerance_mm`] or, when the header gives the thinnest wall, deeper inside than
 /// that wall plus the tolerance.
+/// The extruding tips the deviation judges, in the order it judges them, and for each move
+/// the index of its end tip among them (`usize::MAX`: not an extruding move).
+struct Tips {
+    /// (part-frame tip, line, support phase)
+    tips: Vec<(Point3<f64>, usize, bool)>,
+    end_of_move: Vec<usize>,
+}
+
+fn extruding_tips(replay: &Replay, kin: &Kinematics) -> Tips {
+    let mut tips = Vec::new();
+    let mut end_of_move = vec![usize::MAX; replay.moves.len()];
+    let mut prev_extrude = false;
+    for (i, m) in replay.moves.iter().enumerate() {
+        if m.kind == ReplayKind::Extrude {
+            let support =
+                m.phase == Phase::Support || (m.phase == Phase::Unknown && m.to.a.abs() < 1e-6);
+            if !prev_extrude && m.from_known {
+                let p = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
+                tips.push((p, m.line, support));
+            }
+            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+            end_of_move[i] = tips.len();
+            tips.push((p, m.line, support));
+            prev_extrude = true;
+        } else if m.kind != ReplayKind::Unretract {
+            prev_extrude = false;
+        }
+    }
+    Tips { tips, end_of_move }
+}
+
+/// Tips per parallel task of [`nearest_all`] (fixed, so the split does not depend on the thread
+/// count; the answers do not depend on it either).
+const TIPS_PER_TASK: usize = 4096;
+
+/// [`MeshDistance::nearest`] of every tip, on [`crate::par::default_threads`] threads, each
+/// query starting from the previous tip's triangle.
+fn nearest_all(md: &MeshDistance, tips: &Tips) -> Vec<Option<Nearest>> {
+    let tasks: Vec<&[(Point3<f64>, usize, bool)]> = tips.tips.chunks(TIPS_PER_TASK).collect();
+    crate::par::map_ordered(&tasks, 0, |chunk| {
+        let mut hint = None;
+        chunk
+            .iter()
+            .map(|(p, _, _)| {
+                let n = md.nearest_hinted(p, hint);
+                hint = n.map(|n| n.0);
+                n
+            })
+            .collect::<Vec<_>>()
+    })
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
 fn deviation(
-    replay: &Replay,
-    kin: &Kinematics,
-    mesh: &Mesh,
+    md: &MeshDistance,
+    tips: &Tips,
+    nearest: &[Option<Nearest>],
     profile: &Profile,
     text: &str,
     f: &mut Findings,
 ) -> Deviation {
-    let md = MeshDistance::new(mesh);
     let tol = deviation_tolerance_mm(profile);
     let wall = header_wall_mm(text);
     let base_z = profile.process.standoff;
-    let mut ds: Vec<(f64, usize)> = Vec::new();
-    let mut prev_extrude = false;
-    // one finding per line at most: the move's end, else its start (both off would repeat it)
+    let mut ds: Vec<(f64, usize)> = Vec::with_capacity(tips.tips.len());
+    // one finding per line at most (a move's start and end both off would repeat it)
     let mut judge = |p: &Point3<f64>, d: f64, line: usize, support: bool| -> bool {
         if !d.is_finite() || (support && p.z < base_z - 1e-3) {
             return false;
@@ -2002,26 +2184,13 @@ fn deviation(
         }
         true
     };
-    for m in &replay.moves {
-        if m.kind == ReplayKind::Extrude {
-            let support =
-                m.phase == Phase::Support || (m.phase == Phase::Unknown && m.to.a.abs() < 1e-6);
-            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
-            let d_end = md.signed_distance(&p);
-            let end_off = judge(&p, d_end, m.line, support);
-            if !prev_extrude && m.from_known {
-                let p = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
-                let d = md.signed_distance(&p);
-                if !end_off {
-                    judge(&p, d, m.line, support);
-                }
-                ds.push((d, m.line));
-            }
-            ds.push((d_end, m.line));
-            prev_extrude = true;
-        } else if m.kind != ReplayKind::Unretract {
-            prev_extrude = false;
+    let mut flagged = None;
+    for (&(p, line, support), near) in tips.tips.iter().zip(nearest) {
+        let d = md.signed(&p, *near);
+        if flagged != Some(line) && judge(&p, d, line, support) {
+            flagged = Some(line);
         }
+        ds.push((d, line));
     }
     let ds: Vec<(f64, usize)> = ds.into_iter().filter(|(d, _)| d.is_finite()).collect();
     let n = ds.len();

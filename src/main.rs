@@ -511,7 +511,8 @@ fn run_slice(
     warnings.extend(result.warnings.iter().cloned());
     // Pre-flight: the same check as `pipeslice check`, on the very text to be written; the
     // final text carries its verdict and estimates in the header.
-    let table_mesh = table_frame_mesh(&result.part.mesh, profile.process.standoff);
+    let table_mesh =
+        pipeslice::pipeline::table_frame_mesh(&result.part.mesh, profile.process.standoff);
     let (text, report) =
         pipeslice::pipeline::write_checked(&result, &profile, Some(&table_mesh), &marking_check())?;
     if !report.is_clean() {
@@ -689,15 +690,6 @@ fn violation_lines(report: &pipeslice::check::CheckReport) -> Vec<usize> {
     v
 }
 
-/// The part mesh lifted by the standoff onto the table frame, where `check` maps the tips back.
-fn table_frame_mesh(mesh: &pipeslice::mesh::Mesh, standoff: f64) -> pipeslice::mesh::Mesh {
-    let lift = nalgebra::Vector3::new(0.0, 0.0, standoff);
-    pipeslice::mesh::Mesh {
-        vertices: mesh.vertices.iter().map(|v| v + lift).collect(),
-        faces: mesh.faces.clone(),
-    }
-}
-
 /// The model placed in the table frame as the G-code's header says it was placed for slicing
 /// (`--base`/`--scale` unless given), refused when its base centre is not where the header says.
 fn placed_model(
@@ -742,7 +734,10 @@ fn placed_model(
             ));
         }
     }
-    Ok(table_frame_mesh(&part.mesh, profile.process.standoff))
+    Ok(pipeslice::pipeline::table_frame_mesh(
+        &part.mesh,
+        profile.process.standoff,
+    ))
 }
 
 fn run_check(

@@ -419,12 +419,23 @@ pub fn profile_mismatch(gcode: &str, profile: &Profile) -> Option<ProfileMismatc
     })
 }
 
+/// The part mesh lifted by the standoff onto the table frame, where `check` maps the tips back
+/// (the model of the pre-flight check and of `pipeslice check --model`).
+pub fn table_frame_mesh(mesh: &crate::mesh::Mesh, standoff: f64) -> crate::mesh::Mesh {
+    let lift = nalgebra::Vector3::new(0.0, 0.0, standoff);
+    crate::mesh::Mesh {
+        vertices: mesh.vertices.iter().map(|v| v + lift).collect(),
+        faces: mesh.faces.clone(),
+    }
+}
+
 /// Writes the G-code of `result`, runs the pre-flight check ([`crate::check::check_with`]) on that
 /// text with `model` (the part mesh in the table frame), then writes it again with the check's
 /// verdict and estimates in the header: line 2 `pre-flight check: clean` or a `WARNING` with
 /// the number of violations, and after the `filament:` line the tags host software reads
 /// ([`estimate_lines`]). Only comment lines differ between the two texts and their line count
-/// is the same, so the report's line numbers are those of the returned text.
+/// is the same, so the report's line numbers are those of the returned text. The body after the
+/// header is written once: the final text is the final header followed by the draft's body.
 pub fn write_checked(
     result: &SliceResult,
     profile: &Profile,
@@ -448,9 +459,17 @@ pub fn write_checked_program(
     crate::gcode::write_gcode(&mut text, program, profile, &draft)?;
     let report = crate::check::check_with(&String::from_utf8_lossy(&text), profile, model, opts);
     let header = final_header(header, Some(report.violation_count()), &report.stats);
-    text.clear();
-    crate::gcode::write_gcode(&mut text, program, profile, &header)?;
-    Ok((text, report))
+    let mut draft_header = Vec::new();
+    crate::gcode::write_header(&mut draft_header, &draft)?;
+    let mut out = Vec::with_capacity(text.len() + 512);
+    match text.strip_prefix(draft_header.as_slice()) {
+        Some(body) => {
+            crate::gcode::write_header(&mut out, &header)?;
+            out.extend_from_slice(body);
+        }
+        None => crate::gcode::write_gcode(&mut out, program, profile, &header)?,
+    }
+    Ok((out, report))
 }
 
 fn final_header(
