@@ -472,9 +472,12 @@ fn open_model(path: &Path) -> Result<std::io::BufReader<std::fs::File>> {
     Ok(std::io::BufReader::new(f))
 }
 
-fn compute(model: &Path, common: &ModelArgs) -> Result<(Profile, SliceResult)> {
+fn compute(model: &Path, common: &ModelArgs, force: bool) -> Result<(Profile, SliceResult)> {
     let profile = load_profile(common.profile.as_deref())?;
-    let opts = options(model, common)?;
+    let opts = SliceOptions {
+        keep_collisions: force,
+        ..options(model, common)?
+    };
     let reader = open_model(model)?;
     let mut progress = progress_reporter(common.quiet);
     let result = pipeslice::slice(reader, &profile, &opts, &mut *progress)
@@ -507,7 +510,7 @@ fn run_slice(
         }
         None => None,
     };
-    let (profile, result) = compute(model, common)?;
+    let (profile, result) = compute(model, common, force)?;
     warnings.extend(result.warnings.iter().cloned());
     // Pre-flight: the same check as `pipeslice check`, on the very text to be written; the
     // final text carries its verdict and estimates in the header.
@@ -851,7 +854,7 @@ fn write_preview(
 
 fn run_skeleton(model: &Path, output: &Path, raw: bool, common: &ModelArgs) -> Result<()> {
     refuse_overwriting_input(model, output)?;
-    let (_profile, result) = compute(model, common)?;
+    let (_profile, result) = compute(model, common, false)?;
     let mut text = String::new();
     if raw {
         for p in &result.skeleton.raw.points {

@@ -4,7 +4,7 @@
 //! ([`crate::kinematics`]). Writing the G-code text is [`crate::gcode::write_gcode`].
 
 use crate::curve::{fit_contour, fit_skeleton, CurveError, EndConstraints, SkeletonCurve};
-use crate::kinematics::{build_program, MachineProgram, ProgramError, ProgramStats};
+use crate::kinematics::{build_program_with, MachineProgram, ProgramError, ProgramStats};
 use crate::mesh::{BaseEnd, MeshError, Part, PrepareOptions};
 use crate::profile::Profile;
 use crate::skeleton::{SkeletonError, SkeletonOptions, SkeletonResult};
@@ -95,6 +95,9 @@ pub struct SliceOptions {
     pub model_name: String,
     /// Skip the unit plausibility check.
     pub trust_units: bool,
+    /// Where no orientation within the lean budget keeps the head clear, keep the least lean
+    /// and leave the collision to the pre-flight check instead of refusing (`--force`).
+    pub keep_collisions: bool,
 }
 
 impl Default for SliceOptions {
@@ -106,6 +109,7 @@ impl Default for SliceOptions {
             fit_tolerance: 0.005,
             model_name: "model".to_string(),
             trust_units: false,
+            keep_collisions: false,
         }
     }
 }
@@ -277,7 +281,8 @@ pub fn slice_part(
     let section_deviation = check_sections(&part.mesh, &model, &stations, section_tol)?;
     let toolpath = plan(&model, &params).map_err(|e| inches_hint(e, &part, opts, profile))?;
     progress("machine moves", 0.0);
-    let (program, stats) = build_program(&toolpath, &part.mesh, profile)?;
+    let (program, stats) =
+        build_program_with(&toolpath, &part.mesh, profile, opts.keep_collisions)?;
     progress("done", 1.0);
     let mut warnings = part.warnings.clone();
     warnings.extend(toolpath.warnings.iter().cloned());

@@ -21,7 +21,7 @@ pub mod head;
 pub mod orient;
 pub mod program;
 pub use fit::{check_fit, part_extent, FitError, PartExtent};
-pub use program::{build_program, ProgramError, ProgramStats};
+pub use program::{build_program, build_program_with, ProgramError, ProgramStats};
 
 use crate::profile::{AAxis, KinematicsConfig};
 use nalgebra::{Point3, Rotation3, Vector3};

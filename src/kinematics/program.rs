@@ -905,13 +905,15 @@ fn collision_refusal(
 /// and its own earlier stretch — and re-planned around collisions ([`avoid_path`]). The order is
 /// recomputed with the new orientations; when it changes, the layer is re-planned once in the
 /// new order (which is then kept). A point with no clear orientation within the lean budget
-/// refuses the pipe ([`ProgramError::Collides`]).
+/// refuses the pipe ([`ProgramError::Collides`]), unless `keep_collisions` (`--force`)
+/// keeps it at the least lean for the pre-flight check to report.
 fn plan_axial(
     toolpath: &Toolpath,
     oriented: &mut [Vec<Vec<Oriented>>],
     kin: &Kinematics,
     profile: &Profile,
     lift: nalgebra::Vector3<f64>,
+    keep_collisions: bool,
     stats: &mut AvoidStats,
     avoided: &mut Vec<Vec<Option<(usize, f64)>>>,
 ) -> Result<Vec<PlanEntry>, ProgramError> {
@@ -1004,7 +1006,8 @@ fn plan_axial(
                     .collect();
                 layer_grid.insert_polyline(&tips, 0.5, ObstacleKind::EarlierPath);
             }
-            if !blocked.is_empty() {
+            // (kept: the blocked paths stay at the least lean, for check to report)
+            if !blocked.is_empty() && !keep_collisions {
                 let samples = 1 + AZIMUTHS * TILTS;
                 return Err(collision_refusal(
                     toolpath, li, &blocked, profile, budget, samples,
@@ -1062,6 +1065,18 @@ pub fn build_program(
     mesh: &Mesh,
     profile: &Profile,
 ) -> Result<(MachineProgram, ProgramStats), ProgramError> {
+    build_program_with(toolpath, mesh, profile, false)
+}
+
+/// [`build_program`], and with `keep_collisions` a layer whose head meets something in every
+/// orientation within the lean budget keeps the least-lean orientation instead of being refused
+/// (`--force`: the pre-flight check then reports the collision).
+pub fn build_program_with(
+    toolpath: &Toolpath,
+    mesh: &Mesh,
+    profile: &Profile,
+    keep_collisions: bool,
+) -> Result<(MachineProgram, ProgramStats), ProgramError> {
     let kin = Kinematics::from_config(&profile.kinematics);
     let tilt = profile.process.tilt;
     let clearance = profile.process.clearance;
@@ -1115,6 +1130,7 @@ pub fn build_program(
         &kin,
         profile,
         lift,
+        keep_collisions,
         &mut avoid_stats,
         &mut avoided,
     )?;
