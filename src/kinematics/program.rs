@@ -907,6 +907,7 @@ fn collision_refusal(
 /// new order (which is then kept). A point with no clear orientation within the lean budget
 /// refuses the pipe ([`ProgramError::Collides`]), unless `keep_collisions` (`--force`)
 /// keeps it at the least lean for the pre-flight check to report.
+#[allow(clippy::too_many_arguments)] // one call site; the planner's inputs and its two outputs
 fn plan_axial(
     toolpath: &Toolpath,
     oriented: &mut [Vec<Vec<Oriented>>],
