@@ -15,7 +15,9 @@ mod common;
 use common::*;
 use nalgebra::{Point3, Vector3};
 use pipeslice::fixtures::{bent_fixtures, PipeSpec};
-use pipeslice::kinematics::{build_program, program::bead_area, Item, Kinematics, MoveKind};
+use pipeslice::kinematics::{
+    build_program, program::bead_area, Item, Kinematics, Mark, MoveKind, Phase,
+};
 use pipeslice::profile::Profile;
 use pipeslice::slicing::{plan, SliceParams, SUPPORT_BAND};
 
@@ -93,12 +95,12 @@ fn measure(spec: &PipeSpec, profile: &Profile) -> Measured {
     let mut in_support = false;
     for item in &program.items {
         match item {
-            Item::Comment(c) if c.starts_with("PHASE:") => in_support = c == "PHASE:support",
-            Item::Comment(c) if c.starts_with("LAYER:support") => {
+            Item::Mark(Mark::Phase(p)) => in_support = *p == Phase::Support,
+            Item::Mark(Mark::SupportLayer { tilted, .. }) => {
                 if let Some(cur) = current.take() {
                     below = cur;
                 }
-                let tilted = c.ends_with("tilted");
+                let tilted = tilted.is_some();
                 in_first_tilted = tilted && last_planar;
                 if tilted {
                     m.tilted += 1;
