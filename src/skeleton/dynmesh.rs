@@ -3,6 +3,7 @@
 //! edge split and edge flip. Faces keep their counter-clockwise orientation through every
 //! operation. Everything is index based and deterministic.
 
+use crate::mesh::query::closest_on_triangle;
 use nalgebra::{Point3, Vector3};
 
 /// Editable triangle mesh. Dead faces and vertices stay in the arrays, flagged.
@@ -280,54 +281,6 @@ impl DynMesh {
     }
 }
 
-/// Closest point on triangle (a, b, c) to p (Ericson, Real-Time Collision Detection 5.1.5).
-pub(crate) fn closest_on_triangle(
-    p: &Point3<f64>,
-    a: &Point3<f64>,
-    b: &Point3<f64>,
-    c: &Point3<f64>,
-) -> Point3<f64> {
-    let ab = b - a;
-    let ac = c - a;
-    let ap = p - a;
-    let d1 = ab.dot(&ap);
-    let d2 = ac.dot(&ap);
-    if d1 <= 0.0 && d2 <= 0.0 {
-        return *a;
-    }
-    let bp = p - b;
-    let d3 = ab.dot(&bp);
-    let d4 = ac.dot(&bp);
-    if d3 >= 0.0 && d4 <= d3 {
-        return *b;
-    }
-    let vc = d1 * d4 - d3 * d2;
-    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
-        let v = d1 / (d1 - d3);
-        return a + ab * v;
-    }
-    let cp = p - c;
-    let d5 = ab.dot(&cp);
-    let d6 = ac.dot(&cp);
-    if d6 >= 0.0 && d5 <= d6 {
-        return *c;
-    }
-    let vb = d5 * d2 - d1 * d6;
-    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
-        let w = d2 / (d2 - d6);
-        return a + ac * w;
-    }
-    let va = d3 * d6 - d5 * d4;
-    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
-        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return b + (c - b) * w;
-    }
-    let denom = 1.0 / (va + vb + vc);
-    let v = vb * denom;
-    let w = vc * denom;
-    a + ab * v + ac * w
-}
-
 type Cell = (i64, i64, i64);
 
 /// Grid cells → triangles (lookups only: the map's order never reaches the results).
@@ -387,11 +340,13 @@ impl TriGrid {
                     if let Some(list) = self.cells.get(&(c.0 + i, c.1 + j, c.2 + k)) {
                         for &f in list {
                             let t = self.faces[f as usize];
-                            let q = closest_on_triangle(
+                            let (q, _) = closest_on_triangle(
                                 p,
-                                &self.pos[t[0] as usize],
-                                &self.pos[t[1] as usize],
-                                &self.pos[t[2] as usize],
+                                &[
+                                    self.pos[t[0] as usize],
+                                    self.pos[t[1] as usize],
+                                    self.pos[t[2] as usize],
+                                ],
                             );
                             let d = (q - p).norm_squared();
                             if best.is_none_or(|(bd, _)| d < bd) {
