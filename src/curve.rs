@@ -781,6 +781,18 @@ impl ClosedCurve {
         self.radius_derivs(t).0
     }
 
+    /// Mean of |L(t)| over 360 equal steps of t, mm: the contour's size in one number.
+    pub fn mean_radius(&self) -> f64 {
+        (0..360)
+            .map(|i| {
+                self.point(i as f64 * std::f64::consts::TAU / 360.0)
+                    .coords
+                    .norm()
+            })
+            .sum::<f64>()
+            / 360.0
+    }
+
     /// L(t).
     pub fn point(&self, t: f64) -> Point2<f64> {
         let r = self.radius(t);

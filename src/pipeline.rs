@@ -260,16 +260,7 @@ pub fn slice_part(
     // constant section first: a model that is not a swept section makes every later message
     // (a skeleton that turns down, a wall too thin) a symptom rather than the cause
     let (stations, _) = crate::slicing::stations(&model.skeleton, params.slice_spacing)?;
-    let mean_r = (0..360)
-        .map(|i| {
-            model
-                .outer
-                .point(i as f64 * std::f64::consts::TAU / 360.0)
-                .coords
-                .norm()
-        })
-        .sum::<f64>()
-        / 360.0;
+    let mean_r = model.outer.mean_radius();
     // a facet of the mesh lies up to its chordal deviation inside the smooth fitted section
     let bottom2: Vec<Point2<f64>> = part
         .bottom

@@ -1466,7 +1466,7 @@ pub fn check_sections(
     tol: f64,
 ) -> Result<f64, SlicingError> {
     let mut worst = 0.0f64;
-    let bottom_r = mean_radius(&model.outer);
+    let bottom_r = model.outer.mean_radius();
     let m = stations.len();
     if m < 3 {
         return Ok(0.0);
@@ -1489,7 +1489,7 @@ pub fn check_sections(
                     Point2::new(v.x, v.y)
                 })
                 .collect();
-            let area = polygon_area(&pts);
+            let area = ring_area(&pts.iter().map(|q| [q.x, q.y]).collect());
             if area <= 0.0 || !contains(&pts, &Point2::origin()) {
                 continue;
             }
@@ -1524,29 +1524,6 @@ pub fn check_sections(
         }
     }
     Ok(worst)
-}
-
-fn mean_radius(c: &ClosedCurve) -> f64 {
-    (0..360)
-        .map(|i| {
-            c.point(i as f64 * std::f64::consts::TAU / 360.0)
-                .coords
-                .norm()
-        })
-        .sum::<f64>()
-        / 360.0
-}
-
-fn polygon_area(p: &[Point2<f64>]) -> f64 {
-    let n = p.len();
-    (0..n)
-        .map(|i| {
-            let a = p[i];
-            let b = p[(i + 1) % n];
-            a.x * b.y - b.x * a.y
-        })
-        .sum::<f64>()
-        * 0.5
 }
 
 fn contains(poly: &[Point2<f64>], q: &Point2<f64>) -> bool {
