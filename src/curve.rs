@@ -793,6 +793,17 @@ impl ClosedCurve {
             / 360.0
     }
 
+    /// Largest |L(t)| over 256 equal steps of t, mm.
+    pub fn max_radius(&self) -> f64 {
+        (0..256)
+            .map(|k| {
+                self.point(k as f64 * std::f64::consts::TAU / 256.0)
+                    .coords
+                    .norm()
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// L(t).
     pub fn point(&self, t: f64) -> Point2<f64> {
         let r = self.radius(t);

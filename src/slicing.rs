@@ -1063,15 +1063,7 @@ fn ramp_start(model: &PipeModel, stations: &[Station], params: &SliceParams) -> 
         return f64::INFINITY;
     }
     let hs = params.support_layer_height;
-    let r_out = (0..256)
-        .map(|k| {
-            model
-                .outer
-                .point(k as f64 * std::f64::consts::TAU / 256.0)
-                .coords
-                .norm()
-        })
-        .fold(0.0, f64::max);
+    let r_out = model.outer.max_radius();
     let rho = r_out / params.support_overhang_deg.to_radians().cos().max(0.1);
     let step = (0.5 * (SUPPORT_BAND[1] - SUPPORT_BAND[0]) * hs * 0.9 / rho).atan();
     // the tangent's fastest turn per layer
@@ -1276,15 +1268,7 @@ fn tilted_layers(
     let band = [SUPPORT_BAND[0] * hs, SUPPORT_BAND[1] * hs];
     let overhang = params.support_overhang_deg.to_radians();
     // the support's largest radius about the skeleton (in a plane across it)
-    let r_out = (0..256)
-        .map(|k| {
-            model
-                .outer
-                .point(k as f64 * std::f64::consts::TAU / 256.0)
-                .coords
-                .norm()
-        })
-        .fold(0.0, f64::max);
+    let r_out = model.outer.max_radius();
     // a section across the tube at up to support_overhang from the tangent stays within `keep`
     let keep = r_out / overhang.cos().max(0.1) + 2.0 * hs;
     let reach = keep + r_out + 4.0 * hs + 2.0;

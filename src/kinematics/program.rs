@@ -620,19 +620,25 @@ impl<'a> Builder<'a> {
             retracted: false,
             stats: ProgramStats::default(),
         };
-        b.check(&start, "the start position")?;
-        b.items.push(Item::LiftZ {
+        b.begin(start, "the start position")?;
+        Ok(b)
+    }
+
+    /// The first moves of every program: Z alone up to `start.z` ([`Item::LiftZ`]: X and Y are
+    /// wherever homing left them), then X and Y over to `start`.
+    fn begin(&mut self, start: Axes, what: &str) -> Result<(), ProgramError> {
+        self.check(&start, what)?;
+        self.items.push(Item::LiftZ {
             z: start.z,
-            feed: profile.speed.z * 60.0,
+            feed: self.profile.speed.z * 60.0,
         });
-        b.push(
+        self.push(
             MoveKind::Travel,
             start,
             0.0,
-            profile.speed.travel * 60.0,
+            self.profile.speed.travel * 60.0,
             "start position",
-        )?;
-        Ok(b)
+        )
     }
 
     /// Where the machine is.
@@ -1178,18 +1184,7 @@ pub fn build_program_with(
 
     // ---- support phase
     b.mark(Mark::Phase(Phase::Support));
-    b.check(&pos0, "the start position over the pivot")?;
-    b.items.push(Item::LiftZ {
-        z: pos0.z,
-        feed: profile.speed.z * 60.0,
-    });
-    b.push(
-        MoveKind::Travel,
-        pos0,
-        0.0,
-        profile.speed.travel * 60.0,
-        "start position",
-    )?;
+    b.begin(pos0, "the start position over the pivot")?;
     let hs = profile.process.support_layer_height;
     let bead_w = toolpath.support_bead_width;
     let e_support = bead_area(bead_w, hs) / fil;
