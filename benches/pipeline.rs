@@ -2,9 +2,9 @@
 //! `cargo bench --bench pipeline` prints criterion's median.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use pipeslice::fixtures::paper_fixtures;
 use pipeslice::profile::Profile;
 use pipeslice::SliceOptions;
+use pipeslice_testkit::paper_fixtures;
 
 fn whole_job(c: &mut Criterion) {
     let profile = Profile::embedded_default();
@@ -17,9 +17,13 @@ fn whole_job(c: &mut Criterion) {
         let name = spec.name.clone();
         group.bench_function(&name, |b| {
             b.iter(|| {
-                let r =
-                    pipeslice::slice(&stl[..], &profile, &SliceOptions::default(), &mut |_, _| {})
-                        .unwrap();
+                let r = pipeslice::run_stages(
+                    &stl[..],
+                    &profile,
+                    &SliceOptions::default(),
+                    &mut |_, _| {},
+                )
+                .unwrap();
                 let mut out = Vec::with_capacity(1 << 23);
                 pipeslice::gcode::write_gcode(&mut out, &r.program, &profile, &r.header).unwrap();
                 out.len()

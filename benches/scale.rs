@@ -3,9 +3,9 @@
 //! the wall time of each part and the peak resident memory (`VmHWM`, Linux) — the target is
 //! < 5 s and < 1 GB. `cargo bench --bench scale` (`-- COUNT` for another triangle count).
 
-use pipeslice::fixtures::paper_fixtures;
 use pipeslice::profile::Profile;
 use pipeslice::SliceOptions;
+use pipeslice_testkit::paper_fixtures;
 use std::time::Instant;
 
 fn peak_rss() -> String {
@@ -34,7 +34,7 @@ fn main() {
     pipeslice::stl::write_binary_stl(&mut stl, "scale", &spec.triangles()).expect("STL");
     let before = peak_rss();
     let t0 = Instant::now();
-    let r = pipeslice::slice(&stl[..], &profile, &SliceOptions::default(), &mut |_, _| {})
+    let r = pipeslice::run_stages(&stl[..], &profile, &SliceOptions::default(), &mut |_, _| {})
         .expect("slice");
     let t1 = Instant::now();
     // the pre-flight as the CLI runs it: G-code text, check against the model, final header

@@ -4,8 +4,8 @@
 //!
 //! `cargo bench --bench skeleton` (optionally `-- FILTER` to run only matching names).
 
-use pipeslice::fixtures::{skeleton_tubes, PipeSpec};
 use pipeslice::skeleton::{extract, SkeletonOptions};
+use pipeslice_testkit::{skeleton_tubes, PipeSpec};
 use std::time::Instant;
 
 fn errors(spec: &PipeSpec, pts: &[nalgebra::Point3<f64>]) -> (f64, f64) {

@@ -17,9 +17,9 @@
 //! (`cargo bench --bench scale`), one run in its own process so `VmHWM` means that job alone.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use pipeslice::fixtures::{paper_fixtures, PipeSpec};
 use pipeslice::profile::Profile;
 use pipeslice::SliceOptions;
+use pipeslice_testkit::{paper_fixtures, PipeSpec};
 use std::time::Duration;
 
 /// A paper fixture at about `n` triangles; `solid_fan`: without bore, end caps fanned.
@@ -45,8 +45,8 @@ fn stl(name: &str, n: usize, solid_fan: bool) -> Vec<u8> {
 /// What `pipeslice MODEL.stl -o OUT` computes: the slice, then the G-code with its pre-flight
 /// check against the model (deviation and lean included), as the CLI runs it.
 fn whole_job(stl: &[u8], profile: &Profile) -> usize {
-    let r =
-        pipeslice::slice(stl, profile, &SliceOptions::default(), &mut |_, _| {}).expect("slice");
+    let r = pipeslice::run_stages(stl, profile, &SliceOptions::default(), &mut |_, _| {})
+        .expect("slice");
     let model = pipeslice::pipeline::table_frame_mesh(&r.part.mesh, profile.process.standoff);
     let opts = pipeslice::check::CheckOptions {
         max_findings_per_kind: 100_000,
@@ -102,7 +102,7 @@ fn skeletons(c: &mut Criterion) {
 fn text_and_check(c: &mut Criterion) {
     let profile = Profile::embedded_default();
     let bytes = stl("straight", 50_000, false);
-    let r = pipeslice::slice(
+    let r = pipeslice::run_stages(
         &bytes[..],
         &profile,
         &SliceOptions::default(),

@@ -6,8 +6,8 @@
 //! prints the table (Markdown) on stdout; `-- --cell ANGLE RATIO 0|1` runs one cell on the
 //! default (0) or the wide-trunnion (1) profile and prints its outcome and reason.
 
-use pipeslice::fixtures::{Centreline, Piece, PipeSpec, Section};
 use pipeslice::profile::Profile;
+use pipeslice_testkit::{Centreline, Piece, PipeSpec, Section};
 use std::fmt::Write as _;
 
 const ANGLES: [f64; 11] = [
@@ -75,7 +75,7 @@ fn run(profile: &Profile, angle_deg: f64, ratio: f64) -> (Outcome, String) {
         return (Outcome::Other, "cannot write the STL".into());
     }
     let opts = pipeslice::SliceOptions::default();
-    let result = match pipeslice::slice(&stl[..], profile, &opts, &mut |_, _| {}) {
+    let result = match pipeslice::run_stages(&stl[..], profile, &opts, &mut |_, _| {}) {
         Ok(r) => r,
         Err(e) => {
             let msg = e.to_string();

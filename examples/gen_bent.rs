@@ -1,9 +1,9 @@
 //! Writes `<OUT_DIR>/<name>.stl` (binary STL) for every bent fixture
-//! ([`pipeslice::fixtures::bent_fixtures`]); the tests build them in memory.
+//! ([`pipeslice_testkit::bent_fixtures`]); the tests build them in memory.
 //!
 //! `cargo run --release --example gen_bent -- OUT_DIR`
 
-use pipeslice::fixtures::bent_fixtures;
+use pipeslice_testkit::bent_fixtures;
 use std::path::PathBuf;
 
 fn main() -> anyhow::Result<()> {

@@ -5,7 +5,7 @@
 //! and 1M models of the speed targets, issue 12); with `fan`, as solid rods (no bore) whose end
 //! caps are fans from the centre, written as `<name>_solid_fan.stl`.
 
-use pipeslice::fixtures::paper_fixtures;
+use pipeslice_testkit::paper_fixtures;
 use std::path::PathBuf;
 
 fn main() -> anyhow::Result<()> {

@@ -19,7 +19,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let name = it.next().unwrap_or("straight");
         let n: usize = it.next().unwrap_or("50000").parse()?;
         let caps = it.next().unwrap_or("");
-        let mut fx = pipeslice::fixtures::paper_fixtures()
+        let mut fx = pipeslice_testkit::paper_fixtures()
             .into_iter()
             .find(|f| f.name == name)
             .ok_or("no such fixture")?;
@@ -44,7 +44,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut last = t0;
     let mut stages: Vec<(String, f64)> = Vec::new();
     let mut current = "read + place".to_string();
-    let result = pipeslice::slice(
+    let result = pipeslice::run_stages(
         &bytes[..],
         &profile,
         &SliceOptions::default(),

@@ -9,9 +9,9 @@ mod common;
 
 use common::*;
 use nalgebra::{Point3, Vector3};
-use pipeslice::fixtures::{bent_fixtures, Centreline, Piece, PipeSpec, Section};
 use pipeslice::kinematics::{program::bead_area, Kinematics};
 use pipeslice::profile::Profile;
+use pipeslice_testkit::{bent_fixtures, Centreline, Piece, PipeSpec, Section};
 
 #[derive(Debug, Default)]
 struct Measured {

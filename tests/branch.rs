@@ -9,7 +9,7 @@ fn write_tee(dir: &std::path::Path, name: &str, r_in: f64, cone: bool) -> std::p
     write_stl(
         dir,
         name,
-        &pipeslice::fixtures::tee_triangles(8.0, r_in, 30.0, 48, cone),
+        &pipeslice_testkit::tee_triangles(8.0, r_in, 30.0, 48, cone),
     )
 }
 

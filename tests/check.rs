@@ -817,8 +817,11 @@ fn tips_off_the_model_are_deviation_violations() {
         "no wall in the header: not judged"
     );
     let with_wall = format!(
-        "; section: outer perimeter L = 62.832 mm, hollow, thinnest wall {:.3} mm\n{g}",
-        2.0 * w
+        "; {}\n{g}",
+        pipeslice::gcode::header::field(
+            pipeslice::gcode::header::THINNEST_WALL_MM,
+            &format!("{:.3}", 2.0 * w)
+        )
     );
     let (n, r) = deviations(&with_wall, &p, &thick);
     assert!(n > 100, "{}", r.to_table());

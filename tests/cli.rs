@@ -138,7 +138,7 @@ fn skeleton_subcommand_writes_the_curve_at_the_slice_points() {
 #[test]
 fn a_model_in_metres_is_refused_with_the_scale_to_use_and_then_slices() {
     let dir = tmpdir("units");
-    let spec = pipeslice::fixtures::paper_fixtures().remove(0);
+    let spec = pipeslice_testkit::paper_fixtures().remove(0);
     let tris: Vec<[nalgebra::Point3<f64>; 3]> = spec
         .triangles()
         .into_iter()
@@ -173,7 +173,7 @@ fn a_section_that_changes_is_refused_saying_where() {
     // the straight fixture with its middle third swollen by 25 %: a bulge, not a pipe of
     // constant section
     let dir = tmpdir("bulge");
-    let spec = pipeslice::fixtures::paper_fixtures().remove(0);
+    let spec = pipeslice_testkit::paper_fixtures().remove(0);
     let tris: Vec<[nalgebra::Point3<f64>; 3]> = spec
         .triangles()
         .into_iter()
@@ -354,9 +354,9 @@ fn number_after(s: &str, key: &str) -> f64 {
 fn write_pipe(
     dir: &std::path::Path,
     name: &str,
-    pieces: Vec<pipeslice::fixtures::Piece>,
+    pieces: Vec<pipeslice_testkit::Piece>,
 ) -> std::path::PathBuf {
-    use pipeslice::fixtures::{Centreline, PipeSpec, Section};
+    use pipeslice_testkit::{Centreline, PipeSpec, Section};
     let spec = PipeSpec {
         name: name.into(),
         centreline: Centreline { pieces },
@@ -370,7 +370,7 @@ fn write_pipe(
 
 #[test]
 fn a_skeleton_turning_down_is_refused_with_the_right_advice() {
-    use pipeslice::fixtures::Piece;
+    use pipeslice_testkit::Piece;
     let dir = tmpdir("turns-down");
     let arc = |deg: f64, toward: f64| Piece::Arc {
         radius: 40.0,
@@ -471,7 +471,7 @@ fn check_places_the_model_as_the_header_says_and_refuses_the_wrong_one() {
 fn a_stubby_pipe_is_refused_as_too_short_for_its_width() {
     // found by tests/random_pipes.rs: a solid 23 × 14 mm elliptic rod only 11.4 mm long; the
     // skeleton found no axis and the message blamed "separate shells"
-    use pipeslice::fixtures::{Centreline, Piece, PipeSpec, Section};
+    use pipeslice_testkit::{Centreline, Piece, PipeSpec, Section};
     let spec = PipeSpec {
         name: "stubby".into(),
         centreline: Centreline {

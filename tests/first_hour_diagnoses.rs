@@ -5,7 +5,7 @@ mod common;
 
 use common::*;
 use nalgebra::Point3;
-use pipeslice::fixtures::{
+use pipeslice_testkit::{
     circle_ring, collar_tube_triangles, cracked, loft_triangles, rounded_square_ring,
     split_wall_tube_triangles, Centreline, Piece, PipeSpec, Section,
 };

@@ -1,7 +1,7 @@
 //! The committed fixtures are regenerable (byte-identical) and closed, manifold and outward.
 
 use nalgebra::Point3;
-use pipeslice::fixtures::paper_fixtures;
+use pipeslice_testkit::paper_fixtures;
 use std::collections::BTreeMap;
 
 fn fixture_bytes(name: &str) -> Vec<u8> {

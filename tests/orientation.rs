@@ -1,11 +1,11 @@
 //! Issue 4: a pipe in any orientation gives the same toolpath as the upright one, once placed.
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use pipeslice::fixtures::paper_fixtures;
 use pipeslice::mesh::{BaseEnd, Part, PrepareOptions};
 use pipeslice::profile::Profile;
 use pipeslice::stl::Triangle;
 use pipeslice::SliceOptions;
+use pipeslice_testkit::paper_fixtures;
 use proptest::prelude::*;
 
 mod common;

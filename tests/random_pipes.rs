@@ -7,7 +7,7 @@
 mod common;
 
 use common::*;
-use pipeslice::fixtures::{Centreline, Piece, PipeSpec, Section};
+use pipeslice_testkit::{Centreline, Piece, PipeSpec, Section};
 use proptest::prelude::*;
 
 fn piece() -> impl Strategy<Value = Piece> {

@@ -1,8 +1,8 @@
 //! Skeleton extraction on exact fixture pipes (5k meshes, to stay fast): one open curve from end
 //! face to end face, within 0.05 mm of the exact centreline, refusals with reasons, determinism.
 
-use pipeslice::fixtures::{paper_fixtures, skeleton_tubes, Centreline, Piece, PipeSpec, Section};
 use pipeslice::skeleton::{extract, SkeletonError, SkeletonOptions, SkeletonResult};
+use pipeslice_testkit::{paper_fixtures, skeleton_tubes, Centreline, Piece, PipeSpec, Section};
 
 fn dist(spec: &PipeSpec, p: &nalgebra::Point3<f64>) -> f64 {
     let (s, _) = spec.project(p);

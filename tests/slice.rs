@@ -8,9 +8,9 @@ mod common;
 
 use common::*;
 use nalgebra::{Point3, Vector3};
-use pipeslice::fixtures::{paper_fixtures, PipeSpec};
 use pipeslice::kinematics::{program::bead_area, Kinematics};
 use pipeslice::profile::Profile;
+use pipeslice_testkit::{paper_fixtures, PipeSpec};
 use std::collections::BTreeMap;
 
 struct Measured {

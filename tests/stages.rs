@@ -3,10 +3,10 @@
 
 use nalgebra::{Point2, Point3, Vector3};
 use pipeslice::curve::{fit_contour, fit_skeleton, EndConstraints};
-use pipeslice::fixtures::{paper_fixtures, PipeSpec};
 use pipeslice::kinematics::{build_program, Item, Kinematics, MoveKind};
 use pipeslice::profile::Profile;
 use pipeslice::slicing::{plan, PipeModel, SliceParams};
+use pipeslice_testkit::{paper_fixtures, PipeSpec};
 
 fn exact_model(spec: &PipeSpec) -> PipeModel {
     let len = spec.centreline.length();
@@ -21,7 +21,7 @@ fn exact_model(spec: &PipeSpec) -> PipeModel {
         end_dir: spec.centreline.tangent(len),
     };
     let skeleton = fit_skeleton(&pts, &ends, 0.002).unwrap();
-    let ring = |s: &pipeslice::fixtures::Section| -> Vec<Point2<f64>> {
+    let ring = |s: &pipeslice_testkit::Section| -> Vec<Point2<f64>> {
         (0..360)
             .map(|i| s.point(i as f64 * std::f64::consts::TAU / 360.0))
             .collect()

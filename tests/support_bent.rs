@@ -14,12 +14,12 @@ mod common;
 
 use common::*;
 use nalgebra::{Point3, Vector3};
-use pipeslice::fixtures::{bent_fixtures, PipeSpec};
 use pipeslice::kinematics::{
     build_program, program::bead_area, Item, Kinematics, Mark, MoveKind, Phase,
 };
 use pipeslice::profile::Profile;
 use pipeslice::slicing::{plan, SliceParams, SUPPORT_BAND};
+use pipeslice_testkit::{bent_fixtures, PipeSpec};
 
 fn profile_of(name: &str) -> Profile {
     let path = root().join("profiles").join(format!("{name}.toml"));

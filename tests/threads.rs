@@ -1,7 +1,7 @@
 //! Determinism across thread counts: the same STL sliced with `PIPESLICE_THREADS=1` and `=3`
 //! gives byte-identical G-code (the support fill runs on worker threads, `src/par.rs`).
 
-use pipeslice::fixtures::paper_fixtures;
+use pipeslice_testkit::paper_fixtures;
 use std::process::Command;
 
 fn slice_with_threads(stl: &std::path::Path, out: &std::path::Path, threads: usize) -> Vec<u8> {

@@ -186,7 +186,7 @@ pub fn read(p: &Path) -> String {
 /// The outward normal of a fixture's outer surface at `p` (its own frame), by central
 /// differences of the exact signed distance.
 pub fn outward_normal(
-    spec: &pipeslice::fixtures::PipeSpec,
+    spec: &pipeslice_testkit::PipeSpec,
     p: &nalgebra::Point3<f64>,
 ) -> nalgebra::Vector3<f64> {
     use nalgebra::Vector3;
@@ -202,7 +202,7 @@ pub fn outward_normal(
 
 /// The fixture placed as the slicer places it: the part frame (canonical rotation about Z) it
 /// slices in; `to_part.inverse()` takes part-frame points back to the fixture's own frame.
-pub fn placed(spec: &pipeslice::fixtures::PipeSpec) -> pipeslice::mesh::Part {
+pub fn placed(spec: &pipeslice_testkit::PipeSpec) -> pipeslice::mesh::Part {
     let tris: Vec<pipeslice::stl::Triangle> = spec
         .triangles()
         .into_iter()

@@ -4,6 +4,7 @@
 //! ([`crate::kinematics`]). Writing the G-code text is [`crate::gcode::write_gcode`].
 
 use crate::curve::{fit_contour, fit_skeleton, CurveError, EndConstraints, SkeletonCurve};
+use crate::gcode::header::{field, sanitize, HeaderFields, Placement, THINNEST_WALL_MM};
 use crate::kinematics::{build_program_with, MachineProgram, ProgramError, ProgramStats};
 use crate::mesh::{BaseEnd, MeshError, Part, PrepareOptions};
 use crate::profile::Profile;
@@ -71,6 +72,24 @@ pub enum Error {
         size_mm: f64,
         /// The wall after --scale 25.4, mm.
         wall_inch_mm: f64,
+    },
+    /// The G-code text could not be written (a number the G-code cannot carry).
+    #[error(
+        "cannot write the G-code: {0}; this is a bug in pipeslice, please report it with the model"
+    )]
+    Gcode(#[source] std::io::Error),
+    /// `check --model`/`preview --model` was given another model, or another placement, than the
+    /// G-code was sliced with.
+    #[error(
+        "the model does not match the G-code: the G-code was sliced with the base end face \
+         centred at {sliced} in the model's file, this model's base is centred at {here}; give \
+         the model that was sliced, with the same base end and scale"
+    )]
+    ModelMismatch {
+        /// The base centre the G-code's header records, formatted.
+        sliced: String,
+        /// The base centre of the model given, formatted.
+        here: String,
     },
     /// The bottom face has several bores.
     #[error("the bottom end face has {holes} holes; a pipe has one bore (or none): the model is not a pipe")]
@@ -274,7 +293,6 @@ pub fn slice_part(
     progress("machine moves", 0.0);
     let (program, stats) =
         build_program_with(&toolpath, &part.mesh, profile, opts.keep_collisions)?;
-    progress("done", 1.0);
     let mut warnings = part.warnings.clone();
     warnings.extend(toolpath.warnings.iter().cloned());
     let header = header_lines(
@@ -328,8 +346,9 @@ fn inches_hint(e: SlicingError, part: &Part, opts: &SliceOptions, profile: &Prof
     }
 }
 
-/// Reads an STL and runs the whole pipeline.
-pub fn slice(
+/// Reads an STL and runs every stage up to the machine program, without writing or checking
+/// G-code ([`slice`] does both).
+pub fn run_stages(
     reader: impl std::io::Read,
     profile: &Profile,
     opts: &SliceOptions,
@@ -354,35 +373,84 @@ pub fn slice(
     Ok(r)
 }
 
-/// The header tag of the profile's hash ([`Profile::hash_hex`]), without the leading "; ".
-pub const PROFILE_HASH_TAG: &str = "profile_hash = ";
-
-/// The profile a pipeslice G-code file was sliced with, read back from its header.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct HeaderProfile {
-    /// The `; profile:` line's name ("" when absent).
-    pub name: String,
-    /// The `; profile_hash = 0x…` value.
-    pub hash: u64,
+/// The whole job: the stages' outputs, the G-code text, and the pre-flight check's report on
+/// that very text (whose header carries the verdict). What to do with a G-code that is not
+/// clean is the caller's decision: the CLI refuses to write it unless `--force`.
+#[derive(Debug, Clone)]
+pub struct Sliced {
+    /// Every stage's output.
+    pub result: SliceResult,
+    /// The G-code text, header with the check's verdict and estimates included.
+    pub gcode: Vec<u8>,
+    /// The pre-flight check ([`crate::check::CheckOptions::preflight`], with the part as the
+    /// model) of [`Sliced::gcode`]; its line numbers are the text's.
+    pub report: crate::check::CheckReport,
 }
 
-/// Reads the profile's name and hash from the header of pipeslice G-code; `None` without a
-/// `; profile_hash = 0x…` line (another slicer's G-code, or one from before the hash).
-pub fn header_profile(gcode: &str) -> Option<HeaderProfile> {
-    let mut name = String::new();
-    for l in gcode.lines().take(200) {
-        if let Some(n) = l.strip_prefix("; profile: ") {
-            name = n.trim().to_string();
-        } else if let Some(v) = l
-            .strip_prefix("; ")
-            .and_then(|r| r.strip_prefix(PROFILE_HASH_TAG))
-        {
-            let hex = v.trim().strip_prefix("0x")?;
-            let hash = u64::from_str_radix(hex, 16).ok()?;
-            return Some(HeaderProfile { name, hash });
+impl Sliced {
+    /// The pre-flight check found no violation.
+    pub fn is_clean(&self) -> bool {
+        self.report.is_clean()
+    }
+}
+
+/// Reads an STL, runs every stage, writes the G-code and runs the pre-flight check on it with
+/// the part as the model ([`write_checked`]): paper section 3.1, Fig. 5, end to end.
+pub fn slice(
+    reader: impl std::io::Read,
+    profile: &Profile,
+    opts: &SliceOptions,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<Sliced, Error> {
+    let result = run_stages(reader, profile, opts, progress)?;
+    progress("pre-flight check", 0.0);
+    let model = table_frame_mesh(&result.part.mesh, profile.process.standoff);
+    let (gcode, report) = write_checked(
+        &result,
+        profile,
+        Some(&model),
+        &crate::check::CheckOptions::preflight(),
+    )
+    .map_err(Error::Gcode)?;
+    progress("done", 1.0);
+    Ok(Sliced {
+        result,
+        gcode,
+        report,
+    })
+}
+
+/// The model placed in the table frame as the G-code's header says it was placed for slicing
+/// (the header's placement fields, [`crate::gcode::header`]), for `check --model` and
+/// `preview --model`. `base` and `scale` override the header's; without placement fields (another
+/// slicer's G-code) they, or the defaults, are used as given. Refused
+/// ([`Error::ModelMismatch`]) when the model's base centre is not where the header says: another
+/// model, or another base end or scale.
+pub fn place_as_sliced(
+    gcode: &str,
+    model: impl std::io::Read,
+    base: Option<BaseEnd>,
+    scale: Option<f64>,
+    profile: &Profile,
+) -> Result<crate::mesh::Mesh, Error> {
+    let placed = HeaderFields::read(gcode).placement;
+    let opts = SliceOptions {
+        base: base.unwrap_or(placed.as_ref().map_or(BaseEnd::Lowest, |p| p.base)),
+        scale: scale.or(placed.as_ref().and_then(|p| p.scale)),
+        ..SliceOptions::default()
+    };
+    let (_, part) = read_part(model, &opts, profile)?;
+    if let Some(p) = &placed {
+        let here = part.to_part.inverse() * nalgebra::Point3::origin();
+        if !p.same_base_centre(&here) {
+            let f = |q: &nalgebra::Point3<f64>| format!("({}, {}, {})", f3(q.x), f3(q.y), f3(q.z));
+            return Err(Error::ModelMismatch {
+                sliced: f(&p.base_centre),
+                here: f(&here),
+            });
         }
     }
-    None
+    Ok(table_frame_mesh(&part.mesh, profile.process.standoff))
 }
 
 /// A G-code file sliced with another profile than the one given to `check`.
@@ -405,11 +473,12 @@ pub struct ProfileMismatch {
 
 /// `Some` when the G-code's header records a profile hash that differs from `profile`'s.
 pub fn profile_mismatch(gcode: &str, profile: &Profile) -> Option<ProfileMismatch> {
-    let h = header_profile(gcode)?;
+    let h = HeaderFields::read(gcode);
+    let sliced_hash = h.profile_hash?;
     let given_hash = profile.hash();
-    (h.hash != given_hash).then(|| ProfileMismatch {
-        sliced_name: h.name,
-        sliced_hash: h.hash,
+    (sliced_hash != given_hash).then(|| ProfileMismatch {
+        sliced_name: h.profile_name,
+        sliced_hash,
         given_name: sanitize(&profile.name),
         given_hash,
     })
@@ -522,54 +591,7 @@ pub fn dhms(t: u64) -> String {
     }
 }
 
-/// How the model was placed when a G-code file was sliced, read back from its header
-/// (the `base end face:` line written by the slicer).
-#[derive(Debug, Clone, PartialEq)]
-pub struct HeaderPlacement {
-    /// The base end used.
-    pub base: BaseEnd,
-    /// `--scale`, if one was given.
-    pub scale: Option<f64>,
-    /// Centre of the base end face in the file's frame (after scaling), mm.
-    pub base_centre: nalgebra::Point3<f64>,
-}
-
-/// Reads the placement from the header of pipeslice G-code; `None` when the text has no such
-/// line (another slicer's G-code, or a header cut off).
-pub fn header_placement(gcode: &str) -> Option<HeaderPlacement> {
-    let line = gcode
-        .lines()
-        .take(200)
-        .find_map(|l| l.strip_prefix("; base end face: "))?;
-    let base = if line.starts_with("the other one") {
-        BaseEnd::Other
-    } else if line.starts_with("the one lowest") {
-        BaseEnd::Lowest
-    } else {
-        return None;
-    };
-    let at = line.split("its centre was at (").nth(1)?;
-    let (coords, rest) = at.split_once(')')?;
-    let c: Vec<f64> = coords
-        .split(',')
-        .map(|v| v.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .ok()?;
-    if c.len() != 3 {
-        return None;
-    }
-    let scale = match rest.split("after --scale ").nth(1) {
-        Some(v) => Some(v.trim_end_matches(')').trim().parse::<f64>().ok()?),
-        None => None,
-    };
-    Some(HeaderPlacement {
-        base,
-        scale,
-        base_centre: nalgebra::Point3::new(c[0], c[1], c[2]),
-    })
-}
-
-/// The header line [`header_placement`] reads back (without the "; ").
+/// The prose line saying which end face is the base (the fields are [`Placement::lines`]).
 fn base_line(base: BaseEnd, file_base: &nalgebra::Point3<f64>, scale: Option<f64>) -> String {
     format!(
         "base end face: {} (its centre was at ({}, {}, {}) in the file{})",
@@ -605,8 +627,15 @@ fn header_lines(
     h.push(format!("model: {}", sanitize(&opts.model_name)));
     let file_base = part.to_part.inverse() * nalgebra::Point3::origin();
     h.push(base_line(part.base, &file_base, opts.scale));
-    h.push(format!("profile: {}", sanitize(&profile.name)));
-    h.push(format!("{PROFILE_HASH_TAG}{}", profile.hash_hex()));
+    h.extend(crate::gcode::header::profile_lines(profile));
+    h.extend(
+        Placement {
+            base: part.base,
+            scale: opts.scale,
+            base_centre: file_base,
+        }
+        .lines(),
+    );
     h.push(format!(
         "skeleton: S = {:.3} mm, {} tangent-plane slices, S_m = {:.4} mm, {} Bezier segments",
         tp.skeleton_length,
@@ -621,6 +650,7 @@ fn header_lines(
         tp.wall,
         section_deviation
     ));
+    h.push(field(THINNEST_WALL_MM, &f3(tp.wall)));
     let tilted = if stats.support_tilted_layers > 0 {
         format!(
             " and {} tilted ones (beyond process.support_overhang = {}°)",
@@ -673,12 +703,6 @@ fn f3(v: f64) -> String {
     crate::gcode::fmt_num(v, 3).unwrap_or_else(|| "?".into())
 }
 
-pub(crate) fn sanitize(s: &str) -> String {
-    s.chars()
-        .map(|c| if c.is_control() { ' ' } else { c })
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -704,50 +728,19 @@ mod tests {
     }
 
     #[test]
-    fn header_profile_reads_back_name_and_hash() {
+    fn a_profile_mismatch_is_found_from_the_header_fields() {
         let p = Profile::embedded_default();
-        let text = format!(
-            "; pipeslice\n; profile: {}\n; {PROFILE_HASH_TAG}{}\nG28\n",
-            p.name,
-            p.hash_hex()
-        );
-        let h = header_profile(&text).unwrap();
-        assert_eq!(h.hash, p.hash());
-        assert_eq!(h.name, p.name);
+        let [name, hash] = crate::gcode::header::profile_lines(&p);
+        let text = format!("; pipeslice\n; {name}\n; {hash}\nG28\n");
         assert_eq!(profile_mismatch(&text, &p), None);
         let mut q = p.clone();
         q.process.standoff = 20.0;
         let m = profile_mismatch(&text, &q).unwrap();
         assert_eq!(m.sliced_hash, p.hash());
+        assert_eq!(m.sliced_name, p.name);
         assert!(m.to_string().contains("--ignore-profile-mismatch"), "{m}");
-        assert_eq!(header_profile("G28\n"), None);
+        // another slicer's G-code (no hash) is no mismatch
         assert_eq!(profile_mismatch("; profile: x\nG28\n", &q), None);
-        assert_eq!(header_profile("; profile_hash = 0xnothex\n"), None);
-    }
-
-    #[test]
-    fn header_placement_reads_back_the_base_line() {
-        for (base, scale) in [
-            (BaseEnd::Lowest, None),
-            (BaseEnd::Other, Some(25.4)),
-            (BaseEnd::Lowest, Some(0.001)),
-        ] {
-            let c = nalgebra::Point3::new(-12.5, 0.0004, 1234.5678);
-            let text = format!(
-                "; pipeslice\n; model: x.stl\n; {}\nG28\n",
-                base_line(base, &c, scale)
-            );
-            let p = header_placement(&text).unwrap();
-            assert_eq!(p.base, base);
-            assert_eq!(p.scale, scale);
-            assert!((p.base_centre - c).norm() < 1e-3, "{:?}", p.base_centre);
-        }
-        assert_eq!(header_placement("G28\nG1 X1\n"), None);
-        assert_eq!(
-            header_placement(
-                "; base end face: the other one (its centre was at (1, 2) in the file)\n"
-            ),
-            None
-        );
+        assert_eq!(profile_mismatch("; profile_hash = 0xnothex\n", &q), None);
     }
 }

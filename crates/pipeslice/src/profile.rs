@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// The embedded default profile: the paper's machine (see `profiles/default.toml`).
-pub const DEFAULT_PROFILE_TOML: &str = include_str!("../profiles/default.toml");
+pub const DEFAULT_PROFILE_TOML: &str = include_str!("../../../profiles/default.toml");
 
 /// Why a profile cannot be used.
 #[derive(Debug, Error)]

@@ -16,12 +16,11 @@
 //! | Marlin G-code | [`gcode`] | text |
 //!
 //! plus [`profile`] (printer description), [`preview`] (pictures), [`specimen`] (the paper's flat
-//! tensile and bending test specimens, planar programs) and [`fixtures`] (exact pipe
-//! meshes for tests and examples). Geometry never does I/O; progress goes through a callback.
+//! tensile and bending test specimens, planar programs). Exact pipe meshes for tests and
+//! examples are in the `pipeslice-testkit` crate, the geometry kernel in `pipeslice-geom`. Geometry never does I/O; progress goes through a callback.
 
 pub mod check;
 pub mod curve;
-pub mod fixtures;
 pub mod gcode;
 pub mod kinematics;
 pub mod mesh;
@@ -34,7 +33,7 @@ pub mod slicing;
 pub mod specimen;
 pub mod stl;
 
-pub use pipeline::{slice, slice_part, Error, SliceOptions, SliceResult};
+pub use pipeline::{run_stages, slice, slice_part, Error, SliceOptions, SliceResult, Sliced};
 
 /// Property-test settings for the unit tests: `cases` cases from a fixed seed, so every run
 /// tests the same inputs; `PROPTEST_RNG_SEED` (any u64) explores others.

@@ -15,8 +15,8 @@
 //! * The exact volume of such a pipe is L·(A_outer − A_bore) (sections centred on the
 //!   centreline, Pappus–Guldin for tubes).
 
-use crate::mesh::{BaseEnd, EndFace, Mesh, Part};
 use nalgebra::{Matrix3, Point2, Point3, Rotation3, Unit, Vector2, Vector3};
+use pipeslice::mesh::{BaseEnd, EndFace, Mesh, Part};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 /// One piece of a centreline, continuing the previous one with continuous position, tangent and
@@ -677,7 +677,7 @@ impl PipeSpec {
 
     /// The exact placed part: [`PipeSpec::mesh`], identity `to_part`, and both end faces from
     /// the mesh's end rings. Outer loops run counter-clockwise seen from outside the part, bore
-    /// loops clockwise (material on the left, as in [`crate::mesh::section`]). `area` and
+    /// loops clockwise (material on the left, as in [`pipeslice::mesh::section`]). `area` and
     /// `centre` are those of the polygonal face of the mesh; the bottom centre is the origin.
     pub fn part(&self) -> Part {
         let mesh = self.mesh();
@@ -1290,6 +1290,18 @@ mod tests {
     use proptest::prelude::*;
     use std::collections::BTreeMap;
 
+    /// `cases` property-test cases from a fixed seed (`PROPTEST_RNG_SEED` explores others).
+    pub(crate) fn seeded(cases: u32) -> proptest::test_runner::Config {
+        let mut c = proptest::test_runner::Config {
+            cases,
+            ..proptest::test_runner::Config::default()
+        };
+        if std::env::var_os("PROPTEST_RNG_SEED").is_none() {
+            c.rng_seed = proptest::test_runner::RngSeed::Fixed(20_261_216);
+        }
+        c
+    }
+
     fn all_specs() -> Vec<PipeSpec> {
         let mut v = paper_fixtures();
         v.extend(skeleton_tubes());
@@ -1669,7 +1681,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(crate::proptest_config(64))]
+        #![proptest_config(crate::tests::seeded(64))]
         #[test]
         fn project_round_trips(idx in 0usize..5, f in 0.0f64..1.0, r in 0.0f64..1.0, th in 0.0f64..TAU) {
             let spec = &paper_fixtures()[idx];

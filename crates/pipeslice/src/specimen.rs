@@ -660,8 +660,6 @@ pub fn plan_specimens(
             "pipeslice {}: test specimens, planar at A = 0, C = 0 (Zhang et al., Applied Sciences 2020, 10(13):4680, section 4.2.2)",
             env!("CARGO_PKG_VERSION")
         ),
-        format!("profile: {}", crate::pipeline::sanitize(&profile.name)),
-        format!("{}{}", crate::pipeline::PROFILE_HASH_TAG, profile.hash_hex()),
         format!("standard: {}", kind.standard()),
         format!("dimensions: {}", kind.dimensions()),
         format!(
@@ -673,6 +671,7 @@ pub fn plan_specimens(
             0.5 * w
         ),
     ];
+    header.splice(1..1, crate::gcode::header::profile_lines(profile));
     for sp in &specimens {
         let c = to_machine(0.0, sp.centre_y, 0.0);
         let split = if sp.axial_layers == 0 {

@@ -1107,15 +1107,15 @@ pub fn fit_contour(points: &[Point2<f64>]) -> Result<ClosedCurve, CurveError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::{paper_fixtures, skeleton_tubes, PipeSpec};
     use approx::assert_relative_eq;
+    use pipeslice_testkit::{paper_fixtures, skeleton_tubes, PipeSpec};
     use proptest::prelude::*;
 
     #[test]
     fn a_coarse_rounded_square_fits_within_its_chordal_deviation() {
         // side 30, corners of radius 5 in 8 segments: sagitta 5·(1 − cos 5.625°) = 0.024 mm;
         // the polar fit reaches the vertices within 0.017 mm
-        let ring: Vec<Point2<f64>> = crate::fixtures::rounded_square_ring(30.0, 5.0, 8, 0.0)
+        let ring: Vec<Point2<f64>> = pipeslice_testkit::rounded_square_ring(30.0, 5.0, 8, 0.0)
             .iter()
             .map(|p| Point2::new(p.x, p.y))
             .collect();
@@ -1404,7 +1404,7 @@ mod tests {
     #[test]
     fn contour_ellipse_matches_exact() {
         let c = fit_contour(&ellipse_vertices()).unwrap();
-        let ell = crate::fixtures::Section::Ellipse { a: 10.0, b: 7.0 };
+        let ell = pipeslice_testkit::Section::Ellipse { a: 10.0, b: 7.0 };
         let mut worst: f64 = 0.0;
         for i in 0..2000 {
             let t = TAU * (i as f64 + 0.5) / 2000.0;

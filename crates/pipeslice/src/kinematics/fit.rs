@@ -240,7 +240,7 @@ pub fn check_fit(part: &Part, profile: &Profile) -> Result<(), FitError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::fixtures::paper_fixtures;
+    use pipeslice_testkit::paper_fixtures;
 
     fn straight(scale: f64) -> Part {
         let spec = paper_fixtures()

@@ -20,6 +20,7 @@
 //!   `;LAYER:support n z=…`, `;LAYER:axial k depth=… paths=… spacing=…`,
 //!   `;PATH:k j c=… a=… from=bottom|top`.
 
+pub mod header;
 pub mod parse;
 
 use crate::kinematics::{Axes, BeadRole, Item, MachineProgram, Mark, MoveKind, Phase};

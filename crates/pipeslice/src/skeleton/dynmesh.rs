@@ -3,8 +3,8 @@
 //! edge split and edge flip. Faces keep their counter-clockwise orientation through every
 //! operation. Everything is index based and deterministic.
 
-use crate::mesh::query::closest_on_triangle;
 use nalgebra::{Point3, Vector3};
+use pipeslice_geom::query::closest_on_triangle;
 
 /// Editable triangle mesh. Dead faces and vertices stay in the arrays, flagged.
 #[derive(Debug, Clone, Default)]

@@ -19,7 +19,7 @@
 //!   [`support_rest`]: a tip farther from the plane of the layer below, along its own layer's
 //!   normal, than the thickness band allows; tilted support layers included);
 //! - **deviation** (with a model mesh): a tip of the pipe's layers outside the model's surface by
-//!   more than 0.1 mm + half a bead, or deeper inside than the header's `thinnest wall` plus that
+//!   more than 0.1 mm + half a bead, or deeper inside than the header's `thinnest_wall_mm` field plus that
 //!   tolerance; the support's tips below the base face (the `process.standoff` tube) are not
 //!   judged;
 //!
@@ -62,10 +62,10 @@
 
 use crate::gcode::parse::{self, FeedBasis, ParseIssueKind, Phase, Replay, ReplayKind, ReplayMove};
 use crate::kinematics::{Axes, Kinematics};
-use crate::mesh::query::closest_on_triangle;
 use crate::mesh::Mesh;
 use crate::profile::Profile;
 use nalgebra::{Matrix3, Point3, Vector3};
+use pipeslice_geom::query::closest_on_triangle;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
@@ -287,7 +287,27 @@ impl Default for CheckOptions {
     }
 }
 
+impl CheckOptions {
+    /// The pre-flight check's options (the slicer's, before writing): the default, keeping up
+    /// to 100 000 findings of each kind so the preview can mark every one (the report's table
+    /// lists the first few of each either way).
+    pub fn preflight() -> Self {
+        CheckOptions {
+            max_findings_per_kind: 100_000,
+            ..CheckOptions::default()
+        }
+    }
+}
+
 impl CheckReport {
+    /// Lines of the violations, sorted, each once (the preview's red marks).
+    pub fn violation_lines(&self) -> Vec<usize> {
+        let mut v: Vec<usize> = self.violations.iter().map(|f| f.line).collect();
+        v.sort_unstable();
+        v.dedup();
+        v
+    }
+
     /// No violation (warnings allowed).
     pub fn is_clean(&self) -> bool {
         self.violations.is_empty()
@@ -2030,15 +2050,9 @@ pub fn deviation_tolerance_mm(profile: &Profile) -> f64 {
     0.1 + 0.5 * profile.process.path_width
 }
 
-/// The `thinnest wall` the slicer wrote in the header, mm.
+/// The `thinnest_wall_mm` the slicer wrote in the header ([`crate::gcode::header`]), mm.
 fn header_wall_mm(text: &str) -> Option<f64> {
-    text.lines()
-        .take(200)
-        .filter(|l| l.starts_with(';'))
-        .find_map(|l| l.split("thinnest wall ").nth(1))
-        .and_then(|r| r.split_whitespace().next())
-        .and_then(|v| v.parse::<f64>().ok())
-        .filter(|v| v.is_finite() && *v > 0.0)
+    crate::gcode::header::HeaderFields::read(text).thinnest_wall_mm
 }
 
 /// Distances of the extruding tips from the model, and a `deviation` finding for every tip of

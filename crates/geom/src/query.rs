@@ -5,7 +5,7 @@ use nalgebra::Point3;
 
 /// Closest point on a triangle and its region: 0 face, 1..3 edges 01 12 20, 4..6 vertices
 /// (Ericson, Real-Time Collision Detection, 5.1.5).
-pub(crate) fn closest_on_triangle(p: &Point3<f64>, t: &[Point3<f64>; 3]) -> (Point3<f64>, usize) {
+pub fn closest_on_triangle(p: &Point3<f64>, t: &[Point3<f64>; 3]) -> (Point3<f64>, usize) {
     let (a, b, c) = (t[0], t[1], t[2]);
     let ab = b - a;
     let ac = c - a;

@@ -1864,7 +1864,6 @@ pub(crate) fn test_box(o: Vector3<f64>, size: Vector3<f64>) -> Mesh {
     }
 }
 
-pub(crate) mod query;
 pub mod section;
 pub use section::{plane_section, SectionLoop};
 
