@@ -5,6 +5,14 @@
 //!
 //! | module | owns |
 //! |---|---|
+//! | [`mesh`] | the indexed triangle mesh, area, volume, bounding box |
 //! | [`query`] | closest point on a triangle (Ericson 5.1.5) |
+//! | [`section`] | plane sections of a mesh, chained by edge identity |
+//! | [`grid`] | uniform hash grids of points and triangles (nearest point, closest surface point) |
 
+pub mod grid;
+pub mod mesh;
 pub mod query;
+pub mod section;
+
+pub use mesh::Mesh;

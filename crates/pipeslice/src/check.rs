@@ -2484,7 +2484,7 @@ mod tests {
 
     fn cube() -> Mesh {
         // cube [0,2]^3, outward
-        crate::mesh::test_box(Vector3::zeros(), Vector3::repeat(2.0))
+        crate::mesh::Mesh::cuboid(Vector3::zeros(), Vector3::repeat(2.0))
     }
 
     #[test]

@@ -32,52 +32,7 @@ use rustc_hash::{FxHashMap, FxHashSet};
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use thiserror::Error;
 
-/// An indexed triangle mesh, outward-oriented (counter-clockwise seen from outside).
-#[derive(Debug, Clone, Default)]
-pub struct Mesh {
-    /// Vertex positions.
-    pub vertices: Vec<Point3<f64>>,
-    /// Triangles as indices into `vertices`.
-    pub faces: Vec<[usize; 3]>,
-}
-
-impl Mesh {
-    /// Twice-area vector (unnormalised normal) of face `f`.
-    pub fn face_cross(&self, f: usize) -> Vector3<f64> {
-        let [a, b, c] = self.faces[f];
-        let p = self.vertices[a];
-        (self.vertices[b] - p).cross(&(self.vertices[c] - p))
-    }
-
-    /// Total surface area, mm².
-    pub fn area(&self) -> f64 {
-        (0..self.faces.len())
-            .map(|f| 0.5 * self.face_cross(f).norm())
-            .sum()
-    }
-
-    /// Signed enclosed volume (positive for an outward-oriented closed mesh), mm³.
-    pub fn signed_volume(&self) -> f64 {
-        self.faces
-            .iter()
-            .map(|&[a, b, c]| {
-                let (p, q, r) = (self.vertices[a], self.vertices[b], self.vertices[c]);
-                p.coords.dot(&q.coords.cross(&r.coords)) / 6.0
-            })
-            .sum()
-    }
-
-    /// Axis-aligned bounding box of the vertices (`None` for an empty mesh).
-    pub fn bbox(&self) -> Option<(Point3<f64>, Point3<f64>)> {
-        bbox_of(self.vertices.iter())
-    }
-}
-
-fn bbox_of<'a>(pts: impl Iterator<Item = &'a Point3<f64>>) -> Option<(Point3<f64>, Point3<f64>)> {
-    let mut it = pts.peekable();
-    let first = **it.peek()?;
-    Some(it.fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
-}
+pub use pipeslice_geom::mesh::{bbox_of, Mesh};
 
 /// A planar end face of the pipe.
 #[derive(Debug, Clone)]
@@ -584,27 +539,6 @@ pub fn repair(
         diagonal: diag,
         weld_tolerance: tol,
     })
-}
-
-impl Mesh {
-    /// Signed volume computed about the bbox centre (less cancellation far from the origin).
-    fn signed_volume_centred(&self) -> f64 {
-        let Some((lo, hi)) = self.bbox() else {
-            return 0.0;
-        };
-        let c = nalgebra::center(&lo, &hi);
-        self.faces
-            .iter()
-            .map(|&[a, b, cc]| {
-                let (p, q, r) = (
-                    self.vertices[a] - c,
-                    self.vertices[b] - c,
-                    self.vertices[cc] - c,
-                );
-                p.dot(&q.cross(&r)) / 6.0
-            })
-            .sum()
-    }
 }
 
 /// Grid-hash weld: each point maps to the earliest representative within `tol` (bit-identical
@@ -1831,40 +1765,7 @@ fn first_harmonic_phase(l: &[Point3<f64>], w: &[f64]) -> f64 {
     0.0
 }
 
-/// The box `o + [0,sx]×[0,sy]×[0,sz]`, closed and outward: the one test solid of the mesh,
-/// section and check tests.
-#[cfg(test)]
-pub(crate) fn test_box(o: Vector3<f64>, size: Vector3<f64>) -> Mesh {
-    let v = |x: f64, y: f64, z: f64| Point3::from(o + size.component_mul(&Vector3::new(x, y, z)));
-    Mesh {
-        vertices: vec![
-            v(0., 0., 0.),
-            v(1., 0., 0.),
-            v(1., 1., 0.),
-            v(0., 1., 0.),
-            v(0., 0., 1.),
-            v(1., 0., 1.),
-            v(1., 1., 1.),
-            v(0., 1., 1.),
-        ],
-        faces: vec![
-            [0, 2, 1],
-            [0, 3, 2],
-            [4, 5, 6],
-            [4, 6, 7],
-            [0, 1, 5],
-            [0, 5, 4],
-            [1, 2, 6],
-            [1, 6, 5],
-            [2, 3, 7],
-            [2, 7, 6],
-            [3, 0, 4],
-            [3, 4, 7],
-        ],
-    }
-}
-
-pub mod section;
+pub use pipeslice_geom::section;
 pub use section::{plane_section, SectionLoop};
 
 #[cfg(test)]
@@ -1956,7 +1857,7 @@ mod tests {
     }
 
     fn cube(o: Vector3<f64>, s: f64) -> Vec<Triangle> {
-        let m = super::test_box(o, Vector3::repeat(s));
+        let m = super::Mesh::cuboid(o, Vector3::repeat(s));
         m.faces
             .iter()
             .map(|f| tri(m.vertices[f[0]], m.vertices[f[1]], m.vertices[f[2]]))

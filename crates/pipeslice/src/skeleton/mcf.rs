@@ -13,12 +13,13 @@
 //! edges shorter than the collapse length are collapsed (link condition), edges opposite an
 //! obtuse angle are split, and vertices whose one-ring has become a line are fixed.
 
-use super::dynmesh::{DynMesh, PointGrid};
+use super::dynmesh::DynMesh;
 use faer::prelude::Solve;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Mat, Side};
 use nalgebra::{Matrix3, Point3, Vector3};
+use pipeslice_geom::grid::PointGrid;
 use std::cmp::Reverse;
 use std::collections::{BTreeSet, BinaryHeap};
 

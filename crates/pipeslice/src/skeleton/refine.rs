@@ -9,9 +9,9 @@
 //! Speed: faces are sorted by their arc-length coordinate along the first guess, so each
 //! section only looks at the faces near its station.
 
-use super::dynmesh::PointGrid;
 use crate::mesh::Mesh;
 use nalgebra::{Point3, Unit, Vector3};
+use pipeslice_geom::grid::PointGrid;
 
 /// Parameters of the refinement.
 #[derive(Debug, Clone)]

@@ -4,8 +4,9 @@
 //! the pipe's size, so the cost of the contraction that follows depends on the pipe, not on the
 //! tessellation of the STL file.
 
-use super::dynmesh::{DynMesh, TriGrid};
+use super::dynmesh::DynMesh;
 use nalgebra::Point3;
+use pipeslice_geom::grid::TriGrid;
 
 /// Remeshes the closed triangle mesh (`pos`, `faces`) to edges of about `target` length.
 pub(crate) fn remesh(

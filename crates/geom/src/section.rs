@@ -4,7 +4,7 @@
 //! edges or not at all, and loops are chained by edge identity, not by comparing coordinates:
 //! the topology of the result is exact whatever the rounding.
 
-use super::Mesh;
+use crate::mesh::Mesh;
 use nalgebra::{Point3, Unit, Vector3};
 
 /// One chain of a plane section.
@@ -72,15 +72,15 @@ impl SectionLoop {
 }
 
 /// An undirected edge, as its two vertex indices in increasing order.
-pub(crate) type EdgeKey = (usize, usize);
+pub type EdgeKey = (usize, usize);
 
 /// One face's piece of a plane section: (start edge, end edge, start point), oriented so that
 /// the material is on the left seen from the side the plane normal points to.
-pub(crate) type Cut = (EdgeKey, EdgeKey, Point3<f64>);
+pub type Cut = (EdgeKey, EdgeKey, Point3<f64>);
 
 /// The cut of `face` by a plane, given each vertex's signed distance `sd` from it (vertices on
 /// the plane count as above), or `None` when the plane misses the face.
-pub(crate) fn face_cut(
+pub fn face_cut(
     mesh: &Mesh,
     face: &[usize; 3],
     normal: &Unit<Vector3<f64>>,
@@ -118,7 +118,7 @@ pub(crate) fn face_cut(
 /// cut), then closed loops, each from its smallest start edge, in the order of those edges.
 /// Of two cuts with the same start edge (a non-manifold edge) the later one counts. Sorts
 /// `cuts` in place.
-pub(crate) fn chain(cuts: &mut Vec<Cut>) -> Vec<SectionLoop> {
+pub fn chain(cuts: &mut Vec<Cut>) -> Vec<SectionLoop> {
     // later cuts first, a stable sort, the first of each start edge kept: the later one
     cuts.reverse();
     cuts.sort_by_key(|c| c.0);
@@ -192,7 +192,7 @@ mod tests {
 
     /// Axis-aligned box [0,1]×[0,1]×[0,2], outward.
     fn unit_box() -> Mesh {
-        crate::mesh::test_box(Vector3::zeros(), Vector3::new(1.0, 1.0, 2.0))
+        Mesh::cuboid(Vector3::zeros(), Vector3::new(1.0, 1.0, 2.0))
     }
 
     #[test]
