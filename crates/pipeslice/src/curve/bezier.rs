@@ -1,8 +1,10 @@
 //! The skeleton curve S(u) (eq. 1): a G1 piecewise cubic Bezier, its derivatives, frames and
 //! closest points, and its arc length s(u) = ∫|S′| (eq. 2) with the inverse u(s) (eq. 3) that
 //! places the equal arc-length stations S_m.
+
 use super::{integrate, solve_monotone};
 use nalgebra::{Point3, Vector3};
+
 /// One cubic Bezier segment.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CubicBezier {

@@ -2,6 +2,7 @@
 //! angle t (paper Fig. 9), its offsets by the layer distance d along the in-plane normal, their
 //! arc length (eq. 5) and its inverse (the equal arc-length path starts t_j, eq. 6), and the
 //! least-squares Fourier fit to a star-shaped loop of vertices with its chordal-deviation limit.
+
 use super::{integrate, solve_monotone, CurveError};
 use nalgebra::{DMatrix, DVector, Point2, Unit, Vector2};
 use std::f64::consts::TAU;

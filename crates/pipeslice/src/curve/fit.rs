@@ -2,6 +2,7 @@
 //! automatically fitting digitized curves", Graphics Gems, 1990) with exact end points and end
 //! tangent directions, least-squares tangent magnitudes, Newton reparameterization and G1 splits
 //! at the middle data point.
+
 use super::{CubicBezier, CurveError, SkeletonCurve};
 use nalgebra::{Point3, Unit, Vector3};
 

@@ -2,6 +2,7 @@
 //! arc lengths of S(u) (eq. 2–3) and of the contour L(t) and its offsets (eq. 5–6), and a
 //! safeguarded Newton inversion of monotone functions (the arc-length parameters u_m and t_j of
 //! the equal-length slices, eq. 3 and 6). Own code, kept for its exactness and determinism.
+
 /// Kronrod nodes (positive half, descending) of the 15-point rule.
 const XGK: [f64; 8] = [
     0.991_455_371_120_812_6,

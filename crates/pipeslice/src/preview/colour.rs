@@ -1,10 +1,12 @@
 //! Colours of the preview: the palette, the axial layer ramp, the specimen's bead types (from the
 //! `;TYPE:` comments) and the lean colouring: the nozzle's lean off the model's surface normal
 //! per axial move ([`lean_per_move`], the figure of `check --model`'s lean histogram).
+
 use crate::gcode::parse::{self, Phase, ReplayKind};
 use crate::kinematics::Kinematics;
 use crate::profile::Profile;
 use nalgebra::Vector3;
+
 /// The lean of the nozzle off the model's surface normal at the end of every extruding move of
 /// the axial phase, (G-code line, degrees), sorted by line: the figure `pipeslice check
 /// --model` makes its lean histogram of. `mesh` is the model in the table frame (as `check`

@@ -1,4 +1,5 @@
 //! The built-in 5×7 bitmap font of the preview's labels (no font files, same pixels everywhere).
+
 /// 5×7 glyphs, rows top to bottom, bit 4 = leftmost column.
 pub(super) const FONT: &[(char, [u8; 7])] = &[
     ('A', [0x0E, 0x11, 0x11, 0x1F, 0x11, 0x11, 0x11]),

@@ -1,5 +1,6 @@
 //! The picture as a display list (lines, rectangles, text) and how a panel is laid out on it:
 //! the view's projection, depth-sorted runs of segments, title, legend, scale bar and axis triad.
+
 use super::colour::{ramp, AXIS_COLORS, GREY, INK, TRAVEL};
 use super::font::text_width;
 use super::{Rgb, View, HEAD, MARK, TABLE};

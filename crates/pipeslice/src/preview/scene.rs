@@ -2,6 +2,7 @@
 //! into part-frame and machine-frame segments coloured by phase, layer, bead type, lean or mark,
 //! plus the rotary table and the print head as machine-frame outlines; [`render`] lays both
 //! panels out on a picture.
+
 use crate::gcode::parse::{self, Phase, ReplayKind};
 use crate::kinematics::Kinematics;
 use crate::profile::Profile;
@@ -13,6 +14,7 @@ use super::{
     PhaseFilter, Picture, PreviewError, PreviewOptions, Rgb, HEAD, MARK, SPECIMEN_AXIAL,
     SPECIMEN_PERIMETER, SPECIMEN_RADIAL, TABLE,
 };
+
 /// Renders a program (see the module docs).
 pub fn render(
     text: &str,

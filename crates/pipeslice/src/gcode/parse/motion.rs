@@ -6,6 +6,7 @@ use super::{
     issue, Dwell, FeedBasis, ModeChange, ModeKind, ParseIssueKind, Replay, ReplayKind, ReplayMove,
     State, EPS_DEG, EPS_E, EPS_MM,
 };
+
 pub(super) fn params_of(
     params: &[Word<'_>],
     allowed: Option<&str>,

@@ -1,5 +1,6 @@
 //! What a replayed program is: its moves between absolute machine positions (with the modes and
 //! feed basis each ran under), mode changes, parse issues and dwells.
+
 use crate::kinematics::Axes;
 use serde::Serialize;
 
