@@ -79,19 +79,17 @@ fn tube(line: Line, r: f64, bore: Option<f64>, n_around: usize, n_along: usize) 
         }
     };
     let nj = n_around;
-    for i in 0..n_along {
-        for j in 0..nj {
-            let j1 = (j + 1) % nj;
-            quad(
-                &mut faces,
-                outer[i] + j,
-                outer[i] + j1,
-                outer[i + 1] + j1,
-                outer[i + 1] + j,
-                false,
-            );
+    // the quads between consecutive rings of a wall (`flip`: facing the axis, the bore's)
+    let wall = |faces: &mut Vec<[usize; 3]>, rings: &[usize], flip: bool| {
+        for i in 0..n_along {
+            for j in 0..nj {
+                let j1 = (j + 1) % nj;
+                let (a, b) = (rings[i] + j, rings[i] + j1);
+                quad(faces, a, b, rings[i + 1] + j1, rings[i + 1] + j, flip);
+            }
         }
-    }
+    };
+    wall(&mut faces, &outer, false);
     let mut holes_b = Vec::new();
     let mut holes_t = Vec::new();
     match bore {
@@ -108,19 +106,7 @@ fn tube(line: Line, r: f64, bore: Option<f64>, n_around: usize, n_along: usize) 
         }
         Some(rb) => {
             let inner: Vec<usize> = (0..=n_along).map(|i| ring(&mut v, i, rb)).collect();
-            for i in 0..n_along {
-                for j in 0..nj {
-                    let j1 = (j + 1) % nj;
-                    quad(
-                        &mut faces,
-                        inner[i] + j,
-                        inner[i] + j1,
-                        inner[i + 1] + j1,
-                        inner[i + 1] + j,
-                        true,
-                    );
-                }
-            }
+            wall(&mut faces, &inner, true);
             for j in 0..nj {
                 let j1 = (j + 1) % nj;
                 let (o0, o1, q0, q1) = (outer[0] + j, outer[0] + j1, inner[0] + j, inner[0] + j1);
