@@ -60,24 +60,10 @@ fn fixtures_are_closed_manifold_outward() {
             });
             faces.push(f);
         }
-        let mut edges: BTreeMap<(usize, usize), (usize, usize)> = BTreeMap::new();
-        for f in &faces {
-            for e in 0..3 {
-                let (a, b) = (f[e], f[(e + 1) % 3]);
-                assert_ne!(a, b, "{}: degenerate face", spec.name);
-                let ent = edges.entry((a.min(b), a.max(b))).or_default();
-                if a < b {
-                    ent.0 += 1;
-                } else {
-                    ent.1 += 1;
-                }
-            }
-        }
-        for (e, c) in &edges {
-            assert_eq!(*c, (1, 1), "{}: edge {e:?} used {c:?}", spec.name);
-        }
+        let edges = pipeslice_testkit::closed_edge_count(&faces)
+            .unwrap_or_else(|e| panic!("{}: {e}", spec.name));
         // Euler characteristic of a closed hollow pipe (torus) is 0.
-        let chi = ids.len() as i64 - edges.len() as i64 + faces.len() as i64;
+        let chi = ids.len() as i64 - edges as i64 + faces.len() as i64;
         assert_eq!(chi, 0, "{}", spec.name);
         let vol: f64 = tris
             .iter()
