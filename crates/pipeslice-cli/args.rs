@@ -129,15 +129,8 @@ pub struct CheckArgs {
     /// Printer profile (TOML); default: the embedded one.
     #[arg(long)]
     pub profile: Option<PathBuf>,
-    /// The model: also report the distance of every extruding tip from its surface.
-    #[arg(long)]
-    pub model: Option<PathBuf>,
-    /// Which end face of the model was the base; default: as the G-code's header says.
-    #[arg(long, value_enum)]
-    pub base: Option<Base>,
-    /// Scale of the model; default: as the G-code's header says.
-    #[arg(long)]
-    pub scale: Option<f64>,
+    #[command(flatten)]
+    pub sliced_from: SlicedModelArgs,
     /// Machine-readable JSON instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -167,7 +160,16 @@ pub struct PreviewArgs {
     /// What the colours of the axial moves say.
     #[arg(long, value_enum, default_value_t = ColorArg::Layer)]
     pub color: ColorArg,
-    /// The model, for `--color lean` (placed as for `check --model`).
+    #[command(flatten)]
+    pub sliced_from: SlicedModelArgs,
+}
+
+/// The model a G-code was sliced from, as `check` and `preview` take it: placed as the G-code's
+/// header says it was sliced, `--base` and `--scale` unless given.
+#[derive(Args, Debug)]
+pub struct SlicedModelArgs {
+    /// The model (STL): `check` reports the distance of every extruding tip from its surface,
+    /// `preview` needs it for `--color lean`.
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Which end face of the model was the base; default: as the G-code's header says.

@@ -3,7 +3,7 @@
 
 use crate::args::{
     Base, CheckArgs, ColorArg, ModelArgs, PhaseArg, PreviewArgs, SkeletonArgs, SliceArgs,
-    SpecimenArg, SpecimenArgs, ViewArg,
+    SlicedModelArgs, SpecimenArg, SpecimenArgs, ViewArg,
 };
 use crate::output::{picture_format, refuse_overwriting_input, write_atomically, PictureFormat};
 use crate::progress::progress_reporter;
@@ -113,7 +113,7 @@ pub fn run_slice(a: &SliceArgs, warnings: &mut Vec<String>) -> Result<()> {
 /// sliced for another printer), coloured by lean off the model when asked.
 pub fn run_preview(a: &PreviewArgs, warnings: &mut Vec<String>) -> Result<()> {
     let format = picture_format(&a.output)?;
-    if a.color == ColorArg::Lean && a.model.is_none() {
+    if a.color == ColorArg::Lean && a.sliced_from.model.is_none() {
         return Err(Usage(
             "--color lean needs the model (--model M.stl): the lean is measured off its \
              surface normal"
@@ -124,9 +124,9 @@ pub fn run_preview(a: &PreviewArgs, warnings: &mut Vec<String>) -> Result<()> {
     let profile = load_profile(a.profile.as_deref())?;
     let text = std::fs::read_to_string(&a.gcode)
         .map_err(|e| anyhow!("cannot read the G-code {}: {e}", a.gcode.display()))?;
-    let lean = match (a.color, &a.model) {
+    let lean = match (a.color, &a.sliced_from.model) {
         (ColorArg::Lean, Some(m)) => {
-            let mesh = placed_model(&text, &a.gcode, m, a.base, a.scale, &profile)?;
+            let mesh = placed_model(&text, &a.gcode, m, &a.sliced_from, &profile)?;
             Some(pipeslice::preview::lean_per_move(&text, &profile, &mesh))
         }
         _ => None,
@@ -251,9 +251,9 @@ pub fn run_check(a: &CheckArgs) -> Result<()> {
         }
         eprintln!("warning: {m} (checking anyway: --ignore-profile-mismatch)");
     }
-    let mesh = match &a.model {
+    let mesh = match &a.sliced_from.model {
         None => None,
-        Some(m) => Some(placed_model(&text, gcode, m, a.base, a.scale, &profile)?),
+        Some(m) => Some(placed_model(&text, gcode, m, &a.sliced_from, &profile)?),
     };
     let report = pipeslice::check::check(&text, &profile, mesh.as_ref());
     let mut out = std::io::stdout().lock();
@@ -329,10 +329,10 @@ fn placed_model(
     text: &str,
     gcode: &Path,
     m: &Path,
-    base: Option<Base>,
-    scale: Option<f64>,
+    placing: &SlicedModelArgs,
     profile: &Profile,
 ) -> Result<pipeslice::mesh::Mesh> {
+    let (base, scale) = (placing.base, placing.scale);
     if let Some(s) = scale {
         if !(s.is_finite() && s > 0.0) {
             return Err(anyhow!("--scale must be a positive number, not {s}"));
