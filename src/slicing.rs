@@ -842,6 +842,49 @@ fn simplify_ring(r: &Ring, tol: f64, min_seg: f64) -> Ring {
     }
 }
 
+/// Drops the vertices where a ring (material on its left: outer CCW, holes CW) turns left,
+/// round a convex corner of the material, by more than 120°: the slivers the polygon offsetting
+/// (i_overlay's outline) now and then leaves at a join of an erosion, a spike out to the
+/// original boundary's vertex and back (the offset distance long each way, the vertex on the
+/// boundary: a support tip on the support's surface instead of half a bead inside it). A
+/// dropped convex vertex is replaced by the chord between its neighbours, which lies inside
+/// the region, so no point of the ring comes nearer the boundary; a true corner that sharp
+/// loses only its tip. Rings of fewer than 4 points are kept as they are.
+pub(crate) fn drop_spikes(ring: &Ring) -> Ring {
+    let mut r = ring.clone();
+    let spike = |r: &Ring, i: usize| {
+        let n = r.len();
+        let (a, v, b) = (r[(i + n - 1) % n], r[i], r[(i + 1) % n]);
+        let (u, w) = ([v[0] - a[0], v[1] - a[1]], [b[0] - v[0], b[1] - v[1]]);
+        let (lu, lw) = (u[0].hypot(u[1]), w[0].hypot(w[1]));
+        if lu <= 0.0 || lw <= 0.0 {
+            return false;
+        }
+        let cross = u[0] * w[1] - u[1] * w[0];
+        let dot = u[0] * w[0] + u[1] * w[1];
+        cross > 0.0 && dot < -0.5 * lu * lw
+    };
+    let mut i = 0;
+    let mut steps = 0;
+    while r.len() >= 4 && steps < 4 * ring.len() + 8 {
+        steps += 1;
+        if i >= r.len() {
+            // one more pass: a removal near the end may have made the start a spike
+            if (0..r.len()).all(|k| !spike(&r, k)) {
+                break;
+            }
+            i = 0;
+        }
+        if spike(&r, i) {
+            r.remove(i);
+            i = i.saturating_sub(1);
+        } else {
+            i += 1;
+        }
+    }
+    r
+}
+
 /// An upper bound on the radius of any disk inside the region bounded by `rings`: the disk lies
 /// inside one ring, so its area is at most that ring's and its width in every direction at most
 /// the ring's width (checked in 90 directions).
@@ -903,7 +946,7 @@ fn fill_section(
             if odd_middle && ring_area(&ring) < 0.0 {
                 continue;
             }
-            let ring = simplify_ring(&ring, 0.005, 0.5);
+            let ring = simplify_ring(&drop_spikes(&ring), 0.005, 0.5);
             loops.push(ring);
         }
         r += 1;
@@ -1727,6 +1770,33 @@ mod tests {
             let mid = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
             assert!(7.0 - mid[0].hypot(mid[1]) < 0.0051);
         }
+    }
+
+    #[test]
+    fn spikes_out_of_the_material_are_dropped() {
+        // a square (CCW) with a spike out of its right side and one into it
+        let r: Ring = vec![
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 0.9],
+            [2.5, 1.0],
+            [2.0, 1.1],
+            [2.0, 2.0],
+            [1.0, 2.0],
+            [1.0, 1.5],
+            [0.9, 2.0],
+            [0.0, 2.0],
+        ];
+        let out = drop_spikes(&r);
+        assert!(!out.contains(&[2.5, 1.0]), "{out:?}");
+        // the spike into the material (a right turn) and the square's corners stay
+        for p in [[1.0, 1.5], [0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]] {
+            assert!(out.contains(&p), "{p:?} dropped: {out:?}");
+        }
+        assert_eq!(out.len(), r.len() - 1);
+        // a ring without spikes is unchanged
+        let sq: Ring = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        assert_eq!(drop_spikes(&sq), sq);
     }
 
     #[test]
