@@ -18,6 +18,9 @@
 //! - **support_gap**: a support layer that does not rest on the one below (see
 //!   [`support_rest`]: a tip farther from the plane of the layer below, along its own layer's
 //!   normal, than the thickness band allows; tilted support layers included);
+//! - **support_overhang**: the printed support wall leaning off its layer's build direction by
+//!   more than `process.support_overhang` (see [`overhang`]: measured from the G-code's
+//!   surface beads, and with a model also against the model's wall);
 //! - **deviation** (with a model mesh): a tip of the pipe's layers outside the model's surface by
 //!   more than 0.1 mm + half a bead, or deeper inside than the header's `thinnest wall` plus that
 //!   tolerance; the support's tips below the base face (the `process.standoff` tube) are not
@@ -69,6 +72,10 @@ use nalgebra::{Matrix3, Point3, Vector3};
 use serde::Serialize;
 use std::collections::BTreeMap;
 
+#[path = "check_overhang.rs"]
+pub mod overhang;
+pub use overhang::SupportOverhang;
+
 /// What a finding is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -90,6 +97,9 @@ pub enum FindingKind {
     /// layer below (along its own layer's normal) than the band of `support_layer_height`
     /// allows, or nearer (violation).
     SupportGap,
+    /// The support wall overhangs its layer by more than `process.support_overhang`
+    /// ([`overhang`]; violation).
+    SupportOverhang,
     /// A command the checker does not replay (warning).
     Unsupported,
     /// A move without any `F` so far (warning; Marlin's default feed is assumed).
@@ -111,6 +121,7 @@ impl FindingKind {
             FindingKind::TableCollision => "table_collision",
             FindingKind::Deviation => "deviation",
             FindingKind::SupportGap => "support_gap",
+            FindingKind::SupportOverhang => "support_overhang",
             FindingKind::Unsupported => "unsupported",
             FindingKind::NoFeed => "no_feed",
         }
@@ -251,6 +262,9 @@ pub struct CheckReport {
     pub deviation: Option<Deviation>,
     /// Lean and tip speed of the axial paths against the model, when a model was given.
     pub motion: Option<Motion>,
+    /// The support wall's overhang off its layers' build directions, when the G-code has
+    /// support layers.
+    pub support_overhang: Option<SupportOverhang>,
 }
 
 /// Tunables of [`check_with`].
@@ -385,6 +399,26 @@ impl CheckReport {
                         b.count
                     );
                 }
+            }
+        }
+        if let Some(o) = &self.support_overhang {
+            let _ = writeln!(
+                s,
+                "{:<26}{} surface tips: worst {:.1}° (line {}), limit {}° (process.support_overhang)",
+                "support overhang",
+                o.tips,
+                o.worst_deg,
+                o.worst_line,
+                o.limit_deg
+            );
+            if let (Some(n), Some(w), Some(l)) =
+                (o.model_tips, o.model_worst_deg, o.model_worst_line)
+            {
+                let _ = writeln!(
+                    s,
+                    "{:<26}{n} tips against the model's wall: worst {w:.1}° (line {l})",
+                    ""
+                );
             }
         }
         if let Some(mo) = &self.motion {
@@ -561,6 +595,7 @@ pub fn check_with(
     }
     let stats_partial = per_move_checks(&replay, profile, &mut f);
     support_rest(&replay, profile, &kin, &mut f);
+    let support_overhang = overhang::support_overhang(&replay, profile, &kin, model, &mut f);
     let mut stats = stats_partial;
     if opts.collisions {
         let (samples, queries) = collisions(&replay, profile, &kin, opts, &mut f);
@@ -620,6 +655,7 @@ pub fn check_with(
         stats,
         deviation,
         motion,
+        support_overhang,
     }
 }
 

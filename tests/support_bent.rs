@@ -56,6 +56,11 @@ struct Measured {
     gcode: String,
     /// where the wall margin is least
     worst_tip: String,
+    /// `check`'s support_overhang measures: from the G-code alone, and against the model's
+    /// wall, worst overhang in degrees, and their findings (without, with the model)
+    check_overhang_deg: f64,
+    check_model_overhang_deg: f64,
+    overhang_findings: (usize, usize),
 }
 
 /// The support phase of `spec` on `profile`, measured.
@@ -77,7 +82,6 @@ fn measure(spec: &PipeSpec, profile: &Profile) -> Measured {
     let back = part.to_part.inverse();
     let fil = profile.filament_area();
     let bead = toolpath.support_bead_width;
-    let overhang = profile.process.support_overhang;
     let mut m = Measured {
         t_min: f64::INFINITY,
         wall_margin_min: f64::INFINITY,
@@ -192,12 +196,30 @@ fn measure(spec: &PipeSpec, profile: &Profile) -> Measured {
     let mut text = Vec::new();
     pipeslice::gcode::write_gcode(&mut text, &program, profile, &[]).unwrap();
     let report = pipeslice::check::check(std::str::from_utf8(&text).unwrap(), profile, None);
+    let oh = report.support_overhang.as_ref().unwrap();
+    m.check_overhang_deg = oh.worst_deg;
+    let model = pipeslice::pipeline::table_frame_mesh(&part.mesh, toolpath.standoff);
+    let opts = pipeslice::check::CheckOptions {
+        collisions: false,
+        ..Default::default()
+    };
+    let with_model = pipeslice::check::check_with(
+        std::str::from_utf8(&text).unwrap(),
+        profile,
+        Some(&model),
+        &opts,
+    );
+    let mo = with_model.support_overhang.as_ref().unwrap();
+    m.check_model_overhang_deg = mo.model_worst_deg.unwrap();
+    let count = |r: &pipeslice::check::CheckReport| {
+        r.counts.get("support_overhang").copied().unwrap_or(0)
+    };
+    m.overhang_findings = (count(&report), count(&with_model));
     m.support_time_s = report.stats.support_time_s;
     m.collisions = report.counts.get("collision").copied().unwrap_or(0)
         + report.counts.get("support_gap").copied().unwrap_or(0)
         + report.counts.get("table_collision").copied().unwrap_or(0)
         + report.counts.get("limit").copied().unwrap_or(0);
-    let _ = overhang;
     m.gcode = String::from_utf8(text).unwrap();
     m
 }
@@ -214,7 +236,7 @@ fn the_support_of_every_bent_fixture_is_true() {
             eprintln!(
                 "{:>13} {profile_name:>13}: {} planar + {} tilted layers, thickness {:.3}…{:.3} mm, \
                  worst overhang {:.1}°, A up to {:.1}°, wall margin {:.3} mm ({} tips beyond 0.01 mm), E err {:.2e}, \
-                 first tilted on planar {:?}, top gap {:.4} mm (short of it: {}), support {:.0} s, {} collisions",
+                 first tilted on planar {:?}, top gap {:.4} mm (short of it: {}), support {:.0} s, {} collisions; check's overhang {:.2}° (model {:.2}°, findings {:?}); least margin at {}",
                 spec.name,
                 m.planar,
                 m.tilted,
@@ -229,28 +251,25 @@ fn the_support_of_every_bent_fixture_is_true() {
                 m.top_gap,
                 m.short_of_top,
                 m.support_time_s,
-                m.collisions
+                m.collisions,
+                m.check_overhang_deg,
+                m.check_model_overhang_deg,
+                m.overhang_findings,
+                m.worst_tip
             );
             let name = &spec.name;
             assert!(m.moves > 1000, "{name}: {} support moves", m.moves);
-            // inside the support wall (the tip is half a bead inside its boundary in the
-            // layer's plane; the exact wall is a smooth surface the mesh's chords lie within)
             // inside the support wall: the tip is half a bead inside its boundary in the layer's
-            // plane (sectioned half a layer below the tip, as the planar layers are); a vertex
-            // of the polygon offsetting now and then lands up to 0.07 mm off (planar layers
-            // too), so: all within 0.1 mm, and those beyond 0.01 mm rare
+            // plane (sectioned half a layer below the tip, so on a leaning planar wall up to
+            // half a layer × tan(lean) less at the tip's height); every tip, no exception (the
+            // offsetting's spikes are dropped: slicing::drop_spikes)
             assert!(
-                m.wall_margin_min > -0.1,
+                m.wall_margin_min > 0.0,
                 "{name}: a support tip {:.3} mm outside the support wall: {}",
                 -m.wall_margin_min,
                 m.worst_tip
             );
-            assert!(
-                m.outside_tips * 1000 <= m.moves,
-                "{name}: {} of {} support tips outside the support wall",
-                m.outside_tips,
-                m.moves
-            );
+            assert_eq!(m.outside_tips, 0, "{name}: support tips outside the support wall");
             assert!(
                 m.t_min >= SUPPORT_BAND[0] * hs - 1e-6 && m.t_max <= SUPPORT_BAND[1] * hs + 1e-6,
                 "{name}: thickness {:.4}…{:.4} mm outside the band",
@@ -267,6 +286,26 @@ fn the_support_of_every_bent_fixture_is_true() {
                 m.e_err_max < 1e-9,
                 "{name}: E off the local bead by {:.2e}",
                 m.e_err_max
+            );
+            // check's support_overhang: no finding, by either measure, and both measures agree
+            // with the exact geometry's worst overhang (the G-code's from the beads' offsets,
+            // within 2°; the model's from its faceted wall's normals, within 1°)
+            assert_eq!(
+                m.overhang_findings,
+                (0, 0),
+                "{name}: support_overhang findings (G-code, with the model)"
+            );
+            assert!(
+                (m.check_overhang_deg - m.worst_overhang_deg).abs() <= 2.0,
+                "{name}: check measures {:.2}° from the G-code, the exact overhang is {:.2}°",
+                m.check_overhang_deg,
+                m.worst_overhang_deg
+            );
+            assert!(
+                (m.check_model_overhang_deg - m.worst_overhang_deg).abs() <= 1.0,
+                "{name}: check measures {:.2}° against the model, the exact overhang is {:.2}°",
+                m.check_model_overhang_deg,
+                m.worst_overhang_deg
             );
             assert_eq!(
                 m.collisions, 0,
@@ -332,4 +371,120 @@ fn the_support_of_every_bent_fixture_is_true() {
             }
         }
     }
+}
+
+/// `check`'s support_overhang fires where the wall overhangs too far: the planar support of
+/// `s_bend30` (its wall leans 30° off +Z) checked with `support_overhang` = 20°, by both
+/// measures; and the same support with 20 of its layers drifting sideways by 0.3 mm a layer
+/// (56° at 0.2 mm layers, past the default's 45°), by the G-code measure, in those layers only,
+/// while a drift of 0.1 mm a layer (27°) stays clean.
+#[test]
+fn check_finds_a_support_wall_that_overhangs_too_far() {
+    let profile = profile_of("default");
+    let spec = bent_fixtures()
+        .into_iter()
+        .find(|s| s.name == "s_bend30")
+        .unwrap();
+    let m = measure(&spec, &profile);
+    let part = placed(&spec);
+    let model = pipeslice::pipeline::table_frame_mesh(&part.mesh, profile.process.standoff);
+    let opts = pipeslice::check::CheckOptions {
+        collisions: false,
+        ..Default::default()
+    };
+    let count = |r: &pipeslice::check::CheckReport| {
+        r.counts.get("support_overhang").copied().unwrap_or(0)
+    };
+    let messages = |r: &pipeslice::check::CheckReport| -> Vec<String> {
+        r.violations
+            .iter()
+            .filter(|f| f.kind == pipeslice::check::FindingKind::SupportOverhang)
+            .map(|f| f.message.clone())
+            .collect()
+    };
+    // a profile whose limit the planar wall exceeds
+    let mut strict = profile.clone();
+    strict.process.support_overhang = 20.0;
+    let r = pipeslice::check::check_with(&m.gcode, &strict, Some(&model), &opts);
+    let o = r.support_overhang.as_ref().unwrap();
+    eprintln!(
+        "s_bend30 at support_overhang 20°: {} findings, worst {:.2}° (G-code), {:.2}° (model)",
+        count(&r),
+        o.worst_deg,
+        o.model_worst_deg.unwrap()
+    );
+    let msgs = messages(&r);
+    assert!(
+        msgs.iter().any(|m| m.contains("out beyond the wall's bead")),
+        "no G-code finding at 20°"
+    );
+    assert!(msgs.iter().all(|m| m.contains("process.support_overhang")));
+    // without the model, only the G-code measure's (the list keeps the first 200 of a kind)
+    let alone = pipeslice::check::check_with(&m.gcode, &strict, None, &opts);
+    assert!(
+        count(&alone) > 0 && count(&r) > count(&alone),
+        "no model finding at 20° ({} with the model, {} without)",
+        count(&r),
+        count(&alone)
+    );
+    assert!((o.worst_deg - 30.0).abs() < 2.0 && (o.model_worst_deg.unwrap() - 30.0).abs() < 1.0);
+    // layers 200..220 drift sideways by `step` a layer (and stay shifted above)
+    let drift = |step: f64| -> String {
+        let mut layer: Option<usize> = None;
+        let mut out = String::with_capacity(m.gcode.len());
+        for line in m.gcode.lines() {
+            if let Some(rest) = line.strip_prefix(";LAYER:support ") {
+                layer = rest.split_whitespace().next().and_then(|v| v.parse().ok());
+            } else if line.starts_with(";PHASE:") && !line.ends_with("support") {
+                layer = None;
+            }
+            let shift = layer.map_or(0.0, |l| (l.clamp(200, 220) - 200) as f64 * step);
+            if shift > 0.0 && (line.starts_with("G1 ") || line.starts_with("G0 ")) {
+                let words: Vec<String> = line
+                    .split_whitespace()
+                    .map(|w| match w.strip_prefix('X') {
+                        Some(v) => format!("X{:.3}", v.parse::<f64>().unwrap() + shift),
+                        None => w.to_string(),
+                    })
+                    .collect();
+                out.push_str(&words.join(" "));
+            } else {
+                out.push_str(line);
+            }
+            out.push('\n');
+        }
+        out
+    };
+    let r = pipeslice::check::check_with(&drift(0.1), &profile, None, &opts);
+    assert_eq!(count(&r), 0, "a drift of 0.1 mm a layer: {:?}", messages(&r));
+    let text = drift(0.3);
+    let r = pipeslice::check::check_with(&text, &profile, None, &opts);
+    let o = r.support_overhang.as_ref().unwrap();
+    eprintln!(
+        "s_bend30 drifting 0.3 mm a layer: {} findings, worst {:.2}°",
+        count(&r),
+        o.worst_deg
+    );
+    assert!(count(&r) > 20, "{} findings", count(&r));
+    let lines: Vec<&str> = text.lines().collect();
+    for f in r
+        .violations
+        .iter()
+        .filter(|f| f.kind == pipeslice::check::FindingKind::SupportOverhang)
+    {
+        let layer = lines[..f.line]
+            .iter()
+            .rev()
+            .find_map(|l| l.strip_prefix(";LAYER:support "))
+            .and_then(|r| r.split_whitespace().next())
+            .and_then(|v| v.parse::<usize>().ok())
+            .unwrap();
+        assert!(
+            (201..=220).contains(&layer),
+            "a finding in layer {layer}: {}",
+            f.message
+        );
+    }
+    // the wall leans atan(0.3 / 0.2) = 56° off +Z plus the bend's own lean on one side
+    assert!(o.worst_deg > 56.0 - 2.0, "worst {:.2}°", o.worst_deg);
 }

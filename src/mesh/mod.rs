@@ -411,6 +411,16 @@ pub fn prepare(
     })
 }
 
+/// The face indices (into `mesh.faces`) of the two end faces of an already repaired, closed
+/// mesh (a placed part's, e.g. the model `check --model` is given), found by the detector
+/// [`prepare`] uses (step 11).
+pub fn end_faces_of(mesh: &Mesh) -> Result<[Vec<usize>; 2], MeshError> {
+    let diag = mesh.bbox().map_or(0.0, |(lo, hi)| (hi - lo).norm());
+    let adj = adjacency(mesh)?;
+    let [a, b] = find_end_faces(mesh, &adj, diag)?;
+    Ok([a.faces, b.faces])
+}
+
 /// Steps 1–10 of the module docs: scale, weld, drop degenerate and duplicate faces, check
 /// manifoldness, repair the winding, drop debris, close small holes, refuse several bodies,
 /// orient outwards. `scale` defaults to 1.

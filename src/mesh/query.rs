@@ -47,3 +47,13 @@ pub(crate) fn closest_on_triangle(p: &Point3<f64>, t: &[Point3<f64>; 3]) -> (Poi
     let w = vc * denom;
     (a + ab * v + ac * w, 0)
 }
+
+/// Closest point to `p` on the segment `a`–`b` (a point when they coincide).
+pub(crate) fn closest_on_segment(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>) -> Point3<f64> {
+    let ab = b - a;
+    let l2 = ab.norm_squared();
+    if l2 <= 0.0 {
+        return *a;
+    }
+    a + ab * ((p - a).dot(&ab) / l2).clamp(0.0, 1.0)
+}

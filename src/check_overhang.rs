@@ -1,0 +1,529 @@
+//! The `support_overhang` finding of [`crate::check`] (issue 10): the printed support wall may
+//! lean off each layer's build direction b by at most `process.support_overhang`.
+//!
+//! Two complementary measures, both from the G-code's support layers (the layer's plane and its
+//! build direction b recovered as [`super::support_rest`] recovers them: b is the nozzle axis
+//! at the layer's fixed A/C, in the table frame):
+//!
+//! - **From the G-code alone** ([`gcode_overhang`]): the wall's local direction is the
+//!   displacement d from a layer's bead to the nearest bead *of the same kind* in the layer
+//!   below. Only the beads on the wall's surface count: a bead is on the surface on a side
+//!   (its in-plane normal ν, ⊥ b and ⊥ the bead) where no other bead of its layer lies within
+//!   0.6 `process.path_width` of the point `process.path_width` out on that side (the support's
+//!   beads are `support_wall / round(support_wall / path_width)` wide, within a factor 1.5 of
+//!   `path_width`, so a neighbouring perimeter is always within that reach and the bead's own
+//!   centre line never is). The inner perimeters and the fill of a solid section have
+//!   neighbours on both sides and are not compared; a surface bead of layer k+1 is compared
+//!   with the nearest surface bead of layer k that runs the same way with its free side the
+//!   same way (both within 30°), within half a `path_width` along the bead (so an outer
+//!   perimeter is never compared with the bore's, nor a perimeter with a corner or the end of
+//!   another beside it: where the section is cut by an end face, the cut's edge). A bead is
+//!   measured at its middle, and only where it continues the beads before and after it in
+//!   its perimeter within 30° (at a corner the wall has no one normal). The overhang at a tip is
+//!   atan(lateral / height): lateral = d · ν (positive when the tip lies out over the free
+//!   side, beyond the bead below), height = d · b. A tip overhangs too far where the lateral
+//!   offset exceeds height · tan(`support_overhang`) + [`LATERAL_TOL_MM`].
+//! - **With the model** ([`model_overhang`]): overhang = asin(|b · n|) at the nearest point of
+//!   the model's *wall* (n its smooth outward normal, [`super::MeshDistance`]): the support
+//!   wall is parallel to the pipe's (the same section swept along the skeleton), and the wall
+//!   leans off b by the angle between b and the wall's tangent plane. The end faces, whose
+//!   normal lies along the tangent (a false 90°), are taken out of the mesh first, found by
+//!   the mesh module's own detector ([`crate::mesh::end_faces_of`]). The support's tips below
+//!   the pipe's base face (the `process.standoff` column, straight up from the table) are not
+//!   judged. A tip is a violation beyond `support_overhang` + [`MODEL_TOL_DEG`].
+
+use super::{nearest_all, FindingKind, Findings, MeshDistance, Tips};
+use crate::gcode::parse::{Phase, Replay, ReplayKind};
+use crate::kinematics::Kinematics;
+use crate::mesh::query::closest_on_segment;
+use crate::mesh::Mesh;
+use crate::profile::Profile;
+use nalgebra::{Point3, Vector3};
+use serde::Serialize;
+use std::collections::HashMap;
+
+/// Lateral offset tolerated beyond height · tan(`support_overhang`), mm: the G-code rounds
+/// positions to 0.001 mm, and each layer's perimeters follow the support's section within
+/// 0.007 mm (the section simplified within 0.002 mm, the perimeters within 0.005 mm), so the
+/// offset between two layers' beads carries up to 2 × 0.008 mm of noise: 0.02 mm.
+pub const LATERAL_TOL_MM: f64 = 0.02;
+
+/// Degrees tolerated beyond `support_overhang` by the model measure: the model's smooth
+/// (interpolated vertex) normal differs from the exact wall's by a fraction of a degree on a
+/// tessellated pipe.
+pub const MODEL_TOL_DEG: f64 = 1.0;
+
+/// A neighbouring bead of the same layer is looked for within this share of
+/// `process.path_width` of the probe point one `path_width` out from a bead.
+const NEIGHBOUR_REACH: f64 = 0.6;
+
+/// How far apart in direction two beads of successive layers may be to be compared, degrees.
+const LIKE_DEG: f64 = 30.0;
+
+/// Steepest overhang the G-code measure looks for, degrees: a surface bead below is searched
+/// within height · tan(80°) + one `path_width`.
+const SEARCH_DEG: f64 = 80.0;
+
+/// The support wall's overhang, measured (see the module docs).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SupportOverhang {
+    /// `process.support_overhang`, degrees.
+    pub limit_deg: f64,
+    /// Surface tips of the support compared with the layer below (G-code measure).
+    pub tips: usize,
+    /// Surface tips for which no surface bead of the same side was found in the layer below
+    /// within reach (not judged).
+    pub unmatched: usize,
+    /// Largest overhang by the G-code measure, degrees (0 when no tip leans outward).
+    pub worst_deg: f64,
+    /// Its line.
+    pub worst_line: usize,
+    /// With a model: support tips above the base face measured against the model's wall.
+    pub model_tips: Option<usize>,
+    /// With a model: the largest overhang asin(|b · n|), degrees.
+    pub model_worst_deg: Option<f64>,
+    /// Its line.
+    pub model_worst_line: Option<usize>,
+}
+
+/// One bead (an extruding move) of a support layer, table frame.
+struct Bead {
+    a: Point3<f64>,
+    b: Point3<f64>,
+    line: usize,
+    /// The in-plane unit normals of its free sides (none, one or both).
+    free: Vec<Vector3<f64>>,
+    /// It continues the beads before and after it in its perimeter within [`LIKE_DEG`]: not
+    /// at a corner nor at the end of an open run, where the wall has no one normal.
+    smooth: bool,
+}
+
+/// One support layer: its beads, its build direction, and a grid of its beads.
+struct Layer {
+    normal: Vector3<f64>,
+    beads: Vec<Bead>,
+    grid: HashMap<[i64; 3], Vec<usize>>,
+}
+
+const CELL_MM: f64 = 1.0;
+
+fn cell(p: &Point3<f64>) -> [i64; 3] {
+    [
+        (p.x / CELL_MM).floor() as i64,
+        (p.y / CELL_MM).floor() as i64,
+        (p.z / CELL_MM).floor() as i64,
+    ]
+}
+
+impl Layer {
+    fn new(normal: Vector3<f64>, beads: Vec<Bead>) -> Layer {
+        let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+        for (i, s) in beads.iter().enumerate() {
+            let (lo, hi) = (cell(&s.a.inf(&s.b)), cell(&s.a.sup(&s.b)));
+            for x in lo[0]..=hi[0] {
+                for y in lo[1]..=hi[1] {
+                    for z in lo[2]..=hi[2] {
+                        grid.entry([x, y, z]).or_default().push(i);
+                    }
+                }
+            }
+        }
+        Layer {
+            normal,
+            beads,
+            grid,
+        }
+    }
+
+    /// The beads whose cells lie within `r` of `p` (each once, ascending).
+    fn near(&self, p: &Point3<f64>, r: f64) -> Vec<usize> {
+        let d = Vector3::repeat(r);
+        let (lo, hi) = (cell(&(p - d)), cell(&(p + d)));
+        let mut out = Vec::new();
+        for x in lo[0]..=hi[0] {
+            for y in lo[1]..=hi[1] {
+                for z in lo[2]..=hi[2] {
+                    if let Some(v) = self.grid.get(&[x, y, z]) {
+                        out.extend_from_slice(v);
+                    }
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
+
+    /// Marks the free sides of every bead (see the module docs).
+    fn find_free_sides(&mut self, path_width: f64) {
+        let reach = NEIGHBOUR_REACH * path_width;
+        let mut all = Vec::with_capacity(self.beads.len());
+        for s in &self.beads {
+            let mut free = Vec::new();
+            if let Some(nu) = self.normal.cross(&(s.b - s.a)).try_normalize(1e-12) {
+                let mid = s.a + 0.5 * (s.b - s.a);
+                for side in [nu, -nu] {
+                    let probe = mid + side * path_width;
+                    let taken = self.near(&probe, reach).into_iter().any(|j| {
+                        let o = &self.beads[j];
+                        (closest_on_segment(&probe, &o.a, &o.b) - probe).norm() < reach
+                    });
+                    if !taken {
+                        free.push(side);
+                    }
+                }
+            }
+            all.push(free);
+        }
+        for (s, free) in self.beads.iter_mut().zip(all) {
+            s.free = free;
+        }
+    }
+
+    /// Marks the beads that continue their neighbours in their perimeter within [`LIKE_DEG`]
+    /// (a perimeter: a run of beads each starting where the one before ended, closed when the
+    /// last ends where the first starts).
+    fn find_smooth(&mut self) {
+        let n = self.beads.len();
+        let joined = |a: &Bead, b: &Bead| (b.a - a.b).norm() < 1e-6;
+        let dir = |s: &Bead| (s.b - s.a).try_normalize(1e-12);
+        let like = LIKE_DEG.to_radians().cos();
+        let mut start = 0;
+        while start < n {
+            let mut end = start;
+            while end + 1 < n && joined(&self.beads[end], &self.beads[end + 1]) {
+                end += 1;
+            }
+            let closed = end > start && joined(&self.beads[end], &self.beads[start]);
+            for i in start..=end {
+                let prev = if i > start {
+                    Some(i - 1)
+                } else {
+                    closed.then_some(end)
+                };
+                let next = if i < end {
+                    Some(i + 1)
+                } else {
+                    closed.then_some(start)
+                };
+                let smooth = match (prev, next, dir(&self.beads[i])) {
+                    (Some(p), Some(q), Some(d)) => [p, q].iter().all(|&j| {
+                        dir(&self.beads[j]).is_some_and(|e| e.dot(&d) >= like)
+                    }),
+                    _ => false,
+                };
+                self.beads[i].smooth = smooth;
+            }
+            start = end + 1;
+        }
+    }
+
+    /// The nearest point within `r` of `p` on a bead *like* the bead through `p` (unit
+    /// direction `along`, free side `side`): a surface bead running the same way within
+    /// [`LIKE_DEG`], its free side within [`LIKE_DEG`] of `side`, the point no more than
+    /// `slip` along the bead from `p` (so a perimeter is compared with the stretch of
+    /// perimeter behind it, not with a corner or the end of another one beside it).
+    fn nearest_like(
+        &self,
+        p: &Point3<f64>,
+        along: &Vector3<f64>,
+        side: &Vector3<f64>,
+        r: f64,
+        slip: f64,
+    ) -> Option<Point3<f64>> {
+        let like = LIKE_DEG.to_radians().cos();
+        let mut best: Option<(f64, Point3<f64>)> = None;
+        for j in self.near(p, r) {
+            let o = &self.beads[j];
+            if !o.free.iter().any(|f| f.dot(side) >= like) {
+                continue;
+            }
+            let Some(e) = (o.b - o.a).try_normalize(1e-12) else {
+                continue;
+            };
+            if e.dot(along).abs() < like {
+                continue;
+            }
+            let q = closest_on_segment(p, &o.a, &o.b);
+            if (q - p).dot(along).abs() > slip {
+                continue;
+            }
+            let d = (q - p).norm();
+            if d <= r && best.is_none_or(|(bd, _)| d < bd) {
+                best = Some((d, q));
+            }
+        }
+        best.map(|(_, q)| q)
+    }
+}
+
+/// The support layers of a replay: the runs of extruding moves under one `;LAYER:` number of
+/// the support phase, tips and build direction in the table frame.
+fn support_layers(replay: &Replay, kin: &Kinematics, path_width: f64) -> Vec<Layer> {
+    let mut layers = Vec::new();
+    let mut current: Option<(u32, Vector3<f64>, Vec<Bead>)> = None;
+    for m in &replay.moves {
+        if m.phase != Phase::Support || m.kind != ReplayKind::Extrude || m.xyz_length() <= 0.0 {
+            continue;
+        }
+        let Some(layer) = m.layer else { continue };
+        let (a, c) = (m.to.a, m.to.c);
+        let bead = Bead {
+            a: kin.inverse(&m.from.xyz(), a, c),
+            b: kin.inverse(&m.to.xyz(), a, c),
+            line: m.line,
+            free: Vec::new(),
+            smooth: false,
+        };
+        match &mut current {
+            Some((l, _, beads)) if *l == layer => beads.push(bead),
+            _ => {
+                if let Some((_, n, beads)) = current.take() {
+                    layers.push(Layer::new(n, beads));
+                }
+                current = Some((layer, kin.inverse_dir(&Vector3::z(), a, c), vec![bead]));
+            }
+        }
+    }
+    if let Some((_, n, beads)) = current {
+        layers.push(Layer::new(n, beads));
+    }
+    for l in &mut layers {
+        l.find_free_sides(path_width);
+        l.find_smooth();
+    }
+    layers
+}
+
+/// The G-code measure (see the module docs): pushes a `support_overhang` finding for every
+/// surface tip whose lateral offset beyond the bead below exceeds the limit, and returns the
+/// tips compared, those unmatched, and the worst overhang with its line.
+fn gcode_overhang(
+    replay: &Replay,
+    profile: &Profile,
+    kin: &Kinematics,
+    f: &mut Findings,
+) -> (usize, usize, f64, usize) {
+    let pw = profile.process.path_width;
+    let hs = profile.process.support_layer_height;
+    let limit = profile.process.support_overhang;
+    let tan_limit = limit.to_radians().tan();
+    let layers = support_layers(replay, kin, pw);
+    let reach = crate::slicing::SUPPORT_BAND[1] * hs * SEARCH_DEG.to_radians().tan() + pw;
+    let (mut tips, mut unmatched, mut worst, mut worst_line) = (0usize, 0usize, 0.0f64, 0usize);
+    for pair in layers.windows(2) {
+        let (below, layer) = (&pair[0], &pair[1]);
+        for s in layer.beads.iter().filter(|s| s.smooth) {
+            for side in &s.free {
+                let p = s.a + 0.5 * (s.b - s.a);
+                let Some(along) = (s.b - s.a).try_normalize(1e-12) else {
+                    continue;
+                };
+                let Some(q) = below.nearest_like(&p, &along, side, reach, 0.5 * pw) else {
+                    unmatched += 1;
+                    continue;
+                };
+                let d = p - q;
+                let height = d.dot(&layer.normal);
+                if height <= 0.0 {
+                    // not above the layer below: support_gap's finding, not an overhang
+                    continue;
+                }
+                tips += 1;
+                let lateral = d.dot(side);
+                let deg = lateral.atan2(height).to_degrees();
+                if deg > worst {
+                    worst = deg;
+                    worst_line = s.line;
+                }
+                let allowed = height * tan_limit + LATERAL_TOL_MM;
+                if lateral > allowed {
+                    f.push(s.line, FindingKind::SupportOverhang, || {
+                        format!(
+                            "this support tip lies {lateral:.3} mm out beyond the wall's bead \
+                             {height:.3} mm below it (the wall overhangs its layer by {deg:.1}°, \
+                             more than {limit}° = process.support_overhang, {allowed:.3} mm \
+                             with {LATERAL_TOL_MM} mm tolerance): it would be laid into the \
+                             air; re-slice the model with this profile, or print the support \
+                             in tilted layers (a smaller process.support_overhang starts them \
+                             earlier)"
+                        )
+                    });
+                }
+            }
+        }
+    }
+    (tips, unmatched, worst, worst_line)
+}
+
+/// The model measure (see the module docs): `None` when the model's end faces cannot be found
+/// (then the wall cannot be told from them); else the tips measured, the worst overhang and its
+/// line.
+fn model_overhang(
+    replay: &Replay,
+    profile: &Profile,
+    kin: &Kinematics,
+    model: &Mesh,
+    f: &mut Findings,
+) -> Option<(usize, f64, usize)> {
+    let ends = crate::mesh::end_faces_of(model).ok()?;
+    let mut is_end = vec![false; model.faces.len()];
+    for i in ends.iter().flatten() {
+        if let Some(e) = is_end.get_mut(*i) {
+            *e = true;
+        }
+    }
+    let wall = Mesh {
+        vertices: model.vertices.clone(),
+        faces: model
+            .faces
+            .iter()
+            .zip(&is_end)
+            .filter(|(_, e)| !**e)
+            .map(|(f, _)| *f)
+            .collect(),
+    };
+    let md = MeshDistance::new(&wall);
+    let base_z = profile.process.standoff;
+    // (tip, line, build direction) of every extruding support move above the base face
+    let mut dirs = Vec::new();
+    let mut tips = Tips {
+        tips: Vec::new(),
+        end_of_move: Vec::new(),
+    };
+    for m in &replay.moves {
+        if m.phase != Phase::Support || m.kind != ReplayKind::Extrude || m.xyz_length() <= 0.0 {
+            continue;
+        }
+        let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+        if p.z <= base_z {
+            continue;
+        }
+        tips.tips.push((p, m.line, true));
+        dirs.push(kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c));
+    }
+    let nearest = nearest_all(&md, &tips);
+    let limit = profile.process.support_overhang;
+    let (mut worst, mut worst_line) = (0.0f64, 0usize);
+    for ((tip, b), near) in tips.tips.iter().zip(&dirs).zip(nearest) {
+        let Some(n) = near.and_then(|n| md.normal_at(n)) else {
+            continue;
+        };
+        let deg = b.dot(&n).abs().min(1.0).asin().to_degrees();
+        if deg > worst {
+            worst = deg;
+            worst_line = tip.1;
+        }
+        if deg > limit + MODEL_TOL_DEG {
+            f.push(tip.1, FindingKind::SupportOverhang, || {
+                format!(
+                    "the model's wall nearest this support tip leans {deg:.1}° off the layer's \
+                     build direction, more than {limit}° = process.support_overhang (+ \
+                     {MODEL_TOL_DEG}° tolerance): the support wall overhangs its layer; \
+                     re-slice the model with this profile, or print the support in tilted \
+                     layers (a smaller process.support_overhang starts them earlier)"
+                )
+            });
+        }
+    }
+    Some((tips.tips.len(), worst, worst_line))
+}
+
+/// Both measures; `None` for G-code without support layers.
+pub(super) fn support_overhang(
+    replay: &Replay,
+    profile: &Profile,
+    kin: &Kinematics,
+    model: Option<&Mesh>,
+    f: &mut Findings,
+) -> Option<SupportOverhang> {
+    let any = replay
+        .moves
+        .iter()
+        .any(|m| m.phase == Phase::Support && m.kind == ReplayKind::Extrude && m.layer.is_some());
+    if !any {
+        return None;
+    }
+    let (tips, unmatched, worst_deg, worst_line) = gcode_overhang(replay, profile, kin, f);
+    let by_model = model.and_then(|m| model_overhang(replay, profile, kin, m, f));
+    Some(SupportOverhang {
+        limit_deg: profile.process.support_overhang,
+        tips,
+        unmatched,
+        worst_deg,
+        worst_line,
+        model_tips: by_model.map(|m| m.0),
+        model_worst_deg: by_model.map(|m| m.1),
+        model_worst_line: by_model.map(|m| m.2),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::check::check_with;
+    use crate::check::{CheckOptions, FindingKind};
+    use crate::profile::Profile;
+    use std::fmt::Write;
+
+    /// A support of `layers` planar layers 0.2 mm thick, each a wall of two circular
+    /// perimeters (radii 5 and 5 − `w`), the layer k's centre shifted by k·`drift` along X.
+    fn drifting_wall(layers: usize, drift: f64, w: f64) -> String {
+        let mut g = String::from("G21\nG90\nM83\n;PHASE:support\n");
+        for k in 0..layers {
+            let z = 0.2 * (k + 1) as f64;
+            let _ = writeln!(g, ";LAYER:support {k} z={z:.3}");
+            for r in [5.0, 5.0 - w] {
+                let n = 180;
+                let at = |i: usize| {
+                    let t = i as f64 * std::f64::consts::TAU / n as f64;
+                    (150.0 + k as f64 * drift + r * t.cos(), 150.0 + r * t.sin())
+                };
+                let (x, y) = at(0);
+                let _ = writeln!(g, "G0 X{x:.3} Y{y:.3} Z{z:.3} F3000");
+                for i in 1..=n {
+                    let (x, y) = at(i % n);
+                    let _ = writeln!(g, "G1 X{x:.3} Y{y:.3} E0.01 F1200");
+                }
+            }
+        }
+        g
+    }
+
+    fn run(text: &str) -> (usize, super::SupportOverhang) {
+        let profile = Profile::embedded_default();
+        let opts = CheckOptions {
+            collisions: false,
+            ..Default::default()
+        };
+        let r = check_with(text, &profile, None, &opts);
+        let n = r
+            .violations
+            .iter()
+            .filter(|f| f.kind == FindingKind::SupportOverhang)
+            .count();
+        (n, r.support_overhang.expect("support layers"))
+    }
+
+    #[test]
+    fn a_drifting_wall_overhangs_by_the_drift() {
+        let w = Profile::embedded_default().process.path_width;
+        let limit = Profile::embedded_default().process.support_overhang;
+        // a straight wall: nothing leans
+        let (n, o) = run(&drifting_wall(8, 0.0, w));
+        assert_eq!(n, 0);
+        assert!(o.worst_deg < 0.5, "{}", o.worst_deg);
+        // every surface bead on the outer side (outer perimeter, +X) and on the inner side
+        // (inner perimeter, −X) is compared: 2 × 180 per layer above the first, less corners
+        assert!(o.tips > 7 * 300, "{} tips", o.tips);
+        for (drift, fires) in [(0.1, false), (0.15, false), (0.25, true), (0.4, true)] {
+            let (n, o) = run(&drifting_wall(8, drift, w));
+            let want = (drift / 0.2f64).atan().to_degrees();
+            assert!(
+                (o.worst_deg - want).abs() < 1.0,
+                "drift {drift}: {:.2}° measured, {want:.2}°",
+                o.worst_deg
+            );
+            assert_eq!(n > 0, fires, "drift {drift} ({want:.1}° against {limit}°): {n}");
+        }
+    }
+}
