@@ -207,9 +207,9 @@ impl Layer {
                     closed.then_some(start)
                 };
                 let smooth = match (prev, next, dir(&self.beads[i])) {
-                    (Some(p), Some(q), Some(d)) => [p, q].iter().all(|&j| {
-                        dir(&self.beads[j]).is_some_and(|e| e.dot(&d) >= like)
-                    }),
+                    (Some(p), Some(q), Some(d)) => [p, q]
+                        .iter()
+                        .all(|&j| dir(&self.beads[j]).is_some_and(|e| e.dot(&d) >= like)),
                     _ => false,
                 };
                 self.beads[i].smooth = smooth;
@@ -523,7 +523,11 @@ mod tests {
                 "drift {drift}: {:.2}° measured, {want:.2}°",
                 o.worst_deg
             );
-            assert_eq!(n > 0, fires, "drift {drift} ({want:.1}° against {limit}°): {n}");
+            assert_eq!(
+                n > 0,
+                fires,
+                "drift {drift} ({want:.1}° against {limit}°): {n}"
+            );
         }
     }
 }

@@ -211,9 +211,8 @@ fn measure(spec: &PipeSpec, profile: &Profile) -> Measured {
     );
     let mo = with_model.support_overhang.as_ref().unwrap();
     m.check_model_overhang_deg = mo.model_worst_deg.unwrap();
-    let count = |r: &pipeslice::check::CheckReport| {
-        r.counts.get("support_overhang").copied().unwrap_or(0)
-    };
+    let count =
+        |r: &pipeslice::check::CheckReport| r.counts.get("support_overhang").copied().unwrap_or(0);
     m.overhang_findings = (count(&report), count(&with_model));
     m.support_time_s = report.stats.support_time_s;
     m.collisions = report.counts.get("collision").copied().unwrap_or(0)
@@ -269,7 +268,10 @@ fn the_support_of_every_bent_fixture_is_true() {
                 -m.wall_margin_min,
                 m.worst_tip
             );
-            assert_eq!(m.outside_tips, 0, "{name}: support tips outside the support wall");
+            assert_eq!(
+                m.outside_tips, 0,
+                "{name}: support tips outside the support wall"
+            );
             assert!(
                 m.t_min >= SUPPORT_BAND[0] * hs - 1e-6 && m.t_max <= SUPPORT_BAND[1] * hs + 1e-6,
                 "{name}: thickness {:.4}…{:.4} mm outside the band",
@@ -392,9 +394,8 @@ fn check_finds_a_support_wall_that_overhangs_too_far() {
         collisions: false,
         ..Default::default()
     };
-    let count = |r: &pipeslice::check::CheckReport| {
-        r.counts.get("support_overhang").copied().unwrap_or(0)
-    };
+    let count =
+        |r: &pipeslice::check::CheckReport| r.counts.get("support_overhang").copied().unwrap_or(0);
     let messages = |r: &pipeslice::check::CheckReport| -> Vec<String> {
         r.violations
             .iter()
@@ -415,7 +416,8 @@ fn check_finds_a_support_wall_that_overhangs_too_far() {
     );
     let msgs = messages(&r);
     assert!(
-        msgs.iter().any(|m| m.contains("out beyond the wall's bead")),
+        msgs.iter()
+            .any(|m| m.contains("out beyond the wall's bead")),
         "no G-code finding at 20°"
     );
     assert!(msgs.iter().all(|m| m.contains("process.support_overhang")));
@@ -456,7 +458,12 @@ fn check_finds_a_support_wall_that_overhangs_too_far() {
         out
     };
     let r = pipeslice::check::check_with(&drift(0.1), &profile, None, &opts);
-    assert_eq!(count(&r), 0, "a drift of 0.1 mm a layer: {:?}", messages(&r));
+    assert_eq!(
+        count(&r),
+        0,
+        "a drift of 0.1 mm a layer: {:?}",
+        messages(&r)
+    );
     let text = drift(0.3);
     let r = pipeslice::check::check_with(&text, &profile, None, &opts);
     let o = r.support_overhang.as_ref().unwrap();
