@@ -495,3 +495,64 @@ fn check_finds_a_support_wall_that_overhangs_too_far() {
     // the wall leans atan(0.3 / 0.2) = 56° off +Z plus the bend's own lean on one side
     assert!(o.worst_deg > 56.0 - 2.0, "worst {:.2}°", o.worst_deg);
 }
+
+/// `SlicingError::SupportTooTight` from a mesh (issue 10): no shipped bent fixture triggers it
+/// on either profile, at any `support_overhang` from 5° to 80° (their bends are at least 5
+/// outer radii: the layers, turning up to atan(0.45·h/ρ) a layer, keep up with a bend radius
+/// of about ρ/0.45, ρ the section's reach), so the fixtures' 16/12 mm pipe is bent on a radius
+/// of 12 mm here, meshed as the fixtures are and taken through the whole front end (mesh,
+/// skeleton, fitted model): with 20° allowed the tilted layers lag the tangent past it.
+#[test]
+fn a_bend_too_tight_for_the_support_layers_is_refused_from_its_mesh() {
+    use pipeslice::fixtures::Piece;
+    use pipeslice::slicing::SlicingError;
+    let mut spec = bent_fixtures()
+        .into_iter()
+        .find(|s| s.name == "bend60")
+        .unwrap();
+    spec.name = "tight90".to_string();
+    spec.centreline.pieces = vec![
+        Piece::Line { length: 8.0 },
+        Piece::Arc {
+            radius: 12.0,
+            angle_rad: std::f64::consts::FRAC_PI_2,
+            toward_rad: 0.0,
+        },
+        Piece::Line { length: 8.0 },
+    ];
+    let part = placed(&spec);
+    let skeleton =
+        pipeslice::skeleton::extract(&part, &Default::default(), &mut |_, _| {}).unwrap();
+    let model = pipeslice::pipeline::fit_model(&part, &skeleton, 0.005).unwrap();
+    let mut profile = profile_of("default");
+    profile.process.support_overhang = 20.0;
+    let params = SliceParams::from_profile(&profile);
+    let e = match plan(&model, &params) {
+        Err(e) => e,
+        Ok(t) => panic!(
+            "tight90 at 20°: planned, {} tilted layers",
+            t.support.iter().filter(|l| l.is_tilted()).count()
+        ),
+    };
+    eprintln!("tight90: {e}");
+    let SlicingError::SupportTooTight {
+        s_to_mm,
+        lag_deg,
+        needed_radius_mm,
+        ..
+    } = &e
+    else {
+        panic!("tight90 at 20°: {e}");
+    };
+    assert!(*lag_deg > 20.0, "{lag_deg}");
+    // refused inside the arc (or just past it), asking for a wider bend
+    let arc_end = 8.0 + 12.0 * std::f64::consts::FRAC_PI_2;
+    assert!(*s_to_mm > 8.0 && *s_to_mm < arc_end + 8.0, "{s_to_mm}");
+    assert!(*needed_radius_mm > 12.0, "{needed_radius_mm}");
+    assert!(e.to_string().contains("support_overhang"), "{e}");
+    // the default's 45° is refused too, or printed within it; either way never silently worse
+    profile.process.support_overhang = 45.0;
+    if let Ok(tp) = plan(&model, &SliceParams::from_profile(&profile)) {
+        assert!(tp.support.iter().any(|l| l.is_tilted()));
+    }
+}
