@@ -107,6 +107,9 @@ struct Layer {
 
 const CELL_MM: f64 = 1.0;
 
+/// A bead whose bounding box spans more grid cells than this is not compared.
+const MAX_CELLS_PER_BEAD: f64 = 1e5;
+
 fn cell(p: &Point3<f64>) -> [i64; 3] {
     [
         (p.x / CELL_MM).floor() as i64,
@@ -120,6 +123,12 @@ impl Layer {
         let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
         for (i, s) in beads.iter().enumerate() {
             let (lo, hi) = (cell(&s.a.inf(&s.b)), cell(&s.a.sup(&s.b)));
+            let span = (0..3).map(|k| hi[k].saturating_sub(lo[k]).saturating_add(1) as f64);
+            if span.product::<f64>() > MAX_CELLS_PER_BEAD {
+                // not a perimeter's bead (a hand-edited move across the machine): left out
+                // of the comparison rather than spread over millions of cells
+                continue;
+            }
             for x in lo[0]..=hi[0] {
                 for y in lo[1]..=hi[1] {
                     for z in lo[2]..=hi[2] {
