@@ -22,6 +22,16 @@ pub(super) const RIM_DEG: f64 = 45.0;
 /// Largest deviation of a face normal from a planar region's normal, degrees.
 pub(super) const PLANAR_DEG: f64 = 0.5;
 
+/// The face indices (into `mesh.faces`) of the two end faces of an already repaired, closed
+/// mesh (a placed part's, e.g. the model `check --model` is given), found by the detector
+/// [`prepare`] uses (step 11).
+pub fn end_faces_of(mesh: &Mesh) -> Result<[Vec<usize>; 2], MeshError> {
+    let diag = mesh.bbox().map_or(0.0, |(lo, hi)| (hi - lo).norm());
+    let adj = adjacency(mesh)?;
+    let [a, b] = find_end_faces(mesh, &adj, diag)?;
+    Ok([a.faces, b.faces])
+}
+
 pub(super) fn find_end_faces(
     mesh: &Mesh,
     adj: &Adjacency,

@@ -41,6 +41,7 @@ mod placement;
 mod repair;
 mod topology;
 
+pub use ends::end_faces_of;
 use ends::*;
 use error::*;
 pub use error::{BodyInfo, MeshError};
