@@ -316,6 +316,9 @@ pub struct HeadShape {
     /// Per solid (cone, block, carriage): lowest and highest height above the tip and largest
     /// distance from the nozzle axis, grown, mm.
     zones: [(f64, f64, f64); 3],
+    /// Per solid (cone, block, carriage): half sizes in x and y and the heights of a box that
+    /// holds it, grown, mm.
+    boxes: [(f64, f64, f64, f64); 3],
 }
 
 impl HeadShape {
@@ -346,6 +349,23 @@ impl HeadShape {
             (b0 - grow, b1 + grow, half_diag(head.heater_block)),
             (c0 - grow, c1 + grow, half_diag(head.carriage)),
         ];
+        let cone_r = zones[0].2;
+        let g = grow;
+        let boxes = [
+            (cone_r, cone_r, above, head.nozzle_length),
+            (
+                0.5 * head.heater_block[0] + g,
+                0.5 * head.heater_block[1] + g,
+                b0 - g,
+                b1 + g,
+            ),
+            (
+                0.5 * head.carriage[0] + g,
+                0.5 * head.carriage[1] + g,
+                c0 - g,
+                c1 + g,
+            ),
+        ];
         HeadShape {
             head,
             grow,
@@ -354,6 +374,7 @@ impl HeadShape {
             lateral,
             top,
             zones,
+            boxes,
         }
     }
 
@@ -399,6 +420,20 @@ impl HeadShape {
         None
     }
 
+    /// Whether an axis-aligned tip-frame box (centre `q`, half extents `e`) certainly misses
+    /// the head: it misses the cone's bounding box (a square of the cone's top radius from
+    /// `above` to the nozzle length) and the heater block's and the carriage's grown boxes.
+    /// Tighter than [`HeadShape::misses_sphere`] where a box's corner is not the
+    /// circumscribed cylinder's (beside the carriage's corners, the table disc).
+    fn misses_box(&self, q: &Vector3<f64>, e: &Vector3<f64>) -> bool {
+        let s = PLANE_SLACK_MM;
+        let (ax, ay) = (q.x.abs() - e.x - s, q.y.abs() - e.y - s);
+        let (zlo, zhi) = (q.z - e.z - s, q.z + e.z + s);
+        self.boxes
+            .iter()
+            .all(|&(hx, hy, z0, z1)| ax > hx || ay > hy || zhi < z0 || zlo > z1)
+    }
+
     /// Whether a sphere (centre `q` in the tip frame, radius `rho`) certainly misses the head.
     fn misses_sphere(&self, q: &Vector3<f64>, rho: f64) -> bool {
         if q.z + rho <= self.above
@@ -414,29 +449,70 @@ impl HeadShape {
     }
 }
 
-/// A group of points with its bounding sphere.
+/// A group of points with its bounding box and the box's bounding sphere (kept up to date on
+/// every insert: a pose test reads them millions of times).
 #[derive(Debug, Clone)]
 struct Group {
     lo: Vector3<f64>,
     hi: Vector3<f64>,
+    /// Centre of the box (and of the sphere).
+    c: Vector3<f64>,
+    /// Half the box's extent per axis.
+    half: Vector3<f64>,
+    /// Radius of the sphere: half the box's diagonal.
+    rho: f64,
     /// Indices: into `Obstacles::pts` for cells, into `Obstacles::cells` for blocks.
     members: Vec<u32>,
 }
+
+/// Slack of the plane pre-test in [`Obstacles::first_hit`], mm: far above the rounding of the
+/// box's projection, far below any distance that matters.
+const PLANE_SLACK_MM: f64 = 1e-9;
 
 impl Group {
     fn new() -> Group {
         Group {
             lo: Vector3::repeat(f64::INFINITY),
             hi: Vector3::repeat(f64::NEG_INFINITY),
+            c: Vector3::zeros(),
+            half: Vector3::zeros(),
+            rho: 0.0,
             members: Vec::new(),
         }
     }
     fn grow(&mut self, p: &Vector3<f64>) {
         self.lo = self.lo.inf(p);
         self.hi = self.hi.sup(p);
+        self.c = 0.5 * (self.lo + self.hi);
+        self.half = 0.5 * (self.hi - self.lo);
+        self.rho = 0.5 * (self.hi - self.lo).norm();
     }
-    fn sphere(&self) -> (Vector3<f64>, f64) {
-        (0.5 * (self.lo + self.hi), 0.5 * (self.hi - self.lo).norm())
+
+    /// Whether the group certainly misses `shape` with the tip at `tp`, `r` the rotation and
+    /// `up` its last row (the nozzle axis in the table frame). First the box's highest point
+    /// over the tip plane along `up` (no point of it counts when that is at most
+    /// `shape.above`: the test every point makes first), then the sphere against the head's
+    /// parts ([`HeadShape::misses_sphere`]).
+    #[inline]
+    fn misses(
+        &self,
+        shape: &HeadShape,
+        r: &Matrix3<f64>,
+        up: &Vector3<f64>,
+        tp: &Vector3<f64>,
+    ) -> bool {
+        let d = self.c - tp;
+        let reach = up.x.abs() * self.half.x + up.y.abs() * self.half.y + up.z.abs() * self.half.z;
+        if up.dot(&d) + reach + PLANE_SLACK_MM <= shape.above {
+            return true;
+        }
+        let q = r * d;
+        if shape.misses_sphere(&q, self.rho) {
+            return true;
+        }
+        // the box in the tip frame: centre q, half extents |r|·half
+        let e = r.abs() * self.half;
+        shape.misses_box(&q, &e)
     }
 }
 
@@ -554,20 +630,17 @@ impl Obstacles {
         let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
         for &si in &self.roots {
             let sb = &self.levels[2][si as usize];
-            let (c, rho) = sb.sphere();
-            if shape.misses_sphere(&(r * (c - tp)), rho) {
+            if sb.misses(shape, r, &up, tp) {
                 continue;
             }
             for &bi in &sb.members {
                 let b = &self.levels[1][bi as usize];
-                let (c, rho) = b.sphere();
-                if shape.misses_sphere(&(r * (c - tp)), rho) {
+                if b.misses(shape, r, &up, tp) {
                     continue;
                 }
                 for &ci in &b.members {
                     let cell = &self.levels[0][ci as usize];
-                    let (c, rho) = cell.sphere();
-                    if shape.misses_sphere(&(r * (c - tp)), rho) {
+                    if cell.misses(shape, r, &up, tp) {
                         continue;
                     }
                     for &pi in &cell.members {
