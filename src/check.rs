@@ -1955,6 +1955,16 @@ impl MeshDistance {
             }
             if node.leaf {
                 for &t in &self.order[node.a..node.a + node.b] {
+                    // a triangle whose plane is farther than the best so far (by a margin far
+                    // above the rounding of both distances) cannot be taken: skip the closest
+                    // point (inside a solid rod most wall triangles are that far)
+                    if let Some(b) = best {
+                        let a = self.tris[t][0];
+                        let pl = self.normals[t][0].dot(&(p - a));
+                        if pl * pl > b.3 * (1.0 + 1e-9) + 1e-9 * (p - a).norm_squared() + 1e-18 {
+                            continue;
+                        }
+                    }
                     let (c, region) = closest_on_triangle(p, &self.tris[t]);
                     let d2 = (p - c).norm_squared();
                     if best.is_none_or(|b| d2 < b.3) {
@@ -1964,12 +1974,17 @@ impl MeshDistance {
             } else {
                 let (l, r) = (node.a, node.b);
                 let (dl, dr) = (box_d2(&self.nodes[l]), box_d2(&self.nodes[r]));
-                if dl < dr {
-                    stack.push((r, dr));
-                    stack.push((l, dl));
+                // a child at least the bound away would be popped only to be dropped (the
+                // bound only shrinks): not pushed at all, the same traversal
+                let (first, second) = if dl < dr {
+                    ((r, dr), (l, dl))
                 } else {
-                    stack.push((l, dl));
-                    stack.push((r, dr));
+                    ((l, dl), (r, dr))
+                };
+                for c in [first, second] {
+                    if c.1 < bound {
+                        stack.push(c);
+                    }
                 }
             }
         }
