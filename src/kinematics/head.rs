@@ -32,6 +32,10 @@ use std::collections::HashMap;
 /// `clearance` below its height minus the lowest head part above that offset.
 pub(crate) struct Clearance {
     points: Vec<Point3<f64>>,
+    /// The same points grouped by [`CHUNK_MM`] cubes: (box low, box high, range into
+    /// `chunk_points`), so [`Clearance::transition_z`] skips a cube that cannot raise the need.
+    chunks: Vec<(Vector3<f64>, Vector3<f64>, std::ops::Range<usize>)>,
+    chunk_points: Vec<Point3<f64>>,
     /// Added to the highest need: `process.clearance` plus the voxel's diagonal, mm.
     pub(crate) margin: f64,
     voxel: f64,
@@ -67,8 +71,11 @@ impl Clearance {
                 .then(a.x.total_cmp(&b.x))
                 .then(a.y.total_cmp(&b.y))
         });
+        let (chunks, chunk_points) = chunked(&points);
         Clearance {
             points,
+            chunks,
+            chunk_points,
             margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
             voxel: VOXEL,
             head: profile.head.clone(),
@@ -183,29 +190,99 @@ impl Clearance {
         } else {
             0..self.points.len()
         };
-        let pts = &self.points[range];
+        // the points in `range` (the slice by z above), cube by cube: the need is a maximum,
+        // so the order does not change it, and a cube that cannot raise it (its highest point
+        // at most the need so far, or outside the quick-reject box of `need`) is skipped
+        let (z_lo, z_hi) = match (range.start, range.end) {
+            (i0, i1) if i0 < i1 => (self.points[i0].z, self.points[i1 - 1].z),
+            _ => return f64::NEG_INFINITY,
+        };
+        let whole = range.len() == self.points.len();
+        let reach = self.reach + self.voxel;
+        let sweep = |r: &Matrix3<f64>, off: &Vector3<f64>, b: (f64, f64), top: &mut f64| {
+            let (lo_x, hi_x) = (here.0.min(b.0) - reach, here.0.max(b.0) + reach);
+            let (lo_y, hi_y) = (here.1.min(b.1) - reach, here.1.max(b.1) + reach);
+            let ra = r.abs();
+            for (clo, chi, rg) in &self.chunks {
+                if clo.z > z_hi || chi.z < z_lo {
+                    continue;
+                }
+                let c = r * (0.5 * (clo + chi)) + off;
+                let e = ra * (0.5 * (chi - clo));
+                let slack = CHUNK_SLACK_MM;
+                if c.z + e.z + slack <= *top
+                    || c.x + e.x + slack < lo_x
+                    || c.x - e.x - slack > hi_x
+                    || c.y + e.y + slack < lo_y
+                    || c.y - e.y - slack > hi_y
+                {
+                    continue;
+                }
+                for p in &self.chunk_points[rg.clone()] {
+                    if whole || (p.z >= z_lo && p.z <= z_hi) {
+                        self.need(&(r * p.coords + off), here, b, top);
+                    }
+                }
+            }
+        };
         // the turn at the current XY, in steps of at most 1° (the last step is the new A, C)
         for s in 0..steps {
             let f = s as f64 / steps as f64;
             let (as_, cs) = (from.a + (a - from.a) * f, from.c + (c - from.c) * f);
-            let r = kin.rotation(as_, cs);
+            let r = *kin.rotation(as_, cs).matrix();
             let off = off_at(as_);
-            for p in pts {
-                self.need(&(r * p.coords + off), here, here, &mut top);
-            }
+            sweep(&r, &off, here, &mut top);
         }
         // at the new A, C: the end of the turn, the travel over the segment, and the descent
-        let r = kin.rotation(a, c);
+        let r = *kin.rotation(a, c).matrix();
         let off = off_at(a);
-        for p in pts {
-            self.need(&(r * p.coords + off), here, (to.x, to.y), &mut top);
-        }
+        sweep(&r, &off, (to.x, to.y), &mut top);
         if top.is_finite() {
             top + self.margin
         } else {
             f64::NEG_INFINITY
         }
     }
+}
+
+/// Edge of the cubes of [`Clearance`]'s point groups, mm.
+const CHUNK_MM: f64 = 6.0;
+/// Slack of a cube's bounds in [`Clearance::transition_z`], mm: far above their rounding.
+const CHUNK_SLACK_MM: f64 = 1e-6;
+
+/// `points` grouped by [`CHUNK_MM`] cubes, in the order the cubes are first met: each cube's
+/// bounding box and its range in the returned points.
+#[allow(clippy::type_complexity)]
+fn chunked(
+    points: &[Point3<f64>],
+) -> (
+    Vec<(Vector3<f64>, Vector3<f64>, std::ops::Range<usize>)>,
+    Vec<Point3<f64>>,
+) {
+    let mut index: HashMap<[i64; 3], usize> = HashMap::new();
+    let mut members: Vec<Vec<Point3<f64>>> = Vec::new();
+    for p in points {
+        let key = [p.x, p.y, p.z].map(|v| (v / CHUNK_MM).floor() as i64);
+        let k = *index.entry(key).or_insert_with(|| {
+            members.push(Vec::new());
+            members.len() - 1
+        });
+        members[k].push(*p);
+    }
+    let mut chunks = Vec::with_capacity(members.len());
+    let mut flat = Vec::with_capacity(points.len());
+    for m in members {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for p in &m {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        let start = flat.len();
+        flat.extend(m);
+        chunks.push((lo, hi, start..flat.len()));
+    }
+    (chunks, flat)
 }
 
 /// Points on the table disc (table frame: its top at z = 0, its bottom at −`table.thickness`),
