@@ -14,7 +14,7 @@
 //! surface normal lies in the section plane.
 
 use crate::curve::{ClosedCurve, SkeletonCurve};
-use crate::mesh::{plane_section, Mesh};
+use crate::mesh::{plane_section, Mesh, SectionIndex};
 use nalgebra::{Point2, Point3, Rotation3, Unit, Vector3};
 use thiserror::Error;
 
@@ -736,7 +736,17 @@ pub(crate) type Ring = Vec<[f64; 2]>;
 
 fn loops_2d(mesh: &Mesh, z: f64) -> Vec<Ring> {
     let n = Unit::new_unchecked(Vector3::z());
-    plane_section(mesh, &Point3::new(0.0, 0.0, z), &n)
+    rings_of(plane_section(mesh, &Point3::new(0.0, 0.0, z), &n))
+}
+
+/// [`loops_2d`] through a [`SectionIndex`] of `mesh` (many layers of one mesh).
+fn loops_2d_indexed(mesh: &Mesh, index: &SectionIndex, z: f64) -> Vec<Ring> {
+    let n = Unit::new_unchecked(Vector3::z());
+    rings_of(index.section(mesh, &Point3::new(0.0, 0.0, z), &n))
+}
+
+fn rings_of(loops: Vec<crate::mesh::SectionLoop>) -> Vec<Ring> {
+    loops
         .into_iter()
         .filter(|l| l.closed && l.points.len() >= 3)
         .map(|l| l.points.iter().map(|p| [p.x, p.y]).collect())
@@ -967,13 +977,14 @@ fn support_layers(
     // rod's slicing time) on worker threads, then the layers in order. Each fill is a pure
     // function of its section, so the output is the same whatever the thread count.
     let mut sections: Vec<Vec<Ring>> = Vec::new();
+    let index = SectionIndex::new(&mesh);
     loop {
         let z_top = hs * (sections.len() + 1) as f64 - params.standoff;
         let z_mid = z_top - 0.5 * hs;
         if z_mid >= zmax || (tilted && z_top > z_limit) {
             break;
         }
-        let rings: Vec<Ring> = loops_2d(&mesh, z_mid)
+        let rings: Vec<Ring> = loops_2d_indexed(&mesh, &index, z_mid)
             .iter()
             .map(|r| simplify_ring(r, 0.002, 0.0))
             .collect();
@@ -1459,8 +1470,9 @@ pub fn check_sections(
     // stations are cut on one thread per core, then judged in order (the first one off is the
     // error, whatever the thread count)
     let inner = &stations[1..m - 1];
+    let index = SectionIndex::new(mesh);
     let measured = crate::par::map_ordered(inner, 0, |st| {
-        let loops = plane_section(mesh, &st.point, &st.tangent);
+        let loops = index.section(mesh, &st.point, &st.tangent);
         // the loop with the largest area that contains the skeleton point: the outer wall
         let inv = st.frame.inverse();
         let mut best: Option<(f64, Vec<Point2<f64>>)> = None;

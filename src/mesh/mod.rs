@@ -1866,7 +1866,9 @@ pub(crate) fn test_box(o: Vector3<f64>, size: Vector3<f64>) -> Mesh {
 
 pub(crate) mod query;
 pub mod section;
+pub mod section_index;
 pub use section::{plane_section, SectionLoop};
+pub use section_index::SectionIndex;
 
 #[cfg(test)]
 mod tests {
