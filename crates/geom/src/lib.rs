@@ -6,13 +6,15 @@
 //! | module | owns |
 //! |---|---|
 //! | [`mesh`] | the indexed triangle mesh, area, volume, bounding box |
-//! | [`query`] | closest point on a triangle (Ericson 5.1.5) |
+//! | [`query`] | closest point on a triangle (Ericson 5.1.5) and on a segment |
 //! | [`section`] | plane sections of a mesh, chained by edge identity |
+//! | [`section_index`] | many plane sections of one mesh: face runs with boxes, skipped when wholly on one side |
 //! | [`grid`] | uniform hash grids of points and triangles (nearest point, closest surface point) |
 
 pub mod grid;
 pub mod mesh;
 pub mod query;
 pub mod section;
+pub mod section_index;
 
 pub use mesh::Mesh;

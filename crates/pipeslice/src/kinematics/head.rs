@@ -32,6 +32,10 @@ use std::collections::HashMap;
 /// `clearance` below its height minus the lowest head part above that offset.
 pub(crate) struct Clearance {
     points: Vec<Point3<f64>>,
+    /// The same points grouped by [`CHUNK_MM`] cubes: (box low, box high, range into
+    /// `chunk_points`), so [`Clearance::transition_z`] skips a cube that cannot raise the need.
+    chunks: Vec<(Vector3<f64>, Vector3<f64>, std::ops::Range<usize>)>,
+    chunk_points: Vec<Point3<f64>>,
     /// Added to the highest need: `process.clearance` plus the voxel's diagonal, mm.
     pub(crate) margin: f64,
     voxel: f64,
@@ -67,8 +71,11 @@ impl Clearance {
                 .then(a.x.total_cmp(&b.x))
                 .then(a.y.total_cmp(&b.y))
         });
+        let (chunks, chunk_points) = chunked(&points);
         Clearance {
             points,
+            chunks,
+            chunk_points,
             margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
             voxel: VOXEL,
             head: profile.head.clone(),
@@ -183,29 +190,99 @@ impl Clearance {
         } else {
             0..self.points.len()
         };
-        let pts = &self.points[range];
+        // the points in `range` (the slice by z above), cube by cube: the need is a maximum,
+        // so the order does not change it, and a cube that cannot raise it (its highest point
+        // at most the need so far, or outside the quick-reject box of `need`) is skipped
+        let (z_lo, z_hi) = match (range.start, range.end) {
+            (i0, i1) if i0 < i1 => (self.points[i0].z, self.points[i1 - 1].z),
+            _ => return f64::NEG_INFINITY,
+        };
+        let whole = range.len() == self.points.len();
+        let reach = self.reach + self.voxel;
+        let sweep = |r: &Matrix3<f64>, off: &Vector3<f64>, b: (f64, f64), top: &mut f64| {
+            let (lo_x, hi_x) = (here.0.min(b.0) - reach, here.0.max(b.0) + reach);
+            let (lo_y, hi_y) = (here.1.min(b.1) - reach, here.1.max(b.1) + reach);
+            let ra = r.abs();
+            for (clo, chi, rg) in &self.chunks {
+                if clo.z > z_hi || chi.z < z_lo {
+                    continue;
+                }
+                let c = r * (0.5 * (clo + chi)) + off;
+                let e = ra * (0.5 * (chi - clo));
+                let slack = CHUNK_SLACK_MM;
+                if c.z + e.z + slack <= *top
+                    || c.x + e.x + slack < lo_x
+                    || c.x - e.x - slack > hi_x
+                    || c.y + e.y + slack < lo_y
+                    || c.y - e.y - slack > hi_y
+                {
+                    continue;
+                }
+                for p in &self.chunk_points[rg.clone()] {
+                    if whole || (p.z >= z_lo && p.z <= z_hi) {
+                        self.need(&(r * p.coords + off), here, b, top);
+                    }
+                }
+            }
+        };
         // the turn at the current XY, in steps of at most 1° (the last step is the new A, C)
         for s in 0..steps {
             let f = s as f64 / steps as f64;
             let (as_, cs) = (from.a + (a - from.a) * f, from.c + (c - from.c) * f);
-            let r = kin.rotation(as_, cs);
+            let r = *kin.rotation(as_, cs).matrix();
             let off = off_at(as_);
-            for p in pts {
-                self.need(&(r * p.coords + off), here, here, &mut top);
-            }
+            sweep(&r, &off, here, &mut top);
         }
         // at the new A, C: the end of the turn, the travel over the segment, and the descent
-        let r = kin.rotation(a, c);
+        let r = *kin.rotation(a, c).matrix();
         let off = off_at(a);
-        for p in pts {
-            self.need(&(r * p.coords + off), here, (to.x, to.y), &mut top);
-        }
+        sweep(&r, &off, (to.x, to.y), &mut top);
         if top.is_finite() {
             top + self.margin
         } else {
             f64::NEG_INFINITY
         }
     }
+}
+
+/// Edge of the cubes of [`Clearance`]'s point groups, mm.
+const CHUNK_MM: f64 = 6.0;
+/// Slack of a cube's bounds in [`Clearance::transition_z`], mm: far above their rounding.
+const CHUNK_SLACK_MM: f64 = 1e-6;
+
+/// `points` grouped by [`CHUNK_MM`] cubes, in the order the cubes are first met: each cube's
+/// bounding box and its range in the returned points.
+#[allow(clippy::type_complexity)]
+fn chunked(
+    points: &[Point3<f64>],
+) -> (
+    Vec<(Vector3<f64>, Vector3<f64>, std::ops::Range<usize>)>,
+    Vec<Point3<f64>>,
+) {
+    let mut index: HashMap<[i64; 3], usize> = HashMap::new();
+    let mut members: Vec<Vec<Point3<f64>>> = Vec::new();
+    for p in points {
+        let key = [p.x, p.y, p.z].map(|v| (v / CHUNK_MM).floor() as i64);
+        let k = *index.entry(key).or_insert_with(|| {
+            members.push(Vec::new());
+            members.len() - 1
+        });
+        members[k].push(*p);
+    }
+    let mut chunks = Vec::with_capacity(members.len());
+    let mut flat = Vec::with_capacity(points.len());
+    for m in members {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for p in &m {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        let start = flat.len();
+        flat.extend(m);
+        chunks.push((lo, hi, start..flat.len()));
+    }
+    (chunks, flat)
 }
 
 /// Points on the table disc (table frame: its top at z = 0, its bottom at −`table.thickness`),
@@ -316,6 +393,9 @@ pub struct HeadShape {
     /// Per solid (cone, block, carriage): lowest and highest height above the tip and largest
     /// distance from the nozzle axis, grown, mm.
     zones: [(f64, f64, f64); 3],
+    /// Per solid (cone, block, carriage): half sizes in x and y and the heights of a box that
+    /// holds it, grown, mm.
+    boxes: [(f64, f64, f64, f64); 3],
 }
 
 impl HeadShape {
@@ -346,6 +426,23 @@ impl HeadShape {
             (b0 - grow, b1 + grow, half_diag(head.heater_block)),
             (c0 - grow, c1 + grow, half_diag(head.carriage)),
         ];
+        let cone_r = zones[0].2;
+        let g = grow;
+        let boxes = [
+            (cone_r, cone_r, above, head.nozzle_length),
+            (
+                0.5 * head.heater_block[0] + g,
+                0.5 * head.heater_block[1] + g,
+                b0 - g,
+                b1 + g,
+            ),
+            (
+                0.5 * head.carriage[0] + g,
+                0.5 * head.carriage[1] + g,
+                c0 - g,
+                c1 + g,
+            ),
+        ];
         HeadShape {
             head,
             grow,
@@ -354,6 +451,7 @@ impl HeadShape {
             lateral,
             top,
             zones,
+            boxes,
         }
     }
 
@@ -399,6 +497,20 @@ impl HeadShape {
         None
     }
 
+    /// Whether an axis-aligned tip-frame box (centre `q`, half extents `e`) certainly misses
+    /// the head: it misses the cone's bounding box (a square of the cone's top radius from
+    /// `above` to the nozzle length) and the heater block's and the carriage's grown boxes.
+    /// Tighter than [`HeadShape::misses_sphere`] where a box's corner is not the
+    /// circumscribed cylinder's (beside the carriage's corners, the table disc).
+    fn misses_box(&self, q: &Vector3<f64>, e: &Vector3<f64>) -> bool {
+        let s = PLANE_SLACK_MM;
+        let (ax, ay) = (q.x.abs() - e.x - s, q.y.abs() - e.y - s);
+        let (zlo, zhi) = (q.z - e.z - s, q.z + e.z + s);
+        self.boxes
+            .iter()
+            .all(|&(hx, hy, z0, z1)| ax > hx || ay > hy || zhi < z0 || zlo > z1)
+    }
+
     /// Whether a sphere (centre `q` in the tip frame, radius `rho`) certainly misses the head.
     fn misses_sphere(&self, q: &Vector3<f64>, rho: f64) -> bool {
         if q.z + rho <= self.above
@@ -414,29 +526,70 @@ impl HeadShape {
     }
 }
 
-/// A group of points with its bounding sphere.
+/// A group of points with its bounding box and the box's bounding sphere (kept up to date on
+/// every insert: a pose test reads them millions of times).
 #[derive(Debug, Clone)]
 struct Group {
     lo: Vector3<f64>,
     hi: Vector3<f64>,
+    /// Centre of the box (and of the sphere).
+    c: Vector3<f64>,
+    /// Half the box's extent per axis.
+    half: Vector3<f64>,
+    /// Radius of the sphere: half the box's diagonal.
+    rho: f64,
     /// Indices: into `Obstacles::pts` for cells, into `Obstacles::cells` for blocks.
     members: Vec<u32>,
 }
+
+/// Slack of the plane pre-test in [`Obstacles::first_hit`], mm: far above the rounding of the
+/// box's projection, far below any distance that matters.
+const PLANE_SLACK_MM: f64 = 1e-9;
 
 impl Group {
     fn new() -> Group {
         Group {
             lo: Vector3::repeat(f64::INFINITY),
             hi: Vector3::repeat(f64::NEG_INFINITY),
+            c: Vector3::zeros(),
+            half: Vector3::zeros(),
+            rho: 0.0,
             members: Vec::new(),
         }
     }
     fn grow(&mut self, p: &Vector3<f64>) {
         self.lo = self.lo.inf(p);
         self.hi = self.hi.sup(p);
+        self.c = 0.5 * (self.lo + self.hi);
+        self.half = 0.5 * (self.hi - self.lo);
+        self.rho = 0.5 * (self.hi - self.lo).norm();
     }
-    fn sphere(&self) -> (Vector3<f64>, f64) {
-        (0.5 * (self.lo + self.hi), 0.5 * (self.hi - self.lo).norm())
+
+    /// Whether the group certainly misses `shape` with the tip at `tp`, `r` the rotation and
+    /// `up` its last row (the nozzle axis in the table frame). First the box's highest point
+    /// over the tip plane along `up` (no point of it counts when that is at most
+    /// `shape.above`: the test every point makes first), then the sphere against the head's
+    /// parts ([`HeadShape::misses_sphere`]).
+    #[inline]
+    fn misses(
+        &self,
+        shape: &HeadShape,
+        r: &Matrix3<f64>,
+        up: &Vector3<f64>,
+        tp: &Vector3<f64>,
+    ) -> bool {
+        let d = self.c - tp;
+        let reach = up.x.abs() * self.half.x + up.y.abs() * self.half.y + up.z.abs() * self.half.z;
+        if up.dot(&d) + reach + PLANE_SLACK_MM <= shape.above {
+            return true;
+        }
+        let q = r * d;
+        if shape.misses_sphere(&q, self.rho) {
+            return true;
+        }
+        // the box in the tip frame: centre q, half extents |r|·half
+        let e = r.abs() * self.half;
+        shape.misses_box(&q, &e)
     }
 }
 
@@ -554,20 +707,17 @@ impl Obstacles {
         let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
         for &si in &self.roots {
             let sb = &self.levels[2][si as usize];
-            let (c, rho) = sb.sphere();
-            if shape.misses_sphere(&(r * (c - tp)), rho) {
+            if sb.misses(shape, r, &up, tp) {
                 continue;
             }
             for &bi in &sb.members {
                 let b = &self.levels[1][bi as usize];
-                let (c, rho) = b.sphere();
-                if shape.misses_sphere(&(r * (c - tp)), rho) {
+                if b.misses(shape, r, &up, tp) {
                     continue;
                 }
                 for &ci in &b.members {
                     let cell = &self.levels[0][ci as usize];
-                    let (c, rho) = cell.sphere();
-                    if shape.misses_sphere(&(r * (c - tp)), rho) {
+                    if cell.misses(shape, r, &up, tp) {
                         continue;
                     }
                     for &pi in &cell.members {

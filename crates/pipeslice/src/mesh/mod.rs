@@ -195,6 +195,7 @@ pub fn prepare(
 }
 
 pub use pipeslice_geom::section;
+pub use pipeslice_geom::section_index::SectionIndex;
 pub use section::{plane_section, SectionLoop};
 
 #[cfg(test)]
