@@ -1,10 +1,10 @@
 //! Preview render time on a ~100k-line program (the synthetic straight pipe of
-//! `check::SyntheticPipe`): PNG and SVG. `cargo bench --bench preview`.
+//! `pipeslice_testkit::SyntheticPipe`): PNG and SVG. `cargo bench --bench preview`.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use pipeslice::check::SyntheticPipe;
 use pipeslice::preview::{render, PreviewOptions};
 use pipeslice::profile::Profile;
+use pipeslice_testkit::SyntheticPipe;
 use std::time::Duration;
 
 fn preview(c: &mut Criterion) {

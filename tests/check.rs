@@ -2,11 +2,10 @@
 //! synthetic program is clean, the time estimate matches a hand calculation.
 
 use nalgebra::Point3;
-use pipeslice::check::{
-    check, check_with, trapezoid_time, CheckOptions, CheckReport, FindingKind, SyntheticPipe,
-};
+use pipeslice::check::{check, check_with, trapezoid_time, CheckOptions, CheckReport, FindingKind};
 use pipeslice::mesh::Mesh;
 use pipeslice::profile::Profile;
+use pipeslice_testkit::SyntheticPipe;
 
 /// The default profile with a table no wider than the test pipe (the default 100 mm table
 /// reaches the heater block and carriage when the table is tilted to 90°).

@@ -360,7 +360,7 @@ fn check_with_the_wrong_model_finds_the_tips_off_its_surface() {
 #[test]
 fn preview_refuses_unknown_extensions_and_stdout_twice() {
     let dir = tmpdir("fh-preview-ext");
-    let g = pipeslice::check::SyntheticPipe::default().program(&Profile::embedded_default());
+    let g = pipeslice_testkit::SyntheticPipe::default().program(&Profile::embedded_default());
     let gcode = dir.join("s.gcode");
     std::fs::write(&gcode, g).unwrap();
     let jpg = dir.join("x.jpg");

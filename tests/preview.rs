@@ -1,8 +1,8 @@
 //! `pipeslice preview`: PNG and SVG pictures with both panels, deterministic.
 
-use pipeslice::check::SyntheticPipe;
 use pipeslice::preview::{render, PhaseFilter, PreviewError, PreviewOptions, View};
 use pipeslice::profile::Profile;
+use pipeslice_testkit::SyntheticPipe;
 
 fn program() -> (String, Profile) {
     let mut p = Profile::embedded_default();

@@ -9,8 +9,10 @@
 //! | [`query`] | closest point on a triangle (Ericson 5.1.5) and on a segment |
 //! | [`section`] | plane sections of a mesh, chained by edge identity |
 //! | [`section_index`] | many plane sections of one mesh: face runs with boxes, skipped when wholly on one side |
+//! | [`distance`] | signed distance to a closed mesh (BVH, pseudo-normals), nearest triangle and its normal |
 //! | [`grid`] | uniform hash grids of points and triangles (nearest point, closest surface point) |
 
+pub mod distance;
 pub mod grid;
 pub mod mesh;
 pub mod query;

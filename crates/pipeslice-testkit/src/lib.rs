@@ -23,6 +23,7 @@
 //!   [`Part`](pipeslice::mesh::Part), and [`closed_edge_count`], the check of a closed mesh.
 //! * `catalogue`: the fixtures: [`paper_fixtures`], [`bent_fixtures`], [`skeleton_tubes`].
 //! * `tee`: [`tee_triangles`], a T piece (a branch the slicer must refuse).
+//! * `synthetic`: [`SyntheticPipe`], a straight pipe's program written by hand (for `check`, `preview`).
 //! * `loft`: CAD-like lofted tubes ([`loft_triangles`], rings, collars) and damaged exports
 //!   ([`cracked`], [`split_wall_tube_triangles`]).
 
@@ -31,6 +32,7 @@ mod centreline;
 mod loft;
 mod pipe;
 mod section;
+mod synthetic;
 mod tee;
 mod tube_mesh;
 
@@ -42,6 +44,7 @@ pub use loft::{
 };
 pub use pipe::PipeSpec;
 pub use section::Section;
+pub use synthetic::SyntheticPipe;
 pub use tee::tee_triangles;
 pub use tube_mesh::closed_edge_count;
 

@@ -1,0 +1,681 @@
+//! The collision model (see the module docs of [`super`]): the head's solids in the tip frame,
+//! the deposited material in a two-level grid, and the sweep of every move against both and the
+//! table disc.
+
+#[allow(unused_imports)]
+use super::*;
+
+// ---------------------------------------------------------------------------------------------
+// Head geometry
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Solid {
+    Cone,
+    Block,
+    Carriage,
+}
+
+impl Solid {
+    pub(super) fn name(self) -> &'static str {
+        match self {
+            Solid::Cone => "nozzle cone",
+            Solid::Block => "heater block",
+            Solid::Carriage => "carriage",
+        }
+    }
+}
+
+/// A convex solid: which part of the head, vertices, edges (tip frame).
+pub(super) type Polytope = (Solid, Vec<Vector3<f64>>, Vec<(usize, usize)>);
+
+/// The head in the tip frame, its solids grown for the check.
+pub(super) struct HeadGeom {
+    pub(super) head: crate::profile::Head,
+    /// Growth of every solid (half a bead width), mm.
+    pub(super) grow: f64,
+    /// Growth of the nozzle cone: half the width of the bead's flat top, (w − h)/2, mm.
+    pub(super) grow_cone: f64,
+    /// Material must be more than this above the tip plane, mm.
+    pub(super) above: f64,
+}
+
+impl HeadGeom {
+    pub(super) fn from_profile(p: &Profile) -> HeadGeom {
+        HeadGeom {
+            head: p.head.clone(),
+            grow: 0.5 * p.process.path_width,
+            grow_cone: 0.5
+                * (p.process.path_width
+                    - p.process.layer_height.min(p.process.support_layer_height))
+                .max(0.0),
+            above: p.process.layer_height.max(p.process.support_layer_height),
+        }
+    }
+
+    /// Bounding box of a solid (grown, above the tip plane), tip frame.
+    pub(super) fn bbox(&self, s: Solid) -> (Vector3<f64>, Vector3<f64>) {
+        let g = self.grow;
+        let h = &self.head;
+        let (hx, hy, z0, z1) = match s {
+            Solid::Cone => {
+                let r = 0.5 * h.nozzle_tip_diameter.max(h.nozzle_diameter) + g;
+                (r, r, 0.0, h.nozzle_length)
+            }
+            Solid::Block => {
+                let (z0, z1) = h.block_z();
+                (
+                    0.5 * h.heater_block[0] + g,
+                    0.5 * h.heater_block[1] + g,
+                    z0 - g,
+                    z1,
+                )
+            }
+            Solid::Carriage => {
+                let (z0, z1) = h.carriage_z();
+                (
+                    0.5 * h.carriage[0] + g,
+                    0.5 * h.carriage[1] + g,
+                    z0 - g,
+                    z1 + g,
+                )
+            }
+        };
+        (
+            Vector3::new(-hx, -hy, z0.max(self.above)),
+            Vector3::new(hx, hy, z1.max(self.above)),
+        )
+    }
+
+    /// Whether a tip-frame point is inside a (grown) solid and above the tip plane.
+    pub(super) fn contains(&self, s: Solid, q: &Vector3<f64>) -> bool {
+        if q.z <= self.above {
+            return false;
+        }
+        let (lo, hi) = self.bbox(s);
+        if q.x < lo.x || q.x > hi.x || q.y < lo.y || q.y > hi.y || q.z < lo.z || q.z > hi.z {
+            return false;
+        }
+        match s {
+            Solid::Cone => {
+                let r = self.head.cone_radius_at(q.z) + self.grow_cone;
+                q.x * q.x + q.y * q.y <= r * r
+            }
+            _ => true,
+        }
+    }
+
+    /// The solids as convex polytopes (vertices, edges), tip frame, not grown: for the table.
+    pub(super) fn polytopes(&self) -> Vec<Polytope> {
+        let n = 16;
+        let k = 1.0 / (std::f64::consts::PI / n as f64).cos();
+        let mut cone = Vec::with_capacity(2 * n);
+        let h = &self.head;
+        let len = h.nozzle_length;
+        for (z, r) in [
+            (0.0, h.cone_radius_at(0.0) * k),
+            (len, h.cone_radius_at(len) * k),
+        ] {
+            for i in 0..n {
+                let t = std::f64::consts::TAU * i as f64 / n as f64;
+                cone.push(Vector3::new(r * t.cos(), r * t.sin(), z));
+            }
+        }
+        let prism_edges = |n: usize| {
+            let mut e = Vec::new();
+            for i in 0..n {
+                e.push((i, (i + 1) % n));
+                e.push((n + i, n + (i + 1) % n));
+                e.push((i, n + i));
+            }
+            e
+        };
+        let bx = |s: [f64; 3], z0: f64| {
+            let (hx, hy) = (0.5 * s[0], 0.5 * s[1]);
+            let mut v = Vec::new();
+            for z in [z0, z0 + s[2]] {
+                for (x, y) in [(-hx, -hy), (hx, -hy), (hx, hy), (-hx, hy)] {
+                    v.push(Vector3::new(x, y, z));
+                }
+            }
+            v
+        };
+        vec![
+            (Solid::Cone, cone, prism_edges(n)),
+            (
+                Solid::Block,
+                bx(h.heater_block, h.block_z().0),
+                prism_edges(4),
+            ),
+            (
+                Solid::Carriage,
+                bx(h.carriage, h.carriage_z().0),
+                prism_edges(4),
+            ),
+        ]
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Material store: a two-level grid in the part frame.
+
+pub(super) const COARSE: usize = 4;
+
+/// Samples per run: consecutive samples of one cell (a short stretch of one path) share a
+/// bounding box, so a query skips a run of beads lying beside or below the tip without testing
+/// each sample.
+pub(super) const RUN: usize = 8;
+
+pub(super) struct Material {
+    pub(super) origin: Vector3<f64>,
+    pub(super) cell: f64,
+    pub(super) dims: [usize; 3],
+    pub(super) cdims: [usize; 3],
+    pub(super) pts: Vec<Vector3<f64>>,
+    pub(super) path: Vec<u32>,
+    pub(super) s: Vec<f64>,
+    pub(super) line: Vec<usize>,
+    pub(super) cells: Vec<Vec<u32>>,
+    /// Per cell, its runs in order: (end in `cells[i]`, bounds of the run's samples). A run is
+    /// up to [`RUN`] consecutive samples (indices n, n+1, …), so the runs keep the cell's order.
+    pub(super) runs: Vec<Vec<(u32, [f64; 6])>>,
+    pub(super) bounds: Vec<[f64; 6]>,
+    pub(super) cbounds: Vec<[f64; 6]>,
+    pub(super) ccount: Vec<u32>,
+}
+
+pub(super) const EMPTY_BOUNDS: [f64; 6] = [
+    f64::INFINITY,
+    f64::INFINITY,
+    f64::INFINITY,
+    f64::NEG_INFINITY,
+    f64::NEG_INFINITY,
+    f64::NEG_INFINITY,
+];
+
+pub(super) fn grow_bounds(b: &mut [f64; 6], p: &Vector3<f64>) {
+    for k in 0..3 {
+        b[k] = b[k].min(p[k]);
+        b[k + 3] = b[k + 3].max(p[k]);
+    }
+}
+
+impl Material {
+    pub(super) fn new(lo: Vector3<f64>, hi: Vector3<f64>) -> Material {
+        let ext = hi - lo;
+        let max_cells = 3.0e6;
+        let mut cell = 2.0f64;
+        let vol = (ext.x + 3.0 * cell) * (ext.y + 3.0 * cell) * (ext.z + 3.0 * cell);
+        if vol / cell.powi(3) > max_cells {
+            cell = (vol / max_cells).cbrt() * 1.01;
+        }
+        let origin = lo - Vector3::repeat(cell);
+        let mut dims = [0usize; 3];
+        let mut cdims = [0usize; 3];
+        for k in 0..3 {
+            let n = ((ext[k] + 2.0 * cell) / cell).ceil().max(1.0) as usize;
+            // round up to a multiple of COARSE
+            dims[k] = n.div_ceil(COARSE) * COARSE;
+            cdims[k] = dims[k] / COARSE;
+        }
+        let nc = dims[0] * dims[1] * dims[2];
+        let ncc = cdims[0] * cdims[1] * cdims[2];
+        Material {
+            origin,
+            cell,
+            dims,
+            cdims,
+            pts: Vec::new(),
+            path: Vec::new(),
+            s: Vec::new(),
+            line: Vec::new(),
+            cells: vec![Vec::new(); nc],
+            runs: vec![Vec::new(); nc],
+            bounds: vec![EMPTY_BOUNDS; nc],
+            cbounds: vec![EMPTY_BOUNDS; ncc],
+            ccount: vec![0; ncc],
+        }
+    }
+
+    pub(super) fn cell_of(&self, p: &Vector3<f64>) -> [usize; 3] {
+        let mut c = [0usize; 3];
+        for k in 0..3 {
+            let v = ((p[k] - self.origin[k]) / self.cell).floor();
+            c[k] = if v.is_finite() {
+                (v.max(0.0) as usize).min(self.dims[k] - 1)
+            } else {
+                0
+            };
+        }
+        c
+    }
+
+    pub(super) fn insert(&mut self, p: Vector3<f64>, path: u32, s: f64, line: usize) {
+        let c = self.cell_of(&p);
+        let i = c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2]);
+        let ci = c[0] / COARSE + self.cdims[0] * (c[1] / COARSE + self.cdims[1] * (c[2] / COARSE));
+        let idx = self.pts.len() as u32;
+        self.pts.push(p);
+        self.path.push(path);
+        self.s.push(s);
+        self.line.push(line);
+        let cell = &mut self.cells[i];
+        let runs = &mut self.runs[i];
+        let start = runs.len().checked_sub(2).map_or(0, |k| runs[k].0 as usize);
+        let extend = match (cell.last(), runs.last()) {
+            (Some(&last), Some(run)) => last + 1 == idx && run.0 as usize - start < RUN,
+            _ => false,
+        };
+        cell.push(idx);
+        match runs.last_mut() {
+            Some(run) if extend => {
+                run.0 += 1;
+                grow_bounds(&mut run.1, &p);
+            }
+            _ => {
+                let mut b = EMPTY_BOUNDS;
+                grow_bounds(&mut b, &p);
+                runs.push((cell.len() as u32, b));
+            }
+        }
+        grow_bounds(&mut self.bounds[i], &p);
+        grow_bounds(&mut self.cbounds[ci], &p);
+        self.ccount[ci] += 1;
+    }
+
+    /// First sample passing `test` (which must only pass samples inside the tip-frame box
+    /// [lo, hi]), with the head at part-frame tip `tp` and rotation `r` (part → machine
+    /// directions). Samples are visited coarse cell by coarse cell, cell by cell (z, y, x) and in
+    /// insertion order within a cell; cells and runs whose bounds cannot reach the box are
+    /// skipped (conservatively: a run's test has a margin far above rounding, so a sample
+    /// `test` would pass is never skipped).
+    pub(super) fn query(
+        &self,
+        lo: &Vector3<f64>,
+        hi: &Vector3<f64>,
+        r: &Matrix3<f64>,
+        tp: &Vector3<f64>,
+        mut test: impl FnMut(&Vector3<f64>, usize) -> bool,
+    ) -> Option<usize> {
+        if self.pts.is_empty() {
+            return None;
+        }
+        let rt = r.transpose();
+        let centre = 0.5 * (lo + hi);
+        let half = 0.5 * (hi - lo);
+        let pc = tp + rt * centre;
+        let mut pe = Vector3::zeros();
+        for k in 0..3 {
+            pe[k] = (0..3).map(|j| rt[(k, j)].abs() * half[j]).sum::<f64>();
+        }
+        let plo = pc - pe;
+        let phi = pc + pe;
+        let a = self.cell_of(&plo);
+        let b = self.cell_of(&phi);
+        let rabs = r.abs();
+        // Does a part-frame AABB overlap the tip-frame box (conservatively)?
+        let overlaps = |bb: &[f64; 6]| -> bool {
+            let c = Vector3::new(
+                0.5 * (bb[0] + bb[3]),
+                0.5 * (bb[1] + bb[4]),
+                0.5 * (bb[2] + bb[5]),
+            );
+            let e = Vector3::new(
+                0.5 * (bb[3] - bb[0]),
+                0.5 * (bb[4] - bb[1]),
+                0.5 * (bb[5] - bb[2]),
+            );
+            let qc = r * (c - tp);
+            let qe = rabs * e;
+            (0..3).all(|k| qc[k] + qe[k] >= lo[k] && qc[k] - qe[k] <= hi[k])
+        };
+        // Whether bounds reach the box's floor (tip-frame z ≥ lo.z, the test that rejects the
+        // beads beside and below the tip), with a margin of 1e-6 mm far above rounding: a
+        // cheap first test before `overlaps` (which it never contradicts), and the test of a
+        // run.
+        let (nz, az) = (r.row(2).transpose(), rabs.row(2).transpose());
+        let floor = lo.z - 1e-6 + nz.dot(tp);
+        let near = |bb: &[f64; 6]| -> bool {
+            let (c, e) = (
+                Vector3::new(bb[0] + bb[3], bb[1] + bb[4], bb[2] + bb[5]),
+                Vector3::new(bb[3] - bb[0], bb[4] - bb[1], bb[5] - bb[2]),
+            );
+            0.5 * (nz.dot(&c) + az.dot(&e)) >= floor
+        };
+        for cz in a[2] / COARSE..=b[2] / COARSE {
+            for cy in a[1] / COARSE..=b[1] / COARSE {
+                for cx in a[0] / COARSE..=b[0] / COARSE {
+                    let ci = cx + self.cdims[0] * (cy + self.cdims[1] * cz);
+                    let cb = &self.cbounds[ci];
+                    if self.ccount[ci] == 0 || !near(cb) || !overlaps(cb) {
+                        continue;
+                    }
+                    for z in (cz * COARSE).max(a[2])..=(cz * COARSE + COARSE - 1).min(b[2]) {
+                        for y in (cy * COARSE).max(a[1])..=(cy * COARSE + COARSE - 1).min(b[1]) {
+                            for x in (cx * COARSE).max(a[0])..=(cx * COARSE + COARSE - 1).min(b[0])
+                            {
+                                let i = x + self.dims[0] * (y + self.dims[1] * z);
+                                let bb = &self.bounds[i];
+                                if self.cells[i].is_empty() || !near(bb) || !overlaps(bb) {
+                                    continue;
+                                }
+                                let cell = &self.cells[i];
+                                let mut start = 0usize;
+                                for (end, bb) in &self.runs[i] {
+                                    let end = *end as usize;
+                                    let run = &cell[start..end];
+                                    start = end;
+                                    if !near(bb) {
+                                        continue;
+                                    }
+                                    for &pi in run {
+                                        let pi = pi as usize;
+                                        let q = r * (self.pts[pi] - tp);
+                                        if test(&q, pi) {
+                                            return Some(pi);
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        None
+    }
+}
+
+/// Distance from the origin to the convex hull of 2-D points (0 inside).
+pub(super) fn hull_distance(pts: &mut [[f64; 2]]) -> f64 {
+    if pts.is_empty() {
+        return f64::INFINITY;
+    }
+    pts.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+    let cross = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| {
+        (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+    };
+    let mut hull: Vec<[f64; 2]> = Vec::with_capacity(pts.len() + 1);
+    for &p in pts.iter() {
+        while hull.len() >= 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(p);
+    }
+    let lower = hull.len() + 1;
+    for &p in pts.iter().rev().skip(1) {
+        while hull.len() >= lower && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+            hull.pop();
+        }
+        hull.push(p);
+    }
+    hull.pop();
+    let seg_dist = |a: [f64; 2], b: [f64; 2]| {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l2 = dx * dx + dy * dy;
+        let t = if l2 > 0.0 {
+            ((-a[0]) * dx + (-a[1]) * dy) / l2
+        } else {
+            0.0
+        }
+        .clamp(0.0, 1.0);
+        let (x, y) = (a[0] + t * dx, a[1] + t * dy);
+        (x * x + y * y).sqrt()
+    };
+    if hull.len() < 3 {
+        return match hull.as_slice() {
+            [a] => (a[0] * a[0] + a[1] * a[1]).sqrt(),
+            [a, b] => seg_dist(*a, *b),
+            _ => f64::INFINITY,
+        };
+    }
+    let mut inside = true;
+    let mut d = f64::INFINITY;
+    for i in 0..hull.len() {
+        let a = hull[i];
+        let b = hull[(i + 1) % hull.len()];
+        if cross(a, b, [0.0, 0.0]) < 0.0 {
+            inside = false;
+        }
+        d = d.min(seg_dist(a, b));
+    }
+    if inside {
+        0.0
+    } else {
+        d
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+/// Deepest penetration (mm below the table surface) of a polytope into the table disc, if any.
+pub(super) fn table_penetration(
+    verts: &[Vector3<f64>],
+    edges: &[(usize, usize)],
+    tp: &Vector3<f64>,
+    rt: &Matrix3<f64>,
+    radius: f64,
+    thickness: f64,
+    tol: f64,
+    buf: &mut Vec<[f64; 2]>,
+) -> Option<f64> {
+    let vp: Vec<Vector3<f64>> = verts.iter().map(|q| tp + rt * q).collect();
+    let zmin = vp.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    let zmax = vp.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
+    let top = -tol;
+    let bottom = -thickness;
+    if zmin >= top || zmax <= bottom {
+        return None;
+    }
+    buf.clear();
+    for p in &vp {
+        if p.z <= top && p.z >= bottom {
+            buf.push([p.x, p.y]);
+        }
+    }
+    for &(i, j) in edges {
+        let (p, q) = (vp[i], vp[j]);
+        for plane in [top, bottom] {
+            if (p.z - plane) * (q.z - plane) < 0.0 {
+                let t = (plane - p.z) / (q.z - p.z);
+                buf.push([p.x + t * (q.x - p.x), p.y + t * (q.y - p.y)]);
+            }
+        }
+    }
+    if hull_distance(buf) < radius {
+        Some(-zmin.max(bottom))
+    } else {
+        None
+    }
+}
+
+/// Collision checks: returns (bead samples, head positions checked).
+pub(super) fn collisions(
+    replay: &Replay,
+    profile: &Profile,
+    kin: &Kinematics,
+    opts: &CheckOptions,
+    f: &mut Findings,
+) -> (usize, usize) {
+    let head = HeadGeom::from_profile(profile);
+    let polys = head.polytopes();
+    let bead_step = profile.process.path_width.max(0.05);
+    let step = opts.sample_step_mm.max(0.05);
+    let ignore = opts
+        .ignore_recent_mm
+        .unwrap_or(0.5 * profile.head.nozzle_diameter + profile.process.path_width);
+    let table_r = 0.5 * profile.table.diameter;
+    let table_t = profile.table.thickness;
+    // Pre-pass: bounds of the material in the part frame.
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    // Moves that leave the machine are limit violations already; the collision check skips
+    // them (a G91 slip would otherwise make millions of samples).
+    let lim = &profile.limits;
+    let inside = |a: &Axes| {
+        let ok = |v: f64, r: [f64; 2]| v >= r[0] - 1.0 && v <= r[1] + 1.0;
+        ok(a.x, lim.x) && ok(a.y, lim.y) && ok(a.z, lim.z) && ok(a.a, lim.a)
+    };
+    let usable = |m: &ReplayMove| inside(&m.from) && inside(&m.to);
+    for m in replay
+        .moves
+        .iter()
+        .filter(|m| m.kind == ReplayKind::Extrude && usable(m))
+    {
+        for ax in [&m.from, &m.to] {
+            let p = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
+            if p.iter().all(|v| v.is_finite() && v.abs() < 1e6) {
+                lo = lo.inf(&p);
+                hi = hi.sup(&p);
+            }
+        }
+    }
+    let any_material = lo.x.is_finite();
+    if !any_material {
+        lo = Vector3::zeros();
+        hi = Vector3::zeros();
+    }
+    // Radius of the farthest material/table point from the rotation axes.
+    let r_far = lo.abs().sup(&hi.abs()).norm() + profile.kinematics.table_offset.abs() + table_r;
+    let mut mat = Material::new(lo, hi);
+    // Head bounding spheres per polytope (tip frame) for the table pre-test.
+    let spheres: Vec<(Vector3<f64>, f64)> = polys
+        .iter()
+        .map(|(_, v, _)| {
+            let c = v.iter().fold(Vector3::zeros(), |a, b| a + b) / v.len() as f64;
+            let r = v.iter().map(|p| (p - c).norm()).fold(0.0, f64::max);
+            (c, r)
+        })
+        .collect();
+    let mut buf: Vec<[f64; 2]> = Vec::new();
+    let mut queries = 0usize;
+    let mut path_id = 0u32;
+    let mut in_path = false;
+    let mut s_cum = 0.0f64;
+    let solids = [Solid::Cone, Solid::Block, Solid::Carriage];
+    let solid_boxes: Vec<(Vector3<f64>, Vector3<f64>)> =
+        solids.iter().map(|s| head.bbox(*s)).collect();
+    let mut first = true;
+    for m in &replay.moves {
+        let len = m.xyz_length();
+        let is_extrude = m.kind == ReplayKind::Extrude;
+        if is_extrude {
+            if !in_path {
+                path_id += 1;
+                in_path = true;
+            }
+        } else if len > 0.0 || m.turns() || m.kind == ReplayKind::Retract {
+            in_path = false;
+        }
+        let moving = (len > 0.0 || m.turns()) && usable(m);
+        let rot_disp = m.ac_length().to_radians() * r_far;
+        let n = (((len.max(rot_disp)) / step).ceil() as usize).clamp(1, 4000);
+        if moving || first {
+            let k0 = if m.from_known && !first { 1 } else { n };
+            first = false;
+            let mut hit_table = false;
+            let mut hit_mat = false;
+            for k in k0..=n {
+                if hit_table && hit_mat {
+                    break;
+                }
+                let t = k as f64 / n as f64;
+                let ax = lerp_axes(&m.from, &m.to, t);
+                let rot = kin.rotation(ax.a, ax.c);
+                let r = *rot.matrix();
+                let rt = r.transpose();
+                let tp = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
+                if !tp.iter().all(|v| v.is_finite()) {
+                    break;
+                }
+                queries += 1;
+                if !hit_table {
+                    for (pi, (solid, verts, edges)) in polys.iter().enumerate() {
+                        let (c, rad) = spheres[pi];
+                        let pc = tp + rt * c;
+                        let dr = ((pc.x * pc.x + pc.y * pc.y).sqrt() - table_r).max(0.0);
+                        let dz = (pc.z).max(-table_t - pc.z).max(0.0);
+                        if (dr * dr + dz * dz).sqrt() > rad {
+                            continue;
+                        }
+                        if let Some(depth) = table_penetration(
+                            verts,
+                            edges,
+                            &tp,
+                            &rt,
+                            table_r,
+                            table_t,
+                            opts.table_tolerance_mm,
+                            &mut buf,
+                        ) {
+                            hit_table = true;
+                            let name = solid.name();
+                            f.push(m.line, FindingKind::TableCollision, || {
+                                format!(
+                                    "the {name} reaches {depth:.2} mm into the table at X {:.3} Y {:.3} Z {:.3} A {:.2} C {:.2}: raise the tip or keep the head off the table (lift before rotating, start axial paths farther from the base)",
+                                    ax.x, ax.y, ax.z, ax.a, ax.c
+                                )
+                            });
+                            break;
+                        }
+                    }
+                }
+                if !hit_mat && !mat.pts.is_empty() {
+                    let s_here = s_cum + if is_extrude { len * t } else { 0.0 };
+                    let cur = if in_path { Some(path_id) } else { None };
+                    for (si, solid) in solids.iter().enumerate() {
+                        let (blo, bhi) = &solid_boxes[si];
+                        let mut test = |q: &Vector3<f64>, idx: usize| -> bool {
+                            if let Some(cp) = cur {
+                                if mat.path[idx] == cp && s_here - mat.s[idx] < ignore {
+                                    return false;
+                                }
+                            }
+                            head.contains(*solid, q)
+                        };
+                        if let Some(idx) = mat.query(blo, bhi, &r, &tp, &mut test) {
+                            hit_mat = true;
+                            let q = r * (mat.pts[idx] - tp);
+                            let from_line = mat.line[idx];
+                            let name = solid.name();
+                            f.push(m.line, FindingKind::Collision, || {
+                                format!(
+                                    "the {name} hits material printed at line {from_line} ({:.2} mm above the tip, {:.2} mm off the nozzle axis) at X {:.3} Y {:.3} Z {:.3} A {:.2} C {:.2}: lift before this move or reorder the paths",
+                                    q.z,
+                                    (q.x * q.x + q.y * q.y).sqrt(),
+                                    ax.x,
+                                    ax.y,
+                                    ax.z,
+                                    ax.a,
+                                    ax.c
+                                )
+                            });
+                            break;
+                        }
+                    }
+                }
+            }
+        }
+        if is_extrude && usable(m) {
+            let rot_disp_b = m.ac_length().to_radians() * r_far;
+            let nb = ((len.max(rot_disp_b) / bead_step).ceil() as usize).clamp(1, 100_000);
+            let j0 = if path_start(m, &mat, path_id) { 0 } else { 1 };
+            for j in j0..=nb {
+                let t = j as f64 / nb as f64;
+                let ax = lerp_axes(&m.from, &m.to, t);
+                let p = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
+                if p.iter().all(|v| v.is_finite()) {
+                    mat.insert(p, path_id, s_cum + len * t, m.line);
+                }
+            }
+        }
+        if is_extrude {
+            s_cum += len;
+        }
+    }
+    (mat.pts.len(), queries)
+}
+
+/// True when `m` starts a new path (its start point gets a sample too).
+pub(super) fn path_start(m: &ReplayMove, mat: &Material, path_id: u32) -> bool {
+    let _ = m;
+    mat.path.last().is_none_or(|p| *p != path_id)
+}

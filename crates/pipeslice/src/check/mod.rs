@@ -1,0 +1,417 @@
+//! Replay and verification of G-code (`pipeslice check`).
+//!
+//! [`check`] replays a program with [`crate::gcode::parse`] and reports, each with its line:
+//!
+//! - **parse** problems (bad numbers, NaN/inf, unknown axis words; unsupported commands are
+//!   warnings);
+//! - **limit**: a move whose end lies outside `[limits]` (X Y Z of the tip, A, and C when
+//!   bounded); moves are linear in X Y Z A C, so the ends are the extremes;
+//! - extrusion while A or C turn is *not* a finding: axial paths turn A and C with the surface
+//!   normal, and every move is replayed as Marlin interpolates it (X Y Z A C linearly together);
+//! - **mode_slip**: filament deltas no sane move has — more than 5× the bead volume of the move
+//!   plus 2 mm, more than 50 mm in one move, or a retraction during motion longer than
+//!   max(2 × `retraction.length`, 2 mm) — the signature of absolute E values read under `M83`
+//!   or relative ones under `M82`; a limit violation while `G91` is in force names the `G91`;
+//! - **collision** of the print head with material already deposited, and **table_collision**
+//!   with the table disc (see below), checked along every move, rotations included;
+//!
+//! - **support_gap**: a support layer that does not rest on the one below (see
+//!   [`support_rest`]: a tip farther from the plane of the layer below, along its own layer's
+//!   normal, than the thickness band allows; tilted support layers included);
+//! - **support_overhang**: the printed support wall leaning off its layer's build direction by
+//!   more than `process.support_overhang` (see [`overhang`]: measured from the G-code's
+//!   surface beads, and with a model also against the model's wall);
+//! - **deviation** (with a model mesh): a tip of the pipe's layers outside the model's surface by
+//!   more than 0.1 mm + half a bead, or deeper inside than the header's `thinnest_wall_mm` field plus that
+//!   tolerance; the support's tips below the base face (the `process.standoff` tube) are not
+//!   judged;
+//!
+//! plus the estimated print time, the filament used (the high-water mark of E: see
+//! [`PrintStats::filament_mm`]), its volume and mass, and with a model mesh the signed distance
+//! of every extruding tip from the model's surface.
+//!
+//! ## Modules
+//! | module | owns |
+//! |---|---|
+//! | `mod.rs` | [`CheckOptions`], [`check`]/[`check_with`]: the replay loop and the per-move checks (limits, mode slips) |
+//! | `report` | [`CheckReport`], [`FindingKind`], [`PrintStats`], histograms; the table and the JSON |
+//! | `time` | the time model: [`trapezoid_time`], [`estimate_time`] |
+//! | `collide` | the head's solids, the material grid, the sweep against it and the table |
+//! | `rest` | `support_gap`: each support layer on the one below |
+//! | [`overhang`] | `support_overhang`: the support wall's lean, from the G-code and against a model |
+//! | `model` | against a model mesh: `deviation`, the nozzle's lean and the tip speed over the part |
+//!
+//! The signed distance to the model is the kernel's [`MeshDistance`] (pipeslice-geom).
+//!
+//! ## Collision model
+//! The head, in the nozzle-tip frame (tip at the origin, machine +Z up the nozzle): a cone frustum
+//! from the flat of `head.nozzle_tip_diameter` at the tip to `head.nozzle_diameter` at
+//! `head.nozzle_length`, the heater block box above it and the carriage box above that, both
+//! centred on the nozzle axis. The material: the nozzle tip positions of every extruding move
+//! (sampled every `process.path_width`), stored in the PART frame (inverse kinematics at the
+//! move's A/C) and moved back through the forward kinematics at the current A/C — each sample
+//! is the top of its bead. A sample hits the head when it lies inside a head solid grown by half a
+//! bead width (the nozzle cone by half the width of the bead's flat top, (w − h)/2: the bead is
+//! the rectangle with semicircular sides of the E rule, so only its flat top stands at the sample's
+//! height, and a leaning nozzle sees the beads of the surface it prints on rise beside it) *and*
+//! more than one layer height (the larger of `process.layer_height` and
+//! `process.support_layer_height`) above the tip plane: the bead under the nozzle and the beads
+//! beside it touch the nozzle by design and lie at or below the tip plane. Samples of the path
+//! being printed within its last `nozzle_diameter/2 + path_width` mm are ignored. The table is the
+//! disc `[table]` (top = table surface = part z 0, `thickness` below), a hit when any head solid
+//! reaches more than 0.05 mm into it. Positions are checked every 0.5 mm of tip motion and every
+//! 0.5 mm of motion of the farthest material point during rotations. Samples live in a two-level
+//! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples; within a cell,
+//! runs of up to 8 consecutive samples of one stretch of path with theirs), so a query only looks
+//! at the few cells and runs near the head that reach above the tip plane.
+//!
+//! ## Time model
+//! Marlin's planner without its look-ahead subtleties: each move is a trapezoid (accelerate,
+//! cruise, decelerate). Its length is the X/Y/Z distance when X/Y/Z move, else the A/C angle,
+//! else the filament length (Marlin's feed rule); its speed is `F` limited so that no axis
+//! exceeds `[machine] max_feed`; its acceleration is the largest for which no axis exceeds
+//! `[machine] max_accel` (Marlin's per-block rule; M204 print/travel accelerations are not in the
+//! profile and not modelled). Junction speeds between consecutive linear moves follow Marlin's
+//! junction deviation (0.013 mm, Marlin's default) with a backward and a forward pass; moves of
+//! different kinds (linear / rotary-only / E-only), `G4`, `G28` and the program ends meet at zero
+//! speed. `G4` dwell time is added; heating waits (M109/M190) are not.
+
+use crate::gcode::parse::{self, FeedBasis, ParseIssueKind, Phase, Replay, ReplayKind, ReplayMove};
+use crate::kinematics::{Axes, Kinematics};
+use crate::mesh::Mesh;
+use crate::profile::Profile;
+use nalgebra::{Matrix3, Point3, Vector3};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+pub mod overhang;
+pub use overhang::SupportOverhang;
+
+/// Tunables of [`check_with`].
+#[derive(Debug, Clone)]
+pub struct CheckOptions {
+    /// Check collisions (the expensive part).
+    pub collisions: bool,
+    /// Ignore samples of the current path within this arc length behind the tip, mm;
+    /// `None`: `head.nozzle_diameter / 2 + process.path_width`.
+    pub ignore_recent_mm: Option<f64>,
+    /// Spacing of collision queries along the motion, mm.
+    pub sample_step_mm: f64,
+    /// Findings kept per kind.
+    pub max_findings_per_kind: usize,
+    /// Marlin junction deviation, mm.
+    pub junction_deviation_mm: f64,
+    /// Feed assumed before the first `F`, mm/min (Marlin's default 1500).
+    pub default_feed_mm_min: f64,
+    /// Penetration into the table tolerated, mm.
+    pub table_tolerance_mm: f64,
+}
+
+impl Default for CheckOptions {
+    fn default() -> Self {
+        CheckOptions {
+            collisions: true,
+            ignore_recent_mm: None,
+            sample_step_mm: 0.5,
+            max_findings_per_kind: 200,
+            junction_deviation_mm: 0.013,
+            default_feed_mm_min: 1500.0,
+            table_tolerance_mm: 0.05,
+        }
+    }
+}
+
+impl CheckOptions {
+    /// The pre-flight check's options (the slicer's, before writing): the default, keeping up
+    /// to 100 000 findings of each kind so the preview can mark every one (the report's table
+    /// lists the first few of each either way).
+    pub fn preflight() -> Self {
+        CheckOptions {
+            max_findings_per_kind: 100_000,
+            ..CheckOptions::default()
+        }
+    }
+}
+
+/// Checks a program with the default [`CheckOptions`].
+pub fn check(text: &str, profile: &Profile, model: Option<&Mesh>) -> CheckReport {
+    check_with(text, profile, model, &CheckOptions::default())
+}
+
+/// Collects findings, keeping at most `cap` per kind.
+struct Findings {
+    cap: usize,
+    counts: BTreeMap<FindingKind, usize>,
+    list: Vec<Finding>,
+}
+
+impl Findings {
+    fn push(&mut self, line: usize, kind: FindingKind, message: impl FnOnce() -> String) {
+        let n = self.counts.entry(kind).or_insert(0);
+        *n += 1;
+        if *n <= self.cap {
+            self.list.push(Finding {
+                line,
+                kind,
+                message: message(),
+            });
+        }
+    }
+}
+
+fn lerp_axes(a: &Axes, b: &Axes, t: f64) -> Axes {
+    Axes {
+        x: a.x + (b.x - a.x) * t,
+        y: a.y + (b.y - a.y) * t,
+        z: a.z + (b.z - a.z) * t,
+        a: a.a + (b.a - a.a) * t,
+        c: a.c + (b.c - a.c) * t,
+    }
+}
+
+/// Checks a program (see the module docs).
+pub fn check_with(
+    text: &str,
+    profile: &Profile,
+    model: Option<&Mesh>,
+    opts: &CheckOptions,
+) -> CheckReport {
+    let replay = parse::parse(text);
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let mut f = Findings {
+        cap: opts.max_findings_per_kind.max(1),
+        counts: BTreeMap::new(),
+        list: Vec::new(),
+    };
+    for i in &replay.issues {
+        let kind = if i.kind == ParseIssueKind::Unsupported {
+            FindingKind::Unsupported
+        } else {
+            FindingKind::Parse
+        };
+        f.push(i.line, kind, || i.message.clone());
+    }
+    let stats_partial = per_move_checks(&replay, profile, &mut f);
+    support_rest(&replay, profile, &kin, &mut f);
+    let support_overhang = overhang::support_overhang(&replay, profile, &kin, model, &mut f);
+    let mut stats = stats_partial;
+    if opts.collisions {
+        let (samples, queries) = collisions(&replay, profile, &kin, opts, &mut f);
+        stats.bead_samples = samples;
+        stats.collision_queries = queries;
+    }
+    let t = estimate_time(&replay, profile, opts);
+    stats.time_s = t.total_s;
+    stats.dwell_s = t.dwell_s;
+    stats.support_time_s = t.support_s;
+    stats.axial_time_s = t.axial_s;
+    if replay
+        .moves
+        .iter()
+        .any(|m| m.feed.is_none() && m.kind != ReplayKind::Rotate)
+    {
+        if let Some(m) = replay.moves.iter().find(|m| m.feed.is_none()) {
+            let d = opts.default_feed_mm_min;
+            f.push(m.line, FindingKind::NoFeed, || {
+                format!("no F before this move: the time estimate assumes {d} mm/min; give every first move an F")
+            });
+        }
+    }
+    let (deviation, motion) = match model {
+        Some(mesh) => {
+            let md = MeshDistance::new(mesh);
+            let tips = extruding_tips(&replay, &kin);
+            let nearest = nearest_all(&md, &tips);
+            (
+                Some(deviation(&md, &tips, &nearest, profile, text, &mut f)),
+                Some(motion(&replay, &kin, &md, &tips, &nearest, profile)),
+            )
+        }
+        None => (None, None),
+    };
+    let mut violations: Vec<Finding> = Vec::new();
+    let mut warnings: Vec<Finding> = Vec::new();
+    for x in f.list {
+        if x.kind.is_violation() {
+            violations.push(x);
+        } else {
+            warnings.push(x);
+        }
+    }
+    violations.sort_by(|a, b| a.line.cmp(&b.line).then(a.kind.cmp(&b.kind)));
+    warnings.sort_by(|a, b| a.line.cmp(&b.line).then(a.kind.cmp(&b.kind)));
+    CheckReport {
+        lines: replay.lines,
+        move_count: replay.moves.len(),
+        counts: f
+            .counts
+            .iter()
+            .map(|(k, v)| (k.name().to_string(), *v))
+            .collect(),
+        violations,
+        warnings,
+        stats,
+        deviation,
+        motion,
+        support_overhang,
+    }
+}
+
+fn kind_name(k: ReplayKind) -> &'static str {
+    match k {
+        ReplayKind::Travel => "travel",
+        ReplayKind::Extrude => "extrude",
+        ReplayKind::Retract => "retract",
+        ReplayKind::Unretract => "unretract",
+        ReplayKind::Rotate => "rotate",
+    }
+}
+
+/// Limits, turning extrusion, mode slips, totals.
+fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> PrintStats {
+    let l = &profile.limits;
+    let p = &profile.process;
+    let area = profile.filament_area();
+    let bead_per_mm = p.path_width * p.layer_height.max(p.support_layer_height) / area;
+    let retract_max = (2.0 * profile.retraction.length).max(2.0);
+    let mut st = PrintStats {
+        tip_min: [f64::INFINITY; 3],
+        tip_max: [f64::NEG_INFINITY; 3],
+        a_range: [f64::INFINITY, f64::NEG_INFINITY],
+        c_range: [f64::INFINITY, f64::NEG_INFINITY],
+        ..PrintStats::default()
+    };
+    let mut last_g91: Option<usize> = None;
+    let mut net_e = 0.0f64;
+    let mut mode_iter = replay.modes.iter().peekable();
+    for m in &replay.moves {
+        while let Some(mc) = mode_iter.peek() {
+            if mc.line > m.line {
+                break;
+            }
+            match mc.kind {
+                parse::ModeKind::RelativePositions => last_g91 = Some(mc.line),
+                parse::ModeKind::AbsolutePositions => last_g91 = None,
+                _ => {}
+            }
+            mode_iter.next();
+        }
+        *st.moves.entry(kind_name(m.kind).to_string()).or_insert(0) += 1;
+        let t = &m.to;
+        for (i, v) in [t.x, t.y, t.z].iter().enumerate() {
+            st.tip_min[i] = st.tip_min[i].min(*v);
+            st.tip_max[i] = st.tip_max[i].max(*v);
+        }
+        st.a_range = [st.a_range[0].min(t.a), st.a_range[1].max(t.a)];
+        st.c_range = [st.c_range[0].min(t.c), st.c_range[1].max(t.c)];
+        let len = m.xyz_length();
+        match m.kind {
+            ReplayKind::Extrude => st.extrude_mm += len,
+            ReplayKind::Travel => st.travel_mm += len,
+            _ => {}
+        }
+        net_e += m.e;
+        st.filament_mm = st.filament_mm.max(net_e);
+        // limits
+        let mut out: Vec<String> = Vec::new();
+        for (name, v, r) in [
+            ("X", t.x, l.x),
+            ("Y", t.y, l.y),
+            ("Z", t.z, l.z),
+            ("A", t.a, l.a),
+        ] {
+            if v < r[0] - 1e-6 || v > r[1] + 1e-6 {
+                out.push(format!(
+                    "{name} = {v:.3} outside limits.{} = [{}, {}]",
+                    name.to_lowercase(),
+                    r[0],
+                    r[1]
+                ));
+            }
+        }
+        if let Some(r) = l.c {
+            if t.c < r[0] - 1e-6 || t.c > r[1] + 1e-6 {
+                out.push(format!(
+                    "C = {:.3} outside limits.c = [{}, {}]",
+                    t.c, r[0], r[1]
+                ));
+            }
+        }
+        if !out.is_empty() {
+            let hint = match last_g91 {
+                Some(g) if m.relative_xyz => format!(
+                    "; G91 (relative positions) is in force since line {g}: a G90 is probably missing"
+                ),
+                _ => "; move the part (kinematics.pivot) or check the profile's limits".to_string(),
+            };
+            f.push(m.line, FindingKind::Limit, || {
+                format!("{}{hint}", out.join(", "))
+            });
+        }
+        // mode slips
+        let mode = if m.relative_e {
+            "relative (M83/G91)"
+        } else {
+            "absolute (M82)"
+        };
+        if m.e.abs() > 50.0 {
+            f.push(m.line, FindingKind::ModeSlip, || {
+                format!(
+                    "E changes by {:.3} mm in one move under {mode} E: the E values do not match the E mode (M82 with running totals, M83 with per-move lengths; reset totals with G92 E0)",
+                    m.e
+                )
+            });
+        } else if m.kind == ReplayKind::Extrude && len > 0.0 && m.e > 5.0 * bead_per_mm * len + 2.0
+        {
+            f.push(m.line, FindingKind::ModeSlip, || {
+                format!(
+                    "feeds {:.3} mm of filament over {:.3} mm of path ({:.1}× a {}×{} mm bead) under {mode} E: check M82/M83 and G92 E0",
+                    m.e,
+                    len,
+                    m.e / (bead_per_mm * len),
+                    p.path_width,
+                    p.layer_height
+                )
+            });
+        } else if m.kind == ReplayKind::Retract && len > 0.0 && -m.e > retract_max {
+            f.push(m.line, FindingKind::ModeSlip, || {
+                format!(
+                    "pulls back {:.3} mm of filament while moving under {mode} E: an E value went backwards; check M82/M83 and G92 E0",
+                    -m.e
+                )
+            });
+        }
+    }
+    if replay.moves.is_empty() {
+        st.tip_min = [0.0; 3];
+        st.tip_max = [0.0; 3];
+        st.a_range = [0.0; 2];
+        st.c_range = [0.0; 2];
+    }
+    st.filament_cm3 = st.filament_mm * area / 1000.0;
+    st.filament_g = st.filament_cm3 * profile.filament.density;
+    st
+}
+
+mod collide;
+mod model;
+mod report;
+mod rest;
+mod time;
+#[allow(unused_imports)]
+use collide::*;
+pub use model::deviation_tolerance_mm;
+#[allow(unused_imports)]
+use model::*;
+pub use pipeslice_geom::distance::{MeshDistance, Nearest};
+#[allow(unused_imports)]
+use report::*;
+pub use report::{Bin, CheckReport, Deviation, Finding, FindingKind, Motion, PrintStats, RangeBin};
+#[allow(unused_imports)]
+use rest::*;
+#[allow(unused_imports)]
+use time::*;
+pub use time::{estimate_time, trapezoid_time, TimeEstimate};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,266 @@
+//! Checking against a model mesh: the signed distance of every extruding tip from the model's
+//! surface (`deviation`), and the nozzle's lean off the surface normal and the tip's speed over
+//! the part (histograms).
+
+#[allow(unused_imports)]
+use super::*;
+
+pub(super) const LEAN_EDGES: [f64; 10] = [0.0, 1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 45.0, 90.0];
+
+pub(super) const SPEED_EDGES: [f64; 9] = [0.0, 0.5, 0.8, 0.9, 0.95, 1.05, 1.1, 1.2, 2.0];
+
+pub(super) fn range_histogram(values: &[f64], edges: &[f64]) -> Vec<RangeBin> {
+    edges
+        .iter()
+        .enumerate()
+        .map(|(i, &from)| {
+            let to = edges.get(i + 1).copied().unwrap_or(f64::INFINITY);
+            RangeBin {
+                from,
+                to,
+                count: values.iter().filter(|v| **v >= from && **v < to).count(),
+            }
+        })
+        .collect()
+}
+
+/// Lean and tip speed of the extruding moves of the axial phase (see [`Motion`]).
+/// Lean and tip speed of the axial moves; the surface normal at each move's end is taken from
+/// `nearest`, the answers for `tips` (whose end tip of a move is the point the lean is
+/// measured at).
+pub(super) fn motion(
+    replay: &Replay,
+    kin: &Kinematics,
+    md: &MeshDistance,
+    tips: &Tips,
+    nearest: &[Option<Nearest>],
+    profile: &Profile,
+) -> Motion {
+    let mf = profile.machine.max_feed;
+    let v_axial = profile.speed.axial;
+    let mut leans = Vec::new();
+    let mut speeds = Vec::new();
+    let (mut ok_mm, mut total_mm) = (0.0, 0.0);
+    for (i, m) in replay.moves.iter().enumerate() {
+        if m.kind != ReplayKind::Extrude || m.phase != Phase::Axial || m.xyz_length() <= 0.0 {
+            continue;
+        }
+        let p0 = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
+        // the move's end tip, as `extruding_tips` computed it
+        let end = tips.end_of_move[i];
+        let p1 = tips.tips[end].0;
+        let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
+        if let Some(n) = nearest[end].and_then(|near| md.normal_at(near)) {
+            leans.push(axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees());
+        }
+        let part_len = (p1 - p0).norm();
+        let d = [
+            m.to.x - m.from.x,
+            m.to.y - m.from.y,
+            m.to.z - m.from.z,
+            m.to.a - m.from.a,
+            m.to.c - m.from.c,
+            m.e,
+        ];
+        let f = m.feed.unwrap_or(1500.0) / 60.0;
+        let mut t = if f > 0.0 { m.xyz_length() / f } else { 0.0 };
+        for (di, lim) in d.iter().zip(mf) {
+            if lim > 0.0 {
+                t = t.max(di.abs() / lim);
+            }
+        }
+        if t > 0.0 && v_axial > 0.0 {
+            let r = part_len / t / v_axial;
+            speeds.push(r);
+            total_mm += part_len;
+            if (r - 1.0).abs() <= 0.05 {
+                ok_mm += part_len;
+            }
+        }
+    }
+    let mut sorted = leans.clone();
+    sorted.sort_by(f64::total_cmp);
+    let pct = |q: f64| {
+        if sorted.is_empty() {
+            0.0
+        } else {
+            sorted[((sorted.len() as f64 * q) as usize).min(sorted.len() - 1)]
+        }
+    };
+    Motion {
+        moves: speeds.len().max(leans.len()),
+        lean_max_deg: sorted.last().copied().unwrap_or(0.0),
+        lean_p99_deg: pct(0.99),
+        lean_histogram: range_histogram(&leans, &LEAN_EDGES),
+        speed_ok_share: if total_mm > 0.0 {
+            ok_mm / total_mm
+        } else {
+            1.0
+        },
+        speed_histogram: range_histogram(&speeds, &SPEED_EDGES),
+    }
+}
+
+pub(super) const HIST_EDGES: [f64; 11] =
+    [-2.0, -1.0, -0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5, 1.0, 2.0];
+
+/// How far outside the model's surface a tip may lie, mm: 0.1 mm plus half a bead
+/// (`process.path_width`), the nozzle tip being the top of its bead.
+pub fn deviation_tolerance_mm(profile: &Profile) -> f64 {
+    0.1 + 0.5 * profile.process.path_width
+}
+
+/// The `thinnest_wall_mm` the slicer wrote in the header ([`crate::gcode::header`]), mm.
+pub(super) fn header_wall_mm(text: &str) -> Option<f64> {
+    crate::gcode::header::HeaderFields::read(text).thinnest_wall_mm
+}
+
+/// Distances of the extruding tips from the model, and a `deviation` finding for every tip of
+/// the pipe's layers (every tip except the support's below the pipe's base face, the standoff
+/// tube, `process.standoff` high) that lies outside the surface by more than
+/// [`deviation_tolerance_mm`] or, when the header gives the thinnest wall, deeper inside than
+/// that wall plus the tolerance.
+/// The extruding tips the deviation judges, in the order it judges them, and for each move
+/// the index of its end tip among them (`usize::MAX`: not an extruding move).
+pub(super) struct Tips {
+    /// (part-frame tip, line, support phase)
+    pub(super) tips: Vec<(Point3<f64>, usize, bool)>,
+    pub(super) end_of_move: Vec<usize>,
+}
+
+pub(super) fn extruding_tips(replay: &Replay, kin: &Kinematics) -> Tips {
+    let mut tips = Vec::new();
+    let mut end_of_move = vec![usize::MAX; replay.moves.len()];
+    let mut prev_extrude = false;
+    for (i, m) in replay.moves.iter().enumerate() {
+        if m.kind == ReplayKind::Extrude {
+            let support =
+                m.phase == Phase::Support || (m.phase == Phase::Unknown && m.to.a.abs() < 1e-6);
+            if !prev_extrude && m.from_known {
+                let p = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
+                tips.push((p, m.line, support));
+            }
+            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+            end_of_move[i] = tips.len();
+            tips.push((p, m.line, support));
+            prev_extrude = true;
+        } else if m.kind != ReplayKind::Unretract {
+            prev_extrude = false;
+        }
+    }
+    Tips { tips, end_of_move }
+}
+
+/// Tips per parallel task of [`nearest_all`] (fixed, so the split does not depend on the thread
+/// count; the answers do not depend on it either).
+pub(super) const TIPS_PER_TASK: usize = 4096;
+
+/// [`MeshDistance::nearest`] of every tip, on [`crate::par::default_threads`] threads, each
+/// query starting from the previous tip's triangle.
+pub(super) fn nearest_all(md: &MeshDistance, tips: &Tips) -> Vec<Option<Nearest>> {
+    let tasks: Vec<&[(Point3<f64>, usize, bool)]> = tips.tips.chunks(TIPS_PER_TASK).collect();
+    crate::par::map_ordered(&tasks, 0, |chunk| {
+        let mut hint = None;
+        chunk
+            .iter()
+            .map(|(p, _, _)| {
+                let n = md.nearest_hinted(p, hint);
+                hint = n.map(|n| n.0);
+                n
+            })
+            .collect::<Vec<_>>()
+    })
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
+pub(super) fn deviation(
+    md: &MeshDistance,
+    tips: &Tips,
+    nearest: &[Option<Nearest>],
+    profile: &Profile,
+    text: &str,
+    f: &mut Findings,
+) -> Deviation {
+    let tol = deviation_tolerance_mm(profile);
+    let wall = header_wall_mm(text);
+    let base_z = profile.process.standoff;
+    let mut ds: Vec<(f64, usize)> = Vec::with_capacity(tips.tips.len());
+    // one finding per line at most (a move's start and end both off would repeat it)
+    let mut judge = |p: &Point3<f64>, d: f64, line: usize, support: bool| -> bool {
+        if !d.is_finite() || (support && p.z < base_z - 1e-3) {
+            return false;
+        }
+        if d > tol {
+            f.push(line, FindingKind::Deviation, || {
+                format!(
+                    "tip {d:.3} mm outside the model's surface (tolerance {tol:.3} mm: 0.1 mm + half \
+                     a bead): this G-code does not print this model; give the model it was sliced \
+                     from, with the same --base and --scale"
+                )
+            });
+        } else if let Some(w) = wall.filter(|w| -d > w + tol) {
+            f.push(line, FindingKind::Deviation, || {
+                format!(
+                    "tip {:.3} mm inside the model's surface, deeper than its wall ({w:.3} mm, as \
+                     the header says) plus {tol:.3} mm: this G-code does not print this model; give \
+                     the model it was sliced from",
+                    -d
+                )
+            });
+        } else {
+            return false;
+        }
+        true
+    };
+    let mut flagged = None;
+    for (&(p, line, support), near) in tips.tips.iter().zip(nearest) {
+        let d = md.signed(&p, *near);
+        if flagged != Some(line) && judge(&p, d, line, support) {
+            flagged = Some(line);
+        }
+        ds.push((d, line));
+    }
+    let ds: Vec<(f64, usize)> = ds.into_iter().filter(|(d, _)| d.is_finite()).collect();
+    let n = ds.len();
+    let mut histogram: Vec<Bin> = Vec::with_capacity(HIST_EDGES.len() + 1);
+    let mut prev = f64::NEG_INFINITY;
+    for &e in HIST_EDGES.iter().chain(std::iter::once(&f64::INFINITY)) {
+        let count = ds.iter().filter(|(d, _)| *d >= prev && *d < e).count();
+        histogram.push(Bin {
+            from_mm: prev,
+            to_mm: e,
+            count,
+        });
+        prev = e;
+    }
+    if n == 0 {
+        return Deviation {
+            samples: 0,
+            min_mm: 0.0,
+            max_mm: 0.0,
+            mean_mm: 0.0,
+            mean_abs_mm: 0.0,
+            max_abs_mm: 0.0,
+            worst_line: 0,
+            histogram,
+        };
+    }
+    let mut worst = (0.0f64, 0usize);
+    for &(d, l) in &ds {
+        if d.abs() > worst.0 {
+            worst = (d.abs(), l);
+        }
+    }
+    Deviation {
+        samples: n,
+        min_mm: ds.iter().map(|x| x.0).fold(f64::INFINITY, f64::min),
+        max_mm: ds.iter().map(|x| x.0).fold(f64::NEG_INFINITY, f64::max),
+        mean_mm: ds.iter().map(|x| x.0).sum::<f64>() / n as f64,
+        mean_abs_mm: ds.iter().map(|x| x.0.abs()).sum::<f64>() / n as f64,
+        max_abs_mm: worst.0,
+        worst_line: worst.1,
+        histogram,
+    }
+}

@@ -1,0 +1,130 @@
+use super::*;
+
+proptest::proptest! {
+    #![proptest_config(crate::proptest_config(2000))]
+    /// The slicer's clearance model never lets the tip down where this check's head would
+    /// touch material: for any point and any travel, the tip at the lowest height the
+    /// planner allows (or anywhere, when it sees no head part over the point) is clean.
+    #[test]
+    fn planner_clearance_satisfies_the_check(
+        qx in -45.0..45.0f64, qy in -45.0..45.0f64, qz in -5.0..80.0f64,
+        bx in -30.0..30.0f64, by in -30.0..30.0f64, moving in proptest::bool::ANY,
+        t in 0.0..1.0f64, dz in 0.0..5.0f64,
+    ) {
+        let profile = Profile::embedded_default();
+        let planner =
+            crate::kinematics::program::Clearance::new(std::iter::empty(), &profile);
+        let head = HeadGeom::from_profile(&profile);
+        let q = Vector3::new(qx, qy, qz);
+        let b = if moving { (bx, by) } else { (0.0, 0.0) };
+        let mut top = f64::NEG_INFINITY;
+        planner.need(&q, (0.0, 0.0), b, &mut top);
+        // the tip somewhere on the travel, at or above the planner's height
+        let tip_xy = (b.0 * t, b.1 * t);
+        let tip_z = if top.is_finite() {
+            top + planner.margin + dz
+        } else {
+            qz - 100.0 + 20.0 * dz
+        };
+        let rel = q - Vector3::new(tip_xy.0, tip_xy.1, tip_z);
+        for s in [Solid::Cone, Solid::Block, Solid::Carriage] {
+            proptest::prop_assert!(
+                !head.contains(s, &rel),
+                "{:?} touches {:?} (tip z {}, planner top {})", s, rel, tip_z, top
+            );
+        }
+    }
+}
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(4000))]
+    /// The planner's head (kinematics/head.rs) holds this check's: any tip-frame point of
+    /// material inside a solid of the check's head is inside the planner's too, so a pose
+    /// the planner finds clear is clear here.
+    #[test]
+    fn planner_head_holds_the_checks(
+        qx in -45.0..45.0f64, qy in -45.0..45.0f64, qz in -1.0..70.0f64,
+    ) {
+        let profile = Profile::embedded_default();
+        let planner = crate::kinematics::head::HeadShape::new(&profile);
+        let head = HeadGeom::from_profile(&profile);
+        let q = Vector3::new(qx, qy, qz);
+        let check_hits = [Solid::Cone, Solid::Block, Solid::Carriage]
+            .iter()
+            .any(|s| head.contains(*s, &q));
+        proptest::prop_assert!(!check_hits || planner.hit(&q).is_some(), "{:?}", q);
+    }
+}
+use approx::assert_relative_eq;
+
+#[test]
+fn trapezoid_formulas() {
+    // 100 mm at 100 mm/s, a = 1000: 5 mm up, 5 mm down, 90 mm cruise
+    assert_relative_eq!(
+        trapezoid_time(100.0, 0.0, 0.0, 100.0, 1000.0),
+        1.1,
+        epsilon = 1e-12
+    );
+    // triangle: 1 mm, peak sqrt(a L)
+    let vp = (1000.0f64).sqrt();
+    assert_relative_eq!(
+        trapezoid_time(1.0, 0.0, 0.0, 100.0, 1000.0),
+        2.0 * vp / 1000.0,
+        epsilon = 1e-12
+    );
+    // cruise only
+    assert_relative_eq!(
+        trapezoid_time(10.0, 50.0, 50.0, 50.0, 1000.0),
+        0.2,
+        epsilon = 1e-12
+    );
+}
+
+#[test]
+fn hull_distance_inside_and_out() {
+    let mut sq = vec![
+        [1.0, 1.0],
+        [-1.0, 1.0],
+        [-1.0, -1.0],
+        [1.0, -1.0],
+        [0.0, 0.5],
+    ];
+    assert_eq!(hull_distance(&mut sq), 0.0);
+    let mut off = vec![[2.0, -1.0], [3.0, -1.0], [3.0, 1.0], [2.0, 1.0]];
+    assert_relative_eq!(hull_distance(&mut off), 2.0, epsilon = 1e-12);
+}
+
+fn cube() -> Mesh {
+    // cube [0,2]^3, outward
+    crate::mesh::Mesh::cuboid(Vector3::zeros(), Vector3::repeat(2.0))
+}
+
+#[test]
+fn signed_distance_to_a_cube() {
+    let md = MeshDistance::new(&cube());
+    assert_relative_eq!(
+        md.signed_distance(&Point3::new(1.0, 1.0, 1.0)),
+        -1.0,
+        epsilon = 1e-12
+    );
+    assert_relative_eq!(
+        md.signed_distance(&Point3::new(1.0, 1.0, 3.5)),
+        1.5,
+        epsilon = 1e-12
+    );
+    assert_relative_eq!(
+        md.signed_distance(&Point3::new(1.0, 0.5, 1.8)),
+        -0.2,
+        epsilon = 1e-12
+    );
+    // off an edge and a corner: pseudo-normals give the right sign
+    assert_relative_eq!(
+        md.signed_distance(&Point3::new(3.0, 1.0, 3.0)),
+        2f64.sqrt(),
+        epsilon = 1e-12
+    );
+    assert_relative_eq!(
+        md.signed_distance(&Point3::new(-1.0, -1.0, -1.0)),
+        3f64.sqrt(),
+        epsilon = 1e-12
+    );
+}
