@@ -1,7 +1,7 @@
 //! # pipeslice-geom
 //!
 //! pipeslice's geometry kernel: the questions every stage asks of triangles, planes and polygons,
-//! answered once. It depends on nalgebra only and knows nothing of pipes, printers or files.
+//! answered once. It depends on nalgebra (and i_overlay for polygon offsets) only and knows nothing of pipes, printers or files.
 //!
 //! | module | owns |
 //! |---|---|
@@ -10,11 +10,13 @@
 //! | [`section`] | plane sections of a mesh, chained by edge identity |
 //! | [`section_index`] | many plane sections of one mesh: face runs with boxes, skipped when wholly on one side |
 //! | [`distance`] | signed distance to a closed mesh (BVH, pseudo-normals), nearest triangle and its normal |
+//! | [`polygon`] | rings: signed area, containment, erosion, simplification, spike removal, inradius bound |
 //! | [`grid`] | uniform hash grids of points and triangles (nearest point, closest surface point) |
 
 pub mod distance;
 pub mod grid;
 pub mod mesh;
+pub mod polygon;
 pub mod query;
 pub mod section;
 pub mod section_index;

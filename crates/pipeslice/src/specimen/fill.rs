@@ -2,7 +2,7 @@
 //! fill lines spaced s₀ = bead_area / h rounded to whole lines over the region, and their greedy
 //! nearest-end order.
 
-use crate::slicing::Ring;
+use pipeslice_geom::polygon::Ring;
 
 /// Bead direction of a layer.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -109,9 +109,9 @@ pub(super) fn order_segments(segs: &[[[f64; 2]; 2]], start: [f64; 2]) -> Vec<[[f
 mod tests {
     use super::*;
     use crate::kinematics::program::bead_area;
-    use crate::slicing::{erode, ring_area};
     use crate::specimen::SpecimenKind;
     use approx::assert_relative_eq;
+    use pipeslice_geom::polygon::{erode, ring_area};
 
     #[test]
     fn fill_lines_cover_the_region_in_bands() {

@@ -2,7 +2,7 @@
 //! to the narrow portion, within a chordal tolerance) and the ISO 178 bar, with their areas.
 
 use super::THICKNESS_MM;
-use crate::slicing::Ring;
+use pipeslice_geom::polygon::Ring;
 
 /// Chordal tolerance of the dumbbell's arcs, mm.
 pub(super) const ARC_TOL_MM: f64 = 0.001;
@@ -121,8 +121,8 @@ pub(super) fn tensile_arc_end_x() -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::slicing::ring_area;
     use approx::assert_relative_eq;
+    use pipeslice_geom::polygon::ring_area;
 
     #[test]
     fn dumbbell_outline_is_the_exact_1a_geometry() {

@@ -11,8 +11,8 @@ use super::{
 use crate::kinematics::program::{bead_area, Builder, ProgramError};
 use crate::kinematics::{Axes, BeadRole, Mark, MoveKind, Phase};
 use crate::profile::Profile;
-use crate::slicing::{erode, ring_area, Ring};
 use nalgebra::Point3;
+use pipeslice_geom::polygon::{erode, ring_area, Ring};
 
 /// Consecutive fill lines closer than this are joined by a travel at the layer height, without
 /// retraction or hop, mm.

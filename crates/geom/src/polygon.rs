@@ -1,0 +1,302 @@
+//! Plane polygons as rings of `[x, y]` points (outer boundaries counter-clockwise, holes
+//! clockwise): signed area, containment, erosion (i_overlay's outline offset), simplification,
+//! and an upper bound on the inradius.
+
+/// A closed polygon, `[x, y]` points (outer CCW, holes CW).
+pub type Ring = Vec<[f64; 2]>;
+
+/// Signed area (positive CCW).
+pub fn ring_area(r: &Ring) -> f64 {
+    let n = r.len();
+    let mut a = 0.0;
+    for i in 0..n {
+        let p = r[i];
+        let q = r[(i + 1) % n];
+        a += p[0] * q[1] - q[0] * p[1];
+    }
+    0.5 * a
+}
+
+/// Erodes the region bounded by `rings` (outer CCW, holes CW) by `d`.
+pub fn erode(rings: &[Ring], d: f64) -> Vec<Ring> {
+    use i_overlay::mesh::float::outline::offset::OutlineOffset;
+    use i_overlay::mesh::float::style::{LineJoin, OutlineStyle};
+    let style = OutlineStyle::new(-d).line_join(LineJoin::Bevel);
+    let shapes = rings.to_vec().outline(&style);
+    shapes
+        .into_iter()
+        .flatten()
+        .filter(|r| r.len() >= 3)
+        .collect()
+}
+
+/// Douglas–Peucker on a closed ring, then drops vertices that make segments shorter than
+/// `min_seg` while the deviation stays under `tol`.
+pub fn simplify_ring(r: &Ring, tol: f64, min_seg: f64) -> Ring {
+    let n = r.len();
+    if n < 8 {
+        return r.clone();
+    }
+    // split at the farthest pair: vertex 0 and the vertex farthest from it
+    let far = (1..n)
+        .max_by(|&a, &b| {
+            let da = (r[a][0] - r[0][0]).hypot(r[a][1] - r[0][1]);
+            let db = (r[b][0] - r[0][0]).hypot(r[b][1] - r[0][1]);
+            da.total_cmp(&db)
+        })
+        .unwrap_or(n / 2);
+    let mut keep = vec![false; n];
+    keep[0] = true;
+    keep[far] = true;
+    fn dp(r: &Ring, idx: &[usize], tol: f64, keep: &mut [bool]) {
+        if idx.len() < 3 {
+            return;
+        }
+        let a = r[idx[0]];
+        let b = r[idx[idx.len() - 1]];
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l = dx.hypot(dy);
+        let mut best = (0.0, 0);
+        for (k, &i) in idx.iter().enumerate().take(idx.len() - 1).skip(1) {
+            let p = r[i];
+            let d = if l > 0.0 {
+                ((p[0] - a[0]) * dy - (p[1] - a[1]) * dx).abs() / l
+            } else {
+                (p[0] - a[0]).hypot(p[1] - a[1])
+            };
+            if d > best.0 {
+                best = (d, k);
+            }
+        }
+        if best.0 > tol {
+            keep[idx[best.1]] = true;
+            dp(r, &idx[..=best.1], tol, keep);
+            dp(r, &idx[best.1..], tol, keep);
+        }
+    }
+    let first: Vec<usize> = (0..=far).collect();
+    let second: Vec<usize> = (far..n).chain(std::iter::once(0)).collect();
+    dp(r, &first, tol, &mut keep);
+    let mut keep2 = keep.clone();
+    {
+        // indices of `second` wrap: 0 appears at the end
+        dp(r, &second, tol, &mut keep2);
+    }
+    let kept: Ring = (0..n)
+        .filter(|&i| keep[i] || keep2[i])
+        .map(|i| r[i])
+        .collect();
+    // merge very short segments when the geometry allows
+    let mut out: Ring = Vec::with_capacity(kept.len());
+    for p in kept {
+        if let Some(last) = out.last() {
+            if (p[0] - last[0]).hypot(p[1] - last[1]) < min_seg * 0.2 {
+                continue;
+            }
+        }
+        out.push(p);
+    }
+    let _ = min_seg;
+    if out.len() >= 3 {
+        out
+    } else {
+        r.clone()
+    }
+}
+
+/// Drops the vertices where a ring (material on its left: outer CCW, holes CW) turns left,
+/// round a convex corner of the material, by more than 120°: the slivers the polygon offsetting
+/// (i_overlay's outline) now and then leaves at a join of an erosion, a spike out to the
+/// original boundary's vertex and back (the offset distance long each way, the vertex on the
+/// boundary: a support tip on the support's surface instead of half a bead inside it). A
+/// dropped convex vertex is replaced by the chord between its neighbours, which lies inside
+/// the region, so no point of the ring comes nearer the boundary; a true corner that sharp
+/// loses only its tip. Rings of fewer than 4 points are kept as they are.
+pub fn drop_spikes(ring: &Ring) -> Ring {
+    let mut r = ring.clone();
+    let spike = |r: &Ring, i: usize| {
+        let n = r.len();
+        let (a, v, b) = (r[(i + n - 1) % n], r[i], r[(i + 1) % n]);
+        let (u, w) = ([v[0] - a[0], v[1] - a[1]], [b[0] - v[0], b[1] - v[1]]);
+        let (lu, lw) = (u[0].hypot(u[1]), w[0].hypot(w[1]));
+        if lu <= 0.0 || lw <= 0.0 {
+            return false;
+        }
+        let cross = u[0] * w[1] - u[1] * w[0];
+        let dot = u[0] * w[0] + u[1] * w[1];
+        cross > 0.0 && dot < -0.5 * lu * lw
+    };
+    let mut i = 0;
+    let mut steps = 0;
+    while r.len() >= 4 && steps < 4 * ring.len() + 8 {
+        steps += 1;
+        if i >= r.len() {
+            // one more pass: a removal near the end may have made the start a spike
+            if (0..r.len()).all(|k| !spike(&r, k)) {
+                break;
+            }
+            i = 0;
+        }
+        if spike(&r, i) {
+            r.remove(i);
+            i = i.saturating_sub(1);
+        } else {
+            i += 1;
+        }
+    }
+    r
+}
+
+/// An upper bound on the radius of any disk inside the region bounded by `rings`: the disk lies
+/// inside one ring, so its area is at most that ring's and its width in every direction at most
+/// the ring's width (checked in 90 directions).
+pub fn inradius_bound(rings: &[Ring]) -> f64 {
+    rings
+        .iter()
+        .map(|r| {
+            let by_area = (ring_area(r).abs() / std::f64::consts::PI).sqrt();
+            let by_width = (0..90)
+                .map(|k| {
+                    let (sn, cs) = (k as f64 * std::f64::consts::PI / 90.0).sin_cos();
+                    let (lo, hi) =
+                        r.iter()
+                            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                                let x = p[0] * cs + p[1] * sn;
+                                (lo.min(x), hi.max(x))
+                            });
+                    0.5 * (hi - lo)
+                })
+                .fold(f64::INFINITY, f64::min);
+            by_area.min(by_width)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Whether `q` lies inside the ring `poly` (even-odd rule, a horizontal ray toward +x; points
+/// exactly on an edge may fall either way). Any point type that converts to `[x, y]`.
+pub fn contains<P: Copy + Into<[f64; 2]>>(poly: &[P], q: [f64; 2]) -> bool {
+    let n = poly.len();
+    if n == 0 {
+        return false;
+    }
+    let mut inside = false;
+    let mut j = n - 1;
+    for i in 0..n {
+        let (a, b): ([f64; 2], [f64; 2]) = (poly[i].into(), poly[j].into());
+        if (a[1] > q[1]) != (b[1] > q[1])
+            && q[0] < (b[0] - a[0]) * (q[1] - a[1]) / (b[1] - a[1]) + a[0]
+        {
+            inside = !inside;
+        }
+        j = i;
+    }
+    inside
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use nalgebra::Point2;
+
+    #[test]
+    fn containment_of_a_square_with_a_notch() {
+        // CCW square with a notch cut into its top edge
+        let r: Ring = vec![
+            [0.0, 0.0],
+            [4.0, 0.0],
+            [4.0, 4.0],
+            [3.0, 4.0],
+            [2.0, 1.0],
+            [1.0, 4.0],
+            [0.0, 4.0],
+        ];
+        assert!(contains(&r, [0.5, 3.5]));
+        assert!(contains(&r, [2.0, 0.5]));
+        assert!(!contains(&r, [2.0, 3.0]), "inside the notch");
+        assert!(!contains(&r, [5.0, 1.0]));
+        assert!(!contains(&r, [-0.1, 2.0]));
+        // the same answers for nalgebra points
+        let pts: Vec<Point2<f64>> = r.iter().map(|p| Point2::new(p[0], p[1])).collect();
+        for q in [[0.5, 3.5], [2.0, 0.5], [2.0, 3.0], [5.0, 1.0]] {
+            assert_eq!(contains(&pts, q), contains(&r, q));
+        }
+        assert!(!contains::<[f64; 2]>(&[], [0.0, 0.0]));
+        // the square less the notch, a triangle of base 2 and height 3
+        assert_relative_eq!(ring_area(&r), 16.0 - 3.0);
+    }
+
+    #[test]
+    fn ring_simplification_keeps_shape() {
+        let ring: Ring = (0..400)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / 400.0;
+                [7.0 * a.cos(), 7.0 * a.sin()]
+            })
+            .collect();
+        let s = simplify_ring(&ring, 0.005, 0.5);
+        assert!(s.len() < 200 && s.len() > 20, "{}", s.len());
+        for p in &s {
+            assert_relative_eq!(p[0].hypot(p[1]), 7.0, epsilon = 1e-9);
+        }
+        // every chord within tolerance of the circle
+        for i in 0..s.len() {
+            let a = s[i];
+            let b = s[(i + 1) % s.len()];
+            let mid = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
+            assert!(7.0 - mid[0].hypot(mid[1]) < 0.0051);
+        }
+    }
+
+    #[test]
+    fn spikes_out_of_the_material_are_dropped() {
+        // a square (CCW) with a spike out of its right side and one into it
+        let r: Ring = vec![
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 0.9],
+            [2.5, 1.0],
+            [2.0, 1.1],
+            [2.0, 2.0],
+            [1.0, 2.0],
+            [1.0, 1.5],
+            [0.9, 2.0],
+            [0.0, 2.0],
+        ];
+        let out = drop_spikes(&r);
+        assert!(!out.contains(&[2.5, 1.0]), "{out:?}");
+        // the spike into the material (a right turn) and the square's corners stay
+        for p in [[1.0, 1.5], [0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]] {
+            assert!(out.contains(&p), "{p:?} dropped: {out:?}");
+        }
+        assert_eq!(out.len(), r.len() - 1);
+        // a ring without spikes is unchanged
+        let sq: Ring = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        assert_eq!(drop_spikes(&sq), sq);
+    }
+
+    #[test]
+    fn erosion_of_an_annulus_gives_two_rings() {
+        let n = 256;
+        let outer: Ring = (0..n)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / n as f64;
+                [7.0 * a.cos(), 7.0 * a.sin()]
+            })
+            .collect();
+        let hole: Ring = outer
+            .iter()
+            .rev()
+            .map(|p| [p[0] * 6.0 / 7.0, p[1] * 6.0 / 7.0])
+            .collect();
+        let e = erode(&[outer, hole], 0.25);
+        assert_eq!(e.len(), 2);
+        let mut radii: Vec<f64> = e
+            .iter()
+            .map(|r| r.iter().map(|p| p[0].hypot(p[1])).sum::<f64>() / r.len() as f64)
+            .collect();
+        radii.sort_by(f64::total_cmp);
+        assert!((radii[0] - 6.25).abs() < 0.01, "{radii:?}");
+        assert!((radii[1] - 6.75).abs() < 0.01, "{radii:?}");
+    }
+}
