@@ -1,0 +1,299 @@
+//! Clearance heights: how high the nozzle must lift before a turn so that nothing printed, the
+//! support or the table meets the head while A and C turn, with the table's points for it.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// Obstacles for clearance heights, in the *table frame* (the part frame shifted up by the
+/// standoff, so the table surface is z = 0): the part's surface, the support tube, and the table
+/// disc, decimated to one representative per voxel.
+///
+/// The head is modelled as in `[head]`: a nozzle cone from the tip flat to `nozzle_diameter` at
+/// `nozzle_length`, the heater block box above it and the carriage box above that, all centred on
+/// the nozzle axis. A point at horizontal offset (dx, dy) from the axis needs the tip at least
+/// `clearance` below its height minus the lowest head part above that offset.
+pub(crate) struct Clearance {
+    pub(super) points: Vec<Point3<f64>>,
+    /// The same points grouped by [`CHUNK_MM`] cubes: (box low, box high, range into
+    /// `chunk_points`), so [`Clearance::transition_z`] skips a cube that cannot raise the need.
+    pub(super) chunks: Vec<(Vector3<f64>, Vector3<f64>, std::ops::Range<usize>)>,
+    pub(super) chunk_points: Vec<Point3<f64>>,
+    /// Added to the highest need: `process.clearance` plus the voxel's diagonal, mm.
+    pub(crate) margin: f64,
+    pub(super) voxel: f64,
+    pub(super) head: crate::profile::Head,
+    /// `head.reach()`, the cone's largest radius and the heights of the heater block and the
+    /// carriage above the tip, kept: `need` runs millions of times.
+    pub(super) reach: f64,
+    pub(super) cone_r: f64,
+    pub(super) block_z: f64,
+    pub(super) carriage_z: f64,
+}
+
+impl Clearance {
+    pub(crate) fn new(
+        table_points: impl Iterator<Item = Point3<f64>>,
+        profile: &Profile,
+    ) -> Clearance {
+        const VOXEL: f64 = 1.0;
+        let mut seen = std::collections::BTreeSet::new();
+        let mut points = Vec::new();
+        for v in table_points {
+            let key = (
+                (v.x / VOXEL).floor() as i64,
+                (v.y / VOXEL).floor() as i64,
+                (v.z / VOXEL).floor() as i64,
+            );
+            if seen.insert(key) {
+                points.push(v);
+            }
+        }
+        points.sort_by(|a, b| {
+            a.z.total_cmp(&b.z)
+                .then(a.x.total_cmp(&b.x))
+                .then(a.y.total_cmp(&b.y))
+        });
+        let (chunks, chunk_points) = chunked(&points);
+        Clearance {
+            points,
+            chunks,
+            chunk_points,
+            margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
+            voxel: VOXEL,
+            head: profile.head.clone(),
+            reach: profile.head.reach(),
+            cone_r: 0.5
+                * profile
+                    .head
+                    .nozzle_diameter
+                    .max(profile.head.nozzle_tip_diameter),
+            block_z: profile.head.block_z().0,
+            carriage_z: profile.head.carriage_z().0,
+        }
+    }
+
+    /// Raises `top` to what point `m` needs when the nozzle axis passes over the segment
+    /// a–b (a point when both ends coincide): `m.z` minus the lowest head part that passes over
+    /// it — the cone by the point's distance from the segment, the heater block and carriage as
+    /// axis-aligned boxes swept along it — all grown by the voxel size.
+    pub(crate) fn need(&self, m: &Vector3<f64>, a: (f64, f64), b: (f64, f64), top: &mut f64) {
+        // no head part is below the tip: a point lower than the current need changes nothing
+        if m.z <= *top {
+            return;
+        }
+        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+        let v = self.voxel;
+        let hd = &self.head;
+        let reach = self.reach;
+        // quick reject: outside the swept bounding box of the widest head part
+        let (lo_x, hi_x) = (a.0.min(b.0) - reach - v, a.0.max(b.0) + reach + v);
+        let (lo_y, hi_y) = (a.1.min(b.1) - reach - v, a.1.max(b.1) + reach + v);
+        if m.x < lo_x || m.x > hi_x || m.y < lo_y || m.y > hi_y {
+            return;
+        }
+        // nozzle cone: radial, by the distance to the segment
+        let l2 = dx * dx + dy * dy;
+        let t = if l2 > 0.0 {
+            (((m.x - a.0) * dx + (m.y - a.1) * dy) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (ex, ey) = (m.x - a.0 - t * dx, m.y - a.1 - t * dy);
+        let e2 = ex * ex + ey * ey;
+        let mut h = if e2 <= (self.cone_r + v).powi(2) {
+            let d = (e2.sqrt() - v).max(0.0);
+            hd.cone_height_at(d).unwrap_or(f64::INFINITY)
+        } else {
+            f64::INFINITY
+        };
+        let swept = |hx: f64, hy: f64| -> bool {
+            let mut lo = 0.0f64;
+            let mut hi = 1.0f64;
+            for (mk, ak, dk, hk) in [(m.x, a.0, dx, hx + v), (m.y, a.1, dy, hy + v)] {
+                if dk == 0.0 {
+                    if (mk - ak).abs() > hk {
+                        return false;
+                    }
+                } else {
+                    let t0 = (mk - ak - hk) / dk;
+                    let t1 = (mk - ak + hk) / dk;
+                    lo = lo.max(t0.min(t1));
+                    hi = hi.min(t0.max(t1));
+                }
+            }
+            lo <= hi
+        };
+        let block_z = self.block_z;
+        if h > block_z
+            && m.z - block_z > *top
+            && swept(0.5 * hd.heater_block[0], 0.5 * hd.heater_block[1])
+        {
+            h = block_z;
+        }
+        let carriage_z = self.carriage_z;
+        if h > carriage_z && swept(0.5 * hd.carriage[0], 0.5 * hd.carriage[1]) {
+            h = carriage_z;
+        }
+        if h.is_finite() && m.z - h > *top {
+            *top = m.z - h;
+        }
+    }
+
+    /// Lowest safe tip Z to turn A and C from `from`'s to `(a, c)` at `from`'s XY, travel to
+    /// `to`'s XY and descend there.
+    pub(crate) fn transition_z(
+        &self,
+        kin: &Kinematics,
+        from: Axes,
+        (a, c): (f64, f64),
+        to: &Point3<f64>,
+    ) -> f64 {
+        let turn = (c - from.c).abs().max((a - from.a).abs());
+        let steps = (turn.ceil() as usize).max(1);
+        let off_at =
+            |a: f64| kin.pivot + kin.rotation_a(a) * Vector3::new(0.0, 0.0, kin.table_offset);
+        let here = (from.x, from.y);
+        let mut top = f64::NEG_INFINITY;
+        // Only points near the head matter. A point's machine coordinate along the table normal
+        // n = R_a·ez is off·n + p.z whatever C is; with n horizontal (A = ±90° throughout) a
+        // point farther than the head's reach from the travel along n cannot be under the head.
+        // The points are sorted by z, so that is a slice.
+        let n = kin.rotation_a(a) * Vector3::z();
+        let range = if n.z.abs() < 1e-9 && (a - from.a).abs() < 1e-9 {
+            let off = off_at(a);
+            let r = self.reach + self.voxel;
+            let a_n = here.0 * n.x + here.1 * n.y - off.dot(&n);
+            let b_n = to.x * n.x + to.y * n.y - off.dot(&n);
+            let lo = a_n.min(b_n) - r;
+            let hi = a_n.max(b_n) + r;
+            let i0 = self.points.partition_point(|p| p.z < lo);
+            let i1 = self.points.partition_point(|p| p.z <= hi);
+            i0..i1.max(i0)
+        } else {
+            0..self.points.len()
+        };
+        // the points in `range` (the slice by z above), cube by cube: the need is a maximum,
+        // so the order does not change it, and a cube that cannot raise it (its highest point
+        // at most the need so far, or outside the quick-reject box of `need`) is skipped
+        let (z_lo, z_hi) = match (range.start, range.end) {
+            (i0, i1) if i0 < i1 => (self.points[i0].z, self.points[i1 - 1].z),
+            _ => return f64::NEG_INFINITY,
+        };
+        let whole = range.len() == self.points.len();
+        let reach = self.reach + self.voxel;
+        let sweep = |r: &Matrix3<f64>, off: &Vector3<f64>, b: (f64, f64), top: &mut f64| {
+            let (lo_x, hi_x) = (here.0.min(b.0) - reach, here.0.max(b.0) + reach);
+            let (lo_y, hi_y) = (here.1.min(b.1) - reach, here.1.max(b.1) + reach);
+            let ra = r.abs();
+            for (clo, chi, rg) in &self.chunks {
+                if clo.z > z_hi || chi.z < z_lo {
+                    continue;
+                }
+                let c = r * (0.5 * (clo + chi)) + off;
+                let e = ra * (0.5 * (chi - clo));
+                let slack = CHUNK_SLACK_MM;
+                if c.z + e.z + slack <= *top
+                    || c.x + e.x + slack < lo_x
+                    || c.x - e.x - slack > hi_x
+                    || c.y + e.y + slack < lo_y
+                    || c.y - e.y - slack > hi_y
+                {
+                    continue;
+                }
+                for p in &self.chunk_points[rg.clone()] {
+                    if whole || (p.z >= z_lo && p.z <= z_hi) {
+                        self.need(&(r * p.coords + off), here, b, top);
+                    }
+                }
+            }
+        };
+        // the turn at the current XY, in steps of at most 1° (the last step is the new A, C)
+        for s in 0..steps {
+            let f = s as f64 / steps as f64;
+            let (as_, cs) = (from.a + (a - from.a) * f, from.c + (c - from.c) * f);
+            let r = *kin.rotation(as_, cs).matrix();
+            let off = off_at(as_);
+            sweep(&r, &off, here, &mut top);
+        }
+        // at the new A, C: the end of the turn, the travel over the segment, and the descent
+        let r = *kin.rotation(a, c).matrix();
+        let off = off_at(a);
+        sweep(&r, &off, (to.x, to.y), &mut top);
+        if top.is_finite() {
+            top + self.margin
+        } else {
+            f64::NEG_INFINITY
+        }
+    }
+}
+
+/// Edge of the cubes of [`Clearance`]'s point groups, mm.
+pub(super) const CHUNK_MM: f64 = 6.0;
+
+/// Slack of a cube's bounds in [`Clearance::transition_z`], mm: far above their rounding.
+pub(super) const CHUNK_SLACK_MM: f64 = 1e-6;
+
+/// `points` grouped by [`CHUNK_MM`] cubes, in the order the cubes are first met: each cube's
+/// bounding box and its range in the returned points.
+#[allow(clippy::type_complexity)]
+pub(super) fn chunked(
+    points: &[Point3<f64>],
+) -> (
+    Vec<(Vector3<f64>, Vector3<f64>, std::ops::Range<usize>)>,
+    Vec<Point3<f64>>,
+) {
+    let mut index: HashMap<[i64; 3], usize> = HashMap::new();
+    let mut members: Vec<Vec<Point3<f64>>> = Vec::new();
+    for p in points {
+        let key = [p.x, p.y, p.z].map(|v| (v / CHUNK_MM).floor() as i64);
+        let k = *index.entry(key).or_insert_with(|| {
+            members.push(Vec::new());
+            members.len() - 1
+        });
+        members[k].push(*p);
+    }
+    let mut chunks = Vec::with_capacity(members.len());
+    let mut flat = Vec::with_capacity(points.len());
+    for m in members {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for p in &m {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+        }
+        let start = flat.len();
+        flat.extend(m);
+        chunks.push((lo, hi, start..flat.len()));
+    }
+    (chunks, flat)
+}
+
+/// Points on the table disc (table frame: its top at z = 0, its bottom at −`table.thickness`),
+/// in rings `spacing` mm apart on both faces, and with `rim` also around its edge.
+pub(crate) fn table_points(profile: &Profile, spacing: f64, rim: bool) -> Vec<Point3<f64>> {
+    let table = &profile.table;
+    let rt = 0.5 * table.diameter;
+    let rings = (rt / spacing).ceil() as usize;
+    let mut out = Vec::new();
+    let ring = |r: f64, zs: &[f64], out: &mut Vec<Point3<f64>>| {
+        let n = ((std::f64::consts::TAU * r / spacing).ceil() as usize).max(1);
+        for k in 0..n {
+            let phi = std::f64::consts::TAU * k as f64 / n as f64;
+            for &z in zs {
+                out.push(Point3::new(r * phi.cos(), r * phi.sin(), z));
+            }
+        }
+    };
+    for i in 0..=rings {
+        let r = rt * i as f64 / rings.max(1) as f64;
+        ring(r, &[0.0, -table.thickness], &mut out);
+    }
+    if rim {
+        let nz = (table.thickness / spacing).ceil().max(1.0) as usize;
+        let zs: Vec<f64> = (1..nz)
+            .map(|i| -table.thickness * i as f64 / nz as f64)
+            .collect();
+        ring(rt, &zs, &mut out);
+    }
+    out
+}

@@ -1,0 +1,208 @@
+use super::*;
+use crate::kinematics::orient::{nearest_directions, orient_path};
+use crate::slicing::PathPoint;
+use nalgebra::Unit;
+use proptest::prelude::*;
+
+proptest! {
+    #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(9), cases: 64, ..ProptestConfig::default() })]
+    /// The grid finds a point inside the head exactly when a brute-force scan does.
+    #[test]
+    fn first_hit_agrees_with_a_scan(
+        seed in 0u64..1000, a in -130.0..130.0f64, c in -360.0..360.0f64,
+        tx in -20.0..20.0f64, ty in -20.0..20.0f64, tz in -5.0..40.0f64,
+    ) {
+        let profile = Profile::embedded_default();
+        let shape = HeadShape::new(&profile);
+        let mut obs = Obstacles::new();
+        let mut pts = Vec::new();
+        let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let mut rnd = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((x >> 11) as f64 / (1u64 << 53) as f64) * 80.0 - 40.0
+        };
+        for _ in 0..400 {
+            let p = Vector3::new(rnd(), rnd(), rnd() + 20.0);
+            obs.insert(p, ObstacleKind::Support);
+            pts.push(p);
+        }
+        let kin = Kinematics {
+            a_axis: crate::profile::AAxis::X,
+            pivot: Vector3::zeros(),
+            table_offset: 0.0,
+            a_sign: 1.0,
+            c_sign: 1.0,
+        };
+        let r = *kin.rotation(a, c).matrix();
+        let tp = Vector3::new(tx, ty, tz);
+        let scan = pts.iter().any(|p| shape.hit(&(r * (p - tp))).is_some());
+        prop_assert_eq!(obs.first_hit(&shape, &r, &tp).is_some(), scan);
+    }
+}
+
+#[test]
+fn head_parts_and_growth() {
+    let profile = Profile::embedded_default();
+    let s = HeadShape::new(&profile);
+    let h = &profile.head;
+    // just above the tip plane on the axis: the cone; below it: nothing
+    assert_eq!(s.hit(&Vector3::new(0.0, 0.0, 0.5)), Some(HeadPart::Cone));
+    assert_eq!(s.hit(&Vector3::new(0.0, 0.0, 0.1)), None);
+    // the heater block's corner, grown by half a bead and the margin
+    let g = 0.5 * profile.process.path_width + BOX_MARGIN_MM;
+    let z = h.nozzle_length + 1.0;
+    let x = 0.5 * h.heater_block[0] + g - 1e-6;
+    assert_eq!(s.hit(&Vector3::new(x, 0.0, z)), Some(HeadPart::Block));
+    assert_eq!(s.hit(&Vector3::new(x + 2e-6, 0.0, z)), None);
+    // the carriage, and a longer nozzle lifts it
+    let zc = h.carriage_z().0 + 1.0;
+    assert_eq!(
+        s.hit(&Vector3::new(25.0, 0.0, zc)),
+        Some(HeadPart::Carriage)
+    );
+    let longer = s.with_nozzle_length(h.nozzle_length + 5.0);
+    assert_eq!(longer.hit(&Vector3::new(25.0, 0.0, zc)), None);
+}
+
+/// A straight row of points along +Y, normals +X (the nozzle on the normal needs A = 90°),
+/// and a post of material standing beside the middle of the row: the least-lean pose hits
+/// it, the planner leans the nozzle away within the budget, easing in and out; with the
+/// post over the row itself no orientation is clear.
+#[test]
+fn leans_around_a_post_or_refuses() {
+    let profile = Profile::embedded_default();
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let side = TiltSide::new(90.0, profile.limits.a);
+    let shape = HeadShape::new(&profile);
+    let flat_r = 0.5 * profile.head.nozzle_tip_diameter;
+    let budget = profile.head.lean_budget_deg(profile.process.layer_height);
+    let points: Vec<PathPoint> = (0..41)
+        .map(|i| PathPoint {
+            tip: Point3::new(10.0, 0.0, i as f64),
+            normal: Unit::new_normalize(Vector3::x()),
+        })
+        .collect();
+    let nominal = orient_path(&kin, &points, side, flat_r, 0.0);
+    let dirs = nearest_directions(&points, side);
+    let test = PoseTest {
+        kin: &kin,
+        shape: &shape,
+        lift: Vector3::zeros(),
+        side,
+        flat_r,
+        budget_deg: budget,
+        ignore_mm: 5.0,
+    };
+    // nothing there: the nominal stays
+    let empty = Obstacles::new();
+    assert_eq!(
+        avoid_path(&test, &nominal, &dirs, false, &[&empty]),
+        Ok(None)
+    );
+    // a post 8 mm off the tip, from 6 mm to 8 mm above the surface at z = 20: inside the
+    // heater block of the upright nozzle, not of one leaning away from it
+    let mut post = Obstacles::new();
+    let p_at = |o: &Oriented| kin.forward_dir(&Vector3::x(), o.a_deg, o.c_deg);
+    assert!((p_at(&nominal[20]) - Vector3::z()).norm() < 1e-9);
+    for k in 0..=10 {
+        let h = 6.5 + 0.2 * k as f64;
+        for dz in [-0.5, 0.0, 0.5] {
+            post.insert(
+                Vector3::new(10.0 + h, 8.5, 20.0 + dz),
+                ObstacleKind::EarlierPath,
+            );
+        }
+    }
+    let av = avoid_path(&test, &nominal, &dirs, false, &[&post])
+        .expect("a clear orientation within the budget")
+        .expect("the nominal collides");
+    assert!(av.moved > 0 && av.max_excess_deg <= budget + 1e-9);
+    // every chosen pose is clear, and the change from point to point is gradual
+    let chosen =
+        crate::kinematics::orient::orient_directions(&kin, &points, &av.dirs, side, flat_r, 0.0);
+    for (i, o) in chosen.iter().enumerate() {
+        let lean = o.lean_deg.to_radians();
+        assert!(
+            test.hit(
+                &shape,
+                &nominal[i],
+                lean,
+                o.a_deg,
+                o.c_deg,
+                &[&post],
+                &[],
+                0.0
+            )
+            .is_none(),
+            "point {i}"
+        );
+    }
+    for w in chosen.windows(2) {
+        assert!(
+            (w[1].lean_deg - w[0].lean_deg).abs() <= 2.0 * budget / TILTS as f64,
+            "{w:?}"
+        );
+    }
+    // far from the post the nozzle is back on the normal
+    assert!(chosen[0].lean_deg < 1e-9 && chosen[40].lean_deg < 1e-9);
+    // material right over the surface, 1 mm above it where the tip will be: refused
+    let mut wall = Obstacles::new();
+    for dy in [-0.4, 0.0, 0.4] {
+        wall.insert(Vector3::new(11.0, dy, 20.0), ObstacleKind::Support);
+    }
+    let blocked = avoid_path(&test, &nominal, &dirs, false, &[&wall]).unwrap_err();
+    assert!(blocked.iter().any(|b| b.index == 20));
+    assert!(blocked
+        .iter()
+        .all(|b| b.part == HeadPart::Cone && b.kind == ObstacleKind::Support));
+}
+
+/// A path around half a circle with the normals inward (the inner side of a very tight
+/// bend): at its end its own start stands 20 mm up the nozzle axis, in the carriage, and the
+/// planner sees it (nothing else is there).
+#[test]
+fn a_path_meets_its_own_earlier_stretch() {
+    let profile = Profile::embedded_default();
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let side = TiltSide {
+        sign: 1.0,
+        a_max_deg: 180.0,
+    };
+    let shape = HeadShape::new(&profile);
+    let flat_r = 0.5 * profile.head.nozzle_tip_diameter;
+    let points: Vec<PathPoint> = (0..=31)
+        .map(|i| {
+            let phi = std::f64::consts::PI * i as f64 / 31.0;
+            let (c, s) = (phi.cos(), phi.sin());
+            PathPoint {
+                // centred off the rotary axes, so the machine tip moves along the path
+                // (the stretch ignored is measured in machine X/Y/Z, as `check` does)
+                tip: Point3::new(10.0 * c, 0.0, 40.0 + 10.0 * s),
+                normal: Unit::new_normalize(Vector3::new(-c, 0.0, -s)),
+            }
+        })
+        .collect();
+    let nominal = orient_path(&kin, &points, side, flat_r, 0.0);
+    let dirs = nearest_directions(&points, side);
+    let test = PoseTest {
+        kin: &kin,
+        shape: &shape,
+        lift: Vector3::zeros(),
+        side,
+        flat_r,
+        budget_deg: profile.head.lean_budget_deg(profile.process.layer_height),
+        ignore_mm: 5.0,
+    };
+    let empty = Obstacles::new();
+    match avoid_path(&test, &nominal, &dirs, false, &[&empty]) {
+        Ok(None) => panic!("the path's own stretch was not seen"),
+        Ok(Some(av)) => assert!(av.moved > 0),
+        Err(blocked) => {
+            assert!(
+                blocked.iter().all(|b| b.kind == ObstacleKind::ThisPath),
+                "{blocked:?}"
+            );
+            assert!(blocked.iter().any(|b| b.index == 31));
+        }
+    }
+}
