@@ -1,0 +1,409 @@
+//! The axial phase's plan: the print order of the paths, each path oriented and re-planned
+//! around what it would meet, or the refusal naming the region and what would clear it.
+
+#[allow(unused_imports)]
+use super::*;
+
+/// The order in which a layer's paths are printed.
+///
+/// On a bent pipe the surface under the nozzle can tilt sideways even with the nozzle on the
+/// normal (where the A range forces a lean, and through the section's own curvature), so one
+/// neighbouring path may lie higher than the tip. A path printed next to a neighbour that is
+/// already there and higher would drag the nozzle through it, so: when neighbour j+1, seen at
+/// path j's own A and C at each point, rises more than `rise_limit` above path j's tip, j must be
+/// printed before j+1 (and likewise for j−1). The paths form a ring of such precedences; Kahn's
+/// algorithm orders them, always taking the next allowed path in the sweep direction `dir` (+1:
+/// increasing C) from `c_start`, by its start C `cs[j]`: modulo a turn when C is unbounded
+/// (`wrap`), else straight along the bounded C range (turning back only when nothing is left
+/// ahead). A straight pipe has no precedences and prints in order around the ring.
+#[allow(clippy::too_many_arguments)] // one call site; the arguments are the layer and its context
+pub(super) fn path_order(
+    kin: &Kinematics,
+    paths: &[Vec<Oriented>],
+    cs: &[f64],
+    lift: nalgebra::Vector3<f64>,
+    rise_limit: f64,
+    c_start: f64,
+    dir: f64,
+    wrap: bool,
+) -> Vec<usize> {
+    let n = paths.len();
+    if n == 0 {
+        return Vec::new();
+    }
+    // rise[j][0]: neighbour j−1 above path j (at path j's axes); rise[j][1]: neighbour j+1.
+    let mut rise = vec![[0.0f64; 2]; n];
+    for j in 0..n {
+        let (jm, jp) = ((j + n - 1) % n, (j + 1) % n);
+        for (i, o) in paths[j].iter().enumerate() {
+            let z = |q: &Oriented| kin.forward(&(q.tip + lift), o.a_deg, o.c_deg).z;
+            let z0 = z(o);
+            let at = |k: usize| paths[k].get(i).or(paths[k].last());
+            if let Some(q) = at(jm) {
+                rise[j][0] = rise[j][0].max(z(q) - z0);
+            }
+            if let Some(q) = at(jp) {
+                rise[j][1] = rise[j][1].max(z(q) - z0);
+            }
+        }
+    }
+    // precedence edges on the ring: after[j] lists paths that must come after j
+    let mut indeg = vec![0usize; n];
+    let mut after: Vec<Vec<usize>> = vec![Vec::new(); n];
+    if n > 2 {
+        for j in 0..n {
+            let jp = (j + 1) % n;
+            // j+1 high seen from j → j first; j high seen from j+1 → j+1 first
+            let a = rise[j][1] - rise_limit;
+            let b = rise[jp][0] - rise_limit;
+            if a > 0.0 && a >= b {
+                after[j].push(jp);
+                indeg[jp] += 1;
+            } else if b > 0.0 {
+                after[jp].push(j);
+                indeg[j] += 1;
+            }
+        }
+    }
+    let mut done = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    let mut c_now = c_start;
+    for _ in 0..n {
+        // the allowed path nearest in C (a cycle of precedences, impossible on a ring of
+        // alternating slopes, would leave none allowed: then take the nearest undone one)
+        let pick = |need_free: bool| {
+            (0..n)
+                .filter(|&j| !done[j] && (!need_free || indeg[j] == 0))
+                .min_by(|&x, &y| {
+                    // the next allowed path in the sweep direction (C runs one way per layer)
+                    let step = |j: usize| {
+                        let d = (cs[j] - c_now) * dir;
+                        if wrap {
+                            d.rem_euclid(360.0)
+                        } else if d >= -1e-9 {
+                            d
+                        } else {
+                            1e6 - d
+                        }
+                    };
+                    step(x).total_cmp(&step(y)).then(x.cmp(&y))
+                })
+        };
+        let Some(j) = pick(true).or_else(|| pick(false)) else {
+            break;
+        };
+        done[j] = true;
+        for &k in &after[j] {
+            indeg[k] = indeg[k].saturating_sub(1);
+        }
+        c_now = if wrap {
+            nearest_turn(cs[j], c_now)
+        } else {
+            cs[j]
+        };
+        order.push(j);
+    }
+    order
+}
+
+/// One axial path in print order: (layer index, path index, whole turns added to its C,
+/// printed top to bottom).
+pub(super) type PlanEntry = (usize, usize, f64, bool);
+
+/// What the collision-aware orientation changed.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct AvoidStats {
+    pub(super) paths: usize,
+    pub(super) points: usize,
+    pub(super) max_excess_deg: f64,
+}
+
+/// Each path's whole turn (nearest the C so far when C is unbounded; with `limits.c`, the turn
+/// that puts the path's whole C range inside them) and its start C with that turn.
+pub(super) fn layer_turns(
+    layer: &[Vec<Oriented>],
+    c_lim: Option<[f64; 2]>,
+    c_prev: f64,
+    k: usize,
+) -> Result<(Vec<f64>, Vec<f64>), ProgramError> {
+    let mut shifts = Vec::with_capacity(layer.len());
+    for (j, path) in layer.iter().enumerate() {
+        let (lo, hi) = c_span(path);
+        let shift = match c_lim {
+            None => 0.0,
+            Some(lim) => fit_turn(lo, hi, lim, c_prev).ok_or(ProgramError::CRange {
+                k,
+                j,
+                lo_deg: lo,
+                hi_deg: hi,
+                min_deg: lim[0],
+                max_deg: lim[1],
+            })?,
+        };
+        shifts.push(shift);
+    }
+    let cs = layer
+        .iter()
+        .zip(&shifts)
+        .map(|(p, sh)| p.first().map_or(0.0, |o| o.c_deg) + sh)
+        .collect();
+    Ok((shifts, cs))
+}
+
+/// The section angles of a set of paths as an arc of the circle (the complement of the widest
+/// gap), degrees, the start in (−180, 180].
+pub(super) fn section_arc(mut ts: Vec<f64>) -> (f64, f64) {
+    if ts.is_empty() {
+        return (0.0, 0.0);
+    }
+    ts.sort_by(f64::total_cmp);
+    ts.dedup_by(|a, b| (*a - *b).abs() < 1e-9);
+    let mut t_rng = (ts[0], ts[ts.len() - 1]);
+    let mut gap = 360.0 - (ts[ts.len() - 1] - ts[0]);
+    for w2 in ts.windows(2) {
+        if w2[1] - w2[0] > gap {
+            gap = w2[1] - w2[0];
+            t_rng = (w2[1], w2[0] + 360.0);
+        }
+    }
+    if t_rng.0 > 180.0 {
+        (t_rng.0 - 360.0, t_rng.1 - 360.0)
+    } else {
+        t_rng
+    }
+}
+
+/// The refusal for points of a layer where no orientation within the lean budget is clear.
+pub(super) fn collision_refusal(
+    toolpath: &Toolpath,
+    li: usize,
+    blocked: &[(usize, Blocked)],
+    profile: &Profile,
+    budget_deg: f64,
+    samples: usize,
+) -> ProgramError {
+    let layer = &toolpath.axial[li];
+    let mut s_rng = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut ts = Vec::new();
+    for (j, b) in blocked {
+        let s = toolpath.stations.get(b.index).map_or(0.0, |st| st.s);
+        s_rng = (s_rng.0.min(s), s_rng.1.max(s));
+        if let Some(p) = layer.paths.get(*j) {
+            ts.push(p.t_rad.to_degrees().rem_euclid(360.0));
+        }
+    }
+    let t_rng = section_arc(ts);
+    // the hit reported: the one needing the longest nozzle (none at all first)
+    let worst = blocked
+        .iter()
+        .map(|(_, b)| b)
+        .max_by(|x, y| {
+            let key = |b: &Blocked| b.nozzle_length_mm.unwrap_or(f64::INFINITY);
+            key(x).total_cmp(&key(y))
+        })
+        .cloned();
+    let Some(w) = worst else {
+        return ProgramError::Collides {
+            s_from_mm: s_rng.0,
+            s_to_mm: s_rng.1,
+            t_from_deg: t_rng.0,
+            t_to_deg: t_rng.1,
+            k: layer.k,
+            part: HeadPart::Cone,
+            what: ObstacleKind::Table,
+            above_mm: 0.0,
+            off_axis_mm: 0.0,
+            budget_deg,
+            samples,
+            fix: String::new(),
+        };
+    };
+    let now = profile.head.nozzle_length;
+    let fix = match w.nozzle_length_mm {
+        Some(l) => format!(
+            "a nozzle at least {l:.1} mm long (head.nozzle_length, now {now:.1} mm: the heater \
+             block and carriage that far above the tip) would clear it; or a slimmer {} \
+             (it meets it {:.1} mm off the nozzle axis)",
+            w.part.name(),
+            w.q.x.hypot(w.q.y)
+        ),
+        None => format!(
+            "no nozzle length clears it (the {} is in the way right above the tip); a gentler \
+             bend or the pipe split there would",
+            w.part.name()
+        ),
+    };
+    ProgramError::Collides {
+        s_from_mm: s_rng.0,
+        s_to_mm: s_rng.1,
+        t_from_deg: t_rng.0,
+        t_to_deg: t_rng.1,
+        k: layer.k,
+        part: w.part,
+        what: w.kind,
+        above_mm: w.q.z,
+        off_axis_mm: w.q.x.hypot(w.q.y),
+        budget_deg,
+        samples,
+        fix,
+    }
+}
+
+/// The print order of every axial path, and orientations clear of collisions.
+///
+/// Per layer (inside-out): the paths' order ([`path_order`], serpentine in C), then along that
+/// order every path's least-lean orientation is tested against what is there when it is printed
+/// — the table, the support tube, the earlier layers, the paths of this layer printed before it
+/// and its own earlier stretch — and re-planned around collisions ([`avoid_path`]). The order is
+/// recomputed with the new orientations; when it changes, the layer is re-planned once in the
+/// new order (which is then kept). A point with no clear orientation within the lean budget
+/// refuses the pipe ([`ProgramError::Collides`]), unless `keep_collisions` (`--force`)
+/// keeps it at the least lean for the pre-flight check to report.
+#[allow(clippy::too_many_arguments)] // one call site; the planner's inputs and its two outputs
+pub(super) fn plan_axial(
+    toolpath: &Toolpath,
+    oriented: &mut [Vec<Vec<Oriented>>],
+    kin: &Kinematics,
+    profile: &Profile,
+    lift: nalgebra::Vector3<f64>,
+    keep_collisions: bool,
+    stats: &mut AvoidStats,
+    avoided: &mut Vec<Vec<Option<(usize, f64)>>>,
+) -> Result<Vec<PlanEntry>, ProgramError> {
+    avoided.clear();
+    avoided.extend(oriented.iter().map(|l| vec![None; l.len()]));
+    let rise_limit = 0.5 * profile.process.layer_height;
+    let c_lim = profile.limits.c;
+    let side = TiltSide::new(profile.process.tilt, profile.limits.a);
+    let flat_r = 0.5 * profile.head.nozzle_tip_diameter;
+    let budget = profile.head.lean_budget_deg(profile.process.layer_height);
+    let shape = HeadShape::new(profile);
+    let test = PoseTest {
+        kin,
+        shape: &shape,
+        lift,
+        side,
+        flat_r,
+        budget_deg: budget,
+        ignore_mm: 0.5 * profile.head.nozzle_diameter + profile.process.path_width,
+    };
+    // what is there before the first axial path: the table and the support tube
+    let mut base = Obstacles::new();
+    for p in table_points(profile, 1.0, true) {
+        base.insert(p.coords, ObstacleKind::Table);
+    }
+    for layer in &toolpath.support {
+        for lp in &layer.loops {
+            let mut pts: Vec<_> = lp.points.iter().map(|p| (p + lift).coords).collect();
+            if let Some(p0) = pts.first().copied() {
+                pts.push(p0);
+            }
+            base.insert_polyline(&pts, 0.5, ObstacleKind::Support);
+        }
+    }
+    let mut plan: Vec<PlanEntry> = Vec::new();
+    let mut c_prev = 0.0;
+    // Paths alternate in direction along the pipe (bottom → top, then top → bottom): along a
+    // bend or a helix each path turns C by as much as the normal turns, so the next path picks
+    // up where the last one ended instead of turning C all the way back (and the head does not
+    // travel back along the pipe).
+    let mut reverse = true;
+    for li in 0..oriented.len() {
+        let k = toolpath.axial[li].k;
+        // serpentine: C sweeps up on even layers and back down on odd ones, so it stays within
+        // about one turn
+        let dir = if li % 2 == 0 { 1.0 } else { -1.0 };
+        let order_of = |layer: &[Vec<Oriented>]| -> Result<Vec<usize>, ProgramError> {
+            let (_, cs) = layer_turns(layer, c_lim, c_prev, k)?;
+            Ok(path_order(
+                kin,
+                layer,
+                &cs,
+                lift,
+                rise_limit,
+                c_prev,
+                dir,
+                c_lim.is_none(),
+            ))
+        };
+        let nominal = oriented[li].clone();
+        let mut order = order_of(&nominal)?;
+        let mut layer_grid = Obstacles::new();
+        for attempt in 0..2 {
+            oriented[li].clone_from(&nominal);
+            layer_grid = Obstacles::new();
+            let mut layer_stats = AvoidStats::default();
+            avoided[li].iter_mut().for_each(|a| *a = None);
+            let mut blocked: Vec<(usize, Blocked)> = Vec::new();
+            let mut rev = reverse;
+            for &j in &order {
+                rev = !rev;
+                let points = &toolpath.axial[li].paths[j].points;
+                let dirs = nearest_directions(points, side);
+                match avoid_path(&test, &nominal[j], &dirs, rev, &[&base, &layer_grid]) {
+                    Ok(None) => {}
+                    Ok(Some(av)) => {
+                        oriented[li][j] =
+                            orient_directions(kin, points, &av.dirs, side, flat_r, 0.0);
+                        avoided[li][j] = Some((av.moved, av.max_excess_deg));
+                        layer_stats.paths += 1;
+                        layer_stats.points += av.moved;
+                        layer_stats.max_excess_deg =
+                            layer_stats.max_excess_deg.max(av.max_excess_deg);
+                    }
+                    Err(b) => blocked.extend(b.into_iter().map(|b| (j, b))),
+                }
+                let tips: Vec<_> = oriented[li][j]
+                    .iter()
+                    .map(|o| (o.tip + lift).coords)
+                    .collect();
+                layer_grid.insert_polyline(&tips, 0.5, ObstacleKind::EarlierPath);
+            }
+            // (kept: the blocked paths stay at the least lean, for check to report)
+            if !blocked.is_empty() && !keep_collisions {
+                let samples = 1 + AZIMUTHS * TILTS;
+                return Err(collision_refusal(
+                    toolpath, li, &blocked, profile, budget, samples,
+                ));
+            }
+            let changed = layer_stats.paths > 0;
+            if attempt == 1 || !changed {
+                stats.paths += layer_stats.paths;
+                stats.points += layer_stats.points;
+                stats.max_excess_deg = stats.max_excess_deg.max(layer_stats.max_excess_deg);
+                break;
+            }
+            let again = order_of(&oriented[li])?;
+            if again == order {
+                stats.paths += layer_stats.paths;
+                stats.points += layer_stats.points;
+                stats.max_excess_deg = stats.max_excess_deg.max(layer_stats.max_excess_deg);
+                break;
+            }
+            order = again;
+        }
+        base.absorb(&layer_grid, ObstacleKind::EarlierLayer);
+        let layer = &oriented[li];
+        let (shifts, _) = layer_turns(layer, c_lim, c_prev, k)?;
+        for j in order {
+            reverse = !reverse;
+            let (Some(first), Some(last)) = (layer[j].first(), layer[j].last()) else {
+                continue;
+            };
+            let (entry, exit) = if reverse {
+                (last.c_deg, first.c_deg)
+            } else {
+                (first.c_deg, last.c_deg)
+            };
+            let shift = if c_lim.is_none() {
+                // consecutive paths are a few degrees apart: the turn nearest the last one
+                nearest_turn(entry, c_prev) - entry
+            } else {
+                shifts[j]
+            };
+            c_prev = exit + shift;
+            plan.push((li, j, shift, reverse));
+        }
+    }
+    Ok(plan)
+}
