@@ -54,14 +54,7 @@ pub(super) fn motion(
             leans.push(axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees());
         }
         let part_len = (p1 - p0).norm();
-        let d = [
-            m.to.x - m.from.x,
-            m.to.y - m.from.y,
-            m.to.z - m.from.z,
-            m.to.a - m.from.a,
-            m.to.c - m.from.c,
-            m.e,
-        ];
+        let d = m.axis_delta();
         let f = m.feed.unwrap_or(1500.0) / 60.0;
         let mut t = if f > 0.0 { m.xyz_length() / f } else { 0.0 };
         for (di, lim) in d.iter().zip(mf) {

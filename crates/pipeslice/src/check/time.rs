@@ -78,14 +78,7 @@ pub fn estimate_time(replay: &Replay, profile: &Profile, opts: &CheckOptions) ->
             stop_i += 1;
         }
         prev_line = m.line;
-        let d = [
-            m.to.x - m.from.x,
-            m.to.y - m.from.y,
-            m.to.z - m.from.z,
-            m.to.a - m.from.a,
-            m.to.c - m.from.c,
-            m.e,
-        ];
+        let d = m.axis_delta();
         let (len, unit) = match m.basis {
             FeedBasis::Linear => {
                 let v = Vector3::new(d[0], d[1], d[2]);

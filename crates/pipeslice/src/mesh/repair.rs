@@ -394,13 +394,7 @@ pub(super) fn split_t_junctions(mesh: &mut Mesh, tol: f64) -> usize {
             .copied()
             .filter(|&x| x != c)
             .collect();
-        m.sort_unstable_by(|&x, &y| {
-            (v[x] - v[a])
-                .norm()
-                .total_cmp(&(v[y] - v[a]).norm())
-                .then(x.cmp(&y))
-        });
-        m.dedup();
+        sort_from(&mut m, v, a);
         let mut chain = vec![a];
         chain.extend(m);
         chain.push(b);
@@ -522,13 +516,7 @@ pub(super) fn drop_degenerate(
                         .collect()
                 })
                 .unwrap_or_default();
-            mids.sort_unstable_by(|&x, &y| {
-                (v[x] - v[a])
-                    .norm()
-                    .total_cmp(&(v[y] - v[a]).norm())
-                    .then(x.cmp(&y))
-            });
-            mids.dedup();
+            sort_from(&mut mids, v, a);
             if mids.is_empty() {
                 out.push(f);
                 continue;
@@ -571,4 +559,16 @@ pub(super) fn compact(mesh: &mut Mesh) {
         }
     }
     mesh.vertices = verts;
+}
+
+/// Sorts vertex indices by their distance from vertex `a` (ties by index) and drops repeats:
+/// the vertices lying on an edge from `a`, in order along it.
+fn sort_from(ids: &mut Vec<usize>, v: &[Point3<f64>], a: usize) {
+    ids.sort_unstable_by(|&x, &y| {
+        (v[x] - v[a])
+            .norm()
+            .total_cmp(&(v[y] - v[a]).norm())
+            .then(x.cmp(&y))
+    });
+    ids.dedup();
 }

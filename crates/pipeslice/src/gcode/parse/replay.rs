@@ -86,6 +86,19 @@ pub struct ReplayMove {
 }
 
 impl ReplayMove {
+    /// The move's change on each axis, in the order of the profile's `max_feed`/`max_accel`:
+    /// X, Y, Z (mm), A, C (degrees), E (mm of filament).
+    pub fn axis_delta(&self) -> [f64; 6] {
+        [
+            self.to.x - self.from.x,
+            self.to.y - self.from.y,
+            self.to.z - self.from.z,
+            self.to.a - self.from.a,
+            self.to.c - self.from.c,
+            self.e,
+        ]
+    }
+
     /// Length of the X/Y/Z motion, mm.
     pub fn xyz_length(&self) -> f64 {
         (self.to.xyz() - self.from.xyz()).norm()
