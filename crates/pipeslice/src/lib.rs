@@ -15,7 +15,8 @@
 //! | machine coordinates (eq. 15–16) | [`kinematics`] | [`kinematics::MachineProgram`] |
 //! | Marlin G-code | [`gcode`] | text |
 //!
-//! plus [`profile`] (printer description), [`preview`] (pictures), [`specimen`] (the paper's flat
+//! plus [`profile`] (printer description), [`preview`] (pictures), [`text`] (numbers as text for
+//! the G-code and messages), [`specimen`] (the paper's flat
 //! tensile and bending test specimens, planar programs). Exact pipe meshes for tests and
 //! examples are in the `pipeslice-testkit` crate, the geometry kernel in `pipeslice-geom`. Geometry never does I/O; progress goes through a callback.
 
@@ -32,6 +33,7 @@ pub mod skeleton;
 pub mod slicing;
 pub mod specimen;
 pub mod stl;
+pub mod text;
 
 pub use pipeline::{run_stages, slice, slice_part, Error, SliceOptions, SliceResult, Sliced};
 

@@ -3,13 +3,14 @@
 //! fit S(u) and L(t) ([`crate::curve`]), slice ([`crate::slicing`]), machine moves
 //! ([`crate::kinematics`]). Writing the G-code text is [`crate::gcode::write_gcode`].
 
+use crate::curve::PipeModel;
 use crate::curve::{fit_contour, fit_skeleton, CurveError, EndConstraints, SkeletonCurve};
 use crate::gcode::header::{field, sanitize, HeaderFields, Placement, THINNEST_WALL_MM};
 use crate::kinematics::{build_program_with, MachineProgram, ProgramError, ProgramStats};
 use crate::mesh::{BaseEnd, MeshError, Part, PrepareOptions};
 use crate::profile::Profile;
 use crate::skeleton::{SkeletonError, SkeletonOptions, SkeletonResult};
-use crate::slicing::{check_sections, plan, PipeModel, SliceParams, SlicingError, Toolpath};
+use crate::slicing::{check_sections, plan, SliceParams, SlicingError, Toolpath};
 use crate::stl::{StlData, StlError};
 use nalgebra::{Point2, Unit};
 use thiserror::Error;
@@ -700,7 +701,7 @@ fn header_lines(
 }
 
 fn f3(v: f64) -> String {
-    crate::gcode::fmt_num(v, 3).unwrap_or_else(|| "?".into())
+    crate::text::num(v, 3)
 }
 
 #[cfg(test)]

@@ -27,6 +27,18 @@ pub use contour::{
 pub use fit::{fit_skeleton, EndConstraints, MAX_SEGMENTS};
 pub use quadrature::{integrate, solve_monotone};
 
+/// The curve stage's output: the fitted geometry of a pipe of constant section: S(u), and the bottom section's outer
+/// contour L(t) and bore (part frame, z = 0).
+#[derive(Debug, Clone)]
+pub struct PipeModel {
+    /// The skeleton curve S(u), S(0) = origin, S′(0) ∥ +Z.
+    pub skeleton: SkeletonCurve,
+    /// Outer contour of the bottom section, L(t).
+    pub outer: ClosedCurve,
+    /// Bore contour of the bottom section, if hollow.
+    pub bore: Option<ClosedCurve>,
+}
+
 use thiserror::Error;
 
 /// Why a curve cannot be fitted.

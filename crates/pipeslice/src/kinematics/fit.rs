@@ -77,7 +77,7 @@ pub fn part_extent(part: &Part, lift: f64) -> PartExtent {
 }
 
 fn f1(v: f64) -> String {
-    crate::gcode::fmt_num(v, 1).unwrap_or_else(|| format!("{v}"))
+    crate::text::num(v, 1)
 }
 
 /// Refuses a part that cannot fit the machine of `profile` (see the module docs), naming the

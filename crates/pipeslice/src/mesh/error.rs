@@ -142,7 +142,7 @@ pub enum MeshError {
 
 pub(super) fn fmt_p(p: &Point3<f64>) -> String {
     // never "-0.000": a message should not depend on the sign of a rounding error
-    let f = |v: f64| crate::gcode::fmt_num(v, 3).unwrap_or_else(|| "NaN".to_string());
+    let f = |v: f64| crate::text::num(v, 3);
     format!("({}, {}, {})", f(p.x), f(p.y), f(p.z))
 }
 

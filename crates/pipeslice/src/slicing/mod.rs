@@ -23,6 +23,8 @@
 //! The polygon operations (area, containment, erosion, simplification) are the kernel's
 //! (`pipeslice_geom::polygon`).
 
+/// The curve stage's output, the slicing's input (re-exported from [`crate::curve`]).
+pub use crate::curve::PipeModel;
 use crate::curve::{ClosedCurve, SkeletonCurve};
 use crate::mesh::{plane_section, Mesh, SectionIndex};
 use nalgebra::{Point2, Point3, Rotation3, Unit, Vector3};
@@ -216,18 +218,6 @@ impl SliceParams {
             threads: 0,
         }
     }
-}
-
-/// The fitted geometry of a pipe of constant section: S(u), and the bottom section's outer
-/// contour L(t) and bore (part frame, z = 0).
-#[derive(Debug, Clone)]
-pub struct PipeModel {
-    /// The skeleton curve S(u), S(0) = origin, S′(0) ∥ +Z.
-    pub skeleton: SkeletonCurve,
-    /// Outer contour of the bottom section, L(t).
-    pub outer: ClosedCurve,
-    /// Bore contour of the bottom section, if hollow.
-    pub bore: Option<ClosedCurve>,
 }
 
 /// One tangent-plane slice (eq. 3, 10–13).
