@@ -2,15 +2,17 @@
 
 use super::*;
 
+/// Closes the small holes of `mesh` (`adj` its adjacency); whether it added any face (the
+/// adjacency is then out of date).
 pub(super) fn close_holes(
     mesh: &mut Mesh,
+    adj: &Adjacency,
     diag: f64,
     warnings: &mut Vec<String>,
-) -> Result<(), MeshError> {
-    let adj = adjacency(mesh)?;
-    let loops = boundary_loops(mesh, &adj);
+) -> Result<bool, MeshError> {
+    let loops = boundary_loops(mesh, adj);
     if loops.is_empty() {
-        return Ok(());
+        return Ok(false);
     }
     let info: Vec<(f64, Point3<f64>)> = loops
         .iter()
@@ -69,7 +71,7 @@ pub(super) fn close_holes(
         loops[worst].len(),
         fmt_p(&info[worst].1)
     ));
-    Ok(())
+    Ok(true)
 }
 
 /// Shape of a hole's boundary loop, seen from the centre of its vertices.

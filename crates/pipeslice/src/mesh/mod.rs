@@ -153,8 +153,8 @@ pub fn prepare(
         warnings,
         diagonal: diag,
         weld_tolerance: tol,
+        adjacency: adj,
     } = repair(triangles, opts.scale)?;
-    let adj = adjacency(&mesh)?;
     // 11. end faces
     let ends = find_end_faces(&mesh, &adj, diag)?;
     // 12. placement

@@ -15,6 +15,10 @@ pub struct Repaired {
     pub diagonal: f64,
     /// Weld tolerance used, mm.
     pub weld_tolerance: f64,
+    /// The mesh's edge adjacency (per face and edge, the neighbouring face), as
+    /// [`super::topology::adjacency`] computes it: kept up to date through the repairs so the
+    /// later steps need not compute it again.
+    pub(super) adjacency: Adjacency,
 }
 
 /// Steps 1–10 of the module docs: scale, weld, drop degenerate and duplicate faces, check
@@ -132,9 +136,9 @@ pub fn repair(
         ));
     }
     // 5. manifold edges
-    let adj = adjacency(&mesh)?;
-    // 6. consistent winding per body
-    let (comp, ncomp) = orient(&mut mesh, &adj, &mut warnings)?;
+    let mut adj = adjacency(&mesh)?;
+    // 6. consistent winding per body (adj kept up to date)
+    let (comp, ncomp) = orient(&mut mesh, &mut adj, &mut warnings)?;
     // 7. debris
     let mut bodies: Vec<(f64, Vec<usize>)> = vec![(0.0, Vec::new()); ncomp];
     for (f, &c) in comp.iter().enumerate() {
@@ -161,10 +165,12 @@ pub fn repair(
         let mut kept: Vec<usize> = keep.iter().flat_map(|b| b.1.iter().copied()).collect();
         kept.sort_unstable();
         mesh.faces = kept.iter().map(|&f| mesh.faces[f]).collect();
+        adj = adjacency(&mesh)?;
     }
     // 8. holes
-    close_holes(&mut mesh, diag, &mut warnings)?;
-    let adj = adjacency(&mesh)?;
+    if close_holes(&mut mesh, &adj, diag, &mut warnings)? {
+        adj = adjacency(&mesh)?;
+    }
     let (comp, ncomp) = components(&mesh, &adj);
     // 9. several bodies
     if ncomp > 1 {
@@ -176,19 +182,27 @@ pub fn repair(
         return Err(MeshError::ZeroVolume);
     }
     if vol < 0.0 {
-        for f in &mut mesh.faces {
-            f.swap(1, 2);
+        for f in 0..mesh.faces.len() {
+            flip_face(&mut mesh, &mut adj, f);
         }
         warnings.push(
             "the normals pointed inwards (negative volume); all faces were flipped".to_string(),
         );
     }
+    // (compact renumbers vertices only: the adjacency names faces and edges, and stays)
     compact(&mut mesh);
+    #[cfg(test)]
+    assert_eq!(
+        adj,
+        adjacency(&mesh)?,
+        "the adjacency kept through the repairs is stale"
+    );
     Ok(Repaired {
         mesh,
         warnings,
         diagonal: diag,
         weld_tolerance: tol,
+        adjacency: adj,
     })
 }
 
@@ -196,9 +210,16 @@ pub fn repair(
 /// repeats are looked up directly).
 pub(super) fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usize>) {
     // HashMaps used for lookups only: their iteration order never reaches the output.
-    let mut exact: FxHashMap<[u64; 3], usize> = FxHashMap::default();
-    let mut grid: FxHashMap<[i64; 3], Vec<usize>> = FxHashMap::default();
-    let mut reps: Vec<Point3<f64>> = Vec::new();
+    // sized for a closed mesh (about one vertex per six corners), so they never rehash there
+    let unique = pts.len() / 6 + 16;
+    let mut exact: FxHashMap<[u64; 3], usize> =
+        FxHashMap::with_capacity_and_hasher(unique, Default::default());
+    // per cell the last representative put there; `next` chains each to the one before it in
+    // its cell (no list allocated per cell: with cells of the weld tolerance most hold one)
+    let mut grid: FxHashMap<[i64; 3], usize> =
+        FxHashMap::with_capacity_and_hasher(unique, Default::default());
+    let mut next: Vec<usize> = Vec::with_capacity(unique);
+    let mut reps: Vec<Point3<f64>> = Vec::with_capacity(unique);
     let mut idx = Vec::with_capacity(pts.len());
     let cell = |p: &Point3<f64>| {
         [
@@ -223,12 +244,12 @@ pub(super) fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usiz
                         k[1].saturating_add(dy),
                         k[2].saturating_add(dz),
                     ];
-                    if let Some(list) = grid.get(&kk) {
-                        for &r in list {
-                            if (reps[r] - p).norm() <= tol && best.is_none_or(|b| r < b) {
-                                best = Some(r);
-                            }
+                    let mut at = grid.get(&kk).copied().unwrap_or(usize::MAX);
+                    while at != usize::MAX {
+                        if (reps[at] - p).norm() <= tol && best.is_none_or(|b| at < b) {
+                            best = Some(at);
                         }
+                        at = next[at];
                     }
                 }
             }
@@ -236,9 +257,10 @@ pub(super) fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usiz
         let r = match best {
             Some(r) => r,
             None => {
+                let r = reps.len();
                 reps.push(*p);
-                grid.entry(k).or_default().push(reps.len() - 1);
-                reps.len() - 1
+                next.push(grid.insert(k, r).unwrap_or(usize::MAX));
+                r
             }
         };
         exact.insert(bits, r);

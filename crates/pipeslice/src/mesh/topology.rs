@@ -51,6 +51,14 @@ pub(super) fn adjacency(mesh: &Mesh) -> Result<Adjacency, MeshError> {
     Ok(adj)
 }
 
+/// Reverses face `f`'s winding (corners 1 and 2 swapped) and keeps `adj` the adjacency of the
+/// mesh: the new edge 0 (corner 0 → 2) is the old edge 2, edge 1 stays, the new edge 2 is the
+/// old edge 0. The neighbours' rows name faces, not edges, so they stay as they are.
+pub(super) fn flip_face(mesh: &mut Mesh, adj: &mut Adjacency, f: usize) {
+    mesh.faces[f].swap(1, 2);
+    adj[f].swap(0, 2);
+}
+
 /// Does face `g` traverse the edge (a→b) in the same direction?
 pub(super) fn same_direction(g: &[usize; 3], a: usize, b: usize) -> bool {
     (0..3).any(|k| g[k] == a && g[(k + 1) % 3] == b)
@@ -82,7 +90,7 @@ pub(super) fn components(mesh: &Mesh, adj: &Adjacency) -> (Vec<usize>, usize) {
 /// Makes the winding consistent inside each body (flipping the minority), returns components.
 pub(super) fn orient(
     mesh: &mut Mesh,
-    adj: &Adjacency,
+    adj: &mut Adjacency,
     warnings: &mut Vec<String>,
 ) -> Result<(Vec<usize>, usize), MeshError> {
     let n = mesh.faces.len();
@@ -128,9 +136,9 @@ pub(super) fn orient(
         nc += 1;
     }
     if flipped > 0 {
-        for (f, fl) in mesh.faces.iter_mut().zip(&flip) {
+        for (f, fl) in flip.iter().enumerate() {
             if *fl {
-                f.swap(1, 2);
+                flip_face(mesh, adj, f);
             }
         }
         warnings.push(format!(
