@@ -135,6 +135,64 @@ fn skeleton_subcommand_writes_the_curve_at_the_slice_points() {
     assert!(read(&raw).lines().count() >= 2);
 }
 
+/// `skeleton` asks nothing of the machine: the 90° elbow, which the default profile refuses to
+/// slice (its bend's inner side is out of the A range), still has its curve written, on the
+/// exact centreline.
+#[test]
+fn skeleton_subcommand_works_on_a_pipe_the_machine_cannot_print() {
+    let dir = tmpdir("skeleton_elbow");
+    let spec = pipeslice_testkit::bent_fixtures()
+        .into_iter()
+        .find(|f| f.name == "elbow90")
+        .expect("elbow90 fixture");
+    let stl = write_stl(&dir, "elbow90", &spec.triangles());
+    let gcode = dir.join("e.gcode");
+    let (code, _, err) = run(&[stl.to_str().unwrap(), "-o", gcode.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 1, "the default machine must refuse the elbow: {err}");
+    let out = dir.join("s.txt");
+    let (code, _, err) = run(&[
+        "skeleton",
+        stl.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let pts: Vec<nalgebra::Point3<f64>> = read(&out)
+        .lines()
+        .map(|l| {
+            let v: Vec<f64> = l.split_whitespace().map(|v| v.parse().unwrap()).collect();
+            nalgebra::Point3::new(v[0], v[1], v[2])
+        })
+        .collect();
+    // S_m = 1 mm along the exact centreline's length
+    let length = spec.centreline.length();
+    assert_eq!(pts.len(), 1 + length.round() as usize, "{length} mm");
+    // the part frame may turn the elbow about Z: compare in (distance from Z, z), which a turn
+    // about Z keeps, against the exact centreline sampled every 0.01 mm
+    let exact: Vec<[f64; 2]> = (0..=(length * 100.0) as usize)
+        .map(|i| {
+            let c = spec.centreline.point(i as f64 / 100.0);
+            [c.x.hypot(c.y), c.z]
+        })
+        .collect();
+    for p in &pts {
+        let q = [p.x.hypot(p.y), p.z];
+        let d = exact
+            .iter()
+            .map(|e| (e[0] - q[0]).hypot(e[1] - q[1]))
+            .fold(f64::INFINITY, f64::min);
+        assert!(d < 0.05, "{p:?} is {d:.3} mm off the centreline");
+    }
+    let end = spec.centreline.point(length);
+    let last = pts[pts.len() - 1];
+    assert!((last.z - end.z).abs() < 0.02, "{last:?} vs {end:?}");
+    assert!(
+        (last.x.hypot(last.y) - end.x.hypot(end.y)).abs() < 0.02,
+        "{last:?} vs {end:?}"
+    );
+}
+
 #[test]
 fn a_model_in_metres_is_refused_with_the_scale_to_use_and_then_slices() {
     let dir = tmpdir("units");

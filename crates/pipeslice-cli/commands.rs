@@ -155,8 +155,10 @@ pub fn run_skeleton(a: &SkeletonArgs) -> Result<()> {
     let profile = load_profile(a.common.profile.as_deref())?;
     let opts = options(&a.model, &a.common)?;
     let mut progress = progress_reporter(a.common.quiet);
-    let result = pipeslice::run_stages(open_model(&a.model)?, &profile, &opts, &mut *progress)
-        .with_context(|| format!("cannot slice {}", a.model.display()))?;
+    // the stages up to the stations only: the skeleton of a pipe the machine cannot print is
+    // still worth looking at
+    let result = pipeslice::skeleton_stages(open_model(&a.model)?, &profile, &opts, &mut *progress)
+        .with_context(|| format!("cannot find the skeleton of {}", a.model.display()))?;
     progress("done", 1.0);
     let mut text = String::new();
     if a.raw {
@@ -164,7 +166,7 @@ pub fn run_skeleton(a: &SkeletonArgs) -> Result<()> {
             text.push_str(&xyz_line(p));
         }
     } else {
-        for st in &result.toolpath.stations {
+        for st in &result.stations {
             text.push_str(&xyz_line(&st.point));
         }
     }

@@ -35,7 +35,10 @@ pub mod specimen;
 pub mod stl;
 pub mod text;
 
-pub use pipeline::{run_stages, slice, slice_part, Error, SliceOptions, SliceResult, Sliced};
+pub use pipeline::{
+    run_stages, skeleton_stages, slice, slice_part, Error, SkeletonStages, SliceOptions,
+    SliceResult, Sliced,
+};
 
 /// Property-test settings for the unit tests: `cases` cases from a fixed seed, so every run
 /// tests the same inputs; `PROPTEST_RNG_SEED` (any u64) explores others.

@@ -261,6 +261,48 @@ pub fn fit_model(part: &Part, skeleton: &SkeletonResult, tol: f64) -> Result<Pip
     })
 }
 
+/// The front of the pipeline, without the machine: what `pipeslice skeleton` writes.
+#[derive(Debug, Clone)]
+pub struct SkeletonStages {
+    /// The placed part.
+    pub part: Part,
+    /// The skeleton (raw MCF path and refined).
+    pub skeleton: SkeletonResult,
+    /// The fitted geometry.
+    pub model: PipeModel,
+    /// The equal arc-length stations (eq. 2–3) at the profile's slice spacing.
+    pub stations: Vec<crate::slicing::Station>,
+    /// Warnings of the reader and the mesh stage.
+    pub warnings: Vec<String>,
+}
+
+/// Reads and places a model, extracts its skeleton, fits S(u) and L(t) and places the stations
+/// (eq. 2–3): the stages up to slicing. The machine is not asked: a pipe the printer cannot
+/// reach (or that does not fit it) still has a skeleton, and this is how to look at it.
+pub fn skeleton_stages(
+    reader: impl std::io::Read,
+    profile: &Profile,
+    opts: &SliceOptions,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<SkeletonStages, Error> {
+    let (data, part) = read_part(reader, opts, profile)?;
+    progress("skeleton", 0.0);
+    let skeleton = crate::skeleton::extract(&part, &opts.skeleton, progress)?;
+    progress("fitting", 0.0);
+    let model = fit_model(&part, &skeleton, opts.fit_tolerance)?;
+    let params = SliceParams::from_profile(profile);
+    let (stations, _) = crate::slicing::stations(&model.skeleton, params.slice_spacing)?;
+    let mut warnings = data.warnings.clone();
+    warnings.extend(part.warnings.iter().cloned());
+    Ok(SkeletonStages {
+        part,
+        skeleton,
+        model,
+        stations,
+        warnings,
+    })
+}
+
 /// Runs the whole pipeline on a placed part.
 pub fn slice_part(
     part: Part,
