@@ -61,6 +61,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         },
     )?;
     let t1 = Instant::now();
+    // the last stage of run_stages (reported up to its end)
+    stages.push((current, (t1 - last).as_secs_f64()));
     let mut text = Vec::new();
     pipeslice::gcode::write_gcode(&mut text, &result.program, &profile, &result.header)?;
     let t2 = Instant::now();

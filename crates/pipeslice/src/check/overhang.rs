@@ -39,8 +39,8 @@ use crate::mesh::Mesh;
 use crate::profile::Profile;
 use nalgebra::{Point3, Vector3};
 use pipeslice_geom::query::closest_on_segment;
+use rustc_hash::FxHashMap;
 use serde::Serialize;
-use std::collections::HashMap;
 
 /// Lateral offset tolerated beyond height · tan(`support_overhang`), mm: the G-code rounds
 /// positions to 0.001 mm, and each layer's perimeters follow the support's section within
@@ -99,15 +99,25 @@ struct Bead {
 }
 
 /// One support layer: its beads, its build direction, and a grid of its beads.
+///
+/// The grid is two-dimensional, in the layer's plane: a bead is filed under every
+/// [`CELL_MM`] cell of the bounding box of its ends projected along `normal` onto the plane
+/// (coordinates `u`, `v`), so a query looks at the few cells of a square instead of a cube's
+/// (the layer is flat; a projection never moves two points apart, so the beads within `r` of
+/// a point are always among those the square's cells hold).
 struct Layer {
     normal: Vector3<f64>,
     beads: Vec<Bead>,
-    grid: HashMap<[i64; 3], Vec<usize>>,
+    /// In-plane unit axes (⊥ `normal` and each other) of the grid.
+    u: Vector3<f64>,
+    v: Vector3<f64>,
+    grid: FxHashMap<[i64; 2], Vec<u32>>,
 }
 
 const CELL_MM: f64 = 1.0;
 
-/// A bead whose bounding box spans more grid cells than this is not compared.
+/// A bead whose (axis-aligned, table frame) bounding box spans more `CELL_MM` cells than
+/// this is not compared.
 const MAX_CELLS_PER_BEAD: f64 = 1e5;
 
 fn cell(p: &Point3<f64>) -> [i64; 3] {
@@ -118,9 +128,25 @@ fn cell(p: &Point3<f64>) -> [i64; 3] {
     ]
 }
 
+/// Two unit vectors perpendicular to `n` and to each other (any, for a grid's axes).
+fn plane_axes(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let pick = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = n
+        .cross(&pick)
+        .try_normalize(1e-12)
+        .unwrap_or_else(Vector3::x);
+    let v = n.cross(&u).try_normalize(1e-12).unwrap_or_else(Vector3::y);
+    (u, v)
+}
+
 impl Layer {
     fn new(normal: Vector3<f64>, beads: Vec<Bead>) -> Layer {
-        let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+        let (u, v) = plane_axes(&normal);
+        let mut grid: FxHashMap<[i64; 2], Vec<u32>> = FxHashMap::default();
         for (i, s) in beads.iter().enumerate() {
             let (lo, hi) = (cell(&s.a.inf(&s.b)), cell(&s.a.sup(&s.b)));
             let span = (0..3).map(|k| hi[k].saturating_sub(lo[k]).saturating_add(1) as f64);
@@ -129,51 +155,68 @@ impl Layer {
                 // of the comparison rather than spread over millions of cells
                 continue;
             }
+            let (lo, hi) = Self::square(&u, &v, &s.a, &s.b, 0.0);
             for x in lo[0]..=hi[0] {
                 for y in lo[1]..=hi[1] {
-                    for z in lo[2]..=hi[2] {
-                        grid.entry([x, y, z]).or_default().push(i);
-                    }
+                    grid.entry([x, y]).or_default().push(i as u32);
                 }
             }
         }
         Layer {
             normal,
             beads,
+            u,
+            v,
             grid,
         }
     }
 
-    /// The beads whose cells lie within `r` of `p` (each once, ascending).
-    fn near(&self, p: &Point3<f64>, r: f64) -> Vec<usize> {
-        let d = Vector3::repeat(r);
-        let (lo, hi) = (cell(&(p - d)), cell(&(p + d)));
-        let mut out = Vec::new();
+    /// The in-plane cells (lowest, highest) of the bounding box of `a` and `b` projected onto
+    /// the plane, grown by `r`.
+    fn square(
+        u: &Vector3<f64>,
+        v: &Vector3<f64>,
+        a: &Point3<f64>,
+        b: &Point3<f64>,
+        r: f64,
+    ) -> ([i64; 2], [i64; 2]) {
+        let (ua, ub) = (u.dot(&a.coords), u.dot(&b.coords));
+        let (va, vb) = (v.dot(&a.coords), v.dot(&b.coords));
+        let f = |x: f64| (x / CELL_MM).floor() as i64;
+        (
+            [f(ua.min(ub) - r), f(va.min(vb) - r)],
+            [f(ua.max(ub) + r), f(va.max(vb) + r)],
+        )
+    }
+
+    /// Into `out`: the beads whose cells lie within `r` of `p` (each once, ascending).
+    fn near(&self, p: &Point3<f64>, r: f64, out: &mut Vec<usize>) {
+        out.clear();
+        let (lo, hi) = Self::square(&self.u, &self.v, p, p, r);
         for x in lo[0]..=hi[0] {
             for y in lo[1]..=hi[1] {
-                for z in lo[2]..=hi[2] {
-                    if let Some(v) = self.grid.get(&[x, y, z]) {
-                        out.extend_from_slice(v);
-                    }
+                if let Some(v) = self.grid.get(&[x, y]) {
+                    out.extend(v.iter().map(|&i| i as usize));
                 }
             }
         }
         out.sort_unstable();
         out.dedup();
-        out
     }
 
     /// Marks the free sides of every bead (see the module docs).
     fn find_free_sides(&mut self, path_width: f64) {
         let reach = NEIGHBOUR_REACH * path_width;
         let mut all = Vec::with_capacity(self.beads.len());
+        let mut near = Vec::new();
         for s in &self.beads {
             let mut free = Vec::new();
             if let Some(nu) = self.normal.cross(&(s.b - s.a)).try_normalize(1e-12) {
                 let mid = s.a + 0.5 * (s.b - s.a);
                 for side in [nu, -nu] {
                     let probe = mid + side * path_width;
-                    let taken = self.near(&probe, reach).into_iter().any(|j| {
+                    self.near(&probe, reach, &mut near);
+                    let taken = near.iter().any(|&j| {
                         let o = &self.beads[j];
                         (closest_on_segment(&probe, &o.a, &o.b) - probe).norm() < reach
                     });
@@ -239,10 +282,12 @@ impl Layer {
         side: &Vector3<f64>,
         r: f64,
         slip: f64,
+        near: &mut Vec<usize>,
     ) -> Option<Point3<f64>> {
         let like = LIKE_DEG.to_radians().cos();
         let mut best: Option<(f64, Point3<f64>)> = None;
-        for j in self.near(p, r) {
+        self.near(p, r, near);
+        for &j in near.iter() {
             let o = &self.beads[j];
             if !o.free.iter().any(|f| f.dot(side) >= like) {
                 continue;
@@ -320,6 +365,7 @@ fn gcode_overhang(
     let layers = support_layers(replay, kin, pw);
     let reach = crate::slicing::SUPPORT_BAND[1] * hs * SEARCH_DEG.to_radians().tan() + pw;
     let (mut tips, mut unmatched, mut worst, mut worst_line) = (0usize, 0usize, 0.0f64, 0usize);
+    let mut near = Vec::new();
     for pair in layers.windows(2) {
         let (below, layer) = (&pair[0], &pair[1]);
         for s in layer.beads.iter().filter(|s| s.smooth) {
@@ -328,7 +374,8 @@ fn gcode_overhang(
                 let Some(along) = (s.b - s.a).try_normalize(1e-12) else {
                     continue;
                 };
-                let Some(q) = below.nearest_like(&p, &along, side, reach, 0.5 * pw) else {
+                let Some(q) = below.nearest_like(&p, &along, side, reach, 0.5 * pw, &mut near)
+                else {
                     unmatched += 1;
                     continue;
                 };
