@@ -11,11 +11,22 @@ use nalgebra::{Point3, Vector3};
 /// Signed distances from points to a closed triangle mesh (BVH, pseudo-normals for the sign:
 /// Bærentzen & Aanæs 2005).
 pub struct MeshDistance {
-    tris: Vec<[Point3<f64>; 3]>,
+    /// The triangles in the leaves' order (`order`), each with its face normal: a leaf's
+    /// triangles lie side by side in memory.
+    tris: Vec<([Point3<f64>; 3], Vector3<f64>)>,
+    /// Per triangle (index as in [`Nearest`]): its position in `tris` and `order`.
+    pos: Vec<u32>,
     /// Per triangle: face normal, 3 edge pseudo-normals (edges 01, 12, 20), 3 vertex normals.
     normals: Vec<[Vector3<f64>; 7]>,
     nodes: Vec<Node>,
     order: Vec<usize>,
+}
+
+/// Reusable working memory of [`MeshDistance::nearest_hinted_with`] (its traversal stack), so
+/// a run of queries allocates once.
+#[derive(Debug, Default, Clone)]
+pub struct Scratch {
+    stack: Vec<(usize, f64)>,
 }
 
 /// A [`MeshDistance::nearest`] answer: (triangle, closest point, region of
@@ -95,29 +106,50 @@ impl MeshDistance {
             .collect();
         let mut md = MeshDistance {
             order: (0..tris.len()).collect(),
-            tris,
+            tris: Vec::new(),
+            pos: Vec::new(),
             normals,
             nodes: Vec::with_capacity(key.len() / 2 + 1),
         };
-        if !md.tris.is_empty() {
-            let n = md.tris.len();
-            md.build(0, n, &key);
+        if !tris.is_empty() {
+            md.build(0, tris.len(), &key, &tris);
         }
+        md.pos = vec![0; tris.len()];
+        for (i, &t) in md.order.iter().enumerate() {
+            md.pos[t] = i as u32;
+        }
+        md.tris = md
+            .order
+            .iter()
+            .map(|&t| (tris[t], md.normals[t][0]))
+            .collect();
         md
+    }
+
+    /// Triangle `t` (index as in [`Nearest`]), if there is one.
+    fn tri(&self, t: usize) -> Option<&[Point3<f64>; 3]> {
+        let i = *self.pos.get(t)? as usize;
+        self.tris.get(i).map(|x| &x.0)
     }
 
     /// Builds the node of `order[start..end]` and below it; returns its index. A node of more
     /// than 4 triangles splits at the median of the key along the longest axis of its
     /// centroids (ties by triangle index), a leaf keeps its triangles in that order of its
     /// parent's axis: `select_nth_unstable` for the split, a sort only in the leaves.
-    fn build(&mut self, start: usize, end: usize, key: &[[f64; 3]]) -> usize {
+    fn build(
+        &mut self,
+        start: usize,
+        end: usize,
+        key: &[[f64; 3]],
+        tris: &[[Point3<f64>; 3]],
+    ) -> usize {
         let mut lo = Vector3::repeat(f64::INFINITY);
         let mut hi = Vector3::repeat(f64::NEG_INFINITY);
         let mut clo = lo;
         let mut chi = hi;
         for &t in &self.order[start..end] {
             let mut c = Vector3::zeros();
-            for p in &self.tris[t] {
+            for p in &tris[t] {
                 lo = lo.inf(&p.coords);
                 hi = hi.sup(&p.coords);
                 c += p.coords / 3.0;
@@ -155,8 +187,8 @@ impl MeshDistance {
                 half.sort_unstable_by(cmp);
             }
         }
-        let l = self.build(start, mid, key);
-        let r = self.build(mid, end, key);
+        let l = self.build(start, mid, key, tris);
+        let r = self.build(mid, end, key, tris);
         self.nodes[id] = Node {
             lo,
             hi,
@@ -181,11 +213,22 @@ impl MeshDistance {
     /// (strictly nearer than the best so far) are unchanged, and once a triangle nearer than
     /// the bound is found both searches hold the same best.
     pub fn nearest_hinted(&self, p: &Point3<f64>, hint: Option<usize>) -> Option<Nearest> {
+        self.nearest_hinted_with(p, hint, &mut Scratch::default())
+    }
+
+    /// [`MeshDistance::nearest_hinted`] with its working memory from `scratch` (the same
+    /// answer; a run of queries reuses one `Scratch`).
+    pub fn nearest_hinted_with(
+        &self,
+        p: &Point3<f64>,
+        hint: Option<usize>,
+        scratch: &mut Scratch,
+    ) -> Option<Nearest> {
         if self.nodes.is_empty() {
             return None;
         }
         let hint_bound = hint
-            .and_then(|t| self.tris.get(t))
+            .and_then(|t| self.tri(t))
             .map(|tri| (p - closest_on_triangle(p, tri).0).norm_squared() * (1.0 + 1e-9) + 1e-18)
             .filter(|b| b.is_finite())
             .unwrap_or(f64::INFINITY);
@@ -199,7 +242,8 @@ impl MeshDistance {
             d
         };
         // (node, its box's squared distance from p), computed once per node
-        let mut stack: Vec<(usize, f64)> = Vec::with_capacity(64);
+        let stack = &mut scratch.stack;
+        stack.clear();
         stack.push((0, box_d2(&self.nodes[0])));
         while let Some((ni, node_d2)) = stack.pop() {
             let node = &self.nodes[ni];
@@ -208,18 +252,19 @@ impl MeshDistance {
                 continue;
             }
             if node.leaf {
-                for &t in &self.order[node.a..node.a + node.b] {
+                let range = node.a..node.a + node.b;
+                for (&t, (tri, face_n)) in self.order[range.clone()].iter().zip(&self.tris[range]) {
                     // a triangle whose plane is farther than the best so far (by a margin far
                     // above the rounding of both distances) cannot be taken: skip the closest
                     // point (inside a solid rod most wall triangles are that far)
                     if let Some(b) = best {
-                        let a = self.tris[t][0];
-                        let pl = self.normals[t][0].dot(&(p - a));
+                        let a = tri[0];
+                        let pl = face_n.dot(&(p - a));
                         if pl * pl > b.3 * (1.0 + 1e-9) + 1e-9 * (p - a).norm_squared() + 1e-18 {
                             continue;
                         }
                     }
-                    let (c, region) = closest_on_triangle(p, &self.tris[t]);
+                    let (c, region) = closest_on_triangle(p, tri);
                     let d2 = (p - c).norm_squared();
                     if best.is_none_or(|b| d2 < b.3) {
                         best = Some((t, c, region, d2));
@@ -272,7 +317,7 @@ impl MeshDistance {
     /// The smooth normal at a [`MeshDistance::nearest`] answer.
     pub fn normal_at(&self, nearest: Nearest) -> Option<Vector3<f64>> {
         let (t, c, _, _) = nearest;
-        let tri = &self.tris[t];
+        let tri = self.tri(t)?;
         // barycentric coordinates of c
         let (v0, v1, v2) = (tri[1] - tri[0], tri[2] - tri[0], c - tri[0]);
         let (d00, d01, d11) = (v0.dot(&v0), v0.dot(&v1), v1.dot(&v1));

@@ -554,6 +554,10 @@ pub(super) fn collisions(
     let solid_boxes: Vec<(Vector3<f64>, Vector3<f64>)> =
         solids.iter().map(|s| head.bbox(*s)).collect();
     let mut first = true;
+    // the rotations of the last rotary position seen (most samples share their move's A/C)
+    let mut pose = kin.pose(0.0, 0.0);
+    let mut r = *pose.rotation.matrix();
+    let mut rt = r.transpose();
     for m in &replay.moves {
         let len = m.xyz_length();
         let is_extrude = m.kind == ReplayKind::Extrude;
@@ -579,10 +583,12 @@ pub(super) fn collisions(
                 }
                 let t = k as f64 / n as f64;
                 let ax = lerp_axes(&m.from, &m.to, t);
-                let rot = kin.rotation(ax.a, ax.c);
-                let r = *rot.matrix();
-                let rt = r.transpose();
-                let tp = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
+                if !pose.is_at(ax.a, ax.c) {
+                    pose = kin.pose(ax.a, ax.c);
+                    r = *pose.rotation.matrix();
+                    rt = r.transpose();
+                }
+                let tp = kin.inverse_at(&pose, &ax.xyz()).coords;
                 if !tp.iter().all(|v| v.is_finite()) {
                     break;
                 }
@@ -661,7 +667,12 @@ pub(super) fn collisions(
             for j in j0..=nb {
                 let t = j as f64 / nb as f64;
                 let ax = lerp_axes(&m.from, &m.to, t);
-                let p = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
+                if !pose.is_at(ax.a, ax.c) {
+                    pose = kin.pose(ax.a, ax.c);
+                    r = *pose.rotation.matrix();
+                    rt = r.transpose();
+                }
+                let p = kin.inverse_at(&pose, &ax.xyz()).coords;
                 if p.iter().all(|v| v.is_finite()) {
                     mat.insert(p, path_id, s_cum + len * t, m.line);
                 }

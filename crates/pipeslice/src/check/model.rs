@@ -161,10 +161,11 @@ pub(super) fn nearest_all(md: &MeshDistance, tips: &Tips) -> Vec<Option<Nearest>
     let tasks: Vec<&[(Point3<f64>, usize, bool)]> = tips.tips.chunks(TIPS_PER_TASK).collect();
     crate::par::map_ordered(&tasks, 0, |chunk| {
         let mut hint = None;
+        let mut scratch = pipeslice_geom::distance::Scratch::default();
         chunk
             .iter()
             .map(|(p, _, _)| {
-                let n = md.nearest_hinted(p, hint);
+                let n = md.nearest_hinted_with(p, hint, &mut scratch);
                 hint = n.map(|n| n.0);
                 n
             })

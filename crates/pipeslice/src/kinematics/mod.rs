@@ -26,6 +26,26 @@ pub use program::{build_program, build_program_with, ProgramError, ProgramStats}
 use crate::profile::{AAxis, KinematicsConfig};
 use nalgebra::{Point3, Rotation3, Vector3};
 
+/// The rotations of one rotary position (see [`Kinematics::pose`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// A, degrees.
+    pub a_deg: f64,
+    /// C, degrees.
+    pub c_deg: f64,
+    /// [`Kinematics::rotation`] at A, C.
+    pub rotation: Rotation3<f64>,
+    a_inv: Rotation3<f64>,
+    c_inv: Rotation3<f64>,
+}
+
+impl Pose {
+    /// Whether this is the pose of exactly `a_deg`, `c_deg` (same bits).
+    pub fn is_at(&self, a_deg: f64, c_deg: f64) -> bool {
+        self.a_deg.to_bits() == a_deg.to_bits() && self.c_deg.to_bits() == c_deg.to_bits()
+    }
+}
+
 /// The table-tilting kinematics of one printer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Kinematics {
@@ -85,6 +105,25 @@ impl Kinematics {
         let p = self.rotation_c(c_deg).inverse()
             * (on_table - Vector3::new(0.0, 0.0, self.table_offset));
         Point3::from(p)
+    }
+
+    /// The rotations of one rotary position, for many [`Kinematics::inverse_at`] calls at it
+    /// (the sines and cosines computed once).
+    pub fn pose(&self, a_deg: f64, c_deg: f64) -> Pose {
+        let (ra, rc) = (self.rotation_a(a_deg), self.rotation_c(c_deg));
+        Pose {
+            a_deg,
+            c_deg,
+            rotation: ra * rc,
+            a_inv: ra.inverse(),
+            c_inv: rc.inverse(),
+        }
+    }
+
+    /// [`Kinematics::inverse`] at `pose`'s A and C: the same arithmetic, the same bits.
+    pub fn inverse_at(&self, pose: &Pose, m: &Point3<f64>) -> Point3<f64> {
+        let on_table = pose.a_inv * (m.coords - self.pivot);
+        Point3::from(pose.c_inv * (on_table - Vector3::new(0.0, 0.0, self.table_offset)))
     }
 
     /// Part direction → machine direction.
