@@ -146,6 +146,32 @@ struct Findings {
 }
 
 impl Findings {
+    fn new(cap: usize) -> Findings {
+        Findings {
+            cap,
+            counts: BTreeMap::new(),
+            list: Vec::new(),
+        }
+    }
+
+    /// Appends the findings `other` collected (with the same cap) as if they had been pushed
+    /// here after this one's: the same counts, and the same first `cap` findings of each kind
+    /// in the same order.
+    fn append(&mut self, other: Findings) {
+        let mut seen: BTreeMap<FindingKind, usize> = BTreeMap::new();
+        for x in other.list {
+            let before = self.counts.get(&x.kind).copied().unwrap_or(0);
+            let i = seen.entry(x.kind).or_insert(0);
+            *i += 1;
+            if before + *i <= self.cap {
+                self.list.push(x);
+            }
+        }
+        for (k, v) in other.counts {
+            *self.counts.entry(k).or_insert(0) += v;
+        }
+    }
+
     fn push(&mut self, line: usize, kind: FindingKind, message: impl FnOnce() -> String) {
         let n = self.counts.entry(kind).or_insert(0);
         *n += 1;
@@ -178,11 +204,8 @@ pub fn check_with(
 ) -> CheckReport {
     let replay = parse::parse(text);
     let kin = Kinematics::from_config(&profile.kinematics);
-    let mut f = Findings {
-        cap: opts.max_findings_per_kind.max(1),
-        counts: BTreeMap::new(),
-        list: Vec::new(),
-    };
+    let cap = opts.max_findings_per_kind.max(1);
+    let mut f = Findings::new(cap);
     for i in &replay.issues {
         let kind = if i.kind == ParseIssueKind::Unsupported {
             FindingKind::Unsupported
@@ -191,16 +214,54 @@ pub fn check_with(
         };
         f.push(i.line, kind, || i.message.clone());
     }
-    let stats_partial = per_move_checks(&replay, profile, &mut f);
-    support_rest(&replay, profile, &kin, &mut f);
-    let support_overhang = overhang::support_overhang(&replay, profile, &kin, model, &mut f);
-    let mut stats = stats_partial;
-    if opts.collisions {
-        let (samples, queries) = collisions(&replay, profile, &kin, opts, &mut f);
+    // The collision sweep (one pass in program order) runs on its own thread beside the other
+    // checks when there are threads to spare. Each side collects its findings apart and they
+    // are appended afterwards: no kind of finding comes from both sides, so every kind's count
+    // and first `cap` findings, in push order, are those of a sequential run.
+    let sweep = || {
+        let mut fc = Findings::new(cap);
+        let n = opts
+            .collisions
+            .then(|| collisions(&replay, profile, &kin, opts, &mut fc));
+        (n, fc)
+    };
+    let others = || {
+        let mut fr = Findings::new(cap);
+        let stats = per_move_checks(&replay, profile, &mut fr);
+        support_rest(&replay, profile, &kin, &mut fr);
+        let support_overhang = overhang::support_overhang(&replay, profile, &kin, model, &mut fr);
+        let t = estimate_time(&replay, profile, opts);
+        let (deviation, motion) = match model {
+            Some(mesh) => {
+                let md = MeshDistance::new(mesh);
+                let tips = extruding_tips(&replay, &kin);
+                let nearest = nearest_all(&md, &tips);
+                (
+                    Some(deviation(&md, &tips, &nearest, profile, text, &mut fr)),
+                    Some(motion(&replay, &kin, &md, &tips, &nearest, profile)),
+                )
+            }
+            None => (None, None),
+        };
+        (stats, support_overhang, t, deviation, motion, fr)
+    };
+    let ((mut stats, support_overhang, t, deviation, motion, fr), (swept, fc)) =
+        if crate::par::default_threads() > 1 && opts.collisions {
+            std::thread::scope(|s| {
+                let h = s.spawn(sweep);
+                let r = others();
+                let c = h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+                (r, c)
+            })
+        } else {
+            (others(), sweep())
+        };
+    f.append(fr);
+    f.append(fc);
+    if let Some((samples, queries)) = swept {
         stats.bead_samples = samples;
         stats.collision_queries = queries;
     }
-    let t = estimate_time(&replay, profile, opts);
     stats.time_s = t.total_s;
     stats.dwell_s = t.dwell_s;
     stats.support_time_s = t.support_s;
@@ -217,18 +278,6 @@ pub fn check_with(
             });
         }
     }
-    let (deviation, motion) = match model {
-        Some(mesh) => {
-            let md = MeshDistance::new(mesh);
-            let tips = extruding_tips(&replay, &kin);
-            let nearest = nearest_all(&md, &tips);
-            (
-                Some(deviation(&md, &tips, &nearest, profile, text, &mut f)),
-                Some(motion(&replay, &kin, &md, &tips, &nearest, profile)),
-            )
-        }
-        None => (None, None),
-    };
     let mut violations: Vec<Finding> = Vec::new();
     let mut warnings: Vec<Finding> = Vec::new();
     for x in f.list {
