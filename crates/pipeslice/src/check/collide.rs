@@ -181,6 +181,8 @@ pub(super) struct Material {
     pub(super) bounds: Vec<[f64; 6]>,
     pub(super) cbounds: Vec<[f64; 6]>,
     pub(super) ccount: Vec<u32>,
+    /// Bounds of all samples: a query whose box's floor they cannot reach looks at no cell.
+    pub(super) all: [f64; 6],
 }
 
 pub(super) const EMPTY_BOUNDS: [f64; 6] = [
@@ -233,6 +235,7 @@ impl Material {
             bounds: vec![EMPTY_BOUNDS; nc],
             cbounds: vec![EMPTY_BOUNDS; ncc],
             ccount: vec![0; ncc],
+            all: EMPTY_BOUNDS,
         }
     }
 
@@ -279,6 +282,7 @@ impl Material {
         }
         grow_bounds(&mut self.bounds[i], &p);
         grow_bounds(&mut self.cbounds[ci], &p);
+        grow_bounds(&mut self.all, &p);
         self.ccount[ci] += 1;
     }
 
@@ -287,7 +291,9 @@ impl Material {
     /// directions). Samples are visited coarse cell by coarse cell, cell by cell (z, y, x) and in
     /// insertion order within a cell; cells and runs whose bounds cannot reach the box are
     /// skipped (conservatively: a run's test has a margin far above rounding, so a sample
-    /// `test` would pass is never skipped).
+    /// `test` would pass is never skipped), and all of them at once when the bounds of all
+    /// samples cannot reach the box's floor (the usual case for the heater block and the
+    /// carriage, high above the tip).
     pub(super) fn query(
         &self,
         lo: &Vector3<f64>,
@@ -297,6 +303,23 @@ impl Material {
         mut test: impl FnMut(&Vector3<f64>, usize) -> bool,
     ) -> Option<usize> {
         if self.pts.is_empty() {
+            return None;
+        }
+        let rabs = r.abs();
+        // Whether bounds reach the box's floor (tip-frame z ≥ lo.z, the test that rejects the
+        // beads beside and below the tip), with a margin of 1e-6 mm far above rounding: a
+        // cheap first test before `overlaps` (which it never contradicts), and the test of a
+        // run.
+        let (nz, az) = (r.row(2).transpose(), rabs.row(2).transpose());
+        let floor = lo.z - 1e-6 + nz.dot(tp);
+        let near = |bb: &[f64; 6]| -> bool {
+            let (c, e) = (
+                Vector3::new(bb[0] + bb[3], bb[1] + bb[4], bb[2] + bb[5]),
+                Vector3::new(bb[3] - bb[0], bb[4] - bb[1], bb[5] - bb[2]),
+            );
+            0.5 * (nz.dot(&c) + az.dot(&e)) >= floor
+        };
+        if !near(&self.all) {
             return None;
         }
         let rt = r.transpose();
@@ -311,7 +334,6 @@ impl Material {
         let phi = pc + pe;
         let a = self.cell_of(&plo);
         let b = self.cell_of(&phi);
-        let rabs = r.abs();
         // Does a part-frame AABB overlap the tip-frame box (conservatively)?
         let overlaps = |bb: &[f64; 6]| -> bool {
             let c = Vector3::new(
@@ -327,19 +349,6 @@ impl Material {
             let qc = r * (c - tp);
             let qe = rabs * e;
             (0..3).all(|k| qc[k] + qe[k] >= lo[k] && qc[k] - qe[k] <= hi[k])
-        };
-        // Whether bounds reach the box's floor (tip-frame z ≥ lo.z, the test that rejects the
-        // beads beside and below the tip), with a margin of 1e-6 mm far above rounding: a
-        // cheap first test before `overlaps` (which it never contradicts), and the test of a
-        // run.
-        let (nz, az) = (r.row(2).transpose(), rabs.row(2).transpose());
-        let floor = lo.z - 1e-6 + nz.dot(tp);
-        let near = |bb: &[f64; 6]| -> bool {
-            let (c, e) = (
-                Vector3::new(bb[0] + bb[3], bb[1] + bb[4], bb[2] + bb[5]),
-                Vector3::new(bb[3] - bb[0], bb[4] - bb[1], bb[5] - bb[2]),
-            );
-            0.5 * (nz.dot(&c) + az.dot(&e)) >= floor
         };
         for cz in a[2] / COARSE..=b[2] / COARSE {
             for cy in a[1] / COARSE..=b[1] / COARSE {
