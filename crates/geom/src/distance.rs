@@ -233,13 +233,13 @@ impl MeshDistance {
             .filter(|b| b.is_finite())
             .unwrap_or(f64::INFINITY);
         let mut best: Option<Nearest> = None;
+        let (px, py, pz) = (p.x, p.y, p.z);
+        // the same sum, in the same order, as a loop over the three axes
         let box_d2 = |n: &Node| {
-            let mut d = 0.0;
-            for k in 0..3 {
-                let v = (n.lo[k] - p[k]).max(p[k] - n.hi[k]).max(0.0);
-                d += v * v;
-            }
-            d
+            let vx = (n.lo.x - px).max(px - n.hi.x).max(0.0);
+            let vy = (n.lo.y - py).max(py - n.hi.y).max(0.0);
+            let vz = (n.lo.z - pz).max(pz - n.hi.z).max(0.0);
+            0.0 + vx * vx + vy * vy + vz * vz
         };
         // (node, its box's squared distance from p), computed once per node
         let stack = &mut scratch.stack;

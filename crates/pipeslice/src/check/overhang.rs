@@ -91,11 +91,22 @@ struct Bead {
     a: Point3<f64>,
     b: Point3<f64>,
     line: usize,
+    /// Its unit direction, a to b (`None` for a bead too short to have one).
+    dir: Option<Vector3<f64>>,
     /// The in-plane unit normals of its free sides (none, one or both).
     free: Vec<Vector3<f64>>,
     /// It continues the beads before and after it in its perimeter within [`LIKE_DEG`]: not
     /// at a corner nor at the end of an open run, where the wall has no one normal.
     smooth: bool,
+}
+
+/// Working memory of [`Layer::near`], reused query after query: the beads found, and per
+/// bead the stamp of the last query that found it.
+#[derive(Default)]
+struct Near {
+    out: Vec<usize>,
+    seen: Vec<u32>,
+    stamp: u32,
 }
 
 /// One support layer: its beads, its build direction, and a grid of its beads.
@@ -189,26 +200,41 @@ impl Layer {
         )
     }
 
-    /// Into `out`: the beads whose cells lie within `r` of `p` (each once, ascending).
-    fn near(&self, p: &Point3<f64>, r: f64, out: &mut Vec<usize>) {
-        out.clear();
+    /// Into `near.out`: the beads whose cells lie within `r` of `p`, each once (in no
+    /// particular order).
+    fn near(&self, p: &Point3<f64>, r: f64, near: &mut Near) {
+        near.out.clear();
+        if near.seen.len() < self.beads.len() {
+            near.seen.resize(self.beads.len(), 0);
+        }
+        near.stamp = near.stamp.wrapping_add(1);
+        if near.stamp == 0 {
+            near.seen.iter_mut().for_each(|s| *s = 0);
+            near.stamp = 1;
+        }
         let (lo, hi) = Self::square(&self.u, &self.v, p, p, r);
         for x in lo[0]..=hi[0] {
             for y in lo[1]..=hi[1] {
                 if let Some(v) = self.grid.get(&[x, y]) {
-                    out.extend(v.iter().map(|&i| i as usize));
+                    for &i in v {
+                        let i = i as usize;
+                        if let Some(seen) = near.seen.get_mut(i) {
+                            if *seen != near.stamp {
+                                *seen = near.stamp;
+                                near.out.push(i);
+                            }
+                        }
+                    }
                 }
             }
         }
-        out.sort_unstable();
-        out.dedup();
     }
 
     /// Marks the free sides of every bead (see the module docs).
     fn find_free_sides(&mut self, path_width: f64) {
         let reach = NEIGHBOUR_REACH * path_width;
         let mut all = Vec::with_capacity(self.beads.len());
-        let mut near = Vec::new();
+        let mut near = Near::default();
         for s in &self.beads {
             let mut free = Vec::new();
             if let Some(nu) = self.normal.cross(&(s.b - s.a)).try_normalize(1e-12) {
@@ -216,7 +242,7 @@ impl Layer {
                 for side in [nu, -nu] {
                     let probe = mid + side * path_width;
                     self.near(&probe, reach, &mut near);
-                    let taken = near.iter().any(|&j| {
+                    let taken = near.out.iter().any(|&j| {
                         let o = &self.beads[j];
                         (closest_on_segment(&probe, &o.a, &o.b) - probe).norm() < reach
                     });
@@ -238,7 +264,7 @@ impl Layer {
     fn find_smooth(&mut self) {
         let n = self.beads.len();
         let joined = |a: &Bead, b: &Bead| (b.a - a.b).norm() < 1e-6;
-        let dir = |s: &Bead| (s.b - s.a).try_normalize(1e-12);
+        let dir = |s: &Bead| s.dir;
         let like = LIKE_DEG.to_radians().cos();
         let mut start = 0;
         while start < n {
@@ -274,7 +300,8 @@ impl Layer {
     /// direction `along`, free side `side`): a surface bead running the same way within
     /// [`LIKE_DEG`], its free side within [`LIKE_DEG`] of `side`, the point no more than
     /// `slip` along the bead from `p` (so a perimeter is compared with the stretch of
-    /// perimeter behind it, not with a corner or the end of another one beside it).
+    /// perimeter behind it, not with a corner or the end of another one beside it). Of equally
+    /// near points, the one on the bead of the lowest index.
     fn nearest_like(
         &self,
         p: &Point3<f64>,
@@ -282,17 +309,17 @@ impl Layer {
         side: &Vector3<f64>,
         r: f64,
         slip: f64,
-        near: &mut Vec<usize>,
+        near: &mut Near,
     ) -> Option<Point3<f64>> {
         let like = LIKE_DEG.to_radians().cos();
-        let mut best: Option<(f64, Point3<f64>)> = None;
+        let mut best: Option<(f64, usize, Point3<f64>)> = None;
         self.near(p, r, near);
-        for &j in near.iter() {
+        for &j in &near.out {
             let o = &self.beads[j];
             if !o.free.iter().any(|f| f.dot(side) >= like) {
                 continue;
             }
-            let Some(e) = (o.b - o.a).try_normalize(1e-12) else {
+            let Some(e) = o.dir else {
                 continue;
             };
             if e.dot(along).abs() < like {
@@ -303,11 +330,11 @@ impl Layer {
                 continue;
             }
             let d = (q - p).norm();
-            if d <= r && best.is_none_or(|(bd, _)| d < bd) {
-                best = Some((d, q));
+            if d <= r && best.is_none_or(|(bd, bj, _)| d < bd || (d == bd && j < bj)) {
+                best = Some((d, j, q));
             }
         }
-        best.map(|(_, q)| q)
+        best.map(|(_, _, q)| q)
     }
 }
 
@@ -322,10 +349,15 @@ fn support_layers(replay: &Replay, kin: &Kinematics, path_width: f64) -> Vec<Lay
         }
         let Some(layer) = m.layer else { continue };
         let (a, c) = (m.to.a, m.to.c);
+        let (pa, pb) = (
+            kin.inverse(&m.from.xyz(), a, c),
+            kin.inverse(&m.to.xyz(), a, c),
+        );
         let bead = Bead {
-            a: kin.inverse(&m.from.xyz(), a, c),
-            b: kin.inverse(&m.to.xyz(), a, c),
+            a: pa,
+            b: pb,
             line: m.line,
+            dir: (pb - pa).try_normalize(1e-12),
             free: Vec::new(),
             smooth: false,
         };
@@ -365,13 +397,13 @@ fn gcode_overhang(
     let layers = support_layers(replay, kin, pw);
     let reach = crate::slicing::SUPPORT_BAND[1] * hs * SEARCH_DEG.to_radians().tan() + pw;
     let (mut tips, mut unmatched, mut worst, mut worst_line) = (0usize, 0usize, 0.0f64, 0usize);
-    let mut near = Vec::new();
+    let mut near = Near::default();
     for pair in layers.windows(2) {
         let (below, layer) = (&pair[0], &pair[1]);
         for s in layer.beads.iter().filter(|s| s.smooth) {
             for side in &s.free {
                 let p = s.a + 0.5 * (s.b - s.a);
-                let Some(along) = (s.b - s.a).try_normalize(1e-12) else {
+                let Some(along) = s.dir else {
                     continue;
                 };
                 let Some(q) = below.nearest_like(&p, &along, side, reach, 0.5 * pw, &mut near)
