@@ -36,6 +36,12 @@ pub type Nearest = (usize, Point3<f64>, usize, f64);
 struct Node {
     lo: Vector3<f64>,
     hi: Vector3<f64>,
+    /// A slab holding the node's triangles: `slo ≤ axis · v ≤ shi` for every vertex, `axis` the
+    /// unit mean of their face normals (zero, with an infinite slab, when they cancel). On a
+    /// curved wall it bounds a patch much closer than its box, whose corners reach inside.
+    axis: Vector3<f64>,
+    slo: f64,
+    shi: f64,
     /// Leaf: (start, count) into `order`; inner: (left, right) with count = 0.
     a: usize,
     b: usize,
@@ -157,10 +163,31 @@ impl MeshDistance {
             clo = clo.inf(&c);
             chi = chi.sup(&c);
         }
+        let mut nsum = Vector3::zeros();
+        for &t in &self.order[start..end] {
+            nsum += self.normals[t][0];
+        }
+        let (slab_axis, slo, shi) = match nsum.try_normalize(1e-9) {
+            Some(n) => {
+                let (mut slo, mut shi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for &t in &self.order[start..end] {
+                    for p in &tris[t] {
+                        let d = n.dot(&p.coords);
+                        slo = slo.min(d);
+                        shi = shi.max(d);
+                    }
+                }
+                (n, slo, shi)
+            }
+            None => (Vector3::zeros(), f64::NEG_INFINITY, f64::INFINITY),
+        };
         let id = self.nodes.len();
         self.nodes.push(Node {
             lo,
             hi,
+            axis: slab_axis,
+            slo,
+            shi,
             a: start,
             b: end - start,
             leaf: true,
@@ -192,6 +219,9 @@ impl MeshDistance {
         self.nodes[id] = Node {
             lo,
             hi,
+            axis: slab_axis,
+            slo,
+            shi,
             a: l,
             b: r,
             leaf: false,
@@ -241,6 +271,15 @@ impl MeshDistance {
             let vz = (n.lo.z - pz).max(pz - n.hi.z).max(0.0);
             0.0 + vx * vx + vy * vy + vz * vz
         };
+        // Whether a node's slab lies at least √bound from p, by a margin far above the rounding
+        // of the dot products (so no triangle it holds could be taken: the node is skipped as
+        // one beyond the bound by its box is; the traversal order of the others is unchanged).
+        let scale = px.abs().max(py.abs()).max(pz.abs()) + 1.0;
+        let slab_beyond = |n: &Node, bound: f64| {
+            let d = n.axis.dot(&p.coords);
+            let out = (d - n.shi).max(n.slo - d) - 1e-9 * (scale + n.slo.abs().max(n.shi.abs()));
+            out > 0.0 && out * out >= bound
+        };
         // (node, its box's squared distance from p), computed once per node
         let stack = &mut scratch.stack;
         stack.clear();
@@ -248,7 +287,7 @@ impl MeshDistance {
         while let Some((ni, node_d2)) = stack.pop() {
             let node = &self.nodes[ni];
             let bound = best.map_or(hint_bound, |b| b.3.min(hint_bound));
-            if node_d2 >= bound {
+            if node_d2 >= bound || slab_beyond(node, bound) {
                 continue;
             }
             if node.leaf {
