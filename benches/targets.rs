@@ -42,19 +42,13 @@ fn stl(name: &str, n: usize, solid_fan: bool) -> Vec<u8> {
     out
 }
 
-/// What `pipeslice MODEL.stl -o OUT` computes: the slice, then the G-code with its pre-flight
-/// check against the model (deviation and lean included), as the CLI runs it.
+/// What `pipeslice MODEL.stl -o OUT` computes: [`pipeslice::slice`], the CLI's own entry (the
+/// slice, then the G-code with its pre-flight check against the model, deviation and lean
+/// included).
 fn whole_job(stl: &[u8], profile: &Profile) -> usize {
-    let r = pipeslice::run_stages(stl, profile, &SliceOptions::default(), &mut |_, _| {})
-        .expect("slice");
-    let model = pipeslice::pipeline::table_frame_mesh(&r.part.mesh, profile.process.standoff);
-    let opts = pipeslice::check::CheckOptions {
-        max_findings_per_kind: 100_000,
-        ..Default::default()
-    };
-    let (text, report) =
-        pipeslice::pipeline::write_checked(&r, profile, Some(&model), &opts).expect("G-code");
-    text.len() + usize::from(report.is_clean())
+    let s =
+        pipeslice::slice(stl, profile, &SliceOptions::default(), &mut |_, _| {}).expect("slice");
+    s.gcode.len() + usize::from(s.is_clean())
 }
 
 fn jobs(c: &mut Criterion) {

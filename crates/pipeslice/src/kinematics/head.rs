@@ -220,6 +220,12 @@ impl Clearance {
                 }
                 for p in &self.chunk_points[rg.clone()] {
                     if whole || (p.z >= z_lo && p.z <= z_hi) {
+                        // its height first: a point below the need so far (by the cubes'
+                        // slack, far above rounding) is one `need` returns on at once
+                        let z = r[(2, 0)] * p.x + r[(2, 1)] * p.y + r[(2, 2)] * p.z + off.z;
+                        if z + CHUNK_SLACK_MM <= *top {
+                            continue;
+                        }
                         self.need(&(r * p.coords + off), here, b, top);
                     }
                 }
