@@ -19,6 +19,8 @@ pub struct MeshDistance {
     /// Per triangle: face normal, 3 edge pseudo-normals (edges 01, 12, 20), 3 vertex normals.
     normals: Vec<[Vector3<f64>; 7]>,
     nodes: Vec<Node>,
+    /// Per node (same index), its slab: apart from `nodes`, which the box tests read.
+    slabs: Vec<Slab>,
     order: Vec<usize>,
 }
 
@@ -33,15 +35,31 @@ pub struct Scratch {
 /// [`closest_on_triangle`], squared distance).
 pub type Nearest = (usize, Point3<f64>, usize, f64);
 
+/// Nodes of more triangles than this keep an infinite slab: each level of slabs costs a pass
+/// over the mesh (at 1M triangles the full set cost about 0.15 s per build), and on a 50k solid
+/// rod the nodes up to this size gave all of the slabs' gain.
+const SLAB_MAX_TRIANGLES: usize = 1024;
+
+/// A slab holding a node's triangles: `lo ≤ axis · v ≤ hi` for every vertex, `axis` the unit
+/// mean of their face normals (zero, with an infinite slab, when they cancel or the node is
+/// large). On a curved wall it bounds a patch much closer than its box, whose corners reach
+/// inside.
+#[derive(Clone, Copy)]
+struct Slab {
+    axis: Vector3<f64>,
+    lo: f64,
+    hi: f64,
+}
+
+const NO_SLAB: Slab = Slab {
+    axis: Vector3::new(0.0, 0.0, 0.0),
+    lo: f64::NEG_INFINITY,
+    hi: f64::INFINITY,
+};
+
 struct Node {
     lo: Vector3<f64>,
     hi: Vector3<f64>,
-    /// A slab holding the node's triangles: `slo ≤ axis · v ≤ shi` for every vertex, `axis` the
-    /// unit mean of their face normals (zero, with an infinite slab, when they cancel). On a
-    /// curved wall it bounds a patch much closer than its box, whose corners reach inside.
-    axis: Vector3<f64>,
-    slo: f64,
-    shi: f64,
     /// Leaf: (start, count) into `order`; inner: (left, right) with count = 0.
     a: usize,
     b: usize,
@@ -114,6 +132,7 @@ impl MeshDistance {
             order: (0..tris.len()).collect(),
             tris: Vec::new(),
             pos: Vec::new(),
+            slabs: Vec::new(),
             normals,
             nodes: Vec::with_capacity(key.len() / 2 + 1),
         };
@@ -129,7 +148,54 @@ impl MeshDistance {
             .iter()
             .map(|&t| (tris[t], md.normals[t][0]))
             .collect();
+        md.slabs();
         md
+    }
+
+    /// Sets the slab of every node of at most [`SLAB_MAX_TRIANGLES`] triangles. A node's
+    /// triangles are a contiguous run of `tris` (leaf order), so each node reads its run in
+    /// sequence: its axis is the sum of its children's normal sums (a leaf's: of its face
+    /// normals), its range the extent of its run's vertices.
+    fn slabs(&mut self) {
+        let n = self.nodes.len();
+        self.slabs = vec![NO_SLAB; n];
+        let mut run = vec![(0usize, 0usize); n];
+        let mut nsum = vec![Vector3::zeros(); n];
+        // children come after their parent (preorder ids): in reverse, children first
+        for id in (0..n).rev() {
+            let node = &self.nodes[id];
+            let (range, sum) = if node.leaf {
+                let range = (node.a, node.a + node.b);
+                let sum = self.tris[range.0..range.1]
+                    .iter()
+                    .fold(Vector3::zeros(), |acc, (_, fnorm)| acc + fnorm);
+                (range, sum)
+            } else {
+                let (l, r) = (node.a, node.b);
+                ((run[l].0, run[r].1), nsum[l] + nsum[r])
+            };
+            run[id] = range;
+            nsum[id] = sum;
+            if range.1 - range.0 > SLAB_MAX_TRIANGLES {
+                // a large node keeps its infinite slab (see SLAB_MAX_TRIANGLES)
+                continue;
+            }
+            if let Some(axis) = sum.try_normalize(1e-9) {
+                let (mut slo, mut shi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for (tri, _) in &self.tris[range.0..range.1] {
+                    for p in tri {
+                        let d = axis.dot(&p.coords);
+                        slo = slo.min(d);
+                        shi = shi.max(d);
+                    }
+                }
+                self.slabs[id] = Slab {
+                    axis,
+                    lo: slo,
+                    hi: shi,
+                };
+            }
+        }
     }
 
     /// Triangle `t` (index as in [`Nearest`]), if there is one.
@@ -163,31 +229,10 @@ impl MeshDistance {
             clo = clo.inf(&c);
             chi = chi.sup(&c);
         }
-        let mut nsum = Vector3::zeros();
-        for &t in &self.order[start..end] {
-            nsum += self.normals[t][0];
-        }
-        let (slab_axis, slo, shi) = match nsum.try_normalize(1e-9) {
-            Some(n) => {
-                let (mut slo, mut shi) = (f64::INFINITY, f64::NEG_INFINITY);
-                for &t in &self.order[start..end] {
-                    for p in &tris[t] {
-                        let d = n.dot(&p.coords);
-                        slo = slo.min(d);
-                        shi = shi.max(d);
-                    }
-                }
-                (n, slo, shi)
-            }
-            None => (Vector3::zeros(), f64::NEG_INFINITY, f64::INFINITY),
-        };
         let id = self.nodes.len();
         self.nodes.push(Node {
             lo,
             hi,
-            axis: slab_axis,
-            slo,
-            shi,
             a: start,
             b: end - start,
             leaf: true,
@@ -219,9 +264,6 @@ impl MeshDistance {
         self.nodes[id] = Node {
             lo,
             hi,
-            axis: slab_axis,
-            slo,
-            shi,
             a: l,
             b: r,
             leaf: false,
@@ -275,9 +317,9 @@ impl MeshDistance {
         // of the dot products (so no triangle it holds could be taken: the node is skipped as
         // one beyond the bound by its box is; the traversal order of the others is unchanged).
         let scale = px.abs().max(py.abs()).max(pz.abs()) + 1.0;
-        let slab_beyond = |n: &Node, bound: f64| {
+        let slab_beyond = |n: &Slab, bound: f64| {
             let d = n.axis.dot(&p.coords);
-            let out = (d - n.shi).max(n.slo - d) - 1e-9 * (scale + n.slo.abs().max(n.shi.abs()));
+            let out = (d - n.hi).max(n.lo - d) - 1e-9 * (scale + n.lo.abs().max(n.hi.abs()));
             out > 0.0 && out * out >= bound
         };
         // (node, its box's squared distance from p), computed once per node
@@ -287,7 +329,7 @@ impl MeshDistance {
         while let Some((ni, node_d2)) = stack.pop() {
             let node = &self.nodes[ni];
             let bound = best.map_or(hint_bound, |b| b.3.min(hint_bound));
-            if node_d2 >= bound || slab_beyond(node, bound) {
+            if node_d2 >= bound || slab_beyond(&self.slabs[ni], bound) {
                 continue;
             }
             if node.leaf {
