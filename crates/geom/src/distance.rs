@@ -1,5 +1,9 @@
 //! Signed distance to a closed triangle mesh: a bounding-volume hierarchy for the nearest
 //! triangle, angle-weighted pseudo-normals for the sign (Bærentzen & Aanæs 2005).
+//!
+//! A query descends the hierarchy nearer child first and skips a node whose box, or whose slab
+//! along its triangles' mean normal (nodes of up to 1024 triangles), lies
+//! beyond the best distance so far; skipping never changes the answer, only the work.
 
 use crate::mesh::Mesh;
 use crate::query::closest_on_triangle;
