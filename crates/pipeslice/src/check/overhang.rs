@@ -532,8 +532,31 @@ pub(super) fn support_overhang(
     if !any {
         return None;
     }
-    let (tips, unmatched, worst_deg, worst_line) = gcode_overhang(replay, profile, kin, f);
-    let by_model = model.and_then(|m| model_overhang(replay, profile, kin, m, f));
+    // The two measures are independent: with threads to spare the G-code measure runs on its
+    // own thread beside the model's. Each collects its findings apart, appended G-code
+    // measure first as a sequential run pushes them, so the report is the same either way.
+    let gcode = || {
+        let mut fg = Findings::new(f.cap);
+        let r = gcode_overhang(replay, profile, kin, &mut fg);
+        (r, fg)
+    };
+    let mut fm = Findings::new(f.cap);
+    let by_model_of =
+        |fm: &mut Findings| model.and_then(|m| model_overhang(replay, profile, kin, m, fm));
+    let (((tips, unmatched, worst_deg, worst_line), fg), by_model) =
+        if model.is_some() && crate::par::default_threads() > 1 {
+            std::thread::scope(|s| {
+                let h = s.spawn(gcode);
+                let by_model = by_model_of(&mut fm);
+                let g = h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+                (g, by_model)
+            })
+        } else {
+            let g = gcode();
+            (g, by_model_of(&mut fm))
+        };
+    f.append(fg);
+    f.append(fm);
     Some(SupportOverhang {
         limit_deg: profile.process.support_overhang,
         tips,
