@@ -39,8 +39,8 @@ use crate::mesh::Mesh;
 use crate::profile::Profile;
 use nalgebra::{Point3, Vector3};
 use pipeslice_geom::query::closest_on_segment;
+use rustc_hash::FxHashMap;
 use serde::Serialize;
-use std::collections::HashMap;
 
 /// Lateral offset tolerated beyond height · tan(`support_overhang`), mm: the G-code rounds
 /// positions to 0.001 mm, and each layer's perimeters follow the support's section within
@@ -91,6 +91,8 @@ struct Bead {
     a: Point3<f64>,
     b: Point3<f64>,
     line: usize,
+    /// Its unit direction, a to b (`None` for a bead too short to have one).
+    dir: Option<Vector3<f64>>,
     /// The in-plane unit normals of its free sides (none, one or both).
     free: Vec<Vector3<f64>>,
     /// It continues the beads before and after it in its perimeter within [`LIKE_DEG`]: not
@@ -98,16 +100,35 @@ struct Bead {
     smooth: bool,
 }
 
+/// Working memory of [`Layer::near`], reused query after query: the beads found, and per
+/// bead the stamp of the last query that found it.
+#[derive(Default)]
+struct Near {
+    out: Vec<usize>,
+    seen: Vec<u32>,
+    stamp: u32,
+}
+
 /// One support layer: its beads, its build direction, and a grid of its beads.
+///
+/// The grid is two-dimensional, in the layer's plane: a bead is filed under every
+/// [`CELL_MM`] cell of the bounding box of its ends projected along `normal` onto the plane
+/// (coordinates `u`, `v`), so a query looks at the few cells of a square instead of a cube's
+/// (the layer is flat; a projection never moves two points apart, so the beads within `r` of
+/// a point are always among those the square's cells hold).
 struct Layer {
     normal: Vector3<f64>,
     beads: Vec<Bead>,
-    grid: HashMap<[i64; 3], Vec<usize>>,
+    /// In-plane unit axes (⊥ `normal` and each other) of the grid.
+    u: Vector3<f64>,
+    v: Vector3<f64>,
+    grid: FxHashMap<[i64; 2], Vec<u32>>,
 }
 
 const CELL_MM: f64 = 1.0;
 
-/// A bead whose bounding box spans more grid cells than this is not compared.
+/// A bead whose (axis-aligned, table frame) bounding box spans more `CELL_MM` cells than
+/// this is not compared.
 const MAX_CELLS_PER_BEAD: f64 = 1e5;
 
 fn cell(p: &Point3<f64>) -> [i64; 3] {
@@ -118,9 +139,25 @@ fn cell(p: &Point3<f64>) -> [i64; 3] {
     ]
 }
 
+/// Two unit vectors perpendicular to `n` and to each other (any, for a grid's axes).
+fn plane_axes(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let pick = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = n
+        .cross(&pick)
+        .try_normalize(1e-12)
+        .unwrap_or_else(Vector3::x);
+    let v = n.cross(&u).try_normalize(1e-12).unwrap_or_else(Vector3::y);
+    (u, v)
+}
+
 impl Layer {
     fn new(normal: Vector3<f64>, beads: Vec<Bead>) -> Layer {
-        let mut grid: HashMap<[i64; 3], Vec<usize>> = HashMap::new();
+        let (u, v) = plane_axes(&normal);
+        let mut grid: FxHashMap<[i64; 2], Vec<u32>> = FxHashMap::default();
         for (i, s) in beads.iter().enumerate() {
             let (lo, hi) = (cell(&s.a.inf(&s.b)), cell(&s.a.sup(&s.b)));
             let span = (0..3).map(|k| hi[k].saturating_sub(lo[k]).saturating_add(1) as f64);
@@ -129,51 +166,83 @@ impl Layer {
                 // of the comparison rather than spread over millions of cells
                 continue;
             }
+            let (lo, hi) = Self::square(&u, &v, &s.a, &s.b, 0.0);
             for x in lo[0]..=hi[0] {
                 for y in lo[1]..=hi[1] {
-                    for z in lo[2]..=hi[2] {
-                        grid.entry([x, y, z]).or_default().push(i);
-                    }
+                    grid.entry([x, y]).or_default().push(i as u32);
                 }
             }
         }
         Layer {
             normal,
             beads,
+            u,
+            v,
             grid,
         }
     }
 
-    /// The beads whose cells lie within `r` of `p` (each once, ascending).
-    fn near(&self, p: &Point3<f64>, r: f64) -> Vec<usize> {
-        let d = Vector3::repeat(r);
-        let (lo, hi) = (cell(&(p - d)), cell(&(p + d)));
-        let mut out = Vec::new();
+    /// The in-plane cells (lowest, highest) of the bounding box of `a` and `b` projected onto
+    /// the plane, grown by `r`.
+    fn square(
+        u: &Vector3<f64>,
+        v: &Vector3<f64>,
+        a: &Point3<f64>,
+        b: &Point3<f64>,
+        r: f64,
+    ) -> ([i64; 2], [i64; 2]) {
+        let (ua, ub) = (u.dot(&a.coords), u.dot(&b.coords));
+        let (va, vb) = (v.dot(&a.coords), v.dot(&b.coords));
+        let f = |x: f64| (x / CELL_MM).floor() as i64;
+        (
+            [f(ua.min(ub) - r), f(va.min(vb) - r)],
+            [f(ua.max(ub) + r), f(va.max(vb) + r)],
+        )
+    }
+
+    /// Into `near.out`: the beads whose cells lie within `r` of `p`, each once (in no
+    /// particular order).
+    fn near(&self, p: &Point3<f64>, r: f64, near: &mut Near) {
+        near.out.clear();
+        if near.seen.len() < self.beads.len() {
+            near.seen.resize(self.beads.len(), 0);
+        }
+        near.stamp = near.stamp.wrapping_add(1);
+        if near.stamp == 0 {
+            near.seen.iter_mut().for_each(|s| *s = 0);
+            near.stamp = 1;
+        }
+        let (lo, hi) = Self::square(&self.u, &self.v, p, p, r);
         for x in lo[0]..=hi[0] {
             for y in lo[1]..=hi[1] {
-                for z in lo[2]..=hi[2] {
-                    if let Some(v) = self.grid.get(&[x, y, z]) {
-                        out.extend_from_slice(v);
+                if let Some(v) = self.grid.get(&[x, y]) {
+                    for &i in v {
+                        let i = i as usize;
+                        if let Some(seen) = near.seen.get_mut(i) {
+                            if *seen != near.stamp {
+                                *seen = near.stamp;
+                                near.out.push(i);
+                            }
+                        }
                     }
                 }
             }
         }
-        out.sort_unstable();
-        out.dedup();
-        out
     }
 
     /// Marks the free sides of every bead (see the module docs).
     fn find_free_sides(&mut self, path_width: f64) {
         let reach = NEIGHBOUR_REACH * path_width;
         let mut all = Vec::with_capacity(self.beads.len());
+        let mut near = Near::default();
         for s in &self.beads {
             let mut free = Vec::new();
             if let Some(nu) = self.normal.cross(&(s.b - s.a)).try_normalize(1e-12) {
                 let mid = s.a + 0.5 * (s.b - s.a);
                 for side in [nu, -nu] {
                     let probe = mid + side * path_width;
-                    let taken = self.near(&probe, reach).into_iter().any(|j| {
+                    self.near(&probe, reach, &mut near);
+                    let taken = near.out.iter().any(|&j| {
                         let o = &self.beads[j];
                         (closest_on_segment(&probe, &o.a, &o.b) - probe).norm() < reach
                     });
@@ -195,7 +264,7 @@ impl Layer {
     fn find_smooth(&mut self) {
         let n = self.beads.len();
         let joined = |a: &Bead, b: &Bead| (b.a - a.b).norm() < 1e-6;
-        let dir = |s: &Bead| (s.b - s.a).try_normalize(1e-12);
+        let dir = |s: &Bead| s.dir;
         let like = LIKE_DEG.to_radians().cos();
         let mut start = 0;
         while start < n {
@@ -231,7 +300,8 @@ impl Layer {
     /// direction `along`, free side `side`): a surface bead running the same way within
     /// [`LIKE_DEG`], its free side within [`LIKE_DEG`] of `side`, the point no more than
     /// `slip` along the bead from `p` (so a perimeter is compared with the stretch of
-    /// perimeter behind it, not with a corner or the end of another one beside it).
+    /// perimeter behind it, not with a corner or the end of another one beside it). Of equally
+    /// near points, the one on the bead of the lowest index.
     fn nearest_like(
         &self,
         p: &Point3<f64>,
@@ -239,15 +309,17 @@ impl Layer {
         side: &Vector3<f64>,
         r: f64,
         slip: f64,
+        near: &mut Near,
     ) -> Option<Point3<f64>> {
         let like = LIKE_DEG.to_radians().cos();
-        let mut best: Option<(f64, Point3<f64>)> = None;
-        for j in self.near(p, r) {
+        let mut best: Option<(f64, usize, Point3<f64>)> = None;
+        self.near(p, r, near);
+        for &j in &near.out {
             let o = &self.beads[j];
             if !o.free.iter().any(|f| f.dot(side) >= like) {
                 continue;
             }
-            let Some(e) = (o.b - o.a).try_normalize(1e-12) else {
+            let Some(e) = o.dir else {
                 continue;
             };
             if e.dot(along).abs() < like {
@@ -258,11 +330,11 @@ impl Layer {
                 continue;
             }
             let d = (q - p).norm();
-            if d <= r && best.is_none_or(|(bd, _)| d < bd) {
-                best = Some((d, q));
+            if d <= r && best.is_none_or(|(bd, bj, _)| d < bd || (d == bd && j < bj)) {
+                best = Some((d, j, q));
             }
         }
-        best.map(|(_, q)| q)
+        best.map(|(_, _, q)| q)
     }
 }
 
@@ -277,10 +349,15 @@ fn support_layers(replay: &Replay, kin: &Kinematics, path_width: f64) -> Vec<Lay
         }
         let Some(layer) = m.layer else { continue };
         let (a, c) = (m.to.a, m.to.c);
+        let (pa, pb) = (
+            kin.inverse(&m.from.xyz(), a, c),
+            kin.inverse(&m.to.xyz(), a, c),
+        );
         let bead = Bead {
-            a: kin.inverse(&m.from.xyz(), a, c),
-            b: kin.inverse(&m.to.xyz(), a, c),
+            a: pa,
+            b: pb,
             line: m.line,
+            dir: (pb - pa).try_normalize(1e-12),
             free: Vec::new(),
             smooth: false,
         };
@@ -320,15 +397,17 @@ fn gcode_overhang(
     let layers = support_layers(replay, kin, pw);
     let reach = crate::slicing::SUPPORT_BAND[1] * hs * SEARCH_DEG.to_radians().tan() + pw;
     let (mut tips, mut unmatched, mut worst, mut worst_line) = (0usize, 0usize, 0.0f64, 0usize);
+    let mut near = Near::default();
     for pair in layers.windows(2) {
         let (below, layer) = (&pair[0], &pair[1]);
         for s in layer.beads.iter().filter(|s| s.smooth) {
             for side in &s.free {
                 let p = s.a + 0.5 * (s.b - s.a);
-                let Some(along) = (s.b - s.a).try_normalize(1e-12) else {
+                let Some(along) = s.dir else {
                     continue;
                 };
-                let Some(q) = below.nearest_like(&p, &along, side, reach, 0.5 * pw) else {
+                let Some(q) = below.nearest_like(&p, &along, side, reach, 0.5 * pw, &mut near)
+                else {
                     unmatched += 1;
                     continue;
                 };
@@ -453,8 +532,31 @@ pub(super) fn support_overhang(
     if !any {
         return None;
     }
-    let (tips, unmatched, worst_deg, worst_line) = gcode_overhang(replay, profile, kin, f);
-    let by_model = model.and_then(|m| model_overhang(replay, profile, kin, m, f));
+    // The two measures are independent: with threads to spare the G-code measure runs on its
+    // own thread beside the model's. Each collects its findings apart, appended G-code
+    // measure first as a sequential run pushes them, so the report is the same either way.
+    let gcode = || {
+        let mut fg = Findings::new(f.cap);
+        let r = gcode_overhang(replay, profile, kin, &mut fg);
+        (r, fg)
+    };
+    let mut fm = Findings::new(f.cap);
+    let by_model_of =
+        |fm: &mut Findings| model.and_then(|m| model_overhang(replay, profile, kin, m, fm));
+    let (((tips, unmatched, worst_deg, worst_line), fg), by_model) =
+        if model.is_some() && crate::par::default_threads() > 1 {
+            std::thread::scope(|s| {
+                let h = s.spawn(gcode);
+                let by_model = by_model_of(&mut fm);
+                let g = h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+                (g, by_model)
+            })
+        } else {
+            let g = gcode();
+            (g, by_model_of(&mut fm))
+        };
+    f.append(fg);
+    f.append(fm);
     Some(SupportOverhang {
         limit_deg: profile.process.support_overhang,
         tips,
