@@ -20,6 +20,23 @@ pub fn cell_of(p: &Point3<f64>, h: f64) -> Cell {
     )
 }
 
+/// The 27 cells of a cube of 3 × 3 × 3 around cell `k` (itself included), x slowest, z
+/// fastest; saturating at the ends of `i64`. Every neighbour of a point within one cell size
+/// lies in one of them.
+pub fn cells_around(k: [i64; 3]) -> impl Iterator<Item = [i64; 3]> {
+    (-1i64..=1).flat_map(move |dx| {
+        (-1i64..=1).flat_map(move |dy| {
+            (-1i64..=1).map(move |dz| {
+                [
+                    k[0].saturating_add(dx),
+                    k[1].saturating_add(dy),
+                    k[2].saturating_add(dz),
+                ]
+            })
+        })
+    })
+}
+
 /// Uniform grid of triangles for closest-point projection. Lookups only, so the hash map's
 /// order never reaches the results.
 pub struct TriGrid {
@@ -170,6 +187,28 @@ impl PointGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn cells_around_are_the_27_neighbours_once() {
+        let k = [4, -2, i64::MAX];
+        let cells: Vec<[i64; 3]> = cells_around(k).collect();
+        assert_eq!(cells.len(), 27);
+        assert_eq!(cells[13], k, "the cell itself in the middle");
+        let mut sorted = cells.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        // at i64::MAX the z offsets +0 and +1 saturate to the same cell
+        assert_eq!(sorted.len(), 18);
+        assert!(cells
+            .iter()
+            .all(|c| (c[0] - k[0]).abs() <= 1 && (c[1] - k[1]).abs() <= 1));
+        assert_eq!(
+            cells_around([0, 0, 0])
+                .collect::<std::collections::BTreeSet<_>>()
+                .len(),
+            27
+        );
+    }
     use proptest::prelude::*;
 
     fn config() -> proptest::test_runner::Config {

@@ -564,9 +564,7 @@ pub(super) fn collisions(
         solids.iter().map(|s| head.bbox(*s)).collect();
     let mut first = true;
     // the rotations of the last rotary position seen (most samples share their move's A/C)
-    let mut pose = kin.pose(0.0, 0.0);
-    let mut r = *pose.rotation.matrix();
-    let mut rt = r.transpose();
+    let mut at = Turned::new(kin.pose(0.0, 0.0));
     for m in &replay.moves {
         let len = m.xyz_length();
         let is_extrude = m.kind == ReplayKind::Extrude;
@@ -592,12 +590,8 @@ pub(super) fn collisions(
                 }
                 let t = k as f64 / n as f64;
                 let ax = lerp_axes(&m.from, &m.to, t);
-                if !pose.is_at(ax.a, ax.c) {
-                    pose = kin.pose(ax.a, ax.c);
-                    r = *pose.rotation.matrix();
-                    rt = r.transpose();
-                }
-                let tp = kin.inverse_at(&pose, &ax.xyz()).coords;
+                at.turn(kin, ax.a, ax.c);
+                let tp = kin.inverse_at(&at.pose, &ax.xyz()).coords;
                 if !tp.iter().all(|v| v.is_finite()) {
                     break;
                 }
@@ -605,7 +599,7 @@ pub(super) fn collisions(
                 if !hit_table {
                     for (pi, (solid, verts, edges)) in polys.iter().enumerate() {
                         let (c, rad) = spheres[pi];
-                        let pc = tp + rt * c;
+                        let pc = tp + at.rt * c;
                         let dr = ((pc.x * pc.x + pc.y * pc.y).sqrt() - table_r).max(0.0);
                         let dz = (pc.z).max(-table_t - pc.z).max(0.0);
                         if (dr * dr + dz * dz).sqrt() > rad {
@@ -615,7 +609,7 @@ pub(super) fn collisions(
                             verts,
                             edges,
                             &tp,
-                            &rt,
+                            &at.rt,
                             table_r,
                             table_t,
                             opts.table_tolerance_mm,
@@ -646,9 +640,9 @@ pub(super) fn collisions(
                             }
                             head.contains(*solid, q)
                         };
-                        if let Some(idx) = mat.query(blo, bhi, &r, &tp, &mut test) {
+                        if let Some(idx) = mat.query(blo, bhi, &at.r, &tp, &mut test) {
                             hit_mat = true;
-                            let q = r * (mat.pts[idx] - tp);
+                            let q = at.r * (mat.pts[idx] - tp);
                             let from_line = mat.line[idx];
                             let name = solid.name();
                             f.push(m.line, FindingKind::Collision, || {
@@ -676,12 +670,8 @@ pub(super) fn collisions(
             for j in j0..=nb {
                 let t = j as f64 / nb as f64;
                 let ax = lerp_axes(&m.from, &m.to, t);
-                if !pose.is_at(ax.a, ax.c) {
-                    pose = kin.pose(ax.a, ax.c);
-                    r = *pose.rotation.matrix();
-                    rt = r.transpose();
-                }
-                let p = kin.inverse_at(&pose, &ax.xyz()).coords;
+                at.turn(kin, ax.a, ax.c);
+                let p = kin.inverse_at(&at.pose, &ax.xyz()).coords;
                 if p.iter().all(|v| v.is_finite()) {
                     mat.insert(p, path_id, s_cum + len * t, m.line);
                 }
@@ -698,4 +688,30 @@ pub(super) fn collisions(
 pub(super) fn path_start(m: &ReplayMove, mat: &Material, path_id: u32) -> bool {
     let _ = m;
     mat.path.last().is_none_or(|p| *p != path_id)
+}
+
+/// The table's pose at the A/C of the last sample, with its rotation and the transpose (the
+/// samples of a move share them while A and C stand still).
+struct Turned {
+    pose: crate::kinematics::Pose,
+    r: Matrix3<f64>,
+    rt: Matrix3<f64>,
+}
+
+impl Turned {
+    fn new(pose: crate::kinematics::Pose) -> Turned {
+        let r = *pose.rotation.matrix();
+        Turned {
+            pose,
+            r,
+            rt: r.transpose(),
+        }
+    }
+
+    /// Turns to A, C (degrees) unless already there.
+    fn turn(&mut self, kin: &Kinematics, a_deg: f64, c_deg: f64) {
+        if !self.pose.is_at(a_deg, c_deg) {
+            *self = Turned::new(kin.pose(a_deg, c_deg));
+        }
+    }
 }

@@ -2,6 +2,7 @@
 //! snapping along open edges, T-junction splits, degenerate and duplicate faces, compaction.
 
 use super::*;
+use pipeslice_geom::grid::cells_around;
 
 /// A welded, repaired, closed, outward-oriented single body (steps 1–10 of the module docs),
 /// in the file frame after scaling.
@@ -236,22 +237,13 @@ pub(super) fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usiz
         }
         let k = cell(p);
         let mut best: Option<usize> = None;
-        for dx in -1i64..=1 {
-            for dy in -1i64..=1 {
-                for dz in -1i64..=1 {
-                    let kk = [
-                        k[0].saturating_add(dx),
-                        k[1].saturating_add(dy),
-                        k[2].saturating_add(dz),
-                    ];
-                    let mut at = grid.get(&kk).copied().unwrap_or(usize::MAX);
-                    while at != usize::MAX {
-                        if (reps[at] - p).norm() <= tol && best.is_none_or(|b| at < b) {
-                            best = Some(at);
-                        }
-                        at = next[at];
-                    }
+        for kk in cells_around(k) {
+            let mut at = grid.get(&kk).copied().unwrap_or(usize::MAX);
+            while at != usize::MAX {
+                if (reps[at] - p).norm() <= tol && best.is_none_or(|b| at < b) {
+                    best = Some(at);
                 }
+                at = next[at];
             }
         }
         let r = match best {
@@ -319,25 +311,16 @@ pub(super) fn snap_cracks(mesh: &mut Mesh, tol: f64) -> (usize, f64) {
         let p = mesh.vertices[v];
         let k = cell(&p);
         let mut best: Option<(usize, f64)> = None;
-        for dx in -1i64..=1 {
-            for dy in -1i64..=1 {
-                for dz in -1i64..=1 {
-                    let kk = [
-                        k[0].saturating_add(dx),
-                        k[1].saturating_add(dy),
-                        k[2].saturating_add(dz),
-                    ];
-                    let Some(list) = grid.get(&kk) else { continue };
-                    for &r in list {
-                        let d = (mesh.vertices[r] - p).norm();
-                        let lim = tol.min(0.25 * shortest[r].min(shortest[v]));
-                        if d <= lim
-                            && edges.binary_search(&ekey(r, v)).is_err()
-                            && best.is_none_or(|(b, _)| r < b)
-                        {
-                            best = Some((r, d));
-                        }
-                    }
+        for kk in cells_around(k) {
+            let Some(list) = grid.get(&kk) else { continue };
+            for &r in list {
+                let d = (mesh.vertices[r] - p).norm();
+                let lim = tol.min(0.25 * shortest[r].min(shortest[v]));
+                if d <= lim
+                    && edges.binary_search(&ekey(r, v)).is_err()
+                    && best.is_none_or(|(b, _)| r < b)
+                {
+                    best = Some((r, d));
                 }
             }
         }
