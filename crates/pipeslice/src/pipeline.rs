@@ -286,12 +286,7 @@ pub fn skeleton_stages(
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<SkeletonStages, Error> {
     let (data, part) = read_part(reader, opts, profile)?;
-    progress("skeleton", 0.0);
-    let skeleton = crate::skeleton::extract(&part, &opts.skeleton, progress)?;
-    progress("fitting", 0.0);
-    let model = fit_model(&part, &skeleton, opts.fit_tolerance)?;
-    let params = SliceParams::from_profile(profile);
-    let (stations, _) = crate::slicing::stations(&model.skeleton, params.slice_spacing)?;
+    let (skeleton, model, stations) = skeleton_of(&part, profile, opts, progress)?;
     let mut warnings = data.warnings.clone();
     warnings.extend(part.warnings.iter().cloned());
     Ok(SkeletonStages {
@@ -301,6 +296,23 @@ pub fn skeleton_stages(
         stations,
         warnings,
     })
+}
+
+/// The skeleton, the fitted S(u) and L(t), and the stations (eq. 2–3) of a placed part: the
+/// stages [`skeleton_stages`] and [`slice_part`] share.
+fn skeleton_of(
+    part: &Part,
+    profile: &Profile,
+    opts: &SliceOptions,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<(SkeletonResult, PipeModel, Vec<crate::slicing::Station>), Error> {
+    progress("skeleton", 0.0);
+    let skeleton = crate::skeleton::extract(part, &opts.skeleton, progress)?;
+    progress("fitting", 0.0);
+    let model = fit_model(part, &skeleton, opts.fit_tolerance)?;
+    let spacing = SliceParams::from_profile(profile).slice_spacing;
+    let (stations, _) = crate::slicing::stations(&model.skeleton, spacing)?;
+    Ok((skeleton, model, stations))
 }
 
 /// Runs the whole pipeline on a placed part.
@@ -313,15 +325,12 @@ pub fn slice_part(
     // the part's size decides whether it fits: refuse before any stage allocates in proportion
     // to it
     crate::kinematics::check_fit(&part, profile)?;
-    progress("skeleton", 0.0);
-    let skeleton = crate::skeleton::extract(&part, &opts.skeleton, progress)?;
-    progress("fitting", 0.0);
-    let model = fit_model(&part, &skeleton, opts.fit_tolerance)?;
+    let (skeleton, model, stations) = skeleton_of(&part, profile, opts, progress)?;
     progress("slicing", 0.0);
     let params = SliceParams::from_profile(profile);
-    // constant section first: a model that is not a swept section makes every later message
-    // (a skeleton that turns down, a wall too thin) a symptom rather than the cause
-    let (stations, _) = crate::slicing::stations(&model.skeleton, params.slice_spacing)?;
+    // constant section first (the stations are placed): a model that is not a swept section
+    // makes every later message (a skeleton that turns down, a wall too thin) a symptom rather
+    // than the cause
     let mean_r = model.outer.mean_radius();
     // a facet of the mesh lies up to its chordal deviation inside the smooth fitted section
     let bottom2: Vec<Point2<f64>> = part
