@@ -26,6 +26,29 @@ pub struct MeshDistance {
     /// Per node (same index), its slab: apart from `nodes`, which the box tests read.
     slabs: Vec<Slab>,
     order: Vec<usize>,
+    /// Per triangle: its mesh face (index into `Mesh::faces`) and its vertex indices.
+    faces: Vec<(u32, [u32; 3])>,
+}
+
+/// A subset of a [`MeshDistance`]'s triangles (made by [`MeshDistance::subset`]), answered as a
+/// [`MeshDistance`] built on a mesh of only those faces would answer: the nearest kept triangle
+/// ([`MeshDistance::nearest_in`]) and the smooth normal there ([`MeshDistance::normal_at_in`]),
+/// whose vertex normals sum the kept faces only. Saves building a second hierarchy for part of
+/// a mesh (check's support overhang measures against the wall without the end faces).
+pub struct Subset {
+    /// Per triangle (index as in [`Nearest`]): kept.
+    keep: Vec<bool>,
+    /// Per vertex a left-out triangle touches: (vertex, its angle-weighted normal over the kept
+    /// faces), sorted by vertex. Every other vertex's normal is the full mesh's (all its faces
+    /// are kept).
+    vnorm: Vec<(u32, Vector3<f64>)>,
+}
+
+impl Subset {
+    /// Whether the subset keeps triangle `t` (index as in [`Nearest`]).
+    pub fn keeps(&self, t: usize) -> bool {
+        self.keep.get(t).copied().unwrap_or(false)
+    }
 }
 
 /// Reusable working memory of [`MeshDistance::nearest_hinted_with`] (its traversal stack), so
@@ -73,9 +96,16 @@ struct Node {
 impl MeshDistance {
     /// Builds the acceleration structure; degenerate faces and bad indices are skipped.
     pub fn new(mesh: &Mesh) -> MeshDistance {
+        MeshDistance::with_threads(mesh, 1)
+    }
+
+    /// [`MeshDistance::new`], the pseudo-normals computed on a second thread beside the
+    /// hierarchy when `threads` > 1 (the same structure either way: the two parts share no
+    /// state until they are joined).
+    pub fn with_threads(mesh: &Mesh, threads: usize) -> MeshDistance {
         let mut tris = Vec::new();
-        let mut idx = Vec::new();
-        for f in &mesh.faces {
+        let mut faces = Vec::new();
+        for (fi, f) in mesh.faces.iter().enumerate() {
             if f.iter().all(|&i| i < mesh.vertices.len()) {
                 let t = [
                     mesh.vertices[f[0]],
@@ -84,75 +114,54 @@ impl MeshDistance {
                 ];
                 if (t[1] - t[0]).cross(&(t[2] - t[0])).norm() > 1e-14 {
                     tris.push(t);
-                    idx.push(*f);
+                    faces.push((fi as u32, f.map(|i| i as u32)));
                 }
             }
         }
         let nv = mesh.vertices.len();
-        let mut vnorm = vec![Vector3::zeros(); nv];
-        // lookups only (each edge's sum is accumulated in face order whatever the map)
-        let mut enorm: rustc_hash::FxHashMap<(usize, usize), Vector3<f64>> =
-            rustc_hash::FxHashMap::default();
-        enorm.reserve(3 * tris.len() / 2 + 1);
-        let mut fnorm = Vec::with_capacity(tris.len());
-        for (t, f) in tris.iter().zip(&idx) {
-            let n = (t[1] - t[0]).cross(&(t[2] - t[0])).normalize();
-            fnorm.push(n);
-            for k in 0..3 {
-                let p = t[k];
-                let e1 = (t[(k + 1) % 3] - p).normalize();
-                let e2 = (t[(k + 2) % 3] - p).normalize();
-                let ang = e1.dot(&e2).clamp(-1.0, 1.0).acos();
-                vnorm[f[k]] += n * ang;
-                let (i, j) = (f[k], f[(k + 1) % 3]);
-                *enorm
-                    .entry((i.min(j), i.max(j)))
-                    .or_insert_with(Vector3::zeros) += n;
+        let normals_of = || pseudo_normals(&tris, &faces, nv);
+        let hierarchy_of = || {
+            // per triangle, the sum of its corners' coordinates: the split key of `build`
+            let key: Vec<[f64; 3]> = tris
+                .iter()
+                .map(|t| std::array::from_fn(|k| t[0][k] + t[1][k] + t[2][k]))
+                .collect();
+            let mut md = MeshDistance {
+                order: (0..tris.len()).collect(),
+                tris: Vec::new(),
+                pos: Vec::new(),
+                slabs: Vec::new(),
+                normals: Vec::new(),
+                nodes: Vec::with_capacity(key.len() / 2 + 1),
+                faces: Vec::new(),
+            };
+            if !tris.is_empty() {
+                md.build(0, tris.len(), &key, &tris);
             }
-        }
-        let normals = idx
-            .iter()
-            .zip(&fnorm)
-            .map(|(f, n)| {
-                let e =
-                    |i: usize, j: usize| enorm.get(&(i.min(j), i.max(j))).copied().unwrap_or(*n);
-                [
-                    *n,
-                    e(f[0], f[1]),
-                    e(f[1], f[2]),
-                    e(f[2], f[0]),
-                    vnorm[f[0]],
-                    vnorm[f[1]],
-                    vnorm[f[2]],
-                ]
-            })
-            .collect();
-        // per triangle, the sum of its corners' coordinates: the split key of `build`
-        let key: Vec<[f64; 3]> = tris
-            .iter()
-            .map(|t| std::array::from_fn(|k| t[0][k] + t[1][k] + t[2][k]))
-            .collect();
-        let mut md = MeshDistance {
-            order: (0..tris.len()).collect(),
-            tris: Vec::new(),
-            pos: Vec::new(),
-            slabs: Vec::new(),
-            normals,
-            nodes: Vec::with_capacity(key.len() / 2 + 1),
+            md.pos = vec![0; tris.len()];
+            for (i, &t) in md.order.iter().enumerate() {
+                md.pos[t] = i as u32;
+            }
+            md.tris = md
+                .order
+                .iter()
+                .map(|&t| (tris[t], face_normal(&tris[t])))
+                .collect();
+            md.slabs();
+            md
         };
-        if !tris.is_empty() {
-            md.build(0, tris.len(), &key, &tris);
-        }
-        md.pos = vec![0; tris.len()];
-        for (i, &t) in md.order.iter().enumerate() {
-            md.pos[t] = i as u32;
-        }
-        md.tris = md
-            .order
-            .iter()
-            .map(|&t| (tris[t], md.normals[t][0]))
-            .collect();
-        md.slabs();
+        let (mut md, normals) = if threads > 1 && tris.len() > 4096 {
+            std::thread::scope(|s| {
+                let h = s.spawn(normals_of);
+                let md = hierarchy_of();
+                let normals = h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+                (md, normals)
+            })
+        } else {
+            (hierarchy_of(), normals_of())
+        };
+        md.normals = normals;
+        md.faces = faces;
         md
     }
 
@@ -300,6 +309,32 @@ impl MeshDistance {
         hint: Option<usize>,
         scratch: &mut Scratch,
     ) -> Option<Nearest> {
+        self.search(p, hint, scratch, |_| true)
+    }
+
+    /// The nearest of the triangles a [`Subset`] keeps, as [`MeshDistance::nearest_hinted_with`]
+    /// finds it (the same traversal, the left-out triangles passed over); a hint the subset
+    /// leaves out is not used.
+    pub fn nearest_in(
+        &self,
+        sub: &Subset,
+        p: &Point3<f64>,
+        hint: Option<usize>,
+        scratch: &mut Scratch,
+    ) -> Option<Nearest> {
+        let hint = hint.filter(|&t| sub.keeps(t));
+        self.search(p, hint, scratch, |t| sub.keeps(t))
+    }
+
+    /// The one BVH traversal of every query: the nearest triangle `t` with `keep(t)`.
+    #[inline(always)]
+    fn search(
+        &self,
+        p: &Point3<f64>,
+        hint: Option<usize>,
+        scratch: &mut Scratch,
+        keep: impl Fn(usize) -> bool,
+    ) -> Option<Nearest> {
         if self.nodes.is_empty() {
             return None;
         }
@@ -339,6 +374,9 @@ impl MeshDistance {
             if node.leaf {
                 let range = node.a..node.a + node.b;
                 for (&t, (tri, face_n)) in self.order[range.clone()].iter().zip(&self.tris[range]) {
+                    if !keep(t) {
+                        continue;
+                    }
                     // a triangle whose plane is farther than the best so far (by a margin far
                     // above the rounding of both distances) cannot be taken: skip the closest
                     // point (inside a solid rod most wall triangles are that far)
@@ -403,20 +441,270 @@ impl MeshDistance {
     pub fn normal_at(&self, nearest: Nearest) -> Option<Vector3<f64>> {
         let (t, c, _, _) = nearest;
         let tri = self.tri(t)?;
-        // barycentric coordinates of c
-        let (v0, v1, v2) = (tri[1] - tri[0], tri[2] - tri[0], c - tri[0]);
-        let (d00, d01, d11) = (v0.dot(&v0), v0.dot(&v1), v1.dot(&v1));
-        let (d20, d21) = (v2.dot(&v0), v2.dot(&v1));
-        let den = d00 * d11 - d01 * d01;
         let n = &self.normals[t];
-        let smooth = if den.abs() > 1e-300 {
-            let v = (d11 * d20 - d01 * d21) / den;
-            let w = (d00 * d21 - d01 * d20) / den;
-            let u = 1.0 - v - w;
-            (n[4] * u + n[5] * v + n[6] * w).try_normalize(1e-12)
-        } else {
-            None
+        smooth_normal(tri, &c, [n[4], n[5], n[6]]).or(Some(n[0]))
+    }
+
+    /// The mesh face (index into the `Mesh::faces` it was built from) of triangle `t` (index as
+    /// in [`Nearest`]).
+    pub fn face_of(&self, t: usize) -> Option<usize> {
+        self.faces.get(t).map(|f| f.0 as usize)
+    }
+
+    /// The subset of the triangles whose mesh face `keep_face` keeps (see [`Subset`]).
+    pub fn subset(&self, keep_face: impl Fn(usize) -> bool) -> Subset {
+        let keep: Vec<bool> = self.faces.iter().map(|f| keep_face(f.0 as usize)).collect();
+        // the vertices a left-out triangle touches: their normals sum the kept faces only
+        let nv = self
+            .faces
+            .iter()
+            .flat_map(|f| f.1)
+            .max()
+            .map_or(0, |m| m as usize + 1);
+        let mut slot = vec![u32::MAX; nv];
+        let mut vnorm: Vec<(u32, Vector3<f64>)> = Vec::new();
+        for (f, _) in self.faces.iter().zip(&keep).filter(|(_, k)| !**k) {
+            for v in f.1 {
+                if slot[v as usize] == u32::MAX {
+                    slot[v as usize] = 0;
+                    vnorm.push((v, Vector3::zeros()));
+                }
+            }
+        }
+        vnorm.sort_by_key(|x| x.0);
+        for (i, x) in vnorm.iter().enumerate() {
+            slot[x.0 as usize] = i as u32;
+        }
+        // in face order, as `pseudo_normals` sums them
+        for (t, f) in self.faces.iter().enumerate() {
+            if !keep[t] || f.1.iter().all(|&v| slot[v as usize] == u32::MAX) {
+                continue;
+            }
+            let Some(tri) = self.tri(t) else { continue };
+            let (n, ang) = corner_weights(tri);
+            for k in 0..3 {
+                if let Some(x) = vnorm.get_mut(slot[f.1[k] as usize] as usize) {
+                    x.1 += n * ang[k];
+                }
+            }
+        }
+        Subset { keep, vnorm }
+    }
+
+    /// [`MeshDistance::normal_at`] with the subset's vertex normals.
+    pub fn normal_at_in(&self, sub: &Subset, nearest: Nearest) -> Option<Vector3<f64>> {
+        let (t, c, _, _) = nearest;
+        let tri = self.tri(t)?;
+        let n = &self.normals[t];
+        let f = self.faces.get(t)?.1;
+        let vn = |k: usize| {
+            sub.vnorm
+                .binary_search_by_key(&f[k], |x| x.0)
+                .map_or(n[4 + k], |i| sub.vnorm[i].1)
         };
-        smooth.or(Some(n[0]))
+        smooth_normal(tri, &c, [vn(0), vn(1), vn(2)]).or(Some(n[0]))
+    }
+}
+
+/// The vertex normals `vn` interpolated (Phong) at `c`, by its barycentric coordinates in
+/// `tri`; `None` for a degenerate triangle or a zero sum.
+fn smooth_normal(
+    tri: &[Point3<f64>; 3],
+    c: &Point3<f64>,
+    vn: [Vector3<f64>; 3],
+) -> Option<Vector3<f64>> {
+    let (v0, v1, v2) = (tri[1] - tri[0], tri[2] - tri[0], c - tri[0]);
+    let (d00, d01, d11) = (v0.dot(&v0), v0.dot(&v1), v1.dot(&v1));
+    let (d20, d21) = (v2.dot(&v0), v2.dot(&v1));
+    let den = d00 * d11 - d01 * d01;
+    if den.abs() > 1e-300 {
+        let v = (d11 * d20 - d01 * d21) / den;
+        let w = (d00 * d21 - d01 * d20) / den;
+        let u = 1.0 - v - w;
+        (vn[0] * u + vn[1] * v + vn[2] * w).try_normalize(1e-12)
+    } else {
+        None
+    }
+}
+
+/// A triangle's unit face normal (right-handed in its corner order).
+fn face_normal(t: &[Point3<f64>; 3]) -> Vector3<f64> {
+    (t[1] - t[0]).cross(&(t[2] - t[0])).normalize()
+}
+
+/// A triangle's unit normal and its three corner angles, rad: the weights of the angle-weighted
+/// vertex normals (one expression for the full mesh's and a [`Subset`]'s, so both sums are the
+/// same to the bit where they cover the same faces).
+fn corner_weights(t: &[Point3<f64>; 3]) -> (Vector3<f64>, [f64; 3]) {
+    let n = face_normal(t);
+    let ang = std::array::from_fn(|k| {
+        let p = t[k];
+        let e1 = (t[(k + 1) % 3] - p).normalize();
+        let e2 = (t[(k + 2) % 3] - p).normalize();
+        e1.dot(&e2).clamp(-1.0, 1.0).acos()
+    });
+    (n, ang)
+}
+
+/// Per triangle: face normal, 3 edge pseudo-normals (edges 01, 12, 20: the sum of the normals
+/// of the faces sharing the edge), 3 angle-weighted vertex normals.
+fn pseudo_normals(
+    tris: &[[Point3<f64>; 3]],
+    faces: &[(u32, [u32; 3])],
+    nv: usize,
+) -> Vec<[Vector3<f64>; 7]> {
+    let mut vnorm = vec![Vector3::zeros(); nv];
+    // lookups only (each edge's sum is accumulated in face order whatever the map)
+    let mut enorm: rustc_hash::FxHashMap<(u32, u32), Vector3<f64>> =
+        rustc_hash::FxHashMap::default();
+    enorm.reserve(3 * tris.len() / 2 + 1);
+    let mut fnorm = Vec::with_capacity(tris.len());
+    for (t, (_, f)) in tris.iter().zip(faces) {
+        let (n, ang) = corner_weights(t);
+        fnorm.push(n);
+        for k in 0..3 {
+            vnorm[f[k] as usize] += n * ang[k];
+            let (i, j) = (f[k], f[(k + 1) % 3]);
+            *enorm
+                .entry((i.min(j), i.max(j)))
+                .or_insert_with(Vector3::zeros) += n;
+        }
+    }
+    faces
+        .iter()
+        .zip(&fnorm)
+        .map(|((_, f), n)| {
+            let e = |i: u32, j: u32| enorm.get(&(i.min(j), i.max(j))).copied().unwrap_or(*n);
+            [
+                *n,
+                e(f[0], f[1]),
+                e(f[1], f[2]),
+                e(f[2], f[0]),
+                vnorm[f[0] as usize],
+                vnorm[f[1] as usize],
+                vnorm[f[2] as usize],
+            ]
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+    /// A closed cylinder (radius 5, height 20, `n` facets round, `m` rings), caps as fans from
+    /// their centres (the last 2n faces), outward winding.
+    fn cylinder(n: usize, m: usize) -> Mesh {
+        let mut vertices = Vec::new();
+        for j in 0..=m {
+            for i in 0..n {
+                let t = i as f64 * std::f64::consts::TAU / n as f64;
+                vertices.push(Point3::new(
+                    5.0 * t.cos(),
+                    5.0 * t.sin(),
+                    20.0 * j as f64 / m as f64,
+                ));
+            }
+        }
+        let mut faces = Vec::new();
+        for j in 0..m {
+            for i in 0..n {
+                let (a, b) = (j * n + i, j * n + (i + 1) % n);
+                faces.push([a, b, b + n]);
+                faces.push([a, b + n, a + n]);
+            }
+        }
+        let (bot, top) = (vertices.len(), vertices.len() + 1);
+        vertices.push(Point3::new(0.0, 0.0, 0.0));
+        vertices.push(Point3::new(0.0, 0.0, 20.0));
+        for i in 0..n {
+            faces.push([bot, (i + 1) % n, i]);
+            faces.push([top, m * n + i, m * n + (i + 1) % n]);
+        }
+        Mesh { vertices, faces }
+    }
+
+    fn runner() -> TestRunner {
+        TestRunner::new_with_rng(
+            Config::with_cases(64),
+            TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]),
+        )
+    }
+
+    #[test]
+    fn two_threads_build_the_same_structure() {
+        let mesh = cylinder(96, 40);
+        let (one, two) = (
+            MeshDistance::new(&mesh),
+            MeshDistance::with_threads(&mesh, 2),
+        );
+        runner()
+            .run(&(-8.0..8.0f64, -8.0..8.0f64, -3.0..23.0f64), |(x, y, z)| {
+                let p = Point3::new(x, y, z);
+                let (a, b) = (one.nearest(&p), two.nearest(&p));
+                prop_assert_eq!(a.map(|n| (n.0, n.2, n.3)), b.map(|n| (n.0, n.2, n.3)));
+                prop_assert_eq!(one.signed_distance(&p), two.signed_distance(&p));
+                prop_assert_eq!(one.closest_normal(&p), two.closest_normal(&p));
+                Ok(())
+            })
+            .unwrap();
+    }
+
+    /// A subset answers as a structure built on the kept faces alone: the same nearest point
+    /// and distance, the same smooth normal (the rim's vertex normals without the caps).
+    #[test]
+    fn a_subset_answers_as_the_mesh_of_its_faces() {
+        let mesh = cylinder(96, 40);
+        let walls = 2 * 96 * 40;
+        let wall = Mesh {
+            vertices: mesh.vertices.clone(),
+            faces: mesh.faces[..walls].to_vec(),
+        };
+        let full = MeshDistance::new(&mesh);
+        let sub = full.subset(|f| f < walls);
+        let alone = MeshDistance::new(&wall);
+        let mut scratch = Scratch::default();
+        runner()
+            .run(&(-8.0..8.0f64, -8.0..8.0f64, -3.0..23.0f64), |(x, y, z)| {
+                let p = Point3::new(x, y, z);
+                let a = full
+                    .nearest_in(&sub, &p, None, &mut Scratch::default())
+                    .unwrap();
+                let b = alone.nearest(&p).unwrap();
+                // the same face (indices agree: the wall faces come first in both), or
+                // where the point is on an edge or a corner, one of the faces sharing it
+                if a.2 == 0 || b.2 == 0 {
+                    prop_assert_eq!(full.face_of(a.0), alone.face_of(b.0));
+                }
+                prop_assert!((a.3 - b.3).abs() <= 1e-12 * (1.0 + b.3));
+                prop_assert!((a.1 - b.1).norm() < 1e-9);
+                let (na, nb) = (
+                    full.normal_at_in(&sub, a).unwrap(),
+                    alone.normal_at(b).unwrap(),
+                );
+                prop_assert!((na - nb).norm() < 1e-9, "{:?} {:?}", na, nb);
+                if full.face_of(a.0) == alone.face_of(b.0) {
+                    prop_assert_eq!(na, nb);
+                }
+                Ok(())
+            })
+            .unwrap();
+        // near a rim the wall's normal is horizontal, the full mesh's leans toward the cap
+        let p = Point3::new(5.2, 0.0, 19.99);
+        let a = full.nearest_in(&sub, &p, None, &mut scratch).unwrap();
+        let n = full.normal_at_in(&sub, a).unwrap();
+        assert!(n.z.abs() < 1e-6, "{n:?}");
+        let leaning = full.normal_at(a).unwrap();
+        assert!(leaning.z > 0.1, "{leaning:?}");
+        // a cap's triangle is never the subset's answer, even with it as the hint
+        let cap = (0..full.faces.len()).find(|&t| !sub.keeps(t)).unwrap();
+        let on_cap = Point3::new(0.0, 0.0, 20.5);
+        let a = full
+            .nearest_in(&sub, &on_cap, Some(cap), &mut scratch)
+            .unwrap();
+        assert!(sub.keeps(a.0));
+        assert!(!sub.keeps(full.nearest(&on_cap).unwrap().0));
     }
 }

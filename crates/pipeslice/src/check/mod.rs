@@ -232,18 +232,28 @@ pub fn check_with(
         let mut fr = Findings::new(cap);
         let stats = per_move_checks(&replay, profile, &mut fr);
         support_rest(&replay, profile, &kin, &mut fr);
-        let support_overhang = overhang::support_overhang(&replay, profile, &kin, model, &mut fr);
+        let queried = model.map(|mesh| {
+            let md = MeshDistance::with_threads(mesh, crate::par::default_threads());
+            let tips = extruding_tips(&replay, &kin);
+            let nearest = nearest_all(&md, &tips);
+            (mesh, md, tips, nearest)
+        });
+        let queried = queried
+            .as_ref()
+            .map(|(mesh, md, tips, nearest)| overhang::Queried {
+                mesh,
+                md,
+                tips,
+                nearest,
+            });
+        let support_overhang =
+            overhang::support_overhang(&replay, profile, &kin, queried.as_ref(), &mut fr);
         let t = estimate_time(&replay, profile, opts);
-        let (deviation, motion) = match model {
-            Some(mesh) => {
-                let md = MeshDistance::new(mesh);
-                let tips = extruding_tips(&replay, &kin);
-                let nearest = nearest_all(&md, &tips);
-                (
-                    Some(deviation(&md, &tips, &nearest, profile, text, &mut fr)),
-                    Some(motion(&replay, &kin, &md, &tips, &nearest, profile)),
-                )
-            }
+        let (deviation, motion) = match &queried {
+            Some(q) => (
+                Some(deviation(q.md, q.tips, q.nearest, profile, text, &mut fr)),
+                Some(motion(&replay, &kin, q.md, q.tips, q.nearest, profile)),
+            ),
             None => (None, None),
         };
         (stats, support_overhang, t, deviation, motion, fr)

@@ -32,12 +32,13 @@
 //!   the pipe's base face (the `process.standoff` column, straight up from the table) are not
 //!   judged. A tip is a violation beyond `support_overhang` + [`MODEL_TOL_DEG`].
 
-use super::{nearest_all, FindingKind, Findings, MeshDistance, Tips};
+use super::{FindingKind, Findings, MeshDistance, Nearest, Tips};
 use crate::gcode::parse::{Phase, Replay, ReplayKind};
 use crate::kinematics::Kinematics;
 use crate::mesh::Mesh;
 use crate::profile::Profile;
 use nalgebra::{Point3, Vector3};
+use pipeslice_geom::distance::Scratch;
 use pipeslice_geom::query::closest_on_segment;
 use rustc_hash::FxHashMap;
 use serde::Serialize;
@@ -444,66 +445,81 @@ fn gcode_overhang(
     (tips, unmatched, worst, worst_line)
 }
 
+/// The model as the deviation measure already queried it: the mesh, its distance structure,
+/// the extruding tips and their nearest surface points ([`super::extruding_tips`],
+/// [`nearest_all`]). The model measure reuses those answers instead of querying again.
+pub(super) struct Queried<'a> {
+    pub(super) mesh: &'a Mesh,
+    pub(super) md: &'a MeshDistance,
+    pub(super) tips: &'a Tips,
+    pub(super) nearest: &'a [Option<Nearest>],
+}
+
 /// The model measure (see the module docs): `None` when the model's end faces cannot be found
 /// (then the wall cannot be told from them); else the tips measured, the worst overhang and its
 /// line.
+///
+/// The wall is the model's [`MeshDistance`] without the end faces ([`MeshDistance::subset`]),
+/// so no second hierarchy is built: a tip whose nearest point on the whole model already lies
+/// on the wall keeps that answer (the nearest of all triangles is the nearest of the wall's);
+/// only a tip nearest an end face is searched again, among the wall's triangles. The normal is
+/// the wall's own (its rim vertices' normals sum the wall's faces only).
 fn model_overhang(
     replay: &Replay,
     profile: &Profile,
     kin: &Kinematics,
-    model: &Mesh,
+    model: &Queried,
     f: &mut Findings,
 ) -> Option<(usize, f64, usize)> {
-    let ends = crate::mesh::end_faces_of(model).ok()?;
-    let mut is_end = vec![false; model.faces.len()];
+    let ends = crate::mesh::end_faces_of(model.mesh).ok()?;
+    let mut is_end = vec![false; model.mesh.faces.len()];
     for i in ends.iter().flatten() {
         if let Some(e) = is_end.get_mut(*i) {
             *e = true;
         }
     }
-    let wall = Mesh {
-        vertices: model.vertices.clone(),
-        faces: model
-            .faces
-            .iter()
-            .zip(&is_end)
-            .filter(|(_, e)| !**e)
-            .map(|(f, _)| *f)
-            .collect(),
-    };
-    let md = MeshDistance::new(&wall);
+    let md = model.md;
+    let wall = md.subset(|face| !is_end.get(face).copied().unwrap_or(false));
     let base_z = profile.process.standoff;
-    // (tip, line, build direction) of every extruding support move above the base face
-    let mut dirs = Vec::new();
-    let mut tips = Tips {
-        tips: Vec::new(),
-        end_of_move: Vec::new(),
-    };
-    for m in &replay.moves {
+    let limit = profile.process.support_overhang;
+    let (mut worst, mut worst_line) = (0.0f64, 0usize);
+    let mut measured = 0usize;
+    let mut hint = None;
+    let mut scratch = Scratch::default();
+    // every extruding support move above the base face, at its end tip
+    for (i, m) in replay.moves.iter().enumerate() {
         if m.phase != Phase::Support || m.kind != ReplayKind::Extrude || m.xyz_length() <= 0.0 {
             continue;
         }
-        let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
-        if p.z <= base_z {
+        let Some(&(tip, line, _)) = model
+            .tips
+            .end_of_move
+            .get(i)
+            .and_then(|&e| model.tips.tips.get(e))
+        else {
+            continue;
+        };
+        if tip.z <= base_z {
             continue;
         }
-        tips.tips.push((p, m.line, true));
-        dirs.push(kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c));
-    }
-    let nearest = nearest_all(&md, &tips);
-    let limit = profile.process.support_overhang;
-    let (mut worst, mut worst_line) = (0.0f64, 0usize);
-    for ((tip, b), near) in tips.tips.iter().zip(&dirs).zip(nearest) {
-        let Some(n) = near.and_then(|n| md.normal_at(n)) else {
+        measured += 1;
+        let full = model.nearest[model.tips.end_of_move[i]];
+        let near = match full {
+            Some(n) if wall.keeps(n.0) => Some(n),
+            _ => md.nearest_in(&wall, &tip, hint, &mut scratch),
+        };
+        hint = near.map(|n| n.0);
+        let b = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
+        let Some(n) = near.and_then(|n| md.normal_at_in(&wall, n)) else {
             continue;
         };
         let deg = b.dot(&n).abs().min(1.0).asin().to_degrees();
         if deg > worst {
             worst = deg;
-            worst_line = tip.1;
+            worst_line = line;
         }
         if deg > limit + MODEL_TOL_DEG {
-            f.push(tip.1, FindingKind::SupportOverhang, || {
+            f.push(line, FindingKind::SupportOverhang, || {
                 format!(
                     "the model's wall nearest this support tip leans {deg:.1}° off the layer's \
                      build direction, more than {limit}° = process.support_overhang (+ \
@@ -514,7 +530,7 @@ fn model_overhang(
             });
         }
     }
-    Some((tips.tips.len(), worst, worst_line))
+    Some((measured, worst, worst_line))
 }
 
 /// Both measures; `None` for G-code without support layers.
@@ -522,7 +538,7 @@ pub(super) fn support_overhang(
     replay: &Replay,
     profile: &Profile,
     kin: &Kinematics,
-    model: Option<&Mesh>,
+    model: Option<&Queried>,
     f: &mut Findings,
 ) -> Option<SupportOverhang> {
     let any = replay
