@@ -136,7 +136,7 @@ impl MeshDistance {
                 faces: Vec::new(),
             };
             if !tris.is_empty() {
-                md.build(0, tris.len(), &key, &tris);
+                md.build(&key, &tris, threads);
             }
             md.pos = vec![0; tris.len()];
             for (i, &t) in md.order.iter().enumerate() {
@@ -217,71 +217,44 @@ impl MeshDistance {
         self.tris.get(i).map(|x| &x.0)
     }
 
-    /// Builds the node of `order[start..end]` and below it; returns its index. A node of more
-    /// than 4 triangles splits at the median of the key along the longest axis of its
-    /// centroids (ties by triangle index), a leaf keeps its triangles in that order of its
-    /// parent's axis: `select_nth_unstable` for the split, a sort only in the leaves.
-    fn build(
-        &mut self,
-        start: usize,
-        end: usize,
-        key: &[[f64; 3]],
-        tris: &[[Point3<f64>; 3]],
-    ) -> usize {
-        let mut lo = Vector3::repeat(f64::INFINITY);
-        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-        let mut clo = lo;
-        let mut chi = hi;
-        for &t in &self.order[start..end] {
-            let mut c = Vector3::zeros();
-            for p in &tris[t] {
-                lo = lo.inf(&p.coords);
-                hi = hi.sup(&p.coords);
-                c += p.coords / 3.0;
-            }
-            clo = clo.inf(&c);
-            chi = chi.sup(&c);
+    /// Builds the hierarchy over all of `order` (see [`build_node`]); with `threads` > 1 the
+    /// root's two subtrees are built on two threads, each into its own node list, and joined in
+    /// the order one thread would have made them (left subtree, then right), so the structure
+    /// is the same either way.
+    fn build(&mut self, key: &[[f64; 3]], tris: &[[Point3<f64>; 3]], threads: usize) {
+        let n = self.order.len();
+        if threads <= 1 || n < 8192 {
+            build_node(&mut self.nodes, 0, &mut self.order, 0, key, tris);
+            return;
         }
-        let id = self.nodes.len();
-        self.nodes.push(Node {
-            lo,
-            hi,
-            a: start,
-            b: end - start,
-            leaf: true,
+        let Some(mid) = split_root(&mut self.nodes, &mut self.order, key, tris) else {
+            return;
+        };
+        let (left, right) = self.order.split_at_mut(mid);
+        let (mut l_nodes, r_nodes) = std::thread::scope(|s| {
+            let h = s.spawn(|| {
+                let mut r = Vec::with_capacity(right.len() / 2 + 1);
+                build_node(&mut r, 0, right, mid, key, tris);
+                r
+            });
+            let mut l = Vec::with_capacity(left.len() / 2 + 1);
+            build_node(&mut l, 1, left, 0, key, tris);
+            (l, h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
         });
-        if end - start <= 4 {
-            return id;
+        let off = 1 + l_nodes.len();
+        if let Some(root) = self.nodes.first_mut() {
+            root.a = 1;
+            root.b = off;
+            root.leaf = false;
         }
-        let ext = chi - clo;
-        let axis = if ext.x >= ext.y && ext.x >= ext.z {
-            0
-        } else if ext.y >= ext.z {
-            1
-        } else {
-            2
-        };
-        let cmp = |a: &usize, b: &usize| key[*a][axis].total_cmp(&key[*b][axis]).then(a.cmp(b));
-        let mid = (start + end) / 2;
-        let range = &mut self.order[start..end];
-        range.select_nth_unstable_by(mid - start, cmp);
-        // children that will be leaves get the order the full sort gave them
-        let (left, right) = range.split_at_mut(mid - start);
-        for half in [left, right] {
-            if half.len() <= 4 {
-                half.sort_unstable_by(cmp);
+        self.nodes.append(&mut l_nodes);
+        self.nodes.extend(r_nodes.into_iter().map(|mut nd| {
+            if !nd.leaf {
+                nd.a += off;
+                nd.b += off;
             }
-        }
-        let l = self.build(start, mid, key, tris);
-        let r = self.build(mid, end, key, tris);
-        self.nodes[id] = Node {
-            lo,
-            hi,
-            a: l,
-            b: r,
-            leaf: false,
-        };
-        id
+            nd
+        }));
     }
 
     /// The nearest surface point to `p`: (triangle, point, region of [`closest_on_triangle`],
@@ -527,6 +500,114 @@ fn smooth_normal(
     }
 }
 
+/// The box of `order`'s triangles and the box of their centroids.
+fn bounds(
+    order: &[usize],
+    tris: &[[Point3<f64>; 3]],
+) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    let mut clo = lo;
+    let mut chi = hi;
+    for &t in order {
+        let mut c = Vector3::zeros();
+        for p in &tris[t] {
+            lo = lo.inf(&p.coords);
+            hi = hi.sup(&p.coords);
+            c += p.coords / 3.0;
+        }
+        clo = clo.inf(&c);
+        chi = chi.sup(&c);
+    }
+    (lo, hi, clo, chi)
+}
+
+/// Splits `order` (a node of more than 4 triangles) at the median of the key along the longest
+/// axis of its centroids (ties by triangle index); a half of at most 4 triangles (a leaf to be)
+/// is sorted in that order. Returns the split position.
+fn split(order: &mut [usize], key: &[[f64; 3]], clo: Vector3<f64>, chi: Vector3<f64>) -> usize {
+    let ext = chi - clo;
+    let axis = if ext.x >= ext.y && ext.x >= ext.z {
+        0
+    } else if ext.y >= ext.z {
+        1
+    } else {
+        2
+    };
+    let cmp = |a: &usize, b: &usize| key[*a][axis].total_cmp(&key[*b][axis]).then(a.cmp(b));
+    let mid = order.len() / 2;
+    order.select_nth_unstable_by(mid, cmp);
+    // children that will be leaves get the order the full sort gave them
+    let (left, right) = order.split_at_mut(mid);
+    for half in [left, right] {
+        if half.len() <= 4 {
+            half.sort_unstable_by(cmp);
+        }
+    }
+    mid
+}
+
+/// Pushes the root of a hierarchy over `order` (more than 4 triangles) as a leaf to be made
+/// inner, splits `order` and returns the split position; `None` for an empty `order`.
+fn split_root(
+    nodes: &mut Vec<Node>,
+    order: &mut [usize],
+    key: &[[f64; 3]],
+    tris: &[[Point3<f64>; 3]],
+) -> Option<usize> {
+    if order.is_empty() {
+        return None;
+    }
+    let (lo, hi, clo, chi) = bounds(order, tris);
+    nodes.push(Node {
+        lo,
+        hi,
+        a: 0,
+        b: order.len(),
+        leaf: true,
+    });
+    Some(split(order, key, clo, chi))
+}
+
+/// Builds the node of `order` (the triangles at `start..start + order.len()` of the whole
+/// order) and below it into `nodes`, numbering nodes from `base` (ids `base + nodes.len()`,
+/// children after their parent: preorder); returns its id. A node of more than 4 triangles
+/// splits as [`split`] says, into halves of `len / 2` and the rest.
+fn build_node(
+    nodes: &mut Vec<Node>,
+    base: usize,
+    order: &mut [usize],
+    start: usize,
+    key: &[[f64; 3]],
+    tris: &[[Point3<f64>; 3]],
+) -> usize {
+    let (lo, hi, clo, chi) = bounds(order, tris);
+    let id = base + nodes.len();
+    let len = order.len();
+    nodes.push(Node {
+        lo,
+        hi,
+        a: start,
+        b: len,
+        leaf: true,
+    });
+    if len <= 4 {
+        return id;
+    }
+    let half = split(order, key, clo, chi);
+    let (left, right) = order.split_at_mut(half);
+    let l = build_node(nodes, base, left, start, key, tris);
+    let r = build_node(nodes, base, right, start + half, key, tris);
+    nodes[id - base] = Node {
+        lo,
+        hi,
+        a: l,
+        b: r,
+        leaf: false,
+    };
+    id
+}
+
 /// A triangle's unit face normal (right-handed in its corner order).
 fn face_normal(t: &[Point3<f64>; 3]) -> Vector3<f64> {
     (t[1] - t[0]).cross(&(t[2] - t[0])).normalize()
@@ -547,39 +628,60 @@ fn corner_weights(t: &[Point3<f64>; 3]) -> (Vector3<f64>, [f64; 3]) {
 }
 
 /// Per triangle: face normal, 3 edge pseudo-normals (edges 01, 12, 20: the sum of the normals
-/// of the faces sharing the edge), 3 angle-weighted vertex normals.
+/// of the faces sharing the edge, in face order), 3 angle-weighted vertex normals.
+///
+/// The edges are found without a hash map: every half-edge is filed under its lower vertex
+/// (a compressed row per vertex, filled in face order), and an edge's faces are the entries of
+/// its lower vertex's row with the same upper vertex, summed in that order.
 fn pseudo_normals(
     tris: &[[Point3<f64>; 3]],
     faces: &[(u32, [u32; 3])],
     nv: usize,
 ) -> Vec<[Vector3<f64>; 7]> {
     let mut vnorm = vec![Vector3::zeros(); nv];
-    // lookups only (each edge's sum is accumulated in face order whatever the map)
-    let mut enorm: rustc_hash::FxHashMap<(u32, u32), Vector3<f64>> =
-        rustc_hash::FxHashMap::default();
-    enorm.reserve(3 * tris.len() / 2 + 1);
     let mut fnorm = Vec::with_capacity(tris.len());
+    // row starts per lower vertex
+    let mut start = vec![0u32; nv + 1];
     for (t, (_, f)) in tris.iter().zip(faces) {
         let (n, ang) = corner_weights(t);
         fnorm.push(n);
         for k in 0..3 {
             vnorm[f[k] as usize] += n * ang[k];
-            let (i, j) = (f[k], f[(k + 1) % 3]);
-            *enorm
-                .entry((i.min(j), i.max(j)))
-                .or_insert_with(Vector3::zeros) += n;
+            let lo = f[k].min(f[(k + 1) % 3]) as usize;
+            start[lo + 1] += 1;
         }
     }
+    for v in 0..nv {
+        start[v + 1] += start[v];
+    }
+    // (upper vertex, triangle) per half-edge, each row in face order
+    let mut fill = start.clone();
+    let mut rows = vec![(0u32, 0u32); 3 * faces.len()];
+    for (t, (_, f)) in faces.iter().enumerate() {
+        for k in 0..3 {
+            let (i, j) = (f[k], f[(k + 1) % 3]);
+            let lo = i.min(j) as usize;
+            let slot = &mut fill[lo];
+            rows[*slot as usize] = (i.max(j), t as u32);
+            *slot += 1;
+        }
+    }
+    let edge = |i: u32, j: u32| -> Vector3<f64> {
+        let (lo, hi) = (i.min(j) as usize, i.max(j));
+        rows[start[lo] as usize..start[lo + 1] as usize]
+            .iter()
+            .filter(|r| r.0 == hi)
+            .fold(Vector3::zeros(), |acc, r| acc + fnorm[r.1 as usize])
+    };
     faces
         .iter()
         .zip(&fnorm)
         .map(|((_, f), n)| {
-            let e = |i: u32, j: u32| enorm.get(&(i.min(j), i.max(j))).copied().unwrap_or(*n);
             [
                 *n,
-                e(f[0], f[1]),
-                e(f[1], f[2]),
-                e(f[2], f[0]),
+                edge(f[0], f[1]),
+                edge(f[1], f[2]),
+                edge(f[2], f[0]),
                 vnorm[f[0] as usize],
                 vnorm[f[1] as usize],
                 vnorm[f[2] as usize],
@@ -635,11 +737,22 @@ mod tests {
 
     #[test]
     fn two_threads_build_the_same_structure() {
-        let mesh = cylinder(96, 40);
+        // above the size a two-thread build splits at
+        let mesh = cylinder(128, 40);
+        assert!(mesh.faces.len() > 8192);
         let (one, two) = (
             MeshDistance::new(&mesh),
             MeshDistance::with_threads(&mesh, 2),
         );
+        assert_eq!(one.order, two.order);
+        assert_eq!(one.pos, two.pos);
+        assert_eq!(one.nodes.len(), two.nodes.len());
+        for (a, b) in one.nodes.iter().zip(&two.nodes) {
+            assert_eq!((a.lo, a.hi, a.a, a.b, a.leaf), (b.lo, b.hi, b.a, b.b, b.leaf));
+        }
+        for (a, b) in one.normals.iter().zip(&two.normals) {
+            assert_eq!(a, b);
+        }
         runner()
             .run(&(-8.0..8.0f64, -8.0..8.0f64, -3.0..23.0f64), |(x, y, z)| {
                 let p = Point3::new(x, y, z);
