@@ -38,13 +38,11 @@ fn main() {
         .expect("slice");
     let t1 = Instant::now();
     // the pre-flight as the CLI runs it: G-code text, check against the model, final header
-    let model = pipeslice::pipeline::table_frame_mesh(&r.part.mesh, profile.process.standoff);
     let opts = pipeslice::check::CheckOptions {
         max_findings_per_kind: 100_000,
         ..Default::default()
     };
-    let (out, report) =
-        pipeslice::pipeline::write_checked(&r, &profile, Some(&model), &opts).expect("G-code");
+    let (out, report) = pipeslice::pipeline::write_checked(&r, &profile, &opts).expect("G-code");
     let clean = report.is_clean();
     let text = String::from_utf8(out).expect("UTF-8");
     let t3 = Instant::now();

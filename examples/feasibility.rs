@@ -94,15 +94,9 @@ fn run(profile: &Profile, angle_deg: f64, ratio: f64) -> (Outcome, String) {
             return (o, msg);
         }
     };
-    let lift = nalgebra::Vector3::new(0.0, 0.0, profile.process.standoff);
-    let mesh = pipeslice::mesh::Mesh {
-        vertices: result.part.mesh.vertices.iter().map(|v| v + lift).collect(),
-        faces: result.part.mesh.faces.clone(),
-    };
     match pipeslice::pipeline::write_checked(
         &result,
         profile,
-        Some(&mesh),
         &pipeslice::check::CheckOptions::default(),
     ) {
         Ok((_, report)) if report.is_clean() => (

@@ -126,8 +126,12 @@ pub fn run_preview(a: &PreviewArgs, warnings: &mut Vec<String>) -> Result<()> {
         .map_err(|e| anyhow!("cannot read the G-code {}: {e}", a.gcode.display()))?;
     let lean = match (a.color, &a.sliced_from.model) {
         (ColorArg::Lean, Some(m)) => {
-            let mesh = placed_model(&text, &a.gcode, m, &a.sliced_from, &profile)?;
-            Some(pipeslice::preview::lean_per_move(&text, &profile, &mesh))
+            let model = placed_model(&text, &a.gcode, m, &a.sliced_from, &profile)?;
+            Some(pipeslice::preview::lean_per_move(
+                &text,
+                &profile,
+                &model.mesh,
+            ))
         }
         _ => None,
     };
@@ -253,11 +257,16 @@ pub fn run_check(a: &CheckArgs) -> Result<()> {
         }
         eprintln!("warning: {m} (checking anyway: --ignore-profile-mismatch)");
     }
-    let mesh = match &a.sliced_from.model {
+    let model = match &a.sliced_from.model {
         None => None,
         Some(m) => Some(placed_model(&text, gcode, m, &a.sliced_from, &profile)?),
     };
-    let report = pipeslice::check::check(&text, &profile, mesh.as_ref());
+    let report = pipeslice::check::check_model(
+        &text,
+        &profile,
+        model.as_ref().map(|m| m.as_ref()),
+        &CheckOptions::default(),
+    );
     let mut out = std::io::stdout().lock();
     if a.json {
         writeln!(out, "{}", report.to_json())?;
@@ -333,7 +342,7 @@ fn placed_model(
     m: &Path,
     placing: &SlicedModelArgs,
     profile: &Profile,
-) -> Result<pipeslice::mesh::Mesh> {
+) -> Result<pipeslice::pipeline::PlacedModel> {
     let (base, scale) = (placing.base, placing.scale);
     if let Some(s) = scale {
         if !(s.is_finite() && s > 0.0) {

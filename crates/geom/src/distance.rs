@@ -748,7 +748,10 @@ mod tests {
         assert_eq!(one.pos, two.pos);
         assert_eq!(one.nodes.len(), two.nodes.len());
         for (a, b) in one.nodes.iter().zip(&two.nodes) {
-            assert_eq!((a.lo, a.hi, a.a, a.b, a.leaf), (b.lo, b.hi, b.a, b.b, b.leaf));
+            assert_eq!(
+                (a.lo, a.hi, a.a, a.b, a.leaf),
+                (b.lo, b.hi, b.a, b.b, b.leaf)
+            );
         }
         for (a, b) in one.normals.iter().zip(&two.normals) {
             assert_eq!(a, b);

@@ -456,14 +456,8 @@ pub fn slice(
 ) -> Result<Sliced, Error> {
     let result = run_stages(reader, profile, opts, progress)?;
     progress("pre-flight check", 0.0);
-    let model = table_frame_mesh(&result.part.mesh, profile.process.standoff);
-    let (gcode, report) = write_checked(
-        &result,
-        profile,
-        Some(&model),
-        &crate::check::CheckOptions::preflight(),
-    )
-    .map_err(Error::Gcode)?;
+    let (gcode, report) = write_checked(&result, profile, &crate::check::CheckOptions::preflight())
+        .map_err(Error::Gcode)?;
     progress("done", 1.0);
     Ok(Sliced {
         result,
@@ -484,7 +478,7 @@ pub fn place_as_sliced(
     base: Option<BaseEnd>,
     scale: Option<f64>,
     profile: &Profile,
-) -> Result<crate::mesh::Mesh, Error> {
+) -> Result<PlacedModel, Error> {
     let placed = HeaderFields::read(gcode).placement;
     let opts = SliceOptions {
         base: base.unwrap_or(placed.as_ref().map_or(BaseEnd::Lowest, |p| p.base)),
@@ -502,7 +496,7 @@ pub fn place_as_sliced(
             });
         }
     }
-    Ok(table_frame_mesh(&part.mesh, profile.process.standoff))
+    Ok(PlacedModel::of(&part, profile))
 }
 
 /// A G-code file sliced with another profile than the one given to `check`.
@@ -556,10 +550,45 @@ pub fn table_frame_mesh(mesh: &crate::mesh::Mesh, standoff: f64) -> crate::mesh:
 pub fn write_checked(
     result: &SliceResult,
     profile: &Profile,
-    model: Option<&crate::mesh::Mesh>,
     opts: &crate::check::CheckOptions,
 ) -> std::io::Result<(Vec<u8>, crate::check::CheckReport)> {
-    write_checked_program(&result.program, &result.header, profile, model, opts)
+    let model = PlacedModel::of(&result.part, profile);
+    write_checked_program(
+        &result.program,
+        &result.header,
+        profile,
+        Some(model.as_ref()),
+        opts,
+    )
+}
+
+/// A part placed in the table frame as it is printed, with the face indices of its two end
+/// faces as the mesh stage found them: the model of the pre-flight check, `check --model` and
+/// `preview --model`.
+#[derive(Debug, Clone)]
+pub struct PlacedModel {
+    /// The part mesh, table frame ([`table_frame_mesh`]).
+    pub mesh: crate::mesh::Mesh,
+    /// Indices into `mesh.faces` of the bottom and the top end face.
+    pub end_faces: [Vec<usize>; 2],
+}
+
+impl PlacedModel {
+    /// `part` in the table frame (raised by `process.standoff`).
+    pub fn of(part: &Part, profile: &Profile) -> PlacedModel {
+        PlacedModel {
+            mesh: table_frame_mesh(&part.mesh, profile.process.standoff),
+            end_faces: [part.bottom_faces.clone(), part.top_faces.clone()],
+        }
+    }
+
+    /// The model as [`crate::check::check_model`] takes it.
+    pub fn as_ref(&self) -> crate::check::ModelRef<'_> {
+        crate::check::ModelRef {
+            mesh: &self.mesh,
+            end_faces: Some([&self.end_faces[0], &self.end_faces[1]]),
+        }
+    }
 }
 
 /// [`write_checked`] for any machine program and its header lines (e.g. a
@@ -568,13 +597,13 @@ pub fn write_checked_program(
     program: &MachineProgram,
     header: &[String],
     profile: &Profile,
-    model: Option<&crate::mesh::Mesh>,
+    model: Option<crate::check::ModelRef<'_>>,
     opts: &crate::check::CheckOptions,
 ) -> std::io::Result<(Vec<u8>, crate::check::CheckReport)> {
     let draft = final_header(header, None, &crate::check::PrintStats::default());
     let mut text = Vec::with_capacity(1 << 22);
     crate::gcode::write_gcode(&mut text, program, profile, &draft)?;
-    let report = crate::check::check_with(&String::from_utf8_lossy(&text), profile, model, opts);
+    let report = crate::check::check_model(&String::from_utf8_lossy(&text), profile, model, opts);
     let header = final_header(header, Some(report.violation_count()), &report.stats);
     let mut draft_header = Vec::new();
     crate::gcode::write_header(&mut draft_header, &draft)?;

@@ -141,6 +141,27 @@ pub fn check(text: &str, profile: &Profile, model: Option<&Mesh>) -> CheckReport
     check_with(text, profile, model, &CheckOptions::default())
 }
 
+/// The model a program is checked against: the part mesh in the table frame and, when the
+/// caller knows them (the mesh stage found them, [`crate::mesh::Part::end_face_faces`]), the
+/// face indices of its two end faces; without them the support overhang's model measure finds
+/// them itself ([`crate::mesh::end_faces_of`], a pass over the whole mesh).
+#[derive(Debug, Clone, Copy)]
+pub struct ModelRef<'a> {
+    /// The model, table frame.
+    pub mesh: &'a Mesh,
+    /// Indices into `mesh.faces` of the two end faces, if known.
+    pub end_faces: Option<[&'a [usize]; 2]>,
+}
+
+impl<'a> From<&'a Mesh> for ModelRef<'a> {
+    fn from(mesh: &'a Mesh) -> Self {
+        ModelRef {
+            mesh,
+            end_faces: None,
+        }
+    }
+}
+
 /// Collects findings, keeping at most `cap` per kind.
 struct Findings {
     cap: usize,
@@ -205,6 +226,16 @@ pub fn check_with(
     model: Option<&Mesh>,
     opts: &CheckOptions,
 ) -> CheckReport {
+    check_model(text, profile, model.map(ModelRef::from), opts)
+}
+
+/// [`check_with`], the model given with its end faces when they are known ([`ModelRef`]).
+pub fn check_model(
+    text: &str,
+    profile: &Profile,
+    model: Option<ModelRef<'_>>,
+    opts: &CheckOptions,
+) -> CheckReport {
     let replay = parse::parse(text);
     let kin = Kinematics::from_config(&profile.kinematics);
     let cap = opts.max_findings_per_kind.max(1);
@@ -232,16 +263,16 @@ pub fn check_with(
         let mut fr = Findings::new(cap);
         let stats = per_move_checks(&replay, profile, &mut fr);
         support_rest(&replay, profile, &kin, &mut fr);
-        let queried = model.map(|mesh| {
-            let md = MeshDistance::with_threads(mesh, crate::par::default_threads());
+        let queried = model.map(|model| {
+            let md = MeshDistance::with_threads(model.mesh, crate::par::default_threads());
             let tips = extruding_tips(&replay, &kin);
             let nearest = nearest_all(&md, &tips);
-            (mesh, md, tips, nearest)
+            (model, md, tips, nearest)
         });
         let queried = queried
             .as_ref()
-            .map(|(mesh, md, tips, nearest)| overhang::Queried {
-                mesh,
+            .map(|(model, md, tips, nearest)| overhang::Queried {
+                model: *model,
                 md,
                 tips,
                 nearest,

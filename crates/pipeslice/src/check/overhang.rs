@@ -35,7 +35,6 @@
 use super::{FindingKind, Findings, MeshDistance, Nearest, Tips};
 use crate::gcode::parse::{Phase, Replay, ReplayKind};
 use crate::kinematics::Kinematics;
-use crate::mesh::Mesh;
 use crate::profile::Profile;
 use nalgebra::{Point3, Vector3};
 use pipeslice_geom::distance::Scratch;
@@ -445,11 +444,11 @@ fn gcode_overhang(
     (tips, unmatched, worst, worst_line)
 }
 
-/// The model as the deviation measure already queried it: the mesh, its distance structure,
+/// The model as the deviation measure already queried it: the model, its distance structure,
 /// the extruding tips and their nearest surface points ([`super::extruding_tips`],
 /// [`nearest_all`]). The model measure reuses those answers instead of querying again.
 pub(super) struct Queried<'a> {
-    pub(super) mesh: &'a Mesh,
+    pub(super) model: super::ModelRef<'a>,
     pub(super) md: &'a MeshDistance,
     pub(super) tips: &'a Tips,
     pub(super) nearest: &'a [Option<Nearest>],
@@ -471,9 +470,16 @@ fn model_overhang(
     model: &Queried,
     f: &mut Findings,
 ) -> Option<(usize, f64, usize)> {
-    let ends = crate::mesh::end_faces_of(model.mesh).ok()?;
-    let mut is_end = vec![false; model.mesh.faces.len()];
-    for i in ends.iter().flatten() {
+    let found;
+    let ends: [&[usize]; 2] = match model.model.end_faces {
+        Some(ends) => ends,
+        None => {
+            found = crate::mesh::end_faces_of(model.model.mesh).ok()?;
+            [&found[0], &found[1]]
+        }
+    };
+    let mut is_end = vec![false; model.model.mesh.faces.len()];
+    for i in ends.iter().copied().flatten() {
         if let Some(e) = is_end.get_mut(*i) {
             *e = true;
         }
