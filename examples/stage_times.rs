@@ -2,9 +2,11 @@
 //! or on a generated fixture: `… -- fixture:s_bend:50000` (name, triangle count), optionally
 //! made a solid rod: `fixture:straight:50000:solid` (concentric-ring end caps) or
 //! `fixture:straight:50000:fan` (end caps fanned from the centre, as many CAD exporters write).
-//! Prints the wall time spent in each stage (read+place, skeleton, fit, slicing, machine moves,
-//! G-code text, pre-flight check with the model), so performance work starts from measurements, and the
-//! process's peak resident memory (`VmHWM` from /proc/self/status, Linux only).
+//! Runs the whole job as the CLI does (`pipeslice::slice`) and prints the wall time spent in each
+//! stage it reports (read + place, skeleton, fit, slicing, machine moves, then the G-code text and
+//! the pre-flight check with the part as the model as one), so performance work starts from
+//! measurements, and the process's peak resident memory (`VmHWM` from /proc/self/status, Linux
+//! only). `cargo bench --bench targets` times the G-code text and the check apart.
 
 use pipeslice::profile::Profile;
 use pipeslice::SliceOptions;
@@ -44,7 +46,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut last = t0;
     let mut stages: Vec<(String, f64)> = Vec::new();
     let mut current = "read + place".to_string();
-    let result = pipeslice::run_stages(
+    // the whole job as the CLI runs it (`pipeslice::slice`): the stages, then the G-code text
+    // and the pre-flight check against the part (whose distance structure is built beside the
+    // stages), reported as one stage
+    let sliced = pipeslice::slice(
         &bytes[..],
         &profile,
         &SliceOptions::default(),
@@ -60,39 +65,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         },
     )?;
-    let t1 = Instant::now();
-    // the last stage reported (the machine moves) ends with the run
-    stages.push((current, (t1 - last).as_secs_f64()));
-    let mut text = Vec::new();
-    pipeslice::gcode::write_gcode(&mut text, &result.program, &profile, &result.header)?;
-    let t2 = Instant::now();
-    // the pre-flight check as the CLI runs it: with the model (deviation, lean)
-    let model = pipeslice::pipeline::table_frame_mesh(&result.part.mesh, profile.process.standoff);
-    let opts = pipeslice::check::CheckOptions {
-        max_findings_per_kind: 100_000,
-        ..Default::default()
-    };
-    let report = pipeslice::check::check_with(
-        &String::from_utf8_lossy(&text),
-        &profile,
-        Some(&model),
-        &opts,
-    );
     let t3 = Instant::now();
     for (name, secs) in stages {
+        let name = match name.as_str() {
+            "pre-flight check" => "G-code + check",
+            n => n,
+        };
         println!("{name:16} {secs:8.3} s");
     }
-    println!("{:16} {:8.3} s", "G-code text", (t2 - t1).as_secs_f64());
     println!(
-        "{:16} {:8.3} s ({})",
-        "check",
-        (t3 - t2).as_secs_f64(),
-        if report.is_clean() {
+        "{:16} {}",
+        "verdict",
+        if sliced.is_clean() {
             "clean"
         } else {
             "NOT clean"
         }
     );
+    let text = sliced.gcode;
     println!("{:16} {:8.3} s", "total", (t3 - t0).as_secs_f64());
     println!(
         "{:16} {} lines, {} triangles in",

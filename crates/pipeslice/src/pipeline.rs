@@ -407,6 +407,18 @@ pub fn run_stages(
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<SliceResult, Error> {
     let (data, part) = read_part(reader, opts, profile)?;
+    stages_after_reading(&data, part, profile, opts, progress)
+}
+
+/// [`run_stages`] after [`read_part`]: slices `part` and puts the reader's warnings and the
+/// input line in the result.
+fn stages_after_reading(
+    data: &StlData,
+    part: Part,
+    profile: &Profile,
+    opts: &SliceOptions,
+    progress: &mut dyn FnMut(&str, f64),
+) -> Result<SliceResult, Error> {
     let mut r = slice_part(part, profile, opts, progress)?;
     let mut w = data.warnings.clone();
     w.append(&mut r.warnings);
@@ -454,10 +466,32 @@ pub fn slice(
     opts: &SliceOptions,
     progress: &mut dyn FnMut(&str, f64),
 ) -> Result<Sliced, Error> {
-    let result = run_stages(reader, profile, opts, progress)?;
+    let (data, part) = read_part(reader, opts, profile)?;
+    let model = PlacedModel::of(&part, profile);
+    // The check's distance structure depends on the part alone: with a core to spare it is
+    // built beside the skeleton, slicing and machine stages (all but the support's sections on
+    // one thread) instead of after them. The same structure either way.
+    let (result, distance) = std::thread::scope(|s| {
+        let distance = (crate::par::default_threads() > 1)
+            .then(|| s.spawn(|| crate::check::MeshDistance::new(&model.mesh)));
+        let result = stages_after_reading(&data, part, profile, opts, progress);
+        let distance = distance.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+        (result, distance)
+    });
+    let result = result?;
     progress("pre-flight check", 0.0);
-    let (gcode, report) = write_checked(&result, profile, &crate::check::CheckOptions::preflight())
-        .map_err(Error::Gcode)?;
+    let model_ref = crate::check::ModelRef {
+        distance: distance.as_ref(),
+        ..model.as_ref()
+    };
+    let (gcode, report) = write_checked_program(
+        &result.program,
+        &result.header,
+        profile,
+        Some(model_ref),
+        &crate::check::CheckOptions::preflight(),
+    )
+    .map_err(Error::Gcode)?;
     progress("done", 1.0);
     Ok(Sliced {
         result,
@@ -587,6 +621,7 @@ impl PlacedModel {
         crate::check::ModelRef {
             mesh: &self.mesh,
             end_faces: Some([&self.end_faces[0], &self.end_faces[1]]),
+            distance: None,
         }
     }
 }

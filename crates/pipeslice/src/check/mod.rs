@@ -145,12 +145,15 @@ pub fn check(text: &str, profile: &Profile, model: Option<&Mesh>) -> CheckReport
 /// caller knows them (the mesh stage found them, [`crate::mesh::Part::end_face_faces`]), the
 /// face indices of its two end faces; without them the support overhang's model measure finds
 /// them itself ([`crate::mesh::end_faces_of`], a pass over the whole mesh).
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct ModelRef<'a> {
     /// The model, table frame.
     pub mesh: &'a Mesh,
     /// Indices into `mesh.faces` of the two end faces, if known.
     pub end_faces: Option<[&'a [usize]; 2]>,
+    /// `MeshDistance::new(mesh)`, if the caller built it already (the pipeline builds it beside
+    /// the slicing stages).
+    pub distance: Option<&'a MeshDistance>,
 }
 
 impl<'a> From<&'a Mesh> for ModelRef<'a> {
@@ -158,6 +161,7 @@ impl<'a> From<&'a Mesh> for ModelRef<'a> {
         ModelRef {
             mesh,
             end_faces: None,
+            distance: None,
         }
     }
 }
@@ -263,11 +267,14 @@ pub fn check_model(
         let mut fr = Findings::new(cap);
         let stats = per_move_checks(&replay, profile, &mut fr);
         support_rest(&replay, profile, &kin, &mut fr);
-        let queried = model.map(|model| {
-            let md = MeshDistance::with_threads(model.mesh, crate::par::default_threads());
+        let built = model
+            .filter(|m| m.distance.is_none())
+            .map(|m| MeshDistance::with_threads(m.mesh, crate::par::default_threads()));
+        let queried = model.and_then(|model| {
+            let md = model.distance.or(built.as_ref())?;
             let tips = extruding_tips(&replay, &kin);
-            let nearest = nearest_all(&md, &tips);
-            (model, md, tips, nearest)
+            let nearest = nearest_all(md, &tips);
+            Some((model, md, tips, nearest))
         });
         let queried = queried
             .as_ref()
