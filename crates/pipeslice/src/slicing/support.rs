@@ -223,7 +223,28 @@ pub(super) fn support_layers(
     }
     let fill =
         |rings: &Vec<Ring>| fill_section(rings, solid, p_count, rounds, support_thickness, bead);
-    let fills = crate::par::map_ordered(&sections, params.threads, fill);
+    // Sections equal to the bit (a straight pipe's layers cut through the same prism) share
+    // one fill: the fill is a pure function of the section, so this changes only the work.
+    let mut first_of: rustc_hash::FxHashMap<Vec<u64>, usize> = rustc_hash::FxHashMap::default();
+    let mut unique: Vec<&Vec<Ring>> = Vec::new();
+    let which: Vec<usize> = sections
+        .iter()
+        .map(|rings| {
+            let key: Vec<u64> = rings
+                .iter()
+                .flat_map(|r| {
+                    std::iter::once(r.len() as u64)
+                        .chain(r.iter().flat_map(|p| [p[0].to_bits(), p[1].to_bits()]))
+                })
+                .collect();
+            *first_of.entry(key).or_insert_with(|| {
+                unique.push(rings);
+                unique.len() - 1
+            })
+        })
+        .collect();
+    let unique_fills = crate::par::map_ordered(&unique, params.threads, |r| fill(r));
+    let fills = which.iter().map(|&u| unique_fills[u].clone());
     let mut layers = Vec::new();
     let mut last_xy = [0.0f64, 0.0f64];
     for (index, loops) in fills.into_iter().enumerate() {
