@@ -34,17 +34,22 @@ fn main() {
     pipeslice::stl::write_binary_stl(&mut stl, "scale", &spec.triangles()).expect("STL");
     let before = peak_rss();
     let t0 = Instant::now();
-    let r = pipeslice::run_stages(&stl[..], &profile, &SliceOptions::default(), &mut |_, _| {})
-        .expect("slice");
-    let t1 = Instant::now();
-    // the pre-flight as the CLI runs it: G-code text, check against the model, final header
-    let opts = pipeslice::check::CheckOptions {
-        max_findings_per_kind: 100_000,
-        ..Default::default()
-    };
-    let (out, report) = pipeslice::pipeline::write_checked(&r, &profile, &opts).expect("G-code");
-    let clean = report.is_clean();
-    let text = String::from_utf8(out).expect("UTF-8");
+    // the whole job as the CLI runs it (`pipeslice::slice`): the stages, then the G-code text and
+    // the pre-flight check against the part (its distance structure built beside the stages)
+    let mut t1 = t0;
+    let sliced = pipeslice::slice(
+        &stl[..],
+        &profile,
+        &SliceOptions::default(),
+        &mut |stage, _| {
+            if stage == "pre-flight check" {
+                t1 = Instant::now();
+            }
+        },
+    )
+    .expect("slice");
+    let clean = sliced.is_clean();
+    let text = String::from_utf8(sliced.gcode).expect("UTF-8");
     let t3 = Instant::now();
     println!(
         "scale/{}_triangles: slice {:.3} s, G-code text + pre-flight check with the model {:.3} s ({}), total {:.3} s; {} lines; peak RSS {} (after building the STL: {})",
