@@ -264,37 +264,54 @@ pub fn check_model(
         (n, fc)
     };
     let others = || {
-        let mut fr = Findings::new(cap);
-        let stats = per_move_checks(&replay, profile, &mut fr);
-        support_rest(&replay, profile, &kin, &mut fr);
-        let built = model
-            .filter(|m| m.distance.is_none())
-            .map(|m| MeshDistance::with_threads(m.mesh, crate::par::default_threads()));
-        let queried = model.and_then(|model| {
-            let md = model.distance.or(built.as_ref())?;
-            let tips = extruding_tips(&replay, &kin);
-            let nearest = nearest_all(md, &tips);
-            Some((model, md, tips, nearest))
-        });
-        let queried = queried
-            .as_ref()
-            .map(|(model, md, tips, nearest)| overhang::Queried {
-                model: *model,
-                md,
-                tips,
-                nearest,
+        // the support overhang's G-code measure needs the replay alone: on a thread of its own
+        // beside the checks below when there are threads to spare (its findings are collected
+        // apart and appended where a sequential run pushes them)
+        let measure = || overhang::gcode_measure(&replay, profile, &kin, cap);
+        std::thread::scope(|s| {
+            let spawned = (crate::par::default_threads() > 1).then(|| s.spawn(measure));
+            let mut fr = Findings::new(cap);
+            let stats = per_move_checks(&replay, profile, &mut fr);
+            support_rest(&replay, profile, &kin, &mut fr);
+            let built = model
+                .filter(|m| m.distance.is_none())
+                .map(|m| MeshDistance::with_threads(m.mesh, crate::par::default_threads()));
+            let queried = model.and_then(|model| {
+                let md = model.distance.or(built.as_ref())?;
+                let tips = extruding_tips(&replay, &kin);
+                let nearest = nearest_all(md, &tips);
+                Some((model, md, tips, nearest))
             });
-        let support_overhang =
-            overhang::support_overhang(&replay, profile, &kin, queried.as_ref(), &mut fr);
-        let t = estimate_time(&replay, profile, opts);
-        let (deviation, motion) = match &queried {
-            Some(q) => (
-                Some(deviation(q.md, q.tips, q.nearest, profile, text, &mut fr)),
-                Some(motion(&replay, &kin, q.md, q.tips, q.nearest, profile)),
-            ),
-            None => (None, None),
-        };
-        (stats, support_overhang, t, deviation, motion, fr)
+            let queried = queried
+                .as_ref()
+                .map(|(model, md, tips, nearest)| overhang::Queried {
+                    model: *model,
+                    md,
+                    tips,
+                    nearest,
+                });
+            let t = estimate_time(&replay, profile, opts);
+            let gcode = match spawned {
+                Some(h) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)),
+                None => measure(),
+            };
+            let support_overhang = overhang::support_overhang(
+                &replay,
+                profile,
+                &kin,
+                queried.as_ref(),
+                gcode,
+                &mut fr,
+            );
+            let (deviation, motion) = match &queried {
+                Some(q) => (
+                    Some(deviation(q.md, q.tips, q.nearest, profile, text, &mut fr)),
+                    Some(motion(&replay, &kin, q.md, q.tips, q.nearest, profile)),
+                ),
+                None => (None, None),
+            };
+            (stats, support_overhang, t, deviation, motion, fr)
+        })
     };
     let ((mut stats, support_overhang, t, deviation, motion, fr), (swept, fc)) =
         if crate::par::default_threads() > 1 && opts.collisions {

@@ -540,13 +540,19 @@ fn model_overhang(
 }
 
 /// Both measures; `None` for G-code without support layers.
-pub(super) fn support_overhang(
+/// The G-code measure's result (tips compared, unmatched, worst overhang and its line) with its
+/// findings; `None` for G-code without support layers (then there is no `support_overhang`).
+pub(super) type GcodeMeasure = ((usize, usize, f64, usize), Findings);
+
+/// The G-code measure ([`gcode_overhang`]) on its own, findings collected apart (`cap` per
+/// kind): it needs the replay alone, so the check runs it on a thread of its own beside the
+/// model's distance queries.
+pub(super) fn gcode_measure(
     replay: &Replay,
     profile: &Profile,
     kin: &Kinematics,
-    model: Option<&Queried>,
-    f: &mut Findings,
-) -> Option<SupportOverhang> {
+    cap: usize,
+) -> Option<GcodeMeasure> {
     let any = replay
         .moves
         .iter()
@@ -554,29 +560,25 @@ pub(super) fn support_overhang(
     if !any {
         return None;
     }
-    // The two measures are independent: with threads to spare the G-code measure runs on its
-    // own thread beside the model's. Each collects its findings apart, appended G-code
-    // measure first as a sequential run pushes them, so the report is the same either way.
-    let gcode = || {
-        let mut fg = Findings::new(f.cap);
-        let r = gcode_overhang(replay, profile, kin, &mut fg);
-        (r, fg)
-    };
+    let mut fg = Findings::new(cap);
+    let r = gcode_overhang(replay, profile, kin, &mut fg);
+    Some((r, fg))
+}
+
+/// Both measures, the G-code's given ([`gcode_measure`]); `None` for G-code without support
+/// layers. The findings are appended G-code measure first, then the model's, as a sequential
+/// run pushes them.
+pub(super) fn support_overhang(
+    replay: &Replay,
+    profile: &Profile,
+    kin: &Kinematics,
+    model: Option<&Queried>,
+    gcode: Option<GcodeMeasure>,
+    f: &mut Findings,
+) -> Option<SupportOverhang> {
+    let ((tips, unmatched, worst_deg, worst_line), fg) = gcode?;
     let mut fm = Findings::new(f.cap);
-    let by_model_of =
-        |fm: &mut Findings| model.and_then(|m| model_overhang(replay, profile, kin, m, fm));
-    let (((tips, unmatched, worst_deg, worst_line), fg), by_model) =
-        if model.is_some() && crate::par::default_threads() > 1 {
-            std::thread::scope(|s| {
-                let h = s.spawn(gcode);
-                let by_model = by_model_of(&mut fm);
-                let g = h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
-                (g, by_model)
-            })
-        } else {
-            let g = gcode();
-            (g, by_model_of(&mut fm))
-        };
+    let by_model = model.and_then(|m| model_overhang(replay, profile, kin, m, &mut fm));
     f.append(fg);
     f.append(fm);
     Some(SupportOverhang {
