@@ -40,6 +40,7 @@ mod holes;
 mod placement;
 mod repair;
 mod topology;
+mod weld;
 
 pub use ends::end_faces_of;
 use ends::*;
@@ -50,6 +51,7 @@ use placement::*;
 use repair::*;
 pub use repair::{repair, Repaired};
 use topology::*;
+use weld::*;
 
 /// A planar end face of the pipe.
 #[derive(Debug, Clone)]

@@ -207,60 +207,6 @@ pub fn repair(
     })
 }
 
-/// Grid-hash weld: each point maps to the earliest representative within `tol` (bit-identical
-/// repeats are looked up directly).
-pub(super) fn weld(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usize>) {
-    // HashMaps used for lookups only: their iteration order never reaches the output.
-    // sized for a closed mesh (about one vertex per six corners), so they never rehash there
-    let unique = pts.len() / 6 + 16;
-    let mut exact: FxHashMap<[u64; 3], usize> =
-        FxHashMap::with_capacity_and_hasher(unique, Default::default());
-    // per cell the last representative put there; `next` chains each to the one before it in
-    // its cell (no list allocated per cell: with cells of the weld tolerance most hold one)
-    let mut grid: FxHashMap<[i64; 3], usize> =
-        FxHashMap::with_capacity_and_hasher(unique, Default::default());
-    let mut next: Vec<usize> = Vec::with_capacity(unique);
-    let mut reps: Vec<Point3<f64>> = Vec::with_capacity(unique);
-    let mut idx = Vec::with_capacity(pts.len());
-    let cell = |p: &Point3<f64>| {
-        [
-            (p.x / tol).floor() as i64,
-            (p.y / tol).floor() as i64,
-            (p.z / tol).floor() as i64,
-        ]
-    };
-    for p in pts {
-        let bits = [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
-        if let Some(&r) = exact.get(&bits) {
-            idx.push(r);
-            continue;
-        }
-        let k = cell(p);
-        let mut best: Option<usize> = None;
-        for kk in cells_around(k) {
-            let mut at = grid.get(&kk).copied().unwrap_or(usize::MAX);
-            while at != usize::MAX {
-                if (reps[at] - p).norm() <= tol && best.is_none_or(|b| at < b) {
-                    best = Some(at);
-                }
-                at = next[at];
-            }
-        }
-        let r = match best {
-            Some(r) => r,
-            None => {
-                let r = reps.len();
-                reps.push(*p);
-                next.push(grid.insert(k, r).unwrap_or(usize::MAX));
-                r
-            }
-        };
-        exact.insert(bits, r);
-        idx.push(r);
-    }
-    (reps, idx)
-}
-
 /// Cracks up to this wide are welded along open edges, mm (CAD exporters: ~1e-3 mm) …
 pub(super) const CRACK_MM: f64 = 2.5e-3;
 

@@ -597,3 +597,103 @@ fn bent_tube_survives_f32_round_trip() {
         assert!((a - b).norm() < 1e-4, "{a} vs {b}");
     }
 }
+
+/// The weld as it was first written (a direct walk over the `tol` grid, 27 look-ups per new
+/// point): the reference [`weld::weld_on`] must match bit for bit.
+fn weld_direct(pts: &[Point3<f64>], tol: f64) -> (Vec<Point3<f64>>, Vec<usize>) {
+    // HashMaps used for lookups only: their iteration order never reaches the output.
+    // sized for a closed mesh (about one vertex per six corners), so they never rehash there
+    let unique = pts.len() / 6 + 16;
+    let mut exact: FxHashMap<[u64; 3], usize> =
+        FxHashMap::with_capacity_and_hasher(unique, Default::default());
+    // per cell the last representative put there; `next` chains each to the one before it in
+    // its cell (no list allocated per cell: with cells of the weld tolerance most hold one)
+    let mut grid: FxHashMap<[i64; 3], usize> =
+        FxHashMap::with_capacity_and_hasher(unique, Default::default());
+    let mut next: Vec<usize> = Vec::with_capacity(unique);
+    let mut reps: Vec<Point3<f64>> = Vec::with_capacity(unique);
+    let mut idx = Vec::with_capacity(pts.len());
+    let cell = |p: &Point3<f64>| {
+        [
+            (p.x / tol).floor() as i64,
+            (p.y / tol).floor() as i64,
+            (p.z / tol).floor() as i64,
+        ]
+    };
+    for p in pts {
+        let bits = [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
+        if let Some(&r) = exact.get(&bits) {
+            idx.push(r);
+            continue;
+        }
+        let k = cell(p);
+        let mut best: Option<usize> = None;
+        for kk in pipeslice_geom::grid::cells_around(k) {
+            let mut at = grid.get(&kk).copied().unwrap_or(usize::MAX);
+            while at != usize::MAX {
+                if (reps[at] - p).norm() <= tol && best.is_none_or(|b| at < b) {
+                    best = Some(at);
+                }
+                at = next[at];
+            }
+        }
+        let r = match best {
+            Some(r) => r,
+            None => {
+                let r = reps.len();
+                reps.push(*p);
+                next.push(grid.insert(k, r).unwrap_or(usize::MAX));
+                r
+            }
+        };
+        exact.insert(bits, r);
+        idx.push(r);
+    }
+    (reps, idx)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(7), cases: 48, ..ProptestConfig::default() })]
+    /// The phased, parallel weld gives the direct walk's representatives and indices, for
+    /// clusters of points closer than, about and farther than the tolerance (chains where the
+    /// earliest representative matters), exact repeats, and any thread count.
+    #[test]
+    fn weld_matches_the_direct_walk(
+        seed in 0u64..1_000_000, n in 1usize..4000, spread in 0.1f64..40.0, tol in 1e-4f64..1e-2,
+        offset in -1e4f64..1e4,
+    ) {
+        let mut s = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        let mut rnd = move || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut pts: Vec<Point3<f64>> = Vec::with_capacity(n);
+        for _ in 0..n {
+            let r = rnd();
+            if r < 0.3 && !pts.is_empty() {
+                // an exact repeat
+                let k = (rnd() * pts.len() as f64) as usize % pts.len();
+                pts.push(pts[k]);
+            } else if r < 0.7 && !pts.is_empty() {
+                // a point near an earlier one, within a few tolerances
+                let k = (rnd() * pts.len() as f64) as usize % pts.len();
+                let d = Vector3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5) * (3.0 * tol);
+                pts.push(pts[k] + d);
+            } else {
+                let c = Vector3::new(rnd(), rnd(), rnd()) * (spread * tol * 10.0);
+                pts.push(Point3::new(offset, -offset, 0.5 * offset) + c);
+            }
+        }
+        let want = weld_direct(&pts, tol);
+        for threads in [1, 2, 3] {
+            // below the parallel threshold weld_on runs on one thread: call the phases
+            // through a copy large enough to go parallel too
+            prop_assert_eq!(&weld::weld_on(&pts, tol, threads), &want);
+        }
+        let big: Vec<Point3<f64>> = pts.iter().cycle().take(40_000.max(n)).copied().collect();
+        let want_big = weld_direct(&big, tol);
+        prop_assert_eq!(&weld::weld_on(&big, tol, 2), &want_big);
+    }
+}
