@@ -96,48 +96,57 @@ pub fn repair(
     if dup > 0 {
         warnings.push(format!("removed {dup} duplicate face(s)"));
     }
-    // 4b. cracks: exporters that tessellate every CAD face on its own leave the vertices of a
-    // shared edge up to ~1e-3 mm apart, far more than the weld tolerance
-    let crack_tol = CRACK_MM.max(CRACK_REL * diag);
-    let (snapped, widest) = snap_cracks(&mut mesh, crack_tol);
-    if snapped > 0 {
-        let before = mesh.faces.len();
-        let mut seen: FxHashSet<[usize; 3]> = FxHashSet::default();
-        mesh.faces.retain(|f| {
-            let mut k = *f;
-            k.sort_unstable();
-            f[0] != f[1] && f[1] != f[2] && f[0] != f[2] && seen.insert(k)
-        });
-        warnings.push(format!(
-            "welded {snapped} vertices across cracks up to {widest:.4} mm wide along open edges \
-             (faces tessellated separately by the exporter){}",
-            if before > mesh.faces.len() {
-                format!(
-                    "; {} face(s) collapsed and dropped",
-                    before - mesh.faces.len()
-                )
-            } else {
-                String::new()
+    // A closed manifold mesh (every edge between exactly two faces, as a good export is) has no
+    // open edge, so 4b and 4c find nothing to do: its adjacency (step 5) is known at once.
+    let mut adj = match adjacency_by_stars(&mesh)
+        .filter(|a| a.iter().flatten().all(Option::is_some))
+    {
+        Some(adj) => adj,
+        None => {
+            // 4b. cracks: exporters that tessellate every CAD face on its own leave the vertices of a
+            // shared edge up to ~1e-3 mm apart, far more than the weld tolerance
+            let crack_tol = CRACK_MM.max(CRACK_REL * diag);
+            let (snapped, widest) = snap_cracks(&mut mesh, crack_tol);
+            if snapped > 0 {
+                let before = mesh.faces.len();
+                let mut seen: FxHashSet<[usize; 3]> = FxHashSet::default();
+                mesh.faces.retain(|f| {
+                    let mut k = *f;
+                    k.sort_unstable();
+                    f[0] != f[1] && f[1] != f[2] && f[0] != f[2] && seen.insert(k)
+                });
+                warnings.push(format!(
+                "welded {snapped} vertices across cracks up to {widest:.4} mm wide along open edges \
+                 (faces tessellated separately by the exporter){}",
+                if before > mesh.faces.len() {
+                    format!(
+                        "; {} face(s) collapsed and dropped",
+                        before - mesh.faces.len()
+                    )
+                } else {
+                    String::new()
+                }
+            ));
             }
-        ));
-    }
-    // 4c. T-junctions along such cracks: a vertex of one face's open edge lying on another's
-    let mut tsplit = 0;
-    for _ in 0..3 {
-        let n = split_t_junctions(&mut mesh, crack_tol);
-        if n == 0 {
-            break;
+            // 4c. T-junctions along such cracks: a vertex of one face's open edge lying on another's
+            let mut tsplit = 0;
+            for _ in 0..3 {
+                let n = split_t_junctions(&mut mesh, crack_tol);
+                if n == 0 {
+                    break;
+                }
+                tsplit += n;
+            }
+            if tsplit > 0 {
+                warnings.push(format!(
+                "split {tsplit} face(s) at T-junctions along open edges (a vertex of one face lying \
+                 on the edge of another), so the faces meet"
+            ));
+            }
+            // 5. manifold edges
+            adjacency(&mesh)?
         }
-        tsplit += n;
-    }
-    if tsplit > 0 {
-        warnings.push(format!(
-            "split {tsplit} face(s) at T-junctions along open edges (a vertex of one face lying \
-             on the edge of another), so the faces meet"
-        ));
-    }
-    // 5. manifold edges
-    let mut adj = adjacency(&mesh)?;
+    };
     // 6. consistent winding per body (adj kept up to date)
     let (comp, ncomp) = orient(&mut mesh, &mut adj, &mut warnings)?;
     // 7. debris

@@ -697,3 +697,30 @@ proptest! {
         prop_assert_eq!(&weld::weld_on(&big, tol, 2), &want_big);
     }
 }
+
+/// The adjacency through the vertex stars is the sorted one wherever it answers: on a closed
+/// tube, a tube with a missing face (open edges), and it declines a fin on an edge (three faces)
+/// and a face with a repeated corner, which the sorted path then reports.
+#[test]
+fn adjacency_by_stars_matches_the_sorted_one() {
+    let mesh = ok(&bent(30.0, 1.2, 10.0, 8.0)).mesh;
+    let sorted = adjacency_sorted(&mesh).expect("manifold");
+    assert_eq!(adjacency_by_stars(&mesh), Some(sorted));
+    let mut open = mesh.clone();
+    open.faces.remove(17);
+    let sorted = adjacency_sorted(&open).expect("manifold");
+    assert!(sorted.iter().flatten().any(Option::is_none));
+    assert_eq!(adjacency_by_stars(&open), Some(sorted));
+    let mut fin = mesh.clone();
+    let [a, b, _] = fin.faces[0];
+    fin.vertices.push(Point3::new(100.0, 0.0, 0.0));
+    fin.faces.push([a, b, fin.vertices.len() - 1]);
+    assert_eq!(adjacency_by_stars(&fin), None);
+    assert!(matches!(
+        adjacency_sorted(&fin),
+        Err(MeshError::NonManifold { .. })
+    ));
+    let mut bad = mesh;
+    bad.faces[3][1] = bad.faces[3][0];
+    assert_eq!(adjacency_by_stars(&bad), None);
+}

@@ -6,7 +6,110 @@ use super::*;
 /// For each face and each edge k (from corner k to k+1), the neighbouring face, if any.
 pub(super) type Adjacency = Vec<[Option<usize>; 3]>;
 
+/// The adjacency of `mesh`, or [`MeshError::NonManifold`] for edges shared by more than two
+/// faces. Found through the vertex stars ([`adjacency_by_stars`]) when it can, else by sorting
+/// every edge (which also names the non-manifold edges the error reports).
 pub(super) fn adjacency(mesh: &Mesh) -> Result<Adjacency, MeshError> {
+    match adjacency_by_stars(mesh) {
+        Some(adj) => Ok(adj),
+        None => adjacency_sorted(mesh),
+    }
+}
+
+/// Faces below this count get their adjacency on one thread.
+const PARALLEL_FACES: usize = 1 << 14;
+
+/// The adjacency through the vertex stars: across edge (a, b) of a face lies the one other face
+/// that holds both a and b (a triangle with distinct corners uses the edge between any two of
+/// them), looked for among the faces around whichever of a and b has fewer. `None` when a face
+/// has repeated or out-of-range corners or an edge has three faces or more: then
+/// [`adjacency_sorted`] decides (and names the edges). Where it gives an adjacency it is
+/// [`adjacency_sorted`]'s, entry for entry, without sorting three entries per face (issue 12:
+/// that sort and its copies were about a tenth of reading a 1M-triangle pipe); the faces are
+/// split among [`crate::par::default_threads`] threads, which only write their own rows.
+pub(super) fn adjacency_by_stars(mesh: &Mesh) -> Option<Adjacency> {
+    let faces = &mesh.faces;
+    let nv = mesh.vertices.len();
+    if faces
+        .iter()
+        .any(|f| f[0] == f[1] || f[1] == f[2] || f[0] == f[2] || f.iter().any(|&v| v >= nv))
+    {
+        return None;
+    }
+    // faces around each vertex, ascending (a counting sort)
+    let mut start = vec![0usize; nv + 1];
+    for f in faces {
+        for &v in f {
+            start[v + 1] += 1;
+        }
+    }
+    for i in 0..nv {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut star = vec![0usize; 3 * faces.len()];
+    for (fi, f) in faces.iter().enumerate() {
+        for &v in f {
+            star[fill[v]] = fi;
+            fill[v] += 1;
+        }
+    }
+    drop(fill);
+    let rows = |first: usize, out: &mut [[Option<usize>; 3]]| -> bool {
+        for (i, row) in out.iter_mut().enumerate() {
+            let fi = first + i;
+            let f = faces[fi];
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                let (s, o) = if start[a + 1] - start[a] <= start[b + 1] - start[b] {
+                    (a, b)
+                } else {
+                    (b, a)
+                };
+                let mut found = None;
+                for &g in &star[start[s]..start[s + 1]] {
+                    if g != fi && faces[g].contains(&o) {
+                        if found.is_some() {
+                            return false;
+                        }
+                        found = Some(g);
+                    }
+                }
+                row[k] = found;
+            }
+        }
+        true
+    };
+    let mut adj: Adjacency = vec![[None; 3]; faces.len()];
+    let threads = if faces.len() < PARALLEL_FACES {
+        1
+    } else {
+        crate::par::default_threads()
+    };
+    let ok = if threads <= 1 {
+        rows(0, &mut adj)
+    } else {
+        let per = faces.len().div_ceil(threads);
+        std::thread::scope(|sc| {
+            let handles: Vec<_> = adj
+                .chunks_mut(per)
+                .enumerate()
+                .map(|(c, chunk)| {
+                    let rows = &rows;
+                    sc.spawn(move || rows(c * per, chunk))
+                })
+                .collect();
+            // a worker that panicked counts as a failure: the sorted path then decides
+            handles
+                .into_iter()
+                .fold(true, |ok, h| h.join().unwrap_or(false) && ok)
+        })
+    };
+    ok.then_some(adj)
+}
+
+/// The adjacency by sorting every edge (see [`adjacency`]).
+pub(super) fn adjacency_sorted(mesh: &Mesh) -> Result<Adjacency, MeshError> {
     let mut edges: Vec<(usize, usize, usize, u8)> = Vec::with_capacity(3 * mesh.faces.len());
     for (fi, f) in mesh.faces.iter().enumerate() {
         for k in 0..3 {
