@@ -70,7 +70,20 @@ struct FaceIndex {
     order: Vec<u32>,
     smin: Vec<f64>,
     smax_extent: f64,
+    /// Per face of `order` (same positions): a ball holding its corners, centre and radius.
+    /// A plane farther from the centre than the radius (plus [`SphereTest::slack`]) misses
+    /// the face, so [`section_centroid`] skips it without fetching its corners: the cut of
+    /// every face it does not skip is computed as before, so the loops are the same.
+    balls: Vec<[f64; 4]>,
+    /// Largest coordinate magnitude of the mesh, mm (the rounding scale of a signed distance).
+    coord_max: f64,
 }
+
+/// Vertices per task of the parallel projection onto the guess in [`build_index`].
+const PROJECT_CHUNK: usize = 1 << 14;
+
+/// Stations per task of the parallel [`sweep`].
+const SWEEP_CHUNK: usize = 8;
 
 fn build_index(mesh: &Mesh, guess: &[Point3<f64>], spacing: f64, radius: f64) -> FaceIndex {
     // coarse samples of the guess with their arc length
@@ -80,31 +93,34 @@ fn build_index(mesh: &Mesh, guess: &[Point3<f64>], spacing: f64, radius: f64) ->
     let coarse = resample(guess, nc);
     let ds = total / nc as f64;
     let grid = PointGrid::new(&coarse, (1.5 * radius).max(1e-6));
-    let vs: Vec<f64> = mesh
-        .vertices
-        .iter()
-        .map(|v| {
-            let Some((k, _)) = grid.nearest(v, u32::MAX) else {
-                return 0.0;
-            };
-            let k = k as usize;
-            // project onto the two segments around the nearest sample
-            let mut best = (f64::INFINITY, k as f64 * ds);
-            for seg in [k.wrapping_sub(1), k] {
-                if seg >= nc {
-                    continue;
-                }
-                let (a, b) = (coarse[seg], coarse[seg + 1]);
-                let ab = b - a;
-                let t = ((v - a).dot(&ab) / ab.norm_squared().max(1e-300)).clamp(0.0, 1.0);
-                let d = (a + ab * t - v).norm_squared();
-                if d < best.0 {
-                    best = (d, (seg as f64 + t) * ds);
-                }
+    let project = |v: &Point3<f64>| -> f64 {
+        let Some((k, _)) = grid.nearest(v, u32::MAX) else {
+            return 0.0;
+        };
+        let k = k as usize;
+        // project onto the two segments around the nearest sample
+        let mut best = (f64::INFINITY, k as f64 * ds);
+        for seg in [k.wrapping_sub(1), k] {
+            if seg >= nc {
+                continue;
             }
-            best.1
-        })
-        .collect();
+            let (a, b) = (coarse[seg], coarse[seg + 1]);
+            let ab = b - a;
+            let t = ((v - a).dot(&ab) / ab.norm_squared().max(1e-300)).clamp(0.0, 1.0);
+            let d = (a + ab * t - v).norm_squared();
+            if d < best.0 {
+                best = (d, (seg as f64 + t) * ds);
+            }
+        }
+        best.1
+    };
+    // the projections are independent: vertices in chunks on all threads, results in order
+    let chunks: Vec<&[Point3<f64>]> = mesh.vertices.chunks(PROJECT_CHUNK).collect();
+    let vs: Vec<f64> =
+        crate::par::map_ordered(&chunks, 0, |c| c.iter().map(project).collect::<Vec<f64>>())
+            .into_iter()
+            .flatten()
+            .collect();
     let mut smin = Vec::with_capacity(mesh.faces.len());
     let mut ext: f64 = 0.0;
     for t in &mesh.faces {
@@ -114,17 +130,42 @@ fn build_index(mesh: &Mesh, guess: &[Point3<f64>], spacing: f64, radius: f64) ->
         smin.push(lo);
         ext = ext.max(hi - lo);
     }
-    let mut order: Vec<u32> = (0..mesh.faces.len() as u32).collect();
-    order.sort_by(|&a, &b| {
-        smin[a as usize]
-            .total_cmp(&smin[b as usize])
-            .then(a.cmp(&b))
-    });
+    // by smin, ties by face: keys are distinct, so an unstable sort of (key, face) pairs gives
+    // the one order a stable sort by (smin total order, face) gives
+    let total_key = |x: f64| {
+        let b = x.to_bits() as i64;
+        // f64::total_cmp's order as an integer's
+        (b ^ ((((b >> 63) as u64) >> 1) as i64)) as u64 ^ (1 << 63)
+    };
+    let mut keyed: Vec<(u64, u32)> = smin
+        .iter()
+        .enumerate()
+        .map(|(f, &x)| (total_key(x), f as u32))
+        .collect();
+    keyed.sort_unstable();
+    let order: Vec<u32> = keyed.iter().map(|&(_, f)| f).collect();
+    drop(keyed);
     let sorted_smin = order.iter().map(|&f| smin[f as usize]).collect();
+    let balls = order
+        .iter()
+        .map(|&f| {
+            let [a, b, c] = mesh.faces[f as usize].map(|v| mesh.vertices[v]);
+            let m = Point3::from((a.coords + b.coords + c.coords) / 3.0);
+            let r = (a - m).norm().max((b - m).norm()).max((c - m).norm());
+            [m.x, m.y, m.z, r]
+        })
+        .collect();
+    let coord_max = mesh
+        .vertices
+        .iter()
+        .map(|v| v.coords.amax())
+        .fold(0.0, f64::max);
     FaceIndex {
         order,
         smin: sorted_smin,
         smax_extent: ext,
+        balls,
+        coord_max,
     }
 }
 
@@ -132,9 +173,14 @@ fn build_index(mesh: &Mesh, guess: &[Point3<f64>], spacing: f64, radius: f64) ->
 type Seg = crate::mesh::section::Cut;
 
 /// Section loop of the faces `cand` by the plane (p, n): the centroid of the ccw loop around p.
+/// `balls` are the candidates' [`FaceIndex::balls`] (same positions), `coord_max` the mesh's
+/// [`FaceIndex::coord_max`].
+#[allow(clippy::too_many_arguments)]
 fn section_centroid(
     mesh: &Mesh,
     cand: &[u32],
+    balls: &[[f64; 4]],
+    coord_max: f64,
     p: &Point3<f64>,
     n: &Unit<Vector3<f64>>,
     radius: f64,
@@ -142,10 +188,18 @@ fn section_centroid(
 ) -> Option<Point3<f64>> {
     segs.clear();
     let sd = |i: usize| (mesh.vertices[i] - p).dot(n);
-    segs.extend(
-        cand.iter()
-            .filter_map(|&f| crate::mesh::section::face_cut(mesh, &mesh.faces[f as usize], n, sd)),
-    );
+    // a corner's signed distance differs from the centre's by at most the ball's radius; the
+    // slack covers the rounding of both (a few ulps of the coordinates) many times over, so a
+    // skipped face has all three corners strictly on one side, as face_cut would find
+    let slack = 1e-7 + 1e-12 * (coord_max + p.coords.amax());
+    let (nx, ny, nz) = (n.x, n.y, n.z);
+    segs.extend(cand.iter().zip(balls).filter_map(|(&f, b)| {
+        let d = (b[0] - p.x) * nx + (b[1] - p.y) * ny + (b[2] - p.z) * nz;
+        if d.abs() > b[3] + slack {
+            return None;
+        }
+        crate::mesh::section::face_cut(mesh, &mesh.faces[f as usize], n, sd)
+    }));
     let loops = crate::mesh::section::chain(segs);
     // in-plane basis
     let u = n
@@ -289,9 +343,10 @@ fn sweep(
     let total = length(pts);
     let h = total / n as f64;
     let m = ((1.0 / h).round() as usize).clamp(1, 4);
-    let mut max_move: f64 = 0.0;
     let prev = pts.to_vec();
-    for k in 1..n {
+    // Jacobi: every station is computed from `prev` alone, so the stations are independent;
+    // they run in chunks on all threads and are applied in order below
+    let station = |k: usize, segs: &mut Vec<Seg>| -> Option<Point3<f64>> {
         let a = prev[k.saturating_sub(m)];
         let b = prev[(k + m).min(n)];
         let s = k as f64 * h;
@@ -301,25 +356,43 @@ fn sweep(
         let wb = (1.0 - s / prm.radius).max(0.0);
         let wt = (1.0 - (total - s) / prm.radius).max(0.0);
         dir = dir * (1.0 - wb - wt) + prm.bottom_dir * wb + prm.top_dir * wt;
-        let Some(t) = Unit::try_new(dir, 1e-12) else {
-            continue;
-        };
+        let t = Unit::try_new(dir, 1e-12)?;
         let window = |pad: f64| {
             let lo = idx.smin.partition_point(|&x| x < s - pad - idx.smax_extent);
             let hi = idx.smin.partition_point(|&x| x <= s + pad);
-            &idx.order[lo..hi]
+            (&idx.order[lo..hi], &idx.balls[lo..hi])
         };
-        let mut c = section_centroid(mesh, window(pad), &prev[k], &t, prm.radius, segs);
-        if c.is_none() {
-            c = section_centroid(
+        let centroid = |(cand, balls): (&[u32], &[[f64; 4]]), segs: &mut Vec<Seg>| {
+            section_centroid(
                 mesh,
-                window(3.0 * prm.radius + pad),
+                cand,
+                balls,
+                idx.coord_max,
                 &prev[k],
                 &t,
                 prm.radius,
                 segs,
-            );
-        }
+            )
+        };
+        centroid(window(pad), segs).or_else(|| centroid(window(3.0 * prm.radius + pad), segs))
+    };
+    let chunks: Vec<std::ops::Range<usize>> = (1..n)
+        .step_by(SWEEP_CHUNK)
+        .map(|k| k..(k + SWEEP_CHUNK).min(n))
+        .collect();
+    let moved: Vec<Option<Point3<f64>>> = if n > 2 * SWEEP_CHUNK {
+        crate::par::map_ordered(&chunks, 0, |r| {
+            let mut segs = Vec::new();
+            r.clone().map(|k| station(k, &mut segs)).collect::<Vec<_>>()
+        })
+        .into_iter()
+        .flatten()
+        .collect()
+    } else {
+        (1..n).map(|k| station(k, segs)).collect()
+    };
+    let mut max_move: f64 = 0.0;
+    for (k, c) in (1..n).zip(moved) {
         if let Some(c) = c {
             max_move = max_move.max((c - pts[k]).norm());
             pts[k] = c;
