@@ -5,6 +5,17 @@
 
 use nalgebra::{Point3, Vector3};
 
+/// Scratch one-rings for [`DynMesh::can_collapse_in`], reused across calls.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Rings {
+    /// The ring of the edge's first vertex.
+    pub a: Vec<u32>,
+    /// The ring of the edge's second vertex.
+    pub b: Vec<u32>,
+    /// The rings of the opposite vertices, one after the other.
+    other: Vec<u32>,
+}
+
 /// Editable triangle mesh. Dead faces and vertices stay in the arrays, flagged.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct DynMesh {
@@ -70,6 +81,14 @@ impl DynMesh {
     /// Sorted one-ring neighbours of `v`.
     pub fn neighbours(&self, v: u32) -> Vec<u32> {
         let mut out = Vec::with_capacity(8);
+        self.neighbours_into(v, &mut out);
+        out
+    }
+
+    /// [`DynMesh::neighbours`] of `v` written into `out` (cleared first): no allocation once
+    /// `out` is large enough, for the loops that ask for millions of rings (issue 12).
+    pub fn neighbours_into(&self, v: u32, out: &mut Vec<u32>) {
+        out.clear();
         for &f in &self.vfaces[v as usize] {
             for &w in &self.faces[f as usize] {
                 if w != v {
@@ -79,7 +98,6 @@ impl DynMesh {
         }
         out.sort_unstable();
         out.dedup();
-        out
     }
 
     /// The face where a→b appears (ccw) and the one where b→a appears, with their third vertices.
@@ -105,7 +123,8 @@ impl DynMesh {
 
     /// All live edges (a < b), sorted.
     pub fn edges(&self) -> Vec<(u32, u32)> {
-        let mut e = Vec::with_capacity(self.faces.len() * 3 / 2 + 8);
+        // (a, b) as the integer a·2³² + b: the same order, sorted with one comparison a pair
+        let mut e: Vec<u64> = Vec::with_capacity(self.faces.len() * 3 / 2 + 8);
         for (fi, t) in self.faces.iter().enumerate() {
             if !self.face_alive[fi] {
                 continue;
@@ -113,13 +132,15 @@ impl DynMesh {
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
                 if a < b {
-                    e.push((a, b));
+                    e.push((u64::from(a) << 32) | u64::from(b));
                 }
             }
         }
         e.sort_unstable();
         e.dedup();
-        e
+        e.into_iter()
+            .map(|k| ((k >> 32) as u32, k as u32))
+            .collect()
     }
 
     fn remove_vf(&mut self, v: u32, f: u32) {
@@ -131,10 +152,19 @@ impl DynMesh {
 
     /// True when collapsing edge (a, b) keeps the mesh a manifold (link condition, closed mesh)
     /// and does not create a tetrahedron-like degenerate configuration.
-    pub fn can_collapse(&self, a: u32, b: u32) -> Option<(u32, u32, u32, u32)> {
+    ///
+    /// `rings` are scratch lists; when it gets as far as the link condition (always when it
+    /// says yes) it leaves the rings of `a` and `b` in `rings.a` and `rings.b`.
+    pub fn can_collapse_in(
+        &self,
+        a: u32,
+        b: u32,
+        rings: &mut Rings,
+    ) -> Option<(u32, u32, u32, u32)> {
         let ef = self.edge_faces(a, b)?;
-        let na = self.neighbours(a);
-        let nb = self.neighbours(b);
+        self.neighbours_into(a, &mut rings.a);
+        self.neighbours_into(b, &mut rings.b);
+        let (na, nb) = (&rings.a, &rings.b);
         if na.len() <= 3 || nb.len() <= 3 {
             return None;
         }
@@ -155,13 +185,16 @@ impl DynMesh {
             return None;
         }
         // the two opposite vertices must not both have valence 3 after the collapse
-        if self.neighbours(ef.1).len() <= 3 || self.neighbours(ef.3).len() <= 3 {
-            return None;
+        for c in [ef.1, ef.3] {
+            self.neighbours_into(c, &mut rings.other);
+            if rings.other.len() <= 3 {
+                return None;
+            }
         }
         Some(ef)
     }
 
-    /// Collapses b into a, moving a to `p`. Call only after [`DynMesh::can_collapse`].
+    /// Collapses b into a, moving a to `p`. Call only after [`DynMesh::can_collapse_in`].
     pub fn collapse(&mut self, a: u32, b: u32, ef: (u32, u32, u32, u32), p: Point3<f64>) {
         let (f1, _, f2, _) = ef;
         for f in [f1, f2] {
@@ -194,16 +227,13 @@ impl DynMesh {
                     continue;
                 }
                 let before = self.face_normal(f);
-                let q: Vec<Point3<f64>> = t
-                    .iter()
-                    .map(|&w| {
-                        if w == a || w == b {
-                            *p
-                        } else {
-                            self.pos[w as usize]
-                        }
-                    })
-                    .collect();
+                let q: [Point3<f64>; 3] = t.map(|w| {
+                    if w == a || w == b {
+                        *p
+                    } else {
+                        self.pos[w as usize]
+                    }
+                });
                 let after = (q[1] - q[0]).cross(&(q[2] - q[0]));
                 let (lb, la) = (before.norm(), after.norm());
                 if la <= 1e-300 || lb <= 1e-300 {

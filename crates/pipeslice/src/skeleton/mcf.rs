@@ -299,6 +299,7 @@ fn collapse_short(
     rest: &mut [(Vector3<f64>, f64)],
 ) {
     let e2 = min_edge * min_edge;
+    let mut rings = super::dynmesh::Rings::default();
     for _pass in 0..10 {
         let mut count = 0;
         for (a, b) in m.edges() {
@@ -309,7 +310,7 @@ fn collapse_short(
             if (pb - pa).norm_squared() >= e2 {
                 continue;
             }
-            let Some(ef) = m.can_collapse(a, b) else {
+            let Some(ef) = m.can_collapse_in(a, b, &mut rings) else {
                 continue;
             };
             let q = match (fixed[a as usize], fixed[b as usize]) {

@@ -4,7 +4,7 @@
 //! the pipe's size, so the cost of the contraction that follows depends on the pipe, not on the
 //! tessellation of the STL file.
 
-use super::dynmesh::DynMesh;
+use super::dynmesh::{DynMesh, Rings};
 use nalgebra::Point3;
 use pipeslice_geom::grid::TriGrid;
 
@@ -56,6 +56,7 @@ fn split_long(m: &mut DynMesh, hi: f64) {
 fn collapse_short(m: &mut DynMesh, lo: f64, hi: f64) {
     let lo2 = lo * lo;
     let hi2 = hi * hi;
+    let mut rings = Rings::default();
     for _pass in 0..20 {
         let mut count = 0;
         for (a, b) in m.edges() {
@@ -66,15 +67,16 @@ fn collapse_short(m: &mut DynMesh, lo: f64, hi: f64) {
             if (pb - pa).norm_squared() >= lo2 {
                 continue;
             }
-            let Some(ef) = m.can_collapse(a, b) else {
+            let Some(ef) = m.can_collapse_in(a, b, &mut rings) else {
                 continue;
             };
             let mid = Point3::from((pa.coords + pb.coords) * 0.5);
-            let long = m
-                .neighbours(a)
-                .into_iter()
-                .chain(m.neighbours(b))
-                .any(|w| w != a && w != b && (m.pos[w as usize] - mid).norm_squared() > hi2);
+            // the rings of a and b, as can_collapse_in left them
+            let long = rings
+                .a
+                .iter()
+                .chain(&rings.b)
+                .any(|&w| w != a && w != b && (m.pos[w as usize] - mid).norm_squared() > hi2);
             if long || !m.collapse_keeps_normals(a, b, &mid, 0.3) {
                 continue;
             }
