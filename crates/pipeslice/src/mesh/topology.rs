@@ -100,9 +100,12 @@ pub(super) fn adjacency_by_stars(mesh: &Mesh) -> Option<Adjacency> {
                 })
                 .collect();
             // a worker that panicked counts as a failure: the sorted path then decides
-            handles
+            // (every handle joined, none left for the scope to find panicked)
+            let joined: Vec<bool> = handles
                 .into_iter()
-                .fold(true, |ok, h| h.join().unwrap_or(false) && ok)
+                .map(|h| h.join().unwrap_or(false))
+                .collect();
+            joined.into_iter().all(|ok| ok)
         })
     };
     ok.then_some(adj)
