@@ -248,7 +248,7 @@ pub(super) fn chunked(
     Vec<(Vector3<f64>, Vector3<f64>, std::ops::Range<usize>)>,
     Vec<Point3<f64>>,
 ) {
-    let mut index: HashMap<[i64; 3], usize> = HashMap::new();
+    let mut index: HashMap<[i64; 3], usize> = HashMap::default();
     let mut members: Vec<Vec<Point3<f64>>> = Vec::new();
     for p in points {
         let key = [p.x, p.y, p.z].map(|v| (v / CHUNK_MM).floor() as i64);

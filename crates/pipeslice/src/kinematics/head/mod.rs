@@ -24,7 +24,8 @@ use super::orient::{axes_for_direction, nearest_reachable, Oriented, TiltSide};
 use super::{wrap_deg, Axes, Kinematics};
 use crate::profile::{Head, Profile};
 use nalgebra::{Matrix3, Point3, Vector3};
-use std::collections::HashMap;
+// lookups only (iteration goes by insertion-ordered lists), so a fast non-random hash
+use rustc_hash::FxHashMap as HashMap;
 
 mod avoid;
 mod clearance;

@@ -101,7 +101,7 @@ impl Obstacles {
             pts: Vec::new(),
             kind: Vec::new(),
             levels: [Vec::new(), Vec::new(), Vec::new()],
-            index: [HashMap::new(), HashMap::new(), HashMap::new()],
+            index: [HashMap::default(), HashMap::default(), HashMap::default()],
             roots: Vec::new(),
         }
     }
