@@ -856,3 +856,30 @@ fn filament_used_does_not_subtract_the_last_retraction() {
     let area = p.filament_area();
     assert!((r.stats.filament_cm3 - 1.5 * area / 1000.0).abs() < 1e-12);
 }
+
+/// The pre-flight check and `check --model` take the model's end faces from the mesh stage
+/// (`PlacedModel`) instead of finding them again in the placed mesh: the two must agree, on the
+/// paper's fixtures and the bent ones (oblique end faces), or the support overhang's wall would
+/// differ between `check --model` on a foreign G-code and on ours.
+#[test]
+fn the_mesh_stage_end_faces_are_those_of_the_placed_model() {
+    let profile = Profile::embedded_default();
+    for spec in pipeslice_testkit::paper_fixtures()
+        .into_iter()
+        .chain(pipeslice_testkit::bent_fixtures())
+    {
+        let mut stl = Vec::new();
+        pipeslice::stl::write_binary_stl(&mut stl, &spec.name, &spec.triangles()).unwrap();
+        // no header: placed as the defaults say
+        let placed = pipeslice::pipeline::place_as_sliced("", &stl[..], None, None, &profile)
+            .unwrap_or_else(|e| panic!("{}: {e}", spec.name));
+        let found = pipeslice::mesh::end_faces_of(&placed.mesh).unwrap();
+        for (k, (mine, again)) in placed.end_faces.iter().zip(&found).enumerate() {
+            let (mut a, mut b) = (mine.clone(), again.clone());
+            a.sort_unstable();
+            b.sort_unstable();
+            assert!(!a.is_empty(), "{}: end face {k} empty", spec.name);
+            assert_eq!(a, b, "{}: end face {k}", spec.name);
+        }
+    }
+}
