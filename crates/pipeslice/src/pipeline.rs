@@ -469,8 +469,9 @@ pub fn slice(
     let (data, part) = read_part(reader, opts, profile)?;
     let model = PlacedModel::of(&part, profile);
     // The check's distance structure depends on the part alone: with a core to spare it is
-    // built beside the skeleton, slicing and machine stages (all but the support's sections on
-    // one thread) instead of after them. The same structure either way.
+    // built beside the skeleton, slicing and machine stages (mostly on one thread: the
+    // skeleton's refinement and the support's fills use more) instead of after them. The same
+    // structure either way.
     let (result, distance) = std::thread::scope(|s| {
         let distance = (crate::par::default_threads() > 1)
             .then(|| s.spawn(|| crate::check::MeshDistance::new(&model.mesh)));
