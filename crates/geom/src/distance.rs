@@ -227,9 +227,8 @@ impl MeshDistance {
             build_node(&mut self.nodes, 0, &mut self.order, 0, key, tris);
             return;
         }
-        let Some(mid) = split_root(&mut self.nodes, &mut self.order, key, tris) else {
-            return;
-        };
+        let (lo, hi, clo, chi) = bounds(&self.order, tris);
+        let mid = split(&mut self.order, key, clo, chi);
         let (left, right) = self.order.split_at_mut(mid);
         let (mut l_nodes, r_nodes) = std::thread::scope(|s| {
             let h = s.spawn(|| {
@@ -241,12 +240,15 @@ impl MeshDistance {
             build_node(&mut l, 1, left, 0, key, tris);
             (l, h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
         });
+        // the root first (id 0), then the left subtree (ids from 1), then the right one
         let off = 1 + l_nodes.len();
-        if let Some(root) = self.nodes.first_mut() {
-            root.a = 1;
-            root.b = off;
-            root.leaf = false;
-        }
+        self.nodes.push(Node {
+            lo,
+            hi,
+            a: 1,
+            b: off,
+            leaf: false,
+        });
         self.nodes.append(&mut l_nodes);
         self.nodes.extend(r_nodes.into_iter().map(|mut nd| {
             if !nd.leaf {
@@ -545,28 +547,6 @@ fn split(order: &mut [usize], key: &[[f64; 3]], clo: Vector3<f64>, chi: Vector3<
         }
     }
     mid
-}
-
-/// Pushes the root of a hierarchy over `order` (more than 4 triangles) as a leaf to be made
-/// inner, splits `order` and returns the split position; `None` for an empty `order`.
-fn split_root(
-    nodes: &mut Vec<Node>,
-    order: &mut [usize],
-    key: &[[f64; 3]],
-    tris: &[[Point3<f64>; 3]],
-) -> Option<usize> {
-    if order.is_empty() {
-        return None;
-    }
-    let (lo, hi, clo, chi) = bounds(order, tris);
-    nodes.push(Node {
-        lo,
-        hi,
-        a: 0,
-        b: order.len(),
-        leaf: true,
-    });
-    Some(split(order, key, clo, chi))
 }
 
 /// Builds the node of `order` (the triangles at `start..start + order.len()` of the whole

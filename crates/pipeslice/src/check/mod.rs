@@ -63,10 +63,10 @@
 //! 0.5 mm of motion of the farthest material point during rotations. Samples live in a two-level
 //! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples; within a cell,
 //! runs of up to 8 consecutive samples of one stretch of path with theirs), so a query only looks
-//! at the few cells and runs near the head that reach above the tip plane. The sweep runs on its
-//! own thread beside the other checks when [`crate::par::default_threads`] gives more than one;
-//! the findings of both are merged as a sequential run would push them, so the report is the
-//! same whatever `PIPESLICE_THREADS`.
+//! at the few cells and runs near the head that reach above the tip plane. The sweep, and the
+//! support overhang's G-code measure, each run on their own thread beside the other checks when
+//! [`crate::par::default_threads`] gives more than one; the findings are merged as a sequential
+//! run would push them, so the report is the same whatever `PIPESLICE_THREADS`.
 //!
 //! ## Time model
 //! Marlin's planner without its look-ahead subtleties: each move is a trapezoid (accelerate,

@@ -27,8 +27,10 @@
 //!   the model's *wall* (n its smooth outward normal, [`super::MeshDistance`]): the support
 //!   wall is parallel to the pipe's (the same section swept along the skeleton), and the wall
 //!   leans off b by the angle between b and the wall's tangent plane. The end faces, whose
-//!   normal lies along the tangent (a false 90°), are taken out of the mesh first, found by
-//!   the mesh module's own detector ([`crate::mesh::end_faces_of`]). The support's tips below
+//!   normal lies along the tangent (a false 90°), are left out ([`MeshDistance::subset`] of
+//!   the model's one distance structure): those the mesh stage found when the caller passes
+//!   them ([`super::ModelRef`]), else found by the mesh module's own detector
+//!   ([`crate::mesh::end_faces_of`]). The support's tips below
 //!   the pipe's base face (the `process.standoff` column, straight up from the table) are not
 //!   judged. A tip is a violation beyond `support_overhang` + [`MODEL_TOL_DEG`].
 
