@@ -24,8 +24,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let t1 = Instant::now();
         let (_, part) = pipeslice::pipeline::read_part(&bytes[..], &opts, &profile)?;
         let t2 = Instant::now();
-        let skeleton = pipeslice::skeleton::extract(&part, &opts.skeleton, &mut |_, _| {})?;
+        // when each progress label first shows: the skeleton's own stages
+        let mut marks: Vec<(String, Instant)> = Vec::new();
+        let skeleton = pipeslice::skeleton::extract(&part, &opts.skeleton, &mut |label, _| {
+            if marks.last().is_none_or(|(l, _)| l != label) {
+                marks.push((label.to_string(), Instant::now()));
+            }
+        })?;
         let t3 = Instant::now();
+        let mut split = format!(
+            "before {:.3}",
+            marks
+                .first()
+                .map_or(t3, |m| m.1)
+                .duration_since(t2)
+                .as_secs_f64()
+        );
+        for (i, (label, at)) in marks.iter().enumerate() {
+            let end = marks.get(i + 1).map_or(t3, |m| m.1);
+            split.push_str(&format!(", {label} {:.3}", (end - *at).as_secs_f64()));
+        }
         println!(
             "parse {:.3} s  read+place {:.3} s  skeleton {:.3} s  ({} faces, {} refined points)",
             (t1 - t0).as_secs_f64(),
@@ -34,6 +52,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             part.mesh.faces.len(),
             skeleton.refined.points.len(),
         );
+        println!("  skeleton: {split}");
         drop(data);
     }
     if let Ok(s) = std::fs::read_to_string("/proc/self/status") {

@@ -289,6 +289,54 @@ impl DynMesh {
         true
     }
 
+    /// Drops the dead vertices and faces from the arrays, in place, renumbering the live ones
+    /// in their order (issue 12: after the first decimation of a million-triangle input the
+    /// arrays are mostly dead slots, which every later pass would walk). Order-preserving, so
+    /// every later edge list, loop and tie comes out as it would have without it; each vertex
+    /// keeps its face list in its order.
+    pub fn drop_dead(&mut self) {
+        let mut vmap = vec![u32::MAX; self.pos.len()];
+        let mut nv = 0u32;
+        for (i, m) in vmap.iter_mut().enumerate() {
+            if self.v_alive[i] {
+                *m = nv;
+                nv += 1;
+            }
+        }
+        let mut fmap = vec![u32::MAX; self.faces.len()];
+        let mut nf = 0u32;
+        for (i, m) in fmap.iter_mut().enumerate() {
+            if self.face_alive[i] {
+                *m = nf;
+                nf += 1;
+            }
+        }
+        let mut w = 0;
+        for i in 0..self.pos.len() {
+            if self.v_alive[i] {
+                self.pos[w] = self.pos[i];
+                let mut l = std::mem::take(&mut self.vfaces[i]);
+                for f in &mut l {
+                    *f = fmap[*f as usize];
+                }
+                self.vfaces[w] = l;
+                w += 1;
+            }
+        }
+        self.pos.truncate(w);
+        self.vfaces.truncate(w);
+        self.v_alive = vec![true; w];
+        let mut w = 0;
+        for i in 0..self.faces.len() {
+            if self.face_alive[i] {
+                self.faces[w] = self.faces[i].map(|v| vmap[v as usize]);
+                w += 1;
+            }
+        }
+        self.faces.truncate(w);
+        self.face_alive = vec![true; w];
+    }
+
     /// Renumbers to live vertices/faces only.
     pub fn compact(&self) -> (Vec<Point3<f64>>, Vec<[u32; 3]>, Vec<u32>) {
         let mut map = vec![u32::MAX; self.pos.len()];
@@ -307,5 +355,93 @@ impl DynMesh {
             .map(|(_, t)| [map[t[0] as usize], map[t[1] as usize], map[t[2] as usize]])
             .collect();
         (pos, faces, map)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A closed tube (capped with fans) of `rings` × `around` vertices.
+    fn tube(rings: usize, around: usize) -> DynMesh {
+        let mut pos = Vec::new();
+        for i in 0..rings {
+            for j in 0..around {
+                let th = std::f64::consts::TAU * j as f64 / around as f64;
+                pos.push(Point3::new(th.cos(), th.sin(), 0.1 * i as f64));
+            }
+        }
+        let (cb, ct) = (pos.len() as u32, pos.len() as u32 + 1);
+        pos.push(Point3::new(0.0, 0.0, 0.0));
+        pos.push(Point3::new(0.0, 0.0, 0.1 * (rings - 1) as f64));
+        let mut faces = Vec::new();
+        let at = |i: usize, j: usize| (i * around + j % around) as u32;
+        for i in 0..rings - 1 {
+            for j in 0..around {
+                faces.push([at(i, j), at(i, j + 1), at(i + 1, j + 1)]);
+                faces.push([at(i, j), at(i + 1, j + 1), at(i + 1, j)]);
+            }
+        }
+        for j in 0..around {
+            faces.push([cb, at(0, j + 1), at(0, j)]);
+            faces.push([ct, at(rings - 1, j), at(rings - 1, j + 1)]);
+        }
+        DynMesh::new(pos, faces)
+    }
+
+    /// Dropping the dead slots renumbers in order: the same live faces and positions, every
+    /// vertex's face list in its order, and the same edges in the same order.
+    #[test]
+    fn dropping_the_dead_keeps_the_mesh_and_its_orders() {
+        let mut m = tube(30, 24);
+        let mut rings = Rings::default();
+        let mut done = 0;
+        for (a, b) in m.edges() {
+            if done == 150 || !m.v_alive[a as usize] || !m.v_alive[b as usize] {
+                continue;
+            }
+            if let Some(ef) = m.can_collapse_in(a, b, &mut rings) {
+                let mid = Point3::from((m.pos[a as usize].coords + m.pos[b as usize].coords) * 0.5);
+                m.collapse(a, b, ef, mid);
+                done += 1;
+            }
+        }
+        assert_eq!(done, 150);
+        let vmap: Vec<u32> = {
+            let mut k = 0;
+            m.v_alive
+                .iter()
+                .map(|&a| {
+                    k += u32::from(a);
+                    if a {
+                        k - 1
+                    } else {
+                        u32::MAX
+                    }
+                })
+                .collect()
+        };
+        let live_faces: Vec<usize> = (0..m.faces.len()).filter(|&f| m.face_alive[f]).collect();
+        let mut d = m.clone();
+        d.drop_dead();
+        assert!(d.v_alive.iter().all(|a| *a) && d.face_alive.iter().all(|a| *a));
+        assert_eq!(d.faces.len(), live_faces.len());
+        for (nf, &f) in live_faces.iter().enumerate() {
+            assert_eq!(d.faces[nf], m.faces[f].map(|v| vmap[v as usize]));
+        }
+        let fmap = |f: u32| live_faces.binary_search(&(f as usize)).map(|i| i as u32);
+        for v in (0..m.pos.len()).filter(|&v| m.v_alive[v]) {
+            let nv = vmap[v] as usize;
+            assert_eq!(d.pos[nv], m.pos[v]);
+            let want: Vec<u32> = m.vfaces[v].iter().map(|&f| fmap(f).unwrap()).collect();
+            assert_eq!(d.vfaces[nv], want);
+        }
+        let want: Vec<(u32, u32)> = m
+            .edges()
+            .iter()
+            .map(|&(a, b)| (vmap[a as usize], vmap[b as usize]))
+            .collect();
+        assert_eq!(d.edges(), want);
+        assert!((d.area() - m.area()).abs() < 1e-12);
     }
 }

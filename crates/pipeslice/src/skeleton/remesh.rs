@@ -16,6 +16,7 @@ pub(crate) fn remesh(
     iterations: usize,
     progress: &mut dyn FnMut(&str, f64),
 ) -> DynMesh {
+    progress("skeleton: remesh", 0.0);
     // cells of a third of the target: a relaxed vertex stays within a cell of the surface
     let grid = TriGrid::new(pos.to_vec(), faces.to_vec(), target / 3.0);
     let mut m = DynMesh::new(pos.to_vec(), faces.to_vec());
@@ -23,6 +24,9 @@ pub(crate) fn remesh(
     let lo = 4.0 / 5.0 * target;
     // a dense input first loses most of its vertices: collapse before anything else
     collapse_short(&mut m, lo, hi);
+    // the dead slots of that first collapse would be walked by every pass from here on (and
+    // by the contraction): drop them (order-preserving, so every later pass is the same)
+    m.drop_dead();
     for it in 0..iterations {
         progress("skeleton: remesh", it as f64 / iterations as f64);
         split_long(&mut m, hi);
@@ -85,6 +89,12 @@ fn collapse_short(m: &mut DynMesh, lo: f64, hi: f64) {
         }
         if count == 0 {
             break;
+        }
+        // a pass that left most slots dead: drop them before the next pass lists the edges
+        // (order-preserving, so the next pass is the same)
+        let live = m.face_alive.iter().filter(|a| **a).count();
+        if 2 * live < m.faces.len() {
+            m.drop_dead();
         }
     }
 }
