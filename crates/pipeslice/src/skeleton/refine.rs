@@ -93,8 +93,8 @@ struct FaceIndex<'g> {
 struct Tiles {
     /// Positions of `order`, band by band, each band in Morton order.
     pos: Vec<u32>,
-    /// The balls of `pos`, same positions.
-    balls: Vec<[f64; 4]>,
+    /// The faces at `pos` (`order[pos]`), same positions.
+    face: Vec<u32>,
     /// Per block: box centre and half-extents.
     boxes: Vec<[f64; 6]>,
 }
@@ -152,16 +152,13 @@ impl Tiles {
                 .iter()
                 .map(|k| (p0 + (k & 0xffff_ffff) as usize) as u32)
                 .collect();
-            let tb: Vec<[f64; 4]> = keyed
-                .iter()
-                .map(|k| band[(k & 0xffff_ffff) as usize])
-                .collect();
-            let boxes: Vec<[f64; 6]> = tb
+            let face: Vec<u32> = pos.iter().map(|&q| order[q as usize]).collect();
+            let boxes: Vec<[f64; 6]> = keyed
                 .chunks(TILE_BLOCK)
                 .map(|blk| {
                     let mut lo = [f64::INFINITY; 3];
                     let mut hi = [f64::NEG_INFINITY; 3];
-                    for x in blk {
+                    for x in blk.iter().map(|k| &band[(k & 0xffff_ffff) as usize]) {
                         for k in 0..3 {
                             lo[k] = lo[k].min(x[k] - x[3]);
                             hi[k] = hi[k].max(x[k] + x[3]);
@@ -174,16 +171,16 @@ impl Tiles {
                     [c(0), c(1), c(2), h(0), h(1), h(2)]
                 })
                 .collect();
-            (pos, tb, boxes)
+            (pos, face, boxes)
         });
         let mut t = Tiles {
-            pos: Vec::with_capacity(balls.len()),
-            balls: Vec::with_capacity(balls.len()),
-            boxes: Vec::with_capacity(balls.len() / TILE_BLOCK + bands.len()),
+            pos: Vec::with_capacity(order.len()),
+            face: Vec::with_capacity(order.len()),
+            boxes: Vec::with_capacity(order.len() / TILE_BLOCK + bands.len()),
         };
-        for (pos, tb, boxes) in parts {
+        for (pos, face, boxes) in parts {
             t.pos.extend(pos);
-            t.balls.extend(tb);
+            t.face.extend(face);
             t.boxes.extend(boxes);
         }
         t
@@ -413,8 +410,8 @@ fn cut_candidates(
             continue;
         }
         let r = blk * TILE_BLOCK..(blk + 1) * TILE_BLOCK;
-        for (&q, b) in t.pos[r.clone()].iter().zip(&t.balls[r]) {
-            if may_cut(b) {
+        for (&q, &f) in t.pos[r.clone()].iter().zip(&t.face[r]) {
+            if may_cut(&idx.balls[f as usize]) {
                 out.push(q);
             }
         }
