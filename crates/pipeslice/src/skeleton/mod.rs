@@ -6,7 +6,9 @@
 //! 1. [`surface`]: the outer wall, end annuli and bore dropped, the two rims capped (so a hollow
 //!    pipe is contracted as a genus-0 surface and gives a curve, not a loop);
 //! 2. [`remesh`]: isotropic remeshing to an edge length of about a third of the pipe's radius,
-//!    so the contraction works on a few thousand vertices whatever the STL's tessellation;
+//!    so the contraction works on a few thousand vertices whatever the STL's tessellation; a
+//!    surface far finer than that is first clustered on a grid ([`cluster`], kept only when
+//!    the result is a clean manifold of the same topology);
 //! 3. [`mcf`]: mean-curvature-flow contraction with medial attraction (paper eq. 3), then
 //!    connectivity surgery to a skeleton graph;
 //! 4. [`graph`]: the main path between the end faces, spurs and loops dropped, branches refused;
@@ -14,8 +16,10 @@
 //!    outer section loop in the plane normal to the curve, iterated to a fixed point, running
 //!    exactly from the bottom end-face centre to the top one.
 //!
-//! Single-threaded and deterministic: the same mesh gives the same bits.
+//! Deterministic: the same mesh gives the same bits, whatever the thread count (the
+//! refinement's stations and index, and the cluster check's sorts, run on several threads).
 
+mod cluster;
 mod dynmesh;
 mod graph;
 mod mcf;
@@ -201,6 +205,30 @@ fn end_radius(f: &EndFace) -> Option<f64> {
     Some(f.outer.iter().map(|p| (p - f.centre).norm()).sum::<f64>() / f.outer.len() as f64)
 }
 
+/// The outer surface is clustered before the remesh when its mean edge is shorter than the
+/// remesh target over this (issue 12: a million-triangle pipe's edges are about 1/16 of it, a
+/// 50k one's about 1/4, so files of up to a few hundred thousand triangles remesh as before).
+const CLUSTER_BELOW: f64 = 8.0;
+
+/// Cell of that clustering: the remesh target over this.
+const CLUSTER_CELL: f64 = 4.0;
+
+/// The clustered outer surface the remesh starts from when the surface (of `area` mm²) is far
+/// finer than the remesh `target` needs, its mean edge under `target /` [`CLUSTER_BELOW`]:
+/// clustered on cells of `target /` [`CLUSTER_CELL`] when that gives a clean manifold
+/// ([`cluster::cluster`]). `None`: the remesh starts from the surface itself.
+fn cluster_first(
+    outer: &surface::OuterSurface,
+    area: f64,
+    target: f64,
+) -> Option<cluster::Clustered> {
+    // the edge of an equilateral triangle of the mean area
+    let mean_edge = (area / outer.faces.len().max(1) as f64 * 4.0 / 3f64.sqrt()).sqrt();
+    (mean_edge < target / CLUSTER_BELOW)
+        .then(|| cluster::cluster(&outer.pos, &outer.faces, target / CLUSTER_CELL))
+        .flatten()
+}
+
 /// Extracts the skeleton of a placed pipe. `progress(stage, fraction)` is called now and then.
 pub fn extract(
     part: &Part,
@@ -239,7 +267,13 @@ pub fn extract(
     if area / tri_area > max_tris {
         target = (area / (0.433 * max_tris)).sqrt();
     }
-    let mut m = remesh::remesh(&outer.pos, &outer.faces, target, 3, progress);
+    let clustered = cluster_first(&outer, area, target);
+    let (rpos, rfaces) = match &clustered {
+        Some(c) => (&c.pos[..], &c.faces[..]),
+        None => (&outer.pos[..], &outer.faces[..]),
+    };
+    let mut m = remesh::remesh(rpos, rfaces, target, 3, progress);
+    drop(clustered);
     // 3. contraction
     let mut lo = Point3::new(f64::MAX, f64::MAX, f64::MAX);
     let mut hi = Point3::new(f64::MIN, f64::MIN, f64::MIN);

@@ -551,8 +551,7 @@ pub(crate) fn refine(
             pad = 0.05 * prm.radius + 2.0 * h0;
         }
         progress("skeleton: refine", it as f64 / (2 * rounds) as f64);
-        let mv = sweep(mesh, &idx, &mut pts, pad, prm, &mut segs);
-        if mv < prm.tol {
+        if sweep(mesh, &idx, &mut pts, pad, prm, &mut segs) < prm.tol {
             break;
         }
     }
@@ -568,8 +567,7 @@ pub(crate) fn refine(
             "skeleton: refine",
             (rounds + it) as f64 / (2 * rounds) as f64,
         );
-        let mv = sweep(mesh, &idx, &mut pts, pad, prm, &mut segs);
-        if mv < 0.01 * prm.tol {
+        if sweep(mesh, &idx, &mut pts, pad, prm, &mut segs) < 0.01 * prm.tol {
             break;
         }
     }

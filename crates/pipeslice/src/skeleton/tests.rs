@@ -340,3 +340,36 @@ fn raw_only_when_refinement_is_off() {
     let r = extract(&part, &opts, &mut |_, _| {}).unwrap();
     assert_eq!(r.raw, r.refined);
 }
+
+/// A tessellation far finer than the remesh needs takes the clustered path (cluster.rs), and
+/// its skeleton is as accurate as a coarse one's.
+#[test]
+fn a_dense_bent_tube_is_clustered_first_and_its_skeleton_is_as_accurate() {
+    let line = Line::Bend(40.0);
+    let part = tube(line, 10.0, Some(8.0), 200, 200);
+    let outer = surface::outer_surface(&part);
+    let area: f64 = outer
+        .faces
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|v| outer.pos[v as usize]);
+            0.5 * (b - a).cross(&(c - a)).norm()
+        })
+        .sum();
+    let target = 10.0 * SkeletonOptions::default().edge_per_radius;
+    let c = cluster_first(&outer, area, target).expect("this tube is clustered first");
+    assert!(
+        c.faces.len() * 4 < outer.faces.len(),
+        "{} faces",
+        c.faces.len()
+    );
+    // a coarse tessellation of the same tube is not
+    let coarse = surface::outer_surface(&tube(line, 10.0, Some(8.0), 48, 60));
+    assert!(cluster_first(&coarse, area, target).is_none());
+    let r = run(&part);
+    let (rmax, rmean) = errors(line, &r.raw.points);
+    let (fmax, fmean) = errors(line, &r.refined.points);
+    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5}");
+    assert!(rmax < 5.0, "raw error {rmax}");
+    assert!(fmax < 0.02, "refined error {fmax}");
+}
