@@ -6,8 +6,8 @@
 //!   pre-flight `check` with the model) on 50k-triangle pipes: hollow straight, hollow S-bend,
 //!   hollow arc, and a solid straight rod whose end caps are fans from the centre (target
 //!   < 0.5 s each).
-//! - `skeleton/*`: `skeleton::extract` after reading, on 5k and 50k meshes, hollow and solid
-//!   with fan caps (target ≤ 0.3 s, nearly independent of triangle count and cap style).
+//! - `skeleton/*`: `skeleton::extract` after reading, on 5k, 50k and 1M meshes, hollow and
+//!   solid with fan caps (target ≤ 0.3 s, nearly independent of triangle count and cap style).
 //! - `gcode_text`, `check` and `check_with_model`: on the program of the 50k hollow straight
 //!   pipe; criterion's
 //!   throughput is in lines, so time per 100k lines = 100 000 / (lines per second)
@@ -77,6 +77,8 @@ fn skeletons(c: &mut Criterion) {
         ("hollow_50k", 50_000, false),
         ("solid_fan_5k", 5_000, true),
         ("solid_fan_50k", 50_000, true),
+        ("hollow_1m", 1_000_000, false),
+        ("solid_fan_1m", 1_000_000, true),
     ] {
         let bytes = stl("straight", n, solid);
         let (_, part) = pipeslice::pipeline::read_part(&bytes[..], &opts, &profile).expect("part");
