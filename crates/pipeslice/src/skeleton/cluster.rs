@@ -241,12 +241,17 @@ fn manifold_fans(nv: usize, faces: &[[u32; 3]]) -> bool {
 }
 
 #[cfg(test)]
-mod tests {
+pub(super) mod tests {
     use super::*;
 
     /// A closed tube of `rings` × `around` vertices capped with fans, radius `r`, ring spacing
-    /// `dz`.
-    fn tube(rings: usize, around: usize, r: f64, dz: f64) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+    /// `dz` (also the dynamic mesh's test tube).
+    pub(in crate::skeleton) fn tube(
+        rings: usize,
+        around: usize,
+        r: f64,
+        dz: f64,
+    ) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
         let mut pos = Vec::new();
         for i in 0..rings {
             for j in 0..around {

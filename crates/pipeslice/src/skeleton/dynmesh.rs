@@ -364,28 +364,7 @@ mod tests {
 
     /// A closed tube (capped with fans) of `rings` × `around` vertices.
     fn tube(rings: usize, around: usize) -> DynMesh {
-        let mut pos = Vec::new();
-        for i in 0..rings {
-            for j in 0..around {
-                let th = std::f64::consts::TAU * j as f64 / around as f64;
-                pos.push(Point3::new(th.cos(), th.sin(), 0.1 * i as f64));
-            }
-        }
-        let (cb, ct) = (pos.len() as u32, pos.len() as u32 + 1);
-        pos.push(Point3::new(0.0, 0.0, 0.0));
-        pos.push(Point3::new(0.0, 0.0, 0.1 * (rings - 1) as f64));
-        let mut faces = Vec::new();
-        let at = |i: usize, j: usize| (i * around + j % around) as u32;
-        for i in 0..rings - 1 {
-            for j in 0..around {
-                faces.push([at(i, j), at(i, j + 1), at(i + 1, j + 1)]);
-                faces.push([at(i, j), at(i + 1, j + 1), at(i + 1, j)]);
-            }
-        }
-        for j in 0..around {
-            faces.push([cb, at(0, j + 1), at(0, j)]);
-            faces.push([ct, at(rings - 1, j), at(rings - 1, j + 1)]);
-        }
+        let (pos, faces) = crate::skeleton::cluster::tests::tube(rings, around, 1.0, 0.1);
         DynMesh::new(pos, faces)
     }
 
