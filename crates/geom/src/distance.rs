@@ -150,16 +150,8 @@ impl MeshDistance {
             md.slabs();
             md
         };
-        let (mut md, normals) = if threads > 1 && tris.len() > 4096 {
-            std::thread::scope(|s| {
-                let h = s.spawn(normals_of);
-                let md = hierarchy_of();
-                let normals = h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
-                (md, normals)
-            })
-        } else {
-            (hierarchy_of(), normals_of())
-        };
+        let (normals, mut md) =
+            crate::par::join(threads > 1 && tris.len() > 4096, normals_of, hierarchy_of);
         md.normals = normals;
         md.faces = faces;
         md
@@ -230,16 +222,19 @@ impl MeshDistance {
         let (lo, hi, clo, chi) = bounds(&self.order, tris);
         let mid = split(&mut self.order, key, clo, chi);
         let (left, right) = self.order.split_at_mut(mid);
-        let (mut l_nodes, r_nodes) = std::thread::scope(|s| {
-            let h = s.spawn(|| {
+        let (r_nodes, mut l_nodes) = crate::par::join(
+            true,
+            || {
                 let mut r = Vec::with_capacity(right.len() / 2 + 1);
                 build_node(&mut r, 0, right, mid, key, tris);
                 r
-            });
-            let mut l = Vec::with_capacity(left.len() / 2 + 1);
-            build_node(&mut l, 1, left, 0, key, tris);
-            (l, h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-        });
+            },
+            || {
+                let mut l = Vec::with_capacity(left.len() / 2 + 1);
+                build_node(&mut l, 1, left, 0, key, tris);
+                l
+            },
+        );
         // the root first (id 0), then the left subtree (ids from 1), then the right one
         let off = 1 + l_nodes.len();
         self.nodes.push(Node {

@@ -12,10 +12,12 @@
 //! | [`distance`] | signed distance to a closed mesh (BVH, pseudo-normals), nearest triangle and its normal |
 //! | [`polygon`] | rings: signed area, containment, erosion, simplification, spike removal, inradius bound |
 //! | [`grid`] | uniform hash grids of points and triangles (nearest point, closest surface point) |
+//! | [`par`] | two jobs at once on scoped threads ([`par::join`]) |
 
 pub mod distance;
 pub mod grid;
 pub mod mesh;
+pub mod par;
 pub mod polygon;
 pub mod query;
 pub mod section;

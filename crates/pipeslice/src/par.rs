@@ -6,6 +6,9 @@
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 
+/// Two jobs at once (the geometry kernel's, re-exported for the stages that split in two).
+pub use pipeslice_geom::par::join;
+
 /// The thread count used when a caller asks for 0: `PIPESLICE_THREADS` when it holds a positive
 /// integer (tests compare 1 and N threads this way), else one per available core.
 pub fn default_threads() -> usize {

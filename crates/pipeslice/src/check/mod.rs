@@ -313,17 +313,11 @@ pub fn check_model(
             (stats, support_overhang, t, deviation, motion, fr)
         })
     };
-    let ((mut stats, support_overhang, t, deviation, motion, fr), (swept, fc)) =
-        if crate::par::default_threads() > 1 && opts.collisions {
-            std::thread::scope(|s| {
-                let h = s.spawn(sweep);
-                let r = others();
-                let c = h.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
-                (r, c)
-            })
-        } else {
-            (others(), sweep())
-        };
+    let ((swept, fc), (mut stats, support_overhang, t, deviation, motion, fr)) = crate::par::join(
+        crate::par::default_threads() > 1 && opts.collisions,
+        sweep,
+        others,
+    );
     f.append(fr);
     f.append(fc);
     if let Some((samples, queries)) = swept {

@@ -177,15 +177,11 @@ fn euler(nv: usize, faces: &[[u32; 3]]) -> Option<i64> {
     // every directed edge once and its reverse once: the sorted edges have no repeat and are
     // the sorted reversed edges
     let mut rev: Vec<u64> = dir.iter().map(|k| k.rotate_left(32)).collect();
-    if crate::par::default_threads() > 1 && dir.len() > 1 << 16 {
-        std::thread::scope(|s| {
-            s.spawn(|| rev.sort_unstable());
-            dir.sort_unstable();
-        });
-    } else {
-        dir.sort_unstable();
-        rev.sort_unstable();
-    }
+    crate::par::join(
+        crate::par::default_threads() > 1 && dir.len() > 1 << 16,
+        || rev.sort_unstable(),
+        || dir.sort_unstable(),
+    );
     if dir.windows(2).any(|w| w[0] == w[1]) || dir != rev {
         return None;
     }

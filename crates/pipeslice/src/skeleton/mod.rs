@@ -249,18 +249,7 @@ pub fn extract(
     // 1. outer wall, capped
     let outer = surface::outer_surface(part);
     // 2. remesh to a pipe-size edge length (bounded vertex count for very long thin pipes)
-    let area: f64 = outer
-        .faces
-        .iter()
-        .map(|t| {
-            let (a, b, c) = (
-                outer.pos[t[0] as usize],
-                outer.pos[t[1] as usize],
-                outer.pos[t[2] as usize],
-            );
-            0.5 * (b - a).cross(&(c - a)).norm()
-        })
-        .sum();
+    let area = outer.area();
     let mut target = radius * opts.edge_per_radius.clamp(0.05, 2.0);
     let max_tris = 16000.0;
     let tri_area = 0.433 * target * target;

@@ -14,6 +14,19 @@ pub(crate) struct OuterSurface {
     pub faces: Vec<[u32; 3]>,
 }
 
+impl OuterSurface {
+    /// Total area of the faces, mm² (in face order).
+    pub fn area(&self) -> f64 {
+        self.faces
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|v| self.pos[v as usize]);
+                0.5 * (b - a).cross(&(c - a)).norm()
+            })
+            .sum()
+    }
+}
+
 fn on_end(part_pos: &[Point3<f64>], t: &[usize; 3], face: &EndFace, tol: f64) -> bool {
     let n = face.normal.into_inner();
     let all_on = t

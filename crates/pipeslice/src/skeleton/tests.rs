@@ -348,14 +348,7 @@ fn a_dense_bent_tube_is_clustered_first_and_its_skeleton_is_as_accurate() {
     let line = Line::Bend(40.0);
     let part = tube(line, 10.0, Some(8.0), 200, 200);
     let outer = surface::outer_surface(&part);
-    let area: f64 = outer
-        .faces
-        .iter()
-        .map(|t| {
-            let [a, b, c] = t.map(|v| outer.pos[v as usize]);
-            0.5 * (b - a).cross(&(c - a)).norm()
-        })
-        .sum();
+    let area = outer.area();
     let target = 10.0 * SkeletonOptions::default().edge_per_radius;
     let c = cluster_first(&outer, area, target).expect("this tube is clustered first");
     assert!(
