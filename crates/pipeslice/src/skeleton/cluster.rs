@@ -6,8 +6,10 @@
 //! edge by edge (0.27 s) and every later pass projected onto the dense surface. Clustering
 //! replaces the bulk of that by one linear pass; the remesh then collapses the rest and
 //! projects onto the clustered surface, whose distance from the input is about a cell's
-//! sagitta (a few µm on a pipe), far below anything the contraction resolves. The contraction
-//! only gives the first guess of the refinement, which cuts the input mesh itself.
+//! sagitta (a few µm on a pipe), far below anything the contraction resolves. The refinement
+//! then cuts its sections from the clustered surface as well: the centroids move by at most
+//! 2 µm on the paper fixtures at a million triangles (`examples/skeleton_error`), the sections
+//! cost a tenth.
 //!
 //! The clustered mesh is used only when it is a closed, consistently oriented 2-manifold with
 //! the input's Euler characteristic, every face facing the way the input faces it comes from

@@ -1,6 +1,6 @@
 //! Skeleton extraction: mean-curvature-flow contraction (Tagliasacchi, Alhashim, Olson, Zhang
 //! 2012, "Mean Curvature Skeletons") of the pipe's outer wall closed at its ends, the main path
-//! between the end faces, then refinement to the centroids of the mesh's cross-sections.
+//! between the end faces, then refinement to the centroids of the outer wall's cross-sections.
 //!
 //! Stages of [`extract`]:
 //! 1. [`surface`]: the outer wall, end annuli and bore dropped, the two rims capped (so a hollow
@@ -14,7 +14,12 @@
 //! 4. [`graph`]: the main path between the end faces, spurs and loops dropped, branches refused;
 //! 5. [`refine`]: stations every [`SkeletonOptions::spacing_mm`] moved to the centroid of the
 //!    outer section loop in the plane normal to the curve, iterated to a fixed point, running
-//!    exactly from the bottom end-face centre to the top one.
+//!    exactly from the bottom end-face centre to the top one. The sections are those of the
+//!    mesh, or of the clustered surface when stage 2 clustered it: within a cell's sagitta of
+//!    the input (a few µm on a pipe), it moves the centroids by at most 2 µm on the paper
+//!    fixtures at a million triangles, and its sections cost a tenth of the input's, so the
+//!    skeleton takes about as long at a million triangles as at a few hundred thousand
+//!    (issue 12).
 //!
 //! Deterministic: the same mesh gives the same bits, whatever the thread count (the
 //! refinement's stations and index, and the cluster check's sorts, run on several threads).
@@ -262,7 +267,13 @@ pub fn extract(
         None => (&outer.pos[..], &outer.faces[..]),
     };
     let mut m = remesh::remesh(rpos, rfaces, target, 3, progress);
-    drop(clustered);
+    // the surface the refinement cuts: the clustered one when there is one (a cell's sagitta
+    // from the input, a few µm on a pipe; the sections of a million-triangle mesh cost ten
+    // times those of the clustered one), else the input mesh
+    let clustered = clustered.map(|c| crate::mesh::Mesh {
+        vertices: c.pos,
+        faces: c.faces.iter().map(|f| f.map(|v| v as usize)).collect(),
+    });
     // 3. contraction
     let mut lo = Point3::new(f64::MAX, f64::MAX, f64::MAX);
     let mut hi = Point3::new(f64::MIN, f64::MIN, f64::MIN);
@@ -363,7 +374,8 @@ pub fn extract(
         tol: 1e-5,
         max_iter: 40,
     };
-    let pts = refine::refine(&part.mesh, &guess, &prm, progress);
+    let sections = clustered.as_ref().unwrap_or(&part.mesh);
+    let pts = refine::refine(sections, &guess, &prm, progress);
     let refined = Skeleton { points: pts };
     let len = refined.length();
     if len < radius {

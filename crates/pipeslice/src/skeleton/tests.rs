@@ -208,7 +208,15 @@ fn straight_solid_tube() {
     let r = run(&part);
     let (rmax, rmean) = errors(line, &r.raw.points);
     let (fmax, fmean) = errors(line, &r.refined.points);
-    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5}");
+    let (cmax, cmean) = errors(
+        line,
+        &run(&tube(line, 10.0, Some(8.0), 48, 60)).refined.points,
+    );
+    let (mmax, mmean) = errors(
+        line,
+        &run(&tube(line, 10.0, Some(8.0), 100, 100)).refined.points,
+    );
+    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5} coarse {cmax:.5}/{cmean:.5} mid {mmax:.5}/{mmean:.5}");
     assert!(rmax < 5.0, "raw error {rmax}");
     assert!(fmax < 0.05, "refined error {fmax}");
     assert_eq!(r.refined.points[0], part.bottom.centre);
@@ -222,7 +230,15 @@ fn bent_hollow_tube() {
     let r = run(&part);
     let (rmax, rmean) = errors(line, &r.raw.points);
     let (fmax, fmean) = errors(line, &r.refined.points);
-    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5}");
+    let (cmax, cmean) = errors(
+        line,
+        &run(&tube(line, 10.0, Some(8.0), 48, 60)).refined.points,
+    );
+    let (mmax, mmean) = errors(
+        line,
+        &run(&tube(line, 10.0, Some(8.0), 100, 100)).refined.points,
+    );
+    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5} coarse {cmax:.5}/{cmean:.5} mid {mmax:.5}/{mmean:.5}");
     assert!(rmax < 5.0, "raw error {rmax}");
     assert!(fmax < 0.05, "refined error {fmax}");
 }
@@ -342,7 +358,7 @@ fn raw_only_when_refinement_is_off() {
 }
 
 /// A tessellation far finer than the remesh needs takes the clustered path (cluster.rs), and
-/// its skeleton is as accurate as a coarse one's.
+/// its skeleton, refined on the clustered surface, is as accurate as a coarse one's.
 #[test]
 fn a_dense_bent_tube_is_clustered_first_and_its_skeleton_is_as_accurate() {
     let line = Line::Bend(40.0);
@@ -362,7 +378,18 @@ fn a_dense_bent_tube_is_clustered_first_and_its_skeleton_is_as_accurate() {
     let r = run(&part);
     let (rmax, rmean) = errors(line, &r.raw.points);
     let (fmax, fmean) = errors(line, &r.refined.points);
-    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5}");
+    // the refinement cuts the clustered surface: its centroids are those of a coarser
+    // tessellation (measured: 0.0060 mm against 0.0062 for the 48 × 60 tube, whose refinement
+    // cuts its own mesh; the Savitzky–Golay smoothing of the bend leaves 0.004 mm on any)
+    let (cmax, cmean) = errors(
+        line,
+        &run(&tube(line, 10.0, Some(8.0), 48, 60)).refined.points,
+    );
+    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5} coarse {cmax:.5}/{cmean:.5}");
     assert!(rmax < 5.0, "raw error {rmax}");
-    assert!(fmax < 0.02, "refined error {fmax}");
+    assert!(fmax < 0.01, "refined error {fmax}");
+    assert!(
+        fmax <= cmax + 0.001 && fmean <= cmean + 0.001,
+        "refined error {fmax}/{fmean}, the coarse tube's {cmax}/{cmean}"
+    );
 }
