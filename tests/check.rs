@@ -453,7 +453,9 @@ fn tube(r_out: f64, r_in: f64, h: f64, n: usize) -> Mesh {
 
 #[test]
 fn distance_of_the_support_tips_from_the_tube_model() {
-    let p = profile();
+    // the synthetic pipe stands on the table: no standoff tube below its base face
+    let mut p = profile();
+    p.process.standoff = 0.0;
     let sp = SyntheticPipe {
         axial_layers: 0,
         ..pipe()

@@ -240,7 +240,14 @@ pub fn check_model(
     model: Option<ModelRef<'_>>,
     opts: &CheckOptions,
 ) -> CheckReport {
-    let replay = parse::parse(text);
+    // A model without its distance structure gets it built beside the parse (both need only
+    // their input; the same structure either way).
+    let missing = model.filter(|m| m.distance.is_none());
+    let (built, replay) = crate::par::join(
+        crate::par::default_threads() > 1 && missing.is_some(),
+        || missing.map(|m| MeshDistance::with_threads(m.mesh, crate::par::default_threads())),
+        || parse::parse(text),
+    );
     let kin = Kinematics::from_config(&profile.kinematics);
     let cap = opts.max_findings_per_kind.max(1);
     let mut f = Findings::new(cap);
@@ -273,12 +280,9 @@ pub fn check_model(
             let mut fr = Findings::new(cap);
             let stats = per_move_checks(&replay, profile, &mut fr);
             support_rest(&replay, profile, &kin, &mut fr);
-            let built = model
-                .filter(|m| m.distance.is_none())
-                .map(|m| MeshDistance::with_threads(m.mesh, crate::par::default_threads()));
             let queried = model.and_then(|model| {
                 let md = model.distance.or(built.as_ref())?;
-                let tips = extruding_tips(&replay, &kin);
+                let tips = extruding_tips(&replay, &kin, profile.process.standoff);
                 let nearest = nearest_all(md, &tips);
                 Some((model, md, tips, nearest))
             });

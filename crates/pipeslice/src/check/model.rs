@@ -108,20 +108,18 @@ pub(super) fn header_wall_mm(text: &str) -> Option<f64> {
     crate::gcode::header::HeaderFields::read(text).thinnest_wall_mm
 }
 
-/// Distances of the extruding tips from the model, and a `deviation` finding for every tip of
-/// the pipe's layers (every tip except the support's below the pipe's base face, the standoff
-/// tube, `process.standoff` high) that lies outside the surface by more than
-/// [`deviation_tolerance_mm`] or, when the header gives the thinnest wall, deeper inside than
-/// that wall plus the tolerance.
 /// The extruding tips the deviation judges, in the order it judges them, and for each move
 /// the index of its end tip among them (`usize::MAX`: not an extruding move).
 pub(super) struct Tips {
-    /// (part-frame tip, line, support phase)
+    /// (part-frame tip, line, of the standoff tube: a support tip below the pipe's base face,
+    /// `process.standoff` high, which the model does not hold and the deviation does not judge)
     pub(super) tips: Vec<(Point3<f64>, usize, bool)>,
     pub(super) end_of_move: Vec<usize>,
 }
 
-pub(super) fn extruding_tips(replay: &Replay, kin: &Kinematics) -> Tips {
+/// The extruding tips of `replay` in the part frame; `base_z` is the pipe's base face
+/// (`process.standoff`), below which a support tip is the standoff tube's.
+pub(super) fn extruding_tips(replay: &Replay, kin: &Kinematics, base_z: f64) -> Tips {
     let mut tips = Vec::new();
     let mut end_of_move = vec![usize::MAX; replay.moves.len()];
     let mut prev_extrude = false;
@@ -129,13 +127,14 @@ pub(super) fn extruding_tips(replay: &Replay, kin: &Kinematics) -> Tips {
         if m.kind == ReplayKind::Extrude {
             let support =
                 m.phase == Phase::Support || (m.phase == Phase::Unknown && m.to.a.abs() < 1e-6);
+            let standoff = |p: &Point3<f64>| support && p.z < base_z - 1e-3;
             if !prev_extrude && m.from_known {
                 let p = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
-                tips.push((p, m.line, support));
+                tips.push((p, m.line, standoff(&p)));
             }
             let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
             end_of_move[i] = tips.len();
-            tips.push((p, m.line, support));
+            tips.push((p, m.line, standoff(&p)));
             prev_extrude = true;
         } else if m.kind != ReplayKind::Unretract {
             prev_extrude = false;
@@ -148,8 +147,11 @@ pub(super) fn extruding_tips(replay: &Replay, kin: &Kinematics) -> Tips {
 /// count; the answers do not depend on it either).
 pub(super) const TIPS_PER_TASK: usize = 4096;
 
-/// [`MeshDistance::nearest`] of every tip, on [`crate::par::default_threads`] threads, each
-/// query starting from the previous tip's triangle.
+/// [`MeshDistance::nearest`] of every tip but the standoff tube's (`None`: nothing uses
+/// them, and a tip up to `process.standoff` below the base face is the costliest query there
+/// is, every triangle of the base rim nearly as near as the nearest), on
+/// [`crate::par::default_threads`] threads, each query starting from the previous one's
+/// triangle.
 pub(super) fn nearest_all(md: &MeshDistance, tips: &Tips) -> Vec<Option<Nearest>> {
     let tasks: Vec<&[(Point3<f64>, usize, bool)]> = tips.tips.chunks(TIPS_PER_TASK).collect();
     crate::par::map_ordered(&tasks, 0, |chunk| {
@@ -157,8 +159,11 @@ pub(super) fn nearest_all(md: &MeshDistance, tips: &Tips) -> Vec<Option<Nearest>
         let mut scratch = pipeslice_geom::distance::Scratch::default();
         chunk
             .iter()
-            .map(|(p, _, _)| {
-                let n = md.nearest_hinted_with(p, hint, &mut scratch);
+            .map(|&(p, _, standoff)| {
+                if standoff {
+                    return None;
+                }
+                let n = md.nearest_hinted_with(&p, hint, &mut scratch);
                 hint = n.map(|n| n.0);
                 n
             })
@@ -169,6 +174,13 @@ pub(super) fn nearest_all(md: &MeshDistance, tips: &Tips) -> Vec<Option<Nearest>
     .collect()
 }
 
+/// Distances of the extruding tips from the model, and a `deviation` finding for every tip of
+/// the pipe's layers (every tip except the support's below the pipe's base face, the standoff
+/// tube, `process.standoff` high) that lies outside the surface by more than
+/// [`deviation_tolerance_mm`] or, when the header gives the thinnest wall, deeper inside than
+/// that wall plus the tolerance. The statistics are those of the same tips: the standoff
+/// tube's are only counted (they lie up to `process.standoff` below the model, and put a
+/// maximum of +30 mm and a mean of +3.6 mm on a clean job).
 pub(super) fn deviation(
     md: &MeshDistance,
     tips: &Tips,
@@ -179,11 +191,10 @@ pub(super) fn deviation(
 ) -> Deviation {
     let tol = deviation_tolerance_mm(profile);
     let wall = header_wall_mm(text);
-    let base_z = profile.process.standoff;
     let mut ds: Vec<(f64, usize)> = Vec::with_capacity(tips.tips.len());
     // one finding per line at most (a move's start and end both off would repeat it)
-    let mut judge = |p: &Point3<f64>, d: f64, line: usize, support: bool| -> bool {
-        if !d.is_finite() || (support && p.z < base_z - 1e-3) {
+    let mut judge = |d: f64, line: usize| -> bool {
+        if !d.is_finite() {
             return false;
         }
         if d > tol {
@@ -209,9 +220,14 @@ pub(super) fn deviation(
         true
     };
     let mut flagged = None;
-    for (&(p, line, support), near) in tips.tips.iter().zip(nearest) {
+    let mut standoff_tips = 0;
+    for (&(p, line, standoff), near) in tips.tips.iter().zip(nearest) {
+        if standoff {
+            standoff_tips += 1;
+            continue;
+        }
         let d = md.signed(&p, *near);
-        if flagged != Some(line) && judge(&p, d, line, support) {
+        if flagged != Some(line) && judge(d, line) {
             flagged = Some(line);
         }
         ds.push((d, line));
@@ -232,6 +248,7 @@ pub(super) fn deviation(
     if n == 0 {
         return Deviation {
             samples: 0,
+            standoff_tips,
             min_mm: 0.0,
             max_mm: 0.0,
             mean_mm: 0.0,
@@ -249,6 +266,7 @@ pub(super) fn deviation(
     }
     Deviation {
         samples: n,
+        standoff_tips,
         min_mm: ds.iter().map(|x| x.0).fold(f64::INFINITY, f64::min),
         max_mm: ds.iter().map(|x| x.0).fold(f64::NEG_INFINITY, f64::max),
         mean_mm: ds.iter().map(|x| x.0).sum::<f64>() / n as f64,

@@ -120,8 +120,12 @@ pub struct Bin {
 /// Distances of the extruding tips from the model's surface.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Deviation {
-    /// Tips measured (ends of extruding moves and starts of paths).
+    /// Tips measured (ends of extruding moves and starts of paths), the standoff tube's left
+    /// out.
     pub samples: usize,
+    /// Tips of the standoff tube (support below the pipe's base face, `process.standoff`
+    /// high): not the model's, so neither measured nor judged.
+    pub standoff_tips: usize,
     /// Signed: inside the model negative.
     pub min_mm: f64,
     /// Signed maximum.
@@ -276,9 +280,14 @@ impl CheckReport {
         if let Some(d) = &self.deviation {
             let _ = writeln!(
                 s,
-                "{:<26}{} tips: min {:+.3} max {:+.3} mean {:+.3} mean|d| {:.3} mm (worst line {})",
+                "{:<26}{} tips{}: min {:+.3} max {:+.3} mean {:+.3} mean|d| {:.3} mm (worst line {})",
                 "distance to model",
                 d.samples,
+                if d.standoff_tips > 0 {
+                    format!(" ({} of the standoff tube not compared)", d.standoff_tips)
+                } else {
+                    String::new()
+                },
                 d.min_mm,
                 d.max_mm,
                 d.mean_mm,
