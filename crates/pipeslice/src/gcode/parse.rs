@@ -149,6 +149,9 @@ pub fn parse(text: &str) -> Replay {
         layer: None,
         path: None,
     };
+    // the words of a line, reused from line to line (every line's words borrow `text` or the
+    // line's own code, so the buffer is emptied before the code it borrows goes)
+    let mut ws: Vec<Word<'_>> = Vec::new();
     for (idx, raw) in text.lines().enumerate() {
         let line = idx + 1;
         out.lines = line;
@@ -156,82 +159,110 @@ pub fn parse(text: &str) -> Replay {
         if !comment.is_empty() {
             structure_comment(comment, &mut st);
         }
-        let ws = match words(&code) {
-            Ok(w) => w,
-            Err(m) => {
-                out.issues.push(ParseIssue {
-                    line,
-                    kind: ParseIssueKind::Malformed,
-                    message: m,
-                });
+        let code: &str = match &code {
+            std::borrow::Cow::Borrowed(c) => c,
+            // a line with a `( … )` comment: its own buffer, as rare as such lines
+            std::borrow::Cow::Owned(c) => {
+                let mut own = Vec::new();
+                line_commands(c, &mut own, line, &mut st, &mut out);
                 continue;
             }
         };
-        // Drop the line number word.
-        let ws: Vec<Word<'_>> = ws.into_iter().filter(|w| w.letter != 'N').collect();
-        if ws.is_empty() {
-            continue;
-        }
-        // Group words into commands with their parameters.
-        let mut groups: Vec<(Word<'_>, Vec<Word<'_>>)> = Vec::new();
-        let mut orphan = false;
-        let mut text_cmd = false;
-        for w in ws {
-            if text_cmd {
-                break;
-            }
-            if matches!(w.letter, 'G' | 'M' | 'T') {
-                if w.letter == 'M' && w.value.parse::<f64>().map(is_text_command).unwrap_or(false) {
-                    text_cmd = true;
-                }
-                groups.push((w, Vec::new()));
-            } else if let Some(g) = groups.last_mut() {
-                g.1.push(w);
-            } else {
-                orphan = true;
-            }
-        }
-        if orphan {
-            out.issues.push(ParseIssue {
-                line,
-                kind: ParseIssueKind::Malformed,
-                message: "parameters without a command (G0/G1 are not modal in Marlin): add the command letter, e.g. `G1`".into(),
-            });
-        }
-        for (cmd, params) in groups {
-            let num = match number(&cmd) {
-                Ok(v) => v,
-                Err((kind, message)) => {
-                    out.issues.push(ParseIssue {
-                        line,
-                        kind,
-                        message,
-                    });
-                    continue;
-                }
-            };
-            match cmd.letter {
-                'G' => g_command(num, &params, line, &mut st, &mut out),
-                'M' => {
-                    if num == 82.0 {
-                        st.relative_e = false;
-                        out.modes.push(ModeChange {
-                            line,
-                            kind: ModeKind::AbsoluteE,
-                        });
-                    } else if num == 83.0 {
-                        st.relative_e = true;
-                        out.modes.push(ModeChange {
-                            line,
-                            kind: ModeKind::RelativeE,
-                        });
-                    }
-                }
-                _ => {}
-            }
-        }
+        line_commands(code, &mut ws, line, &mut st, &mut out);
     }
     out
+}
+
+/// The commands of one line's code (comments removed): its words (`N` dropped) into `ws`,
+/// grouped into commands with their parameters, each replayed.
+fn line_commands<'a>(
+    code: &'a str,
+    ws: &mut Vec<Word<'a>>,
+    line: usize,
+    st: &mut State,
+    out: &mut Replay,
+) {
+    if let Err(m) = words(code, ws) {
+        out.issues.push(ParseIssue {
+            line,
+            kind: ParseIssueKind::Malformed,
+            message: m,
+        });
+        return;
+    }
+    if ws.is_empty() {
+        return;
+    }
+    // Commands are G, M and T words, each with the words up to the next as its parameters;
+    // words before the first are orphans, and nothing after a text command (M117 …) counts.
+    let is_cmd = |w: &Word<'_>| matches!(w.letter, 'G' | 'M' | 'T');
+    let first = ws.iter().position(is_cmd);
+    if first != Some(0) {
+        out.issues.push(ParseIssue {
+            line,
+            kind: ParseIssueKind::Malformed,
+            message: "parameters without a command (G0/G1 are not modal in Marlin): add the command letter, e.g. `G1`".into(),
+        });
+    }
+    let Some(mut i) = first else {
+        return;
+    };
+    while i < ws.len() {
+        let cmd = &ws[i];
+        let text_cmd = cmd.letter == 'M'
+            && cmd
+                .value
+                .parse::<f64>()
+                .map(is_text_command)
+                .unwrap_or(false);
+        let end = if text_cmd {
+            i + 1
+        } else {
+            ws[i + 1..]
+                .iter()
+                .position(is_cmd)
+                .map_or(ws.len(), |k| i + 1 + k)
+        };
+        command(cmd, &ws[i + 1..end], line, st, out);
+        if text_cmd {
+            break;
+        }
+        i = end;
+    }
+}
+
+/// Replays one command with its parameters.
+fn command(cmd: &Word<'_>, params: &[Word<'_>], line: usize, st: &mut State, out: &mut Replay) {
+    let num = match number(cmd) {
+        Ok(v) => v,
+        Err((kind, message)) => {
+            out.issues.push(ParseIssue {
+                line,
+                kind,
+                message,
+            });
+            return;
+        }
+    };
+    match cmd.letter {
+        'G' => g_command(num, params, line, st, out),
+        'M' => {
+            if num == 82.0 {
+                st.relative_e = false;
+                out.modes.push(ModeChange {
+                    line,
+                    kind: ModeKind::AbsoluteE,
+                });
+            } else if num == 83.0 {
+                st.relative_e = true;
+                out.modes.push(ModeChange {
+                    line,
+                    kind: ModeKind::RelativeE,
+                });
+            }
+        }
+        _ => {}
+    }
 }
 
 pub(super) fn issue(out: &mut Replay, line: usize, kind: ParseIssueKind, message: String) {
@@ -354,6 +385,39 @@ mod tests {
         assert_relative_eq!(r.moves[0].e, 1.0);
         assert_eq!(r.moves[1].phase, Phase::Axial);
         assert_eq!(r.moves[1].path, Some((2, 17)));
+    }
+
+    /// How a line's words group into commands: several commands on a line, `N` words anywhere,
+    /// orphan words before the first command (reported, the commands after them still run),
+    /// nothing after a text command, `( … )` comments and `*` checksums cut before the words.
+    #[test]
+    fn words_group_into_commands() {
+        let text = "G90 M83 G1 X1 Y1 Z1 F600\n                    X5 G1 X2 E1\n                    N7 G1 N8 X3 E1 *12\n                    M117 G1 X9 E1\n                    G1 (X8) X4 *7 (E9\n                    G1 X5 ) E1\n                    G1 X6 E1 M82\n";
+        let r = parse(text);
+        let lines: Vec<usize> = r.moves.iter().map(|m| m.line).collect();
+        let xs: Vec<f64> = r.moves.iter().map(|m| m.to.x).collect();
+        assert_eq!(lines, [1, 2, 3, 5, 7], "{:?}", r.moves);
+        assert_eq!(xs, [1.0, 2.0, 3.0, 4.0, 6.0]);
+        // relative E from line 1's M83; line 7's M82 comes after its move
+        assert_relative_eq!(r.moves[1].e, 1.0);
+        assert_eq!(r.moves[4].kind, ReplayKind::Extrude);
+        let issues: Vec<(usize, ParseIssueKind)> =
+            r.issues.iter().map(|i| (i.line, i.kind)).collect();
+        assert_eq!(
+            issues,
+            [
+                (2, ParseIssueKind::Malformed),
+                (6, ParseIssueKind::Malformed)
+            ],
+            "{:?}",
+            r.issues
+        );
+        assert!(r.issues[0].message.contains("without a command"));
+        assert!(r.issues[1].message.contains("is not a G-code word"));
+        assert_eq!(
+            r.modes.last().map(|m| (m.line, m.kind)),
+            Some((7, ModeKind::AbsoluteE))
+        );
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! words written with or without spaces, and their numbers (NaN, inf and malformed values refused).
 
 use super::ParseIssueKind;
+use std::borrow::Cow;
 
 /// One `letter value` word.
 pub(super) struct Word<'a> {
@@ -9,10 +10,11 @@ pub(super) struct Word<'a> {
     pub(super) value: &'a str,
 }
 
-/// Splits a line (comments already removed) into words.
-pub(super) fn words(code: &str) -> Result<Vec<Word<'_>>, String> {
+/// Splits a line (comments already removed) into words, `N` line numbers left out, into `out`
+/// (cleared first; a buffer reused from line to line).
+pub(super) fn words<'a>(code: &'a str, out: &mut Vec<Word<'a>>) -> Result<(), String> {
+    out.clear();
     let bytes = code.as_bytes();
-    let mut out = Vec::new();
     let mut i = 0;
     while i < bytes.len() {
         let ch = bytes[i] as char;
@@ -45,13 +47,16 @@ pub(super) fn words(code: &str) -> Result<Vec<Word<'_>>, String> {
             }
             j += 1;
         }
-        out.push(Word {
-            letter: ch.to_ascii_uppercase(),
-            value: &code[start..j],
-        });
+        let letter = ch.to_ascii_uppercase();
+        if letter != 'N' {
+            out.push(Word {
+                letter,
+                value: &code[start..j],
+            });
+        }
         i = j;
     }
-    Ok(out)
+    Ok(())
 }
 
 /// Parses a word's number.
@@ -78,12 +83,17 @@ pub(super) fn number(w: &Word<'_>) -> Result<f64, (ParseIssueKind, String)> {
     }
 }
 
-/// Removes `;` and `( … )` comments and `*checksum`; returns (code, `;` comment text).
-pub(super) fn split_comment(line: &str) -> (String, &str) {
+/// Removes `;` and `( … )` comments and `*checksum`; returns (code, `;` comment text). The
+/// code is borrowed from the line unless it holds a `( … )` comment.
+pub(super) fn split_comment(line: &str) -> (Cow<'_, str>, &str) {
     let (before, comment) = match line.find(';') {
         Some(k) => (&line[..k], &line[k + 1..]),
         None => (line, ""),
     };
+    if !before.contains('(') {
+        let code = before.find('*').map_or(before, |k| &before[..k]);
+        return (Cow::Borrowed(code), comment);
+    }
     let mut code = String::with_capacity(before.len());
     let mut depth = 0usize;
     for c in before.chars() {
@@ -97,5 +107,5 @@ pub(super) fn split_comment(line: &str) -> (String, &str) {
     if let Some(k) = code.find('*') {
         code.truncate(k);
     }
-    (code, comment)
+    (Cow::Owned(code), comment)
 }

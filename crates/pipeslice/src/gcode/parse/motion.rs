@@ -7,14 +7,41 @@ use super::{
     State, EPS_DEG, EPS_E, EPS_MM,
 };
 
+/// A command's parameter values, in the order written: each letter at most once, so 26 at most
+/// (kept on the stack: a G1 line is parsed without allocating).
+pub(super) struct Params {
+    vals: [(char, f64); 26],
+    len: usize,
+}
+
+impl Params {
+    fn push(&mut self, v: (char, f64)) {
+        // a letter at most once (the caller refuses repeats), so there is always room
+        if let Some(slot) = self.vals.get_mut(self.len) {
+            *slot = v;
+            self.len += 1;
+        }
+    }
+}
+
+impl std::ops::Deref for Params {
+    type Target = [(char, f64)];
+    fn deref(&self) -> &[(char, f64)] {
+        &self.vals[..self.len]
+    }
+}
+
 pub(super) fn params_of(
     params: &[Word<'_>],
     allowed: Option<&str>,
     cmd: &str,
     line: usize,
     out: &mut Replay,
-) -> Option<Vec<(char, f64)>> {
-    let mut vals: Vec<(char, f64)> = Vec::with_capacity(params.len());
+) -> Option<Params> {
+    let mut vals = Params {
+        vals: [(' ', 0.0); 26],
+        len: 0,
+    };
     let mut ok = true;
     for w in params {
         if let Some(allowed) = allowed {
@@ -75,7 +102,7 @@ pub(super) fn g_command(
         40 => {
             if let Some(vals) = params_of(params, None, "G4", line, out) {
                 let mut s = 0.0;
-                for (l, v) in vals {
+                for &(l, v) in vals.iter() {
                     match l {
                         'P' => s += v / 1000.0,
                         'S' => s += v,
@@ -112,7 +139,7 @@ pub(super) fn g_command(
                 }
                 st.e = 0.0;
             }
-            for (l, v) in vals {
+            for &(l, v) in vals.iter() {
                 if l == 'E' {
                     st.e = v;
                 } else if let Some(i) = AXIS_LETTERS.iter().position(|c| *c == l) {
