@@ -1,12 +1,23 @@
 //! Determinism across thread counts: the same STL sliced with `PIPESLICE_THREADS=1` and `=3`
-//! gives byte-identical G-code (the support fill runs on worker threads, `src/par.rs`).
+//! gives byte-identical G-code (the support fill runs on worker threads, `src/par.rs`, and so
+//! do the machine stage's transitions and each layer's collision avoidance).
 
 use pipeslice_testkit::paper_fixtures;
 use std::process::Command;
 
 fn slice_with_threads(stl: &std::path::Path, out: &std::path::Path, threads: usize) -> Vec<u8> {
+    slice_with(stl, out, threads, &[])
+}
+
+fn slice_with(
+    stl: &std::path::Path,
+    out: &std::path::Path,
+    threads: usize,
+    args: &[&std::ffi::OsStr],
+) -> Vec<u8> {
     let o = Command::new(env!("CARGO_BIN_EXE_pipeslice"))
         .arg(stl)
+        .args(args)
         .arg("-o")
         .arg(out)
         .arg("-q")
@@ -44,4 +55,47 @@ fn same_bytes_with_one_and_three_threads() {
             "{name}: G-code differs between 1 and 3 threads"
         );
     }
+}
+
+/// The machine stage takes each axial layer's collision avoidance in two halves at once, the
+/// second from the first half's nominal orientations, and again after the first when the first
+/// moved a path (`plan::avoid_layer`): a tight bend whose paths lean around the head (the
+/// `tight60` elbow of `tests/bent.rs`, `;AVOID` paths) gives the same bytes on 1 and 3 threads.
+#[test]
+fn same_bytes_with_one_and_three_threads_where_paths_lean_around_the_head() {
+    use pipeslice_testkit::{Centreline, Piece, PipeSpec, Section};
+    let dir = tempfile::tempdir().expect("temp dir");
+    let spec = PipeSpec {
+        name: "tight60".into(),
+        centreline: Centreline {
+            pieces: vec![
+                Piece::Line { length: 10.0 },
+                Piece::Arc {
+                    radius: 30.0,
+                    angle_rad: 60f64.to_radians(),
+                    toward_rad: 0.0,
+                },
+                Piece::Line { length: 10.0 },
+            ],
+        },
+        outer: Section::Circle { radius: 8.0 },
+        bore: Some(Section::Circle { radius: 6.0 }),
+        n_around: 96,
+        ring_spacing: 1.0,
+    };
+    let stl = dir.path().join("tight60.stl");
+    let mut bytes = Vec::new();
+    pipeslice::stl::write_binary_stl(&mut bytes, "tight60", &spec.triangles()).expect("write STL");
+    std::fs::write(&stl, bytes).expect("write STL file");
+    let profile = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("profiles")
+        .join("wide-trunnion.toml");
+    let args = [std::ffi::OsStr::new("--profile"), profile.as_os_str()];
+    let one = slice_with(&stl, &dir.path().join("one.gcode"), 1, &args);
+    let three = slice_with(&stl, &dir.path().join("three.gcode"), 3, &args);
+    assert!(
+        String::from_utf8_lossy(&one).contains(";AVOID: "),
+        "no path leans around the head"
+    );
+    assert!(one == three, "G-code differs between 1 and 3 threads");
 }

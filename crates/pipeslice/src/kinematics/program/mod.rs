@@ -365,17 +365,8 @@ pub fn build_program_with(
     b.stats.axial_layers = toolpath.axial.len();
     let v_axial = profile.speed.axial;
     let mut current_layer = usize::MAX;
-    for &(li, j, shift, reverse) in &plan {
-        let layer = &toolpath.axial[li];
-        if li != current_layer {
-            b.mark(Mark::AxialLayer {
-                k: layer.k,
-                depth_mm: layer.depth,
-                paths: layer.paths.len(),
-                spacing_mm: layer.spacing,
-            });
-            current_layer = li;
-        }
+    // a plan entry's points in print order, C shifted by its turn
+    let path_points = |&(li, j, shift, reverse): &PlanEntry| -> Vec<Oriented> {
         let mut pts: Vec<Oriented> = oriented[li][j]
             .iter()
             .map(|o| Oriented {
@@ -390,6 +381,22 @@ pub fn build_program_with(
         if reverse {
             pts.reverse();
         }
+        pts
+    };
+    let transitions = transitions_ahead(&plan, &path_points, &b.kin, &clear, lift);
+    for (i, entry) in plan.iter().enumerate() {
+        let &(li, j, _, reverse) = entry;
+        let layer = &toolpath.axial[li];
+        if li != current_layer {
+            b.mark(Mark::AxialLayer {
+                k: layer.k,
+                depth_mm: layer.depth,
+                paths: layer.paths.len(),
+                spacing_mm: layer.spacing,
+            });
+            current_layer = li;
+        }
+        let pts = path_points(entry);
         let Some(o0) = pts.first().copied() else {
             continue;
         };
@@ -406,10 +413,11 @@ pub fn build_program_with(
         }
         let first = b.kin.forward(&(o0.tip + lift), o0.a_deg, o0.c_deg);
         b.retract()?;
-        let safe = clear
-            .transition_z(&b.kin, b.pos, (o0.a_deg, o0.c_deg), &first)
-            .min(axial_safe_z)
-            .max(b.pos.z);
+        let z = match transitions.get(i) {
+            Some(&Some((from, z))) if same_axes(&from, &b.pos) => z,
+            _ => clear.transition_z(&b.kin, b.pos, (o0.a_deg, o0.c_deg), &first),
+        };
+        let safe = z.min(axial_safe_z).max(b.pos.z);
         b.lift_to(safe, "lift before turning A and C")?;
         b.rotate(o0.a_deg, o0.c_deg, "A/C turn to the path start")?;
         b.travel_xy(first.x, first.y, "travel over the path start")?;
@@ -434,6 +442,63 @@ pub fn build_program_with(
     b.rotate(0.0, c_home, "tilt back")?;
     b.stats.mass_g = b.stats.filament_mm * fil * profile.filament.density / 1000.0;
     Ok((MachineProgram { items: b.items }, b.stats))
+}
+
+/// Plan entries per task of [`transitions_ahead`].
+const TRANSITIONS_PER_TASK: usize = 16;
+
+/// [`Clearance::transition_z`] of every axial path after the first, from where the path
+/// before it ends (its last point, as [`Builder::axial_segment`] leaves the machine) to the
+/// path's start, computed ahead on all threads: each depends on the two paths alone, and the
+/// transitions are a third of the machine stage on a solid rod (issue 12). `None` for the
+/// first path and around empty ones. The build uses an answer only when the machine is where
+/// it was predicted to be, bit for bit, and computes it in place otherwise, so the program is
+/// the same either way.
+fn transitions_ahead(
+    plan: &[PlanEntry],
+    path_points: &(dyn Fn(&PlanEntry) -> Vec<Oriented> + Sync),
+    kin: &Kinematics,
+    clear: &Clearance,
+    lift: nalgebra::Vector3<f64>,
+) -> Vec<Option<(Axes, f64)>> {
+    let tasks: Vec<std::ops::Range<usize>> = (0..plan.len())
+        .step_by(TRANSITIONS_PER_TASK)
+        .map(|i| i..(i + TRANSITIONS_PER_TASK).min(plan.len()))
+        .collect();
+    crate::par::map_ordered(&tasks, 0, |r| {
+        r.clone()
+            .map(|i| {
+                let prev = path_points(plan.get(i.checked_sub(1)?)?);
+                let last = prev.last()?;
+                let cur = path_points(&plan[i]);
+                let o0 = cur.first()?;
+                let end = kin.forward(&(last.tip + lift), last.a_deg, last.c_deg);
+                let from = Axes {
+                    x: end.x,
+                    y: end.y,
+                    z: end.z,
+                    a: last.a_deg,
+                    c: last.c_deg,
+                };
+                let first = kin.forward(&(o0.tip + lift), o0.a_deg, o0.c_deg);
+                Some((
+                    from,
+                    clear.transition_z(kin, from, (o0.a_deg, o0.c_deg), &first),
+                ))
+            })
+            .collect::<Vec<_>>()
+    })
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
+/// The same machine position, bit for bit.
+fn same_axes(a: &Axes, b: &Axes) -> bool {
+    [a.x, a.y, a.z, a.a, a.c]
+        .iter()
+        .zip([b.x, b.y, b.z, b.a, b.c])
+        .all(|(p, q)| p.to_bits() == q.to_bits())
 }
 
 mod axes;

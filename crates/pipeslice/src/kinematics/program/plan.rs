@@ -249,6 +249,103 @@ pub(super) fn collision_refusal(
     }
 }
 
+/// One path's avoidance: `None` when its nominal orientations are clear, the avoidance and
+/// the path oriented along it, or the points where nothing within the lean budget is clear.
+type AvoidStep = Result<Option<(crate::kinematics::head::Avoidance, Vec<Oriented>)>, Vec<Blocked>>;
+
+/// Axial paths per layer below which [`avoid_layer`] stays on one thread.
+const SPLIT_LAYER_PATHS: usize = 8;
+
+/// [`avoid_path`] of every path of layer `li` in `order` (directions alternating from
+/// `reverse`), each against `base` and the paths before it in the layer (their tips as
+/// oriented, in a grid of their own), and that grid after the last.
+///
+/// The avoidance of one path depends on the material before it, not on the avoidance of the
+/// others unless one of them is moved (a leaning nozzle's flat puts the tip elsewhere). So the
+/// second half of the order is taken on another thread from the first half's nominal tips,
+/// while this thread takes the first half; when no path of the first half is moved that is the
+/// sequential answer exactly (the same grid, filled in the same order), else the second half is
+/// taken again after the first. The same steps and grid either way (issue 12: the avoidance
+/// was a sixth of a solid rod's job, on one core).
+#[allow(clippy::too_many_arguments)]
+fn avoid_layer(
+    test: &PoseTest<'_>,
+    toolpath: &Toolpath,
+    li: usize,
+    nominal: &[Vec<Oriented>],
+    order: &[usize],
+    reverse: bool,
+    base: &Obstacles,
+    lift: nalgebra::Vector3<f64>,
+) -> (Vec<AvoidStep>, Obstacles) {
+    let side = test.side;
+    let tips_of = |o: &[Oriented]| -> Vec<nalgebra::Vector3<f64>> {
+        o.iter().map(|o| (o.tip + lift).coords).collect()
+    };
+    // the paths `order[range]` in turn, from `grid`; `rev` is the direction before the first
+    let run = |range: std::ops::Range<usize>, grid: &mut Obstacles| -> Vec<AvoidStep> {
+        let mut rev = if range.start % 2 == 0 {
+            reverse
+        } else {
+            !reverse
+        };
+        order[range]
+            .iter()
+            .map(|&j| {
+                rev = !rev;
+                let points = &toolpath.axial[li].paths[j].points;
+                let dirs = nearest_directions(points, side);
+                let step = match avoid_path(test, &nominal[j], &dirs, rev, &[base, grid]) {
+                    Ok(None) => Ok(None),
+                    Ok(Some(av)) => {
+                        let o =
+                            orient_directions(test.kin, points, &av.dirs, side, test.flat_r, 0.0);
+                        Ok(Some((av, o)))
+                    }
+                    Err(b) => Err(b),
+                };
+                let tips = match &step {
+                    Ok(Some((_, o))) => tips_of(o),
+                    _ => tips_of(&nominal[j]),
+                };
+                grid.insert_polyline(&tips, 0.5, ObstacleKind::EarlierPath);
+                step
+            })
+            .collect()
+    };
+    let n = order.len();
+    let half = n / 2;
+    if crate::par::default_threads() < 2 || n < SPLIT_LAYER_PATHS {
+        let mut grid = Obstacles::new();
+        let steps = run(0..n, &mut grid);
+        return (steps, grid);
+    }
+    let ((second, grid_b), (first, mut grid_a)) = crate::par::join(
+        true,
+        || {
+            let mut grid = Obstacles::new();
+            for &j in &order[..half] {
+                grid.insert_polyline(&tips_of(&nominal[j]), 0.5, ObstacleKind::EarlierPath);
+            }
+            let steps = run(half..n, &mut grid);
+            (steps, grid)
+        },
+        || {
+            let mut grid = Obstacles::new();
+            let steps = run(0..half, &mut grid);
+            (steps, grid)
+        },
+    );
+    let mut steps = first;
+    if steps.iter().all(|s| !matches!(s, Ok(Some(_)))) {
+        steps.extend(second);
+        (steps, grid_b)
+    } else {
+        steps.extend(run(half..n, &mut grid_a));
+        (steps, grid_a)
+    }
+}
+
 /// The print order of every axial path, and orientations clear of collisions.
 ///
 /// Per layer (inside-out): the paths' order ([`path_order`], serpentine in C), then along that
@@ -331,20 +428,17 @@ pub(super) fn plan_axial(
         let mut layer_grid = Obstacles::new();
         for attempt in 0..2 {
             oriented[li].clone_from(&nominal);
-            layer_grid = Obstacles::new();
             let mut layer_stats = AvoidStats::default();
             avoided[li].iter_mut().for_each(|a| *a = None);
             let mut blocked: Vec<(usize, Blocked)> = Vec::new();
-            let mut rev = reverse;
-            for &j in &order {
-                rev = !rev;
-                let points = &toolpath.axial[li].paths[j].points;
-                let dirs = nearest_directions(points, side);
-                match avoid_path(&test, &nominal[j], &dirs, rev, &[&base, &layer_grid]) {
+            let (steps, grid) =
+                avoid_layer(&test, toolpath, li, &nominal, &order, reverse, &base, lift);
+            layer_grid = grid;
+            for (&j, step) in order.iter().zip(steps) {
+                match step {
                     Ok(None) => {}
-                    Ok(Some(av)) => {
-                        oriented[li][j] =
-                            orient_directions(kin, points, &av.dirs, side, flat_r, 0.0);
+                    Ok(Some((av, o))) => {
+                        oriented[li][j] = o;
                         avoided[li][j] = Some((av.moved, av.max_excess_deg));
                         layer_stats.paths += 1;
                         layer_stats.points += av.moved;
@@ -353,11 +447,6 @@ pub(super) fn plan_axial(
                     }
                     Err(b) => blocked.extend(b.into_iter().map(|b| (j, b))),
                 }
-                let tips: Vec<_> = oriented[li][j]
-                    .iter()
-                    .map(|o| (o.tip + lift).coords)
-                    .collect();
-                layer_grid.insert_polyline(&tips, 0.5, ObstacleKind::EarlierPath);
             }
             // (kept: the blocked paths stay at the least lean, for check to report)
             if !blocked.is_empty() && !keep_collisions {
