@@ -885,3 +885,68 @@ fn the_mesh_stage_end_faces_are_those_of_the_placed_model() {
         }
     }
 }
+
+/// The nozzle's lean is measured against the model's wall, not the nearest surface: a path's
+/// last tips lie nearer its end face (whose normal runs along the pipe) than the wall, and
+/// measured there they read 50-80° (600 moves of the straight fixture, 12k of a solid rod),
+/// where the nozzle stands on the wall's normal. The straight fixture, hollow and as a solid
+/// rod with fan caps: every axial move within half a facet's angle (and 0.5°) of the wall's
+/// normal, in the pre-flight check and in `preview --color lean`'s figures alike. (Deep in a
+/// solid rod the foot of a tip on its nearest facet lies off the tip's own direction from the
+/// axis, towards the facet's middle: the normal there is off by up to half a facet's angle.)
+#[test]
+fn the_lean_is_measured_against_the_wall_not_the_end_faces() {
+    let profile = Profile::embedded_default();
+    let spec = pipeslice_testkit::paper_fixtures()
+        .into_iter()
+        .find(|f| f.name == "straight")
+        .expect("straight fixture");
+    let mut solid = spec.clone();
+    solid.bore = None;
+    let (hollow, solid) = (
+        spec.with_triangle_count(5_000),
+        solid.with_triangle_count(5_000),
+    );
+    for (name, tris, around) in [
+        ("hollow", hollow.triangles(), hollow.n_around),
+        ("solid_fan", solid.triangles_fan_caps(), solid.n_around),
+    ] {
+        let half_facet_deg = 180.0 / around as f64;
+        let mut stl = Vec::new();
+        pipeslice::stl::write_binary_stl(&mut stl, name, &tris).unwrap();
+        let sliced = pipeslice::slice(
+            &stl[..],
+            &profile,
+            &pipeslice::SliceOptions::default(),
+            &mut |_, _| {},
+        )
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(sliced.is_clean(), "{name}: {:?}", sliced.report.violations);
+        let m = sliced
+            .report
+            .motion
+            .as_ref()
+            .expect("motion with the model");
+        assert!(m.moves > 1000, "{name}: {} moves", m.moves);
+        eprintln!(
+            "{name}: lean max {:.2}° p99 {:.2}°, half a facet {half_facet_deg:.2}°",
+            m.lean_max_deg, m.lean_p99_deg
+        );
+        assert!(
+            m.lean_max_deg < half_facet_deg + 0.5,
+            "{name}: lean max {:.2}°, half a facet {half_facet_deg:.2}°",
+            m.lean_max_deg
+        );
+        let text = String::from_utf8(sliced.gcode.clone()).unwrap();
+        let placed =
+            pipeslice::pipeline::place_as_sliced(&text, &stl[..], None, None, &profile).unwrap();
+        let leans = pipeslice::preview::lean_per_move(&text, &profile, placed.as_ref());
+        assert_eq!(leans.len(), m.moves, "{name}");
+        let worst = leans.iter().map(|x| x.1).fold(0.0, f64::max);
+        assert!(
+            (worst - m.lean_max_deg).abs() < 1e-9,
+            "{name}: {worst} vs {}",
+            m.lean_max_deg
+        );
+    }
+}

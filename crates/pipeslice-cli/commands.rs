@@ -130,7 +130,7 @@ pub fn run_preview(a: &PreviewArgs, warnings: &mut Vec<String>) -> Result<()> {
             Some(pipeslice::preview::lean_per_move(
                 &text,
                 &profile,
-                &model.mesh,
+                model.as_ref(),
             ))
         }
         _ => None,

@@ -289,10 +289,10 @@ pub fn check_model(
             let queried = queried
                 .as_ref()
                 .map(|(model, md, tips, nearest)| overhang::Queried {
-                    model: *model,
                     md,
                     tips,
                     nearest,
+                    wall: overhang::wall_of(*model, md),
                 });
             let t = estimate_time(&replay, profile, opts);
             let gcode = match spawned {
@@ -310,7 +310,7 @@ pub fn check_model(
             let (deviation, motion) = match &queried {
                 Some(q) => (
                     Some(deviation(q.md, q.tips, q.nearest, profile, text, &mut fr)),
-                    Some(motion(&replay, &kin, q.md, q.tips, q.nearest, profile)),
+                    Some(motion(&replay, &kin, q, profile)),
                 ),
                 None => (None, None),
             };
@@ -515,9 +515,9 @@ mod rest;
 mod time;
 #[allow(unused_imports)]
 use collide::*;
-pub use model::deviation_tolerance_mm;
 #[allow(unused_imports)]
 use model::*;
+pub use model::{deviation_tolerance_mm, lean_per_move};
 pub use pipeslice_geom::distance::{MeshDistance, Nearest};
 #[allow(unused_imports)]
 use report::*;

@@ -1,9 +1,10 @@
 //! Checking against a model mesh: the signed distance of every extruding tip from the model's
 //! surface (`deviation`), and the nozzle's lean off the surface normal and the tip's speed over
-//! the part (histograms).
+//! the part (histograms), the lean measured against the wall (the end faces left out).
 
 #[allow(unused_imports)]
 use super::*;
+use pipeslice_geom::distance::{Scratch, Subset};
 
 pub(super) const LEAN_EDGES: [f64; 10] = [0.0, 1.0, 2.0, 5.0, 10.0, 15.0, 20.0, 30.0, 45.0, 90.0];
 
@@ -24,18 +25,82 @@ pub(super) fn range_histogram(values: &[f64], edges: &[f64]) -> Vec<RangeBin> {
         .collect()
 }
 
-/// Lean and tip speed of the extruding moves of the axial phase (see [`Motion`]).
-/// Lean and tip speed of the axial moves; the surface normal at each move's end is taken from
-/// `nearest`, the answers for `tips` (whose end tip of a move is the point the lean is
-/// measured at).
+/// The smooth outward normal of the model's wall at the point of it nearest `p`, given `p`'s
+/// nearest point of the whole model `near` (kept when it lies on the wall, else the wall is
+/// searched from `hint`, which becomes the answer's triangle); without a wall, the whole
+/// model's normal at `near`.
+fn wall_normal(
+    md: &MeshDistance,
+    wall: Option<&Subset>,
+    p: &Point3<f64>,
+    near: Option<Nearest>,
+    hint: &mut Option<usize>,
+    scratch: &mut Scratch,
+) -> Option<Vector3<f64>> {
+    let near = near?;
+    let Some(wall) = wall else {
+        return md.normal_at(near);
+    };
+    let near = if wall.keeps(near.0) {
+        Some(near)
+    } else {
+        md.nearest_in(wall, p, *hint, scratch)
+    };
+    *hint = near.map(|n| n.0);
+    near.and_then(|n| md.normal_at_in(wall, n))
+}
+
+/// The nozzle's lean off the model's surface normal at the end of every extruding move of the
+/// axial phase, (G-code line, degrees), sorted by line, as [`motion`] measures it for the
+/// lean histogram of `check --model` (against the wall, the end faces left out): what
+/// `preview --color lean` colours the moves by. `model` is in the table frame.
+pub fn lean_per_move(text: &str, profile: &Profile, model: ModelRef<'_>) -> Vec<(usize, f64)> {
+    let replay = crate::gcode::parse::parse(text);
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let built;
+    let md = match model.distance {
+        Some(md) => md,
+        None => {
+            built = MeshDistance::new(model.mesh);
+            &built
+        }
+    };
+    let wall = super::overhang::wall_of(model, md);
+    let (mut near_hint, mut wall_hint) = (None, None);
+    let mut scratch = Scratch::default();
+    let mut out: Vec<(usize, f64)> = replay
+        .moves
+        .iter()
+        .filter(|m| m.kind == ReplayKind::Extrude && m.phase == Phase::Axial)
+        .filter_map(|m| {
+            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+            let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
+            let near = md.nearest_hinted_with(&p, near_hint, &mut scratch);
+            near_hint = near.map(|n| n.0);
+            let n = wall_normal(md, wall.as_ref(), &p, near, &mut wall_hint, &mut scratch)?;
+            Some((m.line, axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees()))
+        })
+        .collect();
+    out.sort_by_key(|x| x.0);
+    out
+}
+
+/// Lean and tip speed of the extruding moves of the axial phase (see [`Motion`]). The lean is
+/// measured at each move's end tip against the smooth normal of the nearest point of the
+/// model's wall (`q.wall`): the answer in `q.nearest` when it lies on the wall, else the
+/// wall's own nearest. The end faces are left out, as the paths run along the wall and end at
+/// them: measured against the nearest end face, the last tips of every path read 50-80° (600
+/// moves of a clean straight pipe, 12k of a solid rod). Without a wall (end faces not found),
+/// the nearest point of the whole model.
 pub(super) fn motion(
     replay: &Replay,
     kin: &Kinematics,
-    md: &MeshDistance,
-    tips: &Tips,
-    nearest: &[Option<Nearest>],
+    q: &super::overhang::Queried,
     profile: &Profile,
 ) -> Motion {
+    let (md, tips, nearest) = (q.md, q.tips, q.nearest);
+    let mut scratch = Scratch::default();
+    let mut hint = None;
     let mf = profile.machine.max_feed;
     let v_axial = profile.speed.axial;
     let mut leans = Vec::new();
@@ -50,7 +115,15 @@ pub(super) fn motion(
         let end = tips.end_of_move[i];
         let p1 = tips.tips[end].0;
         let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
-        if let Some(n) = nearest[end].and_then(|near| md.normal_at(near)) {
+        let normal = wall_normal(
+            md,
+            q.wall.as_ref(),
+            &p1,
+            nearest[end],
+            &mut hint,
+            &mut scratch,
+        );
+        if let Some(n) = normal {
             leans.push(axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees());
         }
         let part_len = (p1 - p0).norm();

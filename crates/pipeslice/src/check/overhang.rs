@@ -39,7 +39,7 @@ use crate::gcode::parse::{Phase, Replay, ReplayKind};
 use crate::kinematics::Kinematics;
 use crate::profile::Profile;
 use nalgebra::{Point3, Vector3};
-use pipeslice_geom::distance::Scratch;
+use pipeslice_geom::distance::{Scratch, Subset};
 use pipeslice_geom::query::closest_on_segment;
 use rustc_hash::FxHashMap;
 use serde::Serialize;
@@ -446,14 +446,37 @@ fn gcode_overhang(
     (tips, unmatched, worst, worst_line)
 }
 
-/// The model as the deviation measure already queried it: the model, its distance structure,
+/// The model as the deviation measure already queried it: its distance structure, its wall,
 /// the extruding tips and their nearest surface points ([`super::extruding_tips`],
 /// [`nearest_all`]). The model measure reuses those answers instead of querying again.
 pub(super) struct Queried<'a> {
-    pub(super) model: super::ModelRef<'a>,
     pub(super) md: &'a MeshDistance,
     pub(super) tips: &'a Tips,
     pub(super) nearest: &'a [Option<Nearest>],
+    /// The model's wall: `md` without the end faces ([`wall_of`]); `None` when the end faces
+    /// cannot be found (then the wall cannot be told from them).
+    pub(super) wall: Option<Subset>,
+}
+
+/// The model's wall, its [`MeshDistance`] without the end faces ([`MeshDistance::subset`], so
+/// no second hierarchy is built): the surface the support's wall and the axial paths follow.
+/// `None` when the end faces cannot be found.
+pub(super) fn wall_of(model: super::ModelRef<'_>, md: &MeshDistance) -> Option<Subset> {
+    let found;
+    let ends: [&[usize]; 2] = match model.end_faces {
+        Some(ends) => ends,
+        None => {
+            found = crate::mesh::end_faces_of(model.mesh).ok()?;
+            [&found[0], &found[1]]
+        }
+    };
+    let mut is_end = vec![false; model.mesh.faces.len()];
+    for i in ends.iter().copied().flatten() {
+        if let Some(e) = is_end.get_mut(*i) {
+            *e = true;
+        }
+    }
+    Some(md.subset(|face| !is_end.get(face).copied().unwrap_or(false)))
 }
 
 /// The model measure (see the module docs): `None` when the model's end faces cannot be found
@@ -472,22 +495,8 @@ fn model_overhang(
     model: &Queried,
     f: &mut Findings,
 ) -> Option<(usize, f64, usize)> {
-    let found;
-    let ends: [&[usize]; 2] = match model.model.end_faces {
-        Some(ends) => ends,
-        None => {
-            found = crate::mesh::end_faces_of(model.model.mesh).ok()?;
-            [&found[0], &found[1]]
-        }
-    };
-    let mut is_end = vec![false; model.model.mesh.faces.len()];
-    for i in ends.iter().copied().flatten() {
-        if let Some(e) = is_end.get_mut(*i) {
-            *e = true;
-        }
-    }
     let md = model.md;
-    let wall = md.subset(|face| !is_end.get(face).copied().unwrap_or(false));
+    let wall = model.wall.as_ref()?;
     let base_z = profile.process.standoff;
     let limit = profile.process.support_overhang;
     let (mut worst, mut worst_line) = (0.0f64, 0usize);
@@ -514,11 +523,11 @@ fn model_overhang(
         let full = model.nearest[model.tips.end_of_move[i]];
         let near = match full {
             Some(n) if wall.keeps(n.0) => Some(n),
-            _ => md.nearest_in(&wall, &tip, hint, &mut scratch),
+            _ => md.nearest_in(wall, &tip, hint, &mut scratch),
         };
         hint = near.map(|n| n.0);
         let b = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
-        let Some(n) = near.and_then(|n| md.normal_at_in(&wall, n)) else {
+        let Some(n) = near.and_then(|n| md.normal_at_in(wall, n)) else {
             continue;
         };
         let deg = b.dot(&n).abs().min(1.0).asin().to_degrees();

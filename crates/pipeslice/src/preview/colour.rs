@@ -2,32 +2,18 @@
 //! `;TYPE:` comments) and the lean colouring: the nozzle's lean off the model's surface normal
 //! per axial move ([`lean_per_move`], the figure of `check --model`'s lean histogram).
 
-use crate::gcode::parse::{self, Phase, ReplayKind};
-use crate::kinematics::Kinematics;
 use crate::profile::Profile;
-use nalgebra::Vector3;
 
 /// The lean of the nozzle off the model's surface normal at the end of every extruding move of
 /// the axial phase, (G-code line, degrees), sorted by line: the figure `pipeslice check
-/// --model` makes its lean histogram of. `mesh` is the model in the table frame (as `check`
-/// takes it).
-pub fn lean_per_move(text: &str, profile: &Profile, mesh: &crate::mesh::Mesh) -> Vec<(usize, f64)> {
-    let replay = parse::parse(text);
-    let kin = Kinematics::from_config(&profile.kinematics);
-    let md = crate::check::MeshDistance::new(mesh);
-    let mut out: Vec<(usize, f64)> = replay
-        .moves
-        .iter()
-        .filter(|m| m.kind == ReplayKind::Extrude && m.phase == Phase::Axial)
-        .filter_map(|m| {
-            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
-            let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
-            let n = md.closest_normal(&p)?;
-            Some((m.line, axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees()))
-        })
-        .collect();
-    out.sort_by_key(|x| x.0);
-    out
+/// --model` makes its lean histogram of ([`crate::check::lean_per_move`], measured against the
+/// model's wall, the end faces left out). `model` is in the table frame (as `check` takes it).
+pub fn lean_per_move(
+    text: &str,
+    profile: &Profile,
+    model: crate::check::ModelRef<'_>,
+) -> Vec<(usize, f64)> {
+    crate::check::lean_per_move(text, profile, model)
 }
 
 /// An RGB colour.
