@@ -283,16 +283,18 @@ pub fn check_model(
             let queried = model.and_then(|model| {
                 let md = model.distance.or(built.as_ref())?;
                 let tips = extruding_tips(&replay, &kin, profile.process.standoff);
-                let nearest = nearest_all(md, &tips);
-                Some((model, md, tips, nearest))
+                let wall = overhang::wall_of(model, md);
+                let (nearest, wall_only) = nearest_all(md, &tips, wall.as_ref());
+                Some((md, tips, nearest, wall, wall_only))
             });
             let queried = queried
                 .as_ref()
-                .map(|(model, md, tips, nearest)| overhang::Queried {
+                .map(|(md, tips, nearest, wall, wall_only)| overhang::Queried {
                     md,
                     tips,
                     nearest,
-                    wall: overhang::wall_of(*model, md),
+                    wall: wall.as_ref(),
+                    wall_only,
                 });
             let t = estimate_time(&replay, profile, opts);
             let gcode = match spawned {

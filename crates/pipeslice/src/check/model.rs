@@ -25,29 +25,28 @@ pub(super) fn range_histogram(values: &[f64], edges: &[f64]) -> Vec<RangeBin> {
         .collect()
 }
 
-/// The smooth outward normal of the model's wall at the point of it nearest `p`, given `p`'s
-/// nearest point of the whole model `near` (kept when it lies on the wall, else the wall is
-/// searched from `hint`, which becomes the answer's triangle); without a wall, the whole
-/// model's normal at `near`.
-fn wall_normal(
-    md: &MeshDistance,
-    wall: Option<&Subset>,
-    p: &Point3<f64>,
-    near: Option<Nearest>,
-    hint: &mut Option<usize>,
-    scratch: &mut Scratch,
-) -> Option<Vector3<f64>> {
-    let near = near?;
-    let Some(wall) = wall else {
-        return md.normal_at(near);
+/// The nozzle's lean off the model's surface normal at the end tip of the axial move `m`
+/// (`end`: its index among `q.tips`), degrees: against the smooth normal of the wall's point
+/// nearest the tip ([`super::overhang::Queried::wall_nearest`]), or of the whole model's
+/// without a wall.
+fn axial_lean(
+    kin: &Kinematics,
+    q: &super::overhang::Queried,
+    m: &ReplayMove,
+    end: usize,
+) -> Option<f64> {
+    let n = match q.wall {
+        Some(wall) => q.md.normal_at_in(wall, q.wall_nearest(end)?)?,
+        None => q.md.normal_at((*q.nearest.get(end)?)?)?,
     };
-    let near = if wall.keeps(near.0) {
-        Some(near)
-    } else {
-        md.nearest_in(wall, p, *hint, scratch)
-    };
-    *hint = near.map(|n| n.0);
-    near.and_then(|n| md.normal_at_in(wall, n))
+    let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
+    Some(axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees())
+}
+
+/// Whether [`motion`] measures move `m`: an extruding move of the axial phase that moves X, Y
+/// or Z.
+fn is_axial_extrusion(m: &ReplayMove) -> bool {
+    m.kind == ReplayKind::Extrude && m.phase == Phase::Axial && m.xyz_length() > 0.0
 }
 
 /// The nozzle's lean off the model's surface normal at the end of every extruding move of the
@@ -65,21 +64,22 @@ pub fn lean_per_move(text: &str, profile: &Profile, model: ModelRef<'_>) -> Vec<
             &built
         }
     };
+    let tips = extruding_tips(&replay, &kin, profile.process.standoff);
     let wall = super::overhang::wall_of(model, md);
-    let (mut near_hint, mut wall_hint) = (None, None);
-    let mut scratch = Scratch::default();
+    let (nearest, wall_nearest) = nearest_all(md, &tips, wall.as_ref());
+    let q = super::overhang::Queried {
+        md,
+        tips: &tips,
+        nearest: &nearest,
+        wall: wall.as_ref(),
+        wall_only: &wall_nearest,
+    };
     let mut out: Vec<(usize, f64)> = replay
         .moves
         .iter()
-        .filter(|m| m.kind == ReplayKind::Extrude && m.phase == Phase::Axial)
-        .filter_map(|m| {
-            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
-            let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
-            let near = md.nearest_hinted_with(&p, near_hint, &mut scratch);
-            near_hint = near.map(|n| n.0);
-            let n = wall_normal(md, wall.as_ref(), &p, near, &mut wall_hint, &mut scratch)?;
-            Some((m.line, axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees()))
-        })
+        .enumerate()
+        .filter(|(_, m)| is_axial_extrusion(m))
+        .filter_map(|(i, m)| Some((m.line, axial_lean(&kin, &q, m, tips.end_of_move[i])?)))
         .collect();
     out.sort_by_key(|x| x.0);
     out
@@ -98,33 +98,22 @@ pub(super) fn motion(
     q: &super::overhang::Queried,
     profile: &Profile,
 ) -> Motion {
-    let (md, tips, nearest) = (q.md, q.tips, q.nearest);
-    let mut scratch = Scratch::default();
-    let mut hint = None;
+    let tips = q.tips;
     let mf = profile.machine.max_feed;
     let v_axial = profile.speed.axial;
     let mut leans = Vec::new();
     let mut speeds = Vec::new();
     let (mut ok_mm, mut total_mm) = (0.0, 0.0);
     for (i, m) in replay.moves.iter().enumerate() {
-        if m.kind != ReplayKind::Extrude || m.phase != Phase::Axial || m.xyz_length() <= 0.0 {
+        if !is_axial_extrusion(m) {
             continue;
         }
         let p0 = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
         // the move's end tip, as `extruding_tips` computed it
         let end = tips.end_of_move[i];
         let p1 = tips.tips[end].0;
-        let axis = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
-        let normal = wall_normal(
-            md,
-            q.wall.as_ref(),
-            &p1,
-            nearest[end],
-            &mut hint,
-            &mut scratch,
-        );
-        if let Some(n) = normal {
-            leans.push(axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees());
+        if let Some(lean) = axial_lean(kin, q, m, end) {
+            leans.push(lean);
         }
         let part_len = (p1 - p0).norm();
         let d = m.axis_delta();
@@ -181,12 +170,19 @@ pub(super) fn header_wall_mm(text: &str) -> Option<f64> {
     crate::gcode::header::HeaderFields::read(text).thinnest_wall_mm
 }
 
+/// An extruding tip: (part-frame tip, line, of the standoff tube: a support tip below the
+/// pipe's base face, `process.standoff` high, which the model does not hold and the deviation
+/// does not judge).
+pub(super) type Tip = (Point3<f64>, usize, bool);
+
+/// The wall's nearest points to the tips whose nearest point of the model lies off it, (tip,
+/// answer) in tip order ([`nearest_all`]).
+pub(super) type OffWall = Vec<(usize, Option<Nearest>)>;
+
 /// The extruding tips the deviation judges, in the order it judges them, and for each move
 /// the index of its end tip among them (`usize::MAX`: not an extruding move).
 pub(super) struct Tips {
-    /// (part-frame tip, line, of the standoff tube: a support tip below the pipe's base face,
-    /// `process.standoff` high, which the model does not hold and the deviation does not judge)
-    pub(super) tips: Vec<(Point3<f64>, usize, bool)>,
+    pub(super) tips: Vec<Tip>,
     pub(super) end_of_move: Vec<usize>,
 }
 
@@ -222,29 +218,54 @@ pub(super) const TIPS_PER_TASK: usize = 4096;
 
 /// [`MeshDistance::nearest`] of every tip but the standoff tube's (`None`: nothing uses
 /// them, and a tip up to `process.standoff` below the base face is the costliest query there
-/// is, every triangle of the base rim nearly as near as the nearest), on
-/// [`crate::par::default_threads`] threads, each query starting from the previous one's
-/// triangle.
-pub(super) fn nearest_all(md: &MeshDistance, tips: &Tips) -> Vec<Option<Nearest>> {
-    let tasks: Vec<&[(Point3<f64>, usize, bool)]> = tips.tips.chunks(TIPS_PER_TASK).collect();
-    crate::par::map_ordered(&tasks, 0, |chunk| {
-        let mut hint = None;
-        let mut scratch = pipeslice_geom::distance::Scratch::default();
-        chunk
+/// is, every triangle of the base rim nearly as near as the nearest); and for every tip whose
+/// nearest point lies off the `wall` (on an end face), the wall's nearest point, as (tip,
+/// answer) in tip order (the lean and the support overhang are measured against the wall).
+/// On [`crate::par::default_threads`] threads in tasks of [`TIPS_PER_TASK`] tips, each query
+/// starting from the previous one's triangle.
+pub(super) fn nearest_all(
+    md: &MeshDistance,
+    tips: &Tips,
+    wall: Option<&Subset>,
+) -> (Vec<Option<Nearest>>, OffWall) {
+    let tasks: Vec<(usize, &[Tip])> = tips
+        .tips
+        .chunks(TIPS_PER_TASK)
+        .enumerate()
+        .map(|(k, c)| (k * TIPS_PER_TASK, c))
+        .collect();
+    let parts = crate::par::map_ordered(&tasks, 0, |&(first, chunk)| {
+        let (mut hint, mut wall_hint) = (None, None);
+        let mut scratch = Scratch::default();
+        let mut off_wall = Vec::new();
+        let full: Vec<Option<Nearest>> = chunk
             .iter()
-            .map(|&(p, _, standoff)| {
+            .enumerate()
+            .map(|(k, &(p, _, standoff))| {
                 if standoff {
                     return None;
                 }
                 let n = md.nearest_hinted_with(&p, hint, &mut scratch);
                 hint = n.map(|n| n.0);
+                if let (Some(wall), Some(near)) = (wall, n) {
+                    if !wall.keeps(near.0) {
+                        let w = md.nearest_in(wall, &p, wall_hint, &mut scratch);
+                        wall_hint = w.map(|w| w.0);
+                        off_wall.push((first + k, w));
+                    }
+                }
                 n
             })
-            .collect::<Vec<_>>()
-    })
-    .into_iter()
-    .flatten()
-    .collect()
+            .collect();
+        (full, off_wall)
+    });
+    let mut full = Vec::with_capacity(tips.tips.len());
+    let mut off_wall = Vec::new();
+    for (f, w) in parts {
+        full.extend(f);
+        off_wall.extend(w);
+    }
+    (full, off_wall)
 }
 
 /// Distances of the extruding tips from the model, and a `deviation` finding for every tip of

@@ -39,7 +39,7 @@ use crate::gcode::parse::{Phase, Replay, ReplayKind};
 use crate::kinematics::Kinematics;
 use crate::profile::Profile;
 use nalgebra::{Point3, Vector3};
-use pipeslice_geom::distance::{Scratch, Subset};
+use pipeslice_geom::distance::Subset;
 use pipeslice_geom::query::closest_on_segment;
 use rustc_hash::FxHashMap;
 use serde::Serialize;
@@ -455,7 +455,25 @@ pub(super) struct Queried<'a> {
     pub(super) nearest: &'a [Option<Nearest>],
     /// The model's wall: `md` without the end faces ([`wall_of`]); `None` when the end faces
     /// cannot be found (then the wall cannot be told from them).
-    pub(super) wall: Option<Subset>,
+    pub(super) wall: Option<&'a Subset>,
+    /// The wall's nearest point to every tip whose nearest point of the model lies off it,
+    /// (tip, answer) in tip order ([`super::model::nearest_all`]).
+    pub(super) wall_only: &'a [(usize, Option<Nearest>)],
+}
+
+impl Queried<'_> {
+    /// The wall's point nearest tip `i`: the model's nearest when it lies on the wall (the
+    /// nearest of all triangles is the nearest of the wall's), else the wall's own; `None`
+    /// without a wall, for a standoff tip, or for an empty mesh.
+    pub(super) fn wall_nearest(&self, i: usize) -> Option<Nearest> {
+        let wall = self.wall?;
+        let near = (*self.nearest.get(i)?)?;
+        if wall.keeps(near.0) {
+            return Some(near);
+        }
+        let k = self.wall_only.binary_search_by_key(&i, |x| x.0).ok()?;
+        self.wall_only[k].1
+    }
 }
 
 /// The model's wall, its [`MeshDistance`] without the end faces ([`MeshDistance::subset`], so
@@ -483,11 +501,12 @@ pub(super) fn wall_of(model: super::ModelRef<'_>, md: &MeshDistance) -> Option<S
 /// (then the wall cannot be told from them); else the tips measured, the worst overhang and its
 /// line.
 ///
-/// The wall is the model's [`MeshDistance`] without the end faces ([`MeshDistance::subset`]),
-/// so no second hierarchy is built: a tip whose nearest point on the whole model already lies
-/// on the wall keeps that answer (the nearest of all triangles is the nearest of the wall's);
-/// only a tip nearest an end face is searched again, among the wall's triangles. The normal is
-/// the wall's own (its rim vertices' normals sum the wall's faces only).
+/// The wall is the model's [`MeshDistance`] without the end faces ([`wall_of`]), so no second
+/// hierarchy is built: a tip whose nearest point on the whole model already lies on the wall
+/// keeps that answer (the nearest of all triangles is the nearest of the wall's); a tip nearest
+/// an end face was searched again among the wall's triangles with the others
+/// ([`Queried::wall_nearest`]). The normal is the wall's own (its rim vertices' normals sum the
+/// wall's faces only).
 fn model_overhang(
     replay: &Replay,
     profile: &Profile,
@@ -496,13 +515,11 @@ fn model_overhang(
     f: &mut Findings,
 ) -> Option<(usize, f64, usize)> {
     let md = model.md;
-    let wall = model.wall.as_ref()?;
+    let wall = model.wall?;
     let base_z = profile.process.standoff;
     let limit = profile.process.support_overhang;
     let (mut worst, mut worst_line) = (0.0f64, 0usize);
     let mut measured = 0usize;
-    let mut hint = None;
-    let mut scratch = Scratch::default();
     // every extruding support move above the base face, at its end tip
     for (i, m) in replay.moves.iter().enumerate() {
         if m.phase != Phase::Support || m.kind != ReplayKind::Extrude || m.xyz_length() <= 0.0 {
@@ -520,12 +537,7 @@ fn model_overhang(
             continue;
         }
         measured += 1;
-        let full = model.nearest[model.tips.end_of_move[i]];
-        let near = match full {
-            Some(n) if wall.keeps(n.0) => Some(n),
-            _ => md.nearest_in(wall, &tip, hint, &mut scratch),
-        };
-        hint = near.map(|n| n.0);
+        let near = model.wall_nearest(model.tips.end_of_move[i]);
         let b = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
         let Some(n) = near.and_then(|n| md.normal_at_in(wall, n)) else {
             continue;
