@@ -11,10 +11,7 @@ use std::time::Instant;
 fn errors(spec: &PipeSpec, pts: &[nalgebra::Point3<f64>]) -> (f64, f64) {
     let d: Vec<f64> = pts
         .iter()
-        .map(|p| {
-            let (s, _) = spec.project(p);
-            (p - spec.centreline.point(s)).norm()
-        })
+        .map(|p| spec.distance_from_centreline(p))
         .collect();
     let max = d.iter().copied().fold(0.0, f64::max);
     (max, d.iter().sum::<f64>() / d.len().max(1) as f64)

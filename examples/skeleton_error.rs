@@ -25,10 +25,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             .refined
             .points
             .iter()
-            .map(|p| {
-                let (s, _) = spec.project(p);
-                (p - spec.centreline.point(s)).norm()
-            })
+            .map(|p| spec.distance_from_centreline(p))
             .collect();
         let max = d.iter().copied().fold(0.0, f64::max);
         let mean = d.iter().sum::<f64>() / d.len().max(1) as f64;

@@ -11,7 +11,7 @@ use common::*;
 use nalgebra::{Point3, Vector3};
 use pipeslice::kinematics::{program::bead_area, Kinematics};
 use pipeslice::profile::Profile;
-use pipeslice_testkit::{bent_fixtures, Centreline, Piece, PipeSpec, Section};
+use pipeslice_testkit::{bent_fixtures, PipeSpec};
 
 #[derive(Debug, Default)]
 struct Measured {
@@ -425,24 +425,7 @@ fn bent_fixtures_print_true_or_are_refused_with_the_region() {
 #[test]
 fn a_tight_bend_prints_by_leaning_around_the_head() {
     let dir = tmpdir("bent-avoid");
-    let spec = PipeSpec {
-        name: "tight60".into(),
-        centreline: Centreline {
-            pieces: vec![
-                Piece::Line { length: 10.0 },
-                Piece::Arc {
-                    radius: 30.0,
-                    angle_rad: 60f64.to_radians(),
-                    toward_rad: 0.0,
-                },
-                Piece::Line { length: 10.0 },
-            ],
-        },
-        outer: Section::Circle { radius: 8.0 },
-        bore: Some(Section::Circle { radius: 6.0 }),
-        n_around: 96,
-        ring_spacing: 1.0,
-    };
+    let spec = pipeslice_testkit::tight60();
     let stl = write_stl(&dir, "tight60", &spec.triangles());
     let prof = "wide-trunnion";
     let profile_path = root().join("profiles").join(format!("{prof}.toml"));

@@ -5,8 +5,7 @@ use pipeslice::skeleton::{extract, SkeletonError, SkeletonOptions, SkeletonResul
 use pipeslice_testkit::{paper_fixtures, skeleton_tubes, Centreline, Piece, PipeSpec, Section};
 
 fn dist(spec: &PipeSpec, p: &nalgebra::Point3<f64>) -> f64 {
-    let (s, _) = spec.project(p);
-    (p - spec.centreline.point(s)).norm()
+    spec.distance_from_centreline(p)
 }
 
 fn max_err(spec: &PipeSpec, pts: &[nalgebra::Point3<f64>]) -> f64 {

@@ -60,29 +60,11 @@ fn same_bytes_with_one_and_three_threads() {
 /// The machine stage takes each axial layer's collision avoidance in two halves at once, the
 /// second from the first half's nominal orientations, and again after the first when the first
 /// moved a path (`plan::avoid_layer`): a tight bend whose paths lean around the head (the
-/// `tight60` elbow of `tests/bent.rs`, `;AVOID` paths) gives the same bytes on 1 and 3 threads.
+/// `pipeslice_testkit::tight60` elbow of `tests/bent.rs`, `;AVOID` paths) gives the same bytes on 1 and 3 threads.
 #[test]
 fn same_bytes_with_one_and_three_threads_where_paths_lean_around_the_head() {
-    use pipeslice_testkit::{Centreline, Piece, PipeSpec, Section};
     let dir = tempfile::tempdir().expect("temp dir");
-    let spec = PipeSpec {
-        name: "tight60".into(),
-        centreline: Centreline {
-            pieces: vec![
-                Piece::Line { length: 10.0 },
-                Piece::Arc {
-                    radius: 30.0,
-                    angle_rad: 60f64.to_radians(),
-                    toward_rad: 0.0,
-                },
-                Piece::Line { length: 10.0 },
-            ],
-        },
-        outer: Section::Circle { radius: 8.0 },
-        bore: Some(Section::Circle { radius: 6.0 }),
-        n_around: 96,
-        ring_spacing: 1.0,
-    };
+    let spec = pipeslice_testkit::tight60();
     let stl = dir.path().join("tight60.stl");
     let mut bytes = Vec::new();
     pipeslice::stl::write_binary_stl(&mut bytes, "tight60", &spec.triangles()).expect("write STL");

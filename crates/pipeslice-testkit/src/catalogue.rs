@@ -233,3 +233,28 @@ pub fn skeleton_tubes() -> Vec<PipeSpec> {
     }
     out
 }
+
+/// The tight elbow of the collision-aware orientation (issue 9): a 60° bend on a radius of
+/// 3.75 outer radii (Ø16/Ø12, 30 mm bend radius) with 10 mm legs. On the wide trunnion the
+/// carriage meets the layers already printed on its inner side at the least lean, so the planner
+/// leans the nozzle around them (`;AVOID` paths).
+pub fn tight60() -> PipeSpec {
+    PipeSpec {
+        name: "tight60".into(),
+        centreline: Centreline {
+            pieces: vec![
+                Piece::Line { length: 10.0 },
+                Piece::Arc {
+                    radius: 30.0,
+                    angle_rad: 60f64.to_radians(),
+                    toward_rad: 0.0,
+                },
+                Piece::Line { length: 10.0 },
+            ],
+        },
+        outer: Section::Circle { radius: 8.0 },
+        bore: Some(Section::Circle { radius: 6.0 }),
+        n_around: 96,
+        ring_spacing: 1.0,
+    }
+}

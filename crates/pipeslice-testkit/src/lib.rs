@@ -36,7 +36,7 @@ mod synthetic;
 mod tee;
 mod tube_mesh;
 
-pub use catalogue::{bent_fixtures, paper_fixtures, skeleton_tubes};
+pub use catalogue::{bent_fixtures, paper_fixtures, skeleton_tubes, tight60};
 pub use centreline::{Centreline, Piece};
 pub use loft::{
     circle_ring, collar_tube_triangles, cracked, loft_triangles, rounded_square_ring,

@@ -24,6 +24,13 @@ pub struct PipeSpec {
 }
 
 impl PipeSpec {
+    /// Distance of `p` from the exact centreline: from C(s) at the station s whose normal
+    /// plane contains `p` ([`PipeSpec::project`]), mm.
+    pub fn distance_from_centreline(&self, p: &Point3<f64>) -> f64 {
+        let (s, _) = self.project(p);
+        (p - self.centreline.point(s)).norm()
+    }
+
     /// The station s whose normal plane contains `p` (the nearest such station: a coarse scan
     /// of g(s) = (p − C(s))·T(s) for sign changes, then safeguarded Newton), and p's local
     /// (x, y) in that section. Points beyond an end are clamped to that end's plane.

@@ -208,15 +208,7 @@ fn straight_solid_tube() {
     let r = run(&part);
     let (rmax, rmean) = errors(line, &r.raw.points);
     let (fmax, fmean) = errors(line, &r.refined.points);
-    let (cmax, cmean) = errors(
-        line,
-        &run(&tube(line, 10.0, Some(8.0), 48, 60)).refined.points,
-    );
-    let (mmax, mmean) = errors(
-        line,
-        &run(&tube(line, 10.0, Some(8.0), 100, 100)).refined.points,
-    );
-    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5} coarse {cmax:.5}/{cmean:.5} mid {mmax:.5}/{mmean:.5}");
+    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5}");
     assert!(rmax < 5.0, "raw error {rmax}");
     assert!(fmax < 0.05, "refined error {fmax}");
     assert_eq!(r.refined.points[0], part.bottom.centre);
@@ -230,15 +222,7 @@ fn bent_hollow_tube() {
     let r = run(&part);
     let (rmax, rmean) = errors(line, &r.raw.points);
     let (fmax, fmean) = errors(line, &r.refined.points);
-    let (cmax, cmean) = errors(
-        line,
-        &run(&tube(line, 10.0, Some(8.0), 48, 60)).refined.points,
-    );
-    let (mmax, mmean) = errors(
-        line,
-        &run(&tube(line, 10.0, Some(8.0), 100, 100)).refined.points,
-    );
-    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5} coarse {cmax:.5}/{cmean:.5} mid {mmax:.5}/{mmean:.5}");
+    eprintln!("raw {rmax:.4}/{rmean:.4} refined {fmax:.5}/{fmean:.5}");
     assert!(rmax < 5.0, "raw error {rmax}");
     assert!(fmax < 0.05, "refined error {fmax}");
 }
