@@ -149,8 +149,8 @@ pub fn parse(text: &str) -> Replay {
         layer: None,
         path: None,
     };
-    // the words of a line, reused from line to line (every line's words borrow `text` or the
-    // line's own code, so the buffer is emptied before the code it borrows goes)
+    // the words of a line, reused from line to line: they borrow `text` (a line whose code is
+    // a buffer of its own, one with a `( … )` comment, gets a word buffer of its own too)
     let mut ws: Vec<Word<'_>> = Vec::new();
     for (idx, raw) in text.lines().enumerate() {
         let line = idx + 1;
