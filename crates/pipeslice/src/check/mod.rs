@@ -280,22 +280,11 @@ pub fn check_model(
             let mut fr = Findings::new(cap);
             let stats = per_move_checks(&replay, profile, &mut fr);
             support_rest(&replay, profile, &kin, &mut fr);
-            let queried = model.and_then(|model| {
+            let answers = model.and_then(|model| {
                 let md = model.distance.or(built.as_ref())?;
-                let tips = extruding_tips(&replay, &kin, profile.process.standoff);
-                let wall = overhang::wall_of(model, md);
-                let (nearest, wall_only) = nearest_all(md, &tips, wall.as_ref());
-                Some((md, tips, nearest, wall, wall_only))
+                Some((md, Answers::of(&replay, &kin, profile, model, md)))
             });
-            let queried = queried
-                .as_ref()
-                .map(|(md, tips, nearest, wall, wall_only)| overhang::Queried {
-                    md,
-                    tips,
-                    nearest,
-                    wall: wall.as_ref(),
-                    wall_only,
-                });
+            let queried = answers.as_ref().map(|(md, a)| a.queried(md));
             let t = estimate_time(&replay, profile, opts);
             let gcode = match spawned {
                 Some(h) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)),

@@ -64,22 +64,14 @@ pub fn lean_per_move(text: &str, profile: &Profile, model: ModelRef<'_>) -> Vec<
             &built
         }
     };
-    let tips = extruding_tips(&replay, &kin, profile.process.standoff);
-    let wall = super::overhang::wall_of(model, md);
-    let (nearest, wall_nearest) = nearest_all(md, &tips, wall.as_ref());
-    let q = super::overhang::Queried {
-        md,
-        tips: &tips,
-        nearest: &nearest,
-        wall: wall.as_ref(),
-        wall_only: &wall_nearest,
-    };
+    let answers = Answers::of(&replay, &kin, profile, model, md);
+    let q = answers.queried(md);
     let mut out: Vec<(usize, f64)> = replay
         .moves
         .iter()
         .enumerate()
         .filter(|(_, m)| is_axial_extrusion(m))
-        .filter_map(|(i, m)| Some((m.line, axial_lean(&kin, &q, m, tips.end_of_move[i])?)))
+        .filter_map(|(i, m)| Some((m.line, axial_lean(&kin, &q, m, q.tips.end_of_move[i])?)))
         .collect();
     out.sort_by_key(|x| x.0);
     out
@@ -210,6 +202,48 @@ pub(super) fn extruding_tips(replay: &Replay, kin: &Kinematics, base_z: f64) -> 
         }
     }
     Tips { tips, end_of_move }
+}
+
+/// What the model measures query once: the extruding tips, their nearest points of the model,
+/// the model's wall ([`super::overhang::wall_of`]) and its nearest points where the model's
+/// lies off it ([`nearest_all`]).
+pub(super) struct Answers {
+    tips: Tips,
+    nearest: Vec<Option<Nearest>>,
+    wall: Option<Subset>,
+    off_wall: OffWall,
+}
+
+impl Answers {
+    /// The answers for `replay`'s tips against `model`, whose distance structure is `md`.
+    pub(super) fn of(
+        replay: &Replay,
+        kin: &Kinematics,
+        profile: &Profile,
+        model: ModelRef<'_>,
+        md: &MeshDistance,
+    ) -> Answers {
+        let tips = extruding_tips(replay, kin, profile.process.standoff);
+        let wall = super::overhang::wall_of(model, md);
+        let (nearest, off_wall) = nearest_all(md, &tips, wall.as_ref());
+        Answers {
+            tips,
+            nearest,
+            wall,
+            off_wall,
+        }
+    }
+
+    /// The answers as the measures take them.
+    pub(super) fn queried<'a>(&'a self, md: &'a MeshDistance) -> super::overhang::Queried<'a> {
+        super::overhang::Queried {
+            md,
+            tips: &self.tips,
+            nearest: &self.nearest,
+            wall: self.wall.as_ref(),
+            wall_only: &self.off_wall,
+        }
+    }
 }
 
 /// Tips per parallel task of [`nearest_all`] (fixed, so the split does not depend on the thread

@@ -2,19 +2,9 @@
 //! `;TYPE:` comments) and the lean colouring: the nozzle's lean off the model's surface normal
 //! per axial move ([`lean_per_move`], the figure of `check --model`'s lean histogram).
 
-use crate::profile::Profile;
-
-/// The lean of the nozzle off the model's surface normal at the end of every extruding move of
-/// the axial phase, (G-code line, degrees), sorted by line: the figure `pipeslice check
-/// --model` makes its lean histogram of ([`crate::check::lean_per_move`], measured against the
-/// model's wall, the end faces left out). `model` is in the table frame (as `check` takes it).
-pub fn lean_per_move(
-    text: &str,
-    profile: &Profile,
-    model: crate::check::ModelRef<'_>,
-) -> Vec<(usize, f64)> {
-    crate::check::lean_per_move(text, profile, model)
-}
+/// The figures `preview --color lean` colours the axial moves by, `check --model`'s lean
+/// histogram's: measured against the model's wall, the end faces left out.
+pub use crate::check::lean_per_move;
 
 /// An RGB colour.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
