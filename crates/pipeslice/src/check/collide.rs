@@ -165,6 +165,10 @@ pub(super) const COARSE: usize = 4;
 /// each sample.
 pub(super) const RUN: usize = 8;
 
+/// Runs per block: consecutive runs of one cell (usually neighbouring paths of one layer) share
+/// a bounding box too, so a query skips a block of runs below the tip with one test.
+pub(super) const BLOCK: usize = 8;
+
 pub(super) struct Material {
     pub(super) origin: Vector3<f64>,
     pub(super) cell: f64,
@@ -178,6 +182,9 @@ pub(super) struct Material {
     /// Per cell, its runs in order: (end in `cells[i]`, bounds of the run's samples). A run is
     /// up to [`RUN`] consecutive samples (indices n, n+1, …), so the runs keep the cell's order.
     pub(super) runs: Vec<Vec<(u32, [f64; 6])>>,
+    /// Per cell, its blocks in order: (end in `runs[i]`, bounds of the block's samples). A
+    /// block is up to [`BLOCK`] consecutive runs.
+    pub(super) blocks: Vec<Vec<(u32, [f64; 6])>>,
     pub(super) bounds: Vec<[f64; 6]>,
     pub(super) cbounds: Vec<[f64; 6]>,
     pub(super) ccount: Vec<u32>,
@@ -232,6 +239,7 @@ impl Material {
             line: Vec::new(),
             cells: vec![Vec::new(); nc],
             runs: vec![Vec::new(); nc],
+            blocks: vec![Vec::new(); nc],
             bounds: vec![EMPTY_BOUNDS; nc],
             cbounds: vec![EMPTY_BOUNDS; ncc],
             ccount: vec![0; ncc],
@@ -278,7 +286,19 @@ impl Material {
                 let mut b = EMPTY_BOUNDS;
                 grow_bounds(&mut b, &p);
                 runs.push((cell.len() as u32, b));
+                let blocks = &mut self.blocks[i];
+                let block_start = blocks
+                    .len()
+                    .checked_sub(2)
+                    .map_or(0, |k| blocks[k].0 as usize);
+                match blocks.last_mut() {
+                    Some(block) if runs.len() - 1 - block_start < BLOCK => block.0 += 1,
+                    _ => blocks.push((runs.len() as u32, EMPTY_BOUNDS)),
+                }
             }
+        }
+        if let Some(block) = self.blocks[i].last_mut() {
+            grow_bounds(&mut block.1, &p);
         }
         grow_bounds(&mut self.bounds[i], &p);
         grow_bounds(&mut self.cbounds[ci], &p);
@@ -310,14 +330,13 @@ impl Material {
         // beads beside and below the tip), with a margin of 1e-6 mm far above rounding: a
         // cheap first test before `overlaps` (which it never contradicts), and the test of a
         // run.
-        let (nz, az) = (r.row(2).transpose(), rabs.row(2).transpose());
+        // The highest tip-frame z over a box is nz · (its corner farthest along nz): per axis
+        // the upper bound where nz's component is ≥ 0, else the lower one.
+        let nz = r.row(2).transpose();
         let floor = lo.z - 1e-6 + nz.dot(tp);
+        let corner = [0, 1, 2].map(|k| if nz[k] >= 0.0 { k + 3 } else { k });
         let near = |bb: &[f64; 6]| -> bool {
-            let (c, e) = (
-                Vector3::new(bb[0] + bb[3], bb[1] + bb[4], bb[2] + bb[5]),
-                Vector3::new(bb[3] - bb[0], bb[4] - bb[1], bb[5] - bb[2]),
-            );
-            0.5 * (nz.dot(&c) + az.dot(&e)) >= floor
+            nz.x * bb[corner[0]] + nz.y * bb[corner[1]] + nz.z * bb[corner[2]] >= floor
         };
         if !near(&self.all) {
             return None;
@@ -367,20 +386,32 @@ impl Material {
                                 if self.cells[i].is_empty() || !near(bb) || !overlaps(bb) {
                                     continue;
                                 }
-                                let cell = &self.cells[i];
-                                let mut start = 0usize;
-                                for (end, bb) in &self.runs[i] {
-                                    let end = *end as usize;
-                                    let run = &cell[start..end];
-                                    start = end;
-                                    if !near(bb) {
+                                let (cell, runs) = (&self.cells[i], &self.runs[i]);
+                                let mut first_run = 0usize;
+                                for (block_end, block_bb) in &self.blocks[i] {
+                                    let block_end = *block_end as usize;
+                                    let block = first_run..block_end;
+                                    first_run = block_end;
+                                    if !near(block_bb) {
                                         continue;
                                     }
-                                    for &pi in run {
-                                        let pi = pi as usize;
-                                        let q = r * (self.pts[pi] - tp);
-                                        if test(&q, pi) {
-                                            return Some(pi);
+                                    let mut start = block
+                                        .start
+                                        .checked_sub(1)
+                                        .map_or(0, |k| runs[k].0 as usize);
+                                    for (end, bb) in &runs[block] {
+                                        let end = *end as usize;
+                                        let run = &cell[start..end];
+                                        start = end;
+                                        if !near(bb) {
+                                            continue;
+                                        }
+                                        for &pi in run {
+                                            let pi = pi as usize;
+                                            let q = r * (self.pts[pi] - tp);
+                                            if test(&q, pi) {
+                                                return Some(pi);
+                                            }
                                         }
                                     }
                                 }

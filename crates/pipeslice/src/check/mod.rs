@@ -62,8 +62,9 @@
 //! reaches more than 0.05 mm into it. Positions are checked every 0.5 mm of tip motion and every
 //! 0.5 mm of motion of the farthest material point during rotations. Samples live in a two-level
 //! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples; within a cell,
-//! runs of up to 8 consecutive samples of one stretch of path with theirs), so a query only looks
-//! at the few cells and runs near the head that reach above the tip plane. The sweep, and the
+//! runs of up to 8 consecutive samples of one stretch of path with theirs, and blocks of up to 8
+//! consecutive runs with theirs), so a query only looks at the few cells, blocks and runs near
+//! the head that reach above the tip plane. The sweep, and the
 //! support overhang's G-code measure, each run on their own thread beside the other checks when
 //! [`crate::par::default_threads`] gives more than one; the findings are merged as a sequential
 //! run would push them, so the report is the same whatever `PIPESLICE_THREADS`.

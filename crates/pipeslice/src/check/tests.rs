@@ -128,3 +128,50 @@ fn signed_distance_to_a_cube() {
         epsilon = 1e-12
     );
 }
+
+proptest::proptest! {
+    #![proptest_config(crate::proptest_config(300))]
+    /// The material store's query (cells, runs and blocks of runs skipped by their bounds)
+    /// returns the sample a plain scan returns: of the samples inside the tip-frame box, the
+    /// first in its visiting order (coarse cell, cell, insertion order).
+    #[test]
+    fn material_query_is_the_first_sample_inside_the_box(
+        seed in 0u64..u64::MAX,
+        a_deg in -90.0..90.0f64, c_deg in -180.0..180.0f64,
+        tx in -5.0..25.0f64, ty in -5.0..25.0f64, tz in -5.0..25.0f64,
+        lx in -6.0..0.0f64, ly in -6.0..0.0f64, lz in -3.0..4.0f64,
+        ex in 0.1..8.0f64, ey in 0.1..8.0f64, ez in 0.1..10.0f64,
+    ) {
+        // paths of samples 0.45 mm apart wandering through a 20 mm cube (a small LCG for the
+        // turns: the sample count stays in the thousands)
+        let mut state = seed | 1;
+        let mut next = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut mat = Material::new(Vector3::zeros(), Vector3::repeat(20.0));
+        for path in 0..12u32 {
+            let mut p = Vector3::new(20.0 * next(), 20.0 * next(), 20.0 * next());
+            let mut d = Vector3::new(next() - 0.5, next() - 0.5, 0.2 * (next() - 0.5));
+            for k in 0..150 {
+                mat.insert(p, path, k as f64 * 0.45, 0);
+                d += 0.3 * Vector3::new(next() - 0.5, next() - 0.5, 0.1 * (next() - 0.5));
+                p = (p + 0.45 * d.normalize()).map(|v| v.clamp(0.0, 20.0));
+            }
+        }
+        let kin = Kinematics::from_config(&Profile::embedded_default().kinematics);
+        let r = *kin.pose(a_deg, c_deg).rotation.matrix();
+        let tp = Vector3::new(tx, ty, tz);
+        let (lo, hi) = (Vector3::new(lx, ly, lz), Vector3::new(lx + ex, ly + ey, lz + ez));
+        let inside = |q: &Vector3<f64>| (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]);
+        let got = mat.query(&lo, &hi, &r, &tp, |q, _| inside(q));
+        let key = |i: usize| {
+            let c = mat.cell_of(&mat.pts[i]);
+            (c[2] / COARSE, c[1] / COARSE, c[0] / COARSE, c[2], c[1], c[0], i)
+        };
+        let want = (0..mat.pts.len())
+            .filter(|&i| inside(&(r * (mat.pts[i] - tp))))
+            .min_by_key(|&i| key(i));
+        proptest::prop_assert_eq!(got, want);
+    }
+}
