@@ -41,7 +41,6 @@ use crate::profile::Profile;
 use nalgebra::{Point3, Vector3};
 use pipeslice_geom::distance::Subset;
 use pipeslice_geom::query::closest_on_segment;
-use rustc_hash::FxHashMap;
 use serde::Serialize;
 
 /// Lateral offset tolerated beyond height · tan(`support_overhang`), mm: the G-code rounds
@@ -113,21 +112,40 @@ struct Near {
 
 /// One support layer: its beads, its build direction, and a grid of its beads.
 ///
-/// The grid is two-dimensional, in the layer's plane: a bead is filed under every
-/// [`CELL_MM`] cell of the bounding box of its ends projected along `normal` onto the plane
-/// (coordinates `u`, `v`), so a query looks at the few cells of a square instead of a cube's
-/// (the layer is flat; a projection never moves two points apart, so the beads within `r` of
-/// a point are always among those the square's cells hold).
+/// The grid is two-dimensional, in the layer's plane: a bead is filed under every cell of the
+/// bounding box of its ends projected along `normal` onto the plane (coordinates `u`, `v`), so
+/// a query looks at the few cells of a square instead of a cube's (the layer is flat; a
+/// projection never moves two points apart, so the beads within `r` of a point are always
+/// among those the square's cells hold). The grid is dense over the beads' extent, its cells
+/// [`CELL_MM`] wide, or wider where that would make more than [`MAX_GRID_CELLS_PER_BEAD`] cells
+/// per bead; the cells only narrow down the candidates, whose distances are then measured, so
+/// their size changes the work and never the answer.
 struct Layer {
     normal: Vector3<f64>,
     beads: Vec<Bead>,
     /// In-plane unit axes (⊥ `normal` and each other) of the grid.
     u: Vector3<f64>,
     v: Vector3<f64>,
-    grid: FxHashMap<[i64; 2], Vec<u32>>,
+    grid: Grid,
+}
+
+/// A dense grid of bead indices over a rectangle of the plane: cell (x, y) is
+/// `items[start[k]..start[k + 1]]`, k = (x − x0) + w (y − y0), beads in index order.
+struct Grid {
+    cell: f64,
+    x0: i64,
+    y0: i64,
+    w: i64,
+    h: i64,
+    start: Vec<u32>,
+    items: Vec<u32>,
 }
 
 const CELL_MM: f64 = 1.0;
+
+/// At most this many cells per bead (plus 4096) in a layer's grid: a layer whose beads spread
+/// far (a hand-edited move across the machine) gets wider cells instead of a huge grid.
+const MAX_GRID_CELLS_PER_BEAD: f64 = 16.0;
 
 /// A bead whose (axis-aligned, table frame) bounding box spans more `CELL_MM` cells than
 /// this is not compared.
@@ -139,6 +157,30 @@ fn cell(p: &Point3<f64>) -> [i64; 3] {
         (p.y / CELL_MM).floor() as i64,
         (p.z / CELL_MM).floor() as i64,
     ]
+}
+
+impl Grid {
+    /// A square of cells (lowest, highest) cut to the grid (a square beside it is cut to its
+    /// nearest edge cells; [`Layer::near`] tests for that first).
+    fn clamped(&self, (lo, hi): ([i64; 2], [i64; 2])) -> ([i64; 2], [i64; 2]) {
+        let cut = |c: i64, k: usize| {
+            let (o, n) = if k == 0 {
+                (self.x0, self.w)
+            } else {
+                (self.y0, self.h)
+            };
+            c.clamp(o, o.saturating_add(n - 1))
+        };
+        (
+            [cut(lo[0], 0), cut(lo[1], 1)],
+            [cut(hi[0], 0), cut(hi[1], 1)],
+        )
+    }
+
+    /// The index of cell (x, y) of the grid.
+    fn index(&self, x: i64, y: i64) -> usize {
+        ((x - self.x0) + self.w * (y - self.y0)) as usize
+    }
 }
 
 /// Two unit vectors perpendicular to `n` and to each other (any, for a grid's axes).
@@ -159,22 +201,87 @@ fn plane_axes(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
 impl Layer {
     fn new(normal: Vector3<f64>, beads: Vec<Bead>) -> Layer {
         let (u, v) = plane_axes(&normal);
-        let mut grid: FxHashMap<[i64; 2], Vec<u32>> = FxHashMap::default();
-        for (i, s) in beads.iter().enumerate() {
-            let (lo, hi) = (cell(&s.a.inf(&s.b)), cell(&s.a.sup(&s.b)));
-            let span = (0..3).map(|k| hi[k].saturating_sub(lo[k]).saturating_add(1) as f64);
-            if span.product::<f64>() > MAX_CELLS_PER_BEAD {
-                // not a perimeter's bead (a hand-edited move across the machine): left out
-                // of the comparison rather than spread over millions of cells
-                continue;
-            }
-            let (lo, hi) = Self::square(&u, &v, &s.a, &s.b, 0.0);
-            for x in lo[0]..=hi[0] {
-                for y in lo[1]..=hi[1] {
-                    grid.entry([x, y]).or_default().push(i as u32);
+        let kept: Vec<usize> = (0..beads.len())
+            .filter(|&i| {
+                let s = &beads[i];
+                let (lo, hi) = (cell(&s.a.inf(&s.b)), cell(&s.a.sup(&s.b)));
+                let span = (0..3).map(|k| hi[k].saturating_sub(lo[k]).saturating_add(1) as f64);
+                // not a perimeter's bead (a hand-edited move across the machine): left out of
+                // the comparison rather than spread over millions of cells
+                span.product::<f64>() <= MAX_CELLS_PER_BEAD
+            })
+            .collect();
+        // the kept beads' extent in the plane, and the cell size that covers it
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for &i in &kept {
+            for p in [&beads[i].a, &beads[i].b] {
+                let q = [u.dot(&p.coords), v.dot(&p.coords)];
+                for k in 0..2 {
+                    if q[k].is_finite() {
+                        lo[k] = lo[k].min(q[k]);
+                        hi[k] = hi[k].max(q[k]);
+                    }
                 }
             }
         }
+        let ext = if lo[0] <= hi[0] && lo[1] <= hi[1] {
+            [hi[0] - lo[0], hi[1] - lo[1]]
+        } else {
+            lo = [0.0; 2];
+            [0.0; 2]
+        };
+        let most = MAX_GRID_CELLS_PER_BEAD * kept.len() as f64 + 4096.0;
+        let mut cell = CELL_MM;
+        if (ext[0] / cell + 2.0) * (ext[1] / cell + 2.0) > most {
+            cell = ((ext[0] + 2.0) * (ext[1] + 2.0) / most).sqrt().max(CELL_MM) * 1.01;
+            while (ext[0] / cell + 2.0) * (ext[1] / cell + 2.0) > most {
+                cell *= 1.5;
+            }
+        }
+        let f = |x: f64| (x / cell).floor() as i64;
+        let (x0, y0) = (f(lo[0]), f(lo[1]));
+        let (w, h) = (
+            f(lo[0] + ext[0]).saturating_sub(x0).saturating_add(1),
+            f(lo[1] + ext[1]).saturating_sub(y0).saturating_add(1),
+        );
+        let mut grid = Grid {
+            cell,
+            x0,
+            y0,
+            w,
+            h,
+            start: Vec::new(),
+            items: Vec::new(),
+        };
+        // counting sort of (cell, bead) into the cells, beads in index order
+        let mut count = vec![0u32; (w * h) as usize + 1];
+        let squares: Vec<_> = kept
+            .iter()
+            .map(|&i| grid.clamped(Self::square(cell, &u, &v, &beads[i].a, &beads[i].b, 0.0)))
+            .collect();
+        for (lo, hi) in &squares {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    count[grid.index(x, y) + 1] += 1;
+                }
+            }
+        }
+        for k in 1..count.len() {
+            count[k] += count[k - 1];
+        }
+        let mut fill = count.clone();
+        let mut items = vec![0u32; *count.last().unwrap_or(&0) as usize];
+        for (&i, (lo, hi)) in kept.iter().zip(&squares) {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let k = grid.index(x, y);
+                    items[fill[k] as usize] = i as u32;
+                    fill[k] += 1;
+                }
+            }
+        }
+        grid.start = count;
+        grid.items = items;
         Layer {
             normal,
             beads,
@@ -184,9 +291,10 @@ impl Layer {
         }
     }
 
-    /// The in-plane cells (lowest, highest) of the bounding box of `a` and `b` projected onto
-    /// the plane, grown by `r`.
+    /// The in-plane cells (lowest, highest) of cell size `cell` of the bounding box of `a` and
+    /// `b` projected onto the plane, grown by `r`.
     fn square(
+        cell: f64,
         u: &Vector3<f64>,
         v: &Vector3<f64>,
         a: &Point3<f64>,
@@ -195,7 +303,7 @@ impl Layer {
     ) -> ([i64; 2], [i64; 2]) {
         let (ua, ub) = (u.dot(&a.coords), u.dot(&b.coords));
         let (va, vb) = (v.dot(&a.coords), v.dot(&b.coords));
-        let f = |x: f64| (x / CELL_MM).floor() as i64;
+        let f = |x: f64| (x / cell).floor() as i64;
         (
             [f(ua.min(ub) - r), f(va.min(vb) - r)],
             [f(ua.max(ub) + r), f(va.max(vb) + r)],
@@ -214,18 +322,25 @@ impl Layer {
             near.seen.iter_mut().for_each(|s| *s = 0);
             near.stamp = 1;
         }
-        let (lo, hi) = Self::square(&self.u, &self.v, p, p, r);
-        for x in lo[0]..=hi[0] {
-            for y in lo[1]..=hi[1] {
-                if let Some(v) = self.grid.get(&[x, y]) {
-                    for &i in v {
-                        let i = i as usize;
-                        if let Some(seen) = near.seen.get_mut(i) {
-                            if *seen != near.stamp {
-                                *seen = near.stamp;
-                                near.out.push(i);
-                            }
-                        }
+        let g = &self.grid;
+        let (lo, hi) = Self::square(g.cell, &self.u, &self.v, p, p, r);
+        if hi[0] < g.x0
+            || hi[1] < g.y0
+            || lo[0] >= g.x0.saturating_add(g.w)
+            || lo[1] >= g.y0.saturating_add(g.h)
+        {
+            return;
+        }
+        let (lo, hi) = g.clamped((lo, hi));
+        for y in lo[1]..=hi[1] {
+            let row = g.index(lo[0], y)..=g.index(hi[0], y);
+            let (a, b) = (g.start[*row.start()], g.start[*row.end() + 1]);
+            for &i in &g.items[a as usize..b as usize] {
+                let i = i as usize;
+                if let Some(seen) = near.seen.get_mut(i) {
+                    if *seen != near.stamp {
+                        *seen = near.stamp;
+                        near.out.push(i);
                     }
                 }
             }
@@ -614,6 +729,66 @@ pub(super) fn support_overhang(
         model_worst_deg: by_model.map(|m| m.1),
         model_worst_line: by_model.map(|m| m.2),
     })
+}
+
+#[cfg(test)]
+mod grid_tests {
+    use super::{closest_on_segment, Bead, Layer, Near};
+    use nalgebra::{Point3, Vector3};
+
+    proptest::proptest! {
+        #![proptest_config(crate::proptest_config(200))]
+        /// A layer's grid finds every bead within `r` of a point, each once, whether its cells
+        /// are `CELL_MM` wide or widened by a bead far off (a hand-edited move).
+        #[test]
+        fn near_finds_every_bead_within_reach(
+            seed in 0u64..u64::MAX, far in proptest::bool::ANY,
+            nx in -1.0..1.0f64, ny in -1.0..1.0f64, nz in 0.2..1.0f64,
+            px in -2.0..22.0f64, py in -2.0..22.0f64, r in 0.0..3.0f64,
+        ) {
+            let mut state = seed | 1;
+            let mut next = || {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (state >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let normal = Vector3::new(nx, ny, nz).normalize();
+            let mut beads = Vec::new();
+            let mut bead = |a: Point3<f64>, b: Point3<f64>| Bead {
+                a,
+                b,
+                line: 0,
+                dir: (b - a).try_normalize(1e-12),
+                free: Vec::new(),
+                smooth: false,
+            };
+            for _ in 0..300 {
+                let a = Point3::new(20.0 * next(), 20.0 * next(), 20.0 * next());
+                let d = Vector3::new(next() - 0.5, next() - 0.5, next() - 0.5) * 3.0;
+                beads.push(bead(a, a + d));
+            }
+            if far {
+                let a = Point3::new(5.0e4, -3.0e4, 10.0);
+                beads.push(bead(a, a + Vector3::new(0.5, 0.0, 0.0)));
+            }
+            let layer = Layer::new(normal, beads);
+            if far {
+                proptest::prop_assert!(layer.grid.cell > 1.0, "cell {}", layer.grid.cell);
+            }
+            let p = Point3::new(px, py, 20.0 * next());
+            let mut near = Near::default();
+            layer.near(&p, r, &mut near);
+            let mut got = near.out.clone();
+            got.sort_unstable();
+            let n = got.len();
+            got.dedup();
+            proptest::prop_assert_eq!(n, got.len(), "a bead returned twice");
+            for (i, s) in layer.beads.iter().enumerate() {
+                if (closest_on_segment(&p, &s.a, &s.b) - p).norm() <= r {
+                    proptest::prop_assert!(got.binary_search(&i).is_ok(), "bead {} missed", i);
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]
