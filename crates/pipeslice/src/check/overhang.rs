@@ -753,7 +753,7 @@ mod grid_tests {
             };
             let normal = Vector3::new(nx, ny, nz).normalize();
             let mut beads = Vec::new();
-            let mut bead = |a: Point3<f64>, b: Point3<f64>| Bead {
+            let bead = |a: Point3<f64>, b: Point3<f64>| Bead {
                 a,
                 b,
                 line: 0,
