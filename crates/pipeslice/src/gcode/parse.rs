@@ -149,47 +149,123 @@ pub fn parse(text: &str) -> Replay {
         layer: None,
         path: None,
     };
-    // the words of a line, reused from line to line: they borrow `text` (a line whose code is
-    // a buffer of its own, one with a `( … )` comment, gets a word buffer of its own too)
-    let mut ws: Vec<Word<'_>> = Vec::new();
-    for (idx, raw) in text.lines().enumerate() {
-        let line = idx + 1;
-        out.lines = line;
-        let (code, comment) = split_comment(raw);
-        if !comment.is_empty() {
-            structure_comment(comment, &mut st);
-        }
-        let code: &str = match &code {
-            std::borrow::Cow::Borrowed(c) => c,
-            // a line with a `( … )` comment: its own buffer, as rare as such lines
-            std::borrow::Cow::Owned(c) => {
-                let mut own = Vec::new();
-                line_commands(c, &mut own, line, &mut st, &mut out);
-                continue;
+    let mut lines = text.lines();
+    let mut next_block = move || lex_block(&mut lines);
+    let mut first_line = 1;
+    // The lexis of a line (comments, words, numbers) depends on the line alone, the replay on
+    // the lines before it: with threads to spare, a thread lexes the blocks ahead while this
+    // one replays them in order (the same blocks either way, so the same replay).
+    if text.len() >= PIPELINE_BYTES && crate::par::default_threads() > 1 {
+        std::thread::scope(|s| {
+            let (tx, rx) = std::sync::mpsc::sync_channel::<Block<'_>>(BLOCKS_AHEAD);
+            s.spawn(move || loop {
+                let block = next_block();
+                let last = block.lines.is_empty();
+                if tx.send(block).is_err() || last {
+                    break;
+                }
+            });
+            while let Ok(block) = rx.recv() {
+                if block.lines.is_empty() {
+                    break;
+                }
+                replay_block(&block, first_line, &mut st, &mut out);
+                first_line += block.lines.len();
             }
-        };
-        line_commands(code, &mut ws, line, &mut st, &mut out);
+        });
+    } else {
+        loop {
+            let block = next_block();
+            if block.lines.is_empty() {
+                break;
+            }
+            replay_block(&block, first_line, &mut st, &mut out);
+            first_line += block.lines.len();
+        }
     }
     out
 }
 
-/// The commands of one line's code (comments removed): its words (`N` dropped) into `ws`,
-/// grouped into commands with their parameters, each replayed.
-fn line_commands<'a>(
-    code: &'a str,
-    ws: &mut Vec<Word<'a>>,
-    line: usize,
-    st: &mut State,
-    out: &mut Replay,
-) {
-    if let Err(m) = words(code, ws) {
-        out.issues.push(ParseIssue {
-            line,
-            kind: ParseIssueKind::Malformed,
-            message: m,
-        });
-        return;
+/// Programs from this size on are lexed on a thread of their own ([`parse`]).
+const PIPELINE_BYTES: usize = 1 << 16;
+/// Lines per lexed block.
+const BLOCK_LINES: usize = 4096;
+/// Lexed blocks the lexing thread may run ahead of the replay.
+const BLOCKS_AHEAD: usize = 4;
+
+/// The lexis of [`BLOCK_LINES`] lines: per line its `;` comment and its code's words (into
+/// `words`), or why they cannot be split, or (a line with a `( … )` comment, whose code is a
+/// buffer of its own) that code, split when replayed.
+struct Block<'a> {
+    lines: Vec<(&'a str, Lexed)>,
+    words: Vec<Word<'a>>,
+}
+
+enum Lexed {
+    Words(std::ops::Range<usize>),
+    Malformed(String),
+    Own(String),
+}
+
+/// The next [`BLOCK_LINES`] lines of `lines`, lexed (no lines: the end).
+fn lex_block<'a>(lines: &mut std::str::Lines<'a>) -> Block<'a> {
+    let mut block = Block {
+        lines: Vec::with_capacity(BLOCK_LINES),
+        words: Vec::with_capacity(6 * BLOCK_LINES),
+    };
+    let mut ws: Vec<Word<'a>> = Vec::new();
+    for raw in lines.by_ref().take(BLOCK_LINES) {
+        let (code, comment) = split_comment(raw);
+        let lexed = match code {
+            std::borrow::Cow::Borrowed(c) => match words(c, &mut ws) {
+                Ok(()) => {
+                    let start = block.words.len();
+                    block.words.append(&mut ws);
+                    Lexed::Words(start..block.words.len())
+                }
+                Err(m) => Lexed::Malformed(m),
+            },
+            std::borrow::Cow::Owned(c) => Lexed::Own(c),
+        };
+        block.lines.push((comment, lexed));
     }
+    block
+}
+
+/// Replays a lexed block whose first line is line `first_line` of the program.
+fn replay_block(block: &Block<'_>, first_line: usize, st: &mut State, out: &mut Replay) {
+    for (k, (comment, lexed)) in block.lines.iter().enumerate() {
+        let line = first_line + k;
+        out.lines = line;
+        if !comment.is_empty() {
+            structure_comment(comment, st);
+        }
+        match lexed {
+            Lexed::Words(r) => line_commands(&block.words[r.clone()], line, st, out),
+            Lexed::Malformed(m) => malformed(m.clone(), line, out),
+            Lexed::Own(code) => {
+                let mut own = Vec::new();
+                match words(code, &mut own) {
+                    Ok(()) => line_commands(&own, line, st, out),
+                    Err(m) => malformed(m, line, out),
+                }
+            }
+        }
+    }
+}
+
+/// A line whose code cannot be split into words.
+fn malformed(message: String, line: usize, out: &mut Replay) {
+    out.issues.push(ParseIssue {
+        line,
+        kind: ParseIssueKind::Malformed,
+        message,
+    });
+}
+
+/// The commands of one line's words (`N` dropped): grouped into commands with their
+/// parameters, each replayed.
+fn line_commands(ws: &[Word<'_>], line: usize, st: &mut State, out: &mut Replay) {
     if ws.is_empty() {
         return;
     }
@@ -209,12 +285,7 @@ fn line_commands<'a>(
     };
     while i < ws.len() {
         let cmd = &ws[i];
-        let text_cmd = cmd.letter == 'M'
-            && cmd
-                .value
-                .parse::<f64>()
-                .map(is_text_command)
-                .unwrap_or(false);
+        let text_cmd = cmd.letter == 'M' && cmd.finite().is_some_and(is_text_command);
         let end = if text_cmd {
             i + 1
         } else {

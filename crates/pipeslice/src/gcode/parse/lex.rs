@@ -4,10 +4,39 @@
 use super::ParseIssueKind;
 use std::borrow::Cow;
 
-/// One `letter value` word.
+/// One `letter value` word, its number read as it is split off ([`number`] reports it).
 pub(super) struct Word<'a> {
     pub(super) letter: char,
     pub(super) value: &'a str,
+    num: Result<f64, NumError>,
+}
+
+impl Word<'_> {
+    /// The word's value, if it is a finite number.
+    pub(super) fn finite(&self) -> Option<f64> {
+        self.num.ok()
+    }
+}
+
+/// Why a word's value is no number (the message is written when a command reads it: a text
+/// command's words, or G28's bare axis letters, are never read as numbers).
+#[derive(Clone, Copy)]
+enum NumError {
+    Empty,
+    NonFinite,
+    Bad,
+}
+
+/// A word's value as a finite number.
+fn read_number(value: &str) -> Result<f64, NumError> {
+    if value.is_empty() {
+        return Err(NumError::Empty);
+    }
+    match decimal(value).map_or_else(|| value.parse::<f64>(), Ok) {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(_) => Err(NumError::NonFinite),
+        Err(_) => Err(NumError::Bad),
+    }
 }
 
 /// Splits a line (comments already removed) into words, `N` line numbers left out, into `out`
@@ -49,9 +78,11 @@ pub(super) fn words<'a>(code: &'a str, out: &mut Vec<Word<'a>>) -> Result<(), St
         }
         let letter = ch.to_ascii_uppercase();
         if letter != 'N' {
+            let value = &code[start..j];
             out.push(Word {
                 letter,
-                value: &code[start..j],
+                value,
+                num: read_number(value),
             });
         }
         i = j;
@@ -59,28 +90,70 @@ pub(super) fn words<'a>(code: &'a str, out: &mut Vec<Word<'a>>) -> Result<(), St
     Ok(())
 }
 
-/// Parses a word's number.
+/// A word's number, or the issue it makes.
 pub(super) fn number(w: &Word<'_>) -> Result<f64, (ParseIssueKind, String)> {
-    if w.value.is_empty() {
-        return Err((
+    match w.num {
+        Ok(v) => Ok(v),
+        Err(NumError::Empty) => Err((
             ParseIssueKind::BadNumber,
             format!("`{}` has no number: write e.g. `{}0`", w.letter, w.letter),
-        ));
-    }
-    match w.value.parse::<f64>() {
-        Ok(v) if v.is_finite() => Ok(v),
-        Ok(_) => Err((
+        )),
+        Err(NumError::NonFinite) => Err((
             ParseIssueKind::NonFinite,
             format!(
                 "`{}{}` is not a finite number: the program generator produced NaN or infinity here; regenerate it",
                 w.letter, w.value
             ),
         )),
-        Err(_) => Err((
+        Err(NumError::Bad) => Err((
             ParseIssueKind::BadNumber,
             format!("`{}{}` is not a number: fix or delete this word", w.letter, w.value),
         )),
     }
+}
+
+/// The value of a plain decimal (`[+-]digits[.digits]`, at least one digit) of at most 15
+/// significant digits and 22 after the point, the case of every number a slicer writes: the
+/// digits as an integer m < 2^53 and 10^k are both exact doubles, so m / 10^k is one correctly
+/// rounded division, the double nearest the decimal, which is what `str::parse` returns (Clinger's
+/// fast path). `None` for anything else (the caller parses it the general way).
+pub(super) fn decimal(s: &str) -> Option<f64> {
+    const POW10: [f64; 23] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+        1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+    ];
+    let b = s.as_bytes();
+    let (neg, digits) = match b.first()? {
+        b'-' => (true, &b[1..]),
+        b'+' => (false, &b[1..]),
+        _ => (false, b),
+    };
+    let (mut m, mut n, mut after, mut point) = (0u64, 0usize, 0usize, false);
+    for &c in digits {
+        match c {
+            b'0'..=b'9' => {
+                // at most 15 significant digits: m < 10^15 < 2^53 (leading zeros are free)
+                if m > 0 || c != b'0' {
+                    n += 1;
+                    if n > 15 {
+                        return None;
+                    }
+                }
+                m = 10 * m + u64::from(c - b'0');
+                if point {
+                    after += 1;
+                }
+            }
+            b'.' if !point => point = true,
+            _ => return None,
+        }
+    }
+    let any_digit = digits.len() > usize::from(point);
+    if !any_digit || after >= POW10.len() {
+        return None;
+    }
+    let v = m as f64 / POW10[after];
+    Some(if neg { -v } else { v })
 }
 
 /// Removes `;` and `( … )` comments and `*checksum`; returns (code, `;` comment text). The
@@ -108,4 +181,59 @@ pub(super) fn split_comment(line: &str) -> (Cow<'_, str>, &str) {
         code.truncate(k);
     }
     (Cow::Owned(code), comment)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::decimal;
+
+    proptest::proptest! {
+        #![proptest_config(crate::proptest_config(20000))]
+        /// The fast path gives `str::parse`'s double, bit for bit, wherever it answers.
+        #[test]
+        fn decimal_is_str_parse(
+            sign in 0..3usize, int in "[0-9]{0,12}", frac in proptest::option::of("[0-9]{0,14}"),
+        ) {
+            let s = format!("{}{int}{}", ["", "-", "+"][sign], frac.map(|f| format!(".{f}")).unwrap_or_default());
+            match (decimal(&s), s.parse::<f64>()) {
+                (Some(v), Ok(w)) => proptest::prop_assert_eq!(v.to_bits(), w.to_bits(), "{}", s),
+                (Some(v), Err(_)) => proptest::prop_assert!(false, "{} read as {} but is no number", s, v),
+                (None, _) => {}
+            }
+        }
+
+        /// Numbers as the G-code writer prints them (3 to 6 decimals) all take the fast path.
+        #[test]
+        fn written_numbers_take_the_fast_path(v in -1.0e5..1.0e5f64, d in 0..7usize) {
+            let s = format!("{v:.d$}");
+            proptest::prop_assert_eq!(decimal(&s).map(f64::to_bits), s.parse::<f64>().ok().map(f64::to_bits), "{}", s);
+        }
+    }
+
+    #[test]
+    fn decimal_refuses_what_it_cannot_read_exactly() {
+        for s in [
+            "",
+            "-",
+            "+",
+            ".",
+            "-.",
+            "1.2.3",
+            "1e5",
+            "inf",
+            "NaN",
+            "0x10",
+            "1234567890123456",
+            "1 2",
+        ] {
+            assert_eq!(decimal(s), None, "{s}");
+        }
+        assert_eq!(
+            decimal("-0.000").map(f64::to_bits),
+            Some((-0.0f64).to_bits())
+        );
+        assert_eq!(decimal(".5"), Some(0.5));
+        assert_eq!(decimal("5."), Some(5.0));
+        assert_eq!(decimal("000000000000000000000012.5"), Some(12.5));
+    }
 }
