@@ -143,6 +143,10 @@ struct Grid {
 
 const CELL_MM: f64 = 1.0;
 
+/// [`Layer::nearest_like`] looks this near first, mm (the bead below is usually a layer
+/// height away).
+const FIRST_REACH_MM: f64 = 1.0;
+
 /// At most this many cells per bead (plus 4096) in a layer's grid: a layer whose beads spread
 /// far (a hand-edited move across the machine) gets wider cells instead of a huge grid.
 const MAX_GRID_CELLS_PER_BEAD: f64 = 16.0;
@@ -204,6 +208,14 @@ impl Layer {
         let kept: Vec<usize> = (0..beads.len())
             .filter(|&i| {
                 let s = &beads[i];
+                // a bead's box spans at most extent / CELL_MM + 2 cells per axis: a short
+                // bead is kept without counting them
+                let ext = (s.b - s.a).abs();
+                if ext.iter().map(|e| e / CELL_MM + 2.0).product::<f64>()
+                    <= 0.5 * MAX_CELLS_PER_BEAD
+                {
+                    return true;
+                }
                 let (lo, hi) = (cell(&s.a.inf(&s.b)), cell(&s.a.sup(&s.b)));
                 let span = (0..3).map(|k| hi[k].saturating_sub(lo[k]).saturating_add(1) as f64);
                 // not a perimeter's bead (a hand-edited move across the machine): left out of
@@ -419,7 +431,31 @@ impl Layer {
     /// `slip` along the bead from `p` (so a perimeter is compared with the stretch of
     /// perimeter behind it, not with a corner or the end of another one beside it). Of equally
     /// near points, the one on the bead of the lowest index.
+    ///
+    /// Searched within [`FIRST_REACH_MM`] first, then within `r` only when nothing is found
+    /// that near: a like bead within the first reach is nearer than every like bead beyond
+    /// it, and every like bead as near is within it too, so the first search's answer is the
+    /// whole search's.
     fn nearest_like(
+        &self,
+        p: &Point3<f64>,
+        along: &Vector3<f64>,
+        side: &Vector3<f64>,
+        r: f64,
+        slip: f64,
+        near: &mut Near,
+    ) -> Option<Point3<f64>> {
+        if r > FIRST_REACH_MM {
+            let first = self.nearest_like_within(p, along, side, FIRST_REACH_MM, slip, near);
+            if first.is_some() {
+                return first;
+            }
+        }
+        self.nearest_like_within(p, along, side, r, slip, near)
+    }
+
+    /// [`Layer::nearest_like`] searched within `r` at once.
+    fn nearest_like_within(
         &self,
         p: &Point3<f64>,
         along: &Vector3<f64>,
@@ -787,6 +823,40 @@ mod grid_tests {
                     proptest::prop_assert!(got.binary_search(&i).is_ok(), "bead {} missed", i);
                 }
             }
+        }
+
+        /// The two-stage search of `nearest_like` answers as one search within the whole
+        /// reach does.
+        #[test]
+        fn nearest_like_first_reach_changes_nothing(
+            seed in 0u64..u64::MAX, px in 0.0..20.0f64, py in 0.0..20.0f64,
+            ax in -1.0..1.0f64, ay in -1.0..1.0f64, side_sign in proptest::bool::ANY,
+            r in 0.2..4.0f64, slip in 0.1..1.0f64,
+        ) {
+            let mut state = seed | 1;
+            let mut next = || {
+                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (state >> 11) as f64 / (1u64 << 53) as f64
+            };
+            // short beads in a 20 × 20 mm layer, z = 0, mostly along ±x or ±y
+            let mut beads = Vec::new();
+            for _ in 0..400 {
+                let a = Point3::new(20.0 * next(), 20.0 * next(), 0.0);
+                let t = std::f64::consts::FRAC_PI_2 * (4.0 * next()).floor() + 0.3 * (next() - 0.5);
+                let b = a + 0.8 * Vector3::new(t.cos(), t.sin(), 0.0);
+                beads.push(Bead { a, b, line: 0, dir: (b - a).try_normalize(1e-12), free: Vec::new(), smooth: false });
+            }
+            let mut layer = Layer::new(Vector3::z(), beads);
+            layer.find_free_sides(0.5);
+            let Some(along) = Vector3::new(ax, ay, 0.0).try_normalize(1e-9) else {
+                return Ok(());
+            };
+            let side = Vector3::z().cross(&along) * if side_sign { 1.0 } else { -1.0 };
+            let p = Point3::new(px, py, 0.2);
+            let mut near = Near::default();
+            let two = layer.nearest_like(&p, &along, &side, r, slip, &mut near);
+            let one = layer.nearest_like_within(&p, &along, &side, r, slip, &mut near);
+            proptest::prop_assert_eq!(two.map(|q| q.coords), one.map(|q| q.coords));
         }
     }
 }
