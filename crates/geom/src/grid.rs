@@ -11,13 +11,19 @@ pub type Cell = (i64, i64, i64);
 /// Grid cells → triangles (lookups only: the map's order never reaches the results).
 type CellMap = rustc_hash::FxHashMap<Cell, Vec<u32>>;
 
+/// `x.floor() as i64` (saturating at the ends of `i64`, NaN → 0) without a call: on the
+/// x86-64 baseline (no SSE4.1 `roundsd`) `f64::floor` is a library call, and grids take one per
+/// coordinate of every point. Truncation, then one down for a negative fraction: exact, as
+/// `t as f64` is exact wherever x has a fraction (|x| < 2^52).
+#[inline]
+pub fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    t.saturating_sub(i64::from(x < t as f64))
+}
+
 /// The cell of `p` in a grid of cell size `h`.
 pub fn cell_of(p: &Point3<f64>, h: f64) -> Cell {
-    (
-        (p.x / h).floor() as i64,
-        (p.y / h).floor() as i64,
-        (p.z / h).floor() as i64,
-    )
+    (floor_i64(p.x / h), floor_i64(p.y / h), floor_i64(p.z / h))
 }
 
 /// The 27 cells of a cube of 3 × 3 × 3 around cell `k` (itself included), x slowest, z
@@ -250,5 +256,51 @@ mod tests {
         let q = g.closest(&Point3::new(0.3, 0.6, 0.2)).unwrap();
         assert!((q - Point3::new(0.3, 0.6, 0.0)).norm() < 1e-15);
         assert!(g.closest(&Point3::new(0.3, 0.6, 5.0)).is_none());
+    }
+}
+
+#[cfg(test)]
+mod floor_tests {
+    use super::floor_i64;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config {
+            cases: 20000,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(20_261_216),
+            ..proptest::test_runner::Config::default()
+        })]
+        #[test]
+        fn floor_i64_is_floor_as_i64(bits in proptest::num::u64::ANY, x in -1e6..1e6f64) {
+            for v in [f64::from_bits(bits), x, x.round(), x * 1e-9] {
+                proptest::prop_assert_eq!(floor_i64(v), v.floor() as i64, "{}", v);
+            }
+        }
+    }
+
+    #[test]
+    fn floor_i64_at_the_edges() {
+        for v in [
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            -1.0,
+            -1.5,
+            2.0f64.powi(52) + 0.5,
+            -(2.0f64.powi(52)) - 0.5,
+            2.0f64.powi(63),
+            -(2.0f64.powi(63)),
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+            -4503599627370495.5,
+            9007199254740993.0,
+        ] {
+            assert_eq!(floor_i64(v), v.floor() as i64, "{v}");
+        }
     }
 }

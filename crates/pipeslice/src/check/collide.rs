@@ -250,9 +250,9 @@ impl Material {
     pub(super) fn cell_of(&self, p: &Vector3<f64>) -> [usize; 3] {
         let mut c = [0usize; 3];
         for k in 0..3 {
-            let v = ((p[k] - self.origin[k]) / self.cell).floor();
+            let v = (p[k] - self.origin[k]) / self.cell;
             c[k] = if v.is_finite() {
-                (v.max(0.0) as usize).min(self.dims[k] - 1)
+                (pipeslice_geom::grid::floor_i64(v).max(0) as usize).min(self.dims[k] - 1)
             } else {
                 0
             };

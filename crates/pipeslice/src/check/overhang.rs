@@ -40,6 +40,7 @@ use crate::kinematics::Kinematics;
 use crate::profile::Profile;
 use nalgebra::{Point3, Vector3};
 use pipeslice_geom::distance::Subset;
+use pipeslice_geom::grid::floor_i64;
 use pipeslice_geom::query::closest_on_segment;
 use serde::Serialize;
 
@@ -157,9 +158,9 @@ const MAX_CELLS_PER_BEAD: f64 = 1e5;
 
 fn cell(p: &Point3<f64>) -> [i64; 3] {
     [
-        (p.x / CELL_MM).floor() as i64,
-        (p.y / CELL_MM).floor() as i64,
-        (p.z / CELL_MM).floor() as i64,
+        floor_i64(p.x / CELL_MM),
+        floor_i64(p.y / CELL_MM),
+        floor_i64(p.z / CELL_MM),
     ]
 }
 
@@ -250,7 +251,7 @@ impl Layer {
                 cell *= 1.5;
             }
         }
-        let f = |x: f64| (x / cell).floor() as i64;
+        let f = |x: f64| floor_i64(x / cell);
         let (x0, y0) = (f(lo[0]), f(lo[1]));
         let (w, h) = (
             f(lo[0] + ext[0]).saturating_sub(x0).saturating_add(1),
@@ -315,7 +316,7 @@ impl Layer {
     ) -> ([i64; 2], [i64; 2]) {
         let (ua, ub) = (u.dot(&a.coords), u.dot(&b.coords));
         let (va, vb) = (v.dot(&a.coords), v.dot(&b.coords));
-        let f = |x: f64| (x / cell).floor() as i64;
+        let f = |x: f64| floor_i64(x / cell);
         (
             [f(ua.min(ub) - r), f(va.min(vb) - r)],
             [f(ua.max(ub) + r), f(va.max(vb) + r)],

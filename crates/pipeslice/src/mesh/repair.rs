@@ -3,6 +3,7 @@
 
 use super::*;
 use pipeslice_geom::grid::cells_around;
+use pipeslice_geom::grid::floor_i64;
 
 /// A welded, repaired, closed, outward-oriented single body (steps 1–10 of the module docs),
 /// in the file frame after scaling.
@@ -253,9 +254,9 @@ pub(super) fn snap_cracks(mesh: &mut Mesh, tol: f64) -> (usize, f64) {
     let edges: Vec<(usize, usize)> = uses.iter().map(|(e, _)| *e).collect();
     let cell = |p: &Point3<f64>| {
         [
-            (p.x / tol).floor() as i64,
-            (p.y / tol).floor() as i64,
-            (p.z / tol).floor() as i64,
+            floor_i64(p.x / tol),
+            floor_i64(p.y / tol),
+            floor_i64(p.z / tol),
         ]
     };
     let mut grid: FxHashMap<[i64; 3], Vec<usize>> = FxHashMap::default();

@@ -22,6 +22,7 @@
 //! (`weld_matches_the_direct_walk` in the tests compares the two).
 
 use nalgebra::Point3;
+use pipeslice_geom::grid::floor_i64;
 use rustc_hash::FxHashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -135,13 +136,7 @@ fn first_occurrences(pts: &[Point3<f64>], threads: usize) -> Vec<usize> {
 /// computes them), ordered by j then i.
 fn near_pairs(uniq: &[Point3<f64>], tol: f64, threads: usize) -> Vec<(usize, usize)> {
     let h = COARSE * tol;
-    let coarse = |p: &Point3<f64>| {
-        [
-            (p.x / h).floor() as i64,
-            (p.y / h).floor() as i64,
-            (p.z / h).floor() as i64,
-        ]
-    };
+    let coarse = |p: &Point3<f64>| [floor_i64(p.x / h), floor_i64(p.y / h), floor_i64(p.z / h)];
     // per coarse cell its last point; `next` chains each point to the one before it there
     let mut head: FxHashMap<[i64; 3], usize> =
         FxHashMap::with_capacity_and_hasher(uniq.len(), Default::default());
@@ -151,9 +146,9 @@ fn near_pairs(uniq: &[Point3<f64>], tol: f64, threads: usize) -> Vec<(usize, usi
     }
     let fine = |p: &Point3<f64>| {
         [
-            (p.x / tol).floor() as i64,
-            (p.y / tol).floor() as i64,
-            (p.z / tol).floor() as i64,
+            floor_i64(p.x / tol),
+            floor_i64(p.y / tol),
+            floor_i64(p.z / tol),
         ]
     };
     let pairs_of = |range: std::ops::Range<usize>| {

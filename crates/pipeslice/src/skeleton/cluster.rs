@@ -16,6 +16,7 @@
 //! face; otherwise [`cluster`] says no and the remesh starts from the input as before.
 
 use nalgebra::{Point3, Vector3};
+use pipeslice_geom::grid::floor_i64;
 use rustc_hash::FxHashMap;
 
 /// Rounds of merging the clusters of faces that turned over.
@@ -41,9 +42,9 @@ pub(crate) fn cluster(pos: &[Point3<f64>], faces: &[[u32; 3]], cell: f64) -> Opt
     // clusters in order of their first vertex; positions summed in vertex order
     let key = |p: &Point3<f64>| {
         [
-            (p.x / cell).floor() as i64,
-            (p.y / cell).floor() as i64,
-            (p.z / cell).floor() as i64,
+            floor_i64(p.x / cell),
+            floor_i64(p.y / cell),
+            floor_i64(p.z / cell),
         ]
     };
     let mut id_of: FxHashMap<[i64; 3], u32> =

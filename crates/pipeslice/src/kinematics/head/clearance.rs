@@ -1,8 +1,9 @@
 //! Clearance heights: how high the nozzle must lift before a turn so that nothing printed, the
 //! support or the table meets the head while A and C turn, with the table's points for it.
 
-#[allow(unused_imports)]
 use super::*;
+#[allow(unused_imports)]
+use pipeslice_geom::grid::floor_i64;
 
 /// Obstacles for clearance heights, in the *table frame* (the part frame shifted up by the
 /// standoff, so the table surface is z = 0): the part's surface, the support tube, and the table
@@ -40,9 +41,9 @@ impl Clearance {
         let mut points = Vec::new();
         for v in table_points {
             let key = (
-                (v.x / VOXEL).floor() as i64,
-                (v.y / VOXEL).floor() as i64,
-                (v.z / VOXEL).floor() as i64,
+                floor_i64(v.x / VOXEL),
+                floor_i64(v.y / VOXEL),
+                floor_i64(v.z / VOXEL),
             );
             if seen.insert(key) {
                 points.push(v);
@@ -251,7 +252,7 @@ pub(super) fn chunked(
     let mut index: HashMap<[i64; 3], usize> = HashMap::default();
     let mut members: Vec<Vec<Point3<f64>>> = Vec::new();
     for p in points {
-        let key = [p.x, p.y, p.z].map(|v| (v / CHUNK_MM).floor() as i64);
+        let key = [p.x, p.y, p.z].map(|v| floor_i64(v / CHUNK_MM));
         let k = *index.entry(key).or_insert_with(|| {
             members.push(Vec::new());
             members.len() - 1

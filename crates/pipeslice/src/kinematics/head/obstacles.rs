@@ -1,8 +1,9 @@
 //! The obstacles (printed beads, support, table points) in groups with boxes and spheres, and the
 //! first one a head pose meets.
 
-#[allow(unused_imports)]
 use super::*;
+#[allow(unused_imports)]
+use pipeslice_geom::grid::floor_i64;
 
 /// A group of points with its bounding box and the box's bounding sphere (kept up to date on
 /// every insert: a pose test reads them millions of times).
@@ -121,7 +122,7 @@ impl Obstacles {
         if !p.iter().all(|v| v.is_finite()) {
             return;
         }
-        let key0 = p.map(|v| (v / Self::CELL_MM).floor() as i64);
+        let key0 = p.map(|v| floor_i64(v / Self::CELL_MM));
         let keys = [
             [key0.x, key0.y, key0.z],
             [key0.x, key0.y, key0.z].map(|k| k.div_euclid(4)),
