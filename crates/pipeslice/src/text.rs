@@ -4,6 +4,56 @@
 
 /// Formats `v` with `decimals` decimals; `None` for NaN or infinity; never "-0.000".
 pub fn fmt_num(v: f64, decimals: usize) -> Option<String> {
+    fmt_fixed(v, decimals).map(|f| f.as_str().to_owned())
+}
+
+/// A number as [`fmt_num`] writes it, held without allocating when it is short (every number
+/// of a G-code line): the G-code writer formats five axes, E and F per move and compares them
+/// with the last ones written.
+#[derive(Clone, Debug)]
+pub enum Fixed {
+    /// The text's bytes (ASCII), right-aligned, and where they start.
+    Short([u8; SHORT], u8),
+    /// A long text (a number beyond 2³¹ units of its last decimal).
+    Long(String),
+}
+
+/// The longest [`Fixed::Short`] text.
+const SHORT: usize = 22;
+
+impl Fixed {
+    /// The text.
+    pub fn as_str(&self) -> &str {
+        match self {
+            // only ASCII digits, '-' and '.' are ever written into a short one
+            Fixed::Short(..) => std::str::from_utf8(self.as_bytes()).unwrap_or(""),
+            Fixed::Long(s) => s,
+        }
+    }
+
+    /// The text's bytes (ASCII).
+    pub fn as_bytes(&self) -> &[u8] {
+        match self {
+            Fixed::Short(b, start) => b.get(usize::from(*start)..).unwrap_or(&[]),
+            Fixed::Long(s) => s.as_bytes(),
+        }
+    }
+}
+
+impl PartialEq for Fixed {
+    fn eq(&self, other: &Fixed) -> bool {
+        self.as_bytes() == other.as_bytes()
+    }
+}
+
+impl std::fmt::Display for Fixed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// [`fmt_num`]'s text as a [`Fixed`].
+pub fn fmt_fixed(v: f64, decimals: usize) -> Option<Fixed> {
     if !v.is_finite() {
         return None;
     }
@@ -12,9 +62,9 @@ pub fn fmt_num(v: f64, decimals: usize) -> Option<String> {
     }
     let s = format!("{v:.decimals$}");
     if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
-        Some(s[1..].to_string())
+        Some(Fixed::Long(s[1..].to_string()))
     } else {
-        Some(s)
+        Some(Fixed::Long(s))
     }
 }
 
@@ -23,7 +73,7 @@ pub fn fmt_num(v: f64, decimals: usize) -> Option<String> {
 /// when it cannot be sure and the exact formatter must decide. For |v|·10^d < 2³¹ the product
 /// is within 2⁻²² of the exact one, so away from a tie (fraction within 10⁻⁵ of ½) its nearest
 /// integer is the correctly rounded one.
-fn fmt_fixed_fast(v: f64, decimals: usize) -> Option<String> {
+fn fmt_fixed_fast(v: f64, decimals: usize) -> Option<Fixed> {
     const POW10: [u64; 7] = [1, 10, 100, 1_000, 10_000, 100_000, 1_000_000];
     let unit = *POW10.get(decimals)?;
     let p = v.abs() * unit as f64;
@@ -31,35 +81,94 @@ fn fmt_fixed_fast(v: f64, decimals: usize) -> Option<String> {
         // (v is finite, so p is never NaN)
         return None;
     }
-    if (p - p.floor() - 0.5).abs() < 1e-5 {
+    // 0 ≤ p < 2³¹: truncation is the floor, and p − floor is exact (Sterbenz), so n is
+    // p.round() without the library calls either takes on the x86-64 baseline
+    let floor = p as u32;
+    let frac = p - f64::from(floor);
+    if (frac - 0.5).abs() < 1e-5 {
         return None;
     }
-    let n = p.round() as u64;
-    let mut digits = [0u8; 24];
-    let mut len = 0;
-    let mut m = n;
+    let n = floor + u32::from(frac >= 0.5);
+    // right to left: at most 10 digits (n < 2³¹), a point and a sign, always short
+    let mut s = [0u8; SHORT];
+    let mut k = SHORT;
+    let (mut m, mut written) = (n, 0usize);
     loop {
-        digits[len] = b'0' + (m % 10) as u8;
-        len += 1;
+        if written == decimals && decimals > 0 {
+            k -= 1;
+            s[k] = b'.';
+        }
+        k -= 1;
+        s[k] = b'0' + (m % 10) as u8;
         m /= 10;
-        if m == 0 && len > decimals {
+        written += 1;
+        if m == 0 && written > decimals {
             break;
         }
     }
-    let mut s = String::with_capacity(len + 2);
     if v < 0.0 && n != 0 {
-        s.push('-');
+        k -= 1;
+        s[k] = b'-';
     }
-    for (i, &d) in digits[..len].iter().enumerate().rev() {
-        s.push(char::from(d));
-        if i == decimals && decimals > 0 {
-            s.push('.');
-        }
-    }
-    Some(s)
+    Some(Fixed::Short(s, k as u8))
 }
 
 /// [`fmt_num`] for a message: a non-finite value as Rust writes it (`NaN`, `inf`, `-inf`).
 pub fn num(v: f64, decimals: usize) -> String {
     fmt_num(v, decimals).unwrap_or_else(|| format!("{v}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{fmt_fixed, fmt_num};
+
+    /// What `fmt_num` must write: Rust's own fixed formatting, "-0.000" written "0.000".
+    fn reference(v: f64, d: usize) -> String {
+        let s = format!("{v:.d$}");
+        if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
+            s[1..].to_string()
+        } else {
+            s
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(crate::proptest_config(50000))]
+        /// The fast path writes exactly Rust's fixed formatting (with the -0 rule), for any
+        /// finite value and 0–7 decimals: near ties, huge and tiny values included.
+        #[test]
+        fn fmt_num_is_rusts_fixed_formatting(
+            x in -3.0e6..3.0e6f64, bits in proptest::num::u64::ANY, d in 0..8usize,
+            k in -2_000_000_000i64..2_000_000_000, half in proptest::bool::ANY,
+        ) {
+            let tie = (k as f64 + if half { 0.5 } else { 0.49999 }) / 10f64.powi(d as i32);
+            for v in [x, f64::from_bits(bits), tie, x * 1e-7, x.round()] {
+                if v.is_finite() {
+                    let want = reference(v, d);
+                    let got = fmt_num(v, d);
+                    proptest::prop_assert_eq!(got.as_deref(), Some(want.as_str()), "{:e} {}", v, d);
+                    let f = fmt_fixed(v, d);
+                    proptest::prop_assert_eq!(f.as_ref().map(|f| f.as_bytes()), Some(want.as_bytes()));
+                } else {
+                    proptest::prop_assert!(fmt_num(v, d).is_none());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn fixed_compares_its_text() {
+        let a = fmt_fixed(1.0004, 3);
+        assert_eq!(a, fmt_fixed(0.9996, 3));
+        assert_ne!(a, fmt_fixed(1.0006, 3));
+        // a long one (beyond 2^31 units) equals a short one of the same text
+        assert_eq!(
+            fmt_fixed(3.0e6, 3).map(|f| f.to_string()),
+            Some("3000000.000".into())
+        );
+        assert_eq!(
+            fmt_fixed(-2.5e9, 0).map(|f| f.to_string()),
+            Some("-2500000000".into())
+        );
+    }
 }

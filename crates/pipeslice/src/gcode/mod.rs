@@ -29,6 +29,7 @@ use std::io::{self, Write};
 
 /// The number format of the G-code (fixed decimals, never "-0.000"), shared with the messages.
 pub use crate::text::fmt_num;
+use crate::text::{fmt_fixed, Fixed};
 
 // The structure comments: the words of the dialect that `parse` reads back.
 
@@ -129,8 +130,8 @@ fn mark_text(m: &Mark) -> String {
     }
 }
 
-fn num(v: f64, decimals: usize, what: &str) -> io::Result<String> {
-    fmt_num(v, decimals).ok_or_else(|| {
+fn num(v: f64, decimals: usize, what: &str) -> io::Result<Fixed> {
+    fmt_fixed(v, decimals).ok_or_else(|| {
         io::Error::new(
             io::ErrorKind::InvalidData,
             format!("refusing to write a non-finite {what} ({v}) into the G-code"),
@@ -204,9 +205,11 @@ pub fn write_gcode(
         fan_on(&mut w, s)?;
     }
     // what the machine was last told, as printed text
-    let mut last: [Option<String>; 5] = [None, None, None, None, None];
-    let mut last_f: Option<String> = None;
+    let mut last: [Option<Fixed>; 5] = [None, None, None, None, None];
+    let mut last_f: Option<Fixed> = None;
     let mut e_total = 0.0f64;
+    // a move's line, built in one buffer reused from move to move
+    let mut line: Vec<u8> = Vec::with_capacity(96);
     for item in &program.items {
         match item {
             Item::Comment(c) => writeln!(w, ";{c}")?,
@@ -229,26 +232,26 @@ pub fn write_gcode(
                 last_f = Some(fs);
             }
             Item::Move(m) => {
-                let mut line = String::with_capacity(64);
+                line.clear();
                 let vals = axis_strings(&m.to)?;
                 match m.kind {
                     MoveKind::Rotate => {
-                        line.push_str("G0");
-                        for (k, name) in [(3usize, 'A'), (4, 'C')] {
-                            if last[k].as_deref() != Some(vals[k].as_str()) {
-                                line.push(' ');
+                        line.extend_from_slice(b"G0");
+                        for (k, name) in [(3usize, b'A'), (4, b'C')] {
+                            if last[k].as_ref() != Some(&vals[k]) {
+                                line.push(b' ');
                                 line.push(name);
-                                line.push_str(&vals[k]);
+                                line.extend_from_slice(vals[k].as_bytes());
                             }
                         }
                     }
-                    MoveKind::Retract | MoveKind::Unretract => line.push_str("G1"),
+                    MoveKind::Retract | MoveKind::Unretract => line.extend_from_slice(b"G1"),
                     MoveKind::Travel => {
-                        line.push_str("G0");
+                        line.extend_from_slice(b"G0");
                         push_linear(&mut line, &vals, &last);
                     }
                     MoveKind::Support | MoveKind::Axial => {
-                        line.push_str("G1");
+                        line.extend_from_slice(b"G1");
                         push_linear(&mut line, &vals, &last);
                     }
                 }
@@ -266,16 +269,17 @@ pub fn write_gcode(
                     } else {
                         num(m.e, 5, "E")?
                     };
-                    line.push_str(" E");
-                    line.push_str(&es);
+                    line.extend_from_slice(b" E");
+                    line.extend_from_slice(es.as_bytes());
                 }
                 let fs = num(m.feed, 0, "feed")?;
-                if last_f.as_deref() != Some(fs.as_str()) {
-                    line.push_str(" F");
-                    line.push_str(&fs);
+                if last_f.as_ref() != Some(&fs) {
+                    line.extend_from_slice(b" F");
+                    line.extend_from_slice(fs.as_bytes());
                     last_f = Some(fs);
                 }
-                writeln!(w, "{line}")?;
+                line.push(b'\n');
+                w.write_all(&line)?;
                 for (k, v) in vals.into_iter().enumerate() {
                     last[k] = Some(v);
                 }
@@ -292,7 +296,7 @@ pub fn write_gcode(
     Ok(())
 }
 
-fn axis_strings(a: &Axes) -> io::Result<[String; 5]> {
+fn axis_strings(a: &Axes) -> io::Result<[Fixed; 5]> {
     Ok([
         num(a.x, 3, "X")?,
         num(a.y, 3, "Y")?,
@@ -304,15 +308,15 @@ fn axis_strings(a: &Axes) -> io::Result<[String; 5]> {
 
 /// The linear axes that changed, then A and C when they turn with them (simultaneous 5-axis
 /// moves of the axial paths: Marlin interpolates X Y Z A C together and F is the X/Y/Z feed).
-fn push_linear(line: &mut String, vals: &[String; 5], last: &[Option<String>; 5]) {
-    for (k, name) in [(0usize, 'X'), (1, 'Y'), (2, 'Z'), (3, 'A'), (4, 'C')] {
+fn push_linear(line: &mut Vec<u8>, vals: &[Fixed; 5], last: &[Option<Fixed>; 5]) {
+    for (k, name) in [(0usize, b'X'), (1, b'Y'), (2, b'Z'), (3, b'A'), (4, b'C')] {
         // A and C are printed when they turn; before the first rotary word the program
         // assumes them where homing left them (0)
         let unknown_rotary = k >= 3 && last[k].is_none();
-        if !unknown_rotary && last[k].as_deref() != Some(vals[k].as_str()) {
-            line.push(' ');
+        if !unknown_rotary && last[k].as_ref() != Some(&vals[k]) {
+            line.push(b' ');
             line.push(name);
-            line.push_str(&vals[k]);
+            line.extend_from_slice(vals[k].as_bytes());
         }
     }
 }
