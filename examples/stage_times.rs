@@ -44,7 +44,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let profile = Profile::embedded_default();
     let t0 = Instant::now();
     let mut last = t0;
-    let mut stages: Vec<(String, f64)> = Vec::new();
+    let mut last_cpu = cpu_seconds();
+    let mut stages: Vec<(String, f64, f64)> = Vec::new();
     let mut current = "read + place".to_string();
     // the whole job as the CLI runs it (`pipeslice::slice`): the stages, then the G-code text
     // and the pre-flight check against the part (whose distance structure is built beside the
@@ -57,21 +58,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let name = stage.split(':').next().unwrap_or(stage).trim().to_string();
             if name != current {
                 let now = Instant::now();
+                let cpu = cpu_seconds();
                 stages.push((
                     std::mem::replace(&mut current, name),
                     (now - last).as_secs_f64(),
+                    cpu - last_cpu,
                 ));
                 last = now;
+                last_cpu = cpu;
             }
         },
     )?;
     let t3 = Instant::now();
-    for (name, secs) in stages {
+    stages.push((current, (t3 - last).as_secs_f64(), cpu_seconds() - last_cpu));
+    for (name, secs, cpu) in stages {
         let name = match name.as_str() {
             "pre-flight check" => "G-code + check",
             n => n,
         };
-        println!("{name:16} {secs:8.3} s");
+        println!("{name:16} {secs:8.3} s  (CPU {cpu:.2} s)");
     }
     println!(
         "{:16} {}",
@@ -105,4 +110,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     Ok(())
+}
+
+/// CPU time of the whole process so far (user + system, all threads), seconds: from
+/// /proc/self/stat (Linux; clock ticks of 10 ms), 0 elsewhere.
+fn cpu_seconds() -> f64 {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    // the fields after the command name in parentheses: utime and stime are the 12th and 13th
+    let rest = stat.rsplit(')').next().unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
 }
