@@ -160,6 +160,15 @@ impl HeadGeom {
 
 pub(super) const COARSE: usize = 4;
 
+/// The bits of the cells of a coarse cell (bit x + 4 y + 16 z for its cell (x, y, z), so bits
+/// in ascending order are the cells in z, y, x order) that lie in the ranges `x`, `y`, `z`
+/// (cell coordinates within the coarse cell, each in 0..4).
+fn cell_bits(x: [usize; 2], y: [usize; 2], z: [usize; 2]) -> u64 {
+    let row = ((1u64 << (x[1] + 1)) - 1) & !((1u64 << x[0]) - 1);
+    let plane = (y[0]..=y[1]).fold(0u64, |m, y| m | row << (COARSE * y));
+    (z[0]..=z[1]).fold(0u64, |m, z| m | plane << (COARSE * COARSE * z))
+}
+
 /// Samples per run: consecutive samples of one cell (a short stretch of one path) share a
 /// bounding box, so a query skips a run of beads lying beside or below the tip without testing
 /// each sample.
@@ -188,6 +197,8 @@ pub(super) struct Material {
     pub(super) bounds: Vec<[f64; 6]>,
     pub(super) cbounds: Vec<[f64; 6]>,
     pub(super) ccount: Vec<u32>,
+    /// Per coarse cell, its cells that hold samples ([`cell_bits`]' numbering).
+    pub(super) cocc: Vec<u64>,
     /// Bounds of all samples: a query whose box's floor they cannot reach looks at no cell.
     pub(super) all: [f64; 6],
 }
@@ -243,6 +254,7 @@ impl Material {
             bounds: vec![EMPTY_BOUNDS; nc],
             cbounds: vec![EMPTY_BOUNDS; ncc],
             ccount: vec![0; ncc],
+            cocc: vec![0; ncc],
             all: EMPTY_BOUNDS,
         }
     }
@@ -304,6 +316,8 @@ impl Material {
         grow_bounds(&mut self.cbounds[ci], &p);
         grow_bounds(&mut self.all, &p);
         self.ccount[ci] += 1;
+        self.cocc[ci] |=
+            1u64 << (c[0] % COARSE + COARSE * (c[1] % COARSE + COARSE * (c[2] % COARSE)));
     }
 
     /// First sample passing `test` (which must only pass samples inside the tip-frame box
@@ -377,42 +391,50 @@ impl Material {
                     if self.ccount[ci] == 0 || !near(cb) || !overlaps(cb) {
                         continue;
                     }
-                    for z in (cz * COARSE).max(a[2])..=(cz * COARSE + COARSE - 1).min(b[2]) {
-                        for y in (cy * COARSE).max(a[1])..=(cy * COARSE + COARSE - 1).min(b[1]) {
-                            for x in (cx * COARSE).max(a[0])..=(cx * COARSE + COARSE - 1).min(b[0])
-                            {
-                                let i = x + self.dims[0] * (y + self.dims[1] * z);
-                                let bb = &self.bounds[i];
-                                if self.cells[i].is_empty() || !near(bb) || !overlaps(bb) {
+                    // the cells of this coarse cell in the query's range that hold samples,
+                    // in z, y, x order
+                    let range = |k: usize, c: usize| {
+                        let base = c * COARSE;
+                        [a[k].max(base) - base, b[k].min(base + COARSE - 1) - base]
+                    };
+                    let mut bits =
+                        self.cocc[ci] & cell_bits(range(0, cx), range(1, cy), range(2, cz));
+                    while bits != 0 {
+                        let bit = bits.trailing_zeros() as usize;
+                        bits &= bits - 1;
+                        let (x, y, z) = (
+                            cx * COARSE + bit % COARSE,
+                            cy * COARSE + bit / COARSE % COARSE,
+                            cz * COARSE + bit / (COARSE * COARSE),
+                        );
+                        let i = x + self.dims[0] * (y + self.dims[1] * z);
+                        let bb = &self.bounds[i];
+                        if !near(bb) || !overlaps(bb) {
+                            continue;
+                        }
+                        let (cell, runs) = (&self.cells[i], &self.runs[i]);
+                        let mut first_run = 0usize;
+                        for (block_end, block_bb) in &self.blocks[i] {
+                            let block_end = *block_end as usize;
+                            let block = first_run..block_end;
+                            first_run = block_end;
+                            if !near(block_bb) {
+                                continue;
+                            }
+                            let mut start =
+                                block.start.checked_sub(1).map_or(0, |k| runs[k].0 as usize);
+                            for (end, bb) in &runs[block] {
+                                let end = *end as usize;
+                                let run = &cell[start..end];
+                                start = end;
+                                if !near(bb) {
                                     continue;
                                 }
-                                let (cell, runs) = (&self.cells[i], &self.runs[i]);
-                                let mut first_run = 0usize;
-                                for (block_end, block_bb) in &self.blocks[i] {
-                                    let block_end = *block_end as usize;
-                                    let block = first_run..block_end;
-                                    first_run = block_end;
-                                    if !near(block_bb) {
-                                        continue;
-                                    }
-                                    let mut start = block
-                                        .start
-                                        .checked_sub(1)
-                                        .map_or(0, |k| runs[k].0 as usize);
-                                    for (end, bb) in &runs[block] {
-                                        let end = *end as usize;
-                                        let run = &cell[start..end];
-                                        start = end;
-                                        if !near(bb) {
-                                            continue;
-                                        }
-                                        for &pi in run {
-                                            let pi = pi as usize;
-                                            let q = r * (self.pts[pi] - tp);
-                                            if test(&q, pi) {
-                                                return Some(pi);
-                                            }
-                                        }
+                                for &pi in run {
+                                    let pi = pi as usize;
+                                    let q = r * (self.pts[pi] - tp);
+                                    if test(&q, pi) {
+                                        return Some(pi);
                                     }
                                 }
                             }
