@@ -23,6 +23,8 @@ pub struct MeshDistance {
     /// Per triangle: face normal, 3 edge pseudo-normals (edges 01, 12, 20), 3 vertex normals.
     normals: Vec<[Vector3<f64>; 7]>,
     nodes: Vec<Node>,
+    /// The root's box (lower, upper corner).
+    root: [Vector3<f64>; 2],
     /// Per node (same index), its slab: apart from `nodes`, which the box tests read.
     slabs: Vec<Slab>,
     order: Vec<usize>,
@@ -84,13 +86,54 @@ const NO_SLAB: Slab = Slab {
     hi: f64::INFINITY,
 };
 
-struct Node {
+/// A node of the hierarchy as it is built: its box, and its triangles or children.
+struct BuildNode {
     lo: Vector3<f64>,
     hi: Vector3<f64>,
     /// Leaf: (start, count) into `order`; inner: (left, right) with count = 0.
     a: usize,
     b: usize,
     leaf: bool,
+}
+
+/// A node as the search reads it: an inner node holds its two children's boxes side by side
+/// (`lo[axis][child]`, child 0 the left), so one pass computes both children's distances
+/// without loading the children (a leaf's boxes are unused, zero).
+#[derive(Debug, PartialEq)]
+struct Node {
+    lo: [[f64; 2]; 3],
+    hi: [[f64; 2]; 3],
+    /// Leaf: (start, count) into `order`; inner: (left, right).
+    a: u32,
+    b: u32,
+    leaf: bool,
+}
+
+impl Node {
+    /// The search nodes of built ones (the same ids).
+    fn of(nodes: &[BuildNode]) -> Vec<Node> {
+        nodes
+            .iter()
+            .map(|n| {
+                let (mut lo, mut hi) = ([[0.0; 2]; 3], [[0.0; 2]; 3]);
+                if !n.leaf {
+                    for (j, c) in [n.a, n.b].into_iter().enumerate() {
+                        for k in 0..3 {
+                            lo[k][j] = nodes[c].lo[k];
+                            hi[k][j] = nodes[c].hi[k];
+                        }
+                    }
+                }
+                Node {
+                    lo,
+                    hi,
+                    a: n.a as u32,
+                    b: n.b as u32,
+                    leaf: n.leaf,
+                }
+            })
+            .collect()
+    }
 }
 
 impl MeshDistance {
@@ -132,12 +175,15 @@ impl MeshDistance {
                 pos: Vec::new(),
                 slabs: Vec::new(),
                 normals: Vec::new(),
-                nodes: Vec::with_capacity(key.len() / 2 + 1),
+                nodes: Vec::new(),
+                root: [Vector3::zeros(); 2],
                 faces: Vec::new(),
             };
-            if !tris.is_empty() {
-                md.build(&key, &tris, threads);
-            }
+            let built = if tris.is_empty() {
+                Vec::new()
+            } else {
+                md.build(&key, &tris, threads)
+            };
             md.pos = vec![0; tris.len()];
             for (i, &t) in md.order.iter().enumerate() {
                 md.pos[t] = i as u32;
@@ -147,7 +193,11 @@ impl MeshDistance {
                 .iter()
                 .map(|&t| (tris[t], face_normal(&tris[t])))
                 .collect();
-            md.slabs();
+            md.slabs(&built);
+            md.nodes = Node::of(&built);
+            if let Some(r) = built.first() {
+                md.root = [r.lo, r.hi];
+            }
             md
         };
         let (normals, mut md) =
@@ -161,14 +211,14 @@ impl MeshDistance {
     /// triangles are a contiguous run of `tris` (leaf order), so each node reads its run in
     /// sequence: its axis is the sum of its children's normal sums (a leaf's: of its face
     /// normals), its range the extent of its run's vertices.
-    fn slabs(&mut self) {
-        let n = self.nodes.len();
+    fn slabs(&mut self, nodes: &[BuildNode]) {
+        let n = nodes.len();
         self.slabs = vec![NO_SLAB; n];
         let mut run = vec![(0usize, 0usize); n];
         let mut nsum = vec![Vector3::zeros(); n];
         // children come after their parent (preorder ids): in reverse, children first
         for id in (0..n).rev() {
-            let node = &self.nodes[id];
+            let node = &nodes[id];
             let (range, sum) = if node.leaf {
                 let range = (node.a, node.a + node.b);
                 let sum = self.tris[range.0..range.1]
@@ -213,11 +263,17 @@ impl MeshDistance {
     /// root's two subtrees are built on two threads, each into its own node list, and joined in
     /// the order one thread would have made them (left subtree, then right), so the structure
     /// is the same either way.
-    fn build(&mut self, key: &[[f64; 3]], tris: &[[Point3<f64>; 3]], threads: usize) {
+    fn build(
+        &mut self,
+        key: &[[f64; 3]],
+        tris: &[[Point3<f64>; 3]],
+        threads: usize,
+    ) -> Vec<BuildNode> {
         let n = self.order.len();
+        let mut nodes = Vec::with_capacity(n / 2 + 1);
         if threads <= 1 || n < 8192 {
-            build_node(&mut self.nodes, 0, &mut self.order, 0, key, tris);
-            return;
+            build_node(&mut nodes, 0, &mut self.order, 0, key, tris);
+            return nodes;
         }
         let (lo, hi, clo, chi) = bounds(&self.order, tris);
         let mid = split(&mut self.order, key, clo, chi);
@@ -237,21 +293,22 @@ impl MeshDistance {
         );
         // the root first (id 0), then the left subtree (ids from 1), then the right one
         let off = 1 + l_nodes.len();
-        self.nodes.push(Node {
+        nodes.push(BuildNode {
             lo,
             hi,
             a: 1,
             b: off,
             leaf: false,
         });
-        self.nodes.append(&mut l_nodes);
-        self.nodes.extend(r_nodes.into_iter().map(|mut nd| {
+        nodes.append(&mut l_nodes);
+        nodes.extend(r_nodes.into_iter().map(|mut nd| {
             if !nd.leaf {
                 nd.a += off;
                 nd.b += off;
             }
             nd
         }));
+        nodes
     }
 
     /// The nearest surface point to `p`: (triangle, point, region of [`closest_on_triangle`],
@@ -316,11 +373,20 @@ impl MeshDistance {
         let mut best: Option<Nearest> = None;
         let (px, py, pz) = (p.x, p.y, p.z);
         // the same sum, in the same order, as a loop over the three axes
-        let box_d2 = |n: &Node| {
-            let vx = (n.lo.x - px).max(px - n.hi.x).max(0.0);
-            let vy = (n.lo.y - py).max(py - n.hi.y).max(0.0);
-            let vz = (n.lo.z - pz).max(pz - n.hi.z).max(0.0);
+        let box_d2 = |lo: [f64; 3], hi: [f64; 3]| {
+            let vx = (lo[0] - px).max(px - hi[0]).max(0.0);
+            let vy = (lo[1] - py).max(py - hi[1]).max(0.0);
+            let vz = (lo[2] - pz).max(pz - hi[2]).max(0.0);
             0.0 + vx * vx + vy * vy + vz * vz
+        };
+        // an inner node's two children's, each lane as box_d2 computes it
+        let kids_d2 = |n: &Node| -> [f64; 2] {
+            std::array::from_fn(|j| {
+                box_d2(
+                    [n.lo[0][j], n.lo[1][j], n.lo[2][j]],
+                    [n.hi[0][j], n.hi[1][j], n.hi[2][j]],
+                )
+            })
         };
         // Whether a node's slab lies at least √bound from p, by a margin far above the rounding
         // of the dot products (so no triangle it holds could be taken: the node is skipped as
@@ -334,7 +400,8 @@ impl MeshDistance {
         // (node, its box's squared distance from p), computed once per node
         let stack = &mut scratch.stack;
         stack.clear();
-        stack.push((0, box_d2(&self.nodes[0])));
+        let [rlo, rhi] = self.root;
+        stack.push((0, box_d2(rlo.into(), rhi.into())));
         while let Some((ni, node_d2)) = stack.pop() {
             let node = &self.nodes[ni];
             let bound = best.map_or(hint_bound, |b| b.3.min(hint_bound));
@@ -342,7 +409,7 @@ impl MeshDistance {
                 continue;
             }
             if node.leaf {
-                let range = node.a..node.a + node.b;
+                let range = node.a as usize..(node.a + node.b) as usize;
                 for (&t, (tri, face_n)) in self.order[range.clone()].iter().zip(&self.tris[range]) {
                     if !keep(t) {
                         continue;
@@ -364,8 +431,8 @@ impl MeshDistance {
                     }
                 }
             } else {
-                let (l, r) = (node.a, node.b);
-                let (dl, dr) = (box_d2(&self.nodes[l]), box_d2(&self.nodes[r]));
+                let (l, r) = (node.a as usize, node.b as usize);
+                let [dl, dr] = kids_d2(node);
                 // a child at least the bound away would be popped only to be dropped (the
                 // bound only shrinks): not pushed at all, the same traversal
                 let (first, second) = if dl < dr {
@@ -549,7 +616,7 @@ fn split(order: &mut [usize], key: &[[f64; 3]], clo: Vector3<f64>, chi: Vector3<
 /// children after their parent: preorder); returns its id. A node of more than 4 triangles
 /// splits as [`split`] says, into halves of `len / 2` and the rest.
 fn build_node(
-    nodes: &mut Vec<Node>,
+    nodes: &mut Vec<BuildNode>,
     base: usize,
     order: &mut [usize],
     start: usize,
@@ -559,7 +626,7 @@ fn build_node(
     let (lo, hi, clo, chi) = bounds(order, tris);
     let id = base + nodes.len();
     let len = order.len();
-    nodes.push(Node {
+    nodes.push(BuildNode {
         lo,
         hi,
         a: start,
@@ -573,7 +640,7 @@ fn build_node(
     let (left, right) = order.split_at_mut(half);
     let l = build_node(nodes, base, left, start, key, tris);
     let r = build_node(nodes, base, right, start + half, key, tris);
-    nodes[id - base] = Node {
+    nodes[id - base] = BuildNode {
         lo,
         hi,
         a: l,
@@ -721,13 +788,8 @@ mod tests {
         );
         assert_eq!(one.order, two.order);
         assert_eq!(one.pos, two.pos);
-        assert_eq!(one.nodes.len(), two.nodes.len());
-        for (a, b) in one.nodes.iter().zip(&two.nodes) {
-            assert_eq!(
-                (a.lo, a.hi, a.a, a.b, a.leaf),
-                (b.lo, b.hi, b.a, b.b, b.leaf)
-            );
-        }
+        assert_eq!(one.nodes, two.nodes);
+        assert_eq!(one.root, two.root);
         for (a, b) in one.normals.iter().zip(&two.normals) {
             assert_eq!(a, b);
         }
