@@ -81,3 +81,68 @@ fn same_bytes_with_one_and_three_threads_where_paths_lean_around_the_head() {
     );
     assert!(one == three, "G-code differs between 1 and 3 threads");
 }
+
+/// `pipeslice check --model --json` reports the same bytes on 1 and 3 threads: the parse (its
+/// lexing on a thread of its own, in blocks, for programs from 64 KB), the collision sweep and
+/// the support overhang's G-code measure beside the other checks, and the model's distance
+/// queries in tasks. The program carries a few broken lines in its middle, so lexing issues,
+/// replay issues and their line numbers cross block boundaries too.
+#[test]
+fn check_reports_the_same_bytes_with_one_and_three_threads() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let spec = paper_fixtures()
+        .into_iter()
+        .find(|f| f.name == "s_bend")
+        .expect("s_bend fixture")
+        .with_triangle_count(4_000);
+    let stl = dir.path().join("s_bend.stl");
+    let mut bytes = Vec::new();
+    pipeslice::stl::write_binary_stl(&mut bytes, "s_bend", &spec.triangles()).expect("write STL");
+    std::fs::write(&stl, bytes).expect("write STL file");
+    let gcode = slice_with_threads(&stl, &dir.path().join("s_bend.gcode"), 1);
+    let text = String::from_utf8(gcode).expect("UTF-8");
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(
+        text.len() > 4 << 16,
+        "{} bytes: too small to be lexed in blocks",
+        text.len()
+    );
+    let mut broken = Vec::new();
+    for (i, l) in lines.iter().enumerate() {
+        broken.push(l.to_string());
+        if i % 5000 == 4095 {
+            broken.extend([
+                "G1 X1.2.3".into(),
+                "G1 B5".into(),
+                "X5".into(),
+                "G1 X(c)nan".into(),
+            ]);
+        }
+    }
+    let g = dir.path().join("broken.gcode");
+    std::fs::write(&g, broken.join("\n") + "\n").expect("write G-code");
+    let check = |threads: usize| {
+        let o = Command::new(env!("CARGO_BIN_EXE_pipeslice"))
+            .args(["check", "--json", "--model"])
+            .arg(&stl)
+            .arg(&g)
+            .env("PIPESLICE_THREADS", threads.to_string())
+            .output()
+            .expect("run pipeslice check");
+        assert!(
+            !o.stdout.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        o.stdout
+    };
+    let one = check(1);
+    assert!(
+        String::from_utf8_lossy(&one).contains("is not a number"),
+        "the broken lines were not reported"
+    );
+    assert!(
+        one == check(3),
+        "check --json differs between 1 and 3 threads"
+    );
+}

@@ -149,51 +149,81 @@ pub fn parse(text: &str) -> Replay {
         layer: None,
         path: None,
     };
-    let mut lines = text.lines();
-    let mut next_block = move || lex_block(&mut lines);
+    let blocks = blocks_of(text, BLOCK_BYTES);
     let mut first_line = 1;
+    let mut replay = |block: Block<'_>| {
+        replay_block(&block, first_line, &mut st, &mut out);
+        first_line += block.lines.len();
+    };
     // The lexis of a line (comments, words, numbers) depends on the line alone, the replay on
-    // the lines before it: with threads to spare, a thread lexes the blocks ahead while this
-    // one replays them in order (the same blocks either way, so the same replay).
-    if text.len() >= PIPELINE_BYTES && crate::par::default_threads() > 1 {
+    // the lines before it: with threads to spare, lexing threads take the blocks in turn ahead
+    // of this one, which replays them in order (the same blocks either way, so the same
+    // replay).
+    let threads = crate::par::default_threads();
+    if text.len() >= PIPELINE_BYTES && threads > 1 {
+        let lexers = threads.clamp(1, MAX_LEXERS);
         std::thread::scope(|s| {
-            let (tx, rx) = std::sync::mpsc::sync_channel::<Block<'_>>(BLOCKS_AHEAD);
-            s.spawn(move || loop {
-                let block = next_block();
-                let last = block.lines.is_empty();
-                if tx.send(block).is_err() || last {
-                    break;
+            let rxs: Vec<_> = (0..lexers)
+                .map(|t| {
+                    let (tx, rx) = std::sync::mpsc::sync_channel::<Block<'_>>(BLOCKS_AHEAD);
+                    let blocks = &blocks;
+                    s.spawn(move || {
+                        for b in blocks.iter().skip(t).step_by(lexers) {
+                            if tx.send(lex_block(b)).is_err() {
+                                break;
+                            }
+                        }
+                    });
+                    rx
+                })
+                .collect();
+            for i in 0..blocks.len() {
+                match rxs[i % lexers].recv() {
+                    Ok(block) => replay(block),
+                    // a lexing thread that stopped early panicked: the scope re-raises it
+                    Err(_) => break,
                 }
-            });
-            while let Ok(block) = rx.recv() {
-                if block.lines.is_empty() {
-                    break;
-                }
-                replay_block(&block, first_line, &mut st, &mut out);
-                first_line += block.lines.len();
             }
         });
     } else {
-        loop {
-            let block = next_block();
-            if block.lines.is_empty() {
-                break;
-            }
-            replay_block(&block, first_line, &mut st, &mut out);
-            first_line += block.lines.len();
+        for b in &blocks {
+            replay(lex_block(b));
         }
     }
     out
 }
 
-/// Programs from this size on are lexed on a thread of their own ([`parse`]).
+/// Programs from this size on are lexed on threads of their own ([`parse`]).
 const PIPELINE_BYTES: usize = 1 << 16;
-/// Lines per lexed block.
-const BLOCK_LINES: usize = 4096;
-/// Lexed blocks the lexing thread may run ahead of the replay.
-const BLOCKS_AHEAD: usize = 4;
+/// The text of a lexed block: about this many bytes, up to the end of a line.
+const BLOCK_BYTES: usize = 1 << 18;
+/// Lexed blocks each lexing thread may run ahead of the replay.
+const BLOCKS_AHEAD: usize = 2;
+/// Lexing threads at most (beside the replay).
+const MAX_LEXERS: usize = 2;
 
-/// The lexis of [`BLOCK_LINES`] lines: per line its `;` comment and its code's words (into
+/// `text` cut into blocks of about `size` bytes ([`BLOCK_BYTES`]), each ending just after a
+/// line's `\n` (the last at the end of the text): the lines of the blocks, in order, are the
+/// text's lines.
+fn blocks_of(text: &str, size: usize) -> Vec<&str> {
+    let mut blocks = Vec::with_capacity(text.len() / size.max(1) + 1);
+    let mut rest = text;
+    while !rest.is_empty() {
+        let cut = match rest.as_bytes().get(size..) {
+            None => rest.len(),
+            Some(after) => after
+                .iter()
+                .position(|&b| b == b'\n')
+                .map_or(rest.len(), |k| size + k + 1),
+        };
+        let (block, tail) = rest.split_at(cut);
+        blocks.push(block);
+        rest = tail;
+    }
+    blocks
+}
+
+/// The lexis of a block of lines: per line its `;` comment and its code's words (into
 /// `words`), or why they cannot be split, or (a line with a `( … )` comment, whose code is a
 /// buffer of its own) that code, split when replayed.
 struct Block<'a> {
@@ -207,14 +237,15 @@ enum Lexed {
     Own(String),
 }
 
-/// The next [`BLOCK_LINES`] lines of `lines`, lexed (no lines: the end).
-fn lex_block<'a>(lines: &mut std::str::Lines<'a>) -> Block<'a> {
+/// The lines of `text` (a block of [`blocks_of`]), lexed.
+fn lex_block(text: &str) -> Block<'_> {
+    let n = text.len() / 32 + 1;
     let mut block = Block {
-        lines: Vec::with_capacity(BLOCK_LINES),
-        words: Vec::with_capacity(6 * BLOCK_LINES),
+        lines: Vec::with_capacity(n),
+        words: Vec::with_capacity(5 * n),
     };
-    let mut ws: Vec<Word<'a>> = Vec::new();
-    for raw in lines.by_ref().take(BLOCK_LINES) {
+    let mut ws: Vec<Word<'_>> = Vec::new();
+    for raw in text.lines() {
         let (code, comment) = split_comment(raw);
         let lexed = match code {
             std::borrow::Cow::Borrowed(c) => match words(c, &mut ws) {
@@ -350,6 +381,29 @@ pub(super) fn issue(out: &mut Replay, line: usize, kind: ParseIssueKind, message
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
+
+    proptest::proptest! {
+        #![proptest_config(crate::proptest_config(3000))]
+        /// The blocks' lines, in order, are the text's lines (`\r\n`, empty lines and a last
+        /// line without its `\n` included), whatever the block size.
+        #[test]
+        fn blocks_hold_the_lines_in_order(
+            parts in proptest::collection::vec(("[a-z0-9 ;]{0,12}", 0..4usize), 0..40),
+            size in 0..60usize,
+        ) {
+            let text: String = parts
+                .iter()
+                .map(|(l, end)| format!("{l}{}", ["\n", "\r\n", "", "\n\n"][*end]))
+                .collect();
+            let blocks = blocks_of(&text, size);
+            proptest::prop_assert_eq!(blocks.concat(), text.clone());
+            let got: Vec<&str> = blocks.iter().flat_map(|b| b.lines()).collect();
+            proptest::prop_assert_eq!(got, text.lines().collect::<Vec<_>>());
+            for b in &blocks[..blocks.len().saturating_sub(1)] {
+                proptest::prop_assert!(b.ends_with('\n'));
+            }
+        }
+    }
 
     #[test]
     fn g28_takes_bare_axis_letters() {
