@@ -70,7 +70,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         },
     )?;
     let t3 = Instant::now();
-    stages.push((current, (t3 - last).as_secs_f64(), cpu_seconds() - last_cpu));
+    // the stage the job ended in, unless it is the closing "done" report
+    if current != "done" {
+        stages.push((current, (t3 - last).as_secs_f64(), cpu_seconds() - last_cpu));
+    }
     for (name, secs, cpu) in stages {
         let name = match name.as_str() {
             "pre-flight check" => "G-code + check",

@@ -130,6 +130,9 @@ struct Layer {
     grid: Grid,
 }
 
+/// A square of grid cells: (lowest, highest) cell coordinates.
+type Square = ([i64; 2], [i64; 2]);
+
 /// A dense grid of bead indices over a rectangle of the plane: cell (x, y) is
 /// `items[start[k]..start[k + 1]]`, k = (x − x0) + w (y − y0), beads in index order.
 struct Grid {
@@ -165,9 +168,63 @@ fn cell(p: &Point3<f64>) -> [i64; 3] {
 }
 
 impl Grid {
+    /// An empty grid over the rectangle from `lo` of extent `ext` (in the plane's `u`, `v`) for
+    /// `beads` beads: cells [`CELL_MM`] wide, or wider where that would make more than
+    /// [`MAX_GRID_CELLS_PER_BEAD`] cells per bead (plus 4096).
+    fn sized(lo: [f64; 2], ext: [f64; 2], beads: usize) -> Grid {
+        let most = MAX_GRID_CELLS_PER_BEAD * beads as f64 + 4096.0;
+        let mut cell = CELL_MM;
+        if (ext[0] / cell + 2.0) * (ext[1] / cell + 2.0) > most {
+            cell = ((ext[0] + 2.0) * (ext[1] + 2.0) / most).sqrt().max(CELL_MM) * 1.01;
+            while (ext[0] / cell + 2.0) * (ext[1] / cell + 2.0) > most {
+                cell *= 1.5;
+            }
+        }
+        let f = |x: f64| floor_i64(x / cell);
+        let (x0, y0) = (f(lo[0]), f(lo[1]));
+        Grid {
+            cell,
+            x0,
+            y0,
+            w: f(lo[0] + ext[0]).saturating_sub(x0).saturating_add(1),
+            h: f(lo[1] + ext[1]).saturating_sub(y0).saturating_add(1),
+            start: Vec::new(),
+            items: Vec::new(),
+        }
+    }
+
+    /// Files each (bead, square of cells within the grid) under the square's cells: a counting
+    /// sort, so each cell holds its beads in the order given (index order).
+    fn fill(&mut self, squares: &[(u32, Square)]) {
+        let mut count = vec![0u32; (self.w * self.h) as usize + 1];
+        for (_, (lo, hi)) in squares {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    count[self.index(x, y) + 1] += 1;
+                }
+            }
+        }
+        for k in 1..count.len() {
+            count[k] += count[k - 1];
+        }
+        let mut fill = count.clone();
+        let mut items = vec![0u32; *count.last().unwrap_or(&0) as usize];
+        for (i, (lo, hi)) in squares {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let k = self.index(x, y);
+                    items[fill[k] as usize] = *i;
+                    fill[k] += 1;
+                }
+            }
+        }
+        self.start = count;
+        self.items = items;
+    }
+
     /// A square of cells (lowest, highest) cut to the grid (a square beside it is cut to its
     /// nearest edge cells; [`Layer::near`] tests for that first).
-    fn clamped(&self, (lo, hi): ([i64; 2], [i64; 2])) -> ([i64; 2], [i64; 2]) {
+    fn clamped(&self, (lo, hi): Square) -> Square {
         let cut = |c: i64, k: usize| {
             let (o, n) = if k == 0 {
                 (self.x0, self.w)
@@ -243,58 +300,15 @@ impl Layer {
             lo = [0.0; 2];
             [0.0; 2]
         };
-        let most = MAX_GRID_CELLS_PER_BEAD * kept.len() as f64 + 4096.0;
-        let mut cell = CELL_MM;
-        if (ext[0] / cell + 2.0) * (ext[1] / cell + 2.0) > most {
-            cell = ((ext[0] + 2.0) * (ext[1] + 2.0) / most).sqrt().max(CELL_MM) * 1.01;
-            while (ext[0] / cell + 2.0) * (ext[1] / cell + 2.0) > most {
-                cell *= 1.5;
-            }
-        }
-        let f = |x: f64| floor_i64(x / cell);
-        let (x0, y0) = (f(lo[0]), f(lo[1]));
-        let (w, h) = (
-            f(lo[0] + ext[0]).saturating_sub(x0).saturating_add(1),
-            f(lo[1] + ext[1]).saturating_sub(y0).saturating_add(1),
-        );
-        let mut grid = Grid {
-            cell,
-            x0,
-            y0,
-            w,
-            h,
-            start: Vec::new(),
-            items: Vec::new(),
-        };
-        // counting sort of (cell, bead) into the cells, beads in index order
-        let mut count = vec![0u32; (w * h) as usize + 1];
+        let mut grid = Grid::sized(lo, ext, kept.len());
         let squares: Vec<_> = kept
             .iter()
-            .map(|&i| grid.clamped(Self::square(cell, &u, &v, &beads[i].a, &beads[i].b, 0.0)))
+            .map(|&i| {
+                let sq = Self::square(grid.cell, &u, &v, &beads[i].a, &beads[i].b, 0.0);
+                (i as u32, grid.clamped(sq))
+            })
             .collect();
-        for (lo, hi) in &squares {
-            for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
-                    count[grid.index(x, y) + 1] += 1;
-                }
-            }
-        }
-        for k in 1..count.len() {
-            count[k] += count[k - 1];
-        }
-        let mut fill = count.clone();
-        let mut items = vec![0u32; *count.last().unwrap_or(&0) as usize];
-        for (&i, (lo, hi)) in kept.iter().zip(&squares) {
-            for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
-                    let k = grid.index(x, y);
-                    items[fill[k] as usize] = i as u32;
-                    fill[k] += 1;
-                }
-            }
-        }
-        grid.start = count;
-        grid.items = items;
+        grid.fill(&squares);
         Layer {
             normal,
             beads,
