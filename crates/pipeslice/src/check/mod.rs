@@ -64,10 +64,12 @@
 //! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples; within a cell,
 //! runs of up to 8 consecutive samples of one stretch of path with theirs, and blocks of up to 8
 //! consecutive runs with theirs), so a query only looks at the few cells, blocks and runs near
-//! the head that reach above the tip plane. The sweep, and the
-//! support overhang's G-code measure, each run on their own thread beside the other checks when
-//! [`crate::par::default_threads`] gives more than one; the findings are merged as a sequential
-//! run would push them, so the report is the same whatever `PIPESLICE_THREADS`.
+//! the head that reach above the tip plane. The sweep, the
+//! support overhang's G-code measure and the time estimate each run on their own thread beside
+//! the other checks when [`crate::par::default_threads`] gives more than one, and with a model
+//! the motion statistics beside the support overhang and the deviation (all three need the
+//! nearest points first); the findings are merged as a sequential run would push them, so the
+//! report is the same whatever `PIPESLICE_THREADS`.
 //!
 //! ## Time model
 //! Marlin's planner without its look-ahead subtleties: each move is a trapezoid (accelerate,
@@ -275,9 +277,13 @@ pub fn check_model(
         // the support overhang's G-code measure needs the replay alone: on a thread of its own
         // beside the checks below when there are threads to spare (its findings are collected
         // apart and appended where a sequential run pushes them)
+        // apart, and so is the time estimate (the replay alone too; no findings)
         let measure = || overhang::gcode_measure(&replay, profile, &kin, cap);
+        let time = || estimate_time(&replay, profile, opts);
+        let spare = crate::par::default_threads() > 1;
         std::thread::scope(|s| {
-            let spawned = (crate::par::default_threads() > 1).then(|| s.spawn(measure));
+            let measuring = spare.then(|| s.spawn(measure));
+            let timing = spare.then(|| s.spawn(time));
             let mut fr = Findings::new(cap);
             let stats = per_move_checks(&replay, profile, &mut fr);
             support_rest(&replay, profile, &kin, &mut fr);
@@ -286,25 +292,32 @@ pub fn check_model(
                 Some((md, Answers::of(&replay, &kin, profile, model, md)))
             });
             let queried = answers.as_ref().map(|(md, a)| a.queried(md));
-            let t = estimate_time(&replay, profile, opts);
-            let gcode = match spawned {
-                Some(h) => h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)),
+            let gcode = match measuring {
+                Some(h) => joined(h),
                 None => measure(),
             };
-            let support_overhang = overhang::support_overhang(
-                &replay,
-                profile,
-                &kin,
-                queried.as_ref(),
-                gcode,
-                &mut fr,
+            // the motion statistics (no findings) beside the measures that push findings
+            let (motion, (support_overhang, deviation)) = crate::par::join(
+                spare && queried.is_some(),
+                || queried.as_ref().map(|q| motion(&replay, &kin, q, profile)),
+                || {
+                    let support_overhang = overhang::support_overhang(
+                        &replay,
+                        profile,
+                        &kin,
+                        queried.as_ref(),
+                        gcode,
+                        &mut fr,
+                    );
+                    let deviation = queried
+                        .as_ref()
+                        .map(|q| deviation(q.md, q.tips, q.nearest, profile, text, &mut fr));
+                    (support_overhang, deviation)
+                },
             );
-            let (deviation, motion) = match &queried {
-                Some(q) => (
-                    Some(deviation(q.md, q.tips, q.nearest, profile, text, &mut fr)),
-                    Some(motion(&replay, &kin, q, profile)),
-                ),
-                None => (None, None),
+            let t = match timing {
+                Some(h) => joined(h),
+                None => time(),
             };
             (stats, support_overhang, t, deviation, motion, fr)
         })
@@ -364,6 +377,20 @@ pub fn check_model(
     }
 }
 
+/// A scoped thread's answer, its panic propagated.
+fn joined<T>(h: std::thread::ScopedJoinHandle<'_, T>) -> T {
+    h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))
+}
+
+/// Every [`ReplayKind`], in discriminant order.
+const KINDS: [ReplayKind; 5] = [
+    ReplayKind::Travel,
+    ReplayKind::Extrude,
+    ReplayKind::Retract,
+    ReplayKind::Unretract,
+    ReplayKind::Rotate,
+];
+
 fn kind_name(k: ReplayKind) -> &'static str {
     match k {
         ReplayKind::Travel => "travel",
@@ -391,6 +418,8 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
     let mut last_g91: Option<usize> = None;
     let mut net_e = 0.0f64;
     let mut mode_iter = replay.modes.iter().peekable();
+    // moves of each kind, by `ReplayKind` discriminant (a map entry per kind afterwards)
+    let mut kinds = [0usize; KINDS.len()];
     for m in &replay.moves {
         while let Some(mc) = mode_iter.peek() {
             if mc.line > m.line {
@@ -403,7 +432,7 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
             }
             mode_iter.next();
         }
-        *st.moves.entry(kind_name(m.kind).to_string()).or_insert(0) += 1;
+        kinds[m.kind as usize] += 1;
         let t = &m.to;
         for (i, v) in [t.x, t.y, t.z].iter().enumerate() {
             st.tip_min[i] = st.tip_min[i].min(*v);
@@ -487,6 +516,11 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
                     -m.e
                 )
             });
+        }
+    }
+    for k in KINDS {
+        if kinds[k as usize] > 0 {
+            st.moves.insert(kind_name(k).to_string(), kinds[k as usize]);
         }
     }
     if replay.moves.is_empty() {

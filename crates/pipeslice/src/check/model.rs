@@ -77,6 +77,10 @@ pub fn lean_per_move(text: &str, profile: &Profile, model: ModelRef<'_>) -> Vec<
     out
 }
 
+/// Moves per parallel task of [`motion`] (fixed, so the split does not depend on the thread
+/// count).
+const MOVES_PER_TASK: usize = 8192;
+
 /// Lean and tip speed of the extruding moves of the axial phase (see [`Motion`]). The lean is
 /// measured at each move's end tip against the smooth normal of the nearest point of the
 /// model's wall (`q.wall`): the answer in `q.nearest` when it lies on the wall, else the
@@ -84,6 +88,10 @@ pub fn lean_per_move(text: &str, profile: &Profile, model: ModelRef<'_>) -> Vec<
 /// them: measured against the nearest end face, the last tips of every path read 50-80° (600
 /// moves of a clean straight pipe, 12k of a solid rod). Without a wall (end faces not found),
 /// the nearest point of the whole model.
+///
+/// Each move's lean and speed depend on that move alone: they are computed on
+/// [`crate::par::default_threads`] threads in tasks of [`MOVES_PER_TASK`] moves and summed in
+/// program order afterwards, so the sums are those of one pass.
 pub(super) fn motion(
     replay: &Replay,
     kin: &Kinematics,
@@ -93,20 +101,23 @@ pub(super) fn motion(
     let tips = q.tips;
     let mf = profile.machine.max_feed;
     let v_axial = profile.speed.axial;
-    let mut leans = Vec::new();
-    let mut speeds = Vec::new();
-    let (mut ok_mm, mut total_mm) = (0.0, 0.0);
-    for (i, m) in replay.moves.iter().enumerate() {
-        if !is_axial_extrusion(m) {
-            continue;
-        }
-        let p0 = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
-        // the move's end tip, as `extruding_tips` computed it
+    // per axial move: its lean, and its speed ratio and length over the part when timed
+    let of_move = |i: usize, m: &ReplayMove| -> (Option<f64>, Option<(f64, f64)>) {
         let end = tips.end_of_move[i];
+        // the move's start tip: the previous move's end tip when that move ended where this
+        // one starts (the same axis values, so the same inverse kinematics), else computed
+        let prev_end = i
+            .checked_sub(1)
+            .and_then(|k| Some((replay.moves.get(k)?, *tips.end_of_move.get(k)?)))
+            .filter(|(pm, e)| *e != usize::MAX && pm.to == m.from)
+            .and_then(|(_, e)| tips.tips.get(e));
+        let p0 = match prev_end {
+            Some(t) => t.0,
+            None => kin.inverse(&m.from.xyz(), m.from.a, m.from.c),
+        };
+        // the move's end tip, as `extruding_tips` computed it
         let p1 = tips.tips[end].0;
-        if let Some(lean) = axial_lean(kin, q, m, end) {
-            leans.push(lean);
-        }
+        let lean = axial_lean(kin, q, m, end);
         let part_len = (p1 - p0).norm();
         let d = m.axis_delta();
         let f = m.feed.unwrap_or(1500.0) / 60.0;
@@ -116,8 +127,25 @@ pub(super) fn motion(
                 t = t.max(di.abs() / lim);
             }
         }
-        if t > 0.0 && v_axial > 0.0 {
-            let r = part_len / t / v_axial;
+        let speed = (t > 0.0 && v_axial > 0.0).then(|| (part_len / t / v_axial, part_len));
+        (lean, speed)
+    };
+    let tasks: Vec<usize> = (0..replay.moves.len()).step_by(MOVES_PER_TASK).collect();
+    let parts = crate::par::map_ordered(&tasks, 0, |&first| {
+        let last = (first + MOVES_PER_TASK).min(replay.moves.len());
+        (first..last)
+            .filter(|&i| is_axial_extrusion(&replay.moves[i]))
+            .map(|i| of_move(i, &replay.moves[i]))
+            .collect::<Vec<_>>()
+    });
+    let mut leans = Vec::new();
+    let mut speeds = Vec::new();
+    let (mut ok_mm, mut total_mm) = (0.0, 0.0);
+    for (lean, speed) in parts.into_iter().flatten() {
+        if let Some(lean) = lean {
+            leans.push(lean);
+        }
+        if let Some((r, part_len)) = speed {
             speeds.push(r);
             total_mm += part_len;
             if (r - 1.0).abs() <= 0.05 {

@@ -175,3 +175,11 @@ proptest::proptest! {
         proptest::prop_assert_eq!(got, want);
     }
 }
+
+#[test]
+fn kinds_are_listed_in_discriminant_order() {
+    // `per_move_checks` counts moves in an array indexed by the discriminant
+    for (i, k) in super::KINDS.iter().enumerate() {
+        assert_eq!(*k as usize, i, "{k:?}");
+    }
+}
