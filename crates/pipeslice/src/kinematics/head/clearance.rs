@@ -140,6 +140,28 @@ impl Clearance {
         }
     }
 
+    /// The head's parts as [`Clearance::need`] sees them, lowest first: the half sizes (x, y)
+    /// of the box around the nozzle axis within which the part can pass over a point (the
+    /// cone's by its radius, the boxes' by their half sizes, all grown by the voxel) and the
+    /// height of the part's bottom above the tip. A point farther off the nozzle's travel than
+    /// a part's box is not under that part.
+    fn parts(&self) -> [((f64, f64), f64); 3] {
+        let v = self.voxel;
+        let hd = &self.head;
+        let cone = self.cone_r + v;
+        [
+            ((cone, cone), 0.0),
+            (
+                (0.5 * hd.heater_block[0] + v, 0.5 * hd.heater_block[1] + v),
+                self.block_z,
+            ),
+            (
+                (0.5 * hd.carriage[0] + v, 0.5 * hd.carriage[1] + v),
+                self.carriage_z,
+            ),
+        ]
+    }
+
     /// Lowest safe tip Z to turn A and C from `from`'s to `(a, c)` at `from`'s XY, travel to
     /// `to`'s XY and descend there.
     pub(crate) fn transition_z(
@@ -181,10 +203,12 @@ impl Clearance {
             _ => return f64::NEG_INFINITY,
         };
         let whole = range.len() == self.points.len();
-        let reach = self.reach + self.voxel;
+        let parts = self.parts();
         let sweep = |r: &Matrix3<f64>, off: &Vector3<f64>, b: (f64, f64), top: &mut f64| {
-            let (lo_x, hi_x) = (here.0.min(b.0) - reach, here.0.max(b.0) + reach);
-            let (lo_y, hi_y) = (here.1.min(b.1) - reach, here.1.max(b.1) + reach);
+            let (seg_lo, seg_hi) = (
+                (here.0.min(b.0), here.1.min(b.1)),
+                (here.0.max(b.0), here.1.max(b.1)),
+            );
             let ra = r.abs();
             for (clo, chi, rg) in &self.chunks {
                 if clo.z > z_hi || chi.z < z_lo {
@@ -193,12 +217,21 @@ impl Clearance {
                 let c = r * (0.5 * (clo + chi)) + off;
                 let e = ra * (0.5 * (chi - clo));
                 let slack = CHUNK_SLACK_MM;
-                if c.z + e.z + slack <= *top
-                    || c.x + e.x + slack < lo_x
-                    || c.x - e.x - slack > hi_x
-                    || c.y + e.y + slack < lo_y
-                    || c.y - e.y - slack > hi_y
-                {
+                if c.z + e.z + slack <= *top {
+                    continue;
+                }
+                // the lowest head part that can pass over the cube: a point's need is its
+                // height minus that part's bottom at most
+                let near = |(hx, hy): (f64, f64)| {
+                    c.x + e.x + slack >= seg_lo.0 - hx
+                        && c.x - e.x - slack <= seg_hi.0 + hx
+                        && c.y + e.y + slack >= seg_lo.1 - hy
+                        && c.y - e.y - slack <= seg_hi.1 + hy
+                };
+                let Some(floor) = parts.iter().find(|(half, _)| near(*half)).map(|p| p.1) else {
+                    continue;
+                };
+                if c.z + e.z + slack - floor <= *top {
                     continue;
                 }
                 for p in &self.chunk_points[rg.clone()] {
@@ -206,7 +239,7 @@ impl Clearance {
                         // its height first: a point below the need so far (by the cubes'
                         // slack, far above rounding) is one `need` returns on at once
                         let z = r[(2, 0)] * p.x + r[(2, 1)] * p.y + r[(2, 2)] * p.z + off.z;
-                        if z + CHUNK_SLACK_MM <= *top {
+                        if z + CHUNK_SLACK_MM - floor <= *top {
                             continue;
                         }
                         self.need(&(r * p.coords + off), here, b, top);

@@ -40,6 +40,67 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(10), cases: 96, ..ProptestConfig::default() })]
+    /// `transition_z` (cubes skipped by their height and by the lowest head part that can pass
+    /// over them, the slice by z when A stays horizontal) is bit for bit the scan of every point
+    /// through `need` at every step of the turn and over the travel.
+    #[test]
+    fn transition_z_agrees_with_a_scan(
+        seed in 0u64..1000, horizontal in proptest::bool::ANY,
+        a0 in -100.0..100.0f64, a1 in -100.0..100.0f64, c0 in -200.0..200.0f64, dc in -40.0..40.0f64,
+        fx in -30.0..30.0f64, fy in -30.0..30.0f64, tx in -30.0..30.0f64, ty in -30.0..30.0f64,
+        fz in 0.0..60.0f64,
+    ) {
+        let profile = Profile::embedded_default();
+        let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let mut rnd = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // a pipe's surface (r 12 mm, 60 mm long, its base on the table) and a table disc
+        let mut pts: Vec<Point3<f64>> = Vec::new();
+        for _ in 0..1500 {
+            let (phi, z) = (std::f64::consts::TAU * rnd(), 60.0 * rnd());
+            pts.push(Point3::new(12.0 * phi.cos(), 12.0 * phi.sin(), z + 3.0));
+        }
+        pts.extend(table_points(&profile, 4.0, true));
+        let clear = Clearance::new(pts.iter().copied(), &profile);
+        let kin = Kinematics {
+            a_axis: crate::profile::AAxis::X,
+            pivot: Vector3::new(0.0, 0.0, 40.0),
+            table_offset: 5.0,
+            a_sign: 1.0,
+            c_sign: 1.0,
+        };
+        let (a0, a1) = if horizontal { (90.0, 90.0) } else { (a0, a1) };
+        let from = Axes { x: fx, y: fy, z: fz, a: a0, c: c0 };
+        let to = Point3::new(tx, ty, fz - 5.0);
+        let (a, c) = (a1, c0 + dc);
+        let got = clear.transition_z(&kin, from, (a, c), &to);
+        // the scan
+        let turn = (c - from.c).abs().max((a - from.a).abs());
+        let steps = (turn.ceil() as usize).max(1);
+        let off_at =
+            |a: f64| kin.pivot + kin.rotation_a(a) * Vector3::new(0.0, 0.0, kin.table_offset);
+        let here = (from.x, from.y);
+        let mut top = f64::NEG_INFINITY;
+        let mut scan = |r: &Matrix3<f64>, off: &Vector3<f64>, b: (f64, f64), top: &mut f64| {
+            for p in &clear.points {
+                clear.need(&(r * p.coords + off), here, b, top);
+            }
+        };
+        for s in 0..steps {
+            let f = s as f64 / steps as f64;
+            let (as_, cs) = (from.a + (a - from.a) * f, from.c + (c - from.c) * f);
+            scan(kin.rotation(as_, cs).matrix(), &off_at(as_), here, &mut top);
+        }
+        scan(kin.rotation(a, c).matrix(), &off_at(a), (to.x, to.y), &mut top);
+        let want = if top.is_finite() { top + clear.margin } else { f64::NEG_INFINITY };
+        prop_assert_eq!(got.to_bits(), want.to_bits(), "got {} want {}", got, want);
+    }
+}
+
 #[test]
 fn head_parts_and_growth() {
     let profile = Profile::embedded_default();
