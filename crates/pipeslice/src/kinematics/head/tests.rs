@@ -85,7 +85,7 @@ proptest! {
             |a: f64| kin.pivot + kin.rotation_a(a) * Vector3::new(0.0, 0.0, kin.table_offset);
         let here = (from.x, from.y);
         let mut top = f64::NEG_INFINITY;
-        let mut scan = |r: &Matrix3<f64>, off: &Vector3<f64>, b: (f64, f64), top: &mut f64| {
+        let scan = |r: &Matrix3<f64>, off: &Vector3<f64>, b: (f64, f64), top: &mut f64| {
             for p in &clear.points {
                 clear.need(&(r * p.coords + off), here, b, top);
             }
