@@ -37,7 +37,8 @@ impl Clearance {
         profile: &Profile,
     ) -> Clearance {
         const VOXEL: f64 = 1.0;
-        let mut seen = std::collections::BTreeSet::new();
+        // (which point represents a voxel is the first one in, whatever the set)
+        let mut seen = rustc_hash::FxHashSet::default();
         let mut points = Vec::new();
         for v in table_points {
             let key = (

@@ -158,31 +158,44 @@ pub fn build_program_with(
     let side = TiltSide::new(tilt, profile.limits.a);
     let flat_r = 0.5 * profile.head.nozzle_tip_diameter;
     let budget = profile.head.lean_budget_deg(profile.process.layer_height);
+    // every path on its own (pure per path: on all threads, regrouped by layer in order)
+    let all: Vec<&[crate::slicing::PathPoint]> = toolpath
+        .axial
+        .iter()
+        .flat_map(|layer| layer.paths.iter().map(|p| p.points.as_slice()))
+        .collect();
+    let mut each = crate::par::map_ordered(&all, 0, |points| {
+        orient_path(&kin, points, side, flat_r, 0.0)
+    })
+    .into_iter();
     let mut oriented: Vec<Vec<Vec<Oriented>>> = toolpath
         .axial
         .iter()
-        .map(|layer| {
-            layer
-                .paths
-                .iter()
-                .map(|p| orient_path(&kin, &p.points, side, flat_r, 0.0))
-                .collect()
-        })
+        .map(|layer| each.by_ref().take(layer.paths.len()).collect())
         .collect();
     unreachable_region(toolpath, &oriented, side, budget)?;
     // ---- the order of the paths, and orientations clear of what is already there
     let mut avoid_stats = AvoidStats::default();
     let mut avoided = Vec::new();
-    let plan = plan_axial(
-        toolpath,
-        &mut oriented,
-        &kin,
-        profile,
-        lift,
-        keep_collisions,
-        &mut avoid_stats,
-        &mut avoided,
-    )?;
+    // (the clearance heights' obstacles, which need only the part, the support and the table,
+    // are grouped beside the plan)
+    let (clear, plan) = crate::par::join(
+        crate::par::default_threads() > 1,
+        || Clearance::new(obstacles.into_iter(), profile),
+        || {
+            plan_axial(
+                toolpath,
+                &mut oriented,
+                &kin,
+                profile,
+                lift,
+                keep_collisions,
+                &mut avoid_stats,
+                &mut avoided,
+            )
+        },
+    );
+    let plan = plan?;
     // |A| used by the axial phase
     let (mut a_lo, mut a_hi) = (tilt.abs(), tilt.abs());
     for o in oriented.iter().flatten().flatten() {
@@ -205,7 +218,6 @@ pub fn build_program_with(
         a: 0.0,
         c: 0.0,
     };
-    let clear = Clearance::new(obstacles.into_iter(), profile);
     let mut b = Builder {
         kin,
         profile,
