@@ -197,8 +197,10 @@ impl Clearance {
             0..self.points.len()
         };
         // the points in `range` (the slice by z above), cube by cube: the need is a maximum,
-        // so the order does not change it, and a cube that cannot raise it (its highest point
-        // at most the need so far, or outside the quick-reject box of `need`) is skipped
+        // so the order does not change it, and a cube that cannot raise it is skipped: its
+        // highest point at most the need so far, or, less the bottom of the lowest head part
+        // that can pass over it ([`Clearance::parts`]: off the travel by more than the cone's
+        // radius only the heater block or the carriage can), at most that; or under no part
         let (z_lo, z_hi) = match (range.start, range.end) {
             (i0, i1) if i0 < i1 => (self.points[i0].z, self.points[i1 - 1].z),
             _ => return f64::NEG_INFINITY,
