@@ -5,10 +5,10 @@ use super::*;
 #[allow(unused_imports)]
 use pipeslice_geom::grid::floor_i64;
 
-/// A group of points with its bounding box and the box's bounding sphere (kept up to date on
-/// every insert: a pose test reads them millions of times).
+/// A bounding box with its centre, half extents and bounding sphere (kept up to date on every
+/// insert: a pose test reads them millions of times).
 #[derive(Debug, Clone)]
-pub(super) struct Group {
+pub(super) struct Bounds {
     pub(super) lo: Vector3<f64>,
     pub(super) hi: Vector3<f64>,
     /// Centre of the box (and of the sphere).
@@ -17,25 +17,44 @@ pub(super) struct Group {
     pub(super) half: Vector3<f64>,
     /// Radius of the sphere: half the box's diagonal.
     pub(super) rho: f64,
-    /// Indices: into `Obstacles::pts` for cells, into `Obstacles::cells` for blocks.
-    pub(super) members: Vec<u32>,
 }
+
+/// A group of points (a cell, a block or a super-block) with its bounds, its members, and the
+/// bounds of each run of [`RUN`] consecutive members (blocks and super-blocks).
+#[derive(Debug, Clone)]
+pub(super) struct Group {
+    pub(super) bounds: Bounds,
+    /// Indices: into `Obstacles::pts` for cells, into `Obstacles::levels` one level down for
+    /// blocks and super-blocks.
+    pub(super) members: Vec<u32>,
+    /// Per run of [`RUN`] consecutive members (`members[RUN·k ..]`), the bounds of their
+    /// points; empty for cells.
+    pub(super) runs: Vec<Bounds>,
+    /// This group's index among its parent's members (among `Obstacles::roots` for a
+    /// super-block).
+    pub(super) slot: u32,
+}
+
+/// Members per run of a [`Group`] (and roots per run of [`Obstacles`]): a run whose bounds
+/// certainly miss the head is passed over at once, its members in the order they would have
+/// been visited.
+pub(super) const RUN: usize = 8;
 
 /// Slack of the plane pre-test in [`Obstacles::first_hit`], mm: far above the rounding of the
 /// box's projection, far below any distance that matters.
 pub(super) const PLANE_SLACK_MM: f64 = 1e-9;
 
-impl Group {
-    pub(super) fn new() -> Group {
-        Group {
+impl Bounds {
+    pub(super) fn new() -> Bounds {
+        Bounds {
             lo: Vector3::repeat(f64::INFINITY),
             hi: Vector3::repeat(f64::NEG_INFINITY),
             c: Vector3::zeros(),
             half: Vector3::zeros(),
             rho: 0.0,
-            members: Vec::new(),
         }
     }
+
     pub(super) fn grow(&mut self, p: &Vector3<f64>) {
         self.lo = self.lo.inf(p);
         self.hi = self.hi.sup(p);
@@ -44,11 +63,12 @@ impl Group {
         self.rho = 0.5 * (self.hi - self.lo).norm();
     }
 
-    /// Whether the group certainly misses `shape` with the tip at `tp`, `r` the rotation and
-    /// `up` its last row (the nozzle axis in the table frame). First the box's highest point
-    /// over the tip plane along `up` (no point of it counts when that is at most
+    /// Whether every point in the box certainly misses `shape` with the tip at `tp`, `r` the
+    /// rotation and `up` its last row (the nozzle axis in the table frame). First the box's
+    /// highest point over the tip plane along `up` (no point of it counts when that is at most
     /// `shape.above`: the test every point makes first), then the sphere against the head's
-    /// parts ([`HeadShape::misses_sphere`]).
+    /// parts ([`HeadShape::misses_sphere`]), then the box in the tip frame against the head's
+    /// boxes ([`HeadShape::misses_box`]).
     #[inline]
     pub(super) fn misses(
         &self,
@@ -72,9 +92,39 @@ impl Group {
     }
 }
 
+impl Group {
+    pub(super) fn new(slot: u32) -> Group {
+        Group {
+            bounds: Bounds::new(),
+            members: Vec::new(),
+            runs: Vec::new(),
+            slot,
+        }
+    }
+}
+
+/// The members of `members` whose run (of [`RUN`]) is not certainly missed, in order: a run of
+/// one is its member, whose own test follows.
+#[inline]
+fn unmissed_runs<'a>(
+    members: &'a [u32],
+    runs: &'a [Bounds],
+    shape: &'a HeadShape,
+    r: &'a Matrix3<f64>,
+    up: &'a Vector3<f64>,
+    tp: &'a Vector3<f64>,
+) -> impl Iterator<Item = u32> + 'a {
+    members
+        .chunks(RUN)
+        .zip(runs)
+        .filter(move |(run, b)| run.len() == 1 || !b.misses(shape, r, up, tp))
+        .flat_map(|(run, _)| run.iter().copied())
+}
+
 /// Obstacle points in the table frame in a three-level grid (cells of [`Obstacles::CELL_MM`],
-/// blocks of 4³ cells, super-blocks of 4³ blocks); a pose test rejects whole groups by their
-/// bounding spheres against each head part's extent.
+/// blocks of 4³ cells, super-blocks of 4³ blocks), each block's and super-block's members and
+/// the super-blocks themselves in runs of [`RUN`] with their own bounds; a pose test rejects
+/// whole runs and groups by their bounds against each head part's extent.
 #[derive(Debug, Clone)]
 pub struct Obstacles {
     pub(super) pts: Vec<Vector3<f64>>,
@@ -84,6 +134,8 @@ pub struct Obstacles {
     pub(super) index: [HashMap<[i64; 3], u32>; 3],
     /// Super-blocks in the order they were made (iteration order, deterministic).
     pub(super) roots: Vec<u32>,
+    /// Per run of [`RUN`] consecutive roots, the bounds of their points.
+    pub(super) root_runs: Vec<Bounds>,
 }
 
 impl Default for Obstacles {
@@ -104,6 +156,7 @@ impl Obstacles {
             levels: [Vec::new(), Vec::new(), Vec::new()],
             index: [HashMap::default(), HashMap::default(), HashMap::default()],
             roots: Vec::new(),
+            root_runs: Vec::new(),
         }
     }
 
@@ -133,26 +186,49 @@ impl Obstacles {
         self.kind.push(kind);
         // the group of each level, made (and linked into its parent) when new
         let mut child = Some(idx);
+        let mut at = [0usize; 3];
         for (lv, key) in keys.iter().enumerate() {
             let (gi, created) = match self.index[lv].get(key) {
                 Some(&gi) => (gi, false),
                 None => {
                     let gi = self.levels[lv].len() as u32;
-                    self.levels[lv].push(Group::new());
+                    // a super-block's slot is among the roots; a lower group's is set when
+                    // its parent takes it in, one level up
+                    let slot = if lv == 2 { self.roots.len() as u32 } else { 0 };
+                    self.levels[lv].push(Group::new(slot));
                     self.index[lv].insert(*key, gi);
                     if lv == 2 {
+                        if self.roots.len() % RUN == 0 {
+                            self.root_runs.push(Bounds::new());
+                        }
                         self.roots.push(gi);
                     }
                     (gi, true)
                 }
             };
+            at[lv] = gi as usize;
             let g = &mut self.levels[lv][gi as usize];
-            if let Some(m) = child {
+            let taken = child.map(|m| {
+                let slot = g.members.len();
                 g.members.push(m);
+                if lv > 0 && slot % RUN == 0 {
+                    g.runs.push(Bounds::new());
+                }
+                (m, slot as u32)
+            });
+            g.bounds.grow(&p);
+            if let (Some((m, slot)), true) = (taken, lv > 0) {
+                self.levels[lv - 1][m as usize].slot = slot;
             }
-            g.grow(&p);
             child = created.then_some(gi);
         }
+        // the runs that hold the point's cell, block and super-block grow with it
+        for lv in 1..3 {
+            let slot = self.levels[lv - 1][at[lv - 1]].slot as usize;
+            self.levels[lv][at[lv]].runs[slot / RUN].grow(&p);
+        }
+        let slot = self.levels[2][at[2]].slot as usize;
+        self.root_runs[slot / RUN].grow(&p);
     }
 
     /// Adds the points of a polyline, sampled at most `step` mm apart.
@@ -184,19 +260,20 @@ impl Obstacles {
         tp: &Vector3<f64>,
     ) -> Option<(HeadPart, ObstacleKind, Vector3<f64>)> {
         let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
-        for &si in &self.roots {
+        // every level's members in order, a run of them passed over when its bounds miss
+        for si in unmissed_runs(&self.roots, &self.root_runs, shape, r, &up, tp) {
             let sb = &self.levels[2][si as usize];
-            if sb.misses(shape, r, &up, tp) {
+            if sb.bounds.misses(shape, r, &up, tp) {
                 continue;
             }
-            for &bi in &sb.members {
+            for bi in unmissed_runs(&sb.members, &sb.runs, shape, r, &up, tp) {
                 let b = &self.levels[1][bi as usize];
-                if b.misses(shape, r, &up, tp) {
+                if b.bounds.misses(shape, r, &up, tp) {
                     continue;
                 }
-                for &ci in &b.members {
+                for ci in unmissed_runs(&b.members, &b.runs, shape, r, &up, tp) {
                     let cell = &self.levels[0][ci as usize];
-                    if cell.misses(shape, r, &up, tp) {
+                    if cell.bounds.misses(shape, r, &up, tp) {
                         continue;
                     }
                     for &pi in &cell.members {

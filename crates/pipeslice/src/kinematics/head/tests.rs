@@ -21,9 +21,17 @@ proptest! {
             x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((x >> 11) as f64 / (1u64 << 53) as f64) * 80.0 - 40.0
         };
-        for _ in 0..400 {
-            let p = Vector3::new(rnd(), rnd(), rnd() + 20.0);
-            obs.insert(p, ObstacleKind::Support);
+        for k in 0..1200 {
+            // scattered points, and a polyline's worth of close ones (cells, blocks and runs of
+            // them with several members)
+            let p = if k % 2 == 0 {
+                Vector3::new(rnd(), rnd(), rnd() + 20.0)
+            } else {
+                let t = k as f64 * 0.05;
+                Vector3::new(10.0 * t.cos(), 10.0 * t.sin(), t + rnd() * 0.05)
+            };
+            let kind = if k % 3 == 0 { ObstacleKind::Table } else { ObstacleKind::Support };
+            obs.insert(p, kind);
             pts.push(p);
         }
         let kin = Kinematics {
@@ -36,7 +44,23 @@ proptest! {
         let r = *kin.rotation(a, c).matrix();
         let tp = Vector3::new(tx, ty, tz);
         let scan = pts.iter().any(|p| shape.hit(&(r * (p - tp))).is_some());
-        prop_assert_eq!(obs.first_hit(&shape, &r, &tp).is_some(), scan);
+        let got = obs.first_hit(&shape, &r, &tp);
+        prop_assert_eq!(got.is_some(), scan);
+        // and it is the first hit in the grid's visiting order (super-blocks, blocks, cells,
+        // points, each in insertion order): skipping runs and groups changes nothing
+        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let first = obs.roots.iter().flat_map(|&si| obs.levels[2][si as usize].members.iter())
+            .flat_map(|&bi| obs.levels[1][bi as usize].members.iter())
+            .flat_map(|&ci| obs.levels[0][ci as usize].members.iter())
+            .find_map(|&pi| {
+                let d = obs.pts[pi as usize] - tp;
+                if up.dot(&d) <= shape.above {
+                    return None;
+                }
+                let q = r * d;
+                shape.hit(&q).map(|part| (part, obs.kind[pi as usize], q))
+            });
+        prop_assert_eq!(got, first);
     }
 }
 
@@ -99,6 +123,40 @@ proptest! {
         let want = if top.is_finite() { top + clear.margin } else { f64::NEG_INFINITY };
         prop_assert_eq!(got.to_bits(), want.to_bits(), "got {} want {}", got, want);
     }
+}
+
+/// A point that joins a cell after others widens the runs that hold the cell (and its block and
+/// super-block): in a cell whose first point lies below the tip plane, a later one inside the
+/// nozzle cone is still found.
+#[test]
+fn a_later_point_of_a_cell_is_found() {
+    let profile = Profile::embedded_default();
+    let shape = HeadShape::new(&profile);
+    let kin = Kinematics {
+        a_axis: crate::profile::AAxis::X,
+        pivot: Vector3::zeros(),
+        table_offset: 0.0,
+        a_sign: 1.0,
+        c_sign: 1.0,
+    };
+    let r = *kin.rotation(0.0, 0.0).matrix();
+    let mut obs = Obstacles::new();
+    // earlier groups in the same runs, below the tip plane
+    for k in 0..20 {
+        obs.insert(
+            Vector3::new(1.6 * k as f64 - 16.0, 0.1, 0.05),
+            ObstacleKind::EarlierPath,
+        );
+    }
+    obs.insert(Vector3::new(0.1, 0.1, 0.05), ObstacleKind::EarlierPath);
+    assert!(obs.first_hit(&shape, &r, &Vector3::zeros()).is_none());
+    // the same cell, 1.35 mm higher: inside the cone
+    obs.insert(Vector3::new(0.1, 0.1, 1.4), ObstacleKind::Support);
+    let hit = obs.first_hit(&shape, &r, &Vector3::zeros());
+    assert_eq!(
+        hit.map(|h| (h.0, h.1)),
+        Some((HeadPart::Cone, ObstacleKind::Support))
+    );
 }
 
 #[test]
