@@ -4,6 +4,17 @@ use crate::slicing::PathPoint;
 use nalgebra::Unit;
 use proptest::prelude::*;
 
+/// A table-tilting machine with the pivot at the origin and no table offset.
+fn plain_kin() -> Kinematics {
+    Kinematics {
+        a_axis: crate::profile::AAxis::X,
+        pivot: Vector3::zeros(),
+        table_offset: 0.0,
+        a_sign: 1.0,
+        c_sign: 1.0,
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(9), cases: 64, ..ProptestConfig::default() })]
     /// The grid finds a point inside the head exactly when a brute-force scan does.
@@ -34,13 +45,7 @@ proptest! {
             obs.insert(p, kind);
             pts.push(p);
         }
-        let kin = Kinematics {
-            a_axis: crate::profile::AAxis::X,
-            pivot: Vector3::zeros(),
-            table_offset: 0.0,
-            a_sign: 1.0,
-            c_sign: 1.0,
-        };
+        let kin = plain_kin();
         let r = *kin.rotation(a, c).matrix();
         let tp = Vector3::new(tx, ty, tz);
         let scan = pts.iter().any(|p| shape.hit(&(r * (p - tp))).is_some());
@@ -132,13 +137,7 @@ proptest! {
 fn a_later_point_of_a_cell_is_found() {
     let profile = Profile::embedded_default();
     let shape = HeadShape::new(&profile);
-    let kin = Kinematics {
-        a_axis: crate::profile::AAxis::X,
-        pivot: Vector3::zeros(),
-        table_offset: 0.0,
-        a_sign: 1.0,
-        c_sign: 1.0,
-    };
+    let kin = plain_kin();
     let r = *kin.rotation(0.0, 0.0).matrix();
     let mut obs = Obstacles::new();
     // earlier groups in the same runs, below the tip plane
