@@ -274,10 +274,10 @@ pub fn check_model(
         (n, fc)
     };
     let others = || {
-        // the support overhang's G-code measure needs the replay alone: on a thread of its own
-        // beside the checks below when there are threads to spare (its findings are collected
-        // apart and appended where a sequential run pushes them)
-        // apart, and so is the time estimate (the replay alone too; no findings)
+        // the support overhang's G-code measure and the time estimate need the replay alone:
+        // each on a thread of its own beside the checks below when there are threads to spare
+        // (the measure's findings are collected apart and appended where a sequential run
+        // pushes them; the estimate has none)
         let measure = || overhang::gcode_measure(&replay, profile, &kin, cap);
         let time = || estimate_time(&replay, profile, opts);
         let spare = crate::par::default_threads() > 1;
