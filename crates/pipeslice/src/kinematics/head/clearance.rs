@@ -172,10 +172,6 @@ impl Clearance {
         (a, c): (f64, f64),
         to: &Point3<f64>,
     ) -> f64 {
-        let turn = (c - from.c).abs().max((a - from.a).abs());
-        let steps = (turn.ceil() as usize).max(1);
-        let off_at =
-            |a: f64| kin.pivot + kin.rotation_a(a) * Vector3::new(0.0, 0.0, kin.table_offset);
         let here = (from.x, from.y);
         let mut top = f64::NEG_INFINITY;
         // Only points near the head matter. A point's machine coordinate along the table normal
@@ -184,7 +180,7 @@ impl Clearance {
         // The points are sorted by z, so that is a slice.
         let n = kin.rotation_a(a) * Vector3::z();
         let range = if n.z.abs() < 1e-9 && (a - from.a).abs() < 1e-9 {
-            let off = off_at(a);
+            let off = table_origin(kin, a);
             let r = self.reach + self.voxel;
             let a_n = here.0 * n.x + here.1 * n.y - off.dot(&n);
             let b_n = to.x * n.x + to.y * n.y - off.dot(&n);
@@ -250,24 +246,49 @@ impl Clearance {
                 }
             }
         };
-        // the turn at the current XY, in steps of at most 1° (the last step is the new A, C)
-        for s in 0..steps {
-            let f = s as f64 / steps as f64;
-            let (as_, cs) = (from.a + (a - from.a) * f, from.c + (c - from.c) * f);
-            let r = *kin.rotation(as_, cs).matrix();
-            let off = off_at(as_);
-            sweep(&r, &off, here, &mut top);
+        for (r, off, b) in turn_poses(kin, from, (a, c), to) {
+            sweep(&r, &off, b, &mut top);
         }
-        // at the new A, C: the end of the turn, the travel over the segment, and the descent
-        let r = *kin.rotation(a, c).matrix();
-        let off = off_at(a);
-        sweep(&r, &off, (to.x, to.y), &mut top);
         if top.is_finite() {
             top + self.margin
         } else {
             f64::NEG_INFINITY
         }
     }
+}
+
+/// The table's origin (the pivot plus the table offset turned by A) in machine coordinates.
+pub(super) fn table_origin(kin: &Kinematics, a_deg: f64) -> Vector3<f64> {
+    kin.pivot + kin.rotation_a(a_deg) * Vector3::new(0.0, 0.0, kin.table_offset)
+}
+
+/// What [`Clearance::transition_z`] sweeps, as (rotation, [`table_origin`], the end of the
+/// nozzle's travel over XY, from `from`'s XY): the turn from `from`'s A, C to `(a, c)` at
+/// `from`'s XY in steps of at most 1° (the last step is the new A, C), then at the new A, C
+/// the travel to `to`'s XY and the descent there.
+pub(super) fn turn_poses<'k>(
+    kin: &'k Kinematics,
+    from: Axes,
+    (a, c): (f64, f64),
+    to: &Point3<f64>,
+) -> impl Iterator<Item = (Matrix3<f64>, Vector3<f64>, (f64, f64))> + 'k {
+    let turn = (c - from.c).abs().max((a - from.a).abs());
+    let steps = (turn.ceil() as usize).max(1);
+    let here = (from.x, from.y);
+    let to = (to.x, to.y);
+    (0..=steps).map(move |s| {
+        if s < steps {
+            let f = s as f64 / steps as f64;
+            let (as_, cs) = (from.a + (a - from.a) * f, from.c + (c - from.c) * f);
+            (
+                *kin.rotation(as_, cs).matrix(),
+                table_origin(kin, as_),
+                here,
+            )
+        } else {
+            (*kin.rotation(a, c).matrix(), table_origin(kin, a), to)
+        }
+    })
 }
 
 /// Edge of the cubes of [`Clearance`]'s point groups, mm.

@@ -107,24 +107,14 @@ proptest! {
         let to = Point3::new(tx, ty, fz - 5.0);
         let (a, c) = (a1, c0 + dc);
         let got = clear.transition_z(&kin, from, (a, c), &to);
-        // the scan
-        let turn = (c - from.c).abs().max((a - from.a).abs());
-        let steps = (turn.ceil() as usize).max(1);
-        let off_at =
-            |a: f64| kin.pivot + kin.rotation_a(a) * Vector3::new(0.0, 0.0, kin.table_offset);
+        // the scan: every point through `need` at every pose of the turn and the travel
         let here = (from.x, from.y);
         let mut top = f64::NEG_INFINITY;
-        let scan = |r: &Matrix3<f64>, off: &Vector3<f64>, b: (f64, f64), top: &mut f64| {
+        for (r, off, b) in turn_poses(&kin, from, (a, c), &to) {
             for p in &clear.points {
-                clear.need(&(r * p.coords + off), here, b, top);
+                clear.need(&(r * p.coords + off), here, b, &mut top);
             }
-        };
-        for s in 0..steps {
-            let f = s as f64 / steps as f64;
-            let (as_, cs) = (from.a + (a - from.a) * f, from.c + (c - from.c) * f);
-            scan(kin.rotation(as_, cs).matrix(), &off_at(as_), here, &mut top);
         }
-        scan(kin.rotation(a, c).matrix(), &off_at(a), (to.x, to.y), &mut top);
         let want = if top.is_finite() { top + clear.margin } else { f64::NEG_INFINITY };
         prop_assert_eq!(got.to_bits(), want.to_bits(), "got {} want {}", got, want);
     }
