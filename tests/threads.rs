@@ -2,8 +2,16 @@
 //! gives byte-identical G-code (the support fill runs on worker threads, `src/par.rs`, and so
 //! do the machine stage's transitions and each layer's collision avoidance).
 
-use pipeslice_testkit::paper_fixtures;
+use pipeslice_testkit::{paper_fixtures, PipeSpec};
 use std::process::Command;
+
+/// The paper's S-bend fixture.
+fn s_bend() -> PipeSpec {
+    paper_fixtures()
+        .into_iter()
+        .find(|f| f.name == "s_bend")
+        .expect("s_bend fixture")
+}
 
 fn slice_with_threads(stl: &std::path::Path, out: &std::path::Path, threads: usize) -> Vec<u8> {
     slice_with(stl, out, threads, &[])
@@ -31,10 +39,7 @@ fn slice_with(
 #[test]
 fn same_bytes_with_one_and_three_threads() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let base = paper_fixtures()
-        .into_iter()
-        .find(|f| f.name == "s_bend")
-        .expect("s_bend fixture");
+    let base = s_bend();
     let hollow = base.clone().with_triangle_count(4_000);
     let mut solid = base;
     solid.bore = None;
@@ -83,18 +88,14 @@ fn same_bytes_with_one_and_three_threads_where_paths_lean_around_the_head() {
 }
 
 /// `pipeslice check --model --json` reports the same bytes on 1 and 3 threads: the parse (its
-/// lexing on a thread of its own, in blocks, for programs from 64 KB), the collision sweep and
-/// the support overhang's G-code measure beside the other checks, and the model's distance
-/// queries in tasks. The program carries a few broken lines in its middle, so lexing issues,
+/// lexing on a thread of its own, in blocks, for programs from 64 KB), the collision sweep,
+/// the support overhang's G-code measure and the time estimate beside the other checks, and the
+/// model's distance queries and motion statistics in tasks. The program carries a few broken lines in its middle, so lexing issues,
 /// replay issues and their line numbers cross block boundaries too.
 #[test]
 fn check_reports_the_same_bytes_with_one_and_three_threads() {
     let dir = tempfile::tempdir().expect("temp dir");
-    let spec = paper_fixtures()
-        .into_iter()
-        .find(|f| f.name == "s_bend")
-        .expect("s_bend fixture")
-        .with_triangle_count(4_000);
+    let spec = s_bend().with_triangle_count(4_000);
     let stl = dir.path().join("s_bend.stl");
     let mut bytes = Vec::new();
     pipeslice::stl::write_binary_stl(&mut bytes, "s_bend", &spec.triangles()).expect("write STL");
