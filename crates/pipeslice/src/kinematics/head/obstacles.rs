@@ -5,8 +5,10 @@ use super::*;
 #[allow(unused_imports)]
 use pipeslice_geom::grid::floor_i64;
 
-/// A bounding box with its centre, half extents and bounding sphere (kept up to date on every
-/// insert: a pose test reads them millions of times).
+/// A bounding box with its centre, half extents and bounding sphere (a pose test reads them
+/// millions of times). An insert grows the box alone ([`Bounds::grow`]); the centre, half
+/// extents and sphere follow from the box ([`Bounds::settle`]) once a batch of inserts is in,
+/// before any pose test.
 #[derive(Debug, Clone)]
 pub(super) struct Bounds {
     pub(super) lo: Vector3<f64>,
@@ -55,9 +57,14 @@ impl Bounds {
         }
     }
 
+    /// Grows the box to hold `p` (the rest is [`Bounds::settle`]'s).
     pub(super) fn grow(&mut self, p: &Vector3<f64>) {
         self.lo = self.lo.inf(p);
         self.hi = self.hi.sup(p);
+    }
+
+    /// The centre, half extents and sphere of the box as it is now.
+    pub(super) fn settle(&mut self) {
         self.c = 0.5 * (self.lo + self.hi);
         self.half = 0.5 * (self.hi - self.lo);
         self.rho = 0.5 * (self.hi - self.lo).norm();
@@ -136,6 +143,24 @@ pub struct Obstacles {
     pub(super) roots: Vec<u32>,
     /// Per run of [`RUN`] consecutive roots, the bounds of their points.
     pub(super) root_runs: Vec<Bounds>,
+    /// The bounds grown since the last [`Obstacles::settle`] (duplicates allowed).
+    stale: Vec<BoundsId>,
+    /// The last point's cell key and its (cell, block, super-block): the next point in the same
+    /// cell (most points of a polyline) needs no lookup and no new stale bounds.
+    last: Option<([i64; 3], [u32; 3])>,
+}
+
+/// Which bounds of an [`Obstacles`]: level (0–2: a group's, 3: a root run's), group, and run
+/// (`NONE`: the group's own bounds).
+#[derive(Debug, Clone, Copy)]
+struct BoundsId {
+    level: u8,
+    group: u32,
+    run: u32,
+}
+
+impl BoundsId {
+    const NONE: u32 = u32::MAX;
 }
 
 impl Default for Obstacles {
@@ -157,6 +182,8 @@ impl Obstacles {
             index: [HashMap::default(), HashMap::default(), HashMap::default()],
             roots: Vec::new(),
             root_runs: Vec::new(),
+            stale: Vec::new(),
+            last: None,
         }
     }
 
@@ -172,18 +199,75 @@ impl Obstacles {
 
     /// Adds a table-frame point.
     pub fn insert(&mut self, p: Vector3<f64>, kind: ObstacleKind) {
+        self.push(p, kind);
+        self.settle();
+    }
+
+    /// Adds table-frame points in order (as [`Obstacles::insert`] of each, the bounds settled
+    /// once).
+    pub fn extend(&mut self, pts: impl IntoIterator<Item = Vector3<f64>>, kind: ObstacleKind) {
+        for p in pts {
+            self.push(p, kind);
+        }
+        self.settle();
+    }
+
+    /// Settles every bounds grown since the last call ([`Bounds::settle`]).
+    fn settle(&mut self) {
+        for id in self.stale.drain(..) {
+            let b = match (id.level, id.run) {
+                (3, k) => &mut self.root_runs[k as usize],
+                (lv, BoundsId::NONE) => &mut self.levels[lv as usize][id.group as usize].bounds,
+                (lv, k) => &mut self.levels[lv as usize][id.group as usize].runs[k as usize],
+            };
+            b.settle();
+        }
+        self.last = None;
+    }
+
+    /// Adds a point, growing (not settling) the bounds that hold it.
+    fn push(&mut self, p: Vector3<f64>, kind: ObstacleKind) {
         if !p.iter().all(|v| v.is_finite()) {
             return;
         }
         let key0 = p.map(|v| floor_i64(v / Self::CELL_MM));
-        let keys = [
-            [key0.x, key0.y, key0.z],
-            [key0.x, key0.y, key0.z].map(|k| k.div_euclid(4)),
-            [key0.x, key0.y, key0.z].map(|k| k.div_euclid(16)),
-        ];
+        let key0 = [key0.x, key0.y, key0.z];
         let idx = self.pts.len() as u32;
         self.pts.push(p);
         self.kind.push(kind);
+        let at = match self.last {
+            Some((key, at)) if key == key0 => {
+                // the same cell as the last point: its groups and runs are stale already
+                self.levels[0][at[0] as usize].members.push(idx);
+                at.map(|g| g as usize)
+            }
+            _ => {
+                let at = self.link(key0, idx);
+                self.last = Some((key0, at.map(|g| g as u32)));
+                at
+            }
+        };
+        for (lv, &gi) in at.iter().enumerate() {
+            self.levels[lv][gi].bounds.grow(&p);
+        }
+        // the runs that hold the point's cell, block and super-block grow with it
+        for lv in 1..3 {
+            let slot = self.levels[lv - 1][at[lv - 1]].slot as usize;
+            self.levels[lv][at[lv]].runs[slot / RUN].grow(&p);
+        }
+        let slot = self.levels[2][at[2]].slot as usize;
+        self.root_runs[slot / RUN].grow(&p);
+    }
+
+    /// Puts point `idx` (cell key `key0`) into its cell, making the cell, block and super-block
+    /// (each linked into its parent) when new; marks their bounds and runs stale. Returns the
+    /// (cell, block, super-block).
+    fn link(&mut self, key0: [i64; 3], idx: u32) -> [usize; 3] {
+        let keys = [
+            key0,
+            key0.map(|k| k.div_euclid(4)),
+            key0.map(|k| k.div_euclid(16)),
+        ];
         // the group of each level, made (and linked into its parent) when new
         let mut child = Some(idx);
         let mut at = [0usize; 3];
@@ -216,39 +300,53 @@ impl Obstacles {
                 }
                 (m, slot as u32)
             });
-            g.bounds.grow(&p);
             if let (Some((m, slot)), true) = (taken, lv > 0) {
                 self.levels[lv - 1][m as usize].slot = slot;
             }
             child = created.then_some(gi);
         }
-        // the runs that hold the point's cell, block and super-block grow with it
-        for lv in 1..3 {
-            let slot = self.levels[lv - 1][at[lv - 1]].slot as usize;
-            self.levels[lv][at[lv]].runs[slot / RUN].grow(&p);
+        for (lv, &gi) in at.iter().enumerate() {
+            let group = gi as u32;
+            self.stale.push(BoundsId {
+                level: lv as u8,
+                group,
+                run: BoundsId::NONE,
+            });
+            if lv > 0 {
+                let slot = self.levels[lv - 1][at[lv - 1]].slot;
+                self.stale.push(BoundsId {
+                    level: lv as u8,
+                    group,
+                    run: slot / RUN as u32,
+                });
+            }
         }
-        let slot = self.levels[2][at[2]].slot as usize;
-        self.root_runs[slot / RUN].grow(&p);
+        let slot = self.levels[2][at[2]].slot;
+        self.stale.push(BoundsId {
+            level: 3,
+            group: 0,
+            run: slot / RUN as u32,
+        });
+        at
     }
 
     /// Adds the points of a polyline, sampled at most `step` mm apart.
     pub fn insert_polyline(&mut self, pts: &[Vector3<f64>], step: f64, kind: ObstacleKind) {
         if let Some(p0) = pts.first() {
-            self.insert(*p0, kind);
+            self.push(*p0, kind);
         }
         for w in pts.windows(2) {
             let n = ((w[1] - w[0]).norm() / step).ceil().max(1.0) as usize;
             for k in 1..=n {
-                self.insert(w[0] + (w[1] - w[0]) * (k as f64 / n as f64), kind);
+                self.push(w[0] + (w[1] - w[0]) * (k as f64 / n as f64), kind);
             }
         }
+        self.settle();
     }
 
     /// Moves every point of `other` in here, as `kind`.
     pub fn absorb(&mut self, other: &Obstacles, kind: ObstacleKind) {
-        for p in &other.pts {
-            self.insert(*p, kind);
-        }
+        self.extend(other.pts.iter().copied(), kind);
     }
 
     /// The first obstacle point inside `shape` with the tip at table-frame `tp` and `r` the

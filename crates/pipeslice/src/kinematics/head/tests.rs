@@ -45,6 +45,16 @@ proptest! {
             obs.insert(p, kind);
             pts.push(p);
         }
+        // and a polyline whose consecutive points share cells, inserted as a batch (the bounds
+        // settled once, after the last)
+        let line: Vec<Vector3<f64>> = (0..400)
+            .map(|k| {
+                let t = k as f64 * 0.02;
+                Vector3::new(-15.0 + 8.0 * t.cos(), 8.0 * t.sin(), 5.0 + 2.0 * t + rnd() * 0.02)
+            })
+            .collect();
+        obs.extend(line.iter().copied(), ObstacleKind::EarlierPath);
+        pts.extend(line);
         let kin = plain_kin();
         let r = *kin.rotation(a, c).matrix();
         let tp = Vector3::new(tx, ty, tz);

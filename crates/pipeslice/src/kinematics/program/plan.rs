@@ -386,9 +386,10 @@ pub(super) fn plan_axial(
     };
     // what is there before the first axial path: the table and the support tube
     let mut base = Obstacles::new();
-    for p in table_points(profile, 1.0, true) {
-        base.insert(p.coords, ObstacleKind::Table);
-    }
+    base.extend(
+        table_points(profile, 1.0, true).iter().map(|p| p.coords),
+        ObstacleKind::Table,
+    );
     for layer in &toolpath.support {
         for lp in &layer.loops {
             let mut pts: Vec<_> = lp.points.iter().map(|p| (p + lift).coords).collect();
