@@ -9,7 +9,7 @@ use pipeslice_geom::grid::floor_i64;
 /// millions of times). An insert grows the box alone ([`Bounds::grow`]); the centre, half
 /// extents and sphere follow from the box ([`Bounds::settle`]) once a batch of inserts is in,
 /// before any pose test.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub(super) struct Bounds {
     pub(super) lo: Vector3<f64>,
     pub(super) hi: Vector3<f64>,
@@ -23,7 +23,7 @@ pub(super) struct Bounds {
 
 /// A group of points (a cell, a block or a super-block) with its bounds, its members, and the
 /// bounds of each run of [`RUN`] consecutive members (blocks and super-blocks).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub(super) struct Group {
     pub(super) bounds: Bounds,
     /// Indices: into `Obstacles::pts` for cells, into `Obstacles::levels` one level down for
@@ -35,6 +35,8 @@ pub(super) struct Group {
     /// This group's index among its parent's members (among `Obstacles::roots` for a
     /// super-block).
     pub(super) slot: u32,
+    /// Its key in `Obstacles::index` (its cell coordinates at its level).
+    key: [i64; 3],
 }
 
 /// Members per run of a [`Group`] (and roots per run of [`Obstacles`]): a run whose bounds
@@ -61,6 +63,13 @@ impl Bounds {
     pub(super) fn grow(&mut self, p: &Vector3<f64>) {
         self.lo = self.lo.inf(p);
         self.hi = self.hi.sup(p);
+    }
+
+    /// Grows the box to hold `other`'s: the box its points grow it to, one by one, in any
+    /// order (minima and maxima are exact).
+    fn grow_box(&mut self, other: &Bounds) {
+        self.lo = self.lo.inf(&other.lo);
+        self.hi = self.hi.sup(&other.hi);
     }
 
     /// The centre, half extents and sphere of the box as it is now.
@@ -100,12 +109,13 @@ impl Bounds {
 }
 
 impl Group {
-    pub(super) fn new(slot: u32) -> Group {
+    pub(super) fn new(slot: u32, key: [i64; 3]) -> Group {
         Group {
             bounds: Bounds::new(),
             members: Vec::new(),
             runs: Vec::new(),
             slot,
+            key,
         }
     }
 }
@@ -132,7 +142,7 @@ fn unmissed_runs<'a>(
 /// blocks of 4³ cells, super-blocks of 4³ blocks), each block's and super-block's members and
 /// the super-blocks themselves in runs of [`RUN`] with their own bounds; a pose test rejects
 /// whole runs and groups by their bounds against each head part's extent.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Obstacles {
     pub(super) pts: Vec<Vector3<f64>>,
     pub(super) kind: Vec<ObstacleKind>,
@@ -152,7 +162,7 @@ pub struct Obstacles {
 
 /// Which bounds of an [`Obstacles`]: level (0–2: a group's, 3: a root run's), group, and run
 /// (`NONE`: the group's own bounds).
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct BoundsId {
     level: u8,
     group: u32,
@@ -242,7 +252,7 @@ impl Obstacles {
                 at.map(|g| g as usize)
             }
             _ => {
-                let at = self.link(key0, idx);
+                let at = self.link(key0, Some(idx));
                 self.last = Some((key0, at.map(|g| g as u32)));
                 at
             }
@@ -259,17 +269,17 @@ impl Obstacles {
         self.root_runs[slot / RUN].grow(&p);
     }
 
-    /// Puts point `idx` (cell key `key0`) into its cell, making the cell, block and super-block
-    /// (each linked into its parent) when new; marks their bounds and runs stale. Returns the
-    /// (cell, block, super-block).
-    fn link(&mut self, key0: [i64; 3], idx: u32) -> [usize; 3] {
+    /// Puts point `idx` (if any) into the cell of key `key0`, making the cell, block and
+    /// super-block (each linked into its parent) when new; marks their bounds and runs stale.
+    /// Returns the (cell, block, super-block).
+    fn link(&mut self, key0: [i64; 3], idx: Option<u32>) -> [usize; 3] {
         let keys = [
             key0,
             key0.map(|k| k.div_euclid(4)),
             key0.map(|k| k.div_euclid(16)),
         ];
         // the group of each level, made (and linked into its parent) when new
-        let mut child = Some(idx);
+        let mut child = idx;
         let mut at = [0usize; 3];
         for (lv, key) in keys.iter().enumerate() {
             let (gi, created) = match self.index[lv].get(key) {
@@ -279,7 +289,7 @@ impl Obstacles {
                     // a super-block's slot is among the roots; a lower group's is set when
                     // its parent takes it in, one level up
                     let slot = if lv == 2 { self.roots.len() as u32 } else { 0 };
-                    self.levels[lv].push(Group::new(slot));
+                    self.levels[lv].push(Group::new(slot, *key));
                     self.index[lv].insert(*key, gi);
                     if lv == 2 {
                         if self.roots.len() % RUN == 0 {
@@ -344,9 +354,37 @@ impl Obstacles {
         self.settle();
     }
 
-    /// Moves every point of `other` in here, as `kind`.
-    pub fn absorb(&mut self, other: &Obstacles, kind: ObstacleKind) {
-        self.extend(other.pts.iter().copied(), kind);
+    /// Moves every point of `other` in here, as `kind` (`None`: each as the kind it has there).
+    /// The same structure as inserting them one by one in `other`'s order, built a cell at a
+    /// time: `other`'s cells in the order it made them (the order of their first points) are
+    /// made here in that order where new, each block and super-block where its first cell is
+    /// (its first point's), and every cell's points are appended in order, its boxes and runs
+    /// grown by the cell's box.
+    pub fn absorb(&mut self, other: &Obstacles, kind: Option<ObstacleKind>) {
+        let off = self.pts.len() as u32;
+        self.pts.extend_from_slice(&other.pts);
+        match kind {
+            Some(k) => self.kind.extend(std::iter::repeat_n(k, other.kind.len())),
+            None => self.kind.extend_from_slice(&other.kind),
+        }
+        self.last = None;
+        for cell in &other.levels[0] {
+            let at = self.link(cell.key, None);
+            self.levels[0][at[0]]
+                .members
+                .extend(cell.members.iter().map(|&m| m + off));
+            let b = &cell.bounds;
+            for (lv, &gi) in at.iter().enumerate() {
+                self.levels[lv][gi].bounds.grow_box(b);
+            }
+            for lv in 1..3 {
+                let slot = self.levels[lv - 1][at[lv - 1]].slot as usize;
+                self.levels[lv][at[lv]].runs[slot / RUN].grow_box(b);
+            }
+            let slot = self.levels[2][at[2]].slot as usize;
+            self.root_runs[slot / RUN].grow_box(b);
+        }
+        self.settle();
     }
 
     /// The first obstacle point inside `shape` with the tip at table-frame `tp` and `r` the

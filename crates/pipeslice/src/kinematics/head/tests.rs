@@ -80,6 +80,53 @@ proptest! {
 }
 
 proptest! {
+    #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(11), cases: 64, ..ProptestConfig::default() })]
+    /// Absorbing a grid (a cell at a time) builds the very structure that inserting its points
+    /// one by one after the others builds: the same cells, blocks and super-blocks in the same
+    /// order, the same members, runs and bounds to the bit, and the kinds as asked.
+    #[test]
+    fn absorb_is_insertion_in_order(seed in 0u64..1000, split in 0usize..900, relabel in proptest::bool::ANY) {
+        let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let mut rnd = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        // scattered points and polylines through shared cells, blocks and super-blocks
+        let pts: Vec<(Vector3<f64>, ObstacleKind)> = (0..900)
+            .map(|k| {
+                let kind = [ObstacleKind::Table, ObstacleKind::Support, ObstacleKind::EarlierPath][k % 3];
+                let p = if k % 4 == 0 {
+                    Vector3::new(rnd() * 60.0 - 30.0, rnd() * 60.0 - 30.0, rnd() * 40.0)
+                } else {
+                    let t = (k % 300) as f64 * 0.04 + (k / 300) as f64;
+                    Vector3::new(12.0 * t.cos(), 12.0 * t.sin(), 3.0 * t + rnd() * 0.1)
+                };
+                (p, kind)
+            })
+            .collect();
+        let mut all = Obstacles::new();
+        for &(p, kind) in &pts {
+            all.insert(p, kind);
+        }
+        let (head, tail) = pts.split_at(split);
+        let mut a = Obstacles::new();
+        for &(p, kind) in head {
+            a.insert(p, kind);
+        }
+        let mut b = Obstacles::new();
+        for &(p, kind) in tail {
+            b.insert(p, kind);
+        }
+        let kind = relabel.then_some(ObstacleKind::EarlierLayer);
+        a.absorb(&b, kind);
+        if let Some(k) = kind {
+            all.kind[split..].iter_mut().for_each(|x| *x = k);
+        }
+        prop_assert!(a == all);
+    }
+}
+
+proptest! {
     #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(10), cases: 96, ..ProptestConfig::default() })]
     /// `transition_z` (cubes skipped by their height and by the lowest head part that can pass
     /// over them, the slice by z when A stays horizontal) is bit for bit the scan of every point

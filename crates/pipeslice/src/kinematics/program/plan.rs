@@ -346,6 +346,66 @@ fn avoid_layer(
     }
 }
 
+/// What is there before the first axial path: the table's points, then the support tube's
+/// loops (closed, sampled every 0.5 mm), in that order. With threads to spare the loops of the
+/// upper layers go into a grid of their own beside the rest, absorbed after it: the same
+/// structure ([`Obstacles::absorb`]), so the split is only about time (it puts about half the
+/// points on each side).
+fn base_obstacles(
+    toolpath: &Toolpath,
+    profile: &Profile,
+    lift: nalgebra::Vector3<f64>,
+) -> Obstacles {
+    let table = table_points(profile, 1.0, true);
+    let layers = &toolpath.support;
+    let add_layers = |grid: &mut Obstacles, layers: &[crate::slicing::SupportLayer]| {
+        for layer in layers {
+            for lp in &layer.loops {
+                let mut pts: Vec<_> = lp.points.iter().map(|p| (p + lift).coords).collect();
+                if let Some(p0) = pts.first().copied() {
+                    pts.push(p0);
+                }
+                grid.insert_polyline(&pts, 0.5, ObstacleKind::Support);
+            }
+        }
+    };
+    let with_table = |layers: &[crate::slicing::SupportLayer]| {
+        let mut grid = Obstacles::new();
+        grid.extend(table.iter().map(|p| p.coords), ObstacleKind::Table);
+        add_layers(&mut grid, layers);
+        grid
+    };
+    if crate::par::default_threads() < 2 || layers.len() < 2 {
+        return with_table(layers);
+    }
+    // the first layer index of the upper half, by points (the loops' points stand for their
+    // samples)
+    let points =
+        |l: &crate::slicing::SupportLayer| l.loops.iter().map(|lp| lp.points.len()).sum::<usize>();
+    let total = table.len() + layers.iter().map(points).sum::<usize>();
+    let mut below = table.len();
+    let split = layers
+        .iter()
+        .position(|l| {
+            below += points(l);
+            2 * below >= total
+        })
+        .map_or(layers.len(), |k| k + 1)
+        .clamp(1, layers.len());
+    let (lower, upper) = layers.split_at(split);
+    let (mut base, rest) = crate::par::join(
+        true,
+        || with_table(lower),
+        || {
+            let mut grid = Obstacles::new();
+            add_layers(&mut grid, upper);
+            grid
+        },
+    );
+    base.absorb(&rest, None);
+    base
+}
+
 /// The print order of every axial path, and orientations clear of collisions.
 ///
 /// Per layer (inside-out): the paths' order ([`path_order`], serpentine in C), then along that
@@ -384,21 +444,7 @@ pub(super) fn plan_axial(
         budget_deg: budget,
         ignore_mm: 0.5 * profile.head.nozzle_diameter + profile.process.path_width,
     };
-    // what is there before the first axial path: the table and the support tube
-    let mut base = Obstacles::new();
-    base.extend(
-        table_points(profile, 1.0, true).iter().map(|p| p.coords),
-        ObstacleKind::Table,
-    );
-    for layer in &toolpath.support {
-        for lp in &layer.loops {
-            let mut pts: Vec<_> = lp.points.iter().map(|p| (p + lift).coords).collect();
-            if let Some(p0) = pts.first().copied() {
-                pts.push(p0);
-            }
-            base.insert_polyline(&pts, 0.5, ObstacleKind::Support);
-        }
-    }
+    let mut base = base_obstacles(toolpath, profile, lift);
     let mut plan: Vec<PlanEntry> = Vec::new();
     let mut c_prev = 0.0;
     // Paths alternate in direction along the pipe (bottom → top, then top → bottom): along a
@@ -472,7 +518,7 @@ pub(super) fn plan_axial(
             }
             order = again;
         }
-        base.absorb(&layer_grid, ObstacleKind::EarlierLayer);
+        base.absorb(&layer_grid, Some(ObstacleKind::EarlierLayer));
         let layer = &oriented[li];
         let (shifts, _) = layer_turns(layer, c_lim, c_prev, k)?;
         for j in order {
