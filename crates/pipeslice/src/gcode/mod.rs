@@ -199,29 +199,130 @@ pub fn write_gcode(
     for line in profile.gcode.start.lines() {
         writeln!(w, "{line}")?;
     }
-    let fan_on = |w: &mut dyn Write, s: u32| writeln!(w, "M106 S{s} ; fan on");
-    let mut layers_started = 0u32;
     if let (Some(s), 0) = (fan, profile.fan.off_layers) {
         fan_on(&mut w, s)?;
     }
-    // what the machine was last told, as printed text
-    let mut last: [Option<Fixed>; 5] = [None, None, None, None, None];
-    let mut last_f: Option<Fixed> = None;
-    let mut e_total = 0.0f64;
+    write_items(&mut w, &program.items, profile, absolute)?;
+    if fan.is_some() {
+        writeln!(w, "M107 ; fan off")?;
+    }
+    for line in profile.gcode.end.lines() {
+        writeln!(w, "{line}")?;
+    }
+    writeln!(w, "; end of pipeslice G-code")?;
+    Ok(())
+}
+
+fn fan_on(w: &mut dyn Write, s: u32) -> io::Result<()> {
+    writeln!(w, "M106 S{s} ; fan on")
+}
+
+/// Program items per task of [`write_items`] (about; a task ends after an extruding move).
+const ITEMS_PER_TASK: usize = 16_384;
+
+/// What the writer carries from item to item: the axes and feed the machine was last told, as
+/// printed text, the absolute E so far, and the layers started (for the fan).
+#[derive(Clone, Default)]
+struct WriterState {
+    last: [Option<Fixed>; 5],
+    last_f: Option<Fixed>,
+    e_total: f64,
+    layers_started: u32,
+}
+
+/// The lines of `items`. Cut into tasks of about [`ITEMS_PER_TASK`] items, each ending just
+/// after an extruding move, which is always printed, so the state after it is its own axes and
+/// feed: every task but the first starts from its previous task's last move, the E and layer
+/// counts summed before (in item order, the sums of a run in one piece). The tasks' texts,
+/// written on all threads, are joined in order: the text of one task, and the first error.
+fn write_items(
+    w: &mut impl Write,
+    items: &[Item],
+    profile: &Profile,
+    absolute: bool,
+) -> io::Result<()> {
+    let mut cut: Vec<(std::ops::Range<usize>, WriterState)> = Vec::new();
+    let mut from = WriterState::default();
+    let (mut start, mut e_total, mut layers) = (0usize, 0.0f64, 0u32);
+    for (i, item) in items.iter().enumerate() {
+        match item {
+            Item::Mark(Mark::SupportLayer { .. } | Mark::AxialLayer { .. }) => {
+                layers = layers.saturating_add(1);
+            }
+            Item::Move(m) if has_e(m.kind) => {
+                e_total += m.e;
+                let extrudes = matches!(m.kind, MoveKind::Support | MoveKind::Axial);
+                if extrudes && i + 1 - start >= ITEMS_PER_TASK && i + 1 < items.len() {
+                    cut.push((start..i + 1, from));
+                    start = i + 1;
+                    // (the axes and feed this move leaves are the next task's to print)
+                    from = WriterState {
+                        e_total,
+                        layers_started: layers,
+                        ..WriterState::default()
+                    };
+                }
+            }
+            _ => {}
+        }
+    }
+    cut.push((start..items.len(), from));
+    let texts = crate::par::map_ordered(&cut, 0, |(range, st)| -> io::Result<Vec<u8>> {
+        let mut st = st.clone();
+        if range.start > 0 {
+            if let Some(Item::Move(m)) = items.get(range.start - 1) {
+                let vals = axis_strings(&m.to)?;
+                st.last = vals.map(Some);
+                st.last_f = Some(num(m.feed, 0, "feed")?);
+            }
+        }
+        let mut out = Vec::with_capacity(48 * range.len());
+        write_run(&mut out, &items[range.clone()], profile, absolute, &mut st)?;
+        Ok(out)
+    });
+    for t in texts {
+        w.write_all(&t?)?;
+    }
+    Ok(())
+}
+
+/// Whether a move of this kind carries E.
+fn has_e(kind: MoveKind) -> bool {
+    matches!(
+        kind,
+        MoveKind::Support | MoveKind::Axial | MoveKind::Retract | MoveKind::Unretract
+    )
+}
+
+/// The lines of a run of items, from state `st` (left as the run leaves it).
+fn write_run(
+    w: &mut Vec<u8>,
+    items: &[Item],
+    profile: &Profile,
+    absolute: bool,
+    st: &mut WriterState,
+) -> io::Result<()> {
+    let fan = profile.fan.pwm();
+    let WriterState {
+        last,
+        last_f,
+        e_total,
+        layers_started,
+    } = st;
     // a move's line, built in one buffer reused from move to move
     let mut line: Vec<u8> = Vec::with_capacity(96);
-    for item in &program.items {
+    for item in items {
         match item {
             Item::Comment(c) => writeln!(w, ";{c}")?,
             Item::Mark(m) => {
                 writeln!(w, ";{}", mark_text(m))?;
                 if matches!(m, Mark::SupportLayer { .. } | Mark::AxialLayer { .. }) {
                     if let Some(s) = fan {
-                        if layers_started == profile.fan.off_layers && layers_started > 0 {
-                            fan_on(&mut w, s)?;
+                        if *layers_started == profile.fan.off_layers && *layers_started > 0 {
+                            fan_on(w, s)?;
                         }
                     }
-                    layers_started = layers_started.saturating_add(1);
+                    *layers_started = layers_started.saturating_add(1);
                 }
             }
             Item::LiftZ { z, feed } => {
@@ -229,7 +330,7 @@ pub fn write_gcode(
                 let fs = num(*feed, 0, "feed")?;
                 writeln!(w, "G0 Z{zs} F{fs}")?;
                 last[2] = Some(zs);
-                last_f = Some(fs);
+                *last_f = Some(fs);
             }
             Item::Move(m) => {
                 line.clear();
@@ -248,24 +349,21 @@ pub fn write_gcode(
                     MoveKind::Retract | MoveKind::Unretract => line.extend_from_slice(b"G1"),
                     MoveKind::Travel => {
                         line.extend_from_slice(b"G0");
-                        push_linear(&mut line, &vals, &last);
+                        push_linear(&mut line, &vals, last);
                     }
                     MoveKind::Support | MoveKind::Axial => {
                         line.extend_from_slice(b"G1");
-                        push_linear(&mut line, &vals, &last);
+                        push_linear(&mut line, &vals, last);
                     }
                 }
-                let has_e = matches!(
-                    m.kind,
-                    MoveKind::Support | MoveKind::Axial | MoveKind::Retract | MoveKind::Unretract
-                );
+                let has_e = has_e(m.kind);
                 if line.len() == 2 && !has_e {
                     continue; // nothing moves at the printed precision
                 }
                 if has_e {
-                    e_total += m.e;
+                    *e_total += m.e;
                     let es = if absolute {
-                        num(e_total, 5, "E")?
+                        num(*e_total, 5, "E")?
                     } else {
                         num(m.e, 5, "E")?
                     };
@@ -276,7 +374,7 @@ pub fn write_gcode(
                 if last_f.as_ref() != Some(&fs) {
                     line.extend_from_slice(b" F");
                     line.extend_from_slice(fs.as_bytes());
-                    last_f = Some(fs);
+                    *last_f = Some(fs);
                 }
                 line.push(b'\n');
                 w.write_all(&line)?;
@@ -286,13 +384,6 @@ pub fn write_gcode(
             }
         }
     }
-    if fan.is_some() {
-        writeln!(w, "M107 ; fan off")?;
-    }
-    for line in profile.gcode.end.lines() {
-        writeln!(w, "{line}")?;
-    }
-    writeln!(w, "; end of pipeslice G-code")?;
     Ok(())
 }
 
@@ -370,6 +461,132 @@ mod tests {
                 assert_eq!(fmt_num(v, d).unwrap(), want, "{v:e} with {d} decimals");
             }
         }
+    }
+
+    /// A long program written in tasks ([`write_items`]) is the text of one run over all of it
+    /// from the start, in relative and absolute E, the fan switched on at a layer; and a move
+    /// that cannot be printed fails it with the first such move's error.
+    #[test]
+    fn tasks_write_the_text_of_one_run() {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut rnd = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let kinds = [
+            MoveKind::Travel,
+            MoveKind::Support,
+            MoveKind::Axial,
+            MoveKind::Axial,
+            MoveKind::Rotate,
+            MoveKind::Retract,
+            MoveKind::Unretract,
+        ];
+        let mut to = Axes {
+            x: 0.0,
+            y: 0.0,
+            z: 5.0,
+            a: 0.0,
+            c: 0.0,
+        };
+        let mut items = Vec::new();
+        for i in 0..3 * ITEMS_PER_TASK + 777 {
+            let u = rnd();
+            if i % 997 == 0 {
+                items.push(Item::Mark(Mark::AxialLayer {
+                    k: i / 997,
+                    depth_mm: 0.4,
+                    paths: 3,
+                    spacing_mm: 0.6,
+                }));
+            } else if i % 1999 == 0 {
+                items.push(Item::LiftZ {
+                    z: 10.0 + u,
+                    feed: 600.0,
+                });
+            } else if i % 3001 == 0 {
+                items.push(Item::Comment(format!("comment {i}")));
+            } else {
+                let kind = kinds[(u * 7.0) as usize % 7];
+                // small steps: some print nothing at 3 decimals (and are left out)
+                let step = if rnd() < 0.1 { 1e-4 } else { 0.7 };
+                match kind {
+                    MoveKind::Rotate => {
+                        to.a += step * 10.0;
+                        to.c -= step * 3.0;
+                    }
+                    MoveKind::Retract | MoveKind::Unretract => {}
+                    _ => {
+                        to.x += step * (rnd() - 0.5);
+                        to.y += step * (rnd() - 0.5);
+                        to.z += 0.1 * step * (rnd() - 0.5);
+                        if kind == MoveKind::Axial {
+                            to.c += step;
+                        }
+                    }
+                }
+                let e = match kind {
+                    MoveKind::Support | MoveKind::Axial => 0.03 * rnd(),
+                    MoveKind::Retract => -0.8,
+                    MoveKind::Unretract => 0.8,
+                    _ => 0.0,
+                };
+                let feed = [1200.0, 1800.0, 2400.0][(rnd() * 3.0) as usize % 3];
+                items.push(Item::Move(Move { kind, to, e, feed }));
+            }
+        }
+        for mode in [ExtrusionMode::Relative, ExtrusionMode::Absolute] {
+            let mut p = Profile::embedded_default();
+            p.process.extrusion = mode;
+            p.fan.off_layers = 3;
+            let absolute = mode == ExtrusionMode::Absolute;
+            let mut whole = Vec::new();
+            write_run(
+                &mut whole,
+                &items,
+                &p,
+                absolute,
+                &mut WriterState::default(),
+            )
+            .unwrap();
+            let mut tasks = Vec::new();
+            write_items(&mut tasks, &items, &p, absolute).unwrap();
+            assert!(whole.len() > 100_000 && whole.contains(&b'M'));
+            assert!(
+                tasks == whole,
+                "{mode:?}: the tasks' text differs from one run's"
+            );
+        }
+        // the first move that cannot be printed is the error, whichever task holds it
+        let p = Profile::embedded_default();
+        let bad = |k: usize, y: f64, items: &mut Vec<Item>| {
+            let mut n = 0;
+            for it in items.iter_mut() {
+                if let Item::Move(m) = it {
+                    n += 1;
+                    if n == k {
+                        m.to.y = y;
+                        m.kind = MoveKind::Axial;
+                        return;
+                    }
+                }
+            }
+        };
+        let mut broken = items.clone();
+        bad(2 * ITEMS_PER_TASK + 5, f64::INFINITY, &mut broken);
+        bad(ITEMS_PER_TASK + 9, f64::NAN, &mut broken);
+        let err = |items: &[Item]| {
+            let mut out = Vec::new();
+            let e = write_items(&mut out, items, &p, false).unwrap_err();
+            let mut one = Vec::new();
+            let w = write_run(&mut one, items, &p, false, &mut WriterState::default()).unwrap_err();
+            (e.to_string(), w.to_string())
+        };
+        let (e, w) = err(&broken);
+        assert_eq!(e, w);
+        assert!(e.contains("non-finite Y (NaN)"), "{e}");
     }
 
     #[test]
