@@ -153,24 +153,14 @@ pub struct Obstacles {
     pub(super) roots: Vec<u32>,
     /// Per run of [`RUN`] consecutive roots, the bounds of their points.
     pub(super) root_runs: Vec<Bounds>,
-    /// The bounds grown since the last [`Obstacles::settle`] (duplicates allowed).
-    stale: Vec<BoundsId>,
+    /// The (cell, block, super-block) of every cell grown since the last
+    /// [`Obstacles::settle`] (duplicates allowed): only a cell's own box grows with its points;
+    /// the settle grows the block's, the super-block's and the runs holding them by the cell's
+    /// box (the union of boxes is the box of the union, exactly).
+    stale: Vec<[u32; 3]>,
     /// The last point's cell key and its (cell, block, super-block): the next point in the same
-    /// cell (most points of a polyline) needs no lookup and no new stale bounds.
+    /// cell (most points of a polyline) needs no lookup and is stale already.
     last: Option<([i64; 3], [u32; 3])>,
-}
-
-/// Which bounds of an [`Obstacles`]: level (0–2: a group's, 3: a root run's), group, and run
-/// (`NONE`: the group's own bounds).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct BoundsId {
-    level: u8,
-    group: u32,
-    run: u32,
-}
-
-impl BoundsId {
-    const NONE: u32 = u32::MAX;
 }
 
 impl Default for Obstacles {
@@ -222,20 +212,33 @@ impl Obstacles {
         self.settle();
     }
 
-    /// Settles every bounds grown since the last call ([`Bounds::settle`]).
+    /// Grows the groups and runs over every cell grown since the last call by the cell's box,
+    /// and settles them all ([`Bounds::settle`]).
     fn settle(&mut self) {
-        for id in self.stale.drain(..) {
-            let b = match (id.level, id.run) {
-                (3, k) => &mut self.root_runs[k as usize],
-                (lv, BoundsId::NONE) => &mut self.levels[lv as usize][id.group as usize].bounds,
-                (lv, k) => &mut self.levels[lv as usize][id.group as usize].runs[k as usize],
-            };
-            b.settle();
+        for at in std::mem::take(&mut self.stale) {
+            let [c, bl, sb] = at.map(|g| g as usize);
+            let cell = &mut self.levels[0][c];
+            cell.bounds.settle();
+            let (b, c_slot) = (cell.bounds.clone(), cell.slot as usize);
+            let block = &mut self.levels[1][bl];
+            block.bounds.grow_box(&b);
+            block.bounds.settle();
+            block.runs[c_slot / RUN].grow_box(&b);
+            block.runs[c_slot / RUN].settle();
+            let b_slot = block.slot as usize;
+            let sup = &mut self.levels[2][sb];
+            sup.bounds.grow_box(&b);
+            sup.bounds.settle();
+            sup.runs[b_slot / RUN].grow_box(&b);
+            sup.runs[b_slot / RUN].settle();
+            let s_slot = sup.slot as usize;
+            self.root_runs[s_slot / RUN].grow_box(&b);
+            self.root_runs[s_slot / RUN].settle();
         }
         self.last = None;
     }
 
-    /// Adds a point, growing (not settling) the bounds that hold it.
+    /// Adds a point, growing (not settling) its cell's box.
     fn push(&mut self, p: Vector3<f64>, kind: ObstacleKind) {
         if !p.iter().all(|v| v.is_finite()) {
             return;
@@ -249,29 +252,20 @@ impl Obstacles {
             Some((key, at)) if key == key0 => {
                 // the same cell as the last point: its groups and runs are stale already
                 self.levels[0][at[0] as usize].members.push(idx);
-                at.map(|g| g as usize)
+                at[0] as usize
             }
             _ => {
                 let at = self.link(key0, Some(idx));
                 self.last = Some((key0, at.map(|g| g as u32)));
-                at
+                at[0]
             }
         };
-        for (lv, &gi) in at.iter().enumerate() {
-            self.levels[lv][gi].bounds.grow(&p);
-        }
-        // the runs that hold the point's cell, block and super-block grow with it
-        for lv in 1..3 {
-            let slot = self.levels[lv - 1][at[lv - 1]].slot as usize;
-            self.levels[lv][at[lv]].runs[slot / RUN].grow(&p);
-        }
-        let slot = self.levels[2][at[2]].slot as usize;
-        self.root_runs[slot / RUN].grow(&p);
+        self.levels[0][at].bounds.grow(&p);
     }
 
     /// Puts point `idx` (if any) into the cell of key `key0`, making the cell, block and
-    /// super-block (each linked into its parent) when new; marks their bounds and runs stale.
-    /// Returns the (cell, block, super-block).
+    /// super-block (each linked into its parent) when new; marks the cell stale. Returns the
+    /// (cell, block, super-block).
     fn link(&mut self, key0: [i64; 3], idx: Option<u32>) -> [usize; 3] {
         let keys = [
             key0,
@@ -315,28 +309,7 @@ impl Obstacles {
             }
             child = created.then_some(gi);
         }
-        for (lv, &gi) in at.iter().enumerate() {
-            let group = gi as u32;
-            self.stale.push(BoundsId {
-                level: lv as u8,
-                group,
-                run: BoundsId::NONE,
-            });
-            if lv > 0 {
-                let slot = self.levels[lv - 1][at[lv - 1]].slot;
-                self.stale.push(BoundsId {
-                    level: lv as u8,
-                    group,
-                    run: slot / RUN as u32,
-                });
-            }
-        }
-        let slot = self.levels[2][at[2]].slot;
-        self.stale.push(BoundsId {
-            level: 3,
-            group: 0,
-            run: slot / RUN as u32,
-        });
+        self.stale.push(at.map(|g| g as u32));
         at
     }
 
@@ -358,8 +331,8 @@ impl Obstacles {
     /// The same structure as inserting them one by one in `other`'s order, built a cell at a
     /// time: `other`'s cells in the order it made them (the order of their first points) are
     /// made here in that order where new, each block and super-block where its first cell is
-    /// (its first point's), and every cell's points are appended in order, its boxes and runs
-    /// grown by the cell's box.
+    /// (its first point's), and every cell's points are appended in order, its box grown by
+    /// the other cell's (and the groups and runs over it by the settle).
     pub fn absorb(&mut self, other: &Obstacles, kind: Option<ObstacleKind>) {
         let off = self.pts.len() as u32;
         self.pts.extend_from_slice(&other.pts);
@@ -373,16 +346,7 @@ impl Obstacles {
             self.levels[0][at[0]]
                 .members
                 .extend(cell.members.iter().map(|&m| m + off));
-            let b = &cell.bounds;
-            for (lv, &gi) in at.iter().enumerate() {
-                self.levels[lv][gi].bounds.grow_box(b);
-            }
-            for lv in 1..3 {
-                let slot = self.levels[lv - 1][at[lv - 1]].slot as usize;
-                self.levels[lv][at[lv]].runs[slot / RUN].grow_box(b);
-            }
-            let slot = self.levels[2][at[2]].slot as usize;
-            self.root_runs[slot / RUN].grow_box(b);
+            self.levels[0][at[0]].bounds.grow_box(&cell.bounds);
         }
         self.settle();
     }
