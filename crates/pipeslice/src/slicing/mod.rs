@@ -200,7 +200,8 @@ pub struct SliceParams {
     /// Largest overhang of the support's wall from its layers' build direction, degrees
     /// (`process.support_overhang`).
     pub support_overhang_deg: f64,
-    /// Worker threads for the support fill (0: one per core). The output does not depend on it.
+    /// Worker threads for the support sections and fills (0: one per core). The output does not
+    /// depend on it.
     pub threads: usize,
 }
 

@@ -152,6 +152,10 @@ pub(super) fn fill_section(
     loops
 }
 
+/// Support layers whose sections [`support_layers`] cuts at once (on all threads): a bound on
+/// the sections cut above the first empty one, which ends the layers.
+const SECTIONS_PER_ROUND: usize = 64;
+
 /// The support layers: planar slices of the support tube at the middle of each layer, filled
 /// with closed perimeters offset inward from the support's boundary, up to where the skeleton's
 /// tangent comes within [`SUPPORT_RAMP_MARGIN_DEG`] of `support_overhang` from +Z; above, tilted
@@ -201,25 +205,37 @@ pub(super) fn support_layers(
         })
         .fold(f64::INFINITY, f64::min);
     let tilted = z_limit.is_finite();
-    // The sections of every layer (cheap), then their fills (the erosions: most of a solid
-    // rod's slicing time) on worker threads, then the layers in order. Each fill is a pure
-    // function of its section, so the output is the same whatever the thread count.
-    let mut sections: Vec<Vec<Ring>> = Vec::new();
+    // The sections of every layer, then their fills (the erosions: most of a solid rod's
+    // slicing time), on worker threads, then the layers in order. Each section and each fill is
+    // a pure function of its layer, so the output is the same whatever the thread count.
+    // The layers go up to the support's top (or the tilted layers' start) and stop below the
+    // first empty section: the sections are cut [`SECTIONS_PER_ROUND`] layers at a time, and
+    // the first empty one ends them.
     let index = SectionIndex::new(&mesh);
-    loop {
-        let z_top = hs * (sections.len() + 1) as f64 - params.standoff;
-        let z_mid = z_top - 0.5 * hs;
-        if z_mid >= zmax || (tilted && z_top > z_limit) {
-            break;
-        }
-        let rings: Vec<Ring> = loops_2d_indexed(&mesh, &index, z_mid)
+    let z_top_of = |i: usize| hs * (i + 1) as f64 - params.standoff;
+    let below_top = |i: usize| {
+        let z_top = z_top_of(i);
+        z_top - 0.5 * hs < zmax && !(tilted && z_top > z_limit)
+    };
+    let section = |&i: &usize| -> Vec<Ring> {
+        loops_2d_indexed(&mesh, &index, z_top_of(i) - 0.5 * hs)
             .iter()
             .map(|r| simplify_ring(r, 0.002, 0.0))
+            .collect()
+    };
+    let mut sections: Vec<Vec<Ring>> = Vec::new();
+    loop {
+        let first = sections.len();
+        let round: Vec<usize> = (first..first + SECTIONS_PER_ROUND)
+            .take_while(|&i| below_top(i))
             .collect();
-        if rings.is_empty() {
+        let cut = crate::par::map_ordered(&round, params.threads, section);
+        let whole = cut.len() == SECTIONS_PER_ROUND;
+        let before = sections.len();
+        sections.extend(cut.into_iter().take_while(|rings| !rings.is_empty()));
+        if !whole || sections.len() - before < SECTIONS_PER_ROUND {
             break;
         }
-        sections.push(rings);
     }
     let fill =
         |rings: &Vec<Ring>| fill_section(rings, solid, p_count, rounds, support_thickness, bead);
