@@ -102,15 +102,6 @@ struct Bead {
     smooth: bool,
 }
 
-/// Working memory of [`Layer::near`], reused query after query: the beads found, and per
-/// bead the stamp of the last query that found it.
-#[derive(Default)]
-struct Near {
-    out: Vec<usize>,
-    seen: Vec<u32>,
-    stamp: u32,
-}
-
 /// One support layer: its beads, its build direction, and a grid of its beads.
 ///
 /// The grid is two-dimensional, in the layer's plane: a bead is filed under every cell of the
@@ -337,18 +328,11 @@ impl Layer {
         )
     }
 
-    /// Into `near.out`: the beads whose cells lie within `r` of `p`, each once (in no
-    /// particular order).
-    fn near(&self, p: &Point3<f64>, r: f64, near: &mut Near) {
-        near.out.clear();
-        if near.seen.len() < self.beads.len() {
-            near.seen.resize(self.beads.len(), 0);
-        }
-        near.stamp = near.stamp.wrapping_add(1);
-        if near.stamp == 0 {
-            near.seen.iter_mut().for_each(|s| *s = 0);
-            near.stamp = 1;
-        }
+    /// Calls `f` with every bead whose cells lie within `r` of `p` (every bead within `r` is
+    /// one), a bead as often as it has such cells, in no particular order, until `f` returns
+    /// true (then true). The measures take the nearest (ties by index) or ask whether any is
+    /// near: repeats change neither, so none are filtered out.
+    fn each_near(&self, p: &Point3<f64>, r: f64, mut f: impl FnMut(usize) -> bool) -> bool {
         let g = &self.grid;
         let (lo, hi) = Self::square(g.cell, &self.u, &self.v, p, p, r);
         if hi[0] < g.x0
@@ -356,37 +340,32 @@ impl Layer {
             || lo[0] >= g.x0.saturating_add(g.w)
             || lo[1] >= g.y0.saturating_add(g.h)
         {
-            return;
+            return false;
         }
         let (lo, hi) = g.clamped((lo, hi));
         for y in lo[1]..=hi[1] {
             let row = g.index(lo[0], y)..=g.index(hi[0], y);
             let (a, b) = (g.start[*row.start()], g.start[*row.end() + 1]);
             for &i in &g.items[a as usize..b as usize] {
-                let i = i as usize;
-                if let Some(seen) = near.seen.get_mut(i) {
-                    if *seen != near.stamp {
-                        *seen = near.stamp;
-                        near.out.push(i);
-                    }
+                if f(i as usize) {
+                    return true;
                 }
             }
         }
+        false
     }
 
     /// Marks the free sides of every bead (see the module docs).
     fn find_free_sides(&mut self, path_width: f64) {
         let reach = NEIGHBOUR_REACH * path_width;
         let mut all = Vec::with_capacity(self.beads.len());
-        let mut near = Near::default();
         for s in &self.beads {
             let mut free = Vec::new();
             if let Some(nu) = self.normal.cross(&(s.b - s.a)).try_normalize(1e-12) {
                 let mid = s.a + 0.5 * (s.b - s.a);
                 for side in [nu, -nu] {
                     let probe = mid + side * path_width;
-                    self.near(&probe, reach, &mut near);
-                    let taken = near.out.iter().any(|&j| {
+                    let taken = self.each_near(&probe, reach, |j| {
                         let o = &self.beads[j];
                         (closest_on_segment(&probe, &o.a, &o.b) - probe).norm() < reach
                     });
@@ -458,15 +437,14 @@ impl Layer {
         side: &Vector3<f64>,
         r: f64,
         slip: f64,
-        near: &mut Near,
     ) -> Option<Point3<f64>> {
         if r > FIRST_REACH_MM {
-            let first = self.nearest_like_within(p, along, side, FIRST_REACH_MM, slip, near);
+            let first = self.nearest_like_within(p, along, side, FIRST_REACH_MM, slip);
             if first.is_some() {
                 return first;
             }
         }
-        self.nearest_like_within(p, along, side, r, slip, near)
+        self.nearest_like_within(p, along, side, r, slip)
     }
 
     /// [`Layer::nearest_like`] searched within `r` at once.
@@ -477,31 +455,31 @@ impl Layer {
         side: &Vector3<f64>,
         r: f64,
         slip: f64,
-        near: &mut Near,
     ) -> Option<Point3<f64>> {
         let like = LIKE_DEG.to_radians().cos();
         let mut best: Option<(f64, usize, Point3<f64>)> = None;
-        self.near(p, r, near);
-        for &j in &near.out {
+        // (a bead met twice is taken at most once: the same distance and index)
+        self.each_near(p, r, |j| {
             let o = &self.beads[j];
             if !o.free.iter().any(|f| f.dot(side) >= like) {
-                continue;
+                return false;
             }
             let Some(e) = o.dir else {
-                continue;
+                return false;
             };
             if e.dot(along).abs() < like {
-                continue;
+                return false;
             }
             let q = closest_on_segment(p, &o.a, &o.b);
             if (q - p).dot(along).abs() > slip {
-                continue;
+                return false;
             }
             let d = (q - p).norm();
             if d <= r && best.is_none_or(|(bd, bj, _)| d < bd || (d == bd && j < bj)) {
                 best = Some((d, j, q));
             }
-        }
+            false
+        });
         best.map(|(_, _, q)| q)
     }
 }
@@ -565,7 +543,6 @@ fn gcode_overhang(
     let layers = support_layers(replay, kin, pw);
     let reach = crate::slicing::SUPPORT_BAND[1] * hs * SEARCH_DEG.to_radians().tan() + pw;
     let (mut tips, mut unmatched, mut worst, mut worst_line) = (0usize, 0usize, 0.0f64, 0usize);
-    let mut near = Near::default();
     for pair in layers.windows(2) {
         let (below, layer) = (&pair[0], &pair[1]);
         for s in layer.beads.iter().filter(|s| s.smooth) {
@@ -574,8 +551,7 @@ fn gcode_overhang(
                 let Some(along) = s.dir else {
                     continue;
                 };
-                let Some(q) = below.nearest_like(&p, &along, side, reach, 0.5 * pw, &mut near)
-                else {
+                let Some(q) = below.nearest_like(&p, &along, side, reach, 0.5 * pw) else {
                     unmatched += 1;
                     continue;
                 };
@@ -784,13 +760,14 @@ pub(super) fn support_overhang(
 
 #[cfg(test)]
 mod grid_tests {
-    use super::{closest_on_segment, Bead, Layer, Near};
+    use super::{closest_on_segment, Bead, Layer};
     use nalgebra::{Point3, Vector3};
 
     proptest::proptest! {
         #![proptest_config(crate::proptest_config(200))]
-        /// A layer's grid finds every bead within `r` of a point, each once, whether its cells
-        /// are `CELL_MM` wide or widened by a bead far off (a hand-edited move).
+        /// A layer's grid finds every bead within `r` of a point, whether its cells are
+        /// `CELL_MM` wide or widened by a bead far off (a hand-edited move), and stops when
+        /// asked to.
         #[test]
         fn near_finds_every_bead_within_reach(
             seed in 0u64..u64::MAX, far in proptest::bool::ANY,
@@ -826,13 +803,24 @@ mod grid_tests {
                 proptest::prop_assert!(layer.grid.cell > 1.0, "cell {}", layer.grid.cell);
             }
             let p = Point3::new(px, py, 20.0 * next());
-            let mut near = Near::default();
-            layer.near(&p, r, &mut near);
-            let mut got = near.out.clone();
+            let mut got = Vec::new();
+            let stopped = layer.each_near(&p, r, |i| {
+                got.push(i);
+                false
+            });
+            proptest::prop_assert!(!stopped);
+            // the first bead met stops it
+            if let Some(&first) = got.first() {
+                let mut seen = Vec::new();
+                let stopped = layer.each_near(&p, r, |i| {
+                    seen.push(i);
+                    true
+                });
+                proptest::prop_assert!(stopped);
+                proptest::prop_assert_eq!(seen, vec![first]);
+            }
             got.sort_unstable();
-            let n = got.len();
             got.dedup();
-            proptest::prop_assert_eq!(n, got.len(), "a bead returned twice");
             for (i, s) in layer.beads.iter().enumerate() {
                 if (closest_on_segment(&p, &s.a, &s.b) - p).norm() <= r {
                     proptest::prop_assert!(got.binary_search(&i).is_ok(), "bead {} missed", i);
@@ -868,9 +856,8 @@ mod grid_tests {
             };
             let side = Vector3::z().cross(&along) * if side_sign { 1.0 } else { -1.0 };
             let p = Point3::new(px, py, 0.2);
-            let mut near = Near::default();
-            let two = layer.nearest_like(&p, &along, &side, r, slip, &mut near);
-            let one = layer.nearest_like_within(&p, &along, &side, r, slip, &mut near);
+            let two = layer.nearest_like(&p, &along, &side, r, slip);
+            let one = layer.nearest_like_within(&p, &along, &side, r, slip);
             proptest::prop_assert_eq!(two.map(|q| q.coords), one.map(|q| q.coords));
         }
     }
