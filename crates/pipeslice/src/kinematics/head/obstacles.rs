@@ -72,6 +72,12 @@ impl Bounds {
         self.hi = self.hi.sup(&other.hi);
     }
 
+    /// [`Bounds::grow_box`], then [`Bounds::settle`].
+    fn take_box(&mut self, other: &Bounds) {
+        self.grow_box(other);
+        self.settle();
+    }
+
     /// The centre, half extents and sphere of the box as it is now.
     pub(super) fn settle(&mut self) {
         self.c = 0.5 * (self.lo + self.hi);
@@ -219,21 +225,15 @@ impl Obstacles {
             let [c, bl, sb] = at.map(|g| g as usize);
             let cell = &mut self.levels[0][c];
             cell.bounds.settle();
-            let (b, c_slot) = (cell.bounds.clone(), cell.slot as usize);
-            let block = &mut self.levels[1][bl];
-            block.bounds.grow_box(&b);
-            block.bounds.settle();
-            block.runs[c_slot / RUN].grow_box(&b);
-            block.runs[c_slot / RUN].settle();
-            let b_slot = block.slot as usize;
-            let sup = &mut self.levels[2][sb];
-            sup.bounds.grow_box(&b);
-            sup.bounds.settle();
-            sup.runs[b_slot / RUN].grow_box(&b);
-            sup.runs[b_slot / RUN].settle();
-            let s_slot = sup.slot as usize;
-            self.root_runs[s_slot / RUN].grow_box(&b);
-            self.root_runs[s_slot / RUN].settle();
+            let (b, mut slot) = (cell.bounds.clone(), cell.slot as usize);
+            // the block and the super-block, each with its run holding the group below
+            for (lv, gi) in [(1, bl), (2, sb)] {
+                let g = &mut self.levels[lv][gi];
+                g.bounds.take_box(&b);
+                g.runs[slot / RUN].take_box(&b);
+                slot = g.slot as usize;
+            }
+            self.root_runs[slot / RUN].take_box(&b);
         }
         self.last = None;
     }
