@@ -1,6 +1,7 @@
 //! Determinism across thread counts: the same STL sliced with `PIPESLICE_THREADS=1` and `=3`
-//! gives byte-identical G-code (the support fill runs on worker threads, `src/par.rs`, and so
-//! do the machine stage's transitions and each layer's collision avoidance).
+//! gives byte-identical G-code (the support's sections and fill run on worker threads,
+//! `src/par.rs`, and so do the machine stage's transitions and each layer's collision avoidance,
+//! and the G-code text's tasks).
 
 use pipeslice_testkit::{paper_fixtures, PipeSpec};
 use std::process::Command;
@@ -88,10 +89,11 @@ fn same_bytes_with_one_and_three_threads_where_paths_lean_around_the_head() {
 }
 
 /// `pipeslice check --model --json` reports the same bytes on 1 and 3 threads: the parse (its
-/// lexing on a thread of its own, in blocks, for programs from 64 KB), the collision sweep,
-/// the support overhang's G-code measure and the time estimate beside the other checks, and the
-/// model's distance queries and motion statistics in tasks. The program carries a few broken lines in its middle, so lexing issues,
-/// replay issues and their line numbers cross block boundaries too.
+/// lexing on a thread of its own, in blocks, for programs from 64 KB), the collision sweep, the
+/// support overhang's G-code measure and the time estimate beside the other checks, and the
+/// model's distance queries and motion statistics in tasks. The program carries a few broken
+/// lines in its middle, so lexing issues, replay issues and their line numbers cross block
+/// boundaries too.
 #[test]
 fn check_reports_the_same_bytes_with_one_and_three_threads() {
     let dir = tempfile::tempdir().expect("temp dir");

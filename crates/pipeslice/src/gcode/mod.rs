@@ -246,9 +246,7 @@ fn write_items(
     let (mut start, mut e_total, mut layers) = (0usize, 0.0f64, 0u32);
     for (i, item) in items.iter().enumerate() {
         match item {
-            Item::Mark(Mark::SupportLayer { .. } | Mark::AxialLayer { .. }) => {
-                layers = layers.saturating_add(1);
-            }
+            Item::Mark(m) if starts_layer(m) => layers = layers.saturating_add(1),
             Item::Move(m) if has_e(m.kind) => {
                 e_total += m.e;
                 let extrudes = matches!(m.kind, MoveKind::Support | MoveKind::Axial);
@@ -286,6 +284,11 @@ fn write_items(
     Ok(())
 }
 
+/// Whether a mark begins a layer (support or axial): the fan counts them.
+fn starts_layer(m: &Mark) -> bool {
+    matches!(m, Mark::SupportLayer { .. } | Mark::AxialLayer { .. })
+}
+
 /// Whether a move of this kind carries E.
 fn has_e(kind: MoveKind) -> bool {
     matches!(
@@ -316,7 +319,7 @@ fn write_run(
             Item::Comment(c) => writeln!(w, ";{c}")?,
             Item::Mark(m) => {
                 writeln!(w, ";{}", mark_text(m))?;
-                if matches!(m, Mark::SupportLayer { .. } | Mark::AxialLayer { .. }) {
+                if starts_layer(m) {
                     if let Some(s) = fan {
                         if *layers_started == profile.fan.off_layers && *layers_started > 0 {
                             fan_on(w, s)?;

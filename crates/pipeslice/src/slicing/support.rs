@@ -207,10 +207,9 @@ pub(super) fn support_layers(
     let tilted = z_limit.is_finite();
     // The sections of every layer, then their fills (the erosions: most of a solid rod's
     // slicing time), on worker threads, then the layers in order. Each section and each fill is
-    // a pure function of its layer, so the output is the same whatever the thread count.
-    // The layers go up to the support's top (or the tilted layers' start) and stop below the
-    // first empty section: the sections are cut [`SECTIONS_PER_ROUND`] layers at a time, and
-    // the first empty one ends them.
+    // a pure function of its layer, so the output is the same whatever the thread count. The
+    // layers go up to the support's top (or the tilted layers' start) and stop below the first
+    // empty section; the sections are cut [`SECTIONS_PER_ROUND`] layers at a time.
     let index = SectionIndex::new(&mesh);
     let z_top_of = |i: usize| hs * (i + 1) as f64 - params.standoff;
     let below_top = |i: usize| {
@@ -230,10 +229,9 @@ pub(super) fn support_layers(
             .take_while(|&i| below_top(i))
             .collect();
         let cut = crate::par::map_ordered(&round, params.threads, section);
-        let whole = cut.len() == SECTIONS_PER_ROUND;
-        let before = sections.len();
         sections.extend(cut.into_iter().take_while(|rings| !rings.is_empty()));
-        if !whole || sections.len() - before < SECTIONS_PER_ROUND {
+        // (fewer than a round: the top, or an empty section)
+        if sections.len() < first + SECTIONS_PER_ROUND {
             break;
         }
     }
@@ -264,7 +262,7 @@ pub(super) fn support_layers(
     let mut layers = Vec::new();
     let mut last_xy = [0.0f64, 0.0f64];
     for (index, loops) in fills.into_iter().enumerate() {
-        let z_top = hs * (index + 1) as f64 - params.standoff;
+        let z_top = z_top_of(index);
         if loops.is_empty() {
             // The slice is thinner than a bead: only at an oblique end face, where the support's
             // section shrinks as z rises, so nothing above is printable either.

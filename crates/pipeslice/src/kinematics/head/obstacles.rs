@@ -250,7 +250,7 @@ impl Obstacles {
         self.kind.push(kind);
         let at = match self.last {
             Some((key, at)) if key == key0 => {
-                // the same cell as the last point: its groups and runs are stale already
+                // the same cell as the last point: stale already
                 self.levels[0][at[0] as usize].members.push(idx);
                 at[0] as usize
             }

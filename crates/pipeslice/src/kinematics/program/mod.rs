@@ -191,153 +191,12 @@ pub fn build_program_with(
     // obstacles need only the part, the support and the table: both are built beside the plan
     // when there are threads to spare (a refusal of the plan comes first, as in a sequential
     // build; the stats that come of the plan are set after it).
-    let support_phase = || -> Result<Builder<'_>, ProgramError> {
-        let mut b = Builder {
-            kin: kin.clone(),
-            profile,
-            items: Vec::new(),
-            pos: pos0,
-            retracted: false,
-            stats: ProgramStats {
-                tilt_safe_z,
-                ..ProgramStats::default()
-            },
-        };
-        b.mark(Mark::Phase(Phase::Support));
-        b.begin(pos0, "the start position over the pivot")?;
-        let hs = profile.process.support_layer_height;
-        let bead_w = toolpath.support_bead_width;
-        let e_support = bead_area(bead_w, hs) / fil;
-        b.stats.support_layers = toolpath.support.len();
-        for (li, layer) in toolpath.support.iter().enumerate() {
-            let (a_l, c_l) = if layer.is_tilted() {
-                let n = layer.normal.into_inner();
-                support_axes(
-                    &b.kin,
-                    &n,
-                    tilt,
-                    profile.limits.a,
-                    profile.limits.c,
-                    b.pos.c,
-                )
-                .ok_or_else(|| SupportUnreachable {
-                    index: layer.index,
-                    s_mm: layer.s.unwrap_or(0.0),
-                    normal_deg: n.z.clamp(-1.0, 1.0).acos().to_degrees(),
-                    a_min: profile.limits.a[0],
-                    a_max: profile.limits.a[1],
-                    reach_deg: profile.limits.a[1].max(-profile.limits.a[0]),
-                })?
-            } else {
-                (0.0, 0.0)
-            };
-            if layer.is_tilted() {
-                b.stats.support_tilted_layers += 1;
-            }
-            b.mark(Mark::SupportLayer {
-                index: layer.index,
-                z_mm: layer.z,
-                tilted: layer.is_tilted().then(|| TiltedLayer {
-                    s_mm: layer.s.unwrap_or(0.0),
-                    a_deg: a_l,
-                    c_deg: c_l,
-                }),
-            });
-            let feed = if layer.index == 0 {
-                profile.speed.first_layer
-            } else {
-                profile.speed.support
-            } * 60.0;
-            if (a_l - b.pos.a).abs() > 1e-9 || (c_l - b.pos.c).abs() > 1e-9 {
-                // a tilted layer: lift clear of what is printed (the last layers below it and the
-                // table), turn A and C, travel over the layer's start, descend
-                let Some(p0) = layer.loops.first().and_then(|lp| lp.points.first()) else {
-                    continue;
-                };
-                let first = b.kin.forward(&(p0 + lift), a_l, c_l);
-                let below = Clearance::new(
-                    toolpath.support[li.saturating_sub(SUPPORT_CLEAR_LAYERS)..li]
-                        .iter()
-                        .flat_map(|l| l.loops.iter().flat_map(|lp| lp.points.iter()))
-                        .map(|p| p + lift)
-                        .chain(table_pts.iter().copied()),
-                    profile,
-                );
-                b.retract()?;
-                let safe = below
-                    .transition_z(&b.kin, b.pos, (a_l, c_l), &first)
-                    .max(first.z + 2.0 * hs)
-                    .min(tilt_safe_z)
-                    .max(b.pos.z);
-                b.lift_to(
-                    safe,
-                    "lift before turning A and C to a tilted support layer",
-                )?;
-                b.rotate(a_l, c_l, "A/C turn to a tilted support layer")?;
-                b.travel_xy(first.x, first.y, "travel over the support layer's start")?;
-                b.lift_to(first.z, "descent to the support layer")?;
-                b.unretract()?;
-            }
-            for lp in &layer.loops {
-                b.stats.support_loops += 1;
-                let ms: Vec<_> = lp
-                    .points
-                    .iter()
-                    .map(|p| b.kin.forward(&(p + lift), a_l, c_l))
-                    .collect();
-                let Some(first) = ms.first().copied() else {
-                    continue;
-                };
-                let d = ((b.pos.x - first.x).powi(2) + (b.pos.y - first.y).powi(2)).sqrt();
-                if d > 1e-9 || (b.pos.z - first.z).abs() > 1e-9 {
-                    b.retract()?;
-                    // hop two layers above the loop start (or stay higher, e.g. right after
-                    // the start)
-                    let hop = first.z + 2.0 * hs;
-                    if b.pos.z < hop {
-                        b.lift_to(hop, "support z-hop")?;
-                    }
-                    b.travel_xy(first.x, first.y, "support travel")?;
-                    b.lift_to(first.z, "support descent")?;
-                    b.unretract()?;
-                }
-                let n = ms.len();
-                for k in 1..=n {
-                    let m = ms[k % n];
-                    let len = (m - b.pos.xyz()).norm();
-                    let to = Axes {
-                        x: m.x,
-                        y: m.y,
-                        z: m.z,
-                        a: a_l,
-                        c: c_l,
-                    };
-                    // E from the local thickness, the mean of the move's ends (planar layers:
-                    // support_layer_height everywhere)
-                    let e_per_mm = if layer.is_tilted() {
-                        let t = 0.5 * (lp.thickness[k - 1] + lp.thickness[k % n]);
-                        bead_area(bead_w, t) / fil
-                    } else {
-                        e_support
-                    };
-                    b.push(
-                        MoveKind::Support,
-                        to,
-                        len * e_per_mm,
-                        feed,
-                        "support perimeter",
-                    )?;
-                }
-            }
-        }
-        Ok(b)
-    };
     let ((clear, support), plan) = crate::par::join(
         crate::par::default_threads() > 1,
         || {
             (
                 Clearance::new(obstacles.into_iter(), profile),
-                support_phase(),
+                support_phase(toolpath, profile, &kin, lift, &table_pts, pos0),
             )
         },
         || {
@@ -464,6 +323,160 @@ pub fn build_program_with(
     b.rotate(0.0, c_home, "tilt back")?;
     b.stats.mass_g = b.stats.filament_mm * fil * profile.filament.density / 1000.0;
     Ok((MachineProgram { items: b.items }, b.stats))
+}
+
+/// The support phase's moves (planar and tilted support layers, the table flat or turned to
+/// each tilted layer) from `pos0`, over the pivot at the tilt's safe height, and their stats.
+fn support_phase<'a>(
+    toolpath: &Toolpath,
+    profile: &'a Profile,
+    kin: &Kinematics,
+    lift: nalgebra::Vector3<f64>,
+    table_pts: &[nalgebra::Point3<f64>],
+    pos0: Axes,
+) -> Result<Builder<'a>, ProgramError> {
+    let tilt = profile.process.tilt;
+    let tilt_safe_z = pos0.z;
+    let fil = profile.filament_area();
+    let mut b = Builder {
+        kin: kin.clone(),
+        profile,
+        items: Vec::new(),
+        pos: pos0,
+        retracted: false,
+        stats: ProgramStats {
+            tilt_safe_z,
+            ..ProgramStats::default()
+        },
+    };
+    b.mark(Mark::Phase(Phase::Support));
+    b.begin(pos0, "the start position over the pivot")?;
+    let hs = profile.process.support_layer_height;
+    let bead_w = toolpath.support_bead_width;
+    let e_support = bead_area(bead_w, hs) / fil;
+    b.stats.support_layers = toolpath.support.len();
+    for (li, layer) in toolpath.support.iter().enumerate() {
+        let (a_l, c_l) = if layer.is_tilted() {
+            let n = layer.normal.into_inner();
+            support_axes(
+                &b.kin,
+                &n,
+                tilt,
+                profile.limits.a,
+                profile.limits.c,
+                b.pos.c,
+            )
+            .ok_or_else(|| SupportUnreachable {
+                index: layer.index,
+                s_mm: layer.s.unwrap_or(0.0),
+                normal_deg: n.z.clamp(-1.0, 1.0).acos().to_degrees(),
+                a_min: profile.limits.a[0],
+                a_max: profile.limits.a[1],
+                reach_deg: profile.limits.a[1].max(-profile.limits.a[0]),
+            })?
+        } else {
+            (0.0, 0.0)
+        };
+        if layer.is_tilted() {
+            b.stats.support_tilted_layers += 1;
+        }
+        b.mark(Mark::SupportLayer {
+            index: layer.index,
+            z_mm: layer.z,
+            tilted: layer.is_tilted().then(|| TiltedLayer {
+                s_mm: layer.s.unwrap_or(0.0),
+                a_deg: a_l,
+                c_deg: c_l,
+            }),
+        });
+        let feed = if layer.index == 0 {
+            profile.speed.first_layer
+        } else {
+            profile.speed.support
+        } * 60.0;
+        if (a_l - b.pos.a).abs() > 1e-9 || (c_l - b.pos.c).abs() > 1e-9 {
+            // a tilted layer: lift clear of what is printed (the last layers below it and the
+            // table), turn A and C, travel over the layer's start, descend
+            let Some(p0) = layer.loops.first().and_then(|lp| lp.points.first()) else {
+                continue;
+            };
+            let first = b.kin.forward(&(p0 + lift), a_l, c_l);
+            let below = Clearance::new(
+                toolpath.support[li.saturating_sub(SUPPORT_CLEAR_LAYERS)..li]
+                    .iter()
+                    .flat_map(|l| l.loops.iter().flat_map(|lp| lp.points.iter()))
+                    .map(|p| p + lift)
+                    .chain(table_pts.iter().copied()),
+                profile,
+            );
+            b.retract()?;
+            let safe = below
+                .transition_z(&b.kin, b.pos, (a_l, c_l), &first)
+                .max(first.z + 2.0 * hs)
+                .min(tilt_safe_z)
+                .max(b.pos.z);
+            b.lift_to(
+                safe,
+                "lift before turning A and C to a tilted support layer",
+            )?;
+            b.rotate(a_l, c_l, "A/C turn to a tilted support layer")?;
+            b.travel_xy(first.x, first.y, "travel over the support layer's start")?;
+            b.lift_to(first.z, "descent to the support layer")?;
+            b.unretract()?;
+        }
+        for lp in &layer.loops {
+            b.stats.support_loops += 1;
+            let ms: Vec<_> = lp
+                .points
+                .iter()
+                .map(|p| b.kin.forward(&(p + lift), a_l, c_l))
+                .collect();
+            let Some(first) = ms.first().copied() else {
+                continue;
+            };
+            let d = ((b.pos.x - first.x).powi(2) + (b.pos.y - first.y).powi(2)).sqrt();
+            if d > 1e-9 || (b.pos.z - first.z).abs() > 1e-9 {
+                b.retract()?;
+                // hop two layers above the loop start (or stay higher, e.g. right after
+                // the start)
+                let hop = first.z + 2.0 * hs;
+                if b.pos.z < hop {
+                    b.lift_to(hop, "support z-hop")?;
+                }
+                b.travel_xy(first.x, first.y, "support travel")?;
+                b.lift_to(first.z, "support descent")?;
+                b.unretract()?;
+            }
+            let n = ms.len();
+            for k in 1..=n {
+                let m = ms[k % n];
+                let len = (m - b.pos.xyz()).norm();
+                let to = Axes {
+                    x: m.x,
+                    y: m.y,
+                    z: m.z,
+                    a: a_l,
+                    c: c_l,
+                };
+                // E from the local thickness, the mean of the move's ends (planar layers:
+                // support_layer_height everywhere)
+                let e_per_mm = if layer.is_tilted() {
+                    let t = 0.5 * (lp.thickness[k - 1] + lp.thickness[k % n]);
+                    bead_area(bead_w, t) / fil
+                } else {
+                    e_support
+                };
+                b.push(
+                    MoveKind::Support,
+                    to,
+                    len * e_per_mm,
+                    feed,
+                    "support perimeter",
+                )?;
+            }
+        }
+    }
+    Ok(b)
 }
 
 /// Plan entries per task of [`transitions_ahead`].
