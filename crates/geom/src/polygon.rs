@@ -1,6 +1,9 @@
 //! Plane polygons as rings of `[x, y]` points (outer boundaries counter-clockwise, holes
-//! clockwise): signed area, containment, erosion (i_overlay's outline offset), simplification,
-//! and an upper bound on the inradius.
+//! clockwise): signed area, containment, erosion (exact for a convex ring or a convex ring
+//! around a convex hole, else i_overlay's outline offset), simplification, and an upper bound
+//! on the inradius.
+
+mod convex;
 
 /// A closed polygon, `[x, y]` points (outer CCW, holes CW).
 pub type Ring = Vec<[f64; 2]>;
@@ -17,8 +20,18 @@ pub fn ring_area(r: &Ring) -> f64 {
     0.5 * a
 }
 
-/// Erodes the region bounded by `rings` (outer CCW, holes CW) by `d`.
+/// Erodes the region bounded by `rings` (outer CCW, holes CW) by `d`, corners that turn into
+/// the region bevelled: in closed form when the region is one convex ring, or a convex ring
+/// around one convex hole whose offsets stay apart (every section of a straight pipe's
+/// support), else by i_overlay's outline offset ([`erode_general`]). The closed form writes the
+/// rings as the general offset does (outer ring first, each from the same point), without its
+/// snapping to an integer grid and the spikes it leaves at straight corners.
 pub fn erode(rings: &[Ring], d: f64) -> Vec<Ring> {
+    convex::erode(rings, d).unwrap_or_else(|| erode_general(rings, d))
+}
+
+/// [`erode`] by i_overlay's outline offset (`LineJoin::Bevel`), whatever the rings.
+pub fn erode_general(rings: &[Ring], d: f64) -> Vec<Ring> {
     use i_overlay::mesh::float::outline::offset::OutlineOffset;
     use i_overlay::mesh::float::style::{LineJoin, OutlineStyle};
     let style = OutlineStyle::new(-d).line_join(LineJoin::Bevel);
@@ -199,10 +212,9 @@ mod tests {
     use approx::assert_relative_eq;
     use nalgebra::Point2;
 
-    #[test]
-    fn containment_of_a_square_with_a_notch() {
-        // CCW square with a notch cut into its top edge
-        let r: Ring = vec![
+    /// A CCW square of side 4 with a notch cut into its top edge.
+    pub(super) fn notched_square() -> Ring {
+        vec![
             [0.0, 0.0],
             [4.0, 0.0],
             [4.0, 4.0],
@@ -210,7 +222,12 @@ mod tests {
             [2.0, 1.0],
             [1.0, 4.0],
             [0.0, 4.0],
-        ];
+        ]
+    }
+
+    #[test]
+    fn containment_of_a_square_with_a_notch() {
+        let r = notched_square();
         assert!(contains(&r, [0.5, 3.5]));
         assert!(contains(&r, [2.0, 0.5]));
         assert!(!contains(&r, [2.0, 3.0]), "inside the notch");
