@@ -637,14 +637,13 @@ pub fn write_checked_program(
     opts: &crate::check::CheckOptions,
 ) -> std::io::Result<(Vec<u8>, crate::check::CheckReport)> {
     let draft = final_header(header, None, &crate::check::PrintStats::default());
-    let mut text = Vec::with_capacity(1 << 22);
-    crate::gcode::write_gcode(&mut text, program, profile, &draft)?;
-    let report = crate::check::check_model(&String::from_utf8_lossy(&text), profile, model, opts);
+    let text = crate::gcode::gcode_text(program, profile, &draft)?;
+    let report = crate::check::check_model(&text, profile, model, opts);
     let header = final_header(header, Some(report.violation_count()), &report.stats);
     let mut draft_header = Vec::new();
     crate::gcode::write_header(&mut draft_header, &draft)?;
     let mut out = Vec::with_capacity(text.len() + 512);
-    match text.strip_prefix(draft_header.as_slice()) {
+    match text.as_bytes().strip_prefix(draft_header.as_slice()) {
         Some(body) => {
             crate::gcode::write_header(&mut out, &header)?;
             out.extend_from_slice(body);

@@ -160,6 +160,42 @@ pub fn write_gcode(
     profile: &Profile,
     header: &[String],
 ) -> io::Result<()> {
+    let absolute = write_start(&mut w, profile, header)?;
+    write_items(&mut w, &program.items, profile, absolute)?;
+    write_end(&mut w, profile)
+}
+
+/// The text [`write_gcode`] writes, as a string: the moves' text is checked to be UTF-8 in the
+/// tasks that write it (on all threads; it is ASCII), so the whole needs no pass of its own
+/// before it is read back ([`crate::check`] takes a `&str`).
+pub fn gcode_text(
+    program: &MachineProgram,
+    profile: &Profile,
+    header: &[String],
+) -> io::Result<String> {
+    let mut head = Vec::new();
+    let absolute = write_start(&mut head, profile, header)?;
+    let mut tail = Vec::new();
+    write_end(&mut tail, profile)?;
+    let texts = item_texts(&program.items, profile, absolute)?;
+    let mut out = String::with_capacity(
+        head.len() + tail.len() + texts.iter().map(String::len).sum::<usize>(),
+    );
+    out.push_str(&utf8(head)?);
+    for t in &texts {
+        out.push_str(t);
+    }
+    out.push_str(&utf8(tail)?);
+    Ok(out)
+}
+
+fn utf8(bytes: Vec<u8>) -> io::Result<String> {
+    String::from_utf8(bytes).map_err(|e| io::Error::new(io::ErrorKind::InvalidData, e))
+}
+
+/// The header, the start code and the modes before the first item ([`write_gcode`]); whether E
+/// is absolute.
+fn write_start(mut w: impl Write, profile: &Profile, header: &[String]) -> io::Result<bool> {
     write_header(&mut w, header)?;
     let t = &profile.temperature;
     if t.bed > 0.0 {
@@ -202,8 +238,12 @@ pub fn write_gcode(
     if let (Some(s), 0) = (fan, profile.fan.off_layers) {
         fan_on(&mut w, s)?;
     }
-    write_items(&mut w, &program.items, profile, absolute)?;
-    if fan.is_some() {
+    Ok(absolute)
+}
+
+/// The end code after the last item ([`write_gcode`]).
+fn write_end(mut w: impl Write, profile: &Profile) -> io::Result<()> {
+    if profile.fan.pwm().is_some() {
         writeln!(w, "M107 ; fan off")?;
     }
     for line in profile.gcode.end.lines() {
@@ -241,6 +281,14 @@ fn write_items(
     profile: &Profile,
     absolute: bool,
 ) -> io::Result<()> {
+    for t in item_texts(items, profile, absolute)? {
+        w.write_all(t.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// The tasks' texts of [`write_items`], in order.
+fn item_texts(items: &[Item], profile: &Profile, absolute: bool) -> io::Result<Vec<String>> {
     let mut cut: Vec<(std::ops::Range<usize>, WriterState)> = Vec::new();
     let mut from = WriterState::default();
     let (mut start, mut e_total, mut layers) = (0usize, 0.0f64, 0u32);
@@ -265,7 +313,7 @@ fn write_items(
         }
     }
     cut.push((start..items.len(), from));
-    let texts = crate::par::map_ordered(&cut, 0, |(range, st)| -> io::Result<Vec<u8>> {
+    crate::par::map_ordered(&cut, 0, |(range, st)| -> io::Result<String> {
         let mut st = st.clone();
         if range.start > 0 {
             if let Some(Item::Move(m)) = items.get(range.start - 1) {
@@ -276,12 +324,10 @@ fn write_items(
         }
         let mut out = Vec::with_capacity(48 * range.len());
         write_run(&mut out, &items[range.clone()], profile, absolute, &mut st)?;
-        Ok(out)
-    });
-    for t in texts {
-        w.write_all(&t?)?;
-    }
-    Ok(())
+        utf8(out)
+    })
+    .into_iter()
+    .collect()
 }
 
 /// Whether a mark begins a layer (support or axial): the fan counts them.
@@ -560,6 +606,22 @@ mod tests {
             assert!(
                 tasks == whole,
                 "{mode:?}: the tasks' text differs from one run's"
+            );
+            // the whole file as a string is the file written
+            let prog = MachineProgram {
+                items: items.clone(),
+            };
+            let header = ["one".to_string(), ";TAG:2".to_string()];
+            let mut file = Vec::new();
+            write_gcode(&mut file, &prog, &p, &header).unwrap();
+            let text = gcode_text(&prog, &p, &header).unwrap();
+            assert!(
+                text.as_bytes() == file,
+                "{mode:?}: gcode_text differs from write_gcode"
+            );
+            assert!(
+                text.starts_with("; one\n;TAG:2\n")
+                    && text.ends_with("; end of pipeslice G-code\n")
             );
         }
         // the first move that cannot be printed is the error, whichever task holds it
