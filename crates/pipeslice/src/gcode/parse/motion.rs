@@ -15,6 +15,13 @@ pub(super) struct Params {
 }
 
 impl Params {
+    fn new() -> Params {
+        Params {
+            vals: [(' ', 0.0); 26],
+            len: 0,
+        }
+    }
+
     fn push(&mut self, v: (char, f64)) {
         // a letter at most once (the caller refuses repeats), so there is always room
         if let Some(slot) = self.vals.get_mut(self.len) {
@@ -31,17 +38,17 @@ impl std::ops::Deref for Params {
     }
 }
 
+/// A command's parameters into `vals` (a caller's, so the 26 slots are not copied out):
+/// whether every word is a number of an allowed letter, written once (each that is not makes
+/// an issue).
 pub(super) fn params_of(
     params: &[Word<'_>],
     allowed: Option<&str>,
     cmd: &str,
     line: usize,
     out: &mut Replay,
-) -> Option<Params> {
-    let mut vals = Params {
-        vals: [(' ', 0.0); 26],
-        len: 0,
-    };
+    vals: &mut Params,
+) -> bool {
     let mut ok = true;
     for w in params {
         if let Some(allowed) = allowed {
@@ -79,7 +86,7 @@ pub(super) fn params_of(
             }
         }
     }
-    ok.then_some(vals)
+    ok
 }
 
 pub(super) const AXIS_LETTERS: [char; 5] = ['X', 'Y', 'Z', 'A', 'C'];
@@ -94,13 +101,15 @@ pub(super) fn g_command(
     let code = (num * 10.0).round() as i64;
     match code {
         0 | 10 => {
-            let Some(vals) = params_of(params, Some("XYZACEF"), if code == 0 { "G0" } else { "G1" }, line, out) else {
+            let mut vals = Params::new();
+            if !params_of(params, Some("XYZACEF"), if code == 0 { "G0" } else { "G1" }, line, out, &mut vals) {
                 return;
-            };
+            }
             linear_move(&vals, code == 0, line, st, out);
         }
         40 => {
-            if let Some(vals) = params_of(params, None, "G4", line, out) {
+            let mut vals = Params::new();
+            if params_of(params, None, "G4", line, out, &mut vals) {
                 let mut s = 0.0;
                 for &(l, v) in vals.iter() {
                     match l {
@@ -129,9 +138,10 @@ pub(super) fn g_command(
             out.modes.push(ModeChange { line, kind: ModeKind::RelativePositions });
         }
         920 => {
-            let Some(vals) = params_of(params, Some("XYZACE"), "G92", line, out) else {
+            let mut vals = Params::new();
+            if !params_of(params, Some("XYZACE"), "G92", line, out, &mut vals) {
                 return;
-            };
+            }
             let scale = if st.inches { 25.4 } else { 1.0 };
             if vals.is_empty() {
                 for i in 0..5 {
