@@ -160,9 +160,7 @@ pub fn write_gcode(
     profile: &Profile,
     header: &[String],
 ) -> io::Result<()> {
-    let absolute = write_start(&mut w, profile, header)?;
-    write_items(&mut w, &program.items, profile, absolute)?;
-    write_end(&mut w, profile)
+    w.write_all(gcode_text(program, profile, header)?.as_bytes())
 }
 
 /// The text [`write_gcode`] writes, as a string: the moves' text is checked to be UTF-8 in the
@@ -257,7 +255,7 @@ fn fan_on(w: &mut dyn Write, s: u32) -> io::Result<()> {
     writeln!(w, "M106 S{s} ; fan on")
 }
 
-/// Program items per task of [`write_items`] (about; a task ends after an extruding move).
+/// Program items per task of [`item_texts`] (about; a task ends after an extruding move).
 const ITEMS_PER_TASK: usize = 16_384;
 
 /// What the writer carries from item to item: the axes and feed the machine was last told, as
@@ -270,24 +268,12 @@ struct WriterState {
     layers_started: u32,
 }
 
-/// The lines of `items`. Cut into tasks of about [`ITEMS_PER_TASK`] items, each ending just
-/// after an extruding move, which is always printed, so the state after it is its own axes and
-/// feed: every task but the first starts from its previous task's last move, the E and layer
-/// counts summed before (in item order, the sums of a run in one piece). The tasks' texts,
-/// written on all threads, are joined in order: the text of one task, and the first error.
-fn write_items(
-    w: &mut impl Write,
-    items: &[Item],
-    profile: &Profile,
-    absolute: bool,
-) -> io::Result<()> {
-    for t in item_texts(items, profile, absolute)? {
-        w.write_all(t.as_bytes())?;
-    }
-    Ok(())
-}
-
-/// The tasks' texts of [`write_items`], in order.
+/// The lines of `items`, as the texts of tasks in order. Cut into tasks of about
+/// [`ITEMS_PER_TASK`] items, each ending just after an extruding move, which is always printed,
+/// so the state after it is its own axes and feed: every task but the first starts from its
+/// previous task's last move, the E and layer counts summed before (in item order, the sums of
+/// a run in one piece). The tasks run on all threads; joined in order their texts are the text
+/// of one run, and the error is the first.
 fn item_texts(items: &[Item], profile: &Profile, absolute: bool) -> io::Result<Vec<String>> {
     let mut cut: Vec<(std::ops::Range<usize>, WriterState)> = Vec::new();
     let mut from = WriterState::default();
@@ -512,7 +498,7 @@ mod tests {
         }
     }
 
-    /// A long program written in tasks ([`write_items`]) is the text of one run over all of it
+    /// A long program written in tasks ([`item_texts`]) is the text of one run over all of it
     /// from the start, in relative and absolute E, the fan switched on at a layer; and a move
     /// that cannot be printed fails it with the first such move's error.
     #[test]
@@ -600,24 +586,31 @@ mod tests {
                 &mut WriterState::default(),
             )
             .unwrap();
-            let mut tasks = Vec::new();
-            write_items(&mut tasks, &items, &p, absolute).unwrap();
+            let tasks = item_texts(&items, &p, absolute).unwrap().concat();
             assert!(whole.len() > 100_000 && whole.contains(&b'M'));
             assert!(
-                tasks == whole,
+                tasks.as_bytes() == whole,
                 "{mode:?}: the tasks' text differs from one run's"
             );
-            // the whole file as a string is the file written
+            // the whole file: the start, the one run's text, the end
             let prog = MachineProgram {
                 items: items.clone(),
             };
             let header = ["one".to_string(), ";TAG:2".to_string()];
-            let mut file = Vec::new();
-            write_gcode(&mut file, &prog, &p, &header).unwrap();
+            let mut want = Vec::new();
+            assert_eq!(write_start(&mut want, &p, &header).unwrap(), absolute);
+            want.extend_from_slice(&whole);
+            write_end(&mut want, &p).unwrap();
             let text = gcode_text(&prog, &p, &header).unwrap();
             assert!(
-                text.as_bytes() == file,
-                "{mode:?}: gcode_text differs from write_gcode"
+                text.as_bytes() == want,
+                "{mode:?}: gcode_text is not the start, the items and the end"
+            );
+            let mut file = Vec::new();
+            write_gcode(&mut file, &prog, &p, &header).unwrap();
+            assert!(
+                file == want,
+                "{mode:?}: write_gcode differs from gcode_text"
             );
             assert!(
                 text.starts_with("; one\n;TAG:2\n")
@@ -643,8 +636,7 @@ mod tests {
         bad(2 * ITEMS_PER_TASK + 5, f64::INFINITY, &mut broken);
         bad(ITEMS_PER_TASK + 9, f64::NAN, &mut broken);
         let err = |items: &[Item]| {
-            let mut out = Vec::new();
-            let e = write_items(&mut out, items, &p, false).unwrap_err();
+            let e = item_texts(items, &p, false).unwrap_err();
             let mut one = Vec::new();
             let w = write_run(&mut one, items, &p, false, &mut WriterState::default()).unwrap_err();
             (e.to_string(), w.to_string())

@@ -118,8 +118,8 @@ pub(super) fn fill_section(
     bead: f64,
 ) -> Vec<Ring> {
     // An erosion deeper than the largest inscribed disk's radius leaves nothing; skipping it
-    // saves most of a solid rod's slicing time (that last, empty erosion costs ten times the
-    // others: all the offset edges cross one another).
+    // skips the general offset, which decides such an erosion when the closed form gives way
+    // (and costs ten times the others there: all the offset edges cross one another).
     let deepest = inradius_bound(rings) * (1.0 + 1e-6) + 1e-6;
     let mut loops = Vec::new();
     let mut r = 0usize;
@@ -205,8 +205,7 @@ pub(super) fn support_layers(
         })
         .fold(f64::INFINITY, f64::min);
     let tilted = z_limit.is_finite();
-    // The sections of every layer, then their fills (the erosions: most of a solid rod's
-    // slicing time), on worker threads, then the layers in order. Each section and each fill is
+    // The sections of every layer, then their fills (the erosions), on worker threads, then the layers in order. Each section and each fill is
     // a pure function of its layer, so the output is the same whatever the thread count. The
     // layers go up to the support's top (or the tilted layers' start) and stop below the first
     // empty section; the sections are cut [`SECTIONS_PER_ROUND`] layers at a time.
