@@ -142,93 +142,19 @@ impl Builder<'_> {
         Ok(())
     }
 
-    /// One stretch of an axial path from `o0` (where the machine is) to `o1`, with A and C
-    /// turning along. Marlin interpolates X Y Z A C linearly together, so the tip's path over
-    /// the part is not the chord o0→o1: the stretch is halved until the tip, replayed as the
-    /// firmware moves it, stays within [`TIP_TOLERANCE_MM`] of the chord. F is the X/Y/Z feed in
-    /// which the tip crosses the part at `v` mm/s, slowed (the move planned longer) where an
-    /// axis' own `machine.max_feed` would bind; E is from the part-frame length.
-    pub(super) fn axial_segment(
-        &mut self,
-        o0: &Oriented,
-        o1: &Oriented,
-        lift: nalgebra::Vector3<f64>,
-        e_per_mm: f64,
-        v: f64,
-        depth: usize,
-    ) -> Result<(), ProgramError> {
-        let kin = &self.kin;
-        let m0 = kin.forward(&(o0.tip + lift), o0.a_deg, o0.c_deg);
-        let m1 = kin.forward(&(o1.tip + lift), o1.a_deg, o1.c_deg);
-        let part_len = (o1.tip - o0.tip).norm();
-        let mut dev = 0.0f64;
-        for t in [0.25, 0.5, 0.75] {
-            let m = m0 + (m1 - m0) * t;
-            let a = o0.a_deg + (o1.a_deg - o0.a_deg) * t;
-            let c = o0.c_deg + (o1.c_deg - o0.c_deg) * t;
-            let p = kin.inverse(&m, a, c) - lift;
-            let want = o0.tip + (o1.tip - o0.tip) * t;
-            dev = dev.max((p - want).norm());
-        }
-        if dev > TIP_TOLERANCE_MM && depth < 12 && part_len > 1e-3 {
-            let mid = Oriented {
-                tip: nalgebra::center(&o0.tip, &o1.tip),
-                surface: nalgebra::center(&o0.surface, &o1.surface),
-                normal: (o0.normal + o1.normal)
-                    .try_normalize(1e-12)
-                    .unwrap_or(o0.normal),
-                a_deg: 0.5 * (o0.a_deg + o1.a_deg),
-                c_deg: 0.5 * (o0.c_deg + o1.c_deg),
-                lean_deg: 0.5 * (o0.lean_deg + o1.lean_deg),
-                forced_lean_deg: o0.forced_lean_deg.max(o1.forced_lean_deg),
-                normal_from_c_axis_deg: 0.5
-                    * (o0.normal_from_c_axis_deg + o1.normal_from_c_axis_deg),
-            };
-            self.stats.axial_splits += 1;
-            self.axial_segment(o0, &mid, lift, e_per_mm, v, depth + 1)?;
-            return self.axial_segment(&mid, o1, lift, e_per_mm, v, depth + 1);
-        }
-        let d = [
-            m1.x - m0.x,
-            m1.y - m0.y,
-            m1.z - m0.z,
-            o1.a_deg - o0.a_deg,
-            o1.c_deg - o0.c_deg,
-            part_len * e_per_mm,
-        ];
-        let nominal = part_len / v;
-        let mut t = nominal;
-        for (di, mf) in d.iter().zip(self.profile.machine.max_feed) {
-            if mf > 0.0 {
-                t = t.max(di.abs() / mf);
+    /// Pushes the moves of one axial path ([`AxialFeed::moves`]) in order, with their stats, each
+    /// checked against `[limits]` as it is pushed (the first that leaves them is the error).
+    pub(super) fn push_axial(&mut self, run: &AxialRun) -> Result<(), ProgramError> {
+        self.stats.axial_splits += run.splits;
+        for m in &run.moves {
+            if let Some(len) = m.slowed_mm {
+                self.stats.axial_slowed_mm += len;
             }
+            self.stats.max_lean_deg = self.stats.max_lean_deg.max(m.lean_deg);
+            self.stats.max_excess_lean_deg = self.stats.max_excess_lean_deg.max(m.excess_lean_deg);
+            self.push(MoveKind::Axial, m.to, m.e, m.feed, "axial path")?;
         }
-        if t > nominal * (1.0 + 1e-9) {
-            // 0.5 % to spare, so the printed (rounded) F and positions never let the firmware
-            // find an axis over its limit and clamp the move itself
-            t *= 1.005;
-            self.stats.axial_slowed_mm += part_len;
-        }
-        let xyz = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        // Marlin's rule: F is the X/Y/Z feed when they move, else the rotary one
-        let feed = if xyz > 1e-4 {
-            xyz / t * 60.0
-        } else {
-            d[3].hypot(d[4]) / t * 60.0
-        };
-        self.stats.max_lean_deg = self.stats.max_lean_deg.max(o1.lean_deg);
-        self.stats.max_excess_lean_deg = self
-            .stats
-            .max_excess_lean_deg
-            .max(o1.lean_deg - o1.forced_lean_deg);
-        let to = Axes {
-            x: m1.x,
-            y: m1.y,
-            z: m1.z,
-            a: o1.a_deg,
-            c: o1.c_deg,
-        };
-        self.push(MoveKind::Axial, to, part_len * e_per_mm, feed, "axial path")
+        Ok(())
     }
 
     pub(super) fn rotate(&mut self, a: f64, c: f64, what: &str) -> Result<(), ProgramError> {
@@ -293,5 +219,153 @@ impl<'a> Builder<'a> {
             self.stats.filament_mm * self.profile.filament_area() * self.profile.filament.density
                 / 1000.0;
         (MachineProgram { items: self.items }, self.stats)
+    }
+}
+
+/// One move of an axial path, as [`AxialFeed::moves`] plans it.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct AxialMove {
+    pub(super) to: Axes,
+    pub(super) e: f64,
+    pub(super) feed: f64,
+    /// The stretch's length over the part when an axis' feed limit slowed it, mm.
+    pub(super) slowed_mm: Option<f64>,
+    /// The lean at its end, and the lean beyond the forced one there, degrees.
+    pub(super) lean_deg: f64,
+    pub(super) excess_lean_deg: f64,
+}
+
+/// The moves of one axial path, and how many times a stretch was halved.
+#[derive(Debug, Default)]
+pub(super) struct AxialRun {
+    pub(super) moves: Vec<AxialMove>,
+    pub(super) splits: usize,
+}
+
+/// What every stretch of the axial paths shares: the machine, its axes' feed limits
+/// (`machine.max_feed`), the standoff (part → table frame), E per mm over the part and the
+/// speed over the part, mm/s.
+pub(super) struct AxialFeed<'a> {
+    pub(super) kin: &'a Kinematics,
+    pub(super) max_feed: [f64; 6],
+    pub(super) lift: nalgebra::Vector3<f64>,
+    pub(super) e_per_mm: f64,
+    pub(super) v: f64,
+}
+
+impl AxialFeed<'_> {
+    /// The moves of an axial path through `pts` (print order) from its first point, where the
+    /// machine is: every stretch between two points as [`AxialFeed::stretch`] plans it. A
+    /// path's moves depend on its points alone, so paths are planned on all threads and pushed
+    /// in order ([`Builder::push_axial`]).
+    pub(super) fn moves(&self, pts: &[Oriented]) -> AxialRun {
+        let mut run = AxialRun {
+            moves: Vec::with_capacity(pts.len()),
+            splits: 0,
+        };
+        let Some(mut m0) = pts.first().map(|o| self.machine(o)) else {
+            return run;
+        };
+        for w in pts.windows(2) {
+            let m1 = self.machine(&w[1]);
+            self.stretch((&w[0], m0), (&w[1], m1), 0, &mut run);
+            m0 = m1;
+        }
+        run
+    }
+
+    /// The machine point of an oriented tip.
+    fn machine(&self, o: &Oriented) -> nalgebra::Point3<f64> {
+        self.kin.forward(&(o.tip + self.lift), o.a_deg, o.c_deg)
+    }
+
+    /// One stretch of an axial path from `o0` (where the machine is, at machine point `m0`)
+    /// to `o1` (at `m1`), with A and C turning along. Marlin interpolates X Y Z A C linearly
+    /// together, so the tip's path over the part is not the chord o0→o1: the stretch is halved
+    /// until the tip, replayed as the firmware moves it, stays within [`TIP_TOLERANCE_MM`] of
+    /// the chord. F is the X/Y/Z feed in which the tip crosses the part at `v` mm/s, slowed
+    /// (the move planned longer) where an axis' own `machine.max_feed` would bind; E is from
+    /// the part-frame length.
+    fn stretch(
+        &self,
+        (o0, m0): (&Oriented, nalgebra::Point3<f64>),
+        (o1, m1): (&Oriented, nalgebra::Point3<f64>),
+        depth: usize,
+        run: &mut AxialRun,
+    ) {
+        let (kin, lift) = (self.kin, self.lift);
+        let part_len = (o1.tip - o0.tip).norm();
+        let mut dev = 0.0f64;
+        for t in [0.25, 0.5, 0.75] {
+            let m = m0 + (m1 - m0) * t;
+            let a = o0.a_deg + (o1.a_deg - o0.a_deg) * t;
+            let c = o0.c_deg + (o1.c_deg - o0.c_deg) * t;
+            let p = kin.inverse(&m, a, c) - lift;
+            let want = o0.tip + (o1.tip - o0.tip) * t;
+            dev = dev.max((p - want).norm());
+        }
+        if dev > TIP_TOLERANCE_MM && depth < 12 && part_len > 1e-3 {
+            let mid = Oriented {
+                tip: nalgebra::center(&o0.tip, &o1.tip),
+                surface: nalgebra::center(&o0.surface, &o1.surface),
+                normal: (o0.normal + o1.normal)
+                    .try_normalize(1e-12)
+                    .unwrap_or(o0.normal),
+                a_deg: 0.5 * (o0.a_deg + o1.a_deg),
+                c_deg: 0.5 * (o0.c_deg + o1.c_deg),
+                lean_deg: 0.5 * (o0.lean_deg + o1.lean_deg),
+                forced_lean_deg: o0.forced_lean_deg.max(o1.forced_lean_deg),
+                normal_from_c_axis_deg: 0.5
+                    * (o0.normal_from_c_axis_deg + o1.normal_from_c_axis_deg),
+            };
+            let half = (&mid, self.machine(&mid));
+            run.splits += 1;
+            self.stretch((o0, m0), half, depth + 1, run);
+            self.stretch(half, (o1, m1), depth + 1, run);
+            return;
+        }
+        let d = [
+            m1.x - m0.x,
+            m1.y - m0.y,
+            m1.z - m0.z,
+            o1.a_deg - o0.a_deg,
+            o1.c_deg - o0.c_deg,
+            part_len * self.e_per_mm,
+        ];
+        let nominal = part_len / self.v;
+        let mut t = nominal;
+        for (di, mf) in d.iter().zip(self.max_feed) {
+            if mf > 0.0 {
+                t = t.max(di.abs() / mf);
+            }
+        }
+        let mut slowed_mm = None;
+        if t > nominal * (1.0 + 1e-9) {
+            // 0.5 % to spare, so the printed (rounded) F and positions never let the firmware
+            // find an axis over its limit and clamp the move itself
+            t *= 1.005;
+            slowed_mm = Some(part_len);
+        }
+        let xyz = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        // Marlin's rule: F is the X/Y/Z feed when they move, else the rotary one
+        let feed = if xyz > 1e-4 {
+            xyz / t * 60.0
+        } else {
+            d[3].hypot(d[4]) / t * 60.0
+        };
+        run.moves.push(AxialMove {
+            to: Axes {
+                x: m1.x,
+                y: m1.y,
+                z: m1.z,
+                a: o1.a_deg,
+                c: o1.c_deg,
+            },
+            e: part_len * self.e_per_mm,
+            feed,
+            slowed_mm,
+            lean_deg: o1.lean_deg,
+            excess_lean_deg: o1.lean_deg - o1.forced_lean_deg,
+        });
     }
 }

@@ -265,47 +265,61 @@ pub fn build_program_with(
         pts
     };
     let transitions = transitions_ahead(&plan, &path_points, &b.kin, &clear, lift);
-    for (i, entry) in plan.iter().enumerate() {
-        let &(li, j, _, reverse) = entry;
-        let layer = &toolpath.axial[li];
-        if li != current_layer {
-            b.mark(Mark::AxialLayer {
-                k: layer.k,
-                depth_mm: layer.depth,
-                paths: layer.paths.len(),
-                spacing_mm: layer.spacing,
-            });
-            current_layer = li;
-        }
-        let pts = path_points(entry);
-        let Some(o0) = pts.first().copied() else {
-            continue;
-        };
-        b.stats.axial_paths += 1;
-        b.mark(Mark::Path {
-            k: layer.k,
-            j,
-            c_deg: o0.c_deg,
-            a_deg: o0.a_deg,
-            from_top: reverse,
+    let feed = AxialFeed {
+        kin: &kin,
+        max_feed: profile.machine.max_feed,
+        lift,
+        e_per_mm: e_axial,
+        v: v_axial,
+    };
+    // every path's moves depend on its points alone: planned on all threads a chunk of paths
+    // at a time (the moves of a few paths in memory at once), pushed in order
+    for (ci, chunk) in plan.chunks(AXIAL_PATHS_PER_CHUNK).enumerate() {
+        let runs = crate::par::map_ordered(chunk, 0, |entry| {
+            let pts = path_points(entry);
+            let run = feed.moves(&pts);
+            (pts.first().copied(), run)
         });
-        if let Some((points, beyond_deg)) = avoided[li][j] {
-            b.mark(Mark::Avoided { points, beyond_deg });
-        }
-        let first = b.kin.forward(&(o0.tip + lift), o0.a_deg, o0.c_deg);
-        b.retract()?;
-        let z = match transitions.get(i) {
-            Some(&Some((from, z))) if same_axes(&from, &b.pos) => z,
-            _ => clear.transition_z(&b.kin, b.pos, (o0.a_deg, o0.c_deg), &first),
-        };
-        let safe = z.min(axial_safe_z).max(b.pos.z);
-        b.lift_to(safe, "lift before turning A and C")?;
-        b.rotate(o0.a_deg, o0.c_deg, "A/C turn to the path start")?;
-        b.travel_xy(first.x, first.y, "travel over the path start")?;
-        b.lift_to(first.z, "descent to the path start")?;
-        b.unretract()?;
-        for w2 in pts.windows(2) {
-            b.axial_segment(&w2[0], &w2[1], lift, e_axial, v_axial, 0)?;
+        for (k, (entry, (o0, run))) in chunk.iter().zip(runs).enumerate() {
+            let i = ci * AXIAL_PATHS_PER_CHUNK + k;
+            let &(li, j, _, reverse) = entry;
+            let layer = &toolpath.axial[li];
+            if li != current_layer {
+                b.mark(Mark::AxialLayer {
+                    k: layer.k,
+                    depth_mm: layer.depth,
+                    paths: layer.paths.len(),
+                    spacing_mm: layer.spacing,
+                });
+                current_layer = li;
+            }
+            let Some(o0) = o0 else {
+                continue;
+            };
+            b.stats.axial_paths += 1;
+            b.mark(Mark::Path {
+                k: layer.k,
+                j,
+                c_deg: o0.c_deg,
+                a_deg: o0.a_deg,
+                from_top: reverse,
+            });
+            if let Some((points, beyond_deg)) = avoided[li][j] {
+                b.mark(Mark::Avoided { points, beyond_deg });
+            }
+            let first = b.kin.forward(&(o0.tip + lift), o0.a_deg, o0.c_deg);
+            b.retract()?;
+            let z = match transitions.get(i) {
+                Some(&Some((from, z))) if same_axes(&from, &b.pos) => z,
+                _ => clear.transition_z(&b.kin, b.pos, (o0.a_deg, o0.c_deg), &first),
+            };
+            let safe = z.min(axial_safe_z).max(b.pos.z);
+            b.lift_to(safe, "lift before turning A and C")?;
+            b.rotate(o0.a_deg, o0.c_deg, "A/C turn to the path start")?;
+            b.travel_xy(first.x, first.y, "travel over the path start")?;
+            b.lift_to(first.z, "descent to the path start")?;
+            b.unretract()?;
+            b.push_axial(&run)?;
         }
     }
 
@@ -489,6 +503,10 @@ const TRANSITIONS_PER_TASK: usize = 16;
 /// first path and around empty ones. The build uses an answer only when the machine is where
 /// it was predicted to be, bit for bit, and computes it in place otherwise, so the program is
 /// the same either way.
+/// Axial paths planned at once by the parallel pass of [`build_program_with`] (their moves
+/// are held until pushed).
+const AXIAL_PATHS_PER_CHUNK: usize = 256;
+
 fn transitions_ahead(
     plan: &[PlanEntry],
     path_points: &(dyn Fn(&PlanEntry) -> Vec<Oriented> + Sync),
