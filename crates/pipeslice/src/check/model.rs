@@ -212,16 +212,17 @@ pub(super) fn extruding_tips(replay: &Replay, kin: &Kinematics, base_z: f64) -> 
     let mut tips = Vec::new();
     let mut end_of_move = vec![usize::MAX; replay.moves.len()];
     let mut prev_extrude = false;
+    let mut poses = crate::kinematics::PoseCache::default();
     for (i, m) in replay.moves.iter().enumerate() {
         if m.kind == ReplayKind::Extrude {
             let support =
                 m.phase == Phase::Support || (m.phase == Phase::Unknown && m.to.a.abs() < 1e-6);
             let standoff = |p: &Point3<f64>| support && p.z < base_z - 1e-3;
             if !prev_extrude && m.from_known {
-                let p = kin.inverse(&m.from.xyz(), m.from.a, m.from.c);
+                let p = kin.inverse_at(poses.at(kin, m.from.a, m.from.c), &m.from.xyz());
                 tips.push((p, m.line, standoff(&p)));
             }
-            let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
+            let p = kin.inverse_at(poses.at(kin, m.to.a, m.to.c), &m.to.xyz());
             end_of_move[i] = tips.len();
             tips.push((p, m.line, standoff(&p)));
             prev_extrude = true;

@@ -95,11 +95,24 @@ struct Bead {
     line: usize,
     /// Its unit direction, a to b (`None` for a bead too short to have one).
     dir: Option<Vector3<f64>>,
-    /// The in-plane unit normals of its free sides (none, one or both).
-    free: Vec<Vector3<f64>>,
+    /// Its free sides: bit 0 the side of `side`, bit 1 the opposite one (none, one or both).
+    free: u8,
+    /// The in-plane unit normal of its first side (zero for a bead too short to have one).
+    side: Vector3<f64>,
     /// It continues the beads before and after it in its perimeter within [`LIKE_DEG`]: not
     /// at a corner nor at the end of an open run, where the wall has no one normal.
     smooth: bool,
+}
+
+impl Bead {
+    /// The in-plane unit normals of its free sides, the first side's first.
+    fn free_sides(&self) -> impl Iterator<Item = Vector3<f64>> + '_ {
+        [self.side, -self.side]
+            .into_iter()
+            .enumerate()
+            .filter(|(k, _)| self.free & (1 << k) != 0)
+            .map(|(_, n)| n)
+    }
 }
 
 /// One support layer: its beads, its build direction, and a grid of its beads.
@@ -360,24 +373,26 @@ impl Layer {
         let reach = NEIGHBOUR_REACH * path_width;
         let mut all = Vec::with_capacity(self.beads.len());
         for s in &self.beads {
-            let mut free = Vec::new();
+            let mut free = (0u8, Vector3::zeros());
             if let Some(nu) = self.normal.cross(&(s.b - s.a)).try_normalize(1e-12) {
+                free.1 = nu;
                 let mid = s.a + 0.5 * (s.b - s.a);
-                for side in [nu, -nu] {
+                for (k, side) in [nu, -nu].into_iter().enumerate() {
                     let probe = mid + side * path_width;
                     let taken = self.each_near(&probe, reach, |j| {
                         let o = &self.beads[j];
                         (closest_on_segment(&probe, &o.a, &o.b) - probe).norm() < reach
                     });
                     if !taken {
-                        free.push(side);
+                        free.0 |= 1 << k;
                     }
                 }
             }
             all.push(free);
         }
-        for (s, free) in self.beads.iter_mut().zip(all) {
+        for (s, (free, side)) in self.beads.iter_mut().zip(all) {
             s.free = free;
+            s.side = side;
         }
     }
 
@@ -461,7 +476,7 @@ impl Layer {
         // (a bead met twice is taken at most once: the same distance and index)
         self.each_near(p, r, |j| {
             let o = &self.beads[j];
-            if !o.free.iter().any(|f| f.dot(side) >= like) {
+            if !o.free_sides().any(|f| f.dot(side) >= like) {
                 return false;
             }
             let Some(e) = o.dir else {
@@ -489,22 +504,25 @@ impl Layer {
 fn support_layers(replay: &Replay, kin: &Kinematics, path_width: f64) -> Vec<Layer> {
     let mut layers = Vec::new();
     let mut current: Option<(u32, Vector3<f64>, Vec<Bead>)> = None;
+    let mut poses = crate::kinematics::PoseCache::default();
     for m in &replay.moves {
         if m.phase != Phase::Support || m.kind != ReplayKind::Extrude || m.xyz_length() <= 0.0 {
             continue;
         }
         let Some(layer) = m.layer else { continue };
         let (a, c) = (m.to.a, m.to.c);
+        let pose = poses.at(kin, a, c);
         let (pa, pb) = (
-            kin.inverse(&m.from.xyz(), a, c),
-            kin.inverse(&m.to.xyz(), a, c),
+            kin.inverse_at(pose, &m.from.xyz()),
+            kin.inverse_at(pose, &m.to.xyz()),
         );
         let bead = Bead {
             a: pa,
             b: pb,
             line: m.line,
             dir: (pb - pa).try_normalize(1e-12),
-            free: Vec::new(),
+            free: 0,
+            side: Vector3::zeros(),
             smooth: false,
         };
         match &mut current {
@@ -513,7 +531,8 @@ fn support_layers(replay: &Replay, kin: &Kinematics, path_width: f64) -> Vec<Lay
                 if let Some((_, n, beads)) = current.take() {
                     layers.push(Layer::new(n, beads));
                 }
-                current = Some((layer, kin.inverse_dir(&Vector3::z(), a, c), vec![bead]));
+                let n = poses.at(kin, a, c).rotation.inverse() * Vector3::z();
+                current = Some((layer, n, vec![bead]));
             }
         }
     }
@@ -546,7 +565,8 @@ fn gcode_overhang(
     for pair in layers.windows(2) {
         let (below, layer) = (&pair[0], &pair[1]);
         for s in layer.beads.iter().filter(|s| s.smooth) {
-            for side in &s.free {
+            for side in s.free_sides() {
+                let side = &side;
                 let p = s.a + 0.5 * (s.b - s.a);
                 let Some(along) = s.dir else {
                     continue;
@@ -662,6 +682,7 @@ fn model_overhang(
     let limit = profile.process.support_overhang;
     let (mut worst, mut worst_line) = (0.0f64, 0usize);
     let mut measured = 0usize;
+    let mut poses = crate::kinematics::PoseCache::default();
     // every extruding support move above the base face, at its end tip
     for (i, m) in replay.moves.iter().enumerate() {
         if m.phase != Phase::Support || m.kind != ReplayKind::Extrude || m.xyz_length() <= 0.0 {
@@ -680,7 +701,7 @@ fn model_overhang(
         }
         measured += 1;
         let near = model.wall_nearest(model.tips.end_of_move[i]);
-        let b = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
+        let b = poses.at(kin, m.to.a, m.to.c).rotation.inverse() * Vector3::z();
         let Some(n) = near.and_then(|n| md.normal_at_in(wall, n)) else {
             continue;
         };
@@ -786,7 +807,8 @@ mod grid_tests {
                 b,
                 line: 0,
                 dir: (b - a).try_normalize(1e-12),
-                free: Vec::new(),
+                free: 0,
+                side: Vector3::zeros(),
                 smooth: false,
             };
             for _ in 0..300 {
@@ -847,7 +869,7 @@ mod grid_tests {
                 let a = Point3::new(20.0 * next(), 20.0 * next(), 0.0);
                 let t = std::f64::consts::FRAC_PI_2 * (4.0 * next()).floor() + 0.3 * (next() - 0.5);
                 let b = a + 0.8 * Vector3::new(t.cos(), t.sin(), 0.0);
-                beads.push(Bead { a, b, line: 0, dir: (b - a).try_normalize(1e-12), free: Vec::new(), smooth: false });
+                beads.push(Bead { a, b, line: 0, dir: (b - a).try_normalize(1e-12), free: 0, side: Vector3::zeros(), smooth: false });
             }
             let mut layer = Layer::new(Vector3::z(), beads);
             layer.find_free_sides(0.5);

@@ -19,13 +19,15 @@ pub(super) fn support_rest(replay: &Replay, profile: &Profile, kin: &Kinematics,
     let mut below: (Option<u32>, Point3<f64>, Vector3<f64>) =
         (None, Point3::origin(), Vector3::z());
     let mut current: Option<(u32, Point3<f64>, Vector3<f64>)> = None;
+    let mut poses = crate::kinematics::PoseCache::default();
     for m in &replay.moves {
         if m.phase != Phase::Support || m.kind != ReplayKind::Extrude || m.xyz_length() <= 0.0 {
             continue;
         }
         let Some(layer) = m.layer else { continue };
-        let p = kin.inverse(&m.to.xyz(), m.to.a, m.to.c);
-        let n = kin.inverse_dir(&Vector3::z(), m.to.a, m.to.c);
+        let pose = poses.at(kin, m.to.a, m.to.c);
+        let p = kin.inverse_at(pose, &m.to.xyz());
+        let n = pose.rotation.inverse() * Vector3::z();
         match current {
             Some((l, _, _)) if l == layer => {}
             _ => {

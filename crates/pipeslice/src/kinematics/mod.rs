@@ -46,6 +46,23 @@ impl Pose {
     }
 }
 
+/// The [`Pose`] of the last A and C asked for, kept while they stay the same (the tips of a
+/// support layer, A and C fixed): their sines and cosines computed once per run, the points
+/// and directions the same bits as [`Kinematics::inverse`] and [`Kinematics::inverse_dir`]
+/// give ([`Kinematics::inverse_at`]; `rotation` is [`Kinematics::rotation`]).
+#[derive(Debug, Clone, Default)]
+pub struct PoseCache(Option<Pose>);
+
+impl PoseCache {
+    /// The pose at `a_deg`, `c_deg`.
+    pub fn at(&mut self, kin: &Kinematics, a_deg: f64, c_deg: f64) -> &Pose {
+        if !self.0.as_ref().is_some_and(|p| p.is_at(a_deg, c_deg)) {
+            self.0 = Some(kin.pose(a_deg, c_deg));
+        }
+        self.0.get_or_insert_with(|| kin.pose(a_deg, c_deg))
+    }
+}
+
 /// The table-tilting kinematics of one printer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Kinematics {

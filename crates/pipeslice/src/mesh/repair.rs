@@ -82,7 +82,8 @@ pub fn repair(
         ));
     }
     // 4. duplicates
-    let mut seen: FxHashSet<[usize; 3]> = FxHashSet::default();
+    let mut seen: FxHashSet<[usize; 3]> =
+        FxHashSet::with_capacity_and_hasher(faces.len(), Default::default());
     let mut dup = 0usize;
     mesh.faces = Vec::with_capacity(faces.len());
     for f in faces {

@@ -158,7 +158,27 @@ pub(super) fn decimal(s: &str) -> Option<f64> {
 
 /// Removes `;` and `( … )` comments and `*checksum`; returns (code, `;` comment text). The
 /// code is borrowed from the line unless it holds a `( … )` comment.
+///
+/// One pass over the line up to its `;` (every line of the check's replay comes through here):
+/// a line without `(` before its `;` is its code up to the first `*`, as the general rule
+/// ([`split_comment_parens`]) makes it.
 pub(super) fn split_comment(line: &str) -> (Cow<'_, str>, &str) {
+    let mut star = None;
+    for (k, &c) in line.as_bytes().iter().enumerate() {
+        match c {
+            // ASCII bytes are char boundaries of any UTF-8 text
+            b';' => return (Cow::Borrowed(&line[..star.unwrap_or(k)]), &line[k + 1..]),
+            b'*' if star.is_none() => star = Some(k),
+            b'(' => return split_comment_parens(line),
+            _ => {}
+        }
+    }
+    (Cow::Borrowed(&line[..star.unwrap_or(line.len())]), "")
+}
+
+/// [`split_comment`] by the general rule: the `;` comment cut off first, then every `( … )`
+/// (nested ones too) removed from what is before it, then the `*checksum`.
+fn split_comment_parens(line: &str) -> (Cow<'_, str>, &str) {
     let (before, comment) = match line.find(';') {
         Some(k) => (&line[..k], &line[k + 1..]),
         None => (line, ""),
@@ -185,7 +205,7 @@ pub(super) fn split_comment(line: &str) -> (Cow<'_, str>, &str) {
 
 #[cfg(test)]
 mod tests {
-    use super::decimal;
+    use super::{decimal, split_comment, split_comment_parens};
 
     proptest::proptest! {
         #![proptest_config(crate::proptest_config(20000))]
@@ -200,6 +220,13 @@ mod tests {
                 (Some(v), Err(_)) => proptest::prop_assert!(false, "{} read as {} but is no number", s, v),
                 (None, _) => {}
             }
+        }
+
+        /// The one-pass split gives the general rule's code and comment on any line of
+        /// G-code characters, comments, parentheses, checksums and non-ASCII text.
+        #[test]
+        fn split_comment_is_the_general_rule(line in "[G1XYZ0-9. ;*()é\\-]{0,40}") {
+            proptest::prop_assert_eq!(split_comment(&line), split_comment_parens(&line), "{:?}", line);
         }
 
         /// Numbers as the G-code writer prints them (3 to 6 decimals) all take the fast path.
