@@ -577,13 +577,14 @@ pub(super) fn collisions(
         ok(a.x, lim.x) && ok(a.y, lim.y) && ok(a.z, lim.z) && ok(a.a, lim.a)
     };
     let usable = |m: &ReplayMove| inside(&m.from) && inside(&m.to);
+    let mut poses = crate::kinematics::PoseCache::default();
     for m in replay
         .moves
         .iter()
         .filter(|m| m.kind == ReplayKind::Extrude && usable(m))
     {
         for ax in [&m.from, &m.to] {
-            let p = kin.inverse(&ax.xyz(), ax.a, ax.c).coords;
+            let p = kin.inverse_at(poses.at(kin, ax.a, ax.c), &ax.xyz()).coords;
             if p.iter().all(|v| v.is_finite() && v.abs() < 1e6) {
                 lo = lo.inf(&p);
                 hi = hi.sup(&p);

@@ -499,10 +499,18 @@ impl Layer {
     }
 }
 
-/// The support layers of a replay: the runs of extruding moves under one `;LAYER:` number of
-/// the support phase, tips and build direction in the table frame.
-fn support_layers(replay: &Replay, kin: &Kinematics, path_width: f64) -> Vec<Layer> {
-    let mut layers = Vec::new();
+/// The support layers of a replay in order: the runs of extruding moves under one `;LAYER:`
+/// number of the support phase, tips and build direction in the table frame, each handed to
+/// `each` once it is complete (its free sides and smooth beads found), so only the layers the
+/// caller keeps are in memory at once (the G-code measure compares each with the one below:
+/// two of them, instead of every layer's beads and grid, 35 MB of a 50k straight job).
+fn support_layers(replay: &Replay, kin: &Kinematics, path_width: f64, mut each: impl FnMut(Layer)) {
+    let mut finish = |n: Vector3<f64>, beads: Vec<Bead>| {
+        let mut l = Layer::new(n, beads);
+        l.find_free_sides(path_width);
+        l.find_smooth();
+        each(l);
+    };
     let mut current: Option<(u32, Vector3<f64>, Vec<Bead>)> = None;
     let mut poses = crate::kinematics::PoseCache::default();
     for m in &replay.moves {
@@ -529,7 +537,7 @@ fn support_layers(replay: &Replay, kin: &Kinematics, path_width: f64) -> Vec<Lay
             Some((l, _, beads)) if *l == layer => beads.push(bead),
             _ => {
                 if let Some((_, n, beads)) = current.take() {
-                    layers.push(Layer::new(n, beads));
+                    finish(n, beads);
                 }
                 let n = poses.at(kin, a, c).rotation.inverse() * Vector3::z();
                 current = Some((layer, n, vec![bead]));
@@ -537,13 +545,8 @@ fn support_layers(replay: &Replay, kin: &Kinematics, path_width: f64) -> Vec<Lay
         }
     }
     if let Some((_, n, beads)) = current {
-        layers.push(Layer::new(n, beads));
+        finish(n, beads);
     }
-    for l in &mut layers {
-        l.find_free_sides(path_width);
-        l.find_smooth();
-    }
-    layers
 }
 
 /// The G-code measure (see the module docs): pushes a `support_overhang` finding for every
@@ -559,11 +562,17 @@ fn gcode_overhang(
     let hs = profile.process.support_layer_height;
     let limit = profile.process.support_overhang;
     let tan_limit = limit.to_radians().tan();
-    let layers = support_layers(replay, kin, pw);
     let reach = crate::slicing::SUPPORT_BAND[1] * hs * SEARCH_DEG.to_radians().tan() + pw;
     let (mut tips, mut unmatched, mut worst, mut worst_line) = (0usize, 0usize, 0.0f64, 0usize);
-    for pair in layers.windows(2) {
-        let (below, layer) = (&pair[0], &pair[1]);
+    // each layer with the one below it, in order
+    let mut last: Option<Layer> = None;
+    support_layers(replay, kin, pw, |layer| {
+        let Some(below) = last.replace(layer) else {
+            return;
+        };
+        let Some(layer) = last.as_ref() else {
+            return;
+        };
         for s in layer.beads.iter().filter(|s| s.smooth) {
             for side in s.free_sides() {
                 let side = &side;
@@ -604,7 +613,7 @@ fn gcode_overhang(
                 }
             }
         }
-    }
+    });
     (tips, unmatched, worst, worst_line)
 }
 
