@@ -65,9 +65,91 @@ where
     out.into_iter().flatten().collect()
 }
 
+/// [`map_ordered`] over the chunks of `items` of `chunk` items each (the last may be shorter),
+/// each task also writing its chunk's answers into the same chunk of `out` (`out` as long as
+/// `items`), so a large answer is written in place instead of collected per task and copied
+/// together: `f(first index, its items, its slots of out)`, the tasks' own results returned in
+/// order. Chunks are handed out one at a time; each writes only its own slots, so `out` is the
+/// same whatever the thread count.
+pub fn map_chunks_into<T, O, R, F>(
+    items: &[T],
+    out: &mut [O],
+    chunk: usize,
+    threads: usize,
+    f: F,
+) -> Vec<R>
+where
+    T: Sync,
+    O: Send,
+    R: Send,
+    F: Fn(usize, &[T], &mut [O]) -> R + Sync,
+{
+    let chunk = chunk.max(1);
+    let tasks = items.chunks(chunk).zip(out.chunks_mut(chunk)).enumerate();
+    let count = items.len().div_ceil(chunk);
+    let threads = if threads == 0 {
+        default_threads()
+    } else {
+        threads
+    }
+    .min(count);
+    if threads <= 1 {
+        return tasks.map(|(k, (t, o))| f(k * chunk, t, o)).collect();
+    }
+    let queue = std::sync::Mutex::new(tasks);
+    let mut parts: Vec<Vec<(usize, R)>> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                s.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        // a worker that panicked poisons the queue; the scope re-raises it
+                        let next = match queue.lock() {
+                            Ok(mut q) => q.next(),
+                            Err(_) => None,
+                        };
+                        let Some((k, (t, o))) = next else { break };
+                        done.push((k, f(k * chunk, t, o)));
+                    }
+                    done
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    });
+    let mut results: Vec<(usize, R)> = parts.iter_mut().flat_map(std::mem::take).collect();
+    results.sort_by_key(|r| r.0);
+    results.into_iter().map(|r| r.1).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn chunks_written_in_place_whatever_the_thread_count() {
+        let items: Vec<u64> = (0..1003).collect();
+        let f = |x: &u64| x.wrapping_mul(2_654_435_761) % 977;
+        let want: Vec<u64> = items.iter().map(f).collect();
+        let sums: Vec<u64> = items.chunks(10).map(|c| c.iter().map(f).sum()).collect();
+        for threads in [1, 2, 3, 7, 2000] {
+            let mut out = vec![0u64; items.len()];
+            let got = map_chunks_into(&items, &mut out, 10, threads, |first, t, o| {
+                assert_eq!(t[0], first as u64);
+                for (slot, x) in o.iter_mut().zip(t) {
+                    *slot = f(x);
+                }
+                o.iter().sum::<u64>()
+            });
+            assert_eq!(out, want);
+            assert_eq!(got, sums);
+        }
+        let mut none: Vec<u64> = Vec::new();
+        assert!(map_chunks_into(&[] as &[u64], &mut none, 4, 2, |_, _, _| 0).is_empty());
+    }
 
     #[test]
     fn same_results_in_order_whatever_the_thread_count() {

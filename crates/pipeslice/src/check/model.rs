@@ -291,22 +291,19 @@ pub(super) fn nearest_all(
     tips: &Tips,
     wall: Option<&Subset>,
 ) -> (Vec<Option<Nearest>>, OffWall) {
-    let tasks: Vec<(usize, &[Tip])> = tips
-        .tips
-        .chunks(TIPS_PER_TASK)
-        .enumerate()
-        .map(|(k, c)| (k * TIPS_PER_TASK, c))
-        .collect();
-    let parts = crate::par::map_ordered(&tasks, 0, |&(first, chunk)| {
-        let (mut hint, mut wall_hint) = (None, None);
-        let mut scratch = Scratch::default();
-        let mut off_wall = Vec::new();
-        let full: Vec<Option<Nearest>> = chunk
-            .iter()
-            .enumerate()
-            .map(|(k, &(p, _, standoff))| {
+    let mut full: Vec<Option<Nearest>> = vec![None; tips.tips.len()];
+    let parts = crate::par::map_chunks_into(
+        &tips.tips,
+        &mut full,
+        TIPS_PER_TASK,
+        0,
+        |first, chunk, answers| {
+            let (mut hint, mut wall_hint) = (None, None);
+            let mut scratch = Scratch::default();
+            let mut off_wall = Vec::new();
+            for (k, (&(p, _, standoff), answer)) in chunk.iter().zip(answers).enumerate() {
                 if standoff {
-                    return None;
+                    continue;
                 }
                 let n = md.nearest_hinted_with(&p, hint, &mut scratch);
                 hint = n.map(|n| n.0);
@@ -317,17 +314,12 @@ pub(super) fn nearest_all(
                         off_wall.push((first + k, w));
                     }
                 }
-                n
-            })
-            .collect();
-        (full, off_wall)
-    });
-    let mut full = Vec::with_capacity(tips.tips.len());
-    let mut off_wall = Vec::new();
-    for (f, w) in parts {
-        full.extend(f);
-        off_wall.extend(w);
-    }
+                *answer = n;
+            }
+            off_wall
+        },
+    );
+    let off_wall: OffWall = parts.into_iter().flatten().collect();
     (full, off_wall)
 }
 
