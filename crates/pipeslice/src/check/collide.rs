@@ -187,10 +187,10 @@ pub(super) struct Material {
     pub(super) path: Vec<u32>,
     pub(super) s: Vec<f64>,
     pub(super) line: Vec<usize>,
-    pub(super) cells: Vec<Vec<u32>>,
-    /// Per cell, its runs in order: (end in `cells[i]`, bounds of the run's samples). A run is
-    /// up to [`RUN`] consecutive samples (indices n, n+1, …), so the runs keep the cell's order.
-    pub(super) runs: Vec<Vec<(u32, [f64; 6])>>,
+    /// Per cell, its runs in order: (first sample, sample count, bounds of the run's samples).
+    /// A run is up to [`RUN`] consecutive samples (indices n, n+1, …), so the runs are the
+    /// cell's samples in insertion order.
+    pub(super) runs: Vec<Vec<(u32, u32, [f64; 6])>>,
     /// Per cell, its blocks in order: (end in `runs[i]`, bounds of the block's samples). A
     /// block is up to [`BLOCK`] consecutive runs.
     pub(super) blocks: Vec<Vec<(u32, [f64; 6])>>,
@@ -248,7 +248,6 @@ impl Material {
             path: Vec::new(),
             s: Vec::new(),
             line: Vec::new(),
-            cells: vec![Vec::new(); nc],
             runs: vec![Vec::new(); nc],
             blocks: vec![Vec::new(); nc],
             bounds: vec![EMPTY_BOUNDS; nc],
@@ -281,23 +280,20 @@ impl Material {
         self.path.push(path);
         self.s.push(s);
         self.line.push(line);
-        let cell = &mut self.cells[i];
         let runs = &mut self.runs[i];
-        let start = runs.len().checked_sub(2).map_or(0, |k| runs[k].0 as usize);
-        let extend = match (cell.last(), runs.last()) {
-            (Some(&last), Some(run)) => last + 1 == idx && run.0 as usize - start < RUN,
-            _ => false,
-        };
-        cell.push(idx);
+        // the cell's last sample is the one before: its run goes on unless it is full
+        let extend = runs
+            .last()
+            .is_some_and(|run| run.0 + run.1 == idx && (run.1 as usize) < RUN);
         match runs.last_mut() {
             Some(run) if extend => {
-                run.0 += 1;
-                grow_bounds(&mut run.1, &p);
+                run.1 += 1;
+                grow_bounds(&mut run.2, &p);
             }
             _ => {
                 let mut b = EMPTY_BOUNDS;
                 grow_bounds(&mut b, &p);
-                runs.push((cell.len() as u32, b));
+                runs.push((idx, 1, b));
                 let blocks = &mut self.blocks[i];
                 let block_start = blocks
                     .len()
@@ -412,7 +408,7 @@ impl Material {
                         if !near(bb) || !overlaps(bb) {
                             continue;
                         }
-                        let (cell, runs) = (&self.cells[i], &self.runs[i]);
+                        let runs = &self.runs[i];
                         let mut first_run = 0usize;
                         for (block_end, block_bb) in &self.blocks[i] {
                             let block_end = *block_end as usize;
@@ -421,17 +417,11 @@ impl Material {
                             if !near(block_bb) {
                                 continue;
                             }
-                            let mut start =
-                                block.start.checked_sub(1).map_or(0, |k| runs[k].0 as usize);
-                            for (end, bb) in &runs[block] {
-                                let end = *end as usize;
-                                let run = &cell[start..end];
-                                start = end;
+                            for &(first, len, ref bb) in &runs[block] {
                                 if !near(bb) {
                                     continue;
                                 }
-                                for &pi in run {
-                                    let pi = pi as usize;
+                                for pi in first as usize..(first + len) as usize {
                                     let q = r * (self.pts[pi] - tp);
                                     if test(&q, pi) {
                                         return Some(pi);
