@@ -496,17 +496,17 @@ fn support_phase<'a>(
 /// Plan entries per task of [`transitions_ahead`].
 const TRANSITIONS_PER_TASK: usize = 16;
 
+/// Axial paths planned at once by the parallel pass of [`build_program_with`] (their moves
+/// are held until pushed).
+const AXIAL_PATHS_PER_CHUNK: usize = 256;
+
 /// [`Clearance::transition_z`] of every axial path after the first, from where the path
-/// before it ends (its last point, as [`Builder::axial_segment`] leaves the machine) to the
+/// before it ends (its last point, where [`AxialFeed::moves`] leaves the machine) to the
 /// path's start, computed ahead on all threads: each depends on the two paths alone, and the
 /// transitions are a third of the machine stage on a solid rod (issue 12). `None` for the
 /// first path and around empty ones. The build uses an answer only when the machine is where
 /// it was predicted to be, bit for bit, and computes it in place otherwise, so the program is
 /// the same either way.
-/// Axial paths planned at once by the parallel pass of [`build_program_with`] (their moves
-/// are held until pushed).
-const AXIAL_PATHS_PER_CHUNK: usize = 256;
-
 fn transitions_ahead(
     plan: &[PlanEntry],
     path_points: &(dyn Fn(&PlanEntry) -> Vec<Oriented> + Sync),
