@@ -39,15 +39,32 @@ where
         return items.iter().map(f).collect();
     }
     let next = AtomicUsize::new(0);
+    let take = || {
+        let i = next.fetch_add(1, Ordering::Relaxed);
+        items.get(i).map(|item| (i, item))
+    };
+    on_workers(threads, items.len(), take, f)
+}
+
+/// Runs `f` on every task `take` hands out (tagged with its index, `0..count`), on `threads`
+/// scoped threads that each take the next task when done, and returns the results in index
+/// order. A panic in `f` is propagated to the caller.
+fn on_workers<Q, R>(
+    threads: usize,
+    count: usize,
+    take: impl Fn() -> Option<(usize, Q)> + Sync,
+    f: impl Fn(Q) -> R + Sync,
+) -> Vec<R>
+where
+    R: Send,
+{
     let mut parts: Vec<Vec<(usize, R)>> = std::thread::scope(|s| {
         let handles: Vec<_> = (0..threads)
             .map(|_| {
                 s.spawn(|| {
                     let mut done = Vec::new();
-                    loop {
-                        let i = next.fetch_add(1, Ordering::Relaxed);
-                        let Some(item) = items.get(i) else { break };
-                        done.push((i, f(item)));
+                    while let Some((i, task)) = take() {
+                        done.push((i, f(task)));
                     }
                     done
                 })
@@ -58,7 +75,7 @@ where
             .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
             .collect()
     });
-    let mut out: Vec<Option<R>> = (0..items.len()).map(|_| None).collect();
+    let mut out: Vec<Option<R>> = (0..count).map(|_| None).collect();
     for (i, r) in parts.iter_mut().flat_map(std::mem::take) {
         out[i] = Some(r);
     }
@@ -85,7 +102,11 @@ where
     F: Fn(usize, &[T], &mut [O]) -> R + Sync,
 {
     let chunk = chunk.max(1);
-    let tasks = items.chunks(chunk).zip(out.chunks_mut(chunk)).enumerate();
+    let tasks = items
+        .chunks(chunk)
+        .zip(out.chunks_mut(chunk))
+        .enumerate()
+        .map(|(k, (t, o))| (k, (k * chunk, t, o)));
     let count = items.len().div_ceil(chunk);
     let threads = if threads == 0 {
         default_threads()
@@ -94,35 +115,12 @@ where
     }
     .min(count);
     if threads <= 1 {
-        return tasks.map(|(k, (t, o))| f(k * chunk, t, o)).collect();
+        return tasks.map(|(_, (first, t, o))| f(first, t, o)).collect();
     }
     let queue = std::sync::Mutex::new(tasks);
-    let mut parts: Vec<Vec<(usize, R)>> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..threads)
-            .map(|_| {
-                s.spawn(|| {
-                    let mut done = Vec::new();
-                    loop {
-                        // a worker that panicked poisons the queue; the scope re-raises it
-                        let next = match queue.lock() {
-                            Ok(mut q) => q.next(),
-                            Err(_) => None,
-                        };
-                        let Some((k, (t, o))) = next else { break };
-                        done.push((k, f(k * chunk, t, o)));
-                    }
-                    done
-                })
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-            .collect()
-    });
-    let mut results: Vec<(usize, R)> = parts.iter_mut().flat_map(std::mem::take).collect();
-    results.sort_by_key(|r| r.0);
-    results.into_iter().map(|r| r.1).collect()
+    // a worker that panicked poisons the queue; the scope re-raises its panic
+    let take = || queue.lock().ok()?.next();
+    on_workers(threads, count, take, |(first, t, o)| f(first, t, o))
 }
 
 #[cfg(test)]
