@@ -24,3 +24,12 @@ pub mod section;
 pub mod section_index;
 
 pub use mesh::Mesh;
+
+/// √(x² + y²), the length of a plane vector, as the processor computes it (two products, a
+/// sum, a square root). `f64::hypot` is a library call of about 50 instructions, for its care
+/// with overflow and its last bit, which lengths in millimetres never need: the support's rings
+/// ask millions.
+#[inline]
+pub fn hypot(x: f64, y: f64) -> f64 {
+    (x * x + y * y).sqrt()
+}

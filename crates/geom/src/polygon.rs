@@ -51,12 +51,12 @@ pub fn simplify_ring(r: &Ring, tol: f64, min_seg: f64) -> Ring {
         return r.clone();
     }
     // split at the farthest pair: vertex 0 and the vertex farthest from it
+    let from0: Vec<f64> = r
+        .iter()
+        .map(|p| (p[0] - r[0][0]).hypot(p[1] - r[0][1]))
+        .collect();
     let far = (1..n)
-        .max_by(|&a, &b| {
-            let da = (r[a][0] - r[0][0]).hypot(r[a][1] - r[0][1]);
-            let db = (r[b][0] - r[0][0]).hypot(r[b][1] - r[0][1]);
-            da.total_cmp(&db)
-        })
+        .max_by(|&a, &b| from0[a].total_cmp(&from0[b]))
         .unwrap_or(n / 2);
     let mut keep = vec![false; n];
     keep[0] = true;
@@ -131,7 +131,7 @@ pub fn drop_spikes(ring: &Ring) -> Ring {
         let n = r.len();
         let (a, v, b) = (r[(i + n - 1) % n], r[i], r[(i + 1) % n]);
         let (u, w) = ([v[0] - a[0], v[1] - a[1]], [b[0] - v[0], b[1] - v[1]]);
-        let (lu, lw) = (u[0].hypot(u[1]), w[0].hypot(w[1]));
+        let (lu, lw) = (crate::hypot(u[0], u[1]), crate::hypot(w[0], w[1]));
         if lu <= 0.0 || lw <= 0.0 {
             return false;
         }

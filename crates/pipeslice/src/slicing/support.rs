@@ -359,13 +359,13 @@ pub(super) fn order_loops(
 ) -> Vec<Vec<Point3<f64>>> {
     let mut ordered = Vec::with_capacity(loops.len());
     for ring in loops {
-        let start = (0..ring.len())
-            .min_by(|&a, &b| {
-                let da = (ring[a][0] - last_xy[0]).hypot(ring[a][1] - last_xy[1]);
-                let db = (ring[b][0] - last_xy[0]).hypot(ring[b][1] - last_xy[1]);
-                da.total_cmp(&db).then(a.cmp(&b))
-            })
-            .unwrap_or(0);
+        let dist = |p: &[f64; 2]| (p[0] - last_xy[0]).hypot(p[1] - last_xy[1]);
+        let start = ring
+            .iter()
+            .map(dist)
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+            .map_or(0, |(i, _)| i);
         let pts: Vec<Point3<f64>> = (0..ring.len())
             .map(|i| to3(&ring[(start + i) % ring.len()]))
             .collect();

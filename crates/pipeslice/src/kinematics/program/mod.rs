@@ -149,9 +149,9 @@ pub fn build_program_with(
     let mut reach_max = 0.0f64;
     let mut top0 = f64::NEG_INFINITY;
     for v in &obstacles {
-        let rho = v.x.hypot(v.y);
+        let rho = pipeslice_geom::hypot(v.x, v.y);
         rho_max = rho_max.max(rho);
-        reach_max = reach_max.max(rho.hypot(v.z + to));
+        reach_max = reach_max.max(pipeslice_geom::hypot(rho, v.z + to));
         top0 = top0.max(v.z + to);
     }
     // ---- orientation of every axial path point (the nozzle on the normal where A reaches)
