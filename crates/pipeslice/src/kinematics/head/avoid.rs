@@ -14,9 +14,19 @@ pub const TILTS: usize = 5;
 /// and out instead of jumping.
 pub const EASE_POINTS: usize = 8;
 
+/// Most poses [`avoid_path`] tests at one A and C after one search of the obstacles
+/// ([`PoseTest::hits_at_one_rotation`]). The search's box spans their tips, so a longer run
+/// keeps blocks only a few of them could meet; a shorter one searches more often (a 50k
+/// straight pipe's job: 7.05 G instructions at 16, 6.90 G at 64, 6.89 G unlimited).
+const ONE_ROTATION_RUN: usize = 64;
+
 /// Cost of a degree of lean beyond the least the A range forces, against the squared machine
 /// rotation (|ΔA| + |ΔC|)², degrees², between consecutive points.
 pub(super) const LEAN_WEIGHT: f64 = 4.0;
+
+/// A nominal pose as [`PoseTest::hits_at_one_rotation`] takes it: the point, the path's own
+/// samples before it (table frame, machine length; oldest first) and its machine length.
+pub(super) type Pose<'a> = (&'a Oriented, &'a [(Vector3<f64>, f64)], f64);
 
 /// What [`avoid_path`] needs to test poses along a path.
 pub struct PoseTest<'a> {
@@ -93,14 +103,86 @@ impl PoseTest<'_> {
         own: &[(Vector3<f64>, f64)],
         s_here: f64,
     ) -> Option<(HeadPart, ObstacleKind, Vector3<f64>)> {
-        let tip = o.surface + o.normal * (self.flat_r * lean_rad.sin()) + self.lift;
-        let tp = tip.coords;
+        let tp = self.tip(o, lean_rad);
         let r = *self.kin.rotation(a, c).matrix();
         for g in grids {
             if let Some(h) = g.first_hit(shape, &r, &tp) {
                 return Some(h);
             }
         }
+        self.own_hit(shape, &r, &tp, own, s_here)
+    }
+
+    /// The table-frame tip over `o`'s layer point with the nozzle `lean_rad` off the normal
+    /// (raised by half the flat's drop).
+    fn tip(&self, o: &Oriented, lean_rad: f64) -> Vector3<f64> {
+        (o.surface + o.normal * (self.flat_r * lean_rad.sin()) + self.lift).coords
+    }
+
+    /// Whether [`PoseTest::hit`] finds anything at each of `poses` (nominal points in print
+    /// order, each with its own samples and length as `hit` takes them), all at A = `a`,
+    /// C = `c`, pushed to `out`: the same answers as `hit` pose by pose. The blocks each grid
+    /// could put in the head's way from any of their tips are found once
+    /// ([`Obstacles::reachable_blocks`], into `among`, one list per grid) and each pose searches
+    /// those alone ([`Obstacles::first_hit_in`]); the path's own samples are passed over at
+    /// once when none rises more than `shape.above` over the lowest tip (`hit` meets none
+    /// lower).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn hits_at_one_rotation(
+        &self,
+        shape: &HeadShape,
+        poses: &[Pose<'_>],
+        a: f64,
+        c: f64,
+        grids: &[&Obstacles],
+        among: &mut [Vec<(u32, u32)>],
+        out: &mut Vec<bool>,
+    ) {
+        let r = *self.kin.rotation(a, c).matrix();
+        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let tips: Vec<Vector3<f64>> = poses
+            .iter()
+            .map(|(o, _, _)| self.tip(o, o.lean_deg.to_radians()))
+            .collect();
+        let (mut lo, mut hi) = (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        );
+        let mut floor = f64::INFINITY;
+        for tp in &tips {
+            lo = lo.inf(tp);
+            hi = hi.sup(tp);
+            floor = floor.min(up.dot(tp));
+        }
+        for (g, pts) in grids.iter().zip(among.iter_mut()) {
+            g.reachable_blocks(shape, &r, floor, &lo, &hi, pts);
+        }
+        // the path's own samples (each pose's a prefix of the last one's): none is more than
+        // `above` over the lowest tip (by the margin of `reachable_blocks`), so none is met
+        let level = floor + shape.above - 1e-6;
+        let own_clear = poses
+            .last()
+            .is_none_or(|(_, own, _)| own.iter().all(|(p, _)| up.dot(p) <= level));
+        for ((_, own, s_here), tp) in poses.iter().zip(&tips) {
+            let hit = grids
+                .iter()
+                .zip(among.iter())
+                .any(|(g, blocks)| g.first_hit_in(blocks, shape, &r, tp).is_some())
+                || (!own_clear && self.own_hit(shape, &r, tp, own, *s_here).is_some());
+            out.push(hit);
+        }
+    }
+
+    /// The first of this path's own samples `own` (oldest first) the head meets at tip `tp`,
+    /// rotation `r`, leaving out the stretch within `ignore_mm` behind `s_here`.
+    fn own_hit(
+        &self,
+        shape: &HeadShape,
+        r: &Matrix3<f64>,
+        tp: &Vector3<f64>,
+        own: &[(Vector3<f64>, f64)],
+        s_here: f64,
+    ) -> Option<(HeadPart, ObstacleKind, Vector3<f64>)> {
         let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
         // newest first: the stretch `check` ignores comes first
         for (p, _) in own
@@ -267,24 +349,40 @@ pub fn avoid_path(
         &own[..own.partition_point(|(_, s)| *s < s_k)]
     };
     let shape = t.shape;
-    let mut colliding = vec![false; n];
-    let mut owns: Vec<&[(Vector3<f64>, f64)]> = Vec::with_capacity(n);
-    for (k, &i) in order.iter().enumerate() {
-        let o = &nominal[i];
-        let ob = own_before(k);
-        colliding[k] = t
-            .hit(
-                shape,
-                o,
-                o.lean_deg.to_radians(),
-                o.a_deg,
-                o.c_deg,
-                grids,
-                ob,
-                s_at[k],
-            )
-            .is_some();
-        owns.push(ob);
+    let owns: Vec<&[(Vector3<f64>, f64)]> = (0..n).map(own_before).collect();
+    // the nominal poses, a run of them at one A and C (a straight pipe's whole path) at a time
+    let mut colliding = Vec::with_capacity(n);
+    let mut among = vec![Vec::new(); grids.len()];
+    let mut k = 0;
+    while k < n {
+        let o = &nominal[order[k]];
+        let same = |kk: &usize| {
+            let x = &nominal[order[*kk]];
+            x.a_deg.to_bits() == o.a_deg.to_bits() && x.c_deg.to_bits() == o.c_deg.to_bits()
+        };
+        let end = (k + 1..n.min(k + ONE_ROTATION_RUN))
+            .find(|kk| !same(kk))
+            .unwrap_or(n.min(k + ONE_ROTATION_RUN));
+        if end == k + 1 {
+            let lean = o.lean_deg.to_radians();
+            let hit = t.hit(shape, o, lean, o.a_deg, o.c_deg, grids, owns[k], s_at[k]);
+            colliding.push(hit.is_some());
+            k = end;
+            continue;
+        }
+        let poses: Vec<_> = (k..end)
+            .map(|kk| (&nominal[order[kk]], owns[kk], s_at[kk]))
+            .collect();
+        t.hits_at_one_rotation(
+            shape,
+            &poses,
+            o.a_deg,
+            o.c_deg,
+            grids,
+            &mut among,
+            &mut colliding,
+        );
+        k = end;
     }
     if !colliding.iter().any(|c| *c) {
         return Ok(None);

@@ -144,6 +144,21 @@ fn unmissed_runs<'a>(
         .flat_map(|(run, _)| run.iter().copied())
 }
 
+/// The members of `members` whose run (of [`RUN`]) `out` does not rule out, in order (a run of
+/// one is its member, whose own test follows).
+#[inline]
+fn kept_runs<'a>(
+    members: &'a [u32],
+    runs: &'a [Bounds],
+    out: &'a impl Fn(&Bounds) -> bool,
+) -> impl Iterator<Item = u32> + 'a {
+    members
+        .chunks(RUN)
+        .zip(runs)
+        .filter(move |(run, b)| run.len() == 1 || !out(b))
+        .flat_map(|(run, _)| run.iter().copied())
+}
+
 /// Obstacle points in the table frame in a three-level grid (cells of [`Obstacles::CELL_MM`],
 /// blocks of 4³ cells, super-blocks of 4³ blocks), each block's and super-block's members and
 /// the super-blocks themselves in runs of [`RUN`] with their own bounds; a pose test rejects
@@ -351,6 +366,141 @@ impl Obstacles {
         self.settle();
     }
 
+    /// The blocks holding a point [`Obstacles::first_hit`] could return at any pose of rotation
+    /// `r` with the tip in the box `[lo, hi]` (table frame) and at least `floor` high along the
+    /// rotation's third row (machine up, in the table frame), into `out` (cleared first) as
+    /// (super-block, block) in the order `first_hit` visits them: blocks with a point more
+    /// than `shape.above` over that floor (less 1e-6 mm, far above the rounding of either side)
+    /// that the head does not certainly miss from every tip of the box (each group's box grown
+    /// by the tips' box's half extents and tested from its centre, [`Bounds::misses`]).
+    ///
+    /// `first_hit` meets only points more than `shape.above` over its tip and inside the head,
+    /// and returns the first it meets in its order (its pruning skips only points it cannot
+    /// meet); so searching these blocks alone in that order ([`Obstacles::first_hit_in`])
+    /// gives its answer. For a run of poses at one rotation (a straight pipe's path) one such
+    /// pass leaves out, for all of them, the cells of beads beside and below the tip, whose
+    /// boxes reach over the tip plane though none of their points do: on a convex part only
+    /// the table rises over it.
+    pub fn reachable_blocks(
+        &self,
+        shape: &HeadShape,
+        r: &Matrix3<f64>,
+        floor: f64,
+        lo: &Vector3<f64>,
+        hi: &Vector3<f64>,
+        out: &mut Vec<(u32, u32)>,
+    ) {
+        out.clear();
+        let up = &Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let level = floor + shape.above - 1e-6;
+        // a group's box grown by the tips' box's half extents holds it as seen from every tip
+        // of that box, measured from the box's centre
+        let (tc, th) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+        // certainly holds no such point: wholly under the level, or missed from every tip
+        let out_of = |b: &Bounds| {
+            let top = up.dot(&b.c)
+                + up.x.abs() * b.half.x
+                + up.y.abs() * b.half.y
+                + up.z.abs() * b.half.z;
+            top <= level || {
+                let mut g = Bounds {
+                    lo: b.lo - th,
+                    hi: b.hi + th,
+                    ..Bounds::new()
+                };
+                g.settle();
+                g.misses(shape, r, up, &tc)
+            }
+        };
+        for si in kept_runs(&self.roots, &self.root_runs, &out_of) {
+            let sb = &self.levels[2][si as usize];
+            if out_of(&sb.bounds) {
+                continue;
+            }
+            for bi in kept_runs(&sb.members, &sb.runs, &out_of) {
+                let b = &self.levels[1][bi as usize];
+                if out_of(&b.bounds) {
+                    continue;
+                }
+                let holds = kept_runs(&b.members, &b.runs, &out_of).any(|ci| {
+                    let cell = &self.levels[0][ci as usize];
+                    !out_of(&cell.bounds)
+                        && cell
+                            .members
+                            .iter()
+                            .any(|&pi| up.dot(&self.pts[pi as usize]) > level)
+                });
+                if holds {
+                    out.push((si, bi));
+                }
+            }
+        }
+    }
+
+    /// [`Obstacles::first_hit`] in the blocks `blocks` alone ((super-block, block) in its order),
+    /// with the same tests: its answer when they hold every point it could return
+    /// ([`Obstacles::reachable_blocks`]).
+    pub fn first_hit_in(
+        &self,
+        blocks: &[(u32, u32)],
+        shape: &HeadShape,
+        r: &Matrix3<f64>,
+        tp: &Vector3<f64>,
+    ) -> Option<(HeadPart, ObstacleKind, Vector3<f64>)> {
+        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let mut k = 0;
+        while k < blocks.len() {
+            let si = blocks[k].0;
+            let same = blocks[k..].iter().take_while(|b| b.0 == si).count();
+            let run = &blocks[k..k + same];
+            k += same;
+            if self.levels[2][si as usize].bounds.misses(shape, r, &up, tp) {
+                continue;
+            }
+            for &(_, bi) in run {
+                if let Some(h) = self.hit_in_block(bi, shape, r, &up, tp) {
+                    return Some(h);
+                }
+            }
+        }
+        None
+    }
+
+    /// The first point of block `bi` inside `shape` ([`Obstacles::first_hit`]'s search of
+    /// one block).
+    #[inline]
+    fn hit_in_block(
+        &self,
+        bi: u32,
+        shape: &HeadShape,
+        r: &Matrix3<f64>,
+        up: &Vector3<f64>,
+        tp: &Vector3<f64>,
+    ) -> Option<(HeadPart, ObstacleKind, Vector3<f64>)> {
+        let b = &self.levels[1][bi as usize];
+        if b.bounds.misses(shape, r, up, tp) {
+            return None;
+        }
+        for ci in unmissed_runs(&b.members, &b.runs, shape, r, up, tp) {
+            let cell = &self.levels[0][ci as usize];
+            if cell.bounds.misses(shape, r, up, tp) {
+                continue;
+            }
+            for &pi in &cell.members {
+                let d = self.pts[pi as usize] - tp;
+                // height over the tip first: most points are below the tip plane
+                if up.dot(&d) <= shape.above {
+                    continue;
+                }
+                let q = r * d;
+                if let Some(part) = shape.hit(&q) {
+                    return Some((part, self.kind[pi as usize], q));
+                }
+            }
+        }
+        None
+    }
+
     /// The first obstacle point inside `shape` with the tip at table-frame `tp` and `r` the
     /// rotation from table-frame to machine directions: (head part, what, tip-frame point).
     pub fn first_hit(
@@ -367,26 +517,8 @@ impl Obstacles {
                 continue;
             }
             for bi in unmissed_runs(&sb.members, &sb.runs, shape, r, &up, tp) {
-                let b = &self.levels[1][bi as usize];
-                if b.bounds.misses(shape, r, &up, tp) {
-                    continue;
-                }
-                for ci in unmissed_runs(&b.members, &b.runs, shape, r, &up, tp) {
-                    let cell = &self.levels[0][ci as usize];
-                    if cell.bounds.misses(shape, r, &up, tp) {
-                        continue;
-                    }
-                    for &pi in &cell.members {
-                        let d = self.pts[pi as usize] - tp;
-                        // height over the tip first: most points are below the tip plane
-                        if up.dot(&d) <= shape.above {
-                            continue;
-                        }
-                        let q = r * d;
-                        if let Some(part) = shape.hit(&q) {
-                            return Some((part, self.kind[pi as usize], q));
-                        }
-                    }
+                if let Some(h) = self.hit_in_block(bi, shape, r, &up, tp) {
+                    return Some(h);
                 }
             }
         }

@@ -371,3 +371,232 @@ fn a_path_meets_its_own_earlier_stretch() {
         }
     }
 }
+
+/// Obstacles for the run tests: scattered points, a helix of close ones (cells, blocks and runs
+/// of several members), a flat disc like the table's, seeded, and `near` (beads beside the
+/// tips, just under and over the height where they start to count).
+fn scattered_obstacles(seed: u64, near: &[Vector3<f64>]) -> Obstacles {
+    let mut x = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    let mut rnd = || {
+        x = x
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut obs = Obstacles::new();
+    for k in 0..900 {
+        let p = if k % 2 == 0 {
+            Vector3::new(rnd() * 80.0 - 40.0, rnd() * 80.0 - 40.0, rnd() * 60.0)
+        } else {
+            let t = k as f64 * 0.05;
+            Vector3::new(10.0 * t.cos(), 10.0 * t.sin(), t + rnd() * 0.05)
+        };
+        obs.insert(p, ObstacleKind::Support);
+    }
+    let disc: Vec<Vector3<f64>> = (0..40)
+        .flat_map(|i| (0..40).map(move |j| (i, j)))
+        .map(|(i, j)| Vector3::new(-60.0 + 3.0 * i as f64, -60.0 + 3.0 * j as f64, -2.0))
+        .filter(|p| p.x.hypot(p.y) < 60.0)
+        .collect();
+    obs.extend(disc, ObstacleKind::Table);
+    obs.extend(near.iter().copied(), ObstacleKind::EarlierPath);
+    obs
+}
+
+/// Points round each tip, `up` its nozzle axis: `shape.above` − 0.3 to + 0.6 mm over it and up
+/// to 1.5 mm off the axis (inside the cone's grown radius or just out of it), seeded.
+fn beside_tips(
+    tips: &[Vector3<f64>],
+    up: &Vector3<f64>,
+    above: f64,
+    seed: u64,
+) -> Vec<Vector3<f64>> {
+    let side = up.cross(&Vector3::new(0.31, 0.57, 0.76)).normalize();
+    let other = up.cross(&side);
+    tips.iter()
+        .enumerate()
+        .flat_map(|(k, tp)| {
+            (0..3).map(move |j| {
+                let u = ((seed as usize + 7 * k + 3 * j) % 10) as f64 / 10.0;
+                let h = above - 0.3 + 0.9 * u;
+                let off = 1.5 * ((j * 5 + k) % 7) as f64 / 7.0;
+                let phi = u * 6.0 + j as f64;
+                tp + up * h + (side * phi.cos() + other * phi.sin()) * off
+            })
+        })
+        .collect()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(13), cases: 64, ..ProptestConfig::default() })]
+    /// Searching only the blocks `reachable_blocks` keeps for a run of tips at one rotation
+    /// gives `first_hit`'s answer at every tip of the run: the same point, part and kind.
+    #[test]
+    fn the_blocks_a_run_can_reach_hold_every_hit(
+        seed in 0u64..1000, a in -130.0..130.0f64, c in -360.0..360.0f64,
+        tx in -30.0..30.0f64, ty in -30.0..30.0f64, tz in -5.0..50.0f64,
+        dx in -8.0..8.0f64, dy in -8.0..8.0f64, dz in -8.0..8.0f64, alone in proptest::bool::ANY, level in proptest::bool::ANY,
+        height in -0.05..0.25f64, lateral in 0.0..1.2f64,
+    ) {
+        let profile = Profile::embedded_default();
+        let shape = HeadShape::new(&profile);
+        let r = *plain_kin().rotation(a, c).matrix();
+        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let tips: Vec<Vector3<f64>> = (0..12)
+            .map(|k| {
+                let t = k as f64 / 11.0;
+                // along a segment (across the nozzle axis when `level`, as a straight pipe's
+                // path is), a little off it now and then
+                let d = Vector3::new(dx, dy, dz);
+                let d = if level { d - up * up.dot(&d) } else { d };
+                Vector3::new(tx, ty, tz) + d * t + up * (0.03 * (k % 3) as f64)
+            })
+            .collect();
+        let (mut lo, mut hi) = (Vector3::repeat(f64::INFINITY), Vector3::repeat(f64::NEG_INFINITY));
+        let mut floor = f64::INFINITY;
+        for tp in &tips {
+            lo = lo.inf(tp);
+            hi = hi.sup(tp);
+            floor = floor.min(up.dot(tp));
+        }
+        // the beads beside the tips in the cloud, or alone (where they alone can be met)
+        let beside = beside_tips(&tips[..6], &up, shape.above, seed);
+        let obs = if alone {
+            // one bead alone in its block, a hair under or over the height that counts at
+            // its tip, on the nozzle axis or off it
+            let mut obs = Obstacles::new();
+            let tp = tips[seed as usize % tips.len()];
+            let off = up.cross(&Vector3::new(0.31, 0.57, 0.76)).normalize() * lateral;
+            obs.insert(tp + up * (shape.above + height) + off, ObstacleKind::EarlierPath);
+            obs
+        } else {
+            scattered_obstacles(seed, &beside)
+        };
+        let mut blocks = Vec::new();
+        obs.reachable_blocks(&shape, &r, floor, &lo, &hi, &mut blocks);
+        for tp in &tips {
+            prop_assert_eq!(obs.first_hit_in(&blocks, &shape, &r, tp), obs.first_hit(&shape, &r, tp));
+        }
+    }
+}
+
+/// Over many seeds, some runs meet obstacles and some do not, and the kept blocks are fewer
+/// than all (so the property above tests both answers and the pruning does something).
+#[test]
+fn runs_meet_obstacles_and_the_search_prunes() {
+    let profile = Profile::embedded_default();
+    let shape = HeadShape::new(&profile);
+    let obs = scattered_obstacles(3, &[]);
+    let all_blocks = obs.levels[1].len();
+    let (mut met, mut clear, mut pruned) = (0, 0, 0);
+    for k in 0..200 {
+        let (a, c) = (-120.0 + 1.2 * k as f64, 7.0 * k as f64);
+        let r = *plain_kin().rotation(a, c).matrix();
+        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        // in the cloud, or (at k % 4 == 3) far beside it
+        let off = if k % 4 == 3 { 300.0 } else { 0.0 };
+        let tp = Vector3::new(
+            -20.0 + 0.2 * k as f64 + off,
+            10.0 - 0.1 * k as f64,
+            5.0 + 0.2 * k as f64,
+        );
+        let mut blocks = Vec::new();
+        obs.reachable_blocks(&shape, &r, up.dot(&tp), &tp, &tp, &mut blocks);
+        if blocks.len() < all_blocks {
+            pruned += 1;
+        }
+        match obs.first_hit(&shape, &r, &tp) {
+            Some(h) => {
+                met += 1;
+                assert_eq!(obs.first_hit_in(&blocks, &shape, &r, &tp), Some(h));
+            }
+            None => clear += 1,
+        }
+    }
+    assert!(
+        met > 10 && clear > 10 && pruned > 100,
+        "{met} {clear} {pruned}"
+    );
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(17), cases: 48, ..ProptestConfig::default() })]
+    /// A run of poses at one A and C tested together (the obstacles' blocks found once, the
+    /// path's own samples ruled out at once when none rises over the lowest tip) collides
+    /// exactly where `PoseTest::hit` says pose by pose.
+    #[test]
+    fn a_run_at_one_rotation_collides_where_each_pose_does(
+        seed in 0u64..1000, a in -100.0..100.0f64, c in -360.0..360.0f64,
+        y0 in -20.0..20.0f64, z0 in 0.0..40.0f64, rise in -3.0..3.0f64, ignore in 0.5..6.0f64,
+    ) {
+        let profile = Profile::embedded_default();
+        let shape = HeadShape::new(&profile);
+        let kin = plain_kin();
+        let test = PoseTest {
+            kin: &kin,
+            shape: &shape,
+            lift: Vector3::new(0.0, 0.0, 1.5),
+            side: TiltSide::new(profile.process.tilt, profile.limits.a),
+            flat_r: 0.4,
+            budget_deg: 20.0,
+            ignore_mm: ignore,
+        };
+        let normal = Vector3::new(0.3, -0.2, 1.0).normalize();
+        let nominal: Vec<Oriented> = (0..20)
+            .map(|k| {
+                let surface = Point3::new(-10.0 + 1.0 * k as f64, y0, z0 + rise * k as f64 / 19.0);
+                Oriented {
+                    tip: surface,
+                    surface,
+                    normal,
+                    a_deg: a,
+                    c_deg: c,
+                    lean_deg: 3.0 * (k % 4) as f64,
+                    forced_lean_deg: 0.0,
+                    normal_from_c_axis_deg: 0.0,
+                }
+            })
+            .collect();
+        let r = *kin.rotation(a, c).matrix();
+        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let tips: Vec<Vector3<f64>> = nominal
+            .iter()
+            .map(|o| (o.surface + o.normal * (test.flat_r * o.lean_deg.to_radians().sin()) + test.lift).coords)
+            .collect();
+        // beads beside the last tips alone: the first poses can only meet their own samples
+        let mut obs = Obstacles::new();
+        obs.extend(beside_tips(&tips[14..], &up, shape.above, seed), ObstacleKind::EarlierPath);
+        // the path's own samples in print order with their lengths (1 mm apart), each pose's
+        // a prefix: sample k over the tip two poses on, just under or over the height that
+        // counts and a little off the nozzle axis
+        let side = up.cross(&Vector3::new(0.31, 0.57, 0.76)).normalize();
+        let own: Vec<(Vector3<f64>, f64)> = (0..nominal.len())
+            .map(|k| {
+                let h = shape.above - 0.3 + 0.9 * ((k * 3 + seed as usize) % 10) as f64 / 10.0;
+                let p = tips[(k + 2).min(nominal.len() - 1)] + up * h + side * (0.5 * (k % 3) as f64);
+                (p, k as f64)
+            })
+            .collect();
+        let owns: Vec<&[(Vector3<f64>, f64)]> = (0..nominal.len()).map(|k| &own[..k]).collect();
+        let grids = [&obs];
+        let poses: Vec<_> = nominal
+            .iter()
+            .enumerate()
+            .map(|(k, o)| (o, owns[k], k as f64))
+            .collect();
+        let mut among = vec![Vec::new(); 1];
+        let mut got = Vec::new();
+        test.hits_at_one_rotation(&shape, &poses, a, c, &grids, &mut among, &mut got);
+        let want: Vec<bool> = nominal
+            .iter()
+            .enumerate()
+            .map(|(k, o)| {
+                test.hit(&shape, o, o.lean_deg.to_radians(), a, c, &grids, owns[k], k as f64)
+                    .is_some()
+            })
+            .collect();
+        prop_assert_eq!(got, want);
+    }
+}
