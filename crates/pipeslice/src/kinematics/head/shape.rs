@@ -100,7 +100,6 @@ impl HeadShape {
     }
 
     pub(super) fn with_head(head: Head, grow: f64, grow_cone: f64, above: f64) -> HeadShape {
-        let lateral = (head.reach() + grow).max(head.cone_radius_at(f64::INFINITY) + grow_cone);
         let top = head.carriage_z().1 + grow;
         let (b0, b1) = head.block_z();
         let (c0, c1) = head.carriage_z();
@@ -116,6 +115,12 @@ impl HeadShape {
             (b0 - grow, b1 + grow, half_diag(head.heater_block)),
             (c0 - grow, c1 + grow, half_diag(head.carriage)),
         ];
+        // the widest zone: a grown box's half diagonal, hypot(x/2 + g, y/2 + g), is up to
+        // g·(√2 − 1) more than the head's reach plus g
+        let lateral = zones.iter().map(|z| z.2).fold(
+            (head.reach() + grow).max(head.cone_radius_at(f64::INFINITY) + grow_cone),
+            f64::max,
+        );
         let cone_r = zones[0].2;
         let g = grow;
         let boxes = [

@@ -229,6 +229,30 @@ fn head_parts_and_growth() {
     assert_eq!(longer.hit(&Vector3::new(25.0, 0.0, zc)), None);
 }
 
+/// A point in a grown box's corner is inside the head, and no sphere round it is ruled out:
+/// the lateral pre-test reaches the corner's half diagonal (it stopped g·(√2 − 1) short of
+/// it, so obstacles there went untested).
+#[test]
+fn the_grown_corners_are_in_reach() {
+    let profile = Profile::embedded_default();
+    let s = HeadShape::new(&profile);
+    let h = &profile.head;
+    let g = 0.5 * profile.process.path_width + BOX_MARGIN_MM;
+    for (size, (z0, z1)) in [
+        (h.carriage, h.carriage_z()),
+        (h.heater_block, h.block_z()),
+    ] {
+        let q = Vector3::new(
+            0.5 * size[0] + g - 1e-3,
+            0.5 * size[1] + g - 1e-3,
+            0.5 * (z0 + z1),
+        );
+        assert!(s.hit(&q).is_some(), "{q:?}");
+        assert!(!s.misses_sphere(&q, 1e-3), "{q:?}");
+        assert!(!s.misses_box(&q, &Vector3::repeat(1e-3)), "{q:?}");
+    }
+}
+
 /// A straight row of points along +Y, normals +X (the nozzle on the normal needs A = 90°),
 /// and a post of material standing beside the middle of the row: the least-lean pose hits
 /// it, the planner leans the nozzle away within the budget, easing in and out; with the
