@@ -372,7 +372,8 @@ impl Obstacles {
     /// (super-block, block) in the order `first_hit` visits them: blocks with a point more
     /// than `shape.above` over that floor (less 1e-6 mm, far above the rounding of either side)
     /// that the head does not certainly miss from every tip of the box (each group's box grown
-    /// by the tips' box's half extents and tested from its centre, [`Bounds::misses`]).
+    /// by the tips' box's half extents and tested from its centre, [`Bounds::misses`]; the
+    /// same margins as `first_hit`'s own tests, and 1e-9 mm more on the growth).
     ///
     /// `first_hit` meets only points more than `shape.above` over its tip and inside the head,
     /// and returns the first it meets in its order (its pruning skips only points it cannot
@@ -393,9 +394,10 @@ impl Obstacles {
         out.clear();
         let up = &Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
         let level = floor + shape.above - 1e-6;
-        // a group's box grown by the tips' box's half extents holds it as seen from every tip
-        // of that box, measured from the box's centre
-        let (tc, th) = (0.5 * (lo + hi), 0.5 * (hi - lo));
+        // a group's box grown by the tips' box's half extents (and 1e-9 mm, over the rounding
+        // of the growth) holds it as seen from every tip of that box, measured from the box's
+        // centre
+        let (tc, th) = (0.5 * (lo + hi), 0.5 * (hi - lo) + Vector3::repeat(1e-9));
         // certainly holds no such point: wholly under the level, or missed from every tip
         let out_of = |b: &Bounds| {
             let top = up.dot(&b.c)

@@ -238,10 +238,7 @@ fn the_grown_corners_are_in_reach() {
     let s = HeadShape::new(&profile);
     let h = &profile.head;
     let g = 0.5 * profile.process.path_width + BOX_MARGIN_MM;
-    for (size, (z0, z1)) in [
-        (h.carriage, h.carriage_z()),
-        (h.heater_block, h.block_z()),
-    ] {
+    for (size, (z0, z1)) in [(h.carriage, h.carriage_z()), (h.heater_block, h.block_z())] {
         let q = Vector3::new(
             0.5 * size[0] + g - 1e-3,
             0.5 * size[1] + g - 1e-3,
