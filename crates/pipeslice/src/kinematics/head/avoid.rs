@@ -17,7 +17,8 @@ pub const EASE_POINTS: usize = 8;
 /// Most poses [`avoid_path`] tests at one A and C after one search of the obstacles
 /// ([`PoseTest::hits_at_one_rotation`]). The search's box spans their tips, so a longer run
 /// keeps blocks only a few of them could meet; a shorter one searches more often (a 50k
-/// straight pipe's job: 7.05 G instructions at 16, 6.90 G at 64, 6.89 G unlimited).
+/// straight pipe's job, measured before the search grew its boxes by the run's tips: 7.05 G
+/// instructions at 16, 6.90 G at 64, 6.89 G unlimited).
 const ONE_ROTATION_RUN: usize = 64;
 
 /// Cost of a degree of lean beyond the least the A range forces, against the squared machine
