@@ -85,6 +85,12 @@ impl Bounds {
         self.rho = 0.5 * (self.hi - self.lo).norm();
     }
 
+    /// How far the box reaches from its centre along the unit direction `up`.
+    #[inline]
+    pub(super) fn reach_along(&self, up: &Vector3<f64>) -> f64 {
+        up.x.abs() * self.half.x + up.y.abs() * self.half.y + up.z.abs() * self.half.z
+    }
+
     /// Whether every point in the box certainly misses `shape` with the tip at `tp`, `r` the
     /// rotation and `up` its last row (the nozzle axis in the table frame). First the box's
     /// highest point over the tip plane along `up` (no point of it counts when that is at most
@@ -100,8 +106,7 @@ impl Bounds {
         tp: &Vector3<f64>,
     ) -> bool {
         let d = self.c - tp;
-        let reach = up.x.abs() * self.half.x + up.y.abs() * self.half.y + up.z.abs() * self.half.z;
-        if up.dot(&d) + reach + PLANE_SLACK_MM <= shape.above {
+        if up.dot(&d) + self.reach_along(up) + PLANE_SLACK_MM <= shape.above {
             return true;
         }
         let q = r * d;
@@ -137,11 +142,7 @@ fn unmissed_runs<'a>(
     up: &'a Vector3<f64>,
     tp: &'a Vector3<f64>,
 ) -> impl Iterator<Item = u32> + 'a {
-    members
-        .chunks(RUN)
-        .zip(runs)
-        .filter(move |(run, b)| run.len() == 1 || !b.misses(shape, r, up, tp))
-        .flat_map(|(run, _)| run.iter().copied())
+    kept_runs(members, runs, move |b| b.misses(shape, r, up, tp))
 }
 
 /// The members of `members` whose run (of [`RUN`]) `out` does not rule out, in order (a run of
@@ -150,7 +151,7 @@ fn unmissed_runs<'a>(
 fn kept_runs<'a>(
     members: &'a [u32],
     runs: &'a [Bounds],
-    out: &'a impl Fn(&Bounds) -> bool,
+    out: impl Fn(&Bounds) -> bool + 'a,
 ) -> impl Iterator<Item = u32> + 'a {
     members
         .chunks(RUN)
@@ -400,11 +401,7 @@ impl Obstacles {
         let (tc, th) = (0.5 * (lo + hi), 0.5 * (hi - lo) + Vector3::repeat(1e-9));
         // certainly holds no such point: wholly under the level, or missed from every tip
         let out_of = |b: &Bounds| {
-            let top = up.dot(&b.c)
-                + up.x.abs() * b.half.x
-                + up.y.abs() * b.half.y
-                + up.z.abs() * b.half.z;
-            top <= level || {
+            up.dot(&b.c) + b.reach_along(up) <= level || {
                 let mut g = Bounds {
                     lo: b.lo - th,
                     hi: b.hi + th,
