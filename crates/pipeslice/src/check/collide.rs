@@ -316,6 +316,13 @@ impl Material {
             1u64 << (c[0] % COARSE + COARSE * (c[1] % COARSE + COARSE * (c[2] % COARSE)));
     }
 
+    /// Sample `pi` in the tip frame of a head at part-frame tip `tp` with rotation `r`: the
+    /// one expression [`Material::query`] and the sweep's runs test, so the same bits.
+    #[inline]
+    pub(super) fn tip_frame(&self, pi: usize, r: &Matrix3<f64>, tp: &Vector3<f64>) -> Vector3<f64> {
+        r * (self.pts[pi] - tp)
+    }
+
     /// First sample passing `test` (which must only pass samples inside the tip-frame box
     /// [lo, hi]), with the head at part-frame tip `tp` and rotation `r` (part → machine
     /// directions). Samples are visited coarse cell by coarse cell, cell by cell (z, y, x) and in
@@ -422,7 +429,7 @@ impl Material {
                                     continue;
                                 }
                                 for pi in first as usize..(first + len) as usize {
-                                    let q = r * (self.pts[pi] - tp);
+                                    let q = self.tip_frame(pi, r, tp);
                                     if test(&q, pi) {
                                         return Some(pi);
                                     }
@@ -547,6 +554,19 @@ pub(super) fn collisions(
     opts: &CheckOptions,
     f: &mut Findings,
 ) -> (usize, usize) {
+    collisions_with(replay, profile, kin, opts, f, true)
+}
+
+/// [`collisions`], with the runs at one rotation ([`ActiveRun`]) or (`runs` false, for the
+/// tests that compare the two) every position querying the grid: the same findings either way.
+pub(super) fn collisions_with(
+    replay: &Replay,
+    profile: &Profile,
+    kin: &Kinematics,
+    opts: &CheckOptions,
+    f: &mut Findings,
+    runs: bool,
+) -> (usize, usize) {
     let head = HeadGeom::from_profile(profile);
     let polys = head.polytopes();
     let bead_step = profile.process.path_width.max(0.05);
@@ -562,11 +582,7 @@ pub(super) fn collisions(
     // Moves that leave the machine are limit violations already; the collision check skips
     // them (a G91 slip would otherwise make millions of samples).
     let lim = &profile.limits;
-    let inside = |a: &Axes| {
-        let ok = |v: f64, r: [f64; 2]| v >= r[0] - 1.0 && v <= r[1] + 1.0;
-        ok(a.x, lim.x) && ok(a.y, lim.y) && ok(a.z, lim.z) && ok(a.a, lim.a)
-    };
-    let usable = |m: &ReplayMove| inside(&m.from) && inside(&m.to);
+    let usable = |m: &ReplayMove| within_limits(lim, &m.from) && within_limits(lim, &m.to);
     let mut poses = crate::kinematics::PoseCache::default();
     for m in replay
         .moves
@@ -606,6 +622,9 @@ pub(super) fn collisions(
     let solids = [Solid::Cone, Solid::Block, Solid::Carriage];
     let solid_boxes: Vec<(Vector3<f64>, Vector3<f64>)> =
         solids.iter().map(|s| head.bbox(*s)).collect();
+    // the run at one rotation the sweep is in, and the rotation of the last position
+    let mut active: Option<ActiveRun> = None;
+    let mut last: Option<((u64, u64), Vector3<f64>)> = None;
     let mut first = true;
     // the rotations of the last rotary position seen (most samples share their move's A/C)
     let mut at = Turned::new(kin.pose(0.0, 0.0));
@@ -672,18 +691,44 @@ pub(super) fn collisions(
                     }
                 }
                 if !hit_mat && !mat.pts.is_empty() {
+                    // a run at one rotation: begun at a position whose last one was at the
+                    // same rotation and within the window (the second of a straight path's),
+                    // ended where the rotation changes or the tip leaves the window
+                    let turn = (ax.a.to_bits(), ax.c.to_bits());
+                    let w = at.r * tp;
+                    if active
+                        .as_ref()
+                        .is_some_and(|a| a.turn != turn || !in_window(&a.w0, &w))
+                    {
+                        active = None;
+                    }
+                    if active.is_none()
+                        && runs
+                        && last.is_some_and(|(t, lw)| t == turn && in_window(&lw, &w))
+                    {
+                        active = Some(ActiveRun::gather(&mat, turn, w, at.r, &solid_boxes));
+                    }
+                    last = Some((turn, w));
                     let s_here = s_cum + if is_extrude { len * t } else { 0.0 };
                     let cur = if in_path { Some(path_id) } else { None };
                     for (si, solid) in solids.iter().enumerate() {
                         let (blo, bhi) = &solid_boxes[si];
                         let mut test = |q: &Vector3<f64>, idx: usize| -> bool {
-                            if let Some(cp) = cur {
-                                if mat.path[idx] == cp && s_here - mat.s[idx] < ignore {
-                                    return false;
-                                }
-                            }
-                            head.contains(*solid, q)
+                            head_meets(&head, *solid, &mat, cur, s_here, ignore, q, idx)
                         };
+                        // a run's candidates hold every sample `test` could pass here: when
+                        // none passes, neither would any the query visits
+                        let possible = match active.as_ref().and_then(|a| a.cands[si].as_ref()) {
+                            Some(c) => c.iter().any(|&pi| {
+                                let pi = pi as usize;
+                                let q = mat.tip_frame(pi, &at.r, &tp);
+                                head_meets(&head, *solid, &mat, cur, s_here, ignore, &q, pi)
+                            }),
+                            None => true,
+                        };
+                        if !possible {
+                            continue;
+                        }
                         if let Some(idx) = mat.query(blo, bhi, &at.r, &tp, &mut test) {
                             hit_mat = true;
                             let q = at.r * (mat.pts[idx] - tp);
@@ -718,6 +763,9 @@ pub(super) fn collisions(
                 let p = kin.inverse_at(&at.pose, &ax.xyz()).coords;
                 if p.iter().all(|v| v.is_finite()) {
                     mat.insert(p, path_id, s_cum + len * t, m.line);
+                    if let Some(a) = active.as_mut() {
+                        a.offer(&mat, mat.pts.len() - 1);
+                    }
                 }
             }
         }
@@ -726,6 +774,136 @@ pub(super) fn collisions(
         }
     }
     (mat.pts.len(), queries)
+}
+
+/// How far (mm) a run's tips may lie from its first along the tip frame's x and y, and along
+/// its z (the nozzle axis: a tip that climbed, a travel to the next layer, would keep the
+/// beads below as candidates).
+pub(super) const SWEEP_RUN_WINDOW: [f64; 3] = [4.0, 4.0, 0.01];
+
+/// Candidates per solid and run beyond which the run's positions query that solid one by one.
+pub(super) const SWEEP_CANDIDATES: usize = 64;
+
+/// A run of the sweep's positions at bitwise the same A and C (a straight path, the travel
+/// beside it, a support layer) whose tips lie within [`SWEEP_RUN_WINDOW`] of the first's, in
+/// the tip frame (r · tip, `w0`). Per solid: a box in that frame holding every sample the
+/// solid's test could pass at one of the run's positions, and the samples in it (`None`: more
+/// than [`SWEEP_CANDIDATES`]; the positions query that solid one by one). Samples laid down
+/// during the run are offered as they come.
+///
+/// Why it holds them all: a sample p the test passes at a position with tip tp has
+/// q = r (p − tp) in the solid's box [lo, hi], so r · p = q + r · tp lies in [lo, hi] + r · tp,
+/// and r · tp lies within the window of `w0`: the box is [lo, hi] + `w0` grown by the window
+/// and 1e-6 mm (far over the rounding of the two ways to compute r · p). A position with no
+/// candidate passing its test therefore has no sample the query would return; one with a
+/// candidate passing queries the grid, which returns the first in its order as before.
+struct ActiveRun {
+    turn: (u64, u64),
+    w0: Vector3<f64>,
+    r: Matrix3<f64>,
+    boxes: [(Vector3<f64>, Vector3<f64>); 3],
+    cands: [Option<Vec<u32>>; 3],
+}
+
+impl ActiveRun {
+    /// The run at rotation `r` (A and C's bits `turn`) whose first tip is `w0` (r · tip), its
+    /// candidates gathered from `mat`.
+    fn gather(
+        mat: &Material,
+        turn: (u64, u64),
+        w0: Vector3<f64>,
+        r: Matrix3<f64>,
+        solid_boxes: &[(Vector3<f64>, Vector3<f64>)],
+    ) -> ActiveRun {
+        let reach = Vector3::from(SWEEP_RUN_WINDOW).add_scalar(1e-6);
+        let boxes = [0, 1, 2].map(|si| {
+            let (lo, hi) = solid_boxes.get(si).copied().unwrap_or_default();
+            (lo + w0 - reach, hi + w0 + reach)
+        });
+        let origin = Vector3::zeros();
+        let cands = boxes.map(|(lo, hi)| {
+            let mut c = Vec::new();
+            // the query's pruning is conservative for any box and tip: with the tip at the
+            // origin its tip frame is r · sample, the frame of `boxes`
+            let over = mat
+                .query(&lo, &hi, &r, &origin, |q, pi| {
+                    if !inside(q, &lo, &hi) {
+                        return false;
+                    }
+                    if c.len() == SWEEP_CANDIDATES {
+                        return true;
+                    }
+                    c.push(pi as u32);
+                    false
+                })
+                .is_some();
+            (!over).then_some(c)
+        });
+        ActiveRun {
+            turn,
+            w0,
+            r,
+            boxes,
+            cands,
+        }
+    }
+
+    /// Sample `pi`, just laid down, joins the candidates of the solids whose box holds it.
+    fn offer(&mut self, mat: &Material, pi: usize) {
+        let q = mat.tip_frame(pi, &self.r, &Vector3::zeros());
+        for (c, (lo, hi)) in self.cands.iter_mut().zip(&self.boxes) {
+            if let Some(list) = c {
+                if inside(&q, lo, hi) {
+                    if list.len() == SWEEP_CANDIDATES {
+                        *c = None;
+                    } else {
+                        list.push(pi as u32);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The sweep's test of sample `idx` at tip-frame point `q`: inside the (grown) `solid`, unless
+/// it is one of the last `ignore` mm of the path `cur` the head is on (at `s_here` along it).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn head_meets(
+    head: &HeadGeom,
+    solid: Solid,
+    mat: &Material,
+    cur: Option<u32>,
+    s_here: f64,
+    ignore: f64,
+    q: &Vector3<f64>,
+    idx: usize,
+) -> bool {
+    if let Some(cp) = cur {
+        if mat.path[idx] == cp && s_here - mat.s[idx] < ignore {
+            return false;
+        }
+    }
+    head.contains(solid, q)
+}
+
+/// Whether a position lies within the machine's limits, 1 mm (or degree) more (C is not
+/// limited here).
+#[inline]
+fn within_limits(lim: &crate::profile::Limits, a: &Axes) -> bool {
+    let ok = |v: f64, r: [f64; 2]| v >= r[0] - 1.0 && v <= r[1] + 1.0;
+    ok(a.x, lim.x) && ok(a.y, lim.y) && ok(a.z, lim.z) && ok(a.a, lim.a)
+}
+
+/// Whether a tip at `w` (r · tip) lies within [`SWEEP_RUN_WINDOW`] of one at `w0` (the same
+/// rotation r).
+fn in_window(w0: &Vector3<f64>, w: &Vector3<f64>) -> bool {
+    (0..3).all(|k| (w[k] - w0[k]).abs() <= SWEEP_RUN_WINDOW[k])
+}
+
+/// Whether `q` lies in the box [lo, hi].
+fn inside(q: &Vector3<f64>, lo: &Vector3<f64>, hi: &Vector3<f64>) -> bool {
+    (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k])
 }
 
 /// True when `m` starts a new path (its start point gets a sample too).

@@ -183,3 +183,122 @@ fn kinds_are_listed_in_discriminant_order() {
         assert_eq!(*k as usize, i, "{k:?}");
     }
 }
+
+/// A program for the sweep's run tests: `beads` straight beads laid at A = C = 0 in a 20 mm
+/// box, then `passes` straight passes at one rotation each (A and C from small sets, so some
+/// follow each other at the same rotation), split into moves that sometimes extrude. Heights
+/// are drawn so that some passes go through the beads (findings) and some clear them.
+fn sweep_program(seed: u64, beads: usize, passes: usize) -> String {
+    use std::fmt::Write as _;
+    let mut state = seed | 1;
+    let mut next = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let kin = Kinematics::from_config(&Profile::embedded_default().kinematics);
+    let mut g = String::from("G21\nG90\nM83\n");
+    let line_to = |g: &mut String, p: Vector3<f64>, a: f64, c: f64, e: bool| {
+        let m = kin.forward(&Point3::from(p), a, c);
+        let _ = write!(g, "G1 X{:.3} Y{:.3} Z{:.3} A{a:.3} C{c:.3}", m.x, m.y, m.z);
+        if e {
+            let _ = write!(g, " E0.05");
+        }
+        let _ = writeln!(g, " F1200");
+    };
+    // each pass starts from 30 mm over the part: up from the last pass's end, over, down
+    let mut last: Option<(Vector3<f64>, f64, f64)> = None;
+    let mut straight = |g: &mut String, next: &mut dyn FnMut() -> f64, a: f64, c: f64, z: f64| {
+        let p0 = Vector3::new(20.0 * next(), 20.0 * next(), z);
+        let d = Vector3::new(next() - 0.5, next() - 0.5, 0.0).normalize();
+        let len = 5.0 + 15.0 * next();
+        if let Some((p, la, lc)) = last {
+            line_to(g, Vector3::new(p.x, p.y, 30.0), la, lc, false);
+        }
+        line_to(g, Vector3::new(p0.x, p0.y, 30.0), a, c, false);
+        line_to(g, p0, a, c, false);
+        let moves = 1 + (next() * 6.0) as usize;
+        let mut end = p0;
+        for k in 1..=moves {
+            let e = next() < 0.6;
+            end = p0 + d * (len * k as f64 / moves as f64);
+            // now and then a ramp (samples laid down over and under the pass's later tips)
+            if next() < 0.3 {
+                end.z += 3.0 * (next() - 0.5);
+            }
+            line_to(g, end, a, c, e);
+        }
+        last = Some((end, a, c));
+    };
+    // the beads bottom up, so that laying them meets nothing
+    let mut heights: Vec<f64> = (0..beads).map(|_| 1.0 + 4.0 * next()).collect();
+    heights.sort_by(f64::total_cmp);
+    for z in heights {
+        straight(&mut g, &mut next, 0.0, 0.0, z);
+    }
+    for _ in 0..passes {
+        let a = [0.0, 0.0, 0.0, 20.0][(next() * 4.0) as usize % 4];
+        let c = [0.0, 30.0, 90.0, 200.0][(next() * 4.0) as usize % 4];
+        // through the beads, or over them
+        let z = if next() < 0.4 {
+            5.5 * next()
+        } else {
+            6.0 + 6.0 * next()
+        };
+        straight(&mut g, &mut next, a, c, z);
+    }
+    g
+}
+
+/// The sweep's findings and counts, with or without its runs at one rotation.
+fn sweep_findings(
+    text: &str,
+    runs: bool,
+) -> (Vec<Finding>, BTreeMap<FindingKind, usize>, (usize, usize)) {
+    let profile = Profile::embedded_default();
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let replay = parse::parse(text);
+    let mut f = Findings::new(100_000);
+    let n = collisions_with(
+        &replay,
+        &profile,
+        &kin,
+        &CheckOptions::default(),
+        &mut f,
+        runs,
+    );
+    (f.list, f.counts, n)
+}
+
+proptest::proptest! {
+    #![proptest_config(crate::proptest_config(200))]
+    /// The sweep's runs at one rotation (candidates gathered once per run, samples laid down
+    /// during it offered as they come) find what querying the grid at every position finds:
+    /// the same findings, in the same order, with the same messages.
+    #[test]
+    fn sweep_runs_find_what_every_query_finds(
+        seed in 0u64..u64::MAX, beads in 1usize..12, passes in 1usize..16,
+    ) {
+        let text = sweep_program(seed, beads, passes);
+        let with = sweep_findings(&text, true);
+        let without = sweep_findings(&text, false);
+        proptest::prop_assert_eq!(with, without, "{}", text);
+    }
+}
+
+/// The run tests' programs do what they are for: among them, runs that meet material (the
+/// collision found inside a run at one rotation) and runs that clear it.
+#[test]
+fn sweep_run_programs_meet_and_clear_material() {
+    let (mut met, mut clear) = (0, 0);
+    for seed in 0..60u64 {
+        let (found, _, _) = sweep_findings(&sweep_program(seed, 6, 2), true);
+        if found.iter().any(|f| f.kind == FindingKind::Collision) {
+            met += 1;
+        } else {
+            clear += 1;
+        }
+    }
+    assert!(met >= 5 && clear >= 5, "met {met}, clear {clear}");
+}
