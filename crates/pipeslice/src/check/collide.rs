@@ -104,6 +104,29 @@ impl HeadGeom {
         }
     }
 
+    /// The (grown) nozzle cone's box cut into [`CONE_SLICES`] stacked boxes, each as wide as
+    /// the cone at its top (capped at the box's width), 1e-6 mm more: every point the cone
+    /// contains lies in one of them (its radius grows with height). A query per slice prunes
+    /// far more than one over the whole box, whose lower corners reach far outside the cone.
+    pub(super) fn cone_slices(&self) -> Vec<(Vector3<f64>, Vector3<f64>)> {
+        let (lo, hi) = self.bbox(Solid::Cone);
+        (0..CONE_SLICES)
+            .map(|k| {
+                let z0 = lo.z + (hi.z - lo.z) * k as f64 / CONE_SLICES as f64;
+                let z1 = if k + 1 == CONE_SLICES {
+                    hi.z
+                } else {
+                    lo.z + (hi.z - lo.z) * (k + 1) as f64 / CONE_SLICES as f64
+                };
+                let r = (self.head.cone_radius_at(z1) + self.grow_cone).min(hi.x.min(hi.y)) + 1e-6;
+                (
+                    Vector3::new(-r, -r, z0 - 1e-6),
+                    Vector3::new(r, r, z1 + 1e-6),
+                )
+            })
+            .collect()
+    }
+
     /// The solids as convex polytopes (vertices, edges), tip frame, not grown: for the table.
     pub(super) fn polytopes(&self) -> Vec<Polytope> {
         let n = 16;
@@ -154,6 +177,9 @@ impl HeadGeom {
         ]
     }
 }
+
+/// Slices of the nozzle cone's box ([`HeadGeom::cone_slices`]).
+pub(super) const CONE_SLICES: usize = 3;
 
 // ---------------------------------------------------------------------------------------------
 // Material store: a two-level grid in the part frame.
@@ -557,15 +583,17 @@ pub(super) fn collisions(
     collisions_with(replay, profile, kin, opts, f, true)
 }
 
-/// [`collisions`], with the runs at one rotation ([`ActiveRun`]) or (`runs` false, for the
-/// tests that compare the two) every position querying the grid: the same findings either way.
+/// [`collisions`] with its shortcuts (runs at one rotation, [`ActiveRun`]; the nozzle cone
+/// tested slice by slice first, [`HeadGeom::cone_slices`]), or (`shortcuts` false, for the
+/// tests that compare the two) every position querying the grid over each solid's whole box:
+/// the same findings either way.
 pub(super) fn collisions_with(
     replay: &Replay,
     profile: &Profile,
     kin: &Kinematics,
     opts: &CheckOptions,
     f: &mut Findings,
-    runs: bool,
+    shortcuts: bool,
 ) -> (usize, usize) {
     let head = HeadGeom::from_profile(profile);
     let polys = head.polytopes();
@@ -622,6 +650,7 @@ pub(super) fn collisions_with(
     let solids = [Solid::Cone, Solid::Block, Solid::Carriage];
     let solid_boxes: Vec<(Vector3<f64>, Vector3<f64>)> =
         solids.iter().map(|s| head.bbox(*s)).collect();
+    let cone_slices = head.cone_slices();
     // the run at one rotation the sweep is in, and the rotation of the last position
     let mut active: Option<ActiveRun> = None;
     let mut last: Option<((u64, u64), Vector3<f64>)> = None;
@@ -703,7 +732,7 @@ pub(super) fn collisions_with(
                         active = None;
                     }
                     if active.is_none()
-                        && runs
+                        && shortcuts
                         && last.is_some_and(|(t, lw)| t == turn && in_window(&lw, &w))
                     {
                         active = Some(ActiveRun::gather(&mat, turn, w, at.r, &solid_boxes));
@@ -716,14 +745,26 @@ pub(super) fn collisions_with(
                         let mut test = |q: &Vector3<f64>, idx: usize| -> bool {
                             head_meets(&head, *solid, &mat, cur, s_here, ignore, q, idx)
                         };
-                        // a run's candidates hold every sample `test` could pass here: when
-                        // none passes, neither would any the query visits
+                        // a run's candidates hold every sample `test` could pass here, and
+                        // the cone's slices every sample in the cone: when none passes, the
+                        // query over the whole box finds none either
                         let possible = match active.as_ref().and_then(|a| a.cands[si].as_ref()) {
                             Some(c) => c.iter().any(|&pi| {
                                 let pi = pi as usize;
                                 let q = mat.tip_frame(pi, &at.r, &tp);
                                 head_meets(&head, *solid, &mat, cur, s_here, ignore, &q, pi)
                             }),
+                            None if shortcuts && *solid == Solid::Cone => {
+                                cone_slices.iter().any(|(lo, hi)| {
+                                    mat.query(lo, hi, &at.r, &tp, |q, pi| {
+                                        inside(q, lo, hi)
+                                            && head_meets(
+                                                &head, *solid, &mat, cur, s_here, ignore, q, pi,
+                                            )
+                                    })
+                                    .is_some()
+                                })
+                            }
                             None => true,
                         };
                         if !possible {

@@ -273,9 +273,10 @@ fn sweep_findings(
 
 proptest::proptest! {
     #![proptest_config(crate::proptest_config(200))]
-    /// The sweep's runs at one rotation (candidates gathered once per run, samples laid down
-    /// during it offered as they come) find what querying the grid at every position finds:
-    /// the same findings, in the same order, with the same messages.
+    /// The sweep's shortcuts (runs at one rotation: candidates gathered once per run, samples
+    /// laid down during it offered as they come; the cone tested slice by slice first) find
+    /// what querying the grid over each solid's whole box at every position finds: the same
+    /// findings, in the same order, with the same messages.
     #[test]
     fn sweep_runs_find_what_every_query_finds(
         seed in 0u64..u64::MAX, beads in 1usize..12, passes in 1usize..16,
@@ -301,4 +302,30 @@ fn sweep_run_programs_meet_and_clear_material() {
         }
     }
     assert!(met >= 5 && clear >= 5, "met {met}, clear {clear}");
+}
+
+proptest::proptest! {
+    #![proptest_config(crate::proptest_config(20000))]
+    /// Every tip-frame point inside the (grown) nozzle cone lies in one of its slices.
+    #[test]
+    fn cone_slices_hold_the_cone(
+        x in -5.0..5.0f64, y in -5.0..5.0f64, z in -0.5..7.0f64, edge in proptest::bool::ANY,
+    ) {
+        let head = HeadGeom::from_profile(&Profile::embedded_default());
+        // half the cases on the cone's surface, where a slice a hair too narrow would fail
+        let q = if edge {
+            let r = head.head.cone_radius_at(z) + head.grow_cone;
+            let n = x.hypot(y).max(1e-9);
+            Vector3::new(x / n * r, y / n * r, z)
+        } else {
+            Vector3::new(x, y, z)
+        };
+        if head.contains(Solid::Cone, &q) {
+            let slices = head.cone_slices();
+            proptest::prop_assert!(
+                slices.iter().any(|(lo, hi)| (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k])),
+                "{:?} in none of {:?}", q, slices
+            );
+        }
+    }
 }
