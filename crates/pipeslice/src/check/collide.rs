@@ -692,8 +692,13 @@ pub(super) fn collisions_with(
                     for (pi, (solid, verts, edges)) in polys.iter().enumerate() {
                         let (c, rad) = spheres[pi];
                         let pc = tp + at.rt * c;
-                        let dr = ((pc.x * pc.x + pc.y * pc.y).sqrt() - table_r).max(0.0);
                         let dz = (pc.z).max(-table_t - pc.z).max(0.0);
+                        // the sphere's height over the table's slab alone puts it clear (the
+                        // usual case, the head high over the table): no square roots
+                        if dz > rad {
+                            continue;
+                        }
+                        let dr = ((pc.x * pc.x + pc.y * pc.y).sqrt() - table_r).max(0.0);
                         if (dr * dr + dz * dz).sqrt() > rad {
                             continue;
                         }
