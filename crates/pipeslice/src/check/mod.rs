@@ -64,7 +64,13 @@
 //! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples; within a cell,
 //! runs of up to 8 consecutive samples of one stretch of path with theirs, and blocks of up to 8
 //! consecutive runs with theirs), so a query only looks at the few cells, blocks and runs near
-//! the head that reach above the tip plane. The sweep, the
+//! the head that reach above the tip plane. Two shortcuts decide "nothing here" faster and hand
+//! every other position to that query, so the findings are the query's: consecutive positions
+//! at bitwise the same A and C whose tips stay within 4 mm across and 0.01 mm along the nozzle
+//! axis (a straight path, a support layer) test candidates gathered once per run (the samples
+//! in each solid's box over the run's window, and the ones laid down during it); and the cone
+//! is first queried in three stacked slices, each as wide as the cone at its top, since its
+//! whole box is as wide as its top down to the tip plane. The sweep, the
 //! support overhang's G-code measure and the time estimate each run on their own thread beside
 //! the other checks when [`crate::par::default_threads`] gives more than one, and with a model
 //! the motion statistics beside the support overhang and the deviation (all three need the
