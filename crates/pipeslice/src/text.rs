@@ -89,22 +89,40 @@ fn fmt_fixed_fast(v: f64, decimals: usize) -> Option<Fixed> {
         return None;
     }
     let n = floor + u32::from(frac >= 0.5);
-    // right to left: at most 10 digits (n < 2³¹), a point and a sign, always short
+    // right to left, two digits at a time: the decimals (exactly `decimals`, zero-padded), the
+    // point, the integer part (at least one digit) and a sign; at most 12 bytes, always short
     let mut s = [0u8; SHORT];
     let mut k = SHORT;
-    let (mut m, mut written) = (n, 0usize);
-    loop {
-        if written == decimals && decimals > 0 {
-            k -= 1;
-            s[k] = b'.';
-        }
+    let put_pair = |s: &mut [u8; SHORT], k: &mut usize, v: u32| {
+        let p = 2 * v as usize;
+        *k -= 2;
+        s[*k] = PAIRS[p];
+        s[*k + 1] = PAIRS[p + 1];
+    };
+    let (mut int, mut dec) = (n / unit as u32, n % unit as u32);
+    let mut left = decimals;
+    while left >= 2 {
+        put_pair(&mut s, &mut k, dec % 100);
+        dec /= 100;
+        left -= 2;
+    }
+    if left == 1 {
         k -= 1;
-        s[k] = b'0' + (m % 10) as u8;
-        m /= 10;
-        written += 1;
-        if m == 0 && written > decimals {
-            break;
-        }
+        s[k] = b'0' + dec as u8;
+    }
+    if decimals > 0 {
+        k -= 1;
+        s[k] = b'.';
+    }
+    while int >= 100 {
+        put_pair(&mut s, &mut k, int % 100);
+        int /= 100;
+    }
+    if int >= 10 {
+        put_pair(&mut s, &mut k, int);
+    } else {
+        k -= 1;
+        s[k] = b'0' + int as u8;
     }
     if v < 0.0 && n != 0 {
         k -= 1;
@@ -112,6 +130,13 @@ fn fmt_fixed_fast(v: f64, decimals: usize) -> Option<Fixed> {
     }
     Some(Fixed::Short(s, k as u8))
 }
+
+/// The two-digit numbers 00 to 99, as text.
+const PAIRS: &[u8; 200] = b"0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
 
 /// [`fmt_num`] for a message: a non-finite value as Rust writes it (`NaN`, `inf`, `-inf`).
 pub fn num(v: f64, decimals: usize) -> String {
