@@ -105,9 +105,9 @@ impl HeadGeom {
     }
 
     /// The (grown) nozzle cone's box cut into [`CONE_SLICES`] stacked boxes, each as wide as
-    /// the cone at its top (capped at the box's width), 1e-6 mm more: every point the cone
-    /// contains lies in one of them (its radius grows with height). A query per slice prunes
-    /// far more than one over the whole box, whose lower corners reach far outside the cone.
+    /// the cone at its widest within it (its top; capped at the box's width), 1e-6 mm more:
+    /// every point the cone contains lies in one of them. A query per slice prunes far more
+    /// than one over the whole box, whose lower corners reach far outside the cone.
     pub(super) fn cone_slices(&self) -> Vec<(Vector3<f64>, Vector3<f64>)> {
         let (lo, hi) = self.bbox(Solid::Cone);
         (0..CONE_SLICES)
@@ -118,7 +118,13 @@ impl HeadGeom {
                 } else {
                     lo.z + (hi.z - lo.z) * (k + 1) as f64 / CONE_SLICES as f64
                 };
-                let r = (self.head.cone_radius_at(z1) + self.grow_cone).min(hi.x.min(hi.y)) + 1e-6;
+                // the cone's radius is linear in height: its widest in the slice is at an end
+                // (the top, unless a profile's cone narrows upwards)
+                let widest = self
+                    .head
+                    .cone_radius_at(z0)
+                    .max(self.head.cone_radius_at(z1));
+                let r = (widest + self.grow_cone).min(hi.x.min(hi.y)) + 1e-6;
                 (
                     Vector3::new(-r, -r, z0 - 1e-6),
                     Vector3::new(r, r, z1 + 1e-6),

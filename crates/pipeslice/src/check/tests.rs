@@ -306,12 +306,21 @@ fn sweep_run_programs_meet_and_clear_material() {
 
 proptest::proptest! {
     #![proptest_config(crate::proptest_config(20000))]
-    /// Every tip-frame point inside the (grown) nozzle cone lies in one of its slices.
+    /// Every tip-frame point inside the (grown) nozzle cone lies in one of its slices, for the
+    /// default head and for any cone a profile may give (one narrowing upwards included).
     #[test]
     fn cone_slices_hold_the_cone(
-        x in -5.0..5.0f64, y in -5.0..5.0f64, z in -0.5..7.0f64, edge in proptest::bool::ANY,
+        x in -6.0..6.0f64, y in -6.0..6.0f64, z in -0.5..11.0f64, edge in proptest::bool::ANY,
+        own in proptest::bool::ANY, tip_d in 0.2..10.0f64, top_d in 0.2..10.0f64,
+        len in 1.0..10.0f64,
     ) {
-        let head = HeadGeom::from_profile(&Profile::embedded_default());
+        let mut profile = Profile::embedded_default();
+        if own {
+            profile.head.nozzle_tip_diameter = tip_d;
+            profile.head.nozzle_diameter = top_d;
+            profile.head.nozzle_length = len;
+        }
+        let head = HeadGeom::from_profile(&profile);
         // half the cases on the cone's surface, where a slice a hair too narrow would fail
         let q = if edge {
             let r = head.head.cone_radius_at(z) + head.grow_cone;
