@@ -40,6 +40,19 @@ pub use pipeline::{
     SliceResult, Sliced,
 };
 
+/// A small seeded generator for the unit tests' random scenes: uniform in [0, 1), the same
+/// sequence for the same seed (Knuth's MMIX LCG, the top 53 bits).
+#[cfg(test)]
+pub(crate) fn unit_rng(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed | 1;
+    move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 /// Property-test settings for the unit tests: `cases` cases from a fixed seed, so every run
 /// tests the same inputs; `PROPTEST_RNG_SEED` (any u64) explores others.
 #[cfg(test)]

@@ -804,11 +804,7 @@ mod grid_tests {
             nx in -1.0..1.0f64, ny in -1.0..1.0f64, nz in 0.2..1.0f64,
             px in -2.0..22.0f64, py in -2.0..22.0f64, r in 0.0..3.0f64,
         ) {
-            let mut state = seed | 1;
-            let mut next = || {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                (state >> 11) as f64 / (1u64 << 53) as f64
-            };
+            let mut next = crate::unit_rng(seed);
             let normal = Vector3::new(nx, ny, nz).normalize();
             let mut beads = Vec::new();
             let bead = |a: Point3<f64>, b: Point3<f64>| Bead {
@@ -867,11 +863,7 @@ mod grid_tests {
             ax in -1.0..1.0f64, ay in -1.0..1.0f64, side_sign in proptest::bool::ANY,
             r in 0.2..4.0f64, slip in 0.1..1.0f64,
         ) {
-            let mut state = seed | 1;
-            let mut next = || {
-                state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                (state >> 11) as f64 / (1u64 << 53) as f64
-            };
+            let mut next = crate::unit_rng(seed);
             // short beads in a 20 × 20 mm layer, z = 0, mostly along ±x or ±y
             let mut beads = Vec::new();
             for _ in 0..400 {

@@ -144,11 +144,7 @@ proptest::proptest! {
     ) {
         // paths of samples 0.45 mm apart wandering through a 20 mm cube (a small LCG for the
         // turns: the sample count stays in the thousands)
-        let mut state = seed | 1;
-        let mut next = || {
-            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut next = crate::unit_rng(seed);
         let mut mat = Material::new(Vector3::zeros(), Vector3::repeat(20.0));
         for path in 0..12u32 {
             let mut p = Vector3::new(20.0 * next(), 20.0 * next(), 20.0 * next());
@@ -190,13 +186,7 @@ fn kinds_are_listed_in_discriminant_order() {
 /// are drawn so that some passes go through the beads (findings) and some clear them.
 fn sweep_program(seed: u64, beads: usize, passes: usize) -> String {
     use std::fmt::Write as _;
-    let mut state = seed | 1;
-    let mut next = || {
-        state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut next = crate::unit_rng(seed);
     let kin = Kinematics::from_config(&Profile::embedded_default().kinematics);
     let mut g = String::from("G21\nG90\nM83\n");
     let line_to = |g: &mut String, p: Vector3<f64>, a: f64, c: f64, e: bool| {
