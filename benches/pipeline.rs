@@ -6,6 +6,10 @@ use pipeslice::profile::Profile;
 use pipeslice::SliceOptions;
 use pipeslice_testkit::paper_fixtures;
 
+/// The binary's allocator, so the jobs run as `pipeslice` runs them.
+#[global_allocator]
+static ALLOC: pipeslice_alloc::HugePageAlloc = pipeslice_alloc::HugePageAlloc;
+
 fn whole_job(c: &mut Criterion) {
     let profile = Profile::embedded_default();
     let mut group = c.benchmark_group("slice_50k");

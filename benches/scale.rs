@@ -8,6 +8,10 @@ use pipeslice::SliceOptions;
 use pipeslice_testkit::paper_fixtures;
 use std::time::Instant;
 
+/// The binary's allocator, so the jobs run as `pipeslice` runs them.
+#[global_allocator]
+static ALLOC: pipeslice_alloc::HugePageAlloc = pipeslice_alloc::HugePageAlloc;
+
 fn peak_rss() -> String {
     std::fs::read_to_string("/proc/self/status")
         .ok()

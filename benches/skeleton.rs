@@ -8,6 +8,10 @@ use pipeslice::skeleton::{extract, SkeletonOptions};
 use pipeslice_testkit::{skeleton_tubes, PipeSpec};
 use std::time::Instant;
 
+/// The binary's allocator, so the jobs run as `pipeslice` runs them.
+#[global_allocator]
+static ALLOC: pipeslice_alloc::HugePageAlloc = pipeslice_alloc::HugePageAlloc;
+
 fn errors(spec: &PipeSpec, pts: &[nalgebra::Point3<f64>]) -> (f64, f64) {
     let d: Vec<f64> = pts
         .iter()

@@ -22,6 +22,10 @@ use pipeslice::SliceOptions;
 use pipeslice_testkit::{paper_fixtures, PipeSpec};
 use std::time::Duration;
 
+/// The binary's allocator, so the jobs run as `pipeslice` runs them.
+#[global_allocator]
+static ALLOC: pipeslice_alloc::HugePageAlloc = pipeslice_alloc::HugePageAlloc;
+
 /// A paper fixture at about `n` triangles; `solid_fan`: without bore, end caps fanned.
 fn stl(name: &str, n: usize, solid_fan: bool) -> Vec<u8> {
     let mut spec: PipeSpec = paper_fixtures()

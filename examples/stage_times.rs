@@ -12,6 +12,10 @@ use pipeslice::profile::Profile;
 use pipeslice::SliceOptions;
 use std::time::Instant;
 
+/// The binary's allocator, so the stages run as `pipeslice` runs them.
+#[global_allocator]
+static ALLOC: pipeslice_alloc::HugePageAlloc = pipeslice_alloc::HugePageAlloc;
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let path = std::env::args()
         .nth(1)

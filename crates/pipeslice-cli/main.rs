@@ -15,6 +15,11 @@ use output::PENDING;
 use std::io::Write;
 use std::process::ExitCode;
 
+/// The system allocator, with large blocks in transparent huge pages on Linux (issue 12: a
+/// third fewer page faults' kernel time and 6-8 % off a 50k job; see `pipeslice_alloc`).
+#[global_allocator]
+static ALLOC: pipeslice_alloc::HugePageAlloc = pipeslice_alloc::HugePageAlloc;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     // An interrupt never leaves a partial output (the rename is atomic), and this removes the
