@@ -122,8 +122,8 @@ impl Bead {
 /// a query looks at the few cells of a square instead of a cube's (the layer is flat; a
 /// projection never moves two points apart, so the beads within `r` of a point are always
 /// among those the square's cells hold). The grid is dense over the beads' extent, its cells
-/// [`CELL_MM`] wide, or wider where that would make more than [`MAX_GRID_CELLS_PER_BEAD`] cells
-/// per bead; the cells only narrow down the candidates, whose distances are then measured, so
+/// [`GRID_CELL_MM`] wide, or wider where that would make more than [`MAX_GRID_CELLS_PER_BEAD`]
+/// cells per bead; the cells only narrow down the candidates, whose distances are then measured, so
 /// their size changes the work and never the answer.
 struct Layer {
     normal: Vector3<f64>,
@@ -149,11 +149,20 @@ struct Grid {
     items: Vec<u32>,
 }
 
+/// The cube a bead's size is counted in for [`MAX_CELLS_PER_BEAD`], mm.
 const CELL_MM: f64 = 1.0;
 
-/// [`Layer::nearest_like`] looks this near first, mm (the bead below is usually a layer
-/// height away).
-const FIRST_REACH_MM: f64 = 1.0;
+/// A layer's grid cells are this wide, mm (unless the layer spreads far, see [`Grid::sized`]):
+/// about a bead's length and the neighbour probes' reach (0.24 mm at a 0.4 mm path), so a
+/// probe looks at 1-4 cells of a few beads each. 1 mm cells held the beads of 2-3 perimeters
+/// side by side, 10-40 candidates per query.
+const GRID_CELL_MM: f64 = 0.5;
+
+/// [`Layer::nearest_like`] looks this many support layer heights near first (the bead below
+/// is a layer's thickness away, 0.5-1.5 layer heights where the layers tilt), then this many
+/// times farther, then as far as asked.
+const FIRST_REACH_LAYERS: f64 = 1.25;
+const SECOND_REACH_FACTOR: f64 = 4.0;
 
 /// At most this many cells per bead (plus 4096) in a layer's grid: a layer whose beads spread
 /// far (a hand-edited move across the machine) gets wider cells instead of a huge grid.
@@ -173,13 +182,16 @@ fn cell(p: &Point3<f64>) -> [i64; 3] {
 
 impl Grid {
     /// An empty grid over the rectangle from `lo` of extent `ext` (in the plane's `u`, `v`) for
-    /// `beads` beads: cells [`CELL_MM`] wide, or wider where that would make more than
+    /// `beads` beads: cells [`GRID_CELL_MM`] wide, or wider where that would make more than
     /// [`MAX_GRID_CELLS_PER_BEAD`] cells per bead (plus 4096).
     fn sized(lo: [f64; 2], ext: [f64; 2], beads: usize) -> Grid {
         let most = MAX_GRID_CELLS_PER_BEAD * beads as f64 + 4096.0;
-        let mut cell = CELL_MM;
+        let mut cell = GRID_CELL_MM;
         if (ext[0] / cell + 2.0) * (ext[1] / cell + 2.0) > most {
-            cell = ((ext[0] + 2.0) * (ext[1] + 2.0) / most).sqrt().max(CELL_MM) * 1.01;
+            cell = ((ext[0] + 2.0) * (ext[1] + 2.0) / most)
+                .sqrt()
+                .max(GRID_CELL_MM)
+                * 1.01;
             while (ext[0] / cell + 2.0) * (ext[1] / cell + 2.0) > most {
                 cell *= 1.5;
             }
@@ -441,22 +453,25 @@ impl Layer {
     /// perimeter behind it, not with a corner or the end of another one beside it). Of equally
     /// near points, the one on the bead of the lowest index.
     ///
-    /// Searched within [`FIRST_REACH_MM`] first, then within `r` only when nothing is found
-    /// that near: a like bead within the first reach is nearer than every like bead beyond
-    /// it, and every like bead as near is within it too, so the first search's answer is the
-    /// whole search's.
+    /// Searched within `first` (mm) first, then [`SECOND_REACH_FACTOR`] times farther, then
+    /// within `r`, each only when nothing is found nearer: a like bead within a reach is
+    /// nearer than every like bead beyond it, and every like bead as near is within it too, so
+    /// the first search that finds one has the whole search's answer.
     fn nearest_like(
         &self,
         p: &Point3<f64>,
         along: &Vector3<f64>,
         side: &Vector3<f64>,
-        r: f64,
+        (first, r): (f64, f64),
         slip: f64,
     ) -> Option<Point3<f64>> {
-        if r > FIRST_REACH_MM {
-            let first = self.nearest_like_within(p, along, side, FIRST_REACH_MM, slip);
-            if first.is_some() {
-                return first;
+        for reach in [first, SECOND_REACH_FACTOR * first] {
+            if reach >= r {
+                break;
+            }
+            let found = self.nearest_like_within(p, along, side, reach, slip);
+            if found.is_some() {
+                return found;
             }
         }
         self.nearest_like_within(p, along, side, r, slip)
@@ -563,6 +578,7 @@ fn gcode_overhang(
     let limit = profile.process.support_overhang;
     let tan_limit = limit.to_radians().tan();
     let reach = crate::slicing::SUPPORT_BAND[1] * hs * SEARCH_DEG.to_radians().tan() + pw;
+    let first = FIRST_REACH_LAYERS * hs;
     let (mut tips, mut unmatched, mut worst, mut worst_line) = (0usize, 0usize, 0.0f64, 0usize);
     // each layer with the one below it, in order
     let mut last: Option<Layer> = None;
@@ -580,7 +596,7 @@ fn gcode_overhang(
                 let Some(along) = s.dir else {
                     continue;
                 };
-                let Some(q) = below.nearest_like(&p, &along, side, reach, 0.5 * pw) else {
+                let Some(q) = below.nearest_like(&p, &along, side, (first, reach), 0.5 * pw) else {
                     unmatched += 1;
                     continue;
                 };
@@ -855,18 +871,18 @@ mod grid_tests {
             }
         }
 
-        /// The two-stage search of `nearest_like` answers as one search within the whole
-        /// reach does.
+        /// The staged search of `nearest_like` (a first reach, four times it, the whole reach)
+        /// answers as one search within the whole reach does, whatever the first reach.
         #[test]
         fn nearest_like_first_reach_changes_nothing(
             seed in 0u64..u64::MAX, px in 0.0..20.0f64, py in 0.0..20.0f64,
             ax in -1.0..1.0f64, ay in -1.0..1.0f64, side_sign in proptest::bool::ANY,
-            r in 0.2..4.0f64, slip in 0.1..1.0f64,
+            r in 0.2..4.0f64, slip in 0.1..1.0f64, first in 0.05..2.0f64, n in 5..400usize,
         ) {
             let mut next = crate::unit_rng(seed);
-            // short beads in a 20 × 20 mm layer, z = 0, mostly along ±x or ±y
+            // short beads in a 20 × 20 mm layer, z = 0, mostly along ±x or ±y, sparse or dense
             let mut beads = Vec::new();
-            for _ in 0..400 {
+            for _ in 0..n {
                 let a = Point3::new(20.0 * next(), 20.0 * next(), 0.0);
                 let t = std::f64::consts::FRAC_PI_2 * (4.0 * next()).floor() + 0.3 * (next() - 0.5);
                 let b = a + 0.8 * Vector3::new(t.cos(), t.sin(), 0.0);
@@ -879,7 +895,7 @@ mod grid_tests {
             };
             let side = Vector3::z().cross(&along) * if side_sign { 1.0 } else { -1.0 };
             let p = Point3::new(px, py, 0.2);
-            let two = layer.nearest_like(&p, &along, &side, r, slip);
+            let two = layer.nearest_like(&p, &along, &side, (first, r), slip);
             let one = layer.nearest_like_within(&p, &along, &side, r, slip);
             proptest::prop_assert_eq!(two.map(|q| q.coords), one.map(|q| q.coords));
         }
