@@ -2,14 +2,17 @@
 //! system's allocator, except that on Linux, when transparent huge pages can be had, every
 //! block of [`MIN_BYTES`] or more is a private mapping of its own, 2 MiB-aligned, advised as
 //! huge pages (`madvise(MADV_HUGEPAGE)`), grown and shrunk with `mremap` (the pages move, the
-//! bytes are not copied) and unmapped when freed.
+//! bytes are not copied). A freed mapping is kept for the next large block (up to 16 of them and
+//! 64 MiB, as glibc's heap keeps freed memory), else unmapped.
 //!
 //! Why: a 50k-triangle job touches about 150 MB, and a 1M job 700 MB, through vectors that grow
 //! and die stage by stage. Under glibc's malloc those pages were faulted in 4 KiB at a time,
 //! 43k minor faults for the 50k job (0.15–0.2 s of kernel time, 10–15 % of the job's CPU) and
 //! 290k for the 1M one; a third of them in the copies of growing vectors. With this allocator
-//! they are 10k and 11k, and the jobs' wall time falls by 6–8 % (50k) and more at 1M (the
-//! measurements are in the commit and in issue 12's closing note of session 17).
+//! they are 10k and 9k. Fresh huge pages must still be zeroed by the kernel (and on a VM may be
+//! backed by the host on first touch): reusing freed mappings took another 7 % off the 50k job.
+//! In all, the 50k jobs' wall time falls by 8–10 % (the measurements are in the commits and in
+//! issue 12's closing note of session 17).
 //!
 //! What decides it, once, at the first large block: `/sys/kernel/mm/transparent_hugepage/enabled`
 //! reads `[always]` or `[madvise]`, and the environment does not set `PIPESLICE_HUGE_PAGES=0`.
@@ -37,6 +40,74 @@ pub struct HugePageAlloc;
 mod linux {
     use super::HUGE_BYTES;
     use std::sync::atomic::{AtomicU8, Ordering};
+    use std::sync::Mutex;
+
+    /// At most this many freed mappings are kept for reuse ([`Cache`]).
+    const CACHE_SLOTS: usize = 16;
+
+    /// At most this many bytes of freed mappings are kept for reuse.
+    pub(super) const CACHE_MAX_BYTES: usize = 64 << 20;
+
+    /// Freed mappings kept for the next large blocks, as glibc's heap keeps freed memory: a
+    /// block taken from here is already faulted in, where a fresh mapping costs a page fault
+    /// and the kernel's zeroing of every 2 MiB page it touches (on the 50k job the stages map
+    /// 250 MB over a run, for a peak of 150 MB). Slots hold (address, mapping length); address 0
+    /// is an empty slot.
+    struct Cache {
+        slots: [(usize, usize); CACHE_SLOTS],
+        bytes: usize,
+    }
+
+    static CACHE: Mutex<Cache> = Mutex::new(Cache {
+        slots: [(0, 0); CACHE_SLOTS],
+        bytes: 0,
+    });
+
+    fn cache() -> std::sync::MutexGuard<'static, Cache> {
+        // nothing panics while the lock is held
+        CACHE.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// A cached mapping of at least `len` bytes (the smallest), cut down to `len`, if any: its
+    /// bytes are whatever the last block left there.
+    pub(super) fn take(len: usize) -> Option<*mut u8> {
+        let (p, had) = {
+            let mut c = cache();
+            let k = (0..CACHE_SLOTS)
+                .filter(|&k| c.slots[k].0 != 0 && c.slots[k].1 >= len)
+                .min_by_key(|&k| c.slots[k].1)?;
+            let slot = std::mem::take(&mut c.slots[k]);
+            c.bytes -= slot.1;
+            slot
+        };
+        if had > len {
+            // SAFETY: shrinking our own mapping in place, which cannot fail for lack of room
+            unsafe {
+                libc::mremap(p as *mut libc::c_void, had, len, 0);
+            }
+        }
+        Some(p as *mut u8)
+    }
+
+    /// Keeps the freed mapping at `p` (mapping length `len`) for reuse, or unmaps it when the
+    /// cache is full.
+    ///
+    /// # Safety
+    /// `p` and `len` are a live block's; it is not used again.
+    pub(super) unsafe fn release(p: *mut u8, len: usize) {
+        {
+            let mut c = cache();
+            if c.bytes + len <= CACHE_MAX_BYTES {
+                if let Some(k) = (0..CACHE_SLOTS).find(|&k| c.slots[k].0 == 0) {
+                    c.slots[k] = (p as usize, len);
+                    c.bytes += len;
+                    return;
+                }
+            }
+        }
+        // SAFETY: by the contract
+        unsafe { unmap(p, len) }
+    }
 
     /// 0: not decided yet, 1: system allocator only, 2: own mappings for large blocks.
     static MODE: AtomicU8 = AtomicU8::new(0);
@@ -158,7 +229,7 @@ mod linux {
             if libc::mremap(p.cast(), old, new, 0) != libc::MAP_FAILED {
                 return p;
             }
-            let fresh = map(new);
+            let fresh = take(new).unwrap_or_else(|| map(new));
             if fresh.is_null() {
                 return fresh;
             }
@@ -170,7 +241,7 @@ mod linux {
                 fresh.cast::<libc::c_void>(),
             );
             if moved == libc::MAP_FAILED {
-                libc::munmap(fresh.cast(), new);
+                release(fresh, new);
                 return std::ptr::null_mut();
             }
             fresh
@@ -206,7 +277,9 @@ unsafe impl GlobalAlloc for HugePageAlloc {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
         #[cfg(target_os = "linux")]
         if Self::own(l.size(), l.align()) {
-            return linux::mapped_len(l.size()).map_or(std::ptr::null_mut(), linux::map);
+            return linux::mapped_len(l.size()).map_or(std::ptr::null_mut(), |len| {
+                linux::take(len).unwrap_or_else(|| linux::map(len))
+            });
         }
         // SAFETY: forwarded with the caller's guarantees
         unsafe { System.alloc(l) }
@@ -229,7 +302,7 @@ unsafe impl GlobalAlloc for HugePageAlloc {
         if Self::own(l.size(), l.align()) {
             if let Some(len) = linux::mapped_len(l.size()) {
                 // SAFETY: the block is ours (same predicate as at allocation) and dies here
-                unsafe { linux::unmap(p, len) };
+                unsafe { linux::release(p, len) };
             }
             return;
         }
@@ -339,6 +412,29 @@ mod tests {
             fill(p, l.size(), 7);
             assert!(holds(p, l.size(), 7));
             a.dealloc(p, l);
+        }
+    }
+
+    /// A freed block's mapping is reused for the next large block, but never for a zeroed
+    /// one: that is always a fresh mapping.
+    #[test]
+    fn a_reused_mapping_is_never_handed_out_as_zeroed() {
+        let a = HugePageAlloc;
+        let l = Layout::from_size_align(3 * MIN_BYTES, 8).expect("layout");
+        // SAFETY: valid layouts; every block is freed once with its own
+        unsafe {
+            for _ in 0..4 {
+                let p = a.alloc(l);
+                assert!(!p.is_null());
+                for i in 0..l.size() {
+                    *p.add(i) = 0xA5;
+                }
+                a.dealloc(p, l);
+                let z = a.alloc_zeroed(l);
+                assert!(!z.is_null());
+                assert!((0..l.size()).all(|i| *z.add(i) == 0));
+                a.dealloc(z, l);
+            }
         }
     }
 
