@@ -264,6 +264,10 @@ const ITEMS_PER_TASK: usize = 16_384;
 struct WriterState {
     last: [Option<Fixed>; 5],
     last_f: Option<Fixed>,
+    /// The values (bits) whose texts `last` and `last_f` hold, where known: a move to the same
+    /// value is neither formatted nor compared again (the text depends on the value alone).
+    last_bits: [Option<u64>; 5],
+    last_f_bits: Option<u64>,
     e_total: f64,
     layers_started: u32,
 }
@@ -305,7 +309,9 @@ fn item_texts(items: &[Item], profile: &Profile, absolute: bool) -> io::Result<V
             if let Some(Item::Move(m)) = items.get(range.start - 1) {
                 let vals = axis_strings(&m.to)?;
                 st.last = vals.map(Some);
+                st.last_bits = axis_values(&m.to).map(|v| Some(v.to_bits()));
                 st.last_f = Some(num(m.feed, 0, "feed")?);
+                st.last_f_bits = Some(m.feed.to_bits());
             }
         }
         let mut out = Vec::with_capacity(48 * range.len());
@@ -341,11 +347,15 @@ fn write_run(
     let WriterState {
         last,
         last_f,
+        last_bits,
+        last_f_bits,
         e_total,
         layers_started,
     } = st;
     // a move's line, built in one buffer reused from move to move
     let mut line: Vec<u8> = Vec::with_capacity(96);
+    // the last E written and its text (relative E repeats along a path of equal segments)
+    let mut last_e: Option<(u64, Fixed)> = None;
     for item in items {
         match item {
             Item::Comment(c) => writeln!(w, ";{c}")?,
@@ -365,19 +375,31 @@ fn write_run(
                 let fs = num(*feed, 0, "feed")?;
                 writeln!(w, "G0 Z{zs} F{fs}")?;
                 last[2] = Some(zs);
+                last_bits[2] = Some(z.to_bits());
                 *last_f = Some(fs);
+                *last_f_bits = Some(feed.to_bits());
             }
             Item::Move(m) => {
                 line.clear();
-                let vals = axis_strings(&m.to)?;
+                // the texts of the axes whose values differ from the last written (None: the
+                // same value, so the same text as `last`)
+                let to = axis_values(&m.to);
+                let mut vals: [Option<Fixed>; 5] = Default::default();
+                for k in 0..5 {
+                    if last_bits[k] != Some(to[k].to_bits()) {
+                        vals[k] = Some(num(to[k], 3, AXIS_NAMES[k])?);
+                    }
+                }
                 match m.kind {
                     MoveKind::Rotate => {
                         line.extend_from_slice(b"G0");
                         for (k, name) in [(3usize, b'A'), (4, b'C')] {
-                            if last[k].as_ref() != Some(&vals[k]) {
+                            if let Some(v) =
+                                vals[k].as_ref().filter(|v| last[k].as_ref() != Some(v))
+                            {
                                 line.push(b' ');
                                 line.push(name);
-                                line.extend_from_slice(vals[k].as_bytes());
+                                line.extend_from_slice(v.as_bytes());
                             }
                         }
                     }
@@ -397,29 +419,44 @@ fn write_run(
                 }
                 if has_e {
                     *e_total += m.e;
-                    let es = if absolute {
-                        num(*e_total, 5, "E")?
-                    } else {
-                        num(m.e, 5, "E")?
-                    };
-                    line.extend_from_slice(b" E");
-                    line.extend_from_slice(es.as_bytes());
+                    let e = if absolute { *e_total } else { m.e };
+                    if last_e.as_ref().is_none_or(|(bits, _)| *bits != e.to_bits()) {
+                        last_e = Some((e.to_bits(), num(e, 5, "E")?));
+                    }
+                    if let Some((_, es)) = &last_e {
+                        line.extend_from_slice(b" E");
+                        line.extend_from_slice(es.as_bytes());
+                    }
                 }
-                let fs = num(m.feed, 0, "feed")?;
-                if last_f.as_ref() != Some(&fs) {
-                    line.extend_from_slice(b" F");
-                    line.extend_from_slice(fs.as_bytes());
-                    *last_f = Some(fs);
+                if *last_f_bits != Some(m.feed.to_bits()) {
+                    let fs = num(m.feed, 0, "feed")?;
+                    if last_f.as_ref() != Some(&fs) {
+                        line.extend_from_slice(b" F");
+                        line.extend_from_slice(fs.as_bytes());
+                        *last_f = Some(fs);
+                    }
+                    *last_f_bits = Some(m.feed.to_bits());
                 }
                 line.push(b'\n');
                 w.write_all(&line)?;
                 for (k, v) in vals.into_iter().enumerate() {
-                    last[k] = Some(v);
+                    if let Some(v) = v {
+                        last[k] = Some(v);
+                        last_bits[k] = Some(to[k].to_bits());
+                    }
                 }
             }
         }
     }
     Ok(())
+}
+
+/// The axis letters' names in the writer's messages, in the order of [`axis_values`].
+const AXIS_NAMES: [&str; 5] = ["X", "Y", "Z", "A", "C"];
+
+/// X, Y, Z, A, C of `a`, in that order.
+fn axis_values(a: &Axes) -> [f64; 5] {
+    [a.x, a.y, a.z, a.a, a.c]
 }
 
 fn axis_strings(a: &Axes) -> io::Result<[Fixed; 5]> {
@@ -434,15 +471,19 @@ fn axis_strings(a: &Axes) -> io::Result<[Fixed; 5]> {
 
 /// The linear axes that changed, then A and C when they turn with them (simultaneous 5-axis
 /// moves of the axial paths: Marlin interpolates X Y Z A C together and F is the X/Y/Z feed).
-fn push_linear(line: &mut Vec<u8>, vals: &[Fixed; 5], last: &[Option<Fixed>; 5]) {
+/// `vals`: per axis, its text where its value differs from the last written one (else `None`:
+/// the same text as `last`, not printed).
+fn push_linear(line: &mut Vec<u8>, vals: &[Option<Fixed>; 5], last: &[Option<Fixed>; 5]) {
     for (k, name) in [(0usize, b'X'), (1, b'Y'), (2, b'Z'), (3, b'A'), (4, b'C')] {
         // A and C are printed when they turn; before the first rotary word the program
         // assumes them where homing left them (0)
         let unknown_rotary = k >= 3 && last[k].is_none();
-        if !unknown_rotary && last[k].as_ref() != Some(&vals[k]) {
-            line.push(b' ');
-            line.push(name);
-            line.extend_from_slice(vals[k].as_bytes());
+        if let Some(v) = vals[k].as_ref() {
+            if !unknown_rotary && last[k].as_ref() != Some(v) {
+                line.push(b' ');
+                line.push(name);
+                line.extend_from_slice(v.as_bytes());
+            }
         }
     }
 }
@@ -501,6 +542,68 @@ mod tests {
     /// A long program written in tasks ([`item_texts`]) is the text of one run over all of it
     /// from the start, in relative and absolute E, the fan switched on at a layer; and a move
     /// that cannot be printed fails it with the first such move's error.
+    /// The G0/G1 lines of `items` by the plain rule [`write_run`] must follow: every axis, E
+    /// and F formatted at every move and compared with the last text written.
+    fn reference_move_lines(items: &[Item], absolute: bool) -> Vec<String> {
+        let f = |v: f64, d: usize| fmt_num(v, d).unwrap();
+        let (mut last, mut last_f): ([Option<String>; 5], Option<String>) = Default::default();
+        let mut e_total = 0.0;
+        let mut out = Vec::new();
+        for item in items {
+            match item {
+                Item::LiftZ { z, feed } => {
+                    let (zs, fs) = (f(*z, 3), f(*feed, 0));
+                    out.push(format!("G0 Z{zs} F{fs}"));
+                    last[2] = Some(zs);
+                    last_f = Some(fs);
+                }
+                Item::Move(m) => {
+                    let vals = axis_values(&m.to).map(|v| f(v, 3));
+                    let mut line = String::new();
+                    let word = |line: &mut String, k: usize, last: &[Option<String>; 5]| {
+                        if last[k].as_ref() != Some(&vals[k]) {
+                            line.push_str(&format!(" {}{}", AXIS_NAMES[k], vals[k]));
+                        }
+                    };
+                    match m.kind {
+                        MoveKind::Rotate => {
+                            line.push_str("G0");
+                            word(&mut line, 3, &last);
+                            word(&mut line, 4, &last);
+                        }
+                        MoveKind::Retract | MoveKind::Unretract => line.push_str("G1"),
+                        kind => {
+                            line.push_str(if kind == MoveKind::Travel { "G0" } else { "G1" });
+                            for k in 0..5 {
+                                if k < 3 || last[k].is_some() {
+                                    word(&mut line, k, &last);
+                                }
+                            }
+                        }
+                    }
+                    if line.len() == 2 && !has_e(m.kind) {
+                        continue;
+                    }
+                    if has_e(m.kind) {
+                        e_total += m.e;
+                        line.push_str(&format!(" E{}", f(if absolute { e_total } else { m.e }, 5)));
+                    }
+                    let fs = f(m.feed, 0);
+                    if last_f.as_ref() != Some(&fs) {
+                        line.push_str(&format!(" F{fs}"));
+                        last_f = Some(fs);
+                    }
+                    out.push(line);
+                    for (k, v) in vals.into_iter().enumerate() {
+                        last[k] = Some(v);
+                    }
+                }
+                _ => {}
+            }
+        }
+        out
+    }
+
     #[test]
     fn tasks_write_the_text_of_one_run() {
         let mut x = 0x9e37_79b9_7f4a_7c15u64;
@@ -527,6 +630,7 @@ mod tests {
             c: 0.0,
         };
         let mut items = Vec::new();
+        let mut last_e = 0.01;
         for i in 0..3 * ITEMS_PER_TASK + 777 {
             let u = rnd();
             if i % 997 == 0 {
@@ -556,18 +660,27 @@ mod tests {
                     _ => {
                         to.x += step * (rnd() - 0.5);
                         to.y += step * (rnd() - 0.5);
-                        to.z += 0.1 * step * (rnd() - 0.5);
+                        // some keep Z: after a lift, the move back to the Z before it
+                        if rnd() < 0.7 {
+                            to.z += 0.1 * step * (rnd() - 0.5);
+                        }
                         if kind == MoveKind::Axial {
                             to.c += step;
                         }
                     }
                 }
+                // equal segments feed equal E: some repeat the last one
+                let fresh_e = 0.03 * rnd();
                 let e = match kind {
-                    MoveKind::Support | MoveKind::Axial => 0.03 * rnd(),
+                    MoveKind::Support | MoveKind::Axial if rnd() < 0.3 => last_e,
+                    MoveKind::Support | MoveKind::Axial => fresh_e,
                     MoveKind::Retract => -0.8,
                     MoveKind::Unretract => 0.8,
                     _ => 0.0,
                 };
+                if e > 0.0 && e < 0.5 {
+                    last_e = e;
+                }
                 let feed = [1200.0, 1800.0, 2400.0][(rnd() * 3.0) as usize % 3];
                 items.push(Item::Move(Move { kind, to, e, feed }));
             }
@@ -588,6 +701,17 @@ mod tests {
             .unwrap();
             let tasks = item_texts(&items, &p, absolute).unwrap().concat();
             assert!(whole.len() > 100_000 && whole.contains(&b'M'));
+            // the moves' lines are those of the plain rule, every value formatted at every move
+            let moves: Vec<&str> = std::str::from_utf8(&whole)
+                .unwrap()
+                .lines()
+                .filter(|l| l.starts_with("G0") || l.starts_with("G1"))
+                .collect();
+            let expected = reference_move_lines(&items, absolute);
+            assert_eq!(moves.len(), expected.len(), "{mode:?}");
+            for (k, (a, b)) in moves.iter().zip(&expected).enumerate() {
+                assert_eq!(a, b, "{mode:?}: move line {k}");
+            }
             assert!(
                 tasks.as_bytes() == whole,
                 "{mode:?}: the tasks' text differs from one run's"
