@@ -81,9 +81,15 @@ mod linux {
             slot
         };
         if had > len {
-            // SAFETY: shrinking our own mapping in place, which cannot fail for lack of room
+            // SAFETY: shrinking our own mapping in place; should the kernel refuse (the split
+            // exceeding the process's mapping count), the whole mapping is dropped instead and
+            // the caller maps a fresh one, so a block's mapping is always its recorded length
             unsafe {
-                libc::mremap(p as *mut libc::c_void, had, len, 0);
+                let p = p as *mut libc::c_void;
+                if libc::mremap(p, had, len, 0) == libc::MAP_FAILED {
+                    libc::munmap(p, had);
+                    return None;
+                }
             }
         }
         Some(p as *mut u8)
