@@ -307,9 +307,10 @@ fn item_texts(items: &[Item], profile: &Profile, absolute: bool) -> io::Result<V
         let mut st = st.clone();
         if range.start > 0 {
             if let Some(Item::Move(m)) = items.get(range.start - 1) {
-                let vals = axis_strings(&m.to)?;
-                st.last = vals.map(Some);
-                st.last_bits = axis_values(&m.to).map(|v| Some(v.to_bits()));
+                for (k, v) in axis_values(&m.to).into_iter().enumerate() {
+                    st.last[k] = Some(num(v, 3, AXIS_NAMES[k])?);
+                    st.last_bits[k] = Some(v.to_bits());
+                }
                 st.last_f = Some(num(m.feed, 0, "feed")?);
                 st.last_f_bits = Some(m.feed.to_bits());
             }
@@ -457,16 +458,6 @@ const AXIS_NAMES: [&str; 5] = ["X", "Y", "Z", "A", "C"];
 /// X, Y, Z, A, C of `a`, in that order.
 fn axis_values(a: &Axes) -> [f64; 5] {
     [a.x, a.y, a.z, a.a, a.c]
-}
-
-fn axis_strings(a: &Axes) -> io::Result<[Fixed; 5]> {
-    Ok([
-        num(a.x, 3, "X")?,
-        num(a.y, 3, "Y")?,
-        num(a.z, 3, "Z")?,
-        num(a.a, 3, "A")?,
-        num(a.c, 3, "C")?,
-    ])
 }
 
 /// The linear axes that changed, then A and C when they turn with them (simultaneous 5-axis
