@@ -60,6 +60,39 @@ pub struct Scratch {
     stack: Vec<(usize, f64)>,
 }
 
+/// The larger of `a` and `b` as one `maxsd`: `b` when they are unordered (a NaN), as
+/// `f64::max` where `b` is not a NaN.
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The smaller of `a` and `b` as one `minsd`: `b` when they are unordered (a NaN), as
+/// `f64::min` where `b` is not a NaN.
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The squared distance from `p` to the box `b` (lo x y z, hi x y z), as the search computes
+/// it: the same sum, in the same order, as a loop over the three axes. With `fmax` it is the
+/// value `f64::max` gives, for a NaN point too (0: both maxima take the 0).
+#[inline(always)]
+fn box_d2(p: &Point3<f64>, b: &[f64; 6]) -> f64 {
+    let vx = fmax(fmax(b[0] - p.x, p.x - b[3]), 0.0);
+    let vy = fmax(fmax(b[1] - p.y, p.y - b[4]), 0.0);
+    let vz = fmax(fmax(b[2] - p.z, p.z - b[5]), 0.0);
+    0.0 + vx * vx + vy * vy + vz * vz
+}
+
 /// A [`MeshDistance::nearest`] answer: (triangle, closest point, region of
 /// [`closest_on_triangle`], squared distance).
 pub type Nearest = (usize, Point3<f64>, usize, f64);
@@ -110,6 +143,19 @@ struct Node {
 }
 
 impl Node {
+    /// Child `j`'s box (0 the left), as lo x y z, hi x y z.
+    #[inline(always)]
+    fn kid(&self, j: usize) -> [f64; 6] {
+        [
+            self.lo[0][j],
+            self.lo[1][j],
+            self.lo[2][j],
+            self.hi[0][j],
+            self.hi[1][j],
+            self.hi[2][j],
+        ]
+    }
+
     /// The search nodes of built ones (the same ids).
     fn of(nodes: &[BuildNode]) -> Vec<Node> {
         nodes
@@ -353,6 +399,12 @@ impl MeshDistance {
         self.search(p, hint, scratch, |t| sub.keeps(t))
     }
 
+    /// The root's box as lo x y z, hi x y z.
+    fn root_box(&self) -> [f64; 6] {
+        let [lo, hi] = self.root;
+        [lo.x, lo.y, lo.z, hi.x, hi.y, hi.z]
+    }
+
     /// The one BVH traversal of every query: the nearest triangle `t` with `keep(t)`.
     #[inline(always)]
     fn search(
@@ -371,40 +423,26 @@ impl MeshDistance {
             .filter(|b| b.is_finite())
             .unwrap_or(f64::INFINITY);
         let mut best: Option<Nearest> = None;
-        let (px, py, pz) = (p.x, p.y, p.z);
-        // the same sum, in the same order, as a loop over the three axes
-        let box_d2 = |lo: [f64; 3], hi: [f64; 3]| {
-            let vx = (lo[0] - px).max(px - hi[0]).max(0.0);
-            let vy = (lo[1] - py).max(py - hi[1]).max(0.0);
-            let vz = (lo[2] - pz).max(pz - hi[2]).max(0.0);
-            0.0 + vx * vx + vy * vy + vz * vz
-        };
         // an inner node's two children's, each lane as box_d2 computes it
-        let kids_d2 = |n: &Node| -> [f64; 2] {
-            std::array::from_fn(|j| {
-                box_d2(
-                    [n.lo[0][j], n.lo[1][j], n.lo[2][j]],
-                    [n.hi[0][j], n.hi[1][j], n.hi[2][j]],
-                )
-            })
-        };
+        let kids_d2 = |n: &Node| -> [f64; 2] { std::array::from_fn(|j| box_d2(p, &n.kid(j))) };
         // Whether a node's slab lies at least √bound from p, by a margin far above the rounding
         // of the dot products (so no triangle it holds could be taken: the node is skipped as
         // one beyond the bound by its box is; the traversal order of the others is unchanged).
-        let scale = px.abs().max(py.abs()).max(pz.abs()) + 1.0;
+        // The maxima are `fmax`: for numbers that are not NaN, `f64::max`'s, and where p is
+        // NaN the comparisons below fail either way.
+        let scale = fmax(fmax(p.x.abs(), p.y.abs()), p.z.abs()) + 1.0;
         let slab_beyond = |n: &Slab, bound: f64| {
             let d = n.axis.dot(&p.coords);
-            let out = (d - n.hi).max(n.lo - d) - 1e-9 * (scale + n.lo.abs().max(n.hi.abs()));
+            let out = fmax(d - n.hi, n.lo - d) - 1e-9 * (scale + fmax(n.lo.abs(), n.hi.abs()));
             out > 0.0 && out * out >= bound
         };
         // (node, its box's squared distance from p), computed once per node
         let stack = &mut scratch.stack;
         stack.clear();
-        let [rlo, rhi] = self.root;
-        stack.push((0, box_d2(rlo.into(), rhi.into())));
+        stack.push((0, box_d2(p, &self.root_box())));
         while let Some((ni, node_d2)) = stack.pop() {
             let node = &self.nodes[ni];
-            let bound = best.map_or(hint_bound, |b| b.3.min(hint_bound));
+            let bound = best.map_or(hint_bound, |b| fmin(b.3, hint_bound));
             if node_d2 >= bound || slab_beyond(&self.slabs[ni], bound) {
                 continue;
             }
@@ -775,6 +813,54 @@ mod tests {
             Config::with_cases(64),
             TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]),
         )
+    }
+
+    /// `box_d2` by `fmax` is the sum by `f64::max` it replaced, bit for bit, for points and
+    /// boxes of any sign, infinite points and NaN points.
+    #[test]
+    fn box_distance_is_the_f64_max_sum() {
+        let by_max = |p: &Point3<f64>, b: &[f64; 6]| {
+            let v = |k: usize| (b[k] - p[k]).max(p[k] - b[k + 3]).max(0.0);
+            let (vx, vy, vz) = (v(0), v(1), v(2));
+            0.0 + vx * vx + vy * vy + vz * vz
+        };
+        let special = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 0.0, -0.0];
+        runner()
+            .run(
+                &(
+                    proptest::array::uniform3(-10.0..10.0f64),
+                    proptest::array::uniform3(-10.0..10.0f64),
+                    proptest::array::uniform3(0.0..5.0f64),
+                    0..8usize,
+                ),
+                |(p, lo, ext, sp)| {
+                    let mut p = Point3::from(p);
+                    if sp < special.len() {
+                        p[sp % 3] = special[sp];
+                    }
+                    let b = [
+                        lo[0],
+                        lo[1],
+                        lo[2],
+                        lo[0] + ext[0],
+                        lo[1] + ext[1],
+                        lo[2] + ext[2],
+                    ];
+                    prop_assert_eq!(box_d2(&p, &b).to_bits(), by_max(&p, &b).to_bits());
+                    Ok(())
+                },
+            )
+            .unwrap();
+        for (a, b) in [
+            (1.0, 2.0),
+            (2.0, 1.0),
+            (-0.0, 0.0),
+            (f64::INFINITY, 3.0),
+            (f64::NAN, 1.0),
+        ] {
+            assert_eq!(fmax(a, b), a.max(b));
+            assert_eq!(fmin(a, b), a.min(b));
+        }
     }
 
     #[test]

@@ -162,27 +162,69 @@ pub fn drop_spikes(ring: &Ring) -> Ring {
 
 /// An upper bound on the radius of any disk inside the region bounded by `rings`: the disk lies
 /// inside one ring, so its area is at most that ring's and its width in every direction at most
-/// the ring's width (checked in 90 directions).
+/// the ring's width (checked in [`WIDTH_DIRECTIONS`] directions, [`least_half_width`]).
 pub fn inradius_bound(rings: &[Ring]) -> f64 {
     rings
         .iter()
         .map(|r| {
             let by_area = (ring_area(r).abs() / std::f64::consts::PI).sqrt();
-            let by_width = (0..90)
-                .map(|k| {
-                    let (sn, cs) = (k as f64 * std::f64::consts::PI / 90.0).sin_cos();
-                    let (lo, hi) =
-                        r.iter()
-                            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                                let x = p[0] * cs + p[1] * sn;
-                                (lo.min(x), hi.max(x))
-                            });
-                    0.5 * (hi - lo)
-                })
-                .fold(f64::INFINITY, f64::min);
-            by_area.min(by_width)
+            by_area.min(least_half_width(r))
         })
         .fold(0.0, f64::max)
+}
+
+/// The directions in which [`inradius_bound`] measures a ring's width: k·π/90, k = 0..90.
+pub const WIDTH_DIRECTIONS: usize = 90;
+
+/// Directions measured side by side in one pass over a ring's points (one SSE2 register).
+const LANES: usize = 2;
+
+/// The (cos, sin) of the [`WIDTH_DIRECTIONS`] directions in groups of [`LANES`]; a last group
+/// short of directions would be filled with copies of the last (a width measured twice changes
+/// no minimum).
+fn width_directions() -> &'static [[[f64; LANES]; 2]] {
+    static DIRS: std::sync::OnceLock<Vec<[[f64; LANES]; 2]>> = std::sync::OnceLock::new();
+    DIRS.get_or_init(|| {
+        (0..WIDTH_DIRECTIONS.div_ceil(LANES))
+            .map(|g| {
+                let sin_cos = |j: usize| {
+                    let k = (g * LANES + j).min(WIDTH_DIRECTIONS - 1);
+                    (k as f64 * std::f64::consts::PI / 90.0).sin_cos()
+                };
+                [
+                    std::array::from_fn(|j| sin_cos(j).1),
+                    std::array::from_fn(|j| sin_cos(j).0),
+                ]
+            })
+            .collect()
+    })
+}
+
+/// Half the least of `r`'s widths in the [`WIDTH_DIRECTIONS`] directions (−∞ for a ring of
+/// no points), a direction's width the extent of the points' projections `x·cos + y·sin`.
+///
+/// [`LANES`] directions share a pass over the points, and the extremes are kept by plain
+/// comparisons, which compile to one `minpd`/`maxpd` for both lanes (`f64::min`/`max` take
+/// three instructions a value, for their NaN rule). The minimum or maximum of numbers that
+/// are not NaN does not depend on the order it is taken in, so the value is that of one
+/// direction at a time with `f64::min`/`max` (a ring's points are finite).
+fn least_half_width(r: &Ring) -> f64 {
+    let mut least = f64::INFINITY;
+    for [cs, sn] in width_directions() {
+        let mut lo = [f64::INFINITY; LANES];
+        let mut hi = [f64::NEG_INFINITY; LANES];
+        for p in r {
+            for j in 0..LANES {
+                let x = p[0] * cs[j] + p[1] * sn[j];
+                lo[j] = if x < lo[j] { x } else { lo[j] };
+                hi[j] = if x > hi[j] { x } else { hi[j] };
+            }
+        }
+        for j in 0..LANES {
+            least = least.min(0.5 * (hi[j] - lo[j]));
+        }
+    }
+    least
 }
 
 /// Whether `q` lies inside the ring `poly` (even-odd rule, a horizontal ray toward +x; points
@@ -241,6 +283,60 @@ mod tests {
         assert!(!contains::<[f64; 2]>(&[], [0.0, 0.0]));
         // the square less the notch, a triangle of base 2 and height 3
         assert_relative_eq!(ring_area(&r), 16.0 - 3.0);
+    }
+
+    /// The lane-wise width is the width measured one direction at a time with `f64::min`/`max`
+    /// (the rule it replaced), bit for bit: random rings of 0 to 40 points, some on a line,
+    /// some repeating a point, coordinates of either sign up to 1e3.
+    #[test]
+    fn least_half_width_is_the_one_direction_at_a_time_value() {
+        use proptest::prelude::*;
+        use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+        let reference = |r: &Ring| {
+            (0..90)
+                .map(|k| {
+                    let (sn, cs) = (k as f64 * std::f64::consts::PI / 90.0).sin_cos();
+                    let (lo, hi) =
+                        r.iter()
+                            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+                                let x = p[0] * cs + p[1] * sn;
+                                (lo.min(x), hi.max(x))
+                            });
+                    0.5 * (hi - lo)
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let mut runner = TestRunner::new_with_rng(
+            Config::with_cases(256),
+            TestRng::from_seed(RngAlgorithm::ChaCha, &[11; 32]),
+        );
+        let ring = (
+            proptest::collection::vec(proptest::array::uniform2(-1e3..1e3f64), 0..40),
+            0..3usize,
+        )
+            .prop_map(|(mut r, shape)| {
+                match shape {
+                    // on the line y = 2x + 1
+                    1 => r.iter_mut().for_each(|p| p[1] = 2.0 * p[0] + 1.0),
+                    // every point twice
+                    2 => r = r.iter().flat_map(|&p| [p, p]).collect(),
+                    _ => {}
+                }
+                r
+            });
+        runner
+            .run(&ring, |r| {
+                prop_assert_eq!(least_half_width(&r).to_bits(), reference(&r).to_bits());
+                Ok(())
+            })
+            .unwrap();
+        assert_eq!(least_half_width(&Vec::new()), reference(&Vec::new()));
+        assert_eq!(inradius_bound(&[notched_square()]), {
+            let r = notched_square();
+            (ring_area(&r).abs() / std::f64::consts::PI)
+                .sqrt()
+                .min(reference(&r))
+        });
     }
 
     #[test]
