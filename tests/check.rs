@@ -296,6 +296,49 @@ fn e_jump_and_missing_g92_under_m82() {
 }
 
 #[test]
+fn a_move_without_a_feed_is_a_warning_at_the_first_feedless_move() {
+    let p = profile();
+    let no_feed = |text: &str| -> Vec<usize> {
+        let r = check(text, &p, None);
+        let lines: Vec<usize> = r
+            .warnings
+            .iter()
+            .filter(|f| f.kind == FindingKind::NoFeed)
+            .map(|f| f.line)
+            .collect();
+        assert!(
+            r.violations.iter().all(|f| f.kind != FindingKind::NoFeed),
+            "a warning, not a violation: {}",
+            r.to_table()
+        );
+        lines
+    };
+    let head = "G21\nG90\nM83\nG28\n";
+    // a turn of A alone without F, then a move without F: the finding names the turn's line,
+    // the first move without a feed
+    assert_eq!(
+        no_feed(&format!(
+            "{head}G0 A10\nG0 X110 Y100 Z60\nG1 X111 E0.03 F1200\n"
+        )),
+        vec![5]
+    );
+    // every move has its F, or only a turn lacks one: nothing to say
+    assert!(no_feed(&format!(
+        "{head}G0 X110 Y100 Z60 F3000\nG1 X111 E0.03 F1200\n"
+    ))
+    .is_empty());
+    assert!(no_feed(&format!("{head}G0 A10\nG0 X110 Y100 Z60 F3000\n")).is_empty());
+    // the first move without F comes after moves with one: that is the line
+    assert_eq!(
+        no_feed(&format!(
+            "{head}G0 X110 Y100 Z60 F3000\nG92 E0\nG1 X111 E0.03\n"
+        )),
+        Vec::<usize>::new(),
+        "F is modal: the G1 keeps the G0's feed"
+    );
+}
+
+#[test]
 fn g91_left_on() {
     let p = profile();
     let g = pipe().program(&p);

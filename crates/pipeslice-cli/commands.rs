@@ -106,6 +106,9 @@ pub fn run_slice(a: &SliceArgs, warnings: &mut Vec<String>) -> Result<()> {
         );
     }
     warnings.clear();
+    // The process exits after this command: freeing the job's thousands of blocks one by one
+    // (1.5-2 ms on a 50k-triangle pipe) would only come before the kernel drops them all.
+    std::mem::forget(sliced);
     Ok(())
 }
 
@@ -201,7 +204,9 @@ pub fn run_specimen(a: &SpecimenArgs) -> Result<()> {
     if let Some(first) = report.violations.first() {
         return Err(WithDetails {
             reason: format!(
-                "the specimen program would collide or leave the machine's limits ({} findings,                  the first at line {}: {}); nothing was written. Change the profile (pivot,                  clearance, head) or print fewer specimens",
+                "the specimen program would collide or leave the machine's limits ({} findings, \
+                 the first at line {}: {}); nothing was written. Change the profile (pivot, \
+                 clearance, head) or print fewer specimens",
                 report.violation_count(),
                 first.line,
                 first.message
@@ -213,7 +218,7 @@ pub fn run_specimen(a: &SpecimenArgs) -> Result<()> {
     write_atomically(output, &text)?;
     if !quiet {
         let st = &report.stats;
-        let lines = text.iter().filter(|b| **b == b'\n').count();
+        let lines = pipeslice::text::count_newlines(&text);
         let t = st.time_s.max(0.0).round() as u64;
         eprint!(
             "wrote {}: {lines} lines\n  \
@@ -298,7 +303,7 @@ fn summary(
     } else {
         output.display().to_string()
     };
-    let lines = text.iter().filter(|b| **b == b'\n').count();
+    let lines = pipeslice::text::count_newlines(text);
     let t = if st.time_s.is_finite() {
         st.time_s.max(0.0).round() as u64
     } else {

@@ -642,13 +642,16 @@ pub fn write_checked_program(
     let header = final_header(header, Some(report.violation_count()), &report.stats);
     let mut draft_header = Vec::new();
     crate::gcode::write_header(&mut draft_header, &draft)?;
-    let mut out = Vec::with_capacity(text.len() + 512);
-    match text.as_bytes().strip_prefix(draft_header.as_slice()) {
-        Some(body) => {
-            crate::gcode::write_header(&mut out, &header)?;
-            out.extend_from_slice(body);
-        }
-        None => crate::gcode::write_gcode(&mut out, program, profile, &header)?,
+    let mut out = text.into_bytes();
+    if out.starts_with(&draft_header) {
+        // the final header in place of the draft's: the body moves within its own buffer
+        // instead of being copied into a new one
+        let mut final_header = Vec::new();
+        crate::gcode::write_header(&mut final_header, &header)?;
+        out.splice(..draft_header.len(), final_header);
+    } else {
+        out.clear();
+        crate::gcode::write_gcode(&mut out, program, profile, &header)?;
     }
     Ok((out, report))
 }

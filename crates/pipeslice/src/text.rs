@@ -143,9 +143,72 @@ pub fn num(v: f64, decimals: usize) -> String {
     fmt_num(v, decimals).unwrap_or_else(|| format!("{v}"))
 }
 
+/// The number of `\n` bytes in `text` (a G-code's line count), 8 bytes at a time in a `u64`:
+/// a byte of `w ^ 0x0a…0a` is zero exactly where `w` has a newline, and
+/// `!(((x & 0x7f…) + 0x7f…) | x) & 0x80…` marks exactly the zero bytes (no carry leaves a
+/// byte). The marks are tallied per byte lane and summed every 255 words, before a lane could
+/// wrap. A filtered count, which the compiler widens to 64 bits a byte, took 2.4 ms on a 5 MB
+/// G-code.
+pub fn count_newlines(text: &[u8]) -> usize {
+    const LOW7: u64 = 0x7f7f_7f7f_7f7f_7f7f;
+    const NL: u64 = 0x0a0a_0a0a_0a0a_0a0a;
+    const LANE_PAIRS: u64 = 0x00ff_00ff_00ff_00ff;
+    let mut n = 0;
+    let mut blocks = text.chunks_exact(255 * 8);
+    for block in blocks.by_ref() {
+        let mut tally = 0u64;
+        for c in block.chunks_exact(8) {
+            let w = u64::from_le_bytes(c.try_into().unwrap_or([0; 8]));
+            let x = w ^ NL;
+            tally += (!(((x & LOW7) + LOW7) | x) >> 7) & 0x0101_0101_0101_0101;
+        }
+        // 8 lanes of at most 255 → 4 of at most 510 → their sum in the top 16 bits
+        let pairs = (tally & LANE_PAIRS) + ((tally >> 8) & LANE_PAIRS);
+        n += (pairs.wrapping_mul(0x0001_0001_0001_0001) >> 48) as usize;
+    }
+    n + blocks.remainder().iter().filter(|&&b| b == b'\n').count()
+}
+
 #[cfg(test)]
 mod tests {
-    use super::{fmt_fixed, fmt_num};
+    use super::{count_newlines, fmt_fixed, fmt_num};
+
+    /// The tallied count is the plain one for texts of every length around the block size,
+    /// of no newlines, all newlines (a tally's 255 per block at the most) and random bytes.
+    #[test]
+    fn newlines_are_counted_as_by_a_filter() {
+        use proptest::prelude::*;
+        use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+        let plain = |t: &[u8]| t.iter().filter(|&&b| b == b'\n').count();
+        let block = 255 * 8;
+        for len in [
+            0,
+            1,
+            31,
+            32,
+            33,
+            block - 1,
+            block,
+            block + 1,
+            3 * block + 17,
+        ] {
+            for fill in [b'\n', b'x'] {
+                let t = vec![fill; len];
+                assert_eq!(count_newlines(&t), plain(&t), "{len} × {fill}");
+            }
+        }
+        let mut runner = TestRunner::new_with_rng(
+            Config::with_cases(64),
+            TestRng::from_seed(RngAlgorithm::ChaCha, &[5; 32]),
+        );
+        let text = proptest::collection::vec(prop_oneof![Just(b'\n'), any::<u8>()], 0..30_000);
+        runner
+            .run(&text, |t| {
+                prop_assert_eq!(count_newlines(&t), plain(&t));
+                Ok(())
+            })
+            .unwrap();
+    }
 
     /// What `fmt_num` must write: Rust's own fixed formatting, "-0.000" written "0.000".
     fn reference(v: f64, d: usize) -> String {

@@ -328,11 +328,12 @@ pub fn check_model(
             (stats, support_overhang, t, deviation, motion, fr)
         })
     };
-    let ((swept, fc), (mut stats, support_overhang, t, deviation, motion, fr)) = crate::par::join(
-        crate::par::default_threads() > 1 && opts.collisions,
-        sweep,
-        others,
-    );
+    let ((swept, fc), ((mut stats, no_feed), support_overhang, t, deviation, motion, fr)) =
+        crate::par::join(
+            crate::par::default_threads() > 1 && opts.collisions,
+            sweep,
+            others,
+        );
     f.append(fr);
     f.append(fc);
     if let Some((samples, queries)) = swept {
@@ -343,17 +344,11 @@ pub fn check_model(
     stats.dwell_s = t.dwell_s;
     stats.support_time_s = t.support_s;
     stats.axial_time_s = t.axial_s;
-    if replay
-        .moves
-        .iter()
-        .any(|m| m.feed.is_none() && m.kind != ReplayKind::Rotate)
-    {
-        if let Some(m) = replay.moves.iter().find(|m| m.feed.is_none()) {
-            let d = opts.default_feed_mm_min;
-            f.push(m.line, FindingKind::NoFeed, || {
-                format!("no F before this move: the time estimate assumes {d} mm/min; give every first move an F")
-            });
-        }
+    if let Some(line) = no_feed {
+        let d = opts.default_feed_mm_min;
+        f.push(line, FindingKind::NoFeed, || {
+            format!("no F before this move: the time estimate assumes {d} mm/min; give every first move an F")
+        });
     }
     let mut violations: Vec<Finding> = Vec::new();
     let mut warnings: Vec<Finding> = Vec::new();
@@ -407,8 +402,14 @@ fn kind_name(k: ReplayKind) -> &'static str {
     }
 }
 
-/// Limits, turning extrusion, mode slips, totals.
-fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> PrintStats {
+/// Limits, turning extrusion, mode slips, totals; and where some move other than a turn of
+/// A/C alone has no feed (the time estimate assumes one), the line of the first move without
+/// a feed.
+fn per_move_checks(
+    replay: &Replay,
+    profile: &Profile,
+    f: &mut Findings,
+) -> (PrintStats, Option<usize>) {
     let l = &profile.limits;
     let p = &profile.process;
     let area = profile.filament_area();
@@ -426,6 +427,7 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
     let mut mode_iter = replay.modes.iter().peekable();
     // moves of each kind, by `ReplayKind` discriminant (a map entry per kind afterwards)
     let mut kinds = [0usize; KINDS.len()];
+    let (mut first_feedless, mut feedless_not_turn) = (None, false);
     for m in &replay.moves {
         while let Some(mc) = mode_iter.peek() {
             if mc.line > m.line {
@@ -439,6 +441,10 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
             mode_iter.next();
         }
         kinds[m.kind as usize] += 1;
+        if m.feed.is_none() {
+            first_feedless.get_or_insert(m.line);
+            feedless_not_turn |= m.kind != ReplayKind::Rotate;
+        }
         let t = &m.to;
         for (i, v) in [t.x, t.y, t.z].iter().enumerate() {
             st.tip_min[i] = st.tip_min[i].min(*v);
@@ -537,7 +543,7 @@ fn per_move_checks(replay: &Replay, profile: &Profile, f: &mut Findings) -> Prin
     }
     st.filament_cm3 = st.filament_mm * area / 1000.0;
     st.filament_g = st.filament_cm3 * profile.filament.density;
-    st
+    (st, first_feedless.filter(|_| feedless_not_turn))
 }
 
 mod collide;

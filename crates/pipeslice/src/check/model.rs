@@ -179,6 +179,17 @@ pub(super) fn motion(
 pub(super) const HIST_EDGES: [f64; 11] =
     [-2.0, -1.0, -0.5, -0.2, -0.1, 0.0, 0.1, 0.2, 0.5, 1.0, 2.0];
 
+/// The histogram's counts of finite distances `ds`: bin k is [edge k−1, edge k) of
+/// [`HIST_EDGES`], the outer edges ±∞, so a distance falls in the bin of the number of edges
+/// at or below it (one pass, one binary search each).
+fn bin_counts(ds: impl Iterator<Item = f64>) -> [usize; HIST_EDGES.len() + 1] {
+    let mut counts = [0usize; HIST_EDGES.len() + 1];
+    for d in ds {
+        counts[HIST_EDGES.partition_point(|&e| e <= d)] += 1;
+    }
+    counts
+}
+
 /// How far outside the model's surface a tip may lie, mm: 0.1 mm plus half a bead
 /// (`process.path_width`), the nozzle tip being the top of its bead.
 pub fn deviation_tolerance_mm(profile: &Profile) -> f64 {
@@ -383,10 +394,14 @@ pub(super) fn deviation(
     }
     let ds: Vec<(f64, usize)> = ds.into_iter().filter(|(d, _)| d.is_finite()).collect();
     let n = ds.len();
+    let counts = bin_counts(ds.iter().map(|x| x.0));
     let mut histogram: Vec<Bin> = Vec::with_capacity(HIST_EDGES.len() + 1);
     let mut prev = f64::NEG_INFINITY;
-    for &e in HIST_EDGES.iter().chain(std::iter::once(&f64::INFINITY)) {
-        let count = ds.iter().filter(|(d, _)| *d >= prev && *d < e).count();
+    for (&e, &count) in HIST_EDGES
+        .iter()
+        .chain(std::iter::once(&f64::INFINITY))
+        .zip(&counts)
+    {
         histogram.push(Bin {
             from_mm: prev,
             to_mm: e,
@@ -423,5 +438,32 @@ pub(super) fn deviation(
         max_abs_mm: worst.0,
         worst_line: worst.1,
         histogram,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One pass with a binary search bins as the per-bin filter `prev <= d < edge` did: every
+    /// edge, its neighbours one ulp away, and values between and beyond.
+    #[test]
+    fn bin_counts_are_the_per_bin_filters() {
+        let mut ds = vec![-1e9, 0.0, -0.0, 0.05, 1e9, -2.5, 3.0];
+        for &e in &HIST_EDGES {
+            ds.extend([e, e.next_down(), e.next_up()]);
+        }
+        let counts = bin_counts(ds.iter().copied());
+        let mut prev = f64::NEG_INFINITY;
+        for (k, &e) in HIST_EDGES
+            .iter()
+            .chain(std::iter::once(&f64::INFINITY))
+            .enumerate()
+        {
+            let filtered = ds.iter().filter(|&&d| d >= prev && d < e).count();
+            assert_eq!(counts[k], filtered, "bin {k} [{prev}, {e})");
+            prev = e;
+        }
+        assert_eq!(counts.iter().sum::<usize>(), ds.len());
     }
 }
