@@ -10,13 +10,18 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 pub use pipeslice_geom::par::join;
 
 /// The thread count used when a caller asks for 0: `PIPESLICE_THREADS` when it holds a positive
-/// integer (tests compare 1 and N threads this way), else one per available core.
+/// integer (tests compare 1 and N threads this way), else one per available core. Decided at
+/// the first call and kept for the process: `available_parallelism` reads the cgroup's CPU
+/// quota from three files at every call, and a 50k-triangle job asked about 120 times (5 ms).
 pub fn default_threads() -> usize {
-    std::env::var("PIPESLICE_THREADS")
-        .ok()
-        .and_then(|v| v.trim().parse::<usize>().ok())
-        .filter(|&n| n > 0)
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    static THREADS: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *THREADS.get_or_init(|| {
+        std::env::var("PIPESLICE_THREADS")
+            .ok()
+            .and_then(|v| v.trim().parse::<usize>().ok())
+            .filter(|&n| n > 0)
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+    })
 }
 
 /// `items.iter().map(f).collect()`, computed on up to `threads` threads (0: [`default_threads`]).
