@@ -35,6 +35,8 @@ pub struct Pose {
     pub c_deg: f64,
     /// [`Kinematics::rotation`] at A, C.
     pub rotation: Rotation3<f64>,
+    a: Rotation3<f64>,
+    c: Rotation3<f64>,
     a_inv: Rotation3<f64>,
     c_inv: Rotation3<f64>,
 }
@@ -132,9 +134,18 @@ impl Kinematics {
             a_deg,
             c_deg,
             rotation: ra * rc,
+            a: ra,
+            c: rc,
             a_inv: ra.inverse(),
             c_inv: rc.inverse(),
         }
+    }
+
+    /// [`Kinematics::forward`] at `pose`'s A and C: the same arithmetic, the same bits (the
+    /// points of a support layer, or of one axial point's neighbours, share one pose).
+    pub fn forward_at(&self, pose: &Pose, p: &Point3<f64>) -> Point3<f64> {
+        let on_table = pose.c * p.coords + Vector3::new(0.0, 0.0, self.table_offset);
+        Point3::from(self.pivot + pose.a * on_table)
     }
 
     /// [`Kinematics::inverse`] at `pose`'s A and C: the same arithmetic, the same bits.
@@ -427,6 +438,10 @@ mod tests {
             let m = k.forward(&p, a, c);
             let back = k.inverse(&m, a, c);
             prop_assert!((back - p).norm() < 1e-9);
+            // at a pose: the same bits both ways
+            let pose = k.pose(a, c);
+            prop_assert_eq!(k.forward_at(&pose, &p), m);
+            prop_assert_eq!(k.inverse_at(&pose, &m), back);
             let r = k.rotation(a, c);
             let should_be_identity = r.matrix() * r.matrix().transpose();
             prop_assert!((should_be_identity - nalgebra::Matrix3::identity()).norm() < 1e-12);

@@ -438,12 +438,14 @@ fn support_phase<'a>(
             b.lift_to(first.z, "descent to the support layer")?;
             b.unretract()?;
         }
+        // every point of the layer at its A and C: their sines and cosines once
+        let pose = b.kin.pose(a_l, c_l);
         for lp in &layer.loops {
             b.stats.support_loops += 1;
             let ms: Vec<_> = lp
                 .points
                 .iter()
-                .map(|p| b.kin.forward(&(p + lift), a_l, c_l))
+                .map(|p| b.kin.forward_at(&pose, &(p + lift)))
                 .collect();
             let Some(first) = ms.first().copied() else {
                 continue;

@@ -36,7 +36,9 @@ pub(super) fn path_order(
     for j in 0..n {
         let (jm, jp) = ((j + n - 1) % n, (j + 1) % n);
         for (i, o) in paths[j].iter().enumerate() {
-            let z = |q: &Oriented| kin.forward(&(q.tip + lift), o.a_deg, o.c_deg).z;
+            // the point and its neighbours' at this point's A and C: one pose for the three
+            let pose = kin.pose(o.a_deg, o.c_deg);
+            let z = |q: &Oriented| kin.forward_at(&pose, &(q.tip + lift)).z;
             let z0 = z(o);
             let at = |k: usize| paths[k].get(i).or(paths[k].last());
             if let Some(q) = at(jm) {
