@@ -285,9 +285,10 @@ impl MeshDistance {
                 let (mut slo, mut shi) = (f64::INFINITY, f64::NEG_INFINITY);
                 for (tri, _) in &self.tris[range.0..range.1] {
                     for p in tri {
+                        // fmin/fmax: f64::min/max's values for these finite dot products
                         let d = axis.dot(&p.coords);
-                        slo = slo.min(d);
-                        shi = shi.max(d);
+                        slo = fmin(d, slo);
+                        shi = fmax(d, shi);
                     }
                 }
                 self.slabs[id] = Slab {
@@ -611,15 +612,27 @@ fn bounds(
     let mut hi = Vector3::repeat(f64::NEG_INFINITY);
     let mut clo = lo;
     let mut chi = hi;
+    // componentwise fmin/fmax: the values `inf`/`sup` (f64::min/max) give for the finite
+    // coordinates of the triangles kept, a third of the instructions
+    let inf = |a: &mut Vector3<f64>, b: &Vector3<f64>| {
+        for k in 0..3 {
+            a[k] = fmin(b[k], a[k]);
+        }
+    };
+    let sup = |a: &mut Vector3<f64>, b: &Vector3<f64>| {
+        for k in 0..3 {
+            a[k] = fmax(b[k], a[k]);
+        }
+    };
     for &t in order {
         let mut c = Vector3::zeros();
         for p in &tris[t] {
-            lo = lo.inf(&p.coords);
-            hi = hi.sup(&p.coords);
+            inf(&mut lo, &p.coords);
+            sup(&mut hi, &p.coords);
             c += p.coords / 3.0;
         }
-        clo = clo.inf(&c);
-        chi = chi.sup(&c);
+        inf(&mut clo, &c);
+        sup(&mut chi, &c);
     }
     (lo, hi, clo, chi)
 }

@@ -37,11 +37,14 @@ pub(super) struct HeadGeom {
     pub(super) grow_cone: f64,
     /// Material must be more than this above the tip plane, mm.
     pub(super) above: f64,
+    /// [`HeadGeom::bbox`] of the cone, the block and the carriage, computed once
+    /// ([`HeadGeom::contains`] reads one at every test).
+    boxes: [(Vector3<f64>, Vector3<f64>); 3],
 }
 
 impl HeadGeom {
     pub(super) fn from_profile(p: &Profile) -> HeadGeom {
-        HeadGeom {
+        let mut geom = HeadGeom {
             head: p.head.clone(),
             grow: 0.5 * p.process.path_width,
             grow_cone: 0.5
@@ -49,11 +52,23 @@ impl HeadGeom {
                     - p.process.layer_height.min(p.process.support_layer_height))
                 .max(0.0),
             above: p.process.layer_height.max(p.process.support_layer_height),
-        }
+            boxes: [(Vector3::zeros(), Vector3::zeros()); 3],
+        };
+        geom.boxes = [Solid::Cone, Solid::Block, Solid::Carriage].map(|s| geom.solid_box(s));
+        geom
     }
 
     /// Bounding box of a solid (grown, above the tip plane), tip frame.
     pub(super) fn bbox(&self, s: Solid) -> (Vector3<f64>, Vector3<f64>) {
+        self.boxes[match s {
+            Solid::Cone => 0,
+            Solid::Block => 1,
+            Solid::Carriage => 2,
+        }]
+    }
+
+    /// [`HeadGeom::bbox`] as computed from the head's dimensions.
+    fn solid_box(&self, s: Solid) -> (Vector3<f64>, Vector3<f64>) {
         let g = self.grow;
         let h = &self.head;
         let (hx, hy, z0, z1) = match s {
