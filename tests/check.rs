@@ -328,7 +328,7 @@ fn a_move_without_a_feed_is_a_warning_at_the_first_feedless_move() {
     ))
     .is_empty());
     assert!(no_feed(&format!("{head}G0 A10\nG0 X110 Y100 Z60 F3000\n")).is_empty());
-    // the first move without F comes after moves with one: that is the line
+    // a G1 without F after a G0 with one keeps that feed (F is modal): nothing to say
     assert_eq!(
         no_feed(&format!(
             "{head}G0 X110 Y100 Z60 F3000\nG92 E0\nG1 X111 E0.03\n"
