@@ -140,27 +140,38 @@ fn equalize_valences(m: &mut DynMesh) {
     }
 }
 
+/// Vertices per parallel task of [`relax_and_project`] (fixed: the split does not depend on
+/// the thread count, and neither do the positions).
+const RELAX_CHUNK: usize = 128;
+
+/// Tangential relaxation and projection (Jacobi: every vertex moves from the old positions
+/// alone, so the vertices run in tasks on every core; a vertex's projection onto the input
+/// surface is most of the work, about 3 µs).
 fn relax_and_project(m: &mut DynMesh, grid: &TriGrid) {
     let mut new_pos = m.pos.clone();
-    for (v, np) in new_pos.iter_mut().enumerate() {
-        if !m.v_alive[v] || m.vfaces[v].is_empty() {
-            continue;
+    let mesh = &*m;
+    crate::par::map_chunks_into(&mesh.pos, &mut new_pos, RELAX_CHUNK, 0, |first, _, out| {
+        for (k, np) in out.iter_mut().enumerate() {
+            let v = first + k;
+            if !mesh.v_alive[v] || mesh.vfaces[v].is_empty() {
+                continue;
+            }
+            let nb = mesh.neighbours(v as u32);
+            if nb.is_empty() {
+                continue;
+            }
+            let mut q = nalgebra::Vector3::zeros();
+            for &w in &nb {
+                q += mesh.pos[w as usize].coords;
+            }
+            q /= nb.len() as f64;
+            let p = mesh.pos[v];
+            let nrm = mesh.vertex_normal(v as u32);
+            let d = q - p.coords;
+            let t = d - nrm * nrm.dot(&d);
+            let moved = p + t;
+            *np = grid.closest(&moved).unwrap_or(moved);
         }
-        let nb = m.neighbours(v as u32);
-        if nb.is_empty() {
-            continue;
-        }
-        let mut q = nalgebra::Vector3::zeros();
-        for &w in &nb {
-            q += m.pos[w as usize].coords;
-        }
-        q /= nb.len() as f64;
-        let p = m.pos[v];
-        let nrm = m.vertex_normal(v as u32);
-        let d = q - p.coords;
-        let t = d - nrm * nrm.dot(&d);
-        let moved = p + t;
-        *np = grid.closest(&moved).unwrap_or(moved);
-    }
+    });
     m.pos = new_pos;
 }
