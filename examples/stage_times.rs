@@ -99,7 +99,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "{:16} {} lines, {} triangles in",
         "size",
-        text.iter().filter(|&&c| c == b'\n').count(),
+        pipeslice::text::count_newlines(&text),
         bytes.len().saturating_sub(84) / 50
     );
     if let Some(hwm) = std::fs::read_to_string("/proc/self/status")

@@ -2,7 +2,9 @@
 //! synthetic program is clean, the time estimate matches a hand calculation.
 
 use nalgebra::Point3;
-use pipeslice::check::{check, check_with, trapezoid_time, CheckOptions, CheckReport, FindingKind};
+use pipeslice::check::{
+    check, check_with, trapezoid_time, CheckOptions, CheckReport, Finding, FindingKind,
+};
 use pipeslice::mesh::Mesh;
 use pipeslice::profile::Profile;
 use pipeslice_testkit::SyntheticPipe;
@@ -44,6 +46,15 @@ fn first_line(r: &CheckReport, kind: FindingKind) -> Option<usize> {
         .filter(|f| f.kind == kind)
         .map(|f| f.line)
         .min()
+}
+
+/// The lines of `findings` of `kind`, in report order.
+fn lines_of(findings: &[Finding], kind: FindingKind) -> Vec<usize> {
+    findings
+        .iter()
+        .filter(|f| f.kind == kind)
+        .map(|f| f.line)
+        .collect()
 }
 
 fn first_violation(r: &CheckReport) -> Option<usize> {
@@ -212,12 +223,7 @@ fn nan_and_bad_words() {
     lines[at + 1] = lines[at + 1].replace("G1 X", "G1 B1 X");
     let g = lines.join("\n");
     let r = check(&g, &p, None);
-    let parse: Vec<usize> = r
-        .violations
-        .iter()
-        .filter(|f| f.kind == FindingKind::Parse)
-        .map(|f| f.line)
-        .collect();
+    let parse = lines_of(&r.violations, FindingKind::Parse);
     assert_eq!(parse, vec![at, at + 2], "{}", r.to_table());
     assert!(
         r.violations[0].message.contains("NaN"),
@@ -286,12 +292,7 @@ fn e_jump_and_missing_g92_under_m82() {
     let p = profile();
     let base = "G21\nG90\nM82\nG28\nG0 X110 Y100 Z60 F3000\nG92 E0\nG1 X111 E0.03 F1200\nG1 X112 E0.06\nG1 X113 E153.2\nG1 X114 E153.23\nG1 X115 E0.5\n";
     let r = check(base, &p, None);
-    let slips: Vec<usize> = r
-        .violations
-        .iter()
-        .filter(|f| f.kind == FindingKind::ModeSlip)
-        .map(|f| f.line)
-        .collect();
+    let slips = lines_of(&r.violations, FindingKind::ModeSlip);
     assert_eq!(slips, vec![9, 11], "{}", r.to_table());
 }
 
@@ -300,12 +301,7 @@ fn a_move_without_a_feed_is_a_warning_at_the_first_feedless_move() {
     let p = profile();
     let no_feed = |text: &str| -> Vec<usize> {
         let r = check(text, &p, None);
-        let lines: Vec<usize> = r
-            .warnings
-            .iter()
-            .filter(|f| f.kind == FindingKind::NoFeed)
-            .map(|f| f.line)
-            .collect();
+        let lines = lines_of(&r.warnings, FindingKind::NoFeed);
         assert!(
             r.violations.iter().all(|f| f.kind != FindingKind::NoFeed),
             "a warning, not a violation: {}",

@@ -7,6 +7,7 @@
 
 use crate::mesh::Mesh;
 use crate::query::closest_on_triangle;
+use crate::{fmax, fmin};
 use nalgebra::{Point3, Vector3};
 
 // ---------------------------------------------------------------------------------------------
@@ -58,28 +59,6 @@ impl Subset {
 #[derive(Debug, Default, Clone)]
 pub struct Scratch {
     stack: Vec<(usize, f64)>,
-}
-
-/// The larger of `a` and `b` as one `maxsd`: `b` when they are unordered (a NaN), as
-/// `f64::max` where `b` is not a NaN.
-#[inline(always)]
-fn fmax(a: f64, b: f64) -> f64 {
-    if a > b {
-        a
-    } else {
-        b
-    }
-}
-
-/// The smaller of `a` and `b` as one `minsd`: `b` when they are unordered (a NaN), as
-/// `f64::min` where `b` is not a NaN.
-#[inline(always)]
-fn fmin(a: f64, b: f64) -> f64 {
-    if a < b {
-        a
-    } else {
-        b
-    }
 }
 
 /// The squared distance from `p` to the box `b` (lo x y z, hi x y z), as the search computes

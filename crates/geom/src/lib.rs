@@ -33,3 +33,26 @@ pub use mesh::Mesh;
 pub fn hypot(x: f64, y: f64) -> f64 {
     (x * x + y * y).sqrt()
 }
+
+/// The larger of `a` and `b` as one `maxsd` (`maxpd` in a vector loop): `b` when they are
+/// unordered (a NaN), so `f64::max`'s value wherever `b` is not a NaN. `f64::max` takes three or
+/// four instructions for its NaN rule; a hot loop over finite numbers needs none of it.
+#[inline(always)]
+pub fn fmax(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The smaller of `a` and `b` as one `minsd` (`minpd`): `b` when they are unordered (a NaN), so
+/// `f64::min`'s value wherever `b` is not a NaN.
+#[inline(always)]
+pub fn fmin(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}

@@ -203,8 +203,8 @@ fn width_directions() -> &'static [[[f64; LANES]; 2]] {
 /// Half the least of `r`'s widths in the [`WIDTH_DIRECTIONS`] directions (−∞ for a ring of
 /// no points), a direction's width the extent of the points' projections `x·cos + y·sin`.
 ///
-/// [`LANES`] directions share a pass over the points, and the extremes are kept by plain
-/// comparisons, which compile to one `minpd`/`maxpd` for both lanes (`f64::min`/`max` take
+/// [`LANES`] directions share a pass over the points, and the extremes are kept by
+/// [`crate::fmin`]/[`crate::fmax`], which compile to one `minpd`/`maxpd` for both lanes (`f64::min`/`max` take
 /// three instructions a value, for their NaN rule). The minimum or maximum of numbers that
 /// are not NaN does not depend on the order it is taken in, so the value is that of one
 /// direction at a time with `f64::min`/`max` (a ring's points are finite).
@@ -216,8 +216,8 @@ fn least_half_width(r: &Ring) -> f64 {
         for p in r {
             for j in 0..LANES {
                 let x = p[0] * cs[j] + p[1] * sn[j];
-                lo[j] = if x < lo[j] { x } else { lo[j] };
-                hi[j] = if x > hi[j] { x } else { hi[j] };
+                lo[j] = crate::fmin(x, lo[j]);
+                hi[j] = crate::fmax(x, hi[j]);
             }
         }
         for j in 0..LANES {
