@@ -258,16 +258,24 @@ type AvoidStep = Result<Option<(crate::kinematics::head::Avoidance, Vec<Oriented
 /// Axial paths per layer below which [`avoid_layer`] stays on one thread.
 const SPLIT_LAYER_PATHS: usize = 8;
 
+/// The share of a layer's paths [`avoid_layer`] takes on this thread, in 25ths. The other
+/// thread first fills its grid with this thread's paths' nominal tips, which takes about 0.44
+/// of the time their avoidance takes (a 50k solid rod's layers of 19–126 paths), so the two
+/// finish together when this thread takes a / (2a − p) = 1 / (2 − 0.44) = 0.64 of the paths
+/// (an even split left this thread idle for a third of the layer's time). The answer does not
+/// depend on the share.
+const FIRST_SHARE_25THS: usize = 16;
+
 /// [`avoid_path`] of every path of layer `li` in `order` (directions alternating from
 /// `reverse`), each against `base` and the paths before it in the layer (their tips as
 /// oriented, in a grid of their own), and that grid after the last.
 ///
 /// The avoidance of one path depends on the material before it, not on the avoidance of the
 /// others unless one of them is moved (a leaning nozzle's flat puts the tip elsewhere). So the
-/// second half of the order is taken on another thread from the first half's nominal tips,
-/// while this thread takes the first half; when no path of the first half is moved that is the
-/// sequential answer exactly (the same grid, filled in the same order), else the second half is
-/// taken again after the first. The same steps and grid either way (issue 12: the avoidance
+/// second part of the order is taken on another thread from the first part's nominal tips,
+/// while this thread takes the first part ([`FIRST_SHARE_25THS`] of the paths); when no path of
+/// the first part is moved that is the sequential answer exactly (the same grid, filled in the
+/// same order), else the second part is taken again after the first. The same steps and grid either way (issue 12: the avoidance
 /// was a sixth of a solid rod's job, on one core).
 #[allow(clippy::too_many_arguments)]
 fn avoid_layer(
@@ -316,7 +324,7 @@ fn avoid_layer(
             .collect()
     };
     let n = order.len();
-    let half = n / 2;
+    let half = n * FIRST_SHARE_25THS / 25;
     if crate::par::default_threads() < 2 || n < SPLIT_LAYER_PATHS {
         let mut grid = Obstacles::new();
         let steps = run(0..n, &mut grid);
