@@ -84,7 +84,8 @@ const SLAB_MAX_TRIANGLES: usize = 1024;
 /// A slab holding a node's triangles: `lo ≤ axis · v ≤ hi` for every vertex, `axis` the unit
 /// mean of their face normals (zero, with an infinite slab, when they cancel or the node is
 /// large). On a curved wall it bounds a patch much closer than its box, whose corners reach
-/// inside.
+/// inside. `lo` and `hi` are the vertices' extremes widened by 1e-9 of the larger magnitude
+/// (the node's share of the margin of the search's slab test, computed once).
 #[derive(Clone, Copy)]
 struct Slab {
     axis: Vector3<f64>,
@@ -270,10 +271,11 @@ impl MeshDistance {
                         shi = fmax(d, shi);
                     }
                 }
+                let widen = 1e-9 * fmax(slo.abs(), shi.abs());
                 self.slabs[id] = Slab {
                     axis,
-                    lo: slo,
-                    hi: shi,
+                    lo: slo - widen,
+                    hi: shi + widen,
                 };
             }
         }
@@ -406,14 +408,14 @@ impl MeshDistance {
         // an inner node's two children's, each lane as box_d2 computes it
         let kids_d2 = |n: &Node| -> [f64; 2] { std::array::from_fn(|j| box_d2(p, &n.kid(j))) };
         // Whether a node's slab lies at least √bound from p, by a margin far above the rounding
-        // of the dot products (so no triangle it holds could be taken: the node is skipped as
-        // one beyond the bound by its box is; the traversal order of the others is unchanged).
-        // The maxima are `fmax`: for numbers that are not NaN, `f64::max`'s, and where p is
-        // NaN the comparisons below fail either way.
-        let scale = fmax(fmax(p.x.abs(), p.y.abs()), p.z.abs()) + 1.0;
+        // of the dot products (1e-9 of p's largest coordinate plus one, here, and 1e-9 of the
+        // slab's, in its bounds), so no triangle it holds could be taken. The maxima are
+        // `fmax`: for numbers that are not NaN, `f64::max`'s, and where p is NaN the
+        // comparisons below fail either way.
+        let margin = 1e-9 * (fmax(fmax(p.x.abs(), p.y.abs()), p.z.abs()) + 1.0);
         let slab_beyond = |n: &Slab, bound: f64| {
             let d = n.axis.dot(&p.coords);
-            let out = fmax(d - n.hi, n.lo - d) - 1e-9 * (scale + fmax(n.lo.abs(), n.hi.abs()));
+            let out = fmax(d - n.hi, n.lo - d) - margin;
             out > 0.0 && out * out >= bound
         };
         // (node, its box's squared distance from p), computed once per node
@@ -423,7 +425,7 @@ impl MeshDistance {
         while let Some((ni, node_d2)) = stack.pop() {
             let node = &self.nodes[ni];
             let bound = best.map_or(hint_bound, |b| fmin(b.3, hint_bound));
-            if node_d2 >= bound || slab_beyond(&self.slabs[ni], bound) {
+            if node_d2 >= bound {
                 continue;
             }
             if node.leaf {
@@ -451,15 +453,18 @@ impl MeshDistance {
             } else {
                 let (l, r) = (node.a as usize, node.b as usize);
                 let [dl, dr] = kids_d2(node);
-                // a child at least the bound away would be popped only to be dropped (the
-                // bound only shrinks): not pushed at all, the same traversal
+                // a child whose box or slab lies at least the bound away would be popped only to
+                // be dropped (the bound only shrinks): not pushed at all. A child pushed is not
+                // tested by its slab again when popped, though the bound may have shrunk since:
+                // skipping a node only saves work, and so does testing it once (half the slab
+                // tests of a query inside a solid rod were of nodes the pop test dropped anyway)
                 let (first, second) = if dl < dr {
                     ((r, dr), (l, dl))
                 } else {
                     ((l, dl), (r, dr))
                 };
                 for c in [first, second] {
-                    if c.1 < bound {
+                    if c.1 < bound && !slab_beyond(&self.slabs[c.0], bound) {
                         stack.push(c);
                     }
                 }
@@ -852,6 +857,82 @@ mod tests {
         ] {
             assert_eq!(fmax(a, b), a.max(b));
             assert_eq!(fmin(a, b), a.min(b));
+        }
+    }
+
+    /// The first triangle `keep` keeps, in the hierarchy's order (the nearer child first, the
+    /// right one where both are as near), among those at the least squared distance from `p`:
+    /// every triangle visited, nothing skipped. What the search must answer, whatever its
+    /// bounds, slabs, plane tests and hints skip on the way.
+    fn in_order_nearest(
+        md: &MeshDistance,
+        p: &Point3<f64>,
+        keep: impl Fn(usize) -> bool,
+    ) -> Option<Nearest> {
+        let mut best: Option<Nearest> = None;
+        let mut stack = vec![0usize];
+        while let Some(ni) = stack.pop() {
+            let n = &md.nodes[ni];
+            let (a, b) = (n.a as usize, n.b as usize);
+            if n.leaf {
+                for i in a..a + b {
+                    let t = md.order[i];
+                    if keep(t) {
+                        let (c, region) = closest_on_triangle(p, &md.tris[i].0);
+                        let d2 = (p - c).norm_squared();
+                        if best.is_none_or(|x| d2 < x.3) {
+                            best = Some((t, c, region, d2));
+                        }
+                    }
+                }
+            } else if box_d2(p, &n.kid(0)) < box_d2(p, &n.kid(1)) {
+                stack.extend([b, a]);
+            } else {
+                stack.extend([a, b]);
+            }
+        }
+        best
+    }
+
+    /// The search's answer is [`in_order_nearest`]'s, bit for bit, with or without a hint (any
+    /// triangle), of the whole mesh and of a subset: on a mesh small enough for a slab at every
+    /// node and on one with slabless nodes at the top; for points anywhere, on the axis (where
+    /// every facet round is nearly as near) and at the vertices (where the faces sharing one tie
+    /// exactly).
+    #[test]
+    fn the_search_answers_the_first_nearest_in_the_hierarchys_order() {
+        let bits = |n: Option<Nearest>| n.map(|n| (n.0, n.1.map(f64::to_bits), n.2, n.3.to_bits()));
+        for mesh in [cylinder(24, 6), cylinder(64, 24)] {
+            let md = MeshDistance::new(&mesh);
+            let walls = mesh.faces.len() - 2 * if mesh.faces.len() > 1000 { 64 } else { 24 };
+            let sub = md.subset(|f| f < walls);
+            let nt = mesh.faces.len();
+            let nv = mesh.vertices.len();
+            runner()
+                .run(
+                    &(
+                        (-8.0..8.0f64, -8.0..8.0f64, -3.0..23.0f64),
+                        0..4usize,
+                        0..nv,
+                        proptest::option::of(0..nt),
+                    ),
+                    |((x, y, z), kind, v, hint)| {
+                        let p = match kind {
+                            0 => Point3::new(x, y, z),
+                            1 => mesh.vertices[v],
+                            2 => Point3::new(0.0, 0.0, z),
+                            _ => mesh.vertices[v] + Vector3::new(x, y, z) * 0.01,
+                        };
+                        let mut scratch = Scratch::default();
+                        let want = bits(in_order_nearest(&md, &p, |_| true));
+                        prop_assert_eq!(bits(md.nearest(&p)), want);
+                        prop_assert_eq!(bits(md.nearest_hinted_with(&p, hint, &mut scratch)), want);
+                        let want_in = bits(in_order_nearest(&md, &p, |t| sub.keeps(t)));
+                        prop_assert_eq!(bits(md.nearest_in(&sub, &p, hint, &mut scratch)), want_in);
+                        Ok(())
+                    },
+                )
+                .unwrap();
         }
     }
 
