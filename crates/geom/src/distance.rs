@@ -421,13 +421,30 @@ impl MeshDistance {
         // (node, its box's squared distance from p), computed once per node
         let stack = &mut scratch.stack;
         stack.clear();
-        stack.push((0, box_d2(p, &self.root_box())));
-        while let Some((ni, node_d2)) = stack.pop() {
+        // The node being expanded: the root, then the nearer child of the last inner node
+        // expanded while that child passes the tests (the node a stack would pop next, so the
+        // same order, without its push and pop), else the next node popped that lies nearer
+        // than the bound.
+        let mut cur = (box_d2(p, &self.root_box()) < hint_bound).then_some(0usize);
+        loop {
+            let ni = match cur.take() {
+                Some(ni) => ni,
+                None => {
+                    let bound = best.map_or(hint_bound, |b| fmin(b.3, hint_bound));
+                    let mut next = None;
+                    while let Some((ni, node_d2)) = stack.pop() {
+                        if node_d2 < bound {
+                            next = Some(ni);
+                            break;
+                        }
+                    }
+                    match next {
+                        Some(ni) => ni,
+                        None => break,
+                    }
+                }
+            };
             let node = &self.nodes[ni];
-            let bound = best.map_or(hint_bound, |b| fmin(b.3, hint_bound));
-            if node_d2 >= bound {
-                continue;
-            }
             if node.leaf {
                 let range = node.a as usize..(node.a + node.b) as usize;
                 for (&t, (tri, face_n)) in self.order[range.clone()].iter().zip(&self.tris[range]) {
@@ -451,22 +468,26 @@ impl MeshDistance {
                     }
                 }
             } else {
+                let bound = best.map_or(hint_bound, |b| fmin(b.3, hint_bound));
                 let (l, r) = (node.a as usize, node.b as usize);
                 let [dl, dr] = kids_d2(node);
-                // a child whose box or slab lies at least the bound away would be popped only to
-                // be dropped (the bound only shrinks): not pushed at all. A child pushed is not
-                // tested by its slab again when popped, though the bound may have shrunk since:
-                // skipping a node only saves work, and so does testing it once (half the slab
-                // tests of a query inside a solid rod were of nodes the pop test dropped anyway)
-                let (first, second) = if dl < dr {
+                // the nearer child first (the right one where both are as near). A child whose
+                // box or slab lies at least the bound away would be reached only to be dropped
+                // (the bound only shrinks): it is not pushed or expanded at all. A child pushed
+                // is not tested by its slab again when popped, though the bound may have
+                // shrunk since: skipping a node only saves work, and so does testing it once
+                // (half the slab tests of a query inside a solid rod were of nodes the box
+                // test at the pop dropped anyway)
+                let (far, near) = if dl < dr {
                     ((r, dr), (l, dl))
                 } else {
                     ((l, dl), (r, dr))
                 };
-                for c in [first, second] {
-                    if c.1 < bound && !slab_beyond(&self.slabs[c.0], bound) {
-                        stack.push(c);
-                    }
+                if far.1 < bound && !slab_beyond(&self.slabs[far.0], bound) {
+                    stack.push(far);
+                }
+                if near.1 < bound && !slab_beyond(&self.slabs[near.0], bound) {
+                    cur = Some(near.0);
                 }
             }
         }
