@@ -41,6 +41,9 @@ pub struct MeshDistance {
 pub struct Subset {
     /// Per triangle (index as in [`Nearest`]): kept.
     keep: Vec<bool>,
+    /// Per node of the hierarchy: whether it holds a kept triangle (a node that holds none is
+    /// not searched: near an end face, the wall's search met the end face's nodes first).
+    node_kept: Vec<bool>,
     /// Per vertex a left-out triangle touches: (vertex, its angle-weighted normal over the kept
     /// faces), sorted by vertex. Every other vertex's normal is the full mesh's (all its faces
     /// are kept).
@@ -364,7 +367,7 @@ impl MeshDistance {
         hint: Option<usize>,
         scratch: &mut Scratch,
     ) -> Option<Nearest> {
-        self.search(p, hint, scratch, |_| true)
+        self.search(p, hint, scratch, |_| true, |_| true)
     }
 
     /// The nearest of the triangles a [`Subset`] keeps, as [`MeshDistance::nearest_hinted_with`]
@@ -378,7 +381,8 @@ impl MeshDistance {
         scratch: &mut Scratch,
     ) -> Option<Nearest> {
         let hint = hint.filter(|&t| sub.keeps(t));
-        self.search(p, hint, scratch, |t| sub.keeps(t))
+        let node_kept = |ni: usize| sub.node_kept.get(ni).copied().unwrap_or(true);
+        self.search(p, hint, scratch, |t| sub.keeps(t), node_kept)
     }
 
     /// The root's box as lo x y z, hi x y z.
@@ -387,7 +391,8 @@ impl MeshDistance {
         [lo.x, lo.y, lo.z, hi.x, hi.y, hi.z]
     }
 
-    /// The one BVH traversal of every query: the nearest triangle `t` with `keep(t)`.
+    /// The one BVH traversal of every query: the nearest triangle `t` with `keep(t)`, the
+    /// nodes `in_reach(node)` denies (they hold no such triangle) not searched.
     #[inline(always)]
     fn search(
         &self,
@@ -395,6 +400,7 @@ impl MeshDistance {
         hint: Option<usize>,
         scratch: &mut Scratch,
         keep: impl Fn(usize) -> bool,
+        in_reach: impl Fn(usize) -> bool,
     ) -> Option<Nearest> {
         if self.nodes.is_empty() {
             return None;
@@ -483,10 +489,13 @@ impl MeshDistance {
                 } else {
                     ((l, dl), (r, dr))
                 };
-                if far.1 < bound && !slab_beyond(&self.slabs[far.0], bound) {
+                let reached = |c: (usize, f64)| {
+                    c.1 < bound && in_reach(c.0) && !slab_beyond(&self.slabs[c.0], bound)
+                };
+                if reached(far) {
                     stack.push(far);
                 }
-                if near.1 < bound && !slab_beyond(&self.slabs[near.0], bound) {
+                if reached(near) {
                     cur = Some(near.0);
                 }
             }
@@ -569,7 +578,23 @@ impl MeshDistance {
                 }
             }
         }
-        Subset { keep, vnorm }
+        // children come after their parent (preorder ids): in reverse, children first
+        let mut node_kept = vec![false; self.nodes.len()];
+        for ni in (0..self.nodes.len()).rev() {
+            let n = &self.nodes[ni];
+            node_kept[ni] = if n.leaf {
+                self.order[n.a as usize..(n.a + n.b) as usize]
+                    .iter()
+                    .any(|&t| keep[t])
+            } else {
+                node_kept[n.a as usize] || node_kept[n.b as usize]
+            };
+        }
+        Subset {
+            keep,
+            node_kept,
+            vnorm,
+        }
     }
 
     /// [`MeshDistance::normal_at`] with the subset's vertex normals.
