@@ -462,12 +462,13 @@ pub(super) fn plan_axial(
     // up where the last one ended instead of turning C all the way back (and the head does not
     // travel back along the pipe).
     let mut reverse = true;
-    for li in 0..oriented.len() {
-        let k = toolpath.axial[li].k;
-        // serpentine: C sweeps up on even layers and back down on odd ones, so it stays within
-        // about one turn
-        let dir = if li % 2 == 0 { 1.0 } else { -1.0 };
-        let order_of = |layer: &[Vec<Oriented>]| -> Result<Vec<usize>, ProgramError> {
+    // The order of layer `li`'s paths as planned from `c_prev` (the C the last layer ended at).
+    let order_of =
+        |li: usize, layer: &[Vec<Oriented>], c_prev: f64| -> Result<Vec<usize>, ProgramError> {
+            let k = toolpath.axial[li].k;
+            // serpentine: C sweeps up on even layers and back down on odd ones, so it stays within
+            // about one turn
+            let dir = if li % 2 == 0 { 1.0 } else { -1.0 };
             let (_, cs) = layer_turns(layer, c_lim, c_prev, k)?;
             Ok(path_order(
                 kin,
@@ -480,8 +481,19 @@ pub(super) fn plan_axial(
                 c_lim.is_none(),
             ))
         };
-        let nominal = oriented[li].clone();
-        let mut order = order_of(&nominal)?;
+    // the next layer's nominal orientations and their order, made beside the last layer's
+    // absorption into `base`
+    let mut next: Option<(Vec<Vec<Oriented>>, Vec<usize>)> = None;
+    for li in 0..oriented.len() {
+        let k = toolpath.axial[li].k;
+        let (nominal, mut order) = match next.take() {
+            Some(n) => n,
+            None => {
+                let nominal = oriented[li].clone();
+                let order = order_of(li, &nominal, c_prev)?;
+                (nominal, order)
+            }
+        };
         let mut layer_grid = Obstacles::new();
         for attempt in 0..2 {
             oriented[li].clone_from(&nominal);
@@ -519,7 +531,7 @@ pub(super) fn plan_axial(
                 stats.max_excess_deg = stats.max_excess_deg.max(layer_stats.max_excess_deg);
                 break;
             }
-            let again = order_of(&oriented[li])?;
+            let again = order_of(li, &oriented[li], c_prev)?;
             if again == order {
                 stats.paths += layer_stats.paths;
                 stats.points += layer_stats.points;
@@ -528,28 +540,51 @@ pub(super) fn plan_axial(
             }
             order = again;
         }
-        base.absorb(&layer_grid, Some(ObstacleKind::EarlierLayer));
-        let layer = &oriented[li];
-        let (shifts, _) = layer_turns(layer, c_lim, c_prev, k)?;
-        for j in order {
-            reverse = !reverse;
-            let (Some(first), Some(last)) = (layer[j].first(), layer[j].last()) else {
-                continue;
-            };
-            let (entry, exit) = if reverse {
-                (last.c_deg, first.c_deg)
-            } else {
-                (first.c_deg, last.c_deg)
-            };
-            let shift = if c_lim.is_none() {
-                // consecutive paths are a few degrees apart: the turn nearest the last one
-                nearest_turn(entry, c_prev) - entry
-            } else {
-                shifts[j]
-            };
-            c_prev = exit + shift;
-            plan.push((li, j, shift, reverse));
-        }
+        // The layer's paths go into `base` for the layers after it. Beside that, which needs
+        // only `base` and the layer's grid: the layer's plan entries and the C it ends at, then
+        // the next layer's nominal orientations and order, which need only those. The same
+        // values as one after the other.
+        let (oriented, base, plan) = (&*oriented, &mut base, &mut plan);
+        let ((), rest) = pipeslice_geom::par::join(
+            crate::par::default_threads() > 1,
+            || base.absorb(&layer_grid, Some(ObstacleKind::EarlierLayer)),
+            || -> Result<_, ProgramError> {
+                let layer = &oriented[li];
+                let (shifts, _) = layer_turns(layer, c_lim, c_prev, k)?;
+                let (mut c, mut rev) = (c_prev, reverse);
+                for j in order {
+                    rev = !rev;
+                    let (Some(first), Some(last)) = (layer[j].first(), layer[j].last()) else {
+                        continue;
+                    };
+                    let (entry, exit) = if rev {
+                        (last.c_deg, first.c_deg)
+                    } else {
+                        (first.c_deg, last.c_deg)
+                    };
+                    let shift = if c_lim.is_none() {
+                        // consecutive paths are a few degrees apart: the turn nearest the last
+                        // one
+                        nearest_turn(entry, c) - entry
+                    } else {
+                        shifts[j]
+                    };
+                    c = exit + shift;
+                    plan.push((li, j, shift, rev));
+                }
+                let upcoming = match oriented.get(li + 1) {
+                    Some(layer) => {
+                        let nominal = layer.clone();
+                        let order = order_of(li + 1, &nominal, c)?;
+                        Some((nominal, order))
+                    }
+                    None => None,
+                };
+                Ok((c, rev, upcoming))
+            },
+        );
+        let (c, rev, upcoming) = rest?;
+        (c_prev, reverse, next) = (c, rev, upcoming);
     }
     Ok(plan)
 }
