@@ -5,6 +5,9 @@ use super::*;
 #[allow(unused_imports)]
 use pipeslice_geom::grid::floor_i64;
 
+/// A box (low corner, high corner) and the range of a list it bounds.
+pub(super) type BoxedRange = (Vector3<f64>, Vector3<f64>, std::ops::Range<usize>);
+
 /// Obstacles for clearance heights, in the *table frame* (the part frame shifted up by the
 /// standoff, so the table surface is z = 0): the part's surface, the support tube, and the table
 /// disc, decimated to one representative per voxel.
@@ -17,8 +20,11 @@ pub(crate) struct Clearance {
     pub(super) points: Vec<Point3<f64>>,
     /// The same points grouped by [`CHUNK_MM`] cubes: (box low, box high, range into
     /// `chunk_points`), so [`Clearance::transition_z`] skips a cube that cannot raise the need.
-    pub(super) chunks: Vec<(Vector3<f64>, Vector3<f64>, std::ops::Range<usize>)>,
+    pub(super) chunks: Vec<BoxedRange>,
     pub(super) chunk_points: Vec<Point3<f64>>,
+    /// The cubes grouped by [`GROUP_CHUNKS`]³ (`chunks` in group order): (box low, box high,
+    /// range into `chunks`), so a group that cannot raise the need is skipped whole.
+    pub(super) groups: Vec<BoxedRange>,
     /// Added to the highest need: `process.clearance` plus the voxel's diagonal, mm.
     pub(crate) margin: f64,
     pub(super) voxel: f64,
@@ -56,10 +62,12 @@ impl Clearance {
                 .then(a.y.total_cmp(&b.y))
         });
         let (chunks, chunk_points) = chunked(&points);
+        let (groups, chunks) = grouped(chunks);
         Clearance {
             points,
             chunks,
             chunk_points,
+            groups,
             margin: profile.process.clearance + VOXEL * 3f64.sqrt(),
             voxel: VOXEL,
             head: profile.head.clone(),
@@ -192,11 +200,12 @@ impl Clearance {
         } else {
             0..self.points.len()
         };
-        // the points in `range` (the slice by z above), cube by cube: the need is a maximum,
-        // so the order does not change it, and a cube that cannot raise it is skipped: its
-        // highest point at most the need so far, or, less the bottom of the lowest head part
-        // that can pass over it ([`Clearance::parts`]: off the travel by more than the cone's
-        // radius only the heater block or the carriage can), at most that; or under no part
+        // the points in `range` (the slice by z above), group by group and cube by cube: the
+        // need is a maximum, so the order does not change it, and a group or a cube that
+        // cannot raise it is skipped: its highest point at most the need so far, or, less the
+        // bottom of the lowest head part that can pass over it ([`Clearance::parts`]: off the
+        // travel by more than the cone's radius only the heater block or the carriage can), at
+        // most that; or under no part
         let (z_lo, z_hi) = match (range.start, range.end) {
             (i0, i1) if i0 < i1 => (self.points[i0].z, self.points[i1 - 1].z),
             _ => return f64::NEG_INFINITY,
@@ -209,39 +218,49 @@ impl Clearance {
                 (here.0.max(b.0), here.1.max(b.1)),
             );
             let ra = r.abs();
-            for (clo, chi, rg) in &self.chunks {
-                if clo.z > z_hi || chi.z < z_lo {
-                    continue;
+            // The lowest head part that can pass over the box [lo, hi] (table frame), when
+            // its points could raise the need: not when the box lies outside the slice by z,
+            // or its highest point is at most the need so far, or under no part, or less that
+            // part's bottom at most the need (a point's need is its height minus the bottom
+            // of the lowest part over it at most). A group's box holds its cubes' boxes, so
+            // a group this rules out holds no cube it would not rule out.
+            let reach = |lo: &Vector3<f64>, hi: &Vector3<f64>, top: f64| -> Option<f64> {
+                if lo.z > z_hi || hi.z < z_lo {
+                    return None;
                 }
-                let c = r * (0.5 * (clo + chi)) + off;
-                let e = ra * (0.5 * (chi - clo));
+                let c = r * (0.5 * (lo + hi)) + off;
+                let e = ra * (0.5 * (hi - lo));
                 let slack = CHUNK_SLACK_MM;
-                if c.z + e.z + slack <= *top {
-                    continue;
+                if c.z + e.z + slack <= top {
+                    return None;
                 }
-                // the lowest head part that can pass over the cube: a point's need is its
-                // height minus that part's bottom at most
                 let near = |(hx, hy): (f64, f64)| {
                     c.x + e.x + slack >= seg_lo.0 - hx
                         && c.x - e.x - slack <= seg_hi.0 + hx
                         && c.y + e.y + slack >= seg_lo.1 - hy
                         && c.y - e.y - slack <= seg_hi.1 + hy
                 };
-                let Some(floor) = parts.iter().find(|(half, _)| near(*half)).map(|p| p.1) else {
-                    continue;
-                };
-                if c.z + e.z + slack - floor <= *top {
+                let floor = parts.iter().find(|(half, _)| near(*half)).map(|p| p.1)?;
+                (c.z + e.z + slack - floor > top).then_some(floor)
+            };
+            for (glo, ghi, cubes) in &self.groups {
+                if reach(glo, ghi, *top).is_none() {
                     continue;
                 }
-                for p in &self.chunk_points[rg.clone()] {
-                    if whole || (p.z >= z_lo && p.z <= z_hi) {
-                        // its height first: a point below the need so far (by the cubes'
-                        // slack, far above rounding) is one `need` returns on at once
-                        let z = r[(2, 0)] * p.x + r[(2, 1)] * p.y + r[(2, 2)] * p.z + off.z;
-                        if z + CHUNK_SLACK_MM - floor <= *top {
-                            continue;
+                for (clo, chi, rg) in &self.chunks[cubes.clone()] {
+                    let Some(floor) = reach(clo, chi, *top) else {
+                        continue;
+                    };
+                    for p in &self.chunk_points[rg.clone()] {
+                        if whole || (p.z >= z_lo && p.z <= z_hi) {
+                            // its height first: a point below the need so far (by the cubes'
+                            // slack, far above rounding) is one `need` returns on at once
+                            let z = r[(2, 0)] * p.x + r[(2, 1)] * p.y + r[(2, 2)] * p.z + off.z;
+                            if z + CHUNK_SLACK_MM - floor <= *top {
+                                continue;
+                            }
+                            self.need(&(r * p.coords + off), here, b, top);
                         }
-                        self.need(&(r * p.coords + off), here, b, top);
                     }
                 }
             }
@@ -300,12 +319,7 @@ pub(super) const CHUNK_SLACK_MM: f64 = 1e-6;
 /// `points` grouped by [`CHUNK_MM`] cubes, in the order the cubes are first met: each cube's
 /// bounding box and its range in the returned points.
 #[allow(clippy::type_complexity)]
-pub(super) fn chunked(
-    points: &[Point3<f64>],
-) -> (
-    Vec<(Vector3<f64>, Vector3<f64>, std::ops::Range<usize>)>,
-    Vec<Point3<f64>>,
-) {
+pub(super) fn chunked(points: &[Point3<f64>]) -> (Vec<BoxedRange>, Vec<Point3<f64>>) {
     let mut index: HashMap<[i64; 3], usize> = HashMap::default();
     let mut members: Vec<Vec<Point3<f64>>> = Vec::new();
     for p in points {
@@ -330,6 +344,41 @@ pub(super) fn chunked(
         chunks.push((lo, hi, start..flat.len()));
     }
     (chunks, flat)
+}
+
+/// Cubes per group edge of [`Clearance`]'s groups of cubes.
+pub(super) const GROUP_CHUNKS: i64 = 3;
+
+/// `chunks` ([`chunked`]'s, each cube's box its points') in groups of [`GROUP_CHUNKS`]³
+/// cubes: the groups in the order their first cubes come, each group's cubes in their order,
+/// as (groups: box low, box high, range into the cubes; the cubes in group order).
+pub(super) fn grouped(chunks: Vec<BoxedRange>) -> (Vec<BoxedRange>, Vec<BoxedRange>) {
+    let mut index: HashMap<[i64; 3], usize> = HashMap::default();
+    let mut members: Vec<Vec<BoxedRange>> = Vec::new();
+    for ch in chunks {
+        // a cube's points share its key, and its box's low corner is one of their minima
+        let key =
+            [ch.0.x, ch.0.y, ch.0.z].map(|v| floor_i64(v / CHUNK_MM).div_euclid(GROUP_CHUNKS));
+        let k = *index.entry(key).or_insert_with(|| {
+            members.push(Vec::new());
+            members.len() - 1
+        });
+        members[k].push(ch);
+    }
+    let mut groups = Vec::with_capacity(members.len());
+    let mut cubes = Vec::new();
+    for m in members {
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for (clo, chi, _) in &m {
+            lo = lo.inf(clo);
+            hi = hi.sup(chi);
+        }
+        let start = cubes.len();
+        cubes.extend(m);
+        groups.push((lo, hi, start..cubes.len()));
+    }
+    (groups, cubes)
 }
 
 /// Points on the table disc (table frame: its top at z = 0, its bottom at −`table.thickness`),
