@@ -275,8 +275,8 @@ const FIRST_SHARE_25THS: usize = 16;
 /// second part of the order is taken on another thread from the first part's nominal tips,
 /// while this thread takes the first part ([`FIRST_SHARE_25THS`] of the paths); when no path of
 /// the first part is moved that is the sequential answer exactly (the same grid, filled in the
-/// same order), else the second part is taken again after the first. The same steps and grid either way (issue 12: the avoidance
-/// was a sixth of a solid rod's job, on one core).
+/// same order), else the second part is taken again after the first. The same steps and grid
+/// either way (issue 12: the avoidance was a sixth of a solid rod's job, on one core).
 #[allow(clippy::too_many_arguments)]
 fn avoid_layer(
     test: &PoseTest<'_>,
@@ -324,7 +324,7 @@ fn avoid_layer(
             .collect()
     };
     let n = order.len();
-    let half = n * FIRST_SHARE_25THS / 25;
+    let cut = n * FIRST_SHARE_25THS / 25;
     if crate::par::default_threads() < 2 || n < SPLIT_LAYER_PATHS {
         let mut grid = Obstacles::new();
         let steps = run(0..n, &mut grid);
@@ -334,15 +334,15 @@ fn avoid_layer(
         true,
         || {
             let mut grid = Obstacles::new();
-            for &j in &order[..half] {
+            for &j in &order[..cut] {
                 grid.insert_polyline(&tips_of(&nominal[j]), 0.5, ObstacleKind::EarlierPath);
             }
-            let steps = run(half..n, &mut grid);
+            let steps = run(cut..n, &mut grid);
             (steps, grid)
         },
         || {
             let mut grid = Obstacles::new();
-            let steps = run(0..half, &mut grid);
+            let steps = run(0..cut, &mut grid);
             (steps, grid)
         },
     );
@@ -351,7 +351,7 @@ fn avoid_layer(
         steps.extend(second);
         (steps, grid_b)
     } else {
-        steps.extend(run(half..n, &mut grid_a));
+        steps.extend(run(cut..n, &mut grid_a));
         (steps, grid_a)
     }
 }
