@@ -113,17 +113,32 @@ impl Kinematics {
 
     /// Part point → machine point (eq. 15–16, physical order).
     pub fn forward(&self, p: &Point3<f64>, a_deg: f64, c_deg: f64) -> Point3<f64> {
-        let on_table =
-            self.rotation_c(c_deg) * p.coords + Vector3::new(0.0, 0.0, self.table_offset);
-        Point3::from(self.pivot + self.rotation_a(a_deg) * on_table)
+        self.forward_by(&self.rotation_a(a_deg), &self.rotation_c(c_deg), p)
+    }
+
+    /// Part point → machine point by the A and C rotations `ra`, `rc`: the one expression of
+    /// [`Kinematics::forward`] and [`Kinematics::forward_at`].
+    fn forward_by(&self, ra: &Rotation3<f64>, rc: &Rotation3<f64>, p: &Point3<f64>) -> Point3<f64> {
+        let on_table = rc * p.coords + Vector3::new(0.0, 0.0, self.table_offset);
+        Point3::from(self.pivot + ra * on_table)
     }
 
     /// Machine point → part point (the inverse of [`Kinematics::forward`]).
     pub fn inverse(&self, m: &Point3<f64>, a_deg: f64, c_deg: f64) -> Point3<f64> {
-        let on_table = self.rotation_a(a_deg).inverse() * (m.coords - self.pivot);
-        let p = self.rotation_c(c_deg).inverse()
-            * (on_table - Vector3::new(0.0, 0.0, self.table_offset));
-        Point3::from(p)
+        let (ra, rc) = (self.rotation_a(a_deg), self.rotation_c(c_deg));
+        self.inverse_by(&ra.inverse(), &rc.inverse(), m)
+    }
+
+    /// Machine point → part point by the inverse A and C rotations `ra_inv`, `rc_inv`: the one
+    /// expression of [`Kinematics::inverse`] and [`Kinematics::inverse_at`].
+    fn inverse_by(
+        &self,
+        ra_inv: &Rotation3<f64>,
+        rc_inv: &Rotation3<f64>,
+        m: &Point3<f64>,
+    ) -> Point3<f64> {
+        let on_table = ra_inv * (m.coords - self.pivot);
+        Point3::from(rc_inv * (on_table - Vector3::new(0.0, 0.0, self.table_offset)))
     }
 
     /// The rotations of one rotary position, for many [`Kinematics::inverse_at`] calls at it
@@ -144,14 +159,12 @@ impl Kinematics {
     /// [`Kinematics::forward`] at `pose`'s A and C: the same arithmetic, the same bits (the
     /// points of a support layer, or of one axial point's neighbours, share one pose).
     pub fn forward_at(&self, pose: &Pose, p: &Point3<f64>) -> Point3<f64> {
-        let on_table = pose.c * p.coords + Vector3::new(0.0, 0.0, self.table_offset);
-        Point3::from(self.pivot + pose.a * on_table)
+        self.forward_by(&pose.a, &pose.c, p)
     }
 
     /// [`Kinematics::inverse`] at `pose`'s A and C: the same arithmetic, the same bits.
     pub fn inverse_at(&self, pose: &Pose, m: &Point3<f64>) -> Point3<f64> {
-        let on_table = pose.a_inv * (m.coords - self.pivot);
-        Point3::from(pose.c_inv * (on_table - Vector3::new(0.0, 0.0, self.table_offset)))
+        self.inverse_by(&pose.a_inv, &pose.c_inv, m)
     }
 
     /// Part direction → machine direction.
