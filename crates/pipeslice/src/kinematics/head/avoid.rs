@@ -14,18 +14,29 @@ pub const TILTS: usize = 5;
 /// and out instead of jumping.
 pub const EASE_POINTS: usize = 8;
 
-/// Most poses [`avoid_path`] tests at one A and C after one search of the obstacles
-/// ([`PoseTest::hits_at_one_rotation`]). The search's box spans their tips, so a longer run
-/// keeps blocks only a few of them could meet; a shorter one searches more often (a 50k
-/// straight pipe's job, measured before the search grew its boxes by the run's tips: 7.05 G
-/// instructions at 16, 6.90 G at 64, 6.89 G unlimited).
-const ONE_ROTATION_RUN: usize = 64;
+/// Most poses [`avoid_path`] tests at one A and C, or at rotations within [`NEAR_ROTATION`],
+/// after one search of the obstacles ([`PoseTest::hits_near_rotation`]). The search's box
+/// spans their tips, so a longer run keeps blocks only a few of them could meet; a shorter one
+/// searches more often (a 50k straight pipe's job, measured before the search grew its boxes
+/// by the run's tips: 7.05 G instructions at 16, 6.90 G at 64, 6.89 G unlimited).
+const RUN_POSES: usize = 64;
+
+/// How far from the first pose's rotation (the Frobenius norm of the difference of the
+/// matrices: √2 times the angle between them, in radians, for small angles) the rotations of
+/// a run of poses [`avoid_path`] tests together may lie. The search of a run grows every
+/// group by the rotations' spread times its reach from the tips, so a wide spread keeps too
+/// many blocks and a narrow one searches too often. The 50k hollow arc's whole job took
+/// 6.84 G instructions at 0 (runs at one rotation only), 6.47 G at 0.025, 6.49 G at 0.035 and
+/// 6.54 G at 0.05; with the spread taken from the run's first pose (not its middle one) and as
+/// the Frobenius norm (not the spectral one), 6.61 G at 0.01, 6.57 G at 0.015 and 6.89 G at
+/// 0.1.
+pub(super) const NEAR_ROTATION: f64 = 0.025;
 
 /// Cost of a degree of lean beyond the least the A range forces, against the squared machine
 /// rotation (|ΔA| + |ΔC|)², degrees², between consecutive points.
 pub(super) const LEAN_WEIGHT: f64 = 4.0;
 
-/// A nominal pose as [`PoseTest::hits_at_one_rotation`] takes it: the point, the path's own
+/// A nominal pose as [`PoseTest::hits_near_rotation`] takes it: the point, the path's own
 /// samples before it (table frame, machine length; oldest first) and its machine length.
 pub(super) type Pose<'a> = (&'a Oriented, &'a [(Vector3<f64>, f64)], f64);
 
@@ -121,25 +132,29 @@ impl PoseTest<'_> {
     }
 
     /// Whether [`PoseTest::hit`] finds anything at each of `poses` (nominal points in print
-    /// order, each with its own samples and length as `hit` takes them), all at A = `a`,
-    /// C = `c`, pushed to `out`: the same answers as `hit` pose by pose. The blocks each grid
-    /// could put in the head's way from any of their tips are found once
-    /// ([`Obstacles::reachable_blocks`], into `among`, one list per grid) and each pose searches
-    /// those alone ([`Obstacles::first_hit_in`]); the path's own samples are passed over at
-    /// once when none rises more than `shape.above` over the lowest tip (`hit` meets none
-    /// lower).
+    /// order, each with its own samples and length as `hit` takes them), pose k at rotation
+    /// `rots[k]` (its A and C, [`Kinematics::rotation`]), pushed to `out`: the same answers as
+    /// `hit` pose by pose. The blocks each grid could put in the head's way from any of their
+    /// tips, at any rotation within the poses' spread of the middle pose's (the largest
+    /// spectral norm of `rots[k] − rots[mid]`), are found once
+    /// ([`Obstacles::reachable_blocks`], into `among`, one list per grid) and each pose
+    /// searches those alone at its own rotation ([`Obstacles::first_hit_in`]); the path's own
+    /// samples are passed over at once when none can rise more than `shape.above` over the
+    /// lowest tip at any of those rotations (`hit` meets none lower).
     #[allow(clippy::too_many_arguments)]
-    pub(super) fn hits_at_one_rotation(
+    pub(super) fn hits_near_rotation(
         &self,
         shape: &HeadShape,
         poses: &[Pose<'_>],
-        a: f64,
-        c: f64,
+        rots: &[Matrix3<f64>],
         grids: &[&Obstacles],
         among: &mut [Vec<(u32, u32)>],
         out: &mut Vec<bool>,
     ) {
-        let r = *self.kin.rotation(a, c).matrix();
+        let Some(r) = rots.get(rots.len() / 2) else {
+            return;
+        };
+        let spread = rotation_spread(r, rots);
         let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
         let tips: Vec<Vector3<f64>> = poses
             .iter()
@@ -156,27 +171,38 @@ impl PoseTest<'_> {
             floor = floor.min(up.dot(tp));
         }
         for (g, pts) in grids.iter().zip(among.iter_mut()) {
-            g.reachable_blocks(shape, &r, floor, &lo, &hi, pts);
+            g.reachable_blocks(shape, r, spread, floor, &lo, &hi, pts);
         }
         // the path's own samples (each pose's a prefix of the last one's): none is more than
-        // `above` over the lowest tip (by the margin of `reachable_blocks`), so none is met
+        // `above` over the lowest tip (by the margin of `reachable_blocks`) at any rotation of
+        // the spread, so none is met. A sample p over a tip t at rotation r′ stands at most
+        // spread·|p − t| higher than at `r`, and |p − t| ≤ |p − centre| + the tips' box's
+        // half diagonal.
         let level = floor + shape.above - 1e-6;
+        let (tc, th) = (0.5 * (lo + hi), (0.5 * (hi - lo)).norm());
+        let rise = |p: &Vector3<f64>| {
+            if spread == 0.0 {
+                0.0
+            } else {
+                spread * ((p - tc).norm() + th) * (1.0 + 1e-9) + 1e-9
+            }
+        };
         let own_clear = poses
             .last()
-            .is_none_or(|(_, own, _)| own.iter().all(|(p, _)| up.dot(p) <= level));
-        for ((_, own, s_here), tp) in poses.iter().zip(&tips) {
+            .is_none_or(|(_, own, _)| own.iter().all(|(p, _)| up.dot(p) + rise(p) <= level));
+        for (((_, own, s_here), tp), rk) in poses.iter().zip(&tips).zip(rots) {
             let hit = grids
                 .iter()
                 .zip(among.iter())
-                .any(|(g, blocks)| g.first_hit_in(blocks, shape, &r, tp).is_some())
-                || (!own_clear && self.own_hit(shape, &r, tp, own, *s_here).is_some());
+                .any(|(g, blocks)| g.first_hit_in(blocks, shape, rk, tp).is_some())
+                || (!own_clear && self.own_hit(shape, rk, tp, own, *s_here).is_some());
             out.push(hit);
         }
     }
 
     /// The first of this path's own samples `own` (oldest first) the head meets at tip `tp`,
     /// rotation `r`, leaving out the stretch within `ignore_mm` behind `s_here`.
-    fn own_hit(
+    pub(super) fn own_hit(
         &self,
         shape: &HeadShape,
         r: &Matrix3<f64>,
@@ -351,19 +377,30 @@ pub fn avoid_path(
     };
     let shape = t.shape;
     let owns: Vec<&[(Vector3<f64>, f64)]> = (0..n).map(own_before).collect();
-    // the nominal poses, a run of them at one A and C (a straight pipe's whole path) at a time
+    // the nominal poses, a run of them at rotations within NEAR_ROTATION of the run's first
+    // (a straight pipe's whole path at one A and C; a few points of a bent one's) at a time
+    let mut rots: Vec<Matrix3<f64>> = Vec::with_capacity(n);
+    let mut at: Option<(u64, u64)> = None;
+    for &i in &order {
+        let (a, c) = (nominal[i].a_deg, nominal[i].c_deg);
+        let key = (a.to_bits(), c.to_bits());
+        // a straight pipe's path is at one A and C throughout: one rotation
+        let r = match (at == Some(key), rots.last()) {
+            (true, Some(r)) => *r,
+            _ => *t.kin.rotation(a, c).matrix(),
+        };
+        at = Some(key);
+        rots.push(r);
+    }
     let mut colliding = Vec::with_capacity(n);
     let mut among = vec![Vec::new(); grids.len()];
     let mut k = 0;
     while k < n {
         let o = &nominal[order[k]];
-        let same = |kk: &usize| {
-            let x = &nominal[order[*kk]];
-            x.a_deg.to_bits() == o.a_deg.to_bits() && x.c_deg.to_bits() == o.c_deg.to_bits()
-        };
-        let end = (k + 1..n.min(k + ONE_ROTATION_RUN))
-            .find(|kk| !same(kk))
-            .unwrap_or(n.min(k + ONE_ROTATION_RUN));
+        let last = n.min(k + RUN_POSES);
+        let end = (k + 1..last)
+            .find(|&kk| (rots[kk] - rots[k]).norm() > NEAR_ROTATION)
+            .unwrap_or(last);
         if end == k + 1 {
             let lean = o.lean_deg.to_radians();
             let hit = t.hit(shape, o, lean, o.a_deg, o.c_deg, grids, owns[k], s_at[k]);
@@ -374,11 +411,10 @@ pub fn avoid_path(
         let poses: Vec<_> = (k..end)
             .map(|kk| (&nominal[order[kk]], owns[kk], s_at[kk]))
             .collect();
-        t.hits_at_one_rotation(
+        t.hits_near_rotation(
             shape,
             &poses,
-            o.a_deg,
-            o.c_deg,
+            &rots[k..end],
             grids,
             &mut among,
             &mut colliding,

@@ -160,6 +160,23 @@ fn kept_runs<'a>(
         .flat_map(|(run, _)| run.iter().copied())
 }
 
+/// A bound on the spectral norm of `q − r` over the rotation matrices `q` of `rots`: the
+/// `spread` of [`Obstacles::reachable_blocks`] for poses at those rotations searched at `r`
+/// (0 when every one is `r` to the bit).
+///
+/// For rotations, ‖q − r‖ = 2 sin(θ/2), θ the angle of qrᵀ, and the Frobenius norm is √2 times
+/// that (q − r = (qrᵀ − I)r, whose singular values are 2 sin(θ/2) twice and 0). The margins
+/// (a relative 1e-9 and 1e-12) cover matrices orthogonal only to the rounding of their sines
+/// and cosines.
+pub(super) fn rotation_spread(r: &Matrix3<f64>, rots: &[Matrix3<f64>]) -> f64 {
+    let frobenius = rots.iter().map(|q| (q - r).norm()).fold(0.0, f64::max);
+    if frobenius == 0.0 {
+        0.0
+    } else {
+        frobenius * std::f64::consts::FRAC_1_SQRT_2 * (1.0 + 1e-9) + 1e-12
+    }
+}
+
 /// Obstacle points in the table frame in a three-level grid (cells of [`Obstacles::CELL_MM`],
 /// blocks of 4³ cells, super-blocks of 4³ blocks), each block's and super-block's members and
 /// the super-blocks themselves in runs of [`RUN`] with their own bounds; a pose test rejects
@@ -367,26 +384,38 @@ impl Obstacles {
         self.settle();
     }
 
-    /// The blocks holding a point [`Obstacles::first_hit`] could return at any pose of rotation
-    /// `r` with the tip in the box `[lo, hi]` (table frame) and at least `floor` high along the
-    /// rotation's third row (machine up, in the table frame), into `out` (cleared first) as
-    /// (super-block, block) in the order `first_hit` visits them: blocks with a point more
-    /// than `shape.above` over that floor (less 1e-6 mm, far above the rounding of either side)
-    /// that the head does not certainly miss from every tip of the box (each group's box grown
-    /// by the tips' box's half extents and tested from its centre, [`Bounds::misses`]; the
-    /// same margins as `first_hit`'s own tests, and 1e-9 mm more on the growth).
+    /// The blocks holding a point [`Obstacles::first_hit`] could return at any pose whose
+    /// rotation lies within `spread` of `r` (a bound on the spectral norm of the difference of
+    /// the two matrices; 0 for poses at `r` itself) with the tip in the box `[lo, hi]` (table
+    /// frame) and at least `floor` high along `r`'s third row (machine up, in the table frame),
+    /// into `out` (cleared first) as (super-block, block) in the order `first_hit` visits them:
+    /// blocks with a point more than `shape.above` over that floor (less 1e-6 mm, far above the
+    /// rounding of either side) that the head does not certainly miss from every tip of the box
+    /// (each group's box grown by the tips' box's half extents and tested from its centre,
+    /// [`Bounds::misses`]; the same margins as `first_hit`'s own tests, and 1e-9 mm more on the
+    /// growth).
+    ///
+    /// A pose at rotation r′ sees a point p where a pose at `r` with the same tip sees
+    /// p′ = tip + rᵀr′(p − tip), and |p′ − p| = |(r′ − r)(p − tip)| ≤ `spread`·|p − tip|. So
+    /// every group is grown by `spread` times its farthest reach from the tips' box (and a
+    /// relative 1e-9, over the rounding of that bound) before the tests at `r`: what they rule
+    /// out, no pose of the spread meets. With `spread` 0 the growth is 0 and the tests are
+    /// those of one rotation.
     ///
     /// `first_hit` meets only points more than `shape.above` over its tip and inside the head,
     /// and returns the first it meets in its order (its pruning skips only points it cannot
-    /// meet); so searching these blocks alone in that order ([`Obstacles::first_hit_in`])
-    /// gives its answer. For a run of poses at one rotation (a straight pipe's path) one such
-    /// pass leaves out, for all of them, the cells of beads beside and below the tip, whose
-    /// boxes reach over the tip plane though none of their points do: on a convex part only
-    /// the table rises over it.
+    /// meet); so searching these blocks alone in that order ([`Obstacles::first_hit_in`], at
+    /// each pose's own rotation) gives its answer. For a run of poses at one rotation (a
+    /// straight pipe's path), or at rotations a little apart (a bent one's), one such pass
+    /// leaves out, for all of them, the cells of beads beside and below the tip, whose boxes
+    /// reach over the tip plane though none of their points do: on a convex part only the
+    /// table rises over it.
+    #[allow(clippy::too_many_arguments)]
     pub fn reachable_blocks(
         &self,
         shape: &HeadShape,
         r: &Matrix3<f64>,
+        spread: f64,
         floor: f64,
         lo: &Vector3<f64>,
         hi: &Vector3<f64>,
@@ -399,12 +428,24 @@ impl Obstacles {
         // of the growth) holds it as seen from every tip of that box, measured from the box's
         // centre
         let (tc, th) = (0.5 * (lo + hi), 0.5 * (hi - lo) + Vector3::repeat(1e-9));
+        let th_norm = th.norm();
+        // how far a point of the box `b` may seem to move under the spread of rotations: its
+        // farthest distance from a tip, times the spread
+        let moved = |b: &Bounds| {
+            if spread == 0.0 {
+                0.0
+            } else {
+                spread * ((b.c - tc).norm() + b.half.norm() + th_norm) * (1.0 + 1e-9)
+            }
+        };
         // certainly holds no such point: wholly under the level, or missed from every tip
         let out_of = |b: &Bounds| {
-            up.dot(&b.c) + b.reach_along(up) <= level || {
+            let e = moved(b);
+            up.dot(&b.c) + b.reach_along(up) + e <= level || {
+                let grow = th + Vector3::repeat(e);
                 let mut g = Bounds {
-                    lo: b.lo - th,
-                    hi: b.hi + th,
+                    lo: b.lo - grow,
+                    hi: b.hi + grow,
                     ..Bounds::new()
                 };
                 g.settle();
@@ -423,11 +464,12 @@ impl Obstacles {
                 }
                 let holds = kept_runs(&b.members, &b.runs, &out_of).any(|ci| {
                     let cell = &self.levels[0][ci as usize];
+                    let e = moved(&cell.bounds);
                     !out_of(&cell.bounds)
                         && cell
                             .members
                             .iter()
-                            .any(|&pi| up.dot(&self.pts[pi as usize]) > level)
+                            .any(|&pi| up.dot(&self.pts[pi as usize]) + e > level)
                 });
                 if holds {
                     out.push((si, bi));

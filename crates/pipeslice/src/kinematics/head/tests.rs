@@ -452,18 +452,28 @@ fn beside_tips(
 
 proptest! {
     #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(13), cases: 64, ..ProptestConfig::default() })]
-    /// Searching only the blocks `reachable_blocks` keeps for a run of tips at one rotation
-    /// gives `first_hit`'s answer at every tip of the run: the same point, part and kind.
+    /// Searching only the blocks `reachable_blocks` keeps for a run of tips, at one rotation
+    /// or at rotations up to a few degrees apart (searched at the middle one's, with their
+    /// spread), gives `first_hit`'s answer at every tip of the run at its own rotation: the
+    /// same point, part and kind.
     #[test]
     fn the_blocks_a_run_can_reach_hold_every_hit(
         seed in 0u64..1000, a in -130.0..130.0f64, c in -360.0..360.0f64,
         tx in -30.0..30.0f64, ty in -30.0..30.0f64, tz in -5.0..50.0f64,
         dx in -8.0..8.0f64, dy in -8.0..8.0f64, dz in -8.0..8.0f64, alone in proptest::bool::ANY, level in proptest::bool::ANY,
-        height in -0.05..0.25f64, lateral in 0.0..1.2f64,
+        height in -0.05..0.25f64, lateral in 0.0..1.2f64, turn in prop_oneof![Just(0.0), -3.0..3.0f64],
     ) {
         let profile = Profile::embedded_default();
         let shape = HeadShape::new(&profile);
-        let r = *plain_kin().rotation(a, c).matrix();
+        // tip k at A, C turned by up to `turn` degrees (A one way, C the other, unevenly)
+        let rots: Vec<Matrix3<f64>> = (0..12)
+            .map(|k| {
+                let t = k as f64 / 11.0;
+                *plain_kin().rotation(a + turn * t, c - turn * t * t).matrix()
+            })
+            .collect();
+        let r = rots[rots.len() / 2];
+        let spread = rotation_spread(&r, &rots);
         let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
         let tips: Vec<Vector3<f64>> = (0..12)
             .map(|k| {
@@ -496,11 +506,46 @@ proptest! {
             scattered_obstacles(seed, &beside)
         };
         let mut blocks = Vec::new();
-        obs.reachable_blocks(&shape, &r, floor, &lo, &hi, &mut blocks);
-        for tp in &tips {
-            prop_assert_eq!(obs.first_hit_in(&blocks, &shape, &r, tp), obs.first_hit(&shape, &r, tp));
+        obs.reachable_blocks(&shape, &r, spread, floor, &lo, &hi, &mut blocks);
+        for (tp, rk) in tips.iter().zip(&rots) {
+            prop_assert_eq!(obs.first_hit_in(&blocks, &shape, rk, tp), obs.first_hit(&shape, rk, tp));
         }
     }
+}
+
+/// The spread of rotations bounds how far they move a vector (|qv − rv| ≤ spread·|v|), and is
+/// not much more than the angle between them (2 sin(θ/2), the least such bound).
+#[test]
+fn the_rotation_spread_bounds_the_motion() {
+    let kin = plain_kin();
+    for k in 0..200 {
+        let (a, c) = (-120.0 + 1.2 * k as f64, 7.0 * k as f64);
+        let (da, dc) = (0.01 * (k % 7) as f64, -0.02 * (k % 5) as f64);
+        let r = *kin.rotation(a, c).matrix();
+        let q = *kin.rotation(a + da, c + dc).matrix();
+        let spread = rotation_spread(&r, &[q]);
+        let theta = ((((q * r.transpose()).trace() - 1.0) / 2.0).clamp(-1.0, 1.0)).acos();
+        assert!(
+            spread >= 2.0 * (theta / 2.0).sin() - 1e-12,
+            "{spread} {theta}"
+        );
+        assert!(
+            spread <= 2.0 * (theta / 2.0).sin() * 1.0001 + 1e-9,
+            "{spread} {theta}"
+        );
+        for j in 0..20 {
+            let v = Vector3::new(
+                (j as f64).sin(),
+                (2.0 * j as f64).cos(),
+                0.3 * j as f64 - 3.0,
+            );
+            assert!((q * v - r * v).norm() <= spread * v.norm() + 1e-12);
+        }
+    }
+    assert_eq!(
+        rotation_spread(&Matrix3::identity(), &[Matrix3::identity()]),
+        0.0
+    );
 }
 
 /// Over many seeds, some runs meet obstacles and some do not, and the kept blocks are fewer
@@ -524,7 +569,7 @@ fn runs_meet_obstacles_and_the_search_prunes() {
             5.0 + 0.2 * k as f64,
         );
         let mut blocks = Vec::new();
-        obs.reachable_blocks(&shape, &r, up.dot(&tp), &tp, &tp, &mut blocks);
+        obs.reachable_blocks(&shape, &r, 0.0, up.dot(&tp), &tp, &tp, &mut blocks);
         if blocks.len() < all_blocks {
             pruned += 1;
         }
@@ -544,13 +589,15 @@ fn runs_meet_obstacles_and_the_search_prunes() {
 
 proptest! {
     #![proptest_config(ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(17), cases: 48, ..ProptestConfig::default() })]
-    /// A run of poses at one A and C tested together (the obstacles' blocks found once, the
-    /// path's own samples ruled out at once when none rises over the lowest tip) collides
-    /// exactly where `PoseTest::hit` says pose by pose.
+    /// A run of poses at one A and C, or at A and C turning by up to a few degrees along it,
+    /// tested together (the obstacles' blocks found once, the path's own samples ruled out at
+    /// once when none can rise over the lowest tip) collides exactly where `PoseTest::hit`
+    /// says pose by pose.
     #[test]
-    fn a_run_at_one_rotation_collides_where_each_pose_does(
+    fn a_run_near_one_rotation_collides_where_each_pose_does(
         seed in 0u64..1000, a in -100.0..100.0f64, c in -360.0..360.0f64,
         y0 in -20.0..20.0f64, z0 in 0.0..40.0f64, rise in -3.0..3.0f64, ignore in 0.5..6.0f64,
+        turn in prop_oneof![Just(0.0), -2.0..2.0f64],
     ) {
         let profile = Profile::embedded_default();
         let shape = HeadShape::new(&profile);
@@ -568,12 +615,13 @@ proptest! {
         let nominal: Vec<Oriented> = (0..20)
             .map(|k| {
                 let surface = Point3::new(-10.0 + 1.0 * k as f64, y0, z0 + rise * k as f64 / 19.0);
+                let t = k as f64 / 19.0;
                 Oriented {
                     tip: surface,
                     surface,
                     normal,
-                    a_deg: a,
-                    c_deg: c,
+                    a_deg: a + turn * t,
+                    c_deg: c + 0.5 * turn * t * t,
                     lean_deg: 3.0 * (k % 4) as f64,
                     forced_lean_deg: 0.0,
                     normal_from_c_axis_deg: 0.0,
@@ -607,17 +655,183 @@ proptest! {
             .enumerate()
             .map(|(k, o)| (o, owns[k], k as f64))
             .collect();
+        let rots: Vec<Matrix3<f64>> = nominal
+            .iter()
+            .map(|o| *kin.rotation(o.a_deg, o.c_deg).matrix())
+            .collect();
         let mut among = vec![Vec::new(); 1];
         let mut got = Vec::new();
-        test.hits_at_one_rotation(&shape, &poses, a, c, &grids, &mut among, &mut got);
+        test.hits_near_rotation(&shape, &poses, &rots, &grids, &mut among, &mut got);
         let want: Vec<bool> = nominal
             .iter()
             .enumerate()
             .map(|(k, o)| {
-                test.hit(&shape, o, o.lean_deg.to_radians(), a, c, &grids, owns[k], k as f64)
+                test.hit(&shape, o, o.lean_deg.to_radians(), o.a_deg, o.c_deg, &grids, owns[k], k as f64)
                     .is_some()
             })
             .collect();
         prop_assert_eq!(got, want);
     }
+}
+
+/// Tips a hair apart at rotations turning by `turn_deg` (A one way, C the other), and the
+/// rotations: the run the two tests below search at its middle rotation.
+fn turning_run(a: f64, c: f64, turn_deg: f64) -> (Vec<Vector3<f64>>, Vec<Matrix3<f64>>) {
+    let kin = plain_kin();
+    (0..5)
+        .map(|k| {
+            let t = k as f64 / 4.0 - 0.5;
+            (
+                Vector3::new(3.0 + 0.001 * k as f64, -2.0, 10.0),
+                *kin.rotation(a + turn_deg * t, c - turn_deg * t).matrix(),
+            )
+        })
+        .unzip()
+}
+
+/// A bead just inside a face of the carriage's grown box at the first pose of a run turning
+/// by 3°: seen at the middle pose's rotation it lies up to a few millimetres outside, so only
+/// the spread's growth keeps its block. With the spread the run's search finds it where
+/// `first_hit` does; searched as if the run were at one rotation (spread 0), it is lost for
+/// most of these poses (so the growth is what the property above rests on).
+#[test]
+fn the_spread_keeps_a_bead_the_middle_rotation_misses() {
+    let profile = Profile::embedded_default();
+    let shape = HeadShape::new(&profile);
+    let (c0, c1) = shape.head.carriage_z();
+    let (mut lost, mut cases) = (0, 0);
+    for k in 0..60 {
+        let (a, c) = (-90.0 + 3.0 * k as f64, 11.0 * k as f64);
+        let (tips, rots) = turning_run(a, c, 3.0);
+        let r = rots[rots.len() / 2];
+        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let (lo, hi) = tips.iter().fold(
+            (
+                Vector3::repeat(f64::INFINITY),
+                Vector3::repeat(f64::NEG_INFINITY),
+            ),
+            |(lo, hi), t| (lo.inf(t), hi.sup(t)),
+        );
+        let floor = tips.iter().map(|t| up.dot(t)).fold(f64::INFINITY, f64::min);
+        // inside the +x or −y face of the carriage, half way up it, at the first pose
+        let q = if k % 2 == 0 {
+            Vector3::new(
+                0.5 * shape.head.carriage[0] + shape.grow - 0.01,
+                1.0,
+                0.5 * (c0 + c1),
+            )
+        } else {
+            Vector3::new(
+                -2.0,
+                -(0.5 * shape.head.carriage[1] + shape.grow - 0.01),
+                0.5 * (c0 + c1),
+            )
+        };
+        let p = tips[0] + rots[0].transpose() * q;
+        let mut obs = Obstacles::new();
+        obs.insert(p, ObstacleKind::EarlierPath);
+        let want = obs.first_hit(&shape, &rots[0], &tips[0]);
+        assert_eq!(want.map(|h| h.0), Some(HeadPart::Carriage));
+        let mut blocks = Vec::new();
+        obs.reachable_blocks(
+            &shape,
+            &r,
+            rotation_spread(&r, &rots),
+            floor,
+            &lo,
+            &hi,
+            &mut blocks,
+        );
+        assert_eq!(obs.first_hit_in(&blocks, &shape, &rots[0], &tips[0]), want);
+        obs.reachable_blocks(&shape, &r, 0.0, floor, &lo, &hi, &mut blocks);
+        cases += 1;
+        if obs
+            .first_hit_in(&blocks, &shape, &rots[0], &tips[0])
+            .is_none()
+        {
+            lost += 1;
+        }
+    }
+    assert!(lost * 2 > cases, "lost {lost} of {cases}");
+}
+
+/// The path's own sample just over the height that counts, inside the cone, at the first pose
+/// of a run turning by 2°, and under that height at the middle pose's rotation: the run's
+/// test meets it at that pose as `PoseTest::hit` does (were its rise under the spread left
+/// out, every sample would seem to lie under the lowest tip and none would be tested).
+#[test]
+fn a_sample_that_rises_under_the_spread_is_met() {
+    let profile = Profile::embedded_default();
+    let shape = HeadShape::new(&profile);
+    let kin = plain_kin();
+    let test = PoseTest {
+        kin: &kin,
+        shape: &shape,
+        lift: Vector3::zeros(),
+        side: TiltSide::new(profile.process.tilt, profile.limits.a),
+        flat_r: 0.4,
+        budget_deg: 20.0,
+        ignore_mm: 1.0,
+    };
+    let mut met = 0;
+    for k in 0..40 {
+        let (a, c) = (-80.0 + 4.0 * k as f64, 13.0 * k as f64);
+        let (tips, rots) = turning_run(a, c, 2.0);
+        let r = rots[rots.len() / 2];
+        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        // the direction off the nozzle axis in which a point over the first tip stands lowest
+        // at the middle rotation, and a point there just over the height that counts, inside
+        // the cone's grown radius
+        let z = shape.above + 0.002;
+        let rad = 0.9 * (shape.head.cone_radius_at(z) + shape.grow_cone);
+        let q = (0..72)
+            .map(|j| {
+                let phi = (5.0 * j as f64).to_radians();
+                Vector3::new(rad * phi.cos(), rad * phi.sin(), z)
+            })
+            .min_by(|x, y| {
+                let h = |q: &Vector3<f64>| up.dot(&(rots[0].transpose() * q));
+                h(x).total_cmp(&h(y))
+            })
+            .unwrap_or_else(Vector3::zeros);
+        let p = tips[0] + rots[0].transpose() * q;
+        let floor = tips.iter().map(|t| up.dot(t)).fold(f64::INFINITY, f64::min);
+        assert!(shape.hit(&q).is_some());
+        if up.dot(&p) > floor + shape.above - 1e-6 {
+            continue;
+        }
+        met += 1;
+        let nominal: Vec<Oriented> = tips
+            .iter()
+            .zip(&rots)
+            .map(|(t, _)| Oriented {
+                tip: Point3::from(*t),
+                surface: Point3::from(*t),
+                normal: Vector3::z(),
+                a_deg: 0.0,
+                c_deg: 0.0,
+                lean_deg: 0.0,
+                forced_lean_deg: 0.0,
+                normal_from_c_axis_deg: 0.0,
+            })
+            .collect();
+        let own = [(p, -100.0)];
+        let poses: Vec<_> = nominal.iter().map(|o| (o, &own[..], 0.0)).collect();
+        let empty = Obstacles::new();
+        let mut got = Vec::new();
+        test.hits_near_rotation(
+            &shape,
+            &poses,
+            &rots,
+            &[&empty],
+            &mut [Vec::new()],
+            &mut got,
+        );
+        assert!(got[0], "pose 0 at A {a} C {c}");
+        for ((t, rk), g) in tips.iter().zip(&rots).zip(&got) {
+            let want = test.own_hit(&shape, rk, t, &own, 0.0).is_some();
+            assert_eq!(*g, want);
+        }
+    }
+    assert!(met > 20, "{met}");
 }
