@@ -173,11 +173,11 @@ impl PoseTest<'_> {
         for (g, pts) in grids.iter().zip(among.iter_mut()) {
             g.reachable_blocks(shape, r, spread, floor, &lo, &hi, pts);
         }
-        // the path's own samples (each pose's a prefix of the last one's): none is more than
-        // `above` over the lowest tip (by the margin of `reachable_blocks`) at any rotation of
-        // the spread, so none is met. A sample p over a tip t at rotation r′ stands at most
-        // spread·|p − t| higher than at `r`, and |p − t| ≤ |p − centre| + the tips' box's
-        // half diagonal.
+        // the path's own samples (each pose's a prefix of the last one's): a sample p over a
+        // tip t at rotation r′ stands at most spread·|p − t| higher than at `r`, and
+        // |p − t| ≤ |p − centre| + the tips' box's half diagonal; one that, so raised, is not
+        // more than `above` over the lowest tip (by the margin of `reachable_blocks`) is met
+        // at no pose, so only the others are searched
         let level = floor + shape.above - 1e-6;
         let (tc, th) = (0.5 * (lo + hi), (0.5 * (hi - lo)).norm());
         let rise = |p: &Vector3<f64>| {
@@ -187,15 +187,24 @@ impl PoseTest<'_> {
                 spread * ((p - tc).norm() + th) * (1.0 + 1e-9) + 1e-9
             }
         };
-        let own_clear = poses
-            .last()
-            .is_none_or(|(_, own, _)| own.iter().all(|(p, _)| up.dot(p) + rise(p) <= level));
+        // those others, oldest first, as indices into the last pose's samples
+        let risers: Vec<usize> = poses.last().map_or_else(Vec::new, |(_, own, _)| {
+            own.iter()
+                .enumerate()
+                .filter(|(_, (p, _))| up.dot(p) + rise(p) > level)
+                .map(|(i, _)| i)
+                .collect()
+        });
         for (((_, own, s_here), tp), rk) in poses.iter().zip(&tips).zip(rots) {
             let hit = grids
                 .iter()
                 .zip(among.iter())
                 .any(|(g, blocks)| g.first_hit_in(blocks, shape, rk, tp).is_some())
-                || (!own_clear && self.own_hit(shape, rk, tp, own, *s_here).is_some());
+                || (!risers.is_empty() && {
+                    let newest_first = risers.iter().rev().filter_map(|&i| own.get(i));
+                    self.own_hit_of(shape, rk, tp, newest_first, *s_here)
+                        .is_some()
+                });
             out.push(hit);
         }
     }
@@ -210,13 +219,22 @@ impl PoseTest<'_> {
         own: &[(Vector3<f64>, f64)],
         s_here: f64,
     ) -> Option<(HeadPart, ObstacleKind, Vector3<f64>)> {
+        self.own_hit_of(shape, r, tp, own.iter().rev(), s_here)
+    }
+
+    /// [`PoseTest::own_hit`] among `newest_first`: some of the path's own samples, newest first
+    /// (their lengths never growing, so the stretch left out is where they begin).
+    fn own_hit_of<'s>(
+        &self,
+        shape: &HeadShape,
+        r: &Matrix3<f64>,
+        tp: &Vector3<f64>,
+        newest_first: impl Iterator<Item = &'s (Vector3<f64>, f64)>,
+        s_here: f64,
+    ) -> Option<(HeadPart, ObstacleKind, Vector3<f64>)> {
         let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
         // newest first: the stretch `check` ignores comes first
-        for (p, _) in own
-            .iter()
-            .rev()
-            .skip_while(|(_, s)| s_here - s <= self.ignore_mm)
-        {
+        for (p, _) in newest_first.skip_while(|(_, s)| s_here - s <= self.ignore_mm) {
             let d = p - tp;
             if d.dot(&up) <= shape.above {
                 continue;

@@ -435,7 +435,8 @@ impl Obstacles {
             if spread == 0.0 {
                 0.0
             } else {
-                spread * ((b.c - tc).norm() + b.half.norm() + th_norm) * (1.0 + 1e-9)
+                // `rho` is the half diagonal |half|
+                spread * ((b.c - tc).norm() + b.rho + th_norm) * (1.0 + 1e-9)
             }
         };
         // certainly holds no such point: wholly under the level, or missed from every tip

@@ -758,7 +758,7 @@ fn the_spread_keeps_a_bead_the_middle_rotation_misses() {
 /// The path's own sample just over the height that counts, inside the cone, at the first pose
 /// of a run turning by 2°, and under that height at the middle pose's rotation: the run's
 /// test meets it at that pose as `PoseTest::hit` does (were its rise under the spread left
-/// out, every sample would seem to lie under the lowest tip and none would be tested).
+/// out, it would seem to lie under the lowest tip and would not be tested).
 #[test]
 fn a_sample_that_rises_under_the_spread_is_met() {
     let profile = Profile::embedded_default();
