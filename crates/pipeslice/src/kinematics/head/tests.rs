@@ -602,15 +602,7 @@ proptest! {
         let profile = Profile::embedded_default();
         let shape = HeadShape::new(&profile);
         let kin = plain_kin();
-        let test = PoseTest {
-            kin: &kin,
-            shape: &shape,
-            lift: Vector3::new(0.0, 0.0, 1.5),
-            side: TiltSide::new(profile.process.tilt, profile.limits.a),
-            flat_r: 0.4,
-            budget_deg: 20.0,
-            ignore_mm: ignore,
-        };
+        let test = run_pose_test(&kin, &shape, &profile, Vector3::new(0.0, 0.0, 1.5), ignore);
         let normal = Vector3::new(0.3, -0.2, 1.0).normalize();
         let nominal: Vec<Oriented> = (0..20)
             .map(|k| {
@@ -671,6 +663,26 @@ proptest! {
             })
             .collect();
         prop_assert_eq!(got, want);
+    }
+}
+
+/// The pose test of the run tests: the profile's tilt side, a 0.4 mm half flat, a 20° lean
+/// budget, `lift` from the part frame to the table frame, `ignore_mm` of the path's own stretch.
+fn run_pose_test<'a>(
+    kin: &'a Kinematics,
+    shape: &'a HeadShape,
+    profile: &Profile,
+    lift: Vector3<f64>,
+    ignore_mm: f64,
+) -> PoseTest<'a> {
+    PoseTest {
+        kin,
+        shape,
+        lift,
+        side: TiltSide::new(profile.process.tilt, profile.limits.a),
+        flat_r: 0.4,
+        budget_deg: 20.0,
+        ignore_mm,
     }
 }
 
@@ -764,15 +776,7 @@ fn a_sample_that_rises_under_the_spread_is_met() {
     let profile = Profile::embedded_default();
     let shape = HeadShape::new(&profile);
     let kin = plain_kin();
-    let test = PoseTest {
-        kin: &kin,
-        shape: &shape,
-        lift: Vector3::zeros(),
-        side: TiltSide::new(profile.process.tilt, profile.limits.a),
-        flat_r: 0.4,
-        budget_deg: 20.0,
-        ignore_mm: 1.0,
-    };
+    let test = run_pose_test(&kin, &shape, &profile, Vector3::zeros(), 1.0);
     let mut met = 0;
     for k in 0..40 {
         let (a, c) = (-80.0 + 4.0 * k as f64, 13.0 * k as f64);
