@@ -138,9 +138,9 @@ impl PoseTest<'_> {
     /// tips, at any rotation within the poses' spread of the middle pose's (the largest
     /// spectral norm of `rots[k] − rots[mid]`), are found once
     /// ([`Obstacles::reachable_blocks`], into `among`, one list per grid) and each pose
-    /// searches those alone at its own rotation ([`Obstacles::first_hit_in`]); the path's own
-    /// samples are passed over at once when none can rise more than `shape.above` over the
-    /// lowest tip at any of those rotations (`hit` meets none lower).
+    /// searches those alone at its own rotation ([`Obstacles::first_hit_in`]); of the path's
+    /// own samples it searches only those that could rise more than `shape.above` over the
+    /// lowest tip at one of those rotations (`hit` meets none lower).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn hits_near_rotation(
         &self,
