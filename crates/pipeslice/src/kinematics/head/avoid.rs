@@ -416,9 +416,9 @@ pub fn avoid_path(
     while k < n {
         let o = &nominal[order[k]];
         let last = n.min(k + RUN_POSES);
-        let end = (k + 1..last)
-            .find(|&kk| (rots[kk] - rots[k]).norm() > NEAR_ROTATION)
-            .unwrap_or(last);
+        // (a rotation that is not a number joins no run: its distance is no number either)
+        let near = |kk: usize| (rots[kk] - rots[k]).norm() <= NEAR_ROTATION;
+        let end = (k + 1..last).find(|&kk| !near(kk)).unwrap_or(last);
         if end == k + 1 {
             let lean = o.lean_deg.to_radians();
             let hit = t.hit(shape, o, lean, o.a_deg, o.c_deg, grids, owns[k], s_at[k]);
