@@ -205,9 +205,9 @@ fn width_directions() -> &'static [[[f64; LANES]; 2]] {
 ///
 /// [`LANES`] directions share a pass over the points, and the extremes are kept by
 /// [`crate::fmin`]/[`crate::fmax`], which compile to one `minpd`/`maxpd` for both lanes
-/// (`f64::min`/`max` take three instructions a value, for their NaN rule). The minimum or maximum of numbers that
-/// are not NaN does not depend on the order it is taken in, so the value is that of one
-/// direction at a time with `f64::min`/`max` (a ring's points are finite).
+/// (`f64::min`/`max` take three instructions a value, for their NaN rule). The minimum or
+/// maximum of numbers that are not NaN does not depend on the order it is taken in, so the
+/// value is that of one direction at a time with `f64::min`/`max` (a ring's points are finite).
 fn least_half_width(r: &Ring) -> f64 {
     let mut least = f64::INFINITY;
     for [cs, sn] in width_directions() {

@@ -180,13 +180,7 @@ impl PoseTest<'_> {
         // at no pose, so only the others are searched
         let level = floor + shape.above - 1e-6;
         let (tc, th) = (0.5 * (lo + hi), (0.5 * (hi - lo)).norm());
-        let rise = |p: &Vector3<f64>| {
-            if spread == 0.0 {
-                0.0
-            } else {
-                spread * ((p - tc).norm() + th) * (1.0 + 1e-9) + 1e-9
-            }
-        };
+        let rise = |p: &Vector3<f64>| turned_by(spread, (p - tc).norm() + th);
         // those others, oldest first, as indices into the last pose's samples
         let risers: Vec<usize> = poses.last().map_or_else(Vec::new, |(_, own, _)| {
             own.iter()
@@ -397,19 +391,15 @@ pub fn avoid_path(
     let owns: Vec<&[(Vector3<f64>, f64)]> = (0..n).map(own_before).collect();
     // the nominal poses, a run of them at rotations within NEAR_ROTATION of the run's first
     // (a straight pipe's whole path at one A and C; a few points of a bent one's) at a time
-    let mut rots: Vec<Matrix3<f64>> = Vec::with_capacity(n);
-    let mut at: Option<(u64, u64)> = None;
-    for &i in &order {
-        let (a, c) = (nominal[i].a_deg, nominal[i].c_deg);
-        let key = (a.to_bits(), c.to_bits());
-        // a straight pipe's path is at one A and C throughout: one rotation
-        let r = match (at == Some(key), rots.last()) {
-            (true, Some(r)) => *r,
-            _ => *t.kin.rotation(a, c).matrix(),
-        };
-        at = Some(key);
-        rots.push(r);
-    }
+    // (a straight pipe's path is at one A and C throughout: one pose)
+    let mut poses = crate::kinematics::PoseCache::default();
+    let rots: Vec<Matrix3<f64>> = order
+        .iter()
+        .map(|&i| {
+            let o = &nominal[i];
+            *poses.at(t.kin, o.a_deg, o.c_deg).rotation.matrix()
+        })
+        .collect();
     let mut colliding = Vec::with_capacity(n);
     let mut among = vec![Vec::new(); grids.len()];
     let mut k = 0;

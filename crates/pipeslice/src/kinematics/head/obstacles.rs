@@ -177,6 +177,18 @@ pub(super) fn rotation_spread(r: &Matrix3<f64>, rots: &[Matrix3<f64>]) -> f64 {
     }
 }
 
+/// How far a point at most `reach` mm from a tip may seem to move under rotations within
+/// `spread` of the one it is searched at ([`rotation_spread`]): `spread`·`reach`, with a
+/// relative 1e-9 and 1e-9 mm over the rounding of that bound; exactly 0 for a spread of 0 (one
+/// rotation), so the tests at one rotation are unchanged.
+pub(super) fn turned_by(spread: f64, reach: f64) -> f64 {
+    if spread == 0.0 {
+        0.0
+    } else {
+        spread * reach * (1.0 + 1e-9) + 1e-9
+    }
+}
+
 /// Obstacle points in the table frame in a three-level grid (cells of [`Obstacles::CELL_MM`],
 /// blocks of 4³ cells, super-blocks of 4³ blocks), each block's and super-block's members and
 /// the super-blocks themselves in runs of [`RUN`] with their own bounds; a pose test rejects
@@ -432,12 +444,8 @@ impl Obstacles {
         // how far a point of the box `b` may seem to move under the spread of rotations: its
         // farthest distance from a tip, times the spread
         let moved = |b: &Bounds| {
-            if spread == 0.0 {
-                0.0
-            } else {
-                // `rho` is the half diagonal |half|
-                spread * ((b.c - tc).norm() + b.rho + th_norm) * (1.0 + 1e-9)
-            }
+            // `rho` is the half diagonal |half|
+            turned_by(spread, (b.c - tc).norm() + b.rho + th_norm)
         };
         // certainly holds no such point: wholly under the level, or missed from every tip
         let out_of = |b: &Bounds| {
