@@ -259,10 +259,14 @@ pub(super) const EMPTY_BOUNDS: [f64; 6] = [
     f64::NEG_INFINITY,
 ];
 
+/// Grows bounds (lo x y z, hi x y z) to hold `p`, a point whose coordinates are numbers (the
+/// sweep inserts no other): one `minsd`/`maxsd` per coordinate, the values `f64::min` and
+/// `f64::max` give.
+#[inline]
 pub(super) fn grow_bounds(b: &mut [f64; 6], p: &Vector3<f64>) {
     for k in 0..3 {
-        b[k] = b[k].min(p[k]);
-        b[k + 3] = b[k + 3].max(p[k]);
+        b[k] = pipeslice_geom::fmin(p[k], b[k]);
+        b[k + 3] = pipeslice_geom::fmax(p[k], b[k + 3]);
     }
 }
 
