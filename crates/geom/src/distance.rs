@@ -1,9 +1,10 @@
 //! Signed distance to a closed triangle mesh: a bounding-volume hierarchy for the nearest
 //! triangle, angle-weighted pseudo-normals for the sign (Bærentzen & Aanæs 2005).
 //!
-//! A query descends the hierarchy nearer child first and skips a node whose box, or whose slab
-//! along its triangles' mean normal (nodes of up to 1024 triangles), lies
-//! beyond the best distance so far; skipping never changes the answer, only the work.
+//! A query descends the hierarchy nearer child first and skips a node whose box, or whose
+//! oriented box (nodes of up to 1024 triangles: a slab along its triangles' mean normal and two
+//! along tangents), lies beyond the best distance so far; skipping never changes the answer,
+//! only the work.
 
 use crate::mesh::Mesh;
 use crate::query::closest_on_triangle;
@@ -28,6 +29,9 @@ pub struct MeshDistance {
     root: [Vector3<f64>; 2],
     /// Per node (same index), its slab: apart from `nodes`, which the box tests read.
     slabs: Vec<Slab>,
+    /// Per node (same index), the rest of its oriented box ([`Tangents`]): read only where the
+    /// slab alone does not put the node beyond the bound.
+    tangents: Vec<Tangents>,
     order: Vec<usize>,
     /// Per triangle: its mesh face (index into `Mesh::faces`) and its vertex indices.
     faces: Vec<(u32, [u32; 3])>,
@@ -101,6 +105,56 @@ const NO_SLAB: Slab = Slab {
     lo: f64::NEG_INFINITY,
     hi: f64::INFINITY,
 };
+
+/// The two other sides of a node's oriented box, with its [`Slab`]: slabs along unit axes `t1`
+/// and `t2` orthogonal to the slab's axis and to each other, holding every vertex of the node's
+/// triangles (widened as the slab is). The three slabs meet in a box around the node's patch,
+/// so the squared distance from a point to that box (the sum of the squares of how far it lies
+/// outside each slab) bounds the distance to every triangle in the node. Inside a solid rod a
+/// patch of the wall lies far closer to its oriented box than to its axis-aligned one, whose
+/// corners reach inside, or to its slab, which is unbounded along the wall: a query at depth,
+/// nearly as far from a whole ring of the wall as from its nearest point, skips most of the
+/// ring's nodes. `t1` is the axis of the node's longest box side, less its component along the
+/// normal (the axis least along the normal where that is nearly parallel to it); `t2` their
+/// cross product: orthonormal to the rounding, far below the margins of the test. Infinite
+/// slabs (no test) where the node has no slab.
+#[derive(Clone, Copy)]
+struct Tangents {
+    t1: Vector3<f64>,
+    t2: Vector3<f64>,
+    lo1: f64,
+    hi1: f64,
+    lo2: f64,
+    hi2: f64,
+}
+
+const NO_TANGENTS: Tangents = Tangents {
+    t1: Vector3::new(0.0, 0.0, 0.0),
+    t2: Vector3::new(0.0, 0.0, 0.0),
+    lo1: f64::NEG_INFINITY,
+    hi1: f64::INFINITY,
+    lo2: f64::NEG_INFINITY,
+    hi2: f64::INFINITY,
+};
+
+/// Whether node `n`'s oriented box ([`Slab`] and [`Tangents`]) lies at least √bound from `p`,
+/// by `margin` per side (far above the rounding of the dot products, as the slab test's): the
+/// slab alone first, the tangents only where it does not decide.
+#[inline(always)]
+fn box_beyond(p: &Point3<f64>, n: &Slab, t: &Tangents, margin: f64, bound: f64) -> bool {
+    let d = n.axis.dot(&p.coords);
+    let out = fmax(d - n.hi, n.lo - d) - margin;
+    if out > 0.0 && out * out >= bound {
+        return true;
+    }
+    let out = fmax(out, 0.0);
+    let d1 = t.t1.dot(&p.coords);
+    let out1 = fmax(fmax(d1 - t.hi1, t.lo1 - d1) - margin, 0.0);
+    let d2 = t.t2.dot(&p.coords);
+    let out2 = fmax(fmax(d2 - t.hi2, t.lo2 - d2) - margin, 0.0);
+    let sum = out * out + out1 * out1 + out2 * out2;
+    sum > 0.0 && sum >= bound
+}
 
 /// A node of the hierarchy as it is built: its box, and its triangles or children.
 struct BuildNode {
@@ -203,6 +257,7 @@ impl MeshDistance {
                 tris: Vec::new(),
                 pos: Vec::new(),
                 slabs: Vec::new(),
+                tangents: Vec::new(),
                 normals: Vec::new(),
                 nodes: Vec::new(),
                 root: [Vector3::zeros(); 2],
@@ -236,13 +291,15 @@ impl MeshDistance {
         md
     }
 
-    /// Sets the slab of every node of at most [`SLAB_MAX_TRIANGLES`] triangles. A node's
-    /// triangles are a contiguous run of `tris` (leaf order), so each node reads its run in
-    /// sequence: its axis is the sum of its children's normal sums (a leaf's: of its face
-    /// normals), its range the extent of its run's vertices.
+    /// Sets the slab and the tangents ([`Tangents`]) of every node of at most
+    /// [`SLAB_MAX_TRIANGLES`] triangles. A node's triangles are a contiguous run of `tris` (leaf
+    /// order), so each node reads its run in sequence, once for its three ranges: its axis is
+    /// the sum of its children's normal sums (a leaf's: of its face normals), its ranges the
+    /// extents of its run's vertices along the three axes.
     fn slabs(&mut self, nodes: &[BuildNode]) {
         let n = nodes.len();
         self.slabs = vec![NO_SLAB; n];
+        self.tangents = vec![NO_TANGENTS; n];
         let mut run = vec![(0usize, 0usize); n];
         let mut nsum = vec![Vector3::zeros(); n];
         // children come after their parent (preorder ids): in reverse, children first
@@ -265,20 +322,32 @@ impl MeshDistance {
                 continue;
             }
             if let Some(axis) = sum.try_normalize(1e-9) {
-                let (mut slo, mut shi) = (f64::INFINITY, f64::NEG_INFINITY);
+                let (t1, t2) = tangent_axes(&axis, &(node.hi - node.lo));
+                let mut lo = [f64::INFINITY; 3];
+                let mut hi = [f64::NEG_INFINITY; 3];
                 for (tri, _) in &self.tris[range.0..range.1] {
                     for p in tri {
                         // fmin/fmax: f64::min/max's values for these finite dot products
-                        let d = axis.dot(&p.coords);
-                        slo = fmin(d, slo);
-                        shi = fmax(d, shi);
+                        for (k, a) in [&axis, &t1, &t2].into_iter().enumerate() {
+                            let d = a.dot(&p.coords);
+                            lo[k] = fmin(d, lo[k]);
+                            hi[k] = fmax(d, hi[k]);
+                        }
                     }
                 }
-                let widen = 1e-9 * fmax(slo.abs(), shi.abs());
+                let widen = |k: usize| 1e-9 * fmax(lo[k].abs(), hi[k].abs());
                 self.slabs[id] = Slab {
                     axis,
-                    lo: slo - widen,
-                    hi: shi + widen,
+                    lo: lo[0] - widen(0),
+                    hi: hi[0] + widen(0),
+                };
+                self.tangents[id] = Tangents {
+                    t1,
+                    t2,
+                    lo1: lo[1] - widen(1),
+                    hi1: hi[1] + widen(1),
+                    lo2: lo[2] - widen(2),
+                    hi2: hi[2] + widen(2),
                 };
             }
         }
@@ -413,17 +482,12 @@ impl MeshDistance {
         let mut best: Option<Nearest> = None;
         // an inner node's two children's, each lane as box_d2 computes it
         let kids_d2 = |n: &Node| -> [f64; 2] { std::array::from_fn(|j| box_d2(p, &n.kid(j))) };
-        // Whether a node's slab lies at least √bound from p, by a margin far above the rounding
-        // of the dot products (1e-9 of p's largest coordinate plus one, here, and 1e-9 of the
-        // slab's, in its bounds), so no triangle it holds could be taken. The maxima are
-        // `fmax`: for numbers that are not NaN, `f64::max`'s, and where p is NaN the
-        // comparisons below fail either way.
+        // Whether a node's oriented box lies at least √bound from p ([`box_beyond`]), by a
+        // margin far above the rounding of the dot products (1e-9 of p's largest coordinate
+        // plus one, here, and 1e-9 of the box's, in its ranges), so no triangle it holds could
+        // be taken. The maxima are `fmax`: for numbers that are not NaN, `f64::max`'s, and
+        // where p is NaN the comparisons below fail either way.
         let margin = 1e-9 * (fmax(fmax(p.x.abs(), p.y.abs()), p.z.abs()) + 1.0);
-        let slab_beyond = |n: &Slab, bound: f64| {
-            let d = n.axis.dot(&p.coords);
-            let out = fmax(d - n.hi, n.lo - d) - margin;
-            out > 0.0 && out * out >= bound
-        };
         // (node, its box's squared distance from p), computed once per node
         let stack = &mut scratch.stack;
         stack.clear();
@@ -478,24 +542,34 @@ impl MeshDistance {
                 let (l, r) = (node.a as usize, node.b as usize);
                 let [dl, dr] = kids_d2(node);
                 // the nearer child first (the right one where both are as near). A child whose
-                // box or slab lies at least the bound away would be reached only to be dropped
-                // (the bound only shrinks): it is not pushed or expanded at all. A child pushed
-                // is not tested by its slab again when popped, though the bound may have
-                // shrunk since: skipping a node only saves work, and so does testing it once
-                // (half the slab tests of a query inside a solid rod were of nodes the box
-                // test at the pop dropped anyway)
+                // box or oriented box lies at least the bound away would be reached only to be
+                // dropped (the bound only shrinks): it is not pushed or expanded at all. A child
+                // pushed is not tested by its oriented box again when popped, though the bound
+                // may have shrunk since: skipping a node only saves work, and so does testing
+                // it once (half the slab tests of a query inside a solid rod were of nodes the
+                // box test at the pop dropped anyway). (Written out for both children: as a
+                // closure the test was not inlined, which cost more than it saved.)
                 let (far, near) = if dl < dr {
                     ((r, dr), (l, dl))
                 } else {
                     ((l, dl), (r, dr))
                 };
-                let reached = |c: (usize, f64)| {
-                    c.1 < bound && in_reach(c.0) && !slab_beyond(&self.slabs[c.0], bound)
-                };
-                if reached(far) {
+                if far.1 < bound
+                    && in_reach(far.0)
+                    && !box_beyond(p, &self.slabs[far.0], &self.tangents[far.0], margin, bound)
+                {
                     stack.push(far);
                 }
-                if reached(near) {
+                if near.1 < bound
+                    && in_reach(near.0)
+                    && !box_beyond(
+                        p,
+                        &self.slabs[near.0],
+                        &self.tangents[near.0],
+                        margin,
+                        bound,
+                    )
+                {
                     cur = Some(near.0);
                 }
             }
@@ -665,6 +739,33 @@ fn bounds(
         sup(&mut chi, &c);
     }
     (lo, hi, clo, chi)
+}
+
+/// The tangent axes of a node's oriented box ([`Tangents`]) whose slab is along the unit
+/// `axis`, the node's box of extents `ext`: the world axis of the longest extent less its
+/// component along `axis` (the world axis least along `axis` where the longest is within about
+/// 25° of it), normalized, and the cross product of `axis` with it.
+fn tangent_axes(axis: &Vector3<f64>, ext: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let longest = if ext.x >= ext.y && ext.x >= ext.z {
+        0
+    } else if ext.y >= ext.z {
+        1
+    } else {
+        2
+    };
+    let k = if axis[longest].abs() < 0.9 {
+        longest
+    } else {
+        // |axis| = 1: its smallest component is at most 1/√3
+        (0..3)
+            .min_by(|&i, &j| axis[i].abs().total_cmp(&axis[j].abs()))
+            .unwrap_or(0)
+    };
+    let mut e = Vector3::zeros();
+    e[k] = 1.0;
+    // |e − (e·axis) axis|² = 1 − axis_k² ≥ 0.19
+    let t1 = (e - axis * axis[k]).normalize();
+    (t1, axis.cross(&t1))
 }
 
 /// Splits `order` (a node of more than 4 triangles) at the median of the key along the longest
@@ -856,6 +957,100 @@ mod tests {
             Config::with_cases(64),
             TestRng::from_seed(RngAlgorithm::ChaCha, &[7; 32]),
         )
+    }
+
+    /// Per node, the range of `tris` (leaf order) its triangles take.
+    fn node_ranges(md: &MeshDistance) -> Vec<(usize, usize)> {
+        let mut r = vec![(0, 0); md.nodes.len()];
+        // children come after their parent: in reverse, children first
+        for ni in (0..md.nodes.len()).rev() {
+            let n = &md.nodes[ni];
+            let (a, b) = (n.a as usize, n.b as usize);
+            r[ni] = if n.leaf { (a, a + b) } else { (r[a].0, r[b].1) };
+        }
+        r
+    }
+
+    /// The least squared distance from `p` to the triangles `tris[a..b]`.
+    fn least_d2(md: &MeshDistance, p: &Point3<f64>, (a, b): (usize, usize)) -> f64 {
+        md.tris[a..b]
+            .iter()
+            .map(|(t, _)| (p - closest_on_triangle(p, t).0).norm_squared())
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// The search's margin at `p`.
+    fn margin_at(p: &Point3<f64>) -> f64 {
+        1e-9 * (fmax(fmax(p.x.abs(), p.y.abs()), p.z.abs()) + 1.0)
+    }
+
+    /// Every node's oriented box holds its triangles: at no point does [`box_beyond`] put a node
+    /// beyond a bound its nearest triangle lies within, for any node of two cylinders and
+    /// points anywhere around and inside them, on their axes and at their vertices.
+    #[test]
+    fn an_oriented_box_never_puts_a_triangle_within_the_bound_beyond_it() {
+        for mesh in [cylinder(24, 6), cylinder(64, 24)] {
+            let md = MeshDistance::new(&mesh);
+            let ranges = node_ranges(&md);
+            assert!(md.tangents.iter().any(|t| t.t1 != Vector3::zeros()));
+            let nv = mesh.vertices.len();
+            runner()
+                .run(
+                    &(
+                        (-8.0..8.0f64, -8.0..8.0f64, -3.0..23.0f64),
+                        0..3usize,
+                        0..nv,
+                    ),
+                    |((x, y, z), kind, v)| {
+                        let p = match kind {
+                            0 => Point3::new(x, y, z),
+                            1 => mesh.vertices[v],
+                            _ => Point3::new(0.0, 0.0, z),
+                        };
+                        for (ni, &range) in ranges.iter().enumerate() {
+                            let m = least_d2(&md, &p, range);
+                            let bound = m * (1.0 + 1e-12) + 1e-15;
+                            let (slab, tangents) = (&md.slabs[ni], &md.tangents[ni]);
+                            prop_assert!(
+                                !box_beyond(&p, slab, tangents, margin_at(&p), bound),
+                                "node {} puts its nearest triangle ({}) beyond it at {}",
+                                ni,
+                                m.sqrt(),
+                                p
+                            );
+                        }
+                        Ok(())
+                    },
+                )
+                .unwrap();
+        }
+    }
+
+    /// The tangents decide where the slab alone does not: near the axis of a cylinder (every
+    /// facet round nearly as near as the nearest), many nodes whose slabs lie within the
+    /// nearest distance lie beyond it by their oriented boxes, so the search skips them.
+    #[test]
+    fn the_tangents_rule_out_nodes_their_slabs_keep() {
+        let mesh = cylinder(64, 24);
+        let md = MeshDistance::new(&mesh);
+        let ranges = node_ranges(&md);
+        let p = Point3::new(0.5, 0.3, 9.0);
+        let best = least_d2(&md, &p, (0, md.tris.len()));
+        let (mut slab_keeps, mut box_drops) = (0, 0);
+        for ni in 0..md.nodes.len() {
+            let slab = &md.slabs[ni];
+            if box_beyond(&p, slab, &NO_TANGENTS, margin_at(&p), best) {
+                continue;
+            }
+            slab_keeps += 1;
+            if box_beyond(&p, slab, &md.tangents[ni], margin_at(&p), best) {
+                box_drops += 1;
+            }
+        }
+        assert!(
+            box_drops * 2 > slab_keeps,
+            "of {slab_keeps} nodes the slabs keep, the oriented boxes drop {box_drops}"
+        );
     }
 
     /// `box_d2` by `fmax` is the sum by `f64::max` it replaced, bit for bit, for points and
