@@ -4,8 +4,8 @@
 //!
 //! - `job_50k/*`: the whole job as the CLI runs it (STL bytes → slice → G-code text →
 //!   pre-flight `check` with the model) on 50k-triangle pipes: hollow straight, hollow S-bend,
-//!   hollow arc, and a solid straight rod whose end caps are fans from the centre (target
-//!   < 0.5 s each).
+//!   hollow arc, and solid rods whose end caps are fans from the centre, straight and bent
+//!   along the arc (target < 0.5 s each).
 //! - `skeleton/*`: `skeleton::extract` after reading, on 5k, 50k and 1M meshes, hollow and
 //!   solid with fan caps (target ≤ 0.3 s, nearly independent of triangle count and cap style).
 //! - `gcode_text`, `check` and `check_with_model`: on the program of the 50k hollow straight
@@ -64,6 +64,7 @@ fn jobs(c: &mut Criterion) {
         ("hollow_s_bend", "s_bend", false),
         ("hollow_arc", "arc_circle", false),
         ("solid_fan_straight", "straight", true),
+        ("solid_fan_arc", "arc_circle", true),
     ] {
         let bytes = stl(name, 50_000, solid);
         g.bench_function(label, |b| b.iter(|| whole_job(&bytes, &profile)));
