@@ -470,11 +470,16 @@ pub fn slice(
     let model = PlacedModel::of(&part, profile);
     // The check's distance structure depends on the part alone: with a core to spare it is
     // built beside the skeleton, slicing and machine stages (mostly on one thread: the
-    // skeleton's refinement and the support's fills use more) instead of after them. The same
+    // skeleton's refinement and the support's fills use more) instead of after them, itself on
+    // all threads (its two halves and the normals apart: at 1M triangles it takes longer than
+    // the stages, and on one thread it finished alone with the other core idle). The same
     // structure either way.
     let (result, distance) = std::thread::scope(|s| {
-        let distance = (crate::par::default_threads() > 1)
-            .then(|| s.spawn(|| crate::check::MeshDistance::new(&model.mesh)));
+        let distance = (crate::par::default_threads() > 1).then(|| {
+            s.spawn(|| {
+                crate::check::MeshDistance::with_threads(&model.mesh, crate::par::default_threads())
+            })
+        });
         let result = stages_after_reading(&data, part, profile, opts, progress);
         let distance = distance.map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
         (result, distance)
