@@ -93,7 +93,7 @@ const SLAB_MAX_TRIANGLES: usize = 1024;
 /// large). On a curved wall it bounds a patch much closer than its box, whose corners reach
 /// inside. `lo` and `hi` are the vertices' extremes widened by 1e-9 of the larger magnitude
 /// (the node's share of the margin of the search's slab test, computed once).
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Slab {
     axis: Vector3<f64>,
     lo: f64,
@@ -118,7 +118,7 @@ const NO_SLAB: Slab = Slab {
 /// normal (the axis least along the normal where that is nearly parallel to it); `t2` their
 /// cross product: orthonormal to the rounding, far below the margins of the test. Infinite
 /// slabs (no test) where the node has no slab.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 struct Tangents {
     t1: Vector3<f64>,
     t2: Vector3<f64>,
@@ -277,7 +277,7 @@ impl MeshDistance {
                 .iter()
                 .map(|&t| (tris[t], face_normal(&tris[t])))
                 .collect();
-            md.slabs(&built);
+            md.slabs(&built, threads);
             md.nodes = Node::of(&built);
             if let Some(r) = built.first() {
                 md.root = [r.lo, r.hi];
@@ -295,62 +295,50 @@ impl MeshDistance {
     /// [`SLAB_MAX_TRIANGLES`] triangles. A node's triangles are a contiguous run of `tris` (leaf
     /// order), so each node reads its run in sequence, once for its three ranges: its axis is
     /// the sum of its children's normal sums (a leaf's: of its face normals), its ranges the
-    /// extents of its run's vertices along the three axes.
-    fn slabs(&mut self, nodes: &[BuildNode]) {
+    /// extents of its run's vertices along the three axes. With `threads` > 1 the root's two
+    /// subtrees (ids `1..b` and `b..`, preorder) are passed on two threads: each node depends
+    /// on its own subtree alone, so the values are the same.
+    fn slabs(&mut self, nodes: &[BuildNode], threads: usize) {
         let n = nodes.len();
-        self.slabs = vec![NO_SLAB; n];
-        self.tangents = vec![NO_TANGENTS; n];
+        let mut slabs = vec![NO_SLAB; n];
+        let mut tangents = vec![NO_TANGENTS; n];
         let mut run = vec![(0usize, 0usize); n];
         let mut nsum = vec![Vector3::zeros(); n];
-        // children come after their parent (preorder ids): in reverse, children first
-        for id in (0..n).rev() {
-            let node = &nodes[id];
-            let (range, sum) = if node.leaf {
-                let range = (node.a, node.a + node.b);
-                let sum = self.tris[range.0..range.1]
-                    .iter()
-                    .fold(Vector3::zeros(), |acc, (_, fnorm)| acc + fnorm);
-                (range, sum)
-            } else {
-                let (l, r) = (node.a, node.b);
-                ((run[l].0, run[r].1), nsum[l] + nsum[r])
-            };
-            run[id] = range;
-            nsum[id] = sum;
-            if range.1 - range.0 > SLAB_MAX_TRIANGLES {
-                // a large node keeps its infinite slab (see SLAB_MAX_TRIANGLES)
-                continue;
+        let tris = &self.tris;
+        match nodes.first() {
+            Some(root) if threads > 1 && !root.leaf && n >= SPLIT_SLAB_NODES && root.a == 1 => {
+                let b = root.b;
+                let (slabs_l, slabs_r) = slabs[1..].split_at_mut(b - 1);
+                let (tangents_l, tangents_r) = tangents[1..].split_at_mut(b - 1);
+                let (run_l, run_r) = run[1..].split_at_mut(b - 1);
+                let (nsum_l, nsum_r) = nsum[1..].split_at_mut(b - 1);
+                crate::par::join(
+                    true,
+                    || slab_pass(tris, nodes, b..n, slabs_r, tangents_r, run_r, nsum_r),
+                    || slab_pass(tris, nodes, 1..b, slabs_l, tangents_l, run_l, nsum_l),
+                );
+                slab_pass(
+                    tris,
+                    nodes,
+                    0..1,
+                    &mut slabs[..1],
+                    &mut tangents[..1],
+                    &mut [((run[1].0, run[b].1))],
+                    &mut [nsum[1] + nsum[b]],
+                );
             }
-            if let Some(axis) = sum.try_normalize(1e-9) {
-                let (t1, t2) = tangent_axes(&axis, &(node.hi - node.lo));
-                let mut lo = [f64::INFINITY; 3];
-                let mut hi = [f64::NEG_INFINITY; 3];
-                for (tri, _) in &self.tris[range.0..range.1] {
-                    for p in tri {
-                        // fmin/fmax: f64::min/max's values for these finite dot products
-                        for (k, a) in [&axis, &t1, &t2].into_iter().enumerate() {
-                            let d = a.dot(&p.coords);
-                            lo[k] = fmin(d, lo[k]);
-                            hi[k] = fmax(d, hi[k]);
-                        }
-                    }
-                }
-                let widen = |k: usize| 1e-9 * fmax(lo[k].abs(), hi[k].abs());
-                self.slabs[id] = Slab {
-                    axis,
-                    lo: lo[0] - widen(0),
-                    hi: hi[0] + widen(0),
-                };
-                self.tangents[id] = Tangents {
-                    t1,
-                    t2,
-                    lo1: lo[1] - widen(1),
-                    hi1: hi[1] + widen(1),
-                    lo2: lo[2] - widen(2),
-                    hi2: hi[2] + widen(2),
-                };
-            }
+            _ => slab_pass(
+                tris,
+                nodes,
+                0..n,
+                &mut slabs,
+                &mut tangents,
+                &mut run,
+                &mut nsum,
+            ),
         }
+        self.slabs = slabs;
+        self.tangents = tangents;
     }
 
     /// Triangle `t` (index as in [`Nearest`]), if there is one.
@@ -739,6 +727,78 @@ fn bounds(
         sup(&mut chi, &c);
     }
     (lo, hi, clo, chi)
+}
+
+/// Nodes below which [`MeshDistance`]'s slabs are set on one thread.
+const SPLIT_SLAB_NODES: usize = 4096;
+
+/// The slab and the tangents of the nodes `ids` (one subtree's, in preorder; a node whose
+/// children lie outside `ids` is given its run and normal sum in `run[0]` and `nsum[0]`, the
+/// root's case) in reverse, children first; `slabs`, `tangents`, `run` and `nsum` are the
+/// entries of `ids` (see [`MeshDistance::slabs`]).
+fn slab_pass(
+    tris: &[([Point3<f64>; 3], Vector3<f64>)],
+    nodes: &[BuildNode],
+    ids: std::ops::Range<usize>,
+    slabs: &mut [Slab],
+    tangents: &mut [Tangents],
+    run: &mut [(usize, usize)],
+    nsum: &mut [Vector3<f64>],
+) {
+    let base = ids.start;
+    let inside = |i: usize| ids.contains(&i);
+    for id in ids.clone().rev() {
+        let node = &nodes[id];
+        let at = id - base;
+        let (range, sum) = if node.leaf {
+            let range = (node.a, node.a + node.b);
+            let sum = tris[range.0..range.1]
+                .iter()
+                .fold(Vector3::zeros(), |acc, (_, fnorm)| acc + fnorm);
+            (range, sum)
+        } else if inside(node.a) && inside(node.b) {
+            let (l, r) = (node.a - base, node.b - base);
+            ((run[l].0, run[r].1), nsum[l] + nsum[r])
+        } else {
+            // the root of a split pass: given
+            (run[at], nsum[at])
+        };
+        run[at] = range;
+        nsum[at] = sum;
+        if range.1 - range.0 > SLAB_MAX_TRIANGLES {
+            // a large node keeps its infinite slab (see SLAB_MAX_TRIANGLES)
+            continue;
+        }
+        if let Some(axis) = sum.try_normalize(1e-9) {
+            let (t1, t2) = tangent_axes(&axis, &(node.hi - node.lo));
+            let mut lo = [f64::INFINITY; 3];
+            let mut hi = [f64::NEG_INFINITY; 3];
+            for (tri, _) in &tris[range.0..range.1] {
+                for p in tri {
+                    // fmin/fmax: f64::min/max's values for these finite dot products
+                    for (k, a) in [&axis, &t1, &t2].into_iter().enumerate() {
+                        let d = a.dot(&p.coords);
+                        lo[k] = fmin(d, lo[k]);
+                        hi[k] = fmax(d, hi[k]);
+                    }
+                }
+            }
+            let widen = |k: usize| 1e-9 * fmax(lo[k].abs(), hi[k].abs());
+            slabs[at] = Slab {
+                axis,
+                lo: lo[0] - widen(0),
+                hi: hi[0] + widen(0),
+            };
+            tangents[at] = Tangents {
+                t1,
+                t2,
+                lo1: lo[1] - widen(1),
+                hi1: hi[1] + widen(1),
+                lo2: lo[2] - widen(2),
+                hi2: hi[2] + widen(2),
+            };
+        }
+    }
 }
 
 /// The tangent axes of a node's oriented box ([`Tangents`]) whose slab is along the unit
@@ -1179,7 +1239,7 @@ mod tests {
 
     #[test]
     fn two_threads_build_the_same_structure() {
-        // above the size a two-thread build splits at
+        // above the sizes a two-thread build splits at
         let mesh = cylinder(128, 40);
         assert!(mesh.faces.len() > 8192);
         let (one, two) = (
@@ -1190,6 +1250,10 @@ mod tests {
         assert_eq!(one.pos, two.pos);
         assert_eq!(one.nodes, two.nodes);
         assert_eq!(one.root, two.root);
+        // the slabs and tangents too, passed on two threads above SPLIT_SLAB_NODES nodes
+        assert!(one.nodes.len() >= SPLIT_SLAB_NODES);
+        assert_eq!(one.slabs, two.slabs);
+        assert_eq!(one.tangents, two.tangents);
         for (a, b) in one.normals.iter().zip(&two.normals) {
             assert_eq!(a, b);
         }
