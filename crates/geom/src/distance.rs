@@ -323,7 +323,7 @@ impl MeshDistance {
                     0..1,
                     &mut slabs[..1],
                     &mut tangents[..1],
-                    &mut [((run[1].0, run[b].1))],
+                    &mut [(run[1].0, run[b].1)],
                     &mut [nsum[1] + nsum[b]],
                 );
             }
