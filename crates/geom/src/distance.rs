@@ -1093,7 +1093,6 @@ mod tests {
     fn the_tangents_rule_out_nodes_their_slabs_keep() {
         let mesh = cylinder(64, 24);
         let md = MeshDistance::new(&mesh);
-        let ranges = node_ranges(&md);
         let p = Point3::new(0.5, 0.3, 9.0);
         let best = least_d2(&md, &p, (0, md.tris.len()));
         let (mut slab_keeps, mut box_drops) = (0, 0);
