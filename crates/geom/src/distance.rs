@@ -471,11 +471,9 @@ impl MeshDistance {
         // an inner node's two children's, each lane as box_d2 computes it
         let kids_d2 = |n: &Node| -> [f64; 2] { std::array::from_fn(|j| box_d2(p, &n.kid(j))) };
         // Whether a node's oriented box lies at least √bound from p ([`box_beyond`]), by a
-        // margin far above the rounding of the dot products (1e-9 of p's largest coordinate
-        // plus one, here, and 1e-9 of the box's, in its ranges), so no triangle it holds could
-        // be taken. The maxima are `fmax`: for numbers that are not NaN, `f64::max`'s, and
-        // where p is NaN the comparisons below fail either way.
-        let margin = 1e-9 * (fmax(fmax(p.x.abs(), p.y.abs()), p.z.abs()) + 1.0);
+        // margin far above the rounding of the dot products ([`margin_at`] here, and 1e-9 of
+        // the box's, in its ranges), so no triangle it holds could be taken.
+        let margin = margin_at(p);
         // (node, its box's squared distance from p), computed once per node
         let stack = &mut scratch.stack;
         stack.clear();
@@ -801,18 +799,31 @@ fn slab_pass(
     }
 }
 
-/// The tangent axes of a node's oriented box ([`Tangents`]) whose slab is along the unit
-/// `axis`, the node's box of extents `ext`: the world axis of the longest extent less its
-/// component along `axis` (the world axis least along `axis` where the longest is within about
-/// 25° of it), normalized, and the cross product of `axis` with it.
-fn tangent_axes(axis: &Vector3<f64>, ext: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
-    let longest = if ext.x >= ext.y && ext.x >= ext.z {
+/// The axis (0 x, 1 y, 2 z) of the largest of `ext`'s components, the first where they tie.
+fn longest_axis(ext: &Vector3<f64>) -> usize {
+    if ext.x >= ext.y && ext.x >= ext.z {
         0
     } else if ext.y >= ext.z {
         1
     } else {
         2
-    };
+    }
+}
+
+/// The search's margin at `p`: 1e-9 of its largest coordinate plus one, far above the rounding
+/// of the dot products its box tests take. The maxima are `fmax`: for numbers that are not NaN,
+/// `f64::max`'s, and where p is NaN the tests' comparisons fail either way.
+#[inline(always)]
+fn margin_at(p: &Point3<f64>) -> f64 {
+    1e-9 * (fmax(fmax(p.x.abs(), p.y.abs()), p.z.abs()) + 1.0)
+}
+
+/// The tangent axes of a node's oriented box ([`Tangents`]) whose slab is along the unit
+/// `axis`, the node's box of extents `ext`: the world axis of the longest extent less its
+/// component along `axis` (the world axis least along `axis` where the longest is within about
+/// 25° of it), normalized, and the cross product of `axis` with it.
+fn tangent_axes(axis: &Vector3<f64>, ext: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let longest = longest_axis(ext);
     let k = if axis[longest].abs() < 0.9 {
         longest
     } else {
@@ -832,14 +843,7 @@ fn tangent_axes(axis: &Vector3<f64>, ext: &Vector3<f64>) -> (Vector3<f64>, Vecto
 /// axis of its centroids (ties by triangle index); a half of at most 4 triangles (a leaf to be)
 /// is sorted in that order. Returns the split position.
 fn split(order: &mut [usize], key: &[[f64; 3]], clo: Vector3<f64>, chi: Vector3<f64>) -> usize {
-    let ext = chi - clo;
-    let axis = if ext.x >= ext.y && ext.x >= ext.z {
-        0
-    } else if ext.y >= ext.z {
-        1
-    } else {
-        2
-    };
+    let axis = longest_axis(&(chi - clo));
     let cmp = |a: &usize, b: &usize| key[*a][axis].total_cmp(&key[*b][axis]).then(a.cmp(b));
     let mid = order.len() / 2;
     order.select_nth_unstable_by(mid, cmp);
@@ -1039,14 +1043,21 @@ mod tests {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// The search's margin at `p`.
-    fn margin_at(p: &Point3<f64>) -> f64 {
-        1e-9 * (fmax(fmax(p.x.abs(), p.y.abs()), p.z.abs()) + 1.0)
+    /// The test points of kind `kind` (0..4) of a cylinder's tests: `(x, y, z)` anywhere, the
+    /// mesh's vertex `v` (where the faces sharing it tie exactly), the axis at height `z`
+    /// (where every facet round is nearly as near), and 0.01 × `(x, y, z)` off vertex `v`.
+    fn test_point(mesh: &Mesh, (x, y, z): (f64, f64, f64), kind: usize, v: usize) -> Point3<f64> {
+        match kind {
+            0 => Point3::new(x, y, z),
+            1 => mesh.vertices[v],
+            2 => Point3::new(0.0, 0.0, z),
+            _ => mesh.vertices[v] + Vector3::new(x, y, z) * 0.01,
+        }
     }
 
     /// Every node's oriented box holds its triangles: at no point does [`box_beyond`] put a node
     /// beyond a bound its nearest triangle lies within, for any node of two cylinders and
-    /// points anywhere around and inside them, on their axes and at their vertices.
+    /// points anywhere around and inside them, on their axes, at and near their vertices.
     #[test]
     fn an_oriented_box_never_puts_a_triangle_within_the_bound_beyond_it() {
         for mesh in [cylinder(24, 6), cylinder(64, 24)] {
@@ -1058,15 +1069,11 @@ mod tests {
                 .run(
                     &(
                         (-8.0..8.0f64, -8.0..8.0f64, -3.0..23.0f64),
-                        0..3usize,
+                        0..4usize,
                         0..nv,
                     ),
-                    |((x, y, z), kind, v)| {
-                        let p = match kind {
-                            0 => Point3::new(x, y, z),
-                            1 => mesh.vertices[v],
-                            _ => Point3::new(0.0, 0.0, z),
-                        };
+                    |(xyz, kind, v)| {
+                        let p = test_point(&mesh, xyz, kind, v);
                         for (ni, &range) in ranges.iter().enumerate() {
                             let m = least_d2(&md, &p, range);
                             let bound = m * (1.0 + 1e-12) + 1e-15;
@@ -1216,13 +1223,8 @@ mod tests {
                         0..nv,
                         proptest::option::of(0..nt),
                     ),
-                    |((x, y, z), kind, v, hint)| {
-                        let p = match kind {
-                            0 => Point3::new(x, y, z),
-                            1 => mesh.vertices[v],
-                            2 => Point3::new(0.0, 0.0, z),
-                            _ => mesh.vertices[v] + Vector3::new(x, y, z) * 0.01,
-                        };
+                    |(xyz, kind, v, hint)| {
+                        let p = test_point(&mesh, xyz, kind, v);
                         let mut scratch = Scratch::default();
                         let want = bits(in_order_nearest(&md, &p, |_| true));
                         prop_assert_eq!(bits(md.nearest(&p)), want);
