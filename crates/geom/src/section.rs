@@ -116,24 +116,65 @@ pub fn face_cut(
 
 /// Chains cuts into loops by edge identity: open chains first (from edges that end no other
 /// cut), then closed loops, each from its smallest start edge, in the order of those edges.
-/// Of two cuts with the same start edge (a non-manifold edge) the later one counts. Sorts
-/// `cuts` in place.
-pub fn chain(cuts: &mut Vec<Cut>) -> Vec<SectionLoop> {
-    // later cuts first, a stable sort, the first of each start edge kept: the later one
-    cuts.reverse();
-    cuts.sort_by_key(|c| c.0);
-    cuts.dedup_by_key(|c| c.0);
-    let find = |k: EdgeKey| cuts.binary_search_by(|c| c.0.cmp(&k)).ok();
-    let mut ends: Vec<EdgeKey> = cuts.iter().map(|c| c.1).collect();
-    ends.sort_unstable();
-    let mut starts: Vec<usize> = (0..cuts.len())
-        .filter(|&i| ends.binary_search(&cuts[i].0).is_err())
+/// Of two cuts with the same start edge (a non-manifold edge) the later one counts.
+///
+/// Each cut's successor (the cut that starts at the edge it ends at) is found by merging the
+/// cuts sorted by start edge with them sorted by end edge, so the cost is two sorts of
+/// integer keys (issue 12: a search of the sorted cuts per step, and a stable sort of the cuts
+/// themselves, took a sixteenth of a 50k hollow arc's whole job). The loops are those of
+/// walking the cuts in start-edge order ([`tests::chain_by_search`], the former code, is the
+/// property test's reference).
+pub fn chain(cuts: &[Cut]) -> Vec<SectionLoop> {
+    // an edge as one integer: (a, b) in the order of the pair
+    let top = cuts
+        .iter()
+        .map(|c| c.0 .0.max(c.0 .1).max(c.1 .0).max(c.1 .1))
+        .max()
+        .unwrap_or(0);
+    let vb = usize::BITS - top.leading_zeros();
+    let key = |k: EdgeKey| ((k.0 as u128) << vb) | k.1 as u128;
+    // cut indices by start edge, the last (latest) of each start edge kept
+    let mut by_start: Vec<(u128, u32)> = cuts
+        .iter()
+        .enumerate()
+        .map(|(i, c)| (key(c.0), i as u32))
         .collect();
-    let open_count = starts.len();
-    starts.extend(0..cuts.len());
-    let mut used = vec![false; cuts.len()];
+    sort_pairs(&mut by_start, 2 * vb);
+    let mut w = 0;
+    for r in 0..by_start.len() {
+        if r + 1 < by_start.len() && by_start[r + 1].0 == by_start[r].0 {
+            continue;
+        }
+        by_start[w] = by_start[r];
+        w += 1;
+    }
+    by_start.truncate(w);
+    let m = by_start.len();
+    // the kept cuts' end edges, sorted, with their positions in `by_start`
+    let mut by_end: Vec<(u128, u32)> = by_start
+        .iter()
+        .enumerate()
+        .map(|(p, &(_, i))| (key(cuts[i as usize].1), p as u32))
+        .collect();
+    sort_pairs(&mut by_end, 2 * vb);
+    // merged: each position's successor, and whether a kept cut ends where it starts
+    let mut next: Vec<u32> = vec![u32::MAX; m];
+    let mut ended = vec![false; m];
+    let mut q = 0;
+    for &(k, p) in &by_end {
+        while q < m && by_start[q].0 < k {
+            q += 1;
+        }
+        if q < m && by_start[q].0 == k {
+            next[p as usize] = q as u32;
+            ended[q] = true;
+        }
+    }
+    let open_count = ended.iter().filter(|e| !**e).count();
+    let starts = (0..m).filter(|&p| !ended[p]).chain(0..m);
+    let mut used = vec![false; m];
     let mut loops = Vec::new();
-    for (idx, start) in starts.into_iter().enumerate() {
+    for (idx, start) in starts.enumerate() {
         if used[start] {
             continue;
         }
@@ -142,15 +183,16 @@ pub fn chain(cuts: &mut Vec<Cut>) -> Vec<SectionLoop> {
         let mut closed = false;
         while !used[cur] {
             used[cur] = true;
-            pts.push(cuts[cur].2);
-            let Some(next) = find(cuts[cur].1) else {
+            pts.push(cuts[by_start[cur].1 as usize].2);
+            let nx = next[cur];
+            if nx == u32::MAX {
                 break;
-            };
-            if next == start {
+            }
+            if nx as usize == start {
                 closed = true;
                 break;
             }
-            cur = next;
+            cur = nx as usize;
         }
         if idx < open_count || !closed {
             closed = false;
@@ -163,6 +205,26 @@ pub fn chain(cuts: &mut Vec<Cut>) -> Vec<SectionLoop> {
         }
     }
     loops
+}
+
+/// Sorts `(key, index)` pairs (keys below 2^`key_bits`, indices below 2^32) by key, then
+/// index: packed into one `u64` each when both fit (a section's edges and cuts do, up to a
+/// mesh of 2^16 vertices with 2^32 cuts or one of 2^24 vertices with 2^16 cuts), else as they are.
+fn sort_pairs(pairs: &mut [(u128, u32)], key_bits: u32) {
+    let idx_bits = u32::BITS - (pairs.len() as u32).leading_zeros();
+    if key_bits + idx_bits <= 64 && pairs.len() <= u32::MAX as usize {
+        let mut packed: Vec<u64> = pairs
+            .iter()
+            .map(|&(k, i)| ((k as u64) << idx_bits) | i as u64)
+            .collect();
+        packed.sort_unstable();
+        let mask = (1u64 << idx_bits) - 1;
+        for (p, &x) in pairs.iter_mut().zip(&packed) {
+            *p = ((x >> idx_bits) as u128, (x & mask) as u32);
+        }
+    } else {
+        pairs.sort_unstable();
+    }
 }
 
 /// Cuts `mesh` with the plane through `origin` with normal `normal`.
@@ -178,17 +240,116 @@ pub fn plane_section(
         .iter()
         .map(|v| (v - origin).dot(normal))
         .collect();
-    let mut cuts: Vec<Cut> = mesh
+    let cuts: Vec<Cut> = mesh
         .faces
         .iter()
         .filter_map(|f| face_cut(mesh, f, normal, |i| sd[i]))
         .collect();
-    chain(&mut cuts)
+    chain(&cuts)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+
+    /// [`chain`] as it was written first: the cuts sorted (stably, later ones first) by start
+    /// edge, each step a binary search of them.
+    pub(super) fn chain_by_search(cuts: &mut Vec<Cut>) -> Vec<SectionLoop> {
+        cuts.reverse();
+        cuts.sort_by_key(|c| c.0);
+        cuts.dedup_by_key(|c| c.0);
+        let find = |k: EdgeKey| cuts.binary_search_by(|c| c.0.cmp(&k)).ok();
+        let mut ends: Vec<EdgeKey> = cuts.iter().map(|c| c.1).collect();
+        ends.sort_unstable();
+        let mut starts: Vec<usize> = (0..cuts.len())
+            .filter(|&i| ends.binary_search(&cuts[i].0).is_err())
+            .collect();
+        let open_count = starts.len();
+        starts.extend(0..cuts.len());
+        let mut used = vec![false; cuts.len()];
+        let mut loops = Vec::new();
+        for (idx, start) in starts.into_iter().enumerate() {
+            if used[start] {
+                continue;
+            }
+            let mut pts = Vec::new();
+            let mut cur = start;
+            let mut closed = false;
+            while !used[cur] {
+                used[cur] = true;
+                pts.push(cuts[cur].2);
+                let Some(next) = find(cuts[cur].1) else {
+                    break;
+                };
+                if next == start {
+                    closed = true;
+                    break;
+                }
+                cur = next;
+            }
+            if idx < open_count || !closed {
+                closed = false;
+            }
+            if pts.len() >= 2 {
+                loops.push(SectionLoop {
+                    points: pts,
+                    closed,
+                });
+            }
+        }
+        loops
+    }
+
+    /// The merged successors chain every set of cuts as the search did: loops, open chains,
+    /// non-manifold edges (a start edge or an end edge shared by several cuts), cuts that start
+    /// where they end, in any input order (a few vertices, so edges repeat often).
+    #[test]
+    fn chain_is_the_search_of_the_sorted_cuts() {
+        let edge = (0usize..9, 0usize..9).prop_map(|(a, b)| (a.min(b), a.max(b)));
+        // vertex indices past 2^40 on some cases: the pairs too wide to pack in a u64
+        let cuts = (
+            prop::collection::vec((edge.clone(), edge, 0u16..1000), 0..40),
+            prop::bool::ANY,
+        );
+        let mut runner = TestRunner::new_with_rng(
+            Config::with_cases(2000),
+            TestRng::from_seed(RngAlgorithm::ChaCha, &[5; 32]),
+        );
+        runner
+            .run(&cuts, |(raw, wide)| {
+                let far = if wide { 1usize << 40 } else { 0 };
+                let cuts: Vec<Cut> = raw
+                    .iter()
+                    .map(|&(s, e, t)| {
+                        let (s, e) = ((s.0 + far, s.1 + far), (e.0 + far, e.1 + far));
+                        (s, e, Point3::new(t as f64, 0.5 * t as f64, 1.0))
+                    })
+                    .collect();
+                let fast = chain(&cuts);
+                let mut sorted = cuts.clone();
+                prop_assert_eq!(fast, chain_by_search(&mut sorted));
+                Ok(())
+            })
+            .unwrap();
+        // and the sections of a real mesh, big enough for every code path
+        let m = crate::mesh::Mesh::cuboid(Vector3::zeros(), Vector3::new(1.0, 1.0, 2.0));
+        let n = Unit::new_normalize(Vector3::new(0.3, 0.2, 1.0));
+        let sd: Vec<f64> = m
+            .vertices
+            .iter()
+            .map(|v| (v - Point3::new(0.5, 0.5, 1.0)).dot(&n))
+            .collect();
+        let mut cuts: Vec<Cut> = m
+            .faces
+            .iter()
+            .filter_map(|f| face_cut(&m, f, &n, |i| sd[i]))
+            .collect();
+        assert!(!cuts.is_empty());
+        let fast = chain(&cuts);
+        assert_eq!(fast, chain_by_search(&mut cuts));
+    }
 
     /// Axis-aligned box [0,1]×[0,1]×[0,2], outward.
     fn unit_box() -> Mesh {

@@ -74,7 +74,7 @@ impl SectionIndex {
             }
             cuts.extend(run.iter().filter_map(|f| face_cut(mesh, f, normal, sd)));
         }
-        chain(&mut cuts)
+        chain(&cuts)
     }
 }
 
