@@ -75,11 +75,22 @@ fn norm(u: [f64; 2]) -> f64 {
 /// The ring's corners (straight corners and repeated points dropped) when it is convex and
 /// winds once the way `ccw` says (counter-clockwise: an outer ring; clockwise: a hole); `None`
 /// otherwise.
+///
+/// A corner is straight when the sine of its turn is at most [`STRAIGHT_SIN`] (compared
+/// squared: |u × w|² ≤ S²·|u|²·|w|²) and it goes on; the kept corners must all turn the same
+/// way by more than that, and the ring must wind once: every turn is then less than half a
+/// turn, so the edge direction goes from the upper half-plane (y > 0, or y = 0 and x > 0) to
+/// the lower at one corner per winding, either way round (through −x counter-clockwise,
+/// through +x clockwise). (Measured by
+/// `hypot` and a sum of `atan2` turns, [`tests::corners_by_angles`], this was a third of the
+/// support's erosion: issue 12.)
 fn corners(ring: &Ring, ccw: bool) -> Option<Vec<[f64; 2]>> {
     let mut pts: Vec<[f64; 2]> = ring.clone();
     if pts.iter().any(|p| !(p[0].is_finite() && p[1].is_finite())) {
         return None;
     }
+    let sq = |u: [f64; 2]| dot(u, u);
+    let s2 = STRAIGHT_SIN * STRAIGHT_SIN;
     // drop straight corners until none is left (a pass judges each corner by its neighbours
     // before the pass; a run of straight corners goes in one pass)
     loop {
@@ -90,10 +101,8 @@ fn corners(ring: &Ring, ccw: bool) -> Option<Vec<[f64; 2]>> {
         let straight = |i: usize| {
             let (a, v, b) = (pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]);
             let (u, w) = (sub(v, a), sub(b, v));
-            let (lu, lw) = (norm(u), norm(w));
-            lu == 0.0
-                || lw == 0.0
-                || (cross(u, w).abs() <= STRAIGHT_SIN * lu * lw && dot(u, w) > 0.0)
+            let c = cross(u, w);
+            u == [0.0, 0.0] || w == [0.0, 0.0] || (c * c <= s2 * sq(u) * sq(w) && dot(u, w) > 0.0)
         };
         let keep: Vec<[f64; 2]> = (0..n).filter(|&i| !straight(i)).map(|i| pts[i]).collect();
         if keep.len() == n {
@@ -101,20 +110,23 @@ fn corners(ring: &Ring, ccw: bool) -> Option<Vec<[f64; 2]>> {
         }
         pts = keep;
     }
-    // every corner turns the same way, and the turns add up to one full turn
+    // every corner turns the same way, and the ring winds once
     let n = pts.len();
     let sign = if ccw { 1.0 } else { -1.0 };
-    let mut turning = 0.0;
+    let upper = |u: [f64; 2]| u[1] > 0.0 || (u[1] == 0.0 && u[0] > 0.0);
+    let mut windings = 0usize;
     for i in 0..n {
         let (a, v, b) = (pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]);
         let (u, w) = (sub(v, a), sub(b, v));
         let c = sign * cross(u, w);
-        if c <= STRAIGHT_SIN * norm(u) * norm(w) {
+        if c <= 0.0 || c * c <= s2 * sq(u) * sq(w) {
             return None;
         }
-        turning += c.atan2(dot(u, w));
+        if upper(u) && !upper(w) {
+            windings += 1;
+        }
     }
-    ((turning - std::f64::consts::TAU).abs() < 1e-6).then_some(pts)
+    (windings == 1).then_some(pts)
 }
 
 /// Unit direction and left unit normal of the edge from `a` to `b`.
@@ -471,6 +483,97 @@ mod tests {
             "{} cases with vanished edges",
             vanished.get()
         );
+    }
+
+    /// [`corners`] as it was written first: the straight test by `hypot`, the winding by a sum
+    /// of `atan2` turns. The ring's corners (straight corners and repeated points dropped) when it is convex and
+    /// winds once the way `ccw` says (counter-clockwise: an outer ring; clockwise: a hole); `None`
+    /// otherwise.
+    pub(super) fn corners_by_angles(ring: &Ring, ccw: bool) -> Option<Vec<[f64; 2]>> {
+        let mut pts: Vec<[f64; 2]> = ring.clone();
+        if pts.iter().any(|p| !(p[0].is_finite() && p[1].is_finite())) {
+            return None;
+        }
+        // drop straight corners until none is left (a pass judges each corner by its neighbours
+        // before the pass; a run of straight corners goes in one pass)
+        loop {
+            let n = pts.len();
+            if n < 3 {
+                return None;
+            }
+            let straight = |i: usize| {
+                let (a, v, b) = (pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]);
+                let (u, w) = (sub(v, a), sub(b, v));
+                let (lu, lw) = (u[0].hypot(u[1]), w[0].hypot(w[1]));
+                lu == 0.0
+                    || lw == 0.0
+                    || (cross(u, w).abs() <= STRAIGHT_SIN * lu * lw && dot(u, w) > 0.0)
+            };
+            let keep: Vec<[f64; 2]> = (0..n).filter(|&i| !straight(i)).map(|i| pts[i]).collect();
+            if keep.len() == n {
+                break;
+            }
+            pts = keep;
+        }
+        // every corner turns the same way, and the turns add up to one full turn
+        let n = pts.len();
+        let sign = if ccw { 1.0 } else { -1.0 };
+        let mut turning = 0.0;
+        for i in 0..n {
+            let (a, v, b) = (pts[(i + n - 1) % n], pts[i], pts[(i + 1) % n]);
+            let (u, w) = (sub(v, a), sub(b, v));
+            let c = sign * cross(u, w);
+            if c <= STRAIGHT_SIN * u[0].hypot(u[1]) * w[0].hypot(w[1]) {
+                return None;
+            }
+            turning += c.atan2(dot(u, w));
+        }
+        ((turning - std::f64::consts::TAU).abs() < 1e-6).then_some(pts)
+    }
+
+    /// The squared straight test and the counted winding find the corners the angles found:
+    /// convex rings with straight corners, reversed, jittered to non-convex, winding twice
+    /// (a star), repeated points, degenerate rings.
+    #[test]
+    fn corners_are_those_of_the_angles() {
+        let strategy = (
+            3usize..40,
+            prop::collection::vec(0.0..1.0f64, 1..8),
+            0usize..4,
+            0usize..6,
+            -2.0..2.0f64,
+        );
+        let seen = std::cell::Cell::new([0usize; 2]);
+        runner()
+            .run(&strategy, |(n, jitter, straight, variant, bump)| {
+                let mut r = convex_ring(n, [0.5, -0.25], 10.0, &jitter, straight);
+                match variant {
+                    1 => r.reverse(),
+                    2 => r[0] = [r[0][0] * (1.0 + 0.2 * bump), r[0][1] * (1.0 + 0.2 * bump)],
+                    3 => {
+                        // every second corner: a star that winds twice when n is odd
+                        let m = r.len();
+                        r = (0..m).map(|i| r[(2 * i) % m]).collect();
+                    }
+                    4 => {
+                        let p = r[0];
+                        r.insert(1, p);
+                    }
+                    5 => r.truncate(2 + (n % 2)),
+                    _ => {}
+                }
+                for ccw in [true, false] {
+                    let got = corners(&r, ccw);
+                    let mut c = seen.get();
+                    c[got.is_some() as usize] += 1;
+                    seen.set(c);
+                    prop_assert_eq!(got, corners_by_angles(&r, ccw));
+                }
+                Ok(())
+            })
+            .unwrap();
+        let seen = seen.get();
+        assert!(seen[0] > 50 && seen[1] > 50, "{seen:?}");
     }
 
     fn corners_of_ccw(r: &[[f64; 2]]) -> bool {
