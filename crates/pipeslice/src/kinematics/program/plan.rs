@@ -258,25 +258,66 @@ type AvoidStep = Result<Option<(crate::kinematics::head::Avoidance, Vec<Oriented
 /// Axial paths per layer below which [`avoid_layer`] stays on one thread.
 const SPLIT_LAYER_PATHS: usize = 8;
 
-/// The share of a layer's paths [`avoid_layer`] takes on this thread, in 25ths. The other
-/// thread first fills its grid with this thread's paths' nominal tips, which takes about 0.44
-/// of the time their avoidance takes (a 50k solid rod's layers of 19–126 paths), so the two
-/// finish together when this thread takes a / (2a − p) = 1 / (2 − 0.44) = 0.64 of the paths
-/// (an even split left this thread idle for a third of the layer's time). The answer does not
-/// depend on the share.
+/// The share of a layer's paths [`avoid_layer`] takes on this thread, in 25ths, when there is
+/// no cost of an earlier layer to split by ([`split_at`]). The other thread first fills its
+/// grid with this thread's paths' nominal tips, which takes about 0.44 of the time their
+/// avoidance takes (a 50k solid rod's layers of 19–126 paths), so the two finish together when
+/// this thread takes a / (2a − p) = 1 / (2 − 0.44) = 0.64 of the paths (an even split left this
+/// thread idle for a third of the layer's time). The answer does not depend on the share.
 const FIRST_SHARE_25THS: usize = 16;
+
+/// What [`avoid_layer`] measured of each path of a layer (by path index): the seconds its
+/// avoidance took, and those its tips' insertion into the layer's grid took.
+pub(super) type PathCosts = Vec<(f64, f64)>;
+
+/// Where [`avoid_layer`] cuts `order` (the layer's `n` paths in print order): the first cut
+/// positions on this thread, the rest on the other, which first inserts the first part's tips.
+///
+/// From `prior` (the costs of the layer below, [`PathCosts`]), each path's cost estimated as
+/// that of the path at the same place around the section there (path j of n is path
+/// j·m/n of m: the paths of a layer go around the section in index order), the cut where this
+/// thread's avoidance first costs at least the other's insertions and avoidance. The cost along
+/// the order is far from even on a bend (the paths on its inner side meet more material): a
+/// fixed share left one thread idle for up to 60 % of a layer (the 50k hollow arc's layers took
+/// 18 and 7 ms on the two sides). Without `prior`, [`FIRST_SHARE_25THS`]. The answer does not
+/// depend on the cut, only the time does.
+pub(super) fn split_at(order: &[usize], prior: &PathCosts) -> usize {
+    let n = order.len();
+    let fixed = n * FIRST_SHARE_25THS / 25;
+    let m = prior.len();
+    if m == 0 || n < 2 {
+        return fixed;
+    }
+    let est = |j: usize| prior[(j * m / n).min(m - 1)];
+    let total: f64 = order.iter().map(|&j| est(j).0 + est(j).1).sum();
+    if !(total > 0.0 && total.is_finite()) {
+        return fixed;
+    }
+    // this thread's part against the other's, as the cut moves along
+    let (mut mine, mut theirs) = (0.0, total);
+    for (c, &j) in order.iter().enumerate().take(n - 1) {
+        let (avoid, insert) = est(j);
+        mine += avoid + insert;
+        theirs -= avoid;
+        if mine >= theirs {
+            return c + 1;
+        }
+    }
+    n - 1
+}
 
 /// [`avoid_path`] of every path of layer `li` in `order` (directions alternating from
 /// `reverse`), each against `base` and the paths before it in the layer (their tips as
-/// oriented, in a grid of their own), and that grid after the last.
+/// oriented, in a grid of their own), and that grid after the last, with what each path cost
+/// ([`PathCosts`], for the next layer's [`split_at`] from `prior`, this layer's below's).
 ///
 /// The avoidance of one path depends on the material before it, not on the avoidance of the
 /// others unless one of them is moved (a leaning nozzle's flat puts the tip elsewhere). So the
 /// second part of the order is taken on another thread from the first part's nominal tips,
-/// while this thread takes the first part ([`FIRST_SHARE_25THS`] of the paths); when no path of
-/// the first part is moved that is the sequential answer exactly (the same grid, filled in the
-/// same order), else the second part is taken again after the first. The same steps and grid
-/// either way (issue 12: the avoidance was a sixth of a solid rod's job, on one core).
+/// while this thread takes the first part ([`split_at`]); when no path of the first part is
+/// moved that is the sequential answer exactly (the same grid, filled in the same order), else
+/// the second part is taken again after the first. The same steps and grid either way (issue
+/// 12: the avoidance was a sixth of a solid rod's job, on one core).
 #[allow(clippy::too_many_arguments)]
 fn avoid_layer(
     test: &PoseTest<'_>,
@@ -287,13 +328,17 @@ fn avoid_layer(
     reverse: bool,
     base: &Obstacles,
     lift: nalgebra::Vector3<f64>,
-) -> (Vec<AvoidStep>, Obstacles) {
+    prior: &PathCosts,
+) -> (Vec<AvoidStep>, Obstacles, PathCosts) {
     let side = test.side;
     let tips_of = |o: &[Oriented]| -> Vec<nalgebra::Vector3<f64>> {
         o.iter().map(|o| (o.tip + lift).coords).collect()
     };
     // the paths `order[range]` in turn, from `grid`; `rev` is the direction before the first
-    let run = |range: std::ops::Range<usize>, grid: &mut Obstacles| -> Vec<AvoidStep> {
+    let run = |range: std::ops::Range<usize>,
+               grid: &mut Obstacles,
+               costs: &mut Vec<(usize, f64, f64)>|
+     -> Vec<AvoidStep> {
         let mut rev = if range.start % 2 == 0 {
             reverse
         } else {
@@ -303,6 +348,7 @@ fn avoid_layer(
             .iter()
             .map(|&j| {
                 rev = !rev;
+                let t0 = std::time::Instant::now();
                 let points = &toolpath.axial[li].paths[j].points;
                 let dirs = nearest_directions(points, side);
                 let step = match avoid_path(test, &nominal[j], &dirs, rev, &[base, grid]) {
@@ -318,41 +364,58 @@ fn avoid_layer(
                     Ok(Some((_, o))) => tips_of(o),
                     _ => tips_of(&nominal[j]),
                 };
+                let t1 = std::time::Instant::now();
                 grid.insert_polyline(&tips, 0.5, ObstacleKind::EarlierPath);
+                let (avoid, insert) = ((t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64());
+                costs.push((j, avoid, insert));
                 step
             })
             .collect()
     };
+    // the costs by path index
+    let by_path = |parts: &[&Vec<(usize, f64, f64)>]| -> PathCosts {
+        let mut out = vec![(0.0, 0.0); toolpath.axial[li].paths.len()];
+        for &(j, a, i) in parts.iter().flat_map(|p| p.iter()) {
+            if let Some(c) = out.get_mut(j) {
+                *c = (a, i);
+            }
+        }
+        out
+    };
     let n = order.len();
-    let cut = n * FIRST_SHARE_25THS / 25;
     if crate::par::default_threads() < 2 || n < SPLIT_LAYER_PATHS {
         let mut grid = Obstacles::new();
-        let steps = run(0..n, &mut grid);
-        return (steps, grid);
+        let mut costs = Vec::with_capacity(n);
+        let steps = run(0..n, &mut grid, &mut costs);
+        return (steps, grid, by_path(&[&costs]));
     }
-    let ((second, grid_b), (first, mut grid_a)) = crate::par::join(
+    let cut = split_at(order, prior);
+    let ((second, grid_b, costs_b), (first, mut grid_a, costs_a)) = crate::par::join(
         true,
         || {
             let mut grid = Obstacles::new();
             for &j in &order[..cut] {
                 grid.insert_polyline(&tips_of(&nominal[j]), 0.5, ObstacleKind::EarlierPath);
             }
-            let steps = run(cut..n, &mut grid);
-            (steps, grid)
+            let mut costs = Vec::with_capacity(n - cut);
+            let steps = run(cut..n, &mut grid, &mut costs);
+            (steps, grid, costs)
         },
         || {
             let mut grid = Obstacles::new();
-            let steps = run(0..cut, &mut grid);
-            (steps, grid)
+            let mut costs = Vec::with_capacity(cut);
+            let steps = run(0..cut, &mut grid, &mut costs);
+            (steps, grid, costs)
         },
     );
     let mut steps = first;
     if steps.iter().all(|s| !matches!(s, Ok(Some(_)))) {
         steps.extend(second);
-        (steps, grid_b)
+        (steps, grid_b, by_path(&[&costs_a, &costs_b]))
     } else {
-        steps.extend(run(cut..n, &mut grid_a));
-        (steps, grid_a)
+        let mut costs_c = Vec::with_capacity(n - cut);
+        steps.extend(run(cut..n, &mut grid_a, &mut costs_c));
+        (steps, grid_a, by_path(&[&costs_a, &costs_c]))
     }
 }
 
@@ -484,6 +547,8 @@ pub(super) fn plan_axial(
     // the next layer's nominal orientations and their order, made beside the last layer's
     // absorption into `base`
     let mut next: Option<(Vec<Vec<Oriented>>, Vec<usize>)> = None;
+    // what the layer below cost, path by path (where the next layer's split falls)
+    let mut prior = PathCosts::new();
     for li in 0..oriented.len() {
         let k = toolpath.axial[li].k;
         let (nominal, mut order) = match next.take() {
@@ -495,14 +560,17 @@ pub(super) fn plan_axial(
             }
         };
         let mut layer_grid = Obstacles::new();
+        let mut layer_costs = PathCosts::new();
         for attempt in 0..2 {
             oriented[li].clone_from(&nominal);
             let mut layer_stats = AvoidStats::default();
             avoided[li].iter_mut().for_each(|a| *a = None);
             let mut blocked: Vec<(usize, Blocked)> = Vec::new();
-            let (steps, grid) =
-                avoid_layer(&test, toolpath, li, &nominal, &order, reverse, &base, lift);
+            let (steps, grid, costs) = avoid_layer(
+                &test, toolpath, li, &nominal, &order, reverse, &base, lift, &prior,
+            );
             layer_grid = grid;
+            layer_costs = costs;
             for (&j, step) in order.iter().zip(steps) {
                 match step {
                     Ok(None) => {}
@@ -540,6 +608,7 @@ pub(super) fn plan_axial(
             }
             order = again;
         }
+        prior = layer_costs;
         // The layer's paths go into `base` for the layers after it. Beside that, which needs
         // only `base` and the layer's grid: the layer's plan entries and the C it ends at, then
         // the next layer's nominal orientations and order, which need only those. The same

@@ -37,3 +37,33 @@ fn bead_area_formula() {
     );
     assert!(bead_area(0.4, 0.2) < 0.08);
 }
+
+/// The layer split follows the cost of the layer below, by place around the section: even
+/// costs cut where this thread's avoidance meets the other's insertions and avoidance; costs
+/// heavy on one side put fewer of those paths on this thread, in either print order; without
+/// costs (or with none measured) the fixed share.
+#[test]
+fn a_layer_splits_where_the_layer_below_cost_balances() {
+    use super::plan::split_at;
+    let n = 100;
+    let order: Vec<usize> = (0..n).collect();
+    let fixed = n * 16 / 25;
+    assert_eq!(split_at(&order, &Vec::new()), fixed);
+    assert_eq!(split_at(&order, &vec![(0.0, 0.0); 50]), fixed);
+    assert_eq!(split_at(&order, &vec![(f64::NAN, 0.0); 50]), fixed);
+    // even: avoidance 1, insertion 0.25 per path; cut c balances 1.25 c = 0.25 c + (n - c)·1.25
+    let even = vec![(1.0, 0.25); 50];
+    let c = split_at(&order, &even);
+    assert!((c as f64 - 1.25 * n as f64 / 2.25).abs() <= 1.0, "{c}");
+    // the first half of the section (paths 0..50 of 100, 0..25 of the 50 below) five times
+    // dearer: fewer of them here
+    let skewed: Vec<(f64, f64)> = (0..50)
+        .map(|j| if j < 25 { (5.0, 0.25) } else { (1.0, 0.25) })
+        .collect();
+    let c = split_at(&order, &skewed);
+    assert!(c < 50, "{c}");
+    // the same layer printed the other way round: the dear paths come last, more here
+    let back: Vec<usize> = (0..n).rev().collect();
+    let c = split_at(&back, &skewed);
+    assert!(c > 50 && c < n, "{c}");
+}
