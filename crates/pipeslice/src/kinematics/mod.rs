@@ -174,7 +174,14 @@ impl Kinematics {
 
     /// Machine direction → part direction.
     pub fn inverse_dir(&self, v: &Vector3<f64>, a_deg: f64, c_deg: f64) -> Vector3<f64> {
-        self.rotation(a_deg, c_deg).inverse() * v
+        Self::inverse_dir_by(&self.rotation(a_deg, c_deg), v)
+    }
+
+    /// Machine direction → part direction by `r`, the rotation [`Kinematics::rotation`] gives
+    /// at some A and C: the one expression of [`Kinematics::inverse_dir`], for callers that keep
+    /// the rotation of one A and C for many directions (the same bits).
+    pub fn inverse_dir_by(r: &Rotation3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+        r.inverse() * v
     }
 
     /// The C angle (degrees, in (−180, 180]) that, at A = `a_deg`, turns the part direction `n`
