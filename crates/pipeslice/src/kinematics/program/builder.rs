@@ -263,20 +263,28 @@ impl AxialFeed<'_> {
             moves: Vec::with_capacity(pts.len()),
             splits: 0,
         };
-        let Some(mut m0) = pts.first().map(|o| self.machine(o)) else {
+        // a straight path's points and stretches are all at one A and C: their rotations
+        // are made once ([`Kinematics::forward_at`] and `inverse_at` are the same bits)
+        let mut poses = crate::kinematics::PoseCache::default();
+        let Some(mut m0) = pts.first().map(|o| self.machine(o, &mut poses)) else {
             return run;
         };
         for w in pts.windows(2) {
-            let m1 = self.machine(&w[1]);
-            self.stretch((&w[0], m0), (&w[1], m1), 0, &mut run);
+            let m1 = self.machine(&w[1], &mut poses);
+            self.stretch((&w[0], m0), (&w[1], m1), 0, &mut run, &mut poses);
             m0 = m1;
         }
         run
     }
 
-    /// The machine point of an oriented tip.
-    fn machine(&self, o: &Oriented) -> nalgebra::Point3<f64> {
-        self.kin.forward(&(o.tip + self.lift), o.a_deg, o.c_deg)
+    /// The machine point of an oriented tip ([`Kinematics::forward`]).
+    fn machine(
+        &self,
+        o: &Oriented,
+        poses: &mut crate::kinematics::PoseCache,
+    ) -> nalgebra::Point3<f64> {
+        let pose = poses.at(self.kin, o.a_deg, o.c_deg);
+        self.kin.forward_at(pose, &(o.tip + self.lift))
     }
 
     /// One stretch of an axial path from `o0` (where the machine is, at machine point `m0`)
@@ -292,6 +300,7 @@ impl AxialFeed<'_> {
         (o1, m1): (&Oriented, nalgebra::Point3<f64>),
         depth: usize,
         run: &mut AxialRun,
+        poses: &mut crate::kinematics::PoseCache,
     ) {
         let (kin, lift) = (self.kin, self.lift);
         let part_len = (o1.tip - o0.tip).norm();
@@ -300,7 +309,7 @@ impl AxialFeed<'_> {
             let m = m0 + (m1 - m0) * t;
             let a = o0.a_deg + (o1.a_deg - o0.a_deg) * t;
             let c = o0.c_deg + (o1.c_deg - o0.c_deg) * t;
-            let p = kin.inverse(&m, a, c) - lift;
+            let p = kin.inverse_at(poses.at(kin, a, c), &m) - lift;
             let want = o0.tip + (o1.tip - o0.tip) * t;
             dev = dev.max((p - want).norm());
         }
@@ -318,10 +327,10 @@ impl AxialFeed<'_> {
                 normal_from_c_axis_deg: 0.5
                     * (o0.normal_from_c_axis_deg + o1.normal_from_c_axis_deg),
             };
-            let half = (&mid, self.machine(&mid));
+            let half = (&mid, self.machine(&mid, poses));
             run.splits += 1;
-            self.stretch((o0, m0), half, depth + 1, run);
-            self.stretch(half, (o1, m1), depth + 1, run);
+            self.stretch((o0, m0), half, depth + 1, run, poses);
+            self.stretch(half, (o1, m1), depth + 1, run, poses);
             return;
         }
         let d = [
