@@ -263,28 +263,39 @@ impl AxialFeed<'_> {
             moves: Vec::with_capacity(pts.len()),
             splits: 0,
         };
-        // a straight path's points and stretches are all at one A and C: their rotations
-        // are made once ([`Kinematics::forward_at`] and `inverse_at` are the same bits)
-        let mut poses = crate::kinematics::PoseCache::default();
-        let Some(mut m0) = pts.first().map(|o| self.machine(o, &mut poses)) else {
+        let Some(first) = pts.first() else {
             return run;
         };
+        // a straight path's points are all at one A and C, and so are its stretches' midpoints
+        // and replayed tips (the same numbers interpolated): its rotations are made once
+        // ([`Kinematics::forward_at`] and `inverse_at` are the same arithmetic); a bent one's
+        // change at every point
+        let one = pts
+            .iter()
+            .all(|o| o.a_deg == first.a_deg && o.c_deg == first.c_deg)
+            .then(|| self.kin.pose(first.a_deg, first.c_deg));
+        let one = one.as_ref();
+        let mut m0 = self.machine(first, one);
         for w in pts.windows(2) {
-            let m1 = self.machine(&w[1], &mut poses);
-            self.stretch((&w[0], m0), (&w[1], m1), 0, &mut run, &mut poses);
+            let m1 = self.machine(&w[1], one);
+            self.stretch((&w[0], m0), (&w[1], m1), 0, &mut run, one);
             m0 = m1;
         }
         run
     }
 
-    /// The machine point of an oriented tip ([`Kinematics::forward`]).
+    /// The machine point of an oriented tip ([`Kinematics::forward`]), by `one`'s rotations when
+    /// the whole path is at one A and C.
     fn machine(
         &self,
         o: &Oriented,
-        poses: &mut crate::kinematics::PoseCache,
+        one: Option<&crate::kinematics::Pose>,
     ) -> nalgebra::Point3<f64> {
-        let pose = poses.at(self.kin, o.a_deg, o.c_deg);
-        self.kin.forward_at(pose, &(o.tip + self.lift))
+        let p = o.tip + self.lift;
+        match one {
+            Some(pose) => self.kin.forward_at(pose, &p),
+            None => self.kin.forward(&p, o.a_deg, o.c_deg),
+        }
     }
 
     /// One stretch of an axial path from `o0` (where the machine is, at machine point `m0`)
@@ -300,7 +311,7 @@ impl AxialFeed<'_> {
         (o1, m1): (&Oriented, nalgebra::Point3<f64>),
         depth: usize,
         run: &mut AxialRun,
-        poses: &mut crate::kinematics::PoseCache,
+        one: Option<&crate::kinematics::Pose>,
     ) {
         let (kin, lift) = (self.kin, self.lift);
         let part_len = (o1.tip - o0.tip).norm();
@@ -309,7 +320,10 @@ impl AxialFeed<'_> {
             let m = m0 + (m1 - m0) * t;
             let a = o0.a_deg + (o1.a_deg - o0.a_deg) * t;
             let c = o0.c_deg + (o1.c_deg - o0.c_deg) * t;
-            let p = kin.inverse_at(poses.at(kin, a, c), &m) - lift;
+            let p = match one {
+                Some(pose) => kin.inverse_at(pose, &m),
+                None => kin.inverse(&m, a, c),
+            } - lift;
             let want = o0.tip + (o1.tip - o0.tip) * t;
             dev = dev.max((p - want).norm());
         }
@@ -327,10 +341,10 @@ impl AxialFeed<'_> {
                 normal_from_c_axis_deg: 0.5
                     * (o0.normal_from_c_axis_deg + o1.normal_from_c_axis_deg),
             };
-            let half = (&mid, self.machine(&mid, poses));
+            let half = (&mid, self.machine(&mid, one));
             run.splits += 1;
-            self.stretch((o0, m0), half, depth + 1, run, poses);
-            self.stretch(half, (o1, m1), depth + 1, run, poses);
+            self.stretch((o0, m0), half, depth + 1, run, one);
+            self.stretch(half, (o1, m1), depth + 1, run, one);
             return;
         }
         let d = [

@@ -35,10 +35,28 @@ pub(super) fn path_order(
     let mut rise = vec![[0.0f64; 2]; n];
     for j in 0..n {
         let (jm, jp) = ((j + n - 1) % n, (j + 1) % n);
+        // (a straight path's points share one A and C: one pose for the path; a bent one's
+        // change at every point)
+        let one = paths[j].first().and_then(|f| {
+            let same = |o: &Oriented| {
+                o.a_deg.to_bits() == f.a_deg.to_bits() && o.c_deg.to_bits() == f.c_deg.to_bits()
+            };
+            paths[j]
+                .iter()
+                .all(same)
+                .then(|| kin.pose(f.a_deg, f.c_deg))
+        });
         for (i, o) in paths[j].iter().enumerate() {
             // the point and its neighbours' at this point's A and C: one pose for the three
-            let pose = kin.pose(o.a_deg, o.c_deg);
-            let z = |q: &Oriented| kin.forward_at(&pose, &(q.tip + lift)).z;
+            let own;
+            let pose = match &one {
+                Some(p) => p,
+                None => {
+                    own = kin.pose(o.a_deg, o.c_deg);
+                    &own
+                }
+            };
+            let z = |q: &Oriented| kin.forward_at(pose, &(q.tip + lift)).z;
             let z0 = z(o);
             let at = |k: usize| paths[k].get(i).or(paths[k].last());
             if let Some(q) = at(jm) {
