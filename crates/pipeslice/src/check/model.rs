@@ -29,13 +29,13 @@ pub(super) fn range_histogram(values: &[f64], edges: &[f64]) -> Vec<RangeBin> {
 /// (`end`: its index among `q.tips`), degrees: against the smooth normal of the wall's point
 /// nearest the tip ([`super::overhang::Queried::wall_nearest`]), or of the whole model's
 /// without a wall. `poses` keeps the last A and C's rotation (a path's moves share it on a
-/// straight pipe: its sines and cosines were a third of this measure's cost, [`LastRotation`]).
+/// straight pipe: its sines and cosines were a third of this measure's cost, [`crate::kinematics::LastRotation`]).
 fn axial_lean(
     kin: &Kinematics,
     q: &super::overhang::Queried,
     m: &ReplayMove,
     end: usize,
-    last: &mut LastRotation,
+    last: &mut crate::kinematics::LastRotation,
 ) -> Option<f64> {
     let n = match q.wall {
         Some(wall) => q.md.normal_at_in(wall, q.wall_nearest(end)?)?,
@@ -43,24 +43,6 @@ fn axial_lean(
     };
     let axis = Kinematics::inverse_dir_by(last.at(kin, m.to.a, m.to.c), &Vector3::z());
     Some(axis.dot(&n).clamp(-1.0, 1.0).acos().to_degrees())
-}
-
-/// The rotation [`Kinematics::rotation`] gives at the last A and C asked for, kept while they
-/// stay the same (bitwise).
-#[derive(Default)]
-struct LastRotation(Option<(u64, u64, nalgebra::Rotation3<f64>)>);
-
-impl LastRotation {
-    fn at(&mut self, kin: &Kinematics, a_deg: f64, c_deg: f64) -> &nalgebra::Rotation3<f64> {
-        let key = (a_deg.to_bits(), c_deg.to_bits());
-        let (ka, kc, r) = self
-            .0
-            .get_or_insert_with(|| (key.0, key.1, kin.rotation(a_deg, c_deg)));
-        if (*ka, *kc) != key {
-            (*ka, *kc, *r) = (key.0, key.1, kin.rotation(a_deg, c_deg));
-        }
-        r
-    }
 }
 
 /// Whether [`motion`] measures move `m`: an extruding move of the axial phase that moves X, Y
@@ -86,7 +68,7 @@ pub fn lean_per_move(text: &str, profile: &Profile, model: ModelRef<'_>) -> Vec<
     };
     let answers = Answers::of(&replay, &kin, profile, model, md);
     let q = answers.queried(md);
-    let mut last = LastRotation::default();
+    let mut last = crate::kinematics::LastRotation::default();
     let mut out: Vec<(usize, f64)> = replay
         .moves
         .iter()
@@ -126,39 +108,41 @@ pub(super) fn motion(
     let mf = profile.machine.max_feed;
     let v_axial = profile.speed.axial;
     // per axial move: its lean, and its speed ratio and length over the part when timed
-    let of_move =
-        |i: usize, m: &ReplayMove, last: &mut LastRotation| -> (Option<f64>, Option<(f64, f64)>) {
-            let end = tips.end_of_move[i];
-            // the move's start tip: the previous move's end tip when that move ended where this
-            // one starts (the same axis values, so the same inverse kinematics), else computed
-            let prev_end = i
-                .checked_sub(1)
-                .and_then(|k| Some((replay.moves.get(k)?, *tips.end_of_move.get(k)?)))
-                .filter(|(pm, e)| *e != usize::MAX && pm.to == m.from)
-                .and_then(|(_, e)| tips.tips.get(e));
-            let p0 = match prev_end {
-                Some(t) => t.0,
-                None => kin.inverse(&m.from.xyz(), m.from.a, m.from.c),
-            };
-            // the move's end tip, as `extruding_tips` computed it
-            let p1 = tips.tips[end].0;
-            let lean = axial_lean(kin, q, m, end, last);
-            let part_len = (p1 - p0).norm();
-            let d = m.axis_delta();
-            let f = m.feed.unwrap_or(1500.0) / 60.0;
-            let mut t = if f > 0.0 { m.xyz_length() / f } else { 0.0 };
-            for (di, lim) in d.iter().zip(mf) {
-                if lim > 0.0 {
-                    t = t.max(di.abs() / lim);
-                }
-            }
-            let speed = (t > 0.0 && v_axial > 0.0).then(|| (part_len / t / v_axial, part_len));
-            (lean, speed)
+    let of_move = |i: usize,
+                   m: &ReplayMove,
+                   last: &mut crate::kinematics::LastRotation|
+     -> (Option<f64>, Option<(f64, f64)>) {
+        let end = tips.end_of_move[i];
+        // the move's start tip: the previous move's end tip when that move ended where this
+        // one starts (the same axis values, so the same inverse kinematics), else computed
+        let prev_end = i
+            .checked_sub(1)
+            .and_then(|k| Some((replay.moves.get(k)?, *tips.end_of_move.get(k)?)))
+            .filter(|(pm, e)| *e != usize::MAX && pm.to == m.from)
+            .and_then(|(_, e)| tips.tips.get(e));
+        let p0 = match prev_end {
+            Some(t) => t.0,
+            None => kin.inverse(&m.from.xyz(), m.from.a, m.from.c),
         };
+        // the move's end tip, as `extruding_tips` computed it
+        let p1 = tips.tips[end].0;
+        let lean = axial_lean(kin, q, m, end, last);
+        let part_len = (p1 - p0).norm();
+        let d = m.axis_delta();
+        let f = m.feed.unwrap_or(1500.0) / 60.0;
+        let mut t = if f > 0.0 { m.xyz_length() / f } else { 0.0 };
+        for (di, lim) in d.iter().zip(mf) {
+            if lim > 0.0 {
+                t = t.max(di.abs() / lim);
+            }
+        }
+        let speed = (t > 0.0 && v_axial > 0.0).then(|| (part_len / t / v_axial, part_len));
+        (lean, speed)
+    };
     let tasks: Vec<usize> = (0..replay.moves.len()).step_by(MOVES_PER_TASK).collect();
     let parts = crate::par::map_ordered(&tasks, 0, |&first| {
         let last = (first + MOVES_PER_TASK).min(replay.moves.len());
-        let mut rotation = LastRotation::default();
+        let mut rotation = crate::kinematics::LastRotation::default();
         (first..last)
             .filter(|&i| is_axial_extrusion(&replay.moves[i]))
             .map(|i| of_move(i, &replay.moves[i], &mut rotation))

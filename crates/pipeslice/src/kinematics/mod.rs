@@ -65,6 +65,27 @@ impl PoseCache {
     }
 }
 
+/// The rotation [`Kinematics::rotation`] gives at the last A and C asked for, kept while they
+/// stay bitwise the same (the points of a straight axial path): its sines and cosines made once
+/// per run of equal angles. Lighter than a [`PoseCache`] where only the rotation is wanted, and
+/// where the angles change at every point (a bent path) a miss costs only the rotation.
+#[derive(Debug, Default, Clone)]
+pub struct LastRotation(Option<(u64, u64, Rotation3<f64>)>);
+
+impl LastRotation {
+    /// The rotation at `a_deg`, `c_deg`.
+    pub fn at(&mut self, kin: &Kinematics, a_deg: f64, c_deg: f64) -> &Rotation3<f64> {
+        let key = (a_deg.to_bits(), c_deg.to_bits());
+        let (ka, kc, r) = self
+            .0
+            .get_or_insert_with(|| (key.0, key.1, kin.rotation(a_deg, c_deg)));
+        if (*ka, *kc) != key {
+            (*ka, *kc, *r) = (key.0, key.1, kin.rotation(a_deg, c_deg));
+        }
+        r
+    }
+}
+
 /// The table-tilting kinematics of one printer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Kinematics {

@@ -212,12 +212,13 @@ pub fn orient_directions(
             })
             .collect()
     };
+    let mut last = super::LastRotation::default();
     points
         .iter()
         .enumerate()
         .map(|(i, p)| {
             let n = p.normal.into_inner();
-            let axis = kin.inverse_dir(&Vector3::z(), a[i], cs[i]);
+            let axis = Kinematics::inverse_dir_by(last.at(kin, a[i], cs[i]), &Vector3::z());
             let lean = axis.dot(&n).clamp(-1.0, 1.0).acos();
             Oriented {
                 tip: p.tip + n * (flat_radius * lean.sin()),
