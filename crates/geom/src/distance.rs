@@ -1043,6 +1043,16 @@ mod tests {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// Where the cylinders' tests draw `(x, y, z)`: a box around and inside both test
+    /// cylinders (radius 5, 0 ≤ z ≤ 20), 3 mm past their walls and end faces.
+    fn around_cylinders() -> (
+        std::ops::Range<f64>,
+        std::ops::Range<f64>,
+        std::ops::Range<f64>,
+    ) {
+        (-8.0..8.0, -8.0..8.0, -3.0..23.0)
+    }
+
     /// The test points of kind `kind` (0..4) of a cylinder's tests: `(x, y, z)` anywhere, the
     /// mesh's vertex `v` (where the faces sharing it tie exactly), the axis at height `z`
     /// (where every facet round is nearly as near), and 0.01 × `(x, y, z)` off vertex `v`.
@@ -1066,29 +1076,22 @@ mod tests {
             assert!(md.tangents.iter().any(|t| t.t1 != Vector3::zeros()));
             let nv = mesh.vertices.len();
             runner()
-                .run(
-                    &(
-                        (-8.0..8.0f64, -8.0..8.0f64, -3.0..23.0f64),
-                        0..4usize,
-                        0..nv,
-                    ),
-                    |(xyz, kind, v)| {
-                        let p = test_point(&mesh, xyz, kind, v);
-                        for (ni, &range) in ranges.iter().enumerate() {
-                            let m = least_d2(&md, &p, range);
-                            let bound = m * (1.0 + 1e-12) + 1e-15;
-                            let (slab, tangents) = (&md.slabs[ni], &md.tangents[ni]);
-                            prop_assert!(
-                                !box_beyond(&p, slab, tangents, margin_at(&p), bound),
-                                "node {} puts its nearest triangle ({}) beyond it at {}",
-                                ni,
-                                m.sqrt(),
-                                p
-                            );
-                        }
-                        Ok(())
-                    },
-                )
+                .run(&(around_cylinders(), 0..4usize, 0..nv), |(xyz, kind, v)| {
+                    let p = test_point(&mesh, xyz, kind, v);
+                    for (ni, &range) in ranges.iter().enumerate() {
+                        let m = least_d2(&md, &p, range);
+                        let bound = m * (1.0 + 1e-12) + 1e-15;
+                        let (slab, tangents) = (&md.slabs[ni], &md.tangents[ni]);
+                        prop_assert!(
+                            !box_beyond(&p, slab, tangents, margin_at(&p), bound),
+                            "node {} puts its nearest triangle ({}) beyond it at {}",
+                            ni,
+                            m.sqrt(),
+                            p
+                        );
+                    }
+                    Ok(())
+                })
                 .unwrap();
         }
     }
@@ -1218,7 +1221,7 @@ mod tests {
             runner()
                 .run(
                     &(
-                        (-8.0..8.0f64, -8.0..8.0f64, -3.0..23.0f64),
+                        around_cylinders(),
                         0..4usize,
                         0..nv,
                         proptest::option::of(0..nt),
@@ -1259,7 +1262,7 @@ mod tests {
             assert_eq!(a, b);
         }
         runner()
-            .run(&(-8.0..8.0f64, -8.0..8.0f64, -3.0..23.0f64), |(x, y, z)| {
+            .run(&around_cylinders(), |(x, y, z)| {
                 let p = Point3::new(x, y, z);
                 let (a, b) = (one.nearest(&p), two.nearest(&p));
                 prop_assert_eq!(a.map(|n| (n.0, n.2, n.3)), b.map(|n| (n.0, n.2, n.3)));
@@ -1285,7 +1288,7 @@ mod tests {
         let alone = MeshDistance::new(&wall);
         let mut scratch = Scratch::default();
         runner()
-            .run(&(-8.0..8.0f64, -8.0..8.0f64, -3.0..23.0f64), |(x, y, z)| {
+            .run(&around_cylinders(), |(x, y, z)| {
                 let p = Point3::new(x, y, z);
                 let a = full
                     .nearest_in(&sub, &p, None, &mut Scratch::default())

@@ -177,6 +177,18 @@ impl Kinematics {
         }
     }
 
+    /// The one [`Pose`] of a path all of whose points are at bitwise the same A and C (a
+    /// straight pipe's), for [`Kinematics::forward_at`] and `inverse_at` at every point; `None`
+    /// for an empty path or one whose angles change (a bent one's: there a pose per point costs
+    /// more than the plain `forward` or `inverse` it would stand for).
+    pub fn pose_of_path(&self, pts: &[orient::Oriented]) -> Option<Pose> {
+        let f = pts.first()?;
+        let same = |o: &orient::Oriented| {
+            o.a_deg.to_bits() == f.a_deg.to_bits() && o.c_deg.to_bits() == f.c_deg.to_bits()
+        };
+        pts.iter().all(same).then(|| self.pose(f.a_deg, f.c_deg))
+    }
+
     /// [`Kinematics::forward`] at `pose`'s A and C: the same arithmetic, the same bits (the
     /// points of a support layer, or of one axial point's neighbours, share one pose).
     pub fn forward_at(&self, pose: &Pose, p: &Point3<f64>) -> Point3<f64> {

@@ -270,10 +270,7 @@ impl AxialFeed<'_> {
         // and replayed tips (the same numbers interpolated): its rotations are made once
         // ([`Kinematics::forward_at`] and `inverse_at` are the same arithmetic); a bent one's
         // change at every point
-        let one = pts
-            .iter()
-            .all(|o| o.a_deg == first.a_deg && o.c_deg == first.c_deg)
-            .then(|| self.kin.pose(first.a_deg, first.c_deg));
+        let one = self.kin.pose_of_path(pts);
         let one = one.as_ref();
         let mut m0 = self.machine(first, one);
         for w in pts.windows(2) {

@@ -37,15 +37,7 @@ pub(super) fn path_order(
         let (jm, jp) = ((j + n - 1) % n, (j + 1) % n);
         // (a straight path's points share one A and C: one pose for the path; a bent one's
         // change at every point)
-        let one = paths[j].first().and_then(|f| {
-            let same = |o: &Oriented| {
-                o.a_deg.to_bits() == f.a_deg.to_bits() && o.c_deg.to_bits() == f.c_deg.to_bits()
-            };
-            paths[j]
-                .iter()
-                .all(same)
-                .then(|| kin.pose(f.a_deg, f.c_deg))
-        });
+        let one = kin.pose_of_path(&paths[j]);
         for (i, o) in paths[j].iter().enumerate() {
             // the point and its neighbours' at this point's A and C: one pose for the three
             let own;
