@@ -306,7 +306,8 @@ pub(super) const TIPS_PER_TASK: usize = 4096;
 /// nearest point lies off the `wall` (on an end face), the wall's nearest point, as (tip,
 /// answer) in tip order (the lean and the support overhang are measured against the wall).
 /// On [`crate::par::default_threads`] threads in tasks of [`TIPS_PER_TASK`] tips, each query
-/// starting from the previous one's triangle.
+/// starting from the previous one's triangle (a wall query from the last wall triangle either
+/// query answered: the previous tip's, where its nearest lay on the wall).
 pub(super) fn nearest_all(
     md: &MeshDistance,
     tips: &Tips,
@@ -329,7 +330,12 @@ pub(super) fn nearest_all(
                 let n = md.nearest_hinted_with(&p, hint, &mut scratch);
                 hint = n.map(|n| n.0);
                 if let (Some(wall), Some(near)) = (wall, n) {
-                    if !wall.keeps(near.0) {
+                    if wall.keeps(near.0) {
+                        // the wall's nearest triangle to this tip: the hint of the next tip
+                        // whose nearest lies off the wall (usually the next along this path,
+                        // near an end face)
+                        wall_hint = Some(near.0);
+                    } else {
                         let w = md.nearest_in(wall, &p, wall_hint, &mut scratch);
                         wall_hint = w.map(|w| w.0);
                         off_wall.push((first + k, w));
