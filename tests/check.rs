@@ -927,7 +927,8 @@ fn the_mesh_stage_end_faces_are_those_of_the_placed_model() {
 
 /// The nozzle's lean is measured against the model's wall, not the nearest surface: a path's
 /// last tips lie nearer its end face (whose normal runs along the pipe) than the wall, and
-/// measured there they read 50-80° (600 moves of the straight fixture, 12k of a solid rod),
+/// measured there they read 50-80° (600 moves of the straight fixture, 12k of a solid rod, when
+/// every station was a move; now a straight path is one move, whose last tip is at an end face),
 /// where the nozzle stands on the wall's normal. The straight fixture, hollow and as a solid
 /// rod with fan caps: every axial move within half a facet's angle (and 0.5°) of the wall's
 /// normal, in the pre-flight check and in `preview --color lean`'s figures alike. (Deep in a
@@ -966,7 +967,8 @@ fn the_lean_is_measured_against_the_wall_not_the_end_faces() {
             .motion
             .as_ref()
             .expect("motion with the model");
-        assert!(m.moves > 1000, "{name}: {} moves", m.moves);
+        // a straight path at one A and C is one move: its last tip is at the far end face
+        assert!(m.moves >= 500, "{name}: {} moves", m.moves);
         eprintln!(
             "{name}: lean max {:.2}° p99 {:.2}°, half a facet {half_facet_deg:.2}°",
             m.lean_max_deg, m.lean_p99_deg

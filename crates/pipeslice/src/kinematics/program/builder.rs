@@ -16,6 +16,11 @@ pub const SUPPORT_CLEAR_LAYERS: usize = 25;
 /// Tip deviation allowed inside a move from the straight path between its end points, mm.
 pub const TIP_TOLERANCE_MM: f64 = 0.01;
 
+/// How far (mm) the points of an axial path at one A and C may lie from one line to be one move
+/// ([`AxialFeed::moves`]): far below the G-code's 0.001 mm, far above the rounding of points on
+/// a straight skeleton.
+pub const COLLINEAR_MM: f64 = 1e-6;
+
 /// Bead cross-section, mm²: width `w`, height `h`, semicircular sides.
 pub fn bead_area(w: f64, h: f64) -> f64 {
     if w <= h {
@@ -222,6 +227,31 @@ impl<'a> Builder<'a> {
     }
 }
 
+/// The last point of the run of `pts` from `i` (< `pts.len() - 1`) that lies on one line: the
+/// line from point `i` through point `i + 1`, each later point within [`COLLINEAR_MM`] of it
+/// and farther along it than the one before (so the move from point `i` to the run's last passes
+/// every point of the run in order). `i + 1` where the next point turns off the line, or where
+/// points `i` and `i + 1` coincide.
+pub(super) fn collinear_end(pts: &[Oriented], i: usize) -> usize {
+    let a = pts[i].tip;
+    let first = pts[i + 1].tip - a;
+    let Some(u) = first.try_normalize(1e-9) else {
+        return i + 1;
+    };
+    let mut along = first.dot(&u);
+    let mut j = i + 1;
+    while let Some(next) = pts.get(j + 1) {
+        let d = next.tip - a;
+        let t = d.dot(&u);
+        if t <= along || (d - u * t).norm() > COLLINEAR_MM {
+            break;
+        }
+        along = t;
+        j += 1;
+    }
+    j
+}
+
 /// One move of an axial path, as [`AxialFeed::moves`] plans it.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct AxialMove {
@@ -255,9 +285,15 @@ pub(super) struct AxialFeed<'a> {
 
 impl AxialFeed<'_> {
     /// The moves of an axial path through `pts` (print order) from its first point, where the
-    /// machine is: every stretch between two points as [`AxialFeed::stretch`] plans it. A
-    /// path's moves depend on its points alone, so paths are planned on all threads and pushed
-    /// in order ([`Builder::push_axial`]).
+    /// machine is: every stretch between two points as [`AxialFeed::stretch`] plans it. On a
+    /// path all at one A and C (a straight pipe's), a run of points on one line
+    /// ([`collinear_end`]) is one stretch: the same motion (Marlin moves X Y Z in a straight line
+    /// when A and C stand still) and the same extrusion (E by the length over the part) in
+    /// fewer, longer moves, which Marlin's planner on an ATmega2560 takes at full speed where a
+    /// flood of short ones makes it stutter (a 50k straight solid rod's program: 203k lines
+    /// → 54k); the move's lean is the largest of the points it passes, so the program's lean
+    /// figures are the same. A path's moves depend on its points alone, so paths are planned
+    /// on all threads and pushed in order ([`Builder::push_axial`]).
     pub(super) fn moves(&self, pts: &[Oriented]) -> AxialRun {
         let mut run = AxialRun {
             moves: Vec::with_capacity(pts.len()),
@@ -273,10 +309,23 @@ impl AxialFeed<'_> {
         let one = self.kin.pose_of_path(pts);
         let one = one.as_ref();
         let mut m0 = self.machine(first, one);
-        for w in pts.windows(2) {
-            let m1 = self.machine(&w[1], one);
-            self.stretch((&w[0], m0), (&w[1], m1), 0, &mut run, one);
+        let mut i = 0;
+        while i + 1 < pts.len() {
+            let j = if one.is_some() {
+                collinear_end(pts, i)
+            } else {
+                i + 1
+            };
+            let m1 = self.machine(&pts[j], one);
+            self.stretch((&pts[i], m0), (&pts[j], m1), 0, &mut run, one);
+            if let Some(m) = run.moves.last_mut() {
+                for o in &pts[i + 1..j] {
+                    m.lean_deg = m.lean_deg.max(o.lean_deg);
+                    m.excess_lean_deg = m.excess_lean_deg.max(o.lean_deg - o.forced_lean_deg);
+                }
+            }
             m0 = m1;
+            i = j;
         }
         run
     }

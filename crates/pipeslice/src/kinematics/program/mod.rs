@@ -565,7 +565,9 @@ use axes::*;
 pub(crate) use builder::Builder;
 #[allow(unused_imports)]
 use builder::*;
-pub use builder::{bead_area, LEAN_SLACK_DEG, SUPPORT_CLEAR_LAYERS, TIP_TOLERANCE_MM};
+pub use builder::{
+    bead_area, COLLINEAR_MM, LEAN_SLACK_DEG, SUPPORT_CLEAR_LAYERS, TIP_TOLERANCE_MM,
+};
 pub use error::ProgramError;
 #[allow(unused_imports)]
 use error::*;
