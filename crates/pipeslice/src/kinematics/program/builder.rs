@@ -231,7 +231,8 @@ impl<'a> Builder<'a> {
 /// line from point `i` through point `i + 1`, each later point within [`COLLINEAR_MM`] of it
 /// and farther along it than the one before (so the move from point `i` to the run's last passes
 /// every point of the run in order). `i + 1` where the next point turns off the line, or where
-/// points `i` and `i + 1` coincide.
+/// points `i` and `i + 1` coincide; a point with a coordinate that is not a number is never
+/// passed over.
 pub(super) fn collinear_end(pts: &[Oriented], i: usize) -> usize {
     let a = pts[i].tip;
     let first = pts[i + 1].tip - a;
@@ -243,7 +244,10 @@ pub(super) fn collinear_end(pts: &[Oriented], i: usize) -> usize {
     while let Some(next) = pts.get(j + 1) {
         let d = next.tip - a;
         let t = d.dot(&u);
-        if t <= along || (d - u * t).norm() > COLLINEAR_MM {
+        // written so that a point that is not a number ends the run (and meets the builder's
+        // limit check as a move of its own, as it did before runs were merged)
+        let on_line = t > along && (d - u * t).norm() <= COLLINEAR_MM;
+        if !on_line {
             break;
         }
         along = t;

@@ -91,9 +91,9 @@ fn path_at(
 }
 
 /// On a path at one A and C the points on one line are one move, from the first to the last,
-/// passing each in order: a point off the line by more than `COLLINEAR_MM`, one back along it
-/// and one that coincides with the one before each end a run; within it the rounding of points
-/// on a line does not.
+/// passing each in order: a point off the line by more than `COLLINEAR_MM`, one back along it,
+/// one that coincides with the one before and one that is not a number each end a run; within
+/// it the rounding of points on a line does not.
 #[test]
 fn collinear_points_end_a_run_where_they_leave_the_line() {
     let line = |k: usize| {
@@ -124,6 +124,10 @@ fn collinear_points_end_a_run_where_they_leave_the_line() {
     // the first two points coinciding: no line
     let twice = [line(0), line(0), line(1)];
     assert_eq!(collinear_end(&path_at(&twice, false, &[0.0]), 0), 1);
+    // a point that is not a number is not passed over: the run ends before it
+    let mut nan: Vec<[f64; 3]> = (0..6).map(line).collect();
+    nan[3][2] = f64::NAN;
+    assert_eq!(collinear_end(&path_at(&nan, false, &[0.0]), 0), 2);
 }
 
 /// A straight path at one A and C is one move: its end at the last point, its E that of the
