@@ -28,8 +28,9 @@ pub(super) fn range_histogram(values: &[f64], edges: &[f64]) -> Vec<RangeBin> {
 /// The nozzle's lean off the model's surface normal at the end tip of the axial move `m`
 /// (`end`: its index among `q.tips`), degrees: against the smooth normal of the wall's point
 /// nearest the tip ([`super::overhang::Queried::wall_nearest`]), or of the whole model's
-/// without a wall. `poses` keeps the last A and C's rotation (a path's moves share it on a
-/// straight pipe: its sines and cosines were a third of this measure's cost, [`crate::kinematics::LastRotation`]).
+/// without a wall. `last` keeps the last A and C's rotation ([`crate::kinematics::LastRotation`]:
+/// a path's moves share it on a straight pipe, and its sines and cosines were a third of this
+/// measure's cost).
 fn axial_lean(
     kin: &Kinematics,
     q: &super::overhang::Queried,
