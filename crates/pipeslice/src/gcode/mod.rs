@@ -419,10 +419,15 @@ fn write_run(
                     continue; // nothing moves at the printed precision
                 }
                 if has_e {
+                    let before = *e_total;
                     *e_total += m.e;
-                    let e = if absolute { *e_total } else { m.e };
+                    let e = if absolute {
+                        *e_total
+                    } else {
+                        relative_e(before, *e_total)
+                    };
                     if last_e.as_ref().is_none_or(|(bits, _)| *bits != e.to_bits()) {
-                        last_e = Some((e.to_bits(), num(e, 5, "E")?));
+                        last_e = Some((e.to_bits(), num(e, E_DECIMALS, "E")?));
                     }
                     if let Some((_, es)) = &last_e {
                         line.extend_from_slice(b" E");
@@ -455,6 +460,22 @@ fn write_run(
 /// The axis letters' names in the writer's messages, in the order of [`axis_values`].
 const AXIS_NAMES: [&str; 5] = ["X", "Y", "Z", "A", "C"];
 
+/// Decimals of an E word.
+const E_DECIMALS: usize = 5;
+
+/// The relative E word of a move that takes the true (unrounded) filament total from `before`
+/// to `after`, mm: the difference of the two totals rounded to [`E_DECIMALS`], so each move
+/// carries the rounding its predecessors left. The printed words then sum to the true total
+/// rounded, whatever the moves' lengths (rounding each move's own E loses up to half a unit a
+/// move, and along a path of equal segments always the same way: 0.05–0.3 mm over a job), and
+/// each word is within one unit (1e-5 mm) of its move's own E.
+fn relative_e(before: f64, after: f64) -> f64 {
+    const UNIT: f64 = 1e5;
+    // both products are below 2^53 for any filament a printer holds, so their nearest
+    // integers and the difference are exact; its quotient is the word's nearest double
+    ((after * UNIT).round() - (before * UNIT).round()) / UNIT
+}
+
 /// X, Y, Z, A, C of `a`, in that order.
 fn axis_values(a: &Axes) -> [f64; 5] {
     [a.x, a.y, a.z, a.a, a.c]
@@ -483,6 +504,36 @@ fn push_linear(line: &mut Vec<u8>, vals: &[Option<Fixed>; 5], last: &[Option<Fix
 mod tests {
     use super::*;
     use crate::kinematics::Move;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(3), cases: 64, ..proptest::prelude::ProptestConfig::default() })]
+
+        /// Relative E words, as printed, sum to the true total rounded (within a unit of it
+        /// whatever the moves' lengths and signs), and each lies within a unit of its move's
+        /// own E. Rounding each move on its own fails the first on a run of equal moves.
+        #[test]
+        fn relative_e_words_carry_the_rounding(
+            moves in proptest::collection::vec(-2.0f64..30.0, 1..400),
+            equal in 0.0f64..0.5,
+            repeat in 1usize..2000,
+        ) {
+            let unit = 1e-5;
+            let mut es = moves;
+            // a run of equal segments, the case that drifts when each move is rounded alone
+            es.extend(std::iter::repeat_n(equal, repeat));
+            let (mut total, mut printed) = (0.0f64, 0i64);
+            for e in es {
+                let before = total;
+                total += e;
+                let word = fmt_num(relative_e(before, total), E_DECIMALS).unwrap_or_default();
+                let v: f64 = word.parse().unwrap_or(f64::NAN);
+                proptest::prop_assert!((v - e).abs() <= unit * (1.0 + 1e-6), "{word} for {e}");
+                printed += (v / unit).round() as i64;
+            }
+            let exact = (total / unit).round() as i64;
+            proptest::prop_assert!((printed - exact).abs() <= 1, "{printed} vs {exact}");
+        }
+    }
 
     #[test]
     fn no_negative_zero_and_no_nan() {
@@ -576,8 +627,14 @@ mod tests {
                         continue;
                     }
                     if has_e(m.kind) {
+                        let before = e_total;
                         e_total += m.e;
-                        line.push_str(&format!(" E{}", f(if absolute { e_total } else { m.e }, 5)));
+                        let e = if absolute {
+                            e_total
+                        } else {
+                            ((e_total * 1e5).round() - (before * 1e5).round()) / 1e5
+                        };
+                        line.push_str(&format!(" E{}", f(e, 5)));
                     }
                     let fs = f(m.feed, 0);
                     if last_f.as_ref() != Some(&fs) {
