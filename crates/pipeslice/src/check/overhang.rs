@@ -19,7 +19,10 @@
 //!   perimeter is never compared with the bore's, nor a perimeter with a corner or the end of
 //!   another beside it: where the section is cut by an end face, the cut's edge). A bead is
 //!   measured at its middle, and only where it continues the beads before and after it in
-//!   its perimeter within 30° (at a corner the wall has no one normal). The overhang at a tip is
+//!   its perimeter within 30° (at a corner the wall has no one normal); both points compared
+//!   lie on the curve through their perimeter's vertices, not on the chords
+//!   ([`Bead::on_curve`]: a perimeter simplified within a tolerance has its chords up to that
+//!   much inside the section, and two layers' chords fall differently). The overhang at a tip is
 //!   atan(lateral / height): lateral = d · ν (positive when the tip lies out over the free
 //!   side, beyond the bead below), height = d · b. A tip overhangs too far where the lateral
 //!   offset exceeds height · tan(`support_overhang`) + [`LATERAL_TOL_MM`].
@@ -45,9 +48,11 @@ use pipeslice_geom::query::closest_on_segment;
 use serde::Serialize;
 
 /// Lateral offset tolerated beyond height · tan(`support_overhang`), mm: the G-code rounds
-/// positions to 0.001 mm, and each layer's perimeters follow the support's section within
-/// 0.007 mm (the section simplified within 0.002 mm, the perimeters within 0.005 mm), so the
-/// offset between two layers' beads carries up to 2 × 0.008 mm of noise: 0.02 mm.
+/// positions to 0.001 mm, the perimeters' vertices lie on the support's section within
+/// 0.002 mm (its simplification), and the points compared lie on the curve through the
+/// vertices ([`Bead::on_curve`]), which follows the section to second order in the chord
+/// (chords of up to 1 mm on radii of 5 mm and more: under 0.001 mm): two layers' points carry
+/// up to about 2 × 0.004 mm of noise, and 0.02 mm is more than twice that.
 pub const LATERAL_TOL_MM: f64 = 0.02;
 
 /// Degrees tolerated beyond `support_overhang` by the model measure: the model's smooth
@@ -102,6 +107,34 @@ struct Bead {
     /// It continues the beads before and after it in its perimeter within [`LIKE_DEG`]: not
     /// at a corner nor at the end of an open run, where the wall has no one normal.
     smooth: bool,
+    /// Where it is smooth: the signed curvature (1/mm, about the layer's normal, positive
+    /// where the perimeter turns to the left of the bead) of the curve through its perimeter's
+    /// vertices, from the turns at its two ends ([`Layer::find_smooth`]); 0 elsewhere.
+    kappa: f64,
+}
+
+impl Bead {
+    /// The point of the smooth curve through the perimeter's vertices abreast of the point at
+    /// `t` (0 at `a`, 1 at `b`) of the bead's chord: the chord point moved off the chord by
+    /// κ L² t (1 − t) / 2 to the side away from the centre of curvature (the arc of curvature κ
+    /// over a chord of length L, to second order; κ L² / 8 at the middle: the sagitta).
+    ///
+    /// The support's perimeters are polylines simplified within a tolerance, their vertices on
+    /// the section and their chords inside its convex stretches, and two layers' chords fall
+    /// differently: compared chord with chord, a middle of one lies up to a sagitta nearer the
+    /// centre than the other, which reads as a lateral offset (atan(0.005 / 0.2) = 1.4°, at
+    /// 0.0125 mm 3.6°). Compared curve with curve it does not.
+    fn on_curve(&self, normal: &Vector3<f64>, t: f64) -> Point3<f64> {
+        let chord = self.b - self.a;
+        let p = self.a + t * chord;
+        match self.dir {
+            Some(d) if self.kappa != 0.0 => {
+                let left = normal.cross(&d);
+                p - left * (0.5 * self.kappa * chord.norm_squared() * t * (1.0 - t))
+            }
+            _ => p,
+        }
+    }
 }
 
 impl Bead {
@@ -416,6 +449,24 @@ impl Layer {
         let joined = |a: &Bead, b: &Bead| (b.a - a.b).norm() < 1e-6;
         let dir = |s: &Bead| s.dir;
         let like = LIKE_DEG.to_radians().cos();
+        let normal = self.normal;
+        // the signed turn (radians, positive to the left about the normal) from bead i to j,
+        // and the curvature it gives where the two meet: a circle's chords of lengths L₁ and
+        // L₂ turn by (L₁ + L₂) κ / 2 at their common vertex
+        let kappa_at = |i: &Bead, j: &Bead| -> f64 {
+            match (i.dir, j.dir) {
+                (Some(di), Some(dj)) => {
+                    let turn = normal.dot(&di.cross(&dj)).atan2(di.dot(&dj));
+                    let span = (i.b - i.a).norm() + (j.b - j.a).norm();
+                    if span > 0.0 {
+                        2.0 * turn / span
+                    } else {
+                        0.0
+                    }
+                }
+                _ => 0.0,
+            }
+        };
         let mut start = 0;
         while start < n {
             let mut end = start;
@@ -440,7 +491,15 @@ impl Layer {
                         .all(|&j| dir(&self.beads[j]).is_some_and(|e| e.dot(&d) >= like)),
                     _ => false,
                 };
+                let kappa = match (smooth, prev, next) {
+                    (true, Some(p), Some(q)) => {
+                        let b = &self.beads;
+                        0.5 * (kappa_at(&b[p], &b[i]) + kappa_at(&b[i], &b[q]))
+                    }
+                    _ => 0.0,
+                };
                 self.beads[i].smooth = smooth;
+                self.beads[i].kappa = kappa;
             }
             start = end + 1;
         }
@@ -510,7 +569,18 @@ impl Layer {
             }
             false
         });
-        best.map(|(_, _, q)| q)
+        // the nearest chord point, moved onto the curve through that perimeter's vertices
+        best.map(|(_, j, q)| {
+            let o = &self.beads[j];
+            let chord = o.b - o.a;
+            let l2 = chord.norm_squared();
+            let t = if l2 > 0.0 {
+                ((q - o.a).dot(&chord) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            o.on_curve(&self.normal, t)
+        })
     }
 }
 
@@ -547,6 +617,7 @@ fn support_layers(replay: &Replay, kin: &Kinematics, path_width: f64, mut each: 
             free: 0,
             side: Vector3::zeros(),
             smooth: false,
+            kappa: 0.0,
         };
         match &mut current {
             Some((l, _, beads)) if *l == layer => beads.push(bead),
@@ -592,7 +663,7 @@ fn gcode_overhang(
         for s in layer.beads.iter().filter(|s| s.smooth) {
             for side in s.free_sides() {
                 let side = &side;
-                let p = s.a + 0.5 * (s.b - s.a);
+                let p = s.on_curve(&layer.normal, 0.5);
                 let Some(along) = s.dir else {
                     continue;
                 };
@@ -831,6 +902,7 @@ mod grid_tests {
                 free: 0,
                 side: Vector3::zeros(),
                 smooth: false,
+                kappa: 0.0,
             };
             for _ in 0..300 {
                 let a = Point3::new(20.0 * next(), 20.0 * next(), 20.0 * next());
@@ -886,7 +958,7 @@ mod grid_tests {
                 let a = Point3::new(20.0 * next(), 20.0 * next(), 0.0);
                 let t = std::f64::consts::FRAC_PI_2 * (4.0 * next()).floor() + 0.3 * (next() - 0.5);
                 let b = a + 0.8 * Vector3::new(t.cos(), t.sin(), 0.0);
-                beads.push(Bead { a, b, line: 0, dir: (b - a).try_normalize(1e-12), free: 0, side: Vector3::zeros(), smooth: false });
+                beads.push(Bead { a, b, line: 0, dir: (b - a).try_normalize(1e-12), free: 0, side: Vector3::zeros(), smooth: false, kappa: 0.0 });
             }
             let mut layer = Layer::new(Vector3::z(), beads);
             layer.find_free_sides(0.5);
@@ -912,14 +984,21 @@ mod tests {
     /// A support of `layers` planar layers 0.2 mm thick, each a wall of two circular
     /// perimeters (radii 5 and 5 − `w`), the layer k's centre shifted by k·`drift` along X.
     fn drifting_wall(layers: usize, drift: f64, w: f64) -> String {
+        polygon_wall(layers, drift, w, 180)
+    }
+
+    /// [`drifting_wall`] with each perimeter a polygon of `n` chords inscribed in its circle,
+    /// every other layer's vertices turned by half a chord (the chords of one layer lie
+    /// abreast of the vertices of the next, as a simplifier's fall).
+    fn polygon_wall(layers: usize, drift: f64, w: f64, n: usize) -> String {
         let mut g = String::from("G21\nG90\nM83\n;PHASE:support\n");
         for k in 0..layers {
             let z = 0.2 * (k + 1) as f64;
             let _ = writeln!(g, ";LAYER:support {k} z={z:.3}");
+            let phase = 0.5 * (k % 2) as f64;
             for r in [5.0, 5.0 - w] {
-                let n = 180;
                 let at = |i: usize| {
-                    let t = i as f64 * std::f64::consts::TAU / n as f64;
+                    let t = (i as f64 + phase) * std::f64::consts::TAU / n as f64;
                     (150.0 + k as f64 * drift + r * t.cos(), 150.0 + r * t.sin())
                 };
                 let (x, y) = at(0);
@@ -972,6 +1051,34 @@ mod tests {
                 fires,
                 "drift {drift} ({want:.1}° against {limit}°): {n}"
             );
+        }
+    }
+
+    /// Coarse perimeters whose chords fall differently from layer to layer: the sagitta (up to
+    /// 0.025 mm here, 7° over a 0.2 mm layer compared chord with chord) is no overhang, and a
+    /// drift still reads as its angle.
+    #[test]
+    fn coarse_chords_are_measured_as_the_curve_they_follow() {
+        let w = Profile::embedded_default().process.path_width;
+        for n in [32usize, 45, 90] {
+            let sagitta = 5.0 * (1.0 - (std::f64::consts::PI / n as f64).cos());
+            let (count, o) = run(&polygon_wall(8, 0.0, w, n));
+            assert_eq!(count, 0, "{n} chords (sagitta {sagitta:.4} mm)");
+            assert!(
+                o.worst_deg < 0.5,
+                "{n} chords (sagitta {sagitta:.4} mm): {:.2}°",
+                o.worst_deg
+            );
+            assert!(o.tips > 7 * (2 * n - 8), "{n} chords: {} tips", o.tips);
+            for drift in [0.1, 0.25] {
+                let (_, o) = run(&polygon_wall(8, drift, w, n));
+                let want = (drift / 0.2f64).atan().to_degrees();
+                assert!(
+                    (o.worst_deg - want).abs() < 1.0,
+                    "{n} chords, drift {drift}: {:.2}° measured, {want:.2}°",
+                    o.worst_deg
+                );
+            }
         }
     }
 }
