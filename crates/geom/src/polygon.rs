@@ -43,8 +43,10 @@ pub fn erode_general(rings: &[Ring], d: f64) -> Vec<Ring> {
         .collect()
 }
 
-/// Douglas–Peucker on a closed ring, then drops vertices that make segments shorter than
-/// `min_seg` while the deviation stays under `tol`.
+/// Douglas–Peucker on a closed ring (every point within `tol` of the result's chords, the
+/// result's vertices the ring's), then drops each kept vertex lying within `0.2 · min_seg` of
+/// the one kept before it (that moves the chords by at most that distance; `min_seg` 0 keeps
+/// them all).
 pub fn simplify_ring(r: &Ring, tol: f64, min_seg: f64) -> Ring {
     let n = r.len();
     if n < 8 {

@@ -525,9 +525,9 @@ mod tilted;
 #[allow(unused_imports)]
 use stations::*;
 pub use stations::{check_sections, rotation_minimizing_frames, stations, thinnest_wall};
-pub use support::support_mesh;
 #[allow(unused_imports)]
 use support::*;
+pub use support::{support_mesh, SUPPORT_DEVIATION_MM};
 #[allow(unused_imports)]
 use tilted::*;
 pub use tilted::{turn_toward, SupportPlane};

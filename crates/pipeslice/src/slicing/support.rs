@@ -105,6 +105,16 @@ pub(super) fn rings_of(loops: Vec<crate::mesh::SectionLoop>) -> Vec<Ring> {
         .collect()
 }
 
+/// How far a support perimeter may leave its eroded ring when simplified, mm (Douglas–Peucker:
+/// its vertices are the ring's, its chords within this of it). An eighth of the default
+/// 0.2 mm layer and 6 % of the 0.4 mm bead, it makes the moves about twice as long as the
+/// section's own edges on a finely tessellated pipe (the 50k fixtures: 0.41 → 0.81 mm
+/// median, where 0.005 mm kept every edge), which the AVR planner wants (it stutters on floods
+/// of short moves), and takes a third of the support's lines off the program. The check's
+/// overhang measure compares the curves through the perimeters' vertices, so their chords
+/// falling differently from layer to layer do not read as a lean ([`crate::check`]).
+pub const SUPPORT_DEVIATION_MM: f64 = 0.025;
+
 /// The closed perimeters filling one support section bounded by `rings`: successive inward
 /// erosions by (r + ½)·`bead`, `rounds` of them at most (until nothing is left for a solid
 /// section), the odd middle perimeter of a hollow one kept only where it is an outer loop;
@@ -141,7 +151,7 @@ pub(super) fn fill_section(
             if odd_middle && ring_area(&ring) < 0.0 {
                 continue;
             }
-            let ring = simplify_ring(&drop_spikes(&ring), 0.005, 0.5);
+            let ring = simplify_ring(&drop_spikes(&ring), SUPPORT_DEVIATION_MM, 0.5);
             loops.push(ring);
         }
         r += 1;

@@ -178,3 +178,50 @@ fn delta_keeps_the_quadrant() {
     assert_relative_eq!(d, -0.75 * std::f64::consts::PI, epsilon = 1e-12);
     // eq. 13's arctan would give +45°, the opposite direction
 }
+
+/// A support section of fine edges (0.1 mm, as a finely tessellated pipe's) is filled with
+/// perimeters whose vertices lie on the eroded circles and whose chords stay within
+/// [`SUPPORT_DEVIATION_MM`] of them, with moves of at least 0.5 mm (the AVR planner stutters
+/// on floods of shorter ones): at 0.005 mm they were the section's own edges.
+#[test]
+fn support_perimeters_are_simplified_within_their_deviation() {
+    let circle = |r: f64, ccw: bool| -> Ring {
+        let n = (std::f64::consts::TAU * r / 0.1).round() as usize;
+        (0..n)
+            .map(|i| {
+                let t = std::f64::consts::TAU * i as f64 / n as f64;
+                let t = if ccw { t } else { -t };
+                [r * t.cos(), r * t.sin()]
+            })
+            .collect()
+    };
+    let (outer, bore, bead) = (5.0, 3.0, 0.4);
+    let rings = vec![circle(outer, true), circle(bore, false)];
+    let loops = support::fill_section(&rings, false, 2, 2, outer - bore, bead);
+    // the erosions by ½ and 1½ beads: circles of radius 4.8, 4.4 (outer), 3.2, 3.6 (bore)
+    let radii = [4.8, 4.4, 3.2, 3.6];
+    assert_eq!(loops.len(), 4, "{} perimeters", loops.len());
+    let mut chords = Vec::new();
+    for ring in &loops {
+        let r0 = ring[0][0].hypot(ring[0][1]);
+        let Some(&r) = radii.iter().find(|&&r| (r - r0).abs() < 0.01) else {
+            panic!("a perimeter at radius {r0}");
+        };
+        for (i, p) in ring.iter().enumerate() {
+            let q = ring[(i + 1) % ring.len()];
+            // vertices on the eroded polygon (inscribed in its circle within 0.001 mm)
+            assert!((p[0].hypot(p[1]) - r).abs() < 0.002, "vertex off {r}");
+            let mid = [0.5 * (p[0] + q[0]), 0.5 * (p[1] + q[1])];
+            let dev = r - mid[0].hypot(mid[1]);
+            assert!(
+                dev <= SUPPORT_DEVIATION_MM + 0.002,
+                "chord {dev} mm inside the circle of {r}"
+            );
+            chords.push((q[0] - p[0]).hypot(q[1] - p[1]));
+        }
+    }
+    chords.sort_by(f64::total_cmp);
+    let median = chords[chords.len() / 2];
+    assert!(median >= 0.5, "median move {median:.3} mm");
+    assert!(chords[0] > 0.1, "shortest move {:.3} mm", chords[0]);
+}
