@@ -109,7 +109,8 @@ struct Bead {
     smooth: bool,
     /// Where it is smooth: the signed curvature (1/mm, about the layer's normal, positive
     /// where the perimeter turns to the left of the bead) of the curve through its perimeter's
-    /// vertices, from the turns at its two ends ([`Layer::find_smooth`]); 0 elsewhere.
+    /// vertices: the mean of the circles' through its ends and the vertex beyond each
+    /// ([`Layer::find_smooth`]); 0 elsewhere.
     kappa: f64,
 }
 
@@ -450,21 +451,16 @@ impl Layer {
         let dir = |s: &Bead| s.dir;
         let like = LIKE_DEG.to_radians().cos();
         let normal = self.normal;
-        // the signed turn (radians, positive to the left about the normal) from bead i to j,
-        // and the curvature it gives where the two meet: a circle's chords of lengths L₁ and
-        // L₂ turn by (L₁ + L₂) κ / 2 at their common vertex
+        // the signed curvature (about the normal, positive turning left) of the circle
+        // through bead i's start, its end (bead j's start) and bead j's end: the Menger
+        // curvature 2 n · (u × w) / (|u| |w| |u + w|) of the chords u, w, exact for a circle's
         let kappa_at = |i: &Bead, j: &Bead| -> f64 {
-            match (i.dir, j.dir) {
-                (Some(di), Some(dj)) => {
-                    let turn = normal.dot(&di.cross(&dj)).atan2(di.dot(&dj));
-                    let span = (i.b - i.a).norm() + (j.b - j.a).norm();
-                    if span > 0.0 {
-                        2.0 * turn / span
-                    } else {
-                        0.0
-                    }
-                }
-                _ => 0.0,
+            let (u, w) = (i.b - i.a, j.b - j.a);
+            let den = u.norm() * w.norm() * (u + w).norm();
+            if den > 0.0 {
+                2.0 * normal.dot(&u.cross(&w)) / den
+            } else {
+                0.0
             }
         };
         let mut start = 0;
