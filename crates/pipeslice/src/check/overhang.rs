@@ -109,8 +109,8 @@ struct Bead {
     smooth: bool,
     /// Where it is smooth: the signed curvature (1/mm, about the layer's normal, positive
     /// where the perimeter turns to the left of the bead) of the curve through its perimeter's
-    /// vertices: the mean of the circles' through its ends and the vertex beyond each
-    /// ([`Layer::find_smooth`]); 0 elsewhere.
+    /// vertices: the mean curvature of the circles through its ends and the vertex beyond
+    /// each ([`Layer::find_smooth`]); 0 elsewhere.
     kappa: f64,
 }
 
@@ -123,8 +123,9 @@ impl Bead {
     /// The support's perimeters are polylines simplified within a tolerance, their vertices on
     /// the section and their chords inside its convex stretches, and two layers' chords fall
     /// differently: compared chord with chord, a middle of one lies up to a sagitta nearer the
-    /// centre than the other, which reads as a lateral offset (atan(0.005 / 0.2) = 1.4°, at
-    /// 0.0125 mm 3.6°). Compared curve with curve it does not.
+    /// centre than the other, which reads as a lateral offset (over a 0.2 mm layer, at
+    /// [`crate::slicing::SUPPORT_DEVIATION_MM`] = 0.025 mm atan(0.025 / 0.2) = 7.1°; at 0.005 mm
+    /// 1.4°). Compared curve with curve it does not.
     fn on_curve(&self, normal: &Vector3<f64>, t: f64) -> Point3<f64> {
         let chord = self.b - self.a;
         let p = self.a + t * chord;

@@ -467,7 +467,8 @@ const E_DECIMALS: usize = 5;
 /// to `after`, mm: the difference of the two totals rounded to [`E_DECIMALS`], so each move
 /// carries the rounding its predecessors left. The printed words then sum to the true total
 /// rounded, whatever the moves' lengths (rounding each move's own E loses up to half a unit a
-/// move, and along a path of equal segments always the same way: 0.05–0.3 mm over a job), and
+/// move, and along a path of equal segments always the same way: 0.05–0.2 mm over a 50k
+/// fixture's job), and
 /// each word is within one unit (1e-5 mm) of its move's own E.
 fn relative_e(before: f64, after: f64) -> f64 {
     const UNIT: f64 = 1e5;
