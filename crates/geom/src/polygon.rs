@@ -45,8 +45,9 @@ pub fn erode_general(rings: &[Ring], d: f64) -> Vec<Ring> {
 
 /// Douglas–Peucker on a closed ring (every point within `tol` of the result's chords, the
 /// result's vertices the ring's), then drops each kept vertex lying within `0.2 · min_seg` of
-/// the one kept before it (that moves the chords by at most that distance; `min_seg` 0 keeps
-/// them all).
+/// the one kept before it where the chord that replaces its two keeps every ring point it
+/// spans within `tol` too (`min_seg` 0 drops none). Every point of the ring lies within `tol`
+/// of the result.
 pub fn simplify_ring(r: &Ring, tol: f64, min_seg: f64) -> Ring {
     let n = r.len();
     if n < 8 {
@@ -70,14 +71,18 @@ pub fn simplify_ring(r: &Ring, tol: f64, min_seg: f64) -> Ring {
         let a = r[idx[0]];
         let b = r[idx[idx.len() - 1]];
         let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let l2 = dx * dx + dy * dy;
         let l = dx.hypot(dy);
         let mut best = (0.0, 0);
         for (k, &i) in idx.iter().enumerate().take(idx.len() - 1).skip(1) {
             let p = r[i];
-            let d = if l > 0.0 {
+            // the distance to the chord (a segment, not its line: a point beyond an end is
+            // as far as that end)
+            let along = (p[0] - a[0]) * dx + (p[1] - a[1]) * dy;
+            let d = if l > 0.0 && along >= 0.0 && along <= l2 {
                 ((p[0] - a[0]) * dy - (p[1] - a[1]) * dx).abs() / l
             } else {
-                (p[0] - a[0]).hypot(p[1] - a[1])
+                seg_distance(p, a, b)
             };
             if d > best.0 {
                 best = (d, k);
@@ -97,26 +102,45 @@ pub fn simplify_ring(r: &Ring, tol: f64, min_seg: f64) -> Ring {
         // indices of `second` wrap: 0 appears at the end
         dp(r, &second, tol, &mut keep2);
     }
-    let kept: Ring = (0..n)
-        .filter(|&i| keep[i] || keep2[i])
-        .map(|i| r[i])
-        .collect();
-    // merge very short segments when the geometry allows
-    let mut out: Ring = Vec::with_capacity(kept.len());
-    for p in kept {
-        if let Some(last) = out.last() {
-            if (p[0] - last[0]).hypot(p[1] - last[1]) < min_seg * 0.2 {
-                continue;
+    let kept: Vec<usize> = (0..n).filter(|&i| keep[i] || keep2[i]).collect();
+    // Merge very short segments where the geometry allows: a kept vertex within
+    // 0.2 · min_seg of the last one written is left out when every ring point from that one up
+    // to the next kept vertex lies within `tol` of the chord between them.
+    let short = min_seg * 0.2;
+    let mut out_idx: Vec<usize> = Vec::with_capacity(kept.len());
+    for (k, &i) in kept.iter().enumerate() {
+        if let Some(&last) = out_idx.last() {
+            let (p, q) = (r[i], r[last]);
+            if (p[0] - q[0]).hypot(p[1] - q[1]) < short {
+                // (vertex 0 is always kept: the one after the last kept)
+                let next = kept.get(k + 1).copied().unwrap_or(0);
+                let (a, b) = (r[last], r[next]);
+                let between = (last + 1..).map(|j| j % n).take_while(|&j| j != next);
+                if between.into_iter().all(|j| seg_distance(r[j], a, b) <= tol) {
+                    continue;
+                }
             }
         }
-        out.push(p);
+        out_idx.push(i);
     }
-    let _ = min_seg;
+    let out: Ring = out_idx.into_iter().map(|i| r[i]).collect();
     if out.len() >= 3 {
         out
     } else {
         r.clone()
     }
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+fn seg_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let l2 = dx * dx + dy * dy;
+    let t = if l2 > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    crate::hypot(p[0] - (a[0] + t * dx), p[1] - (a[1] + t * dy))
 }
 
 /// Drops the vertices where a ring (material on its left: outer CCW, holes CW) turns left,
@@ -360,6 +384,52 @@ mod tests {
             let b = s[(i + 1) % s.len()];
             let mid = [(a[0] + b[0]) / 2.0, (a[1] + b[1]) / 2.0];
             assert!(7.0 - mid[0].hypot(mid[1]) < 0.0051);
+        }
+    }
+
+    /// Distance from `p` to the closed polyline `ring`.
+    fn to_ring(p: [f64; 2], ring: &Ring) -> f64 {
+        (0..ring.len())
+            .map(|i| {
+                let (a, b) = (ring[i], ring[(i + 1) % ring.len()]);
+                let at = |v: [f64; 2]| nalgebra::Point3::new(v[0], v[1], 0.0);
+                let q = crate::query::closest_on_segment(&at(p), &at(a), &at(b));
+                crate::hypot(q.x - p[0], q.y - p[1])
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { rng_seed: proptest::test_runner::RngSeed::Fixed(21), cases: 200, failure_persistence: None, ..proptest::prelude::ProptestConfig::default() })]
+
+        /// Every point of a ring lies within `tol` of its simplification, whatever the ring:
+        /// star-shaped rings of random radii, with runs of vertices a few hundredths of a
+        /// millimetre apart (a corner's small bevel, a section's cut beside a mesh vertex), the
+        /// vertices the merge of short segments drops.
+        #[test]
+        fn every_point_stays_within_the_tolerance(
+            radii in proptest::collection::vec(2.0f64..6.0, 8..60),
+            close in proptest::collection::vec((0usize..60, -0.08f64..0.08, -0.08f64..0.08), 0..12),
+            tol in 0.002f64..0.05,
+            min_seg in 0.0f64..1.0,
+        ) {
+            let n = radii.len();
+            let mut ring: Ring = Vec::new();
+            for (i, r) in radii.iter().enumerate() {
+                let t = std::f64::consts::TAU * i as f64 / n as f64;
+                let p = [r * t.cos(), r * t.sin()];
+                ring.push(p);
+                for &(at, dx, dy) in &close {
+                    if at == i {
+                        ring.push([p[0] + dx, p[1] + dy]);
+                    }
+                }
+            }
+            let s = simplify_ring(&ring, tol, min_seg);
+            for p in &ring {
+                let d = to_ring(*p, &s);
+                proptest::prop_assert!(d <= tol * (1.0 + 1e-9) + 1e-12, "{p:?} {d} from the simplified ring (tol {tol})");
+            }
         }
     }
 
