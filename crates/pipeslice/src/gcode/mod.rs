@@ -633,7 +633,7 @@ mod tests {
                         let e = if absolute {
                             e_total
                         } else {
-                            ((e_total * 1e5).round() - (before * 1e5).round()) / 1e5
+                            relative_e(before, e_total)
                         };
                         line.push_str(&format!(" E{}", f(e, 5)));
                     }
