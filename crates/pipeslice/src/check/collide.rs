@@ -234,15 +234,17 @@ pub(super) struct Material {
     pub(super) path: Vec<u32>,
     pub(super) s: Vec<f64>,
     pub(super) line: Vec<usize>,
-    /// Per cell, its runs in order: (first sample, sample count, bounds of the run's samples).
-    /// A run is up to [`RUN`] consecutive samples (indices n, n+1, …), so the runs are the
-    /// cell's samples in insertion order.
-    pub(super) runs: Vec<Vec<(u32, u32, [f64; 6])>>,
-    /// Per cell, its blocks in order: (end in `runs[i]`, bounds of the block's samples). A
-    /// block is up to [`BLOCK`] consecutive runs.
-    pub(super) blocks: Vec<Vec<(u32, [f64; 6])>>,
+    /// Per cell, its runs in order ([`Run`]). A run is up to [`RUN`] consecutive samples
+    /// (indices n, n+1, …), so the runs are the cell's samples in insertion order.
+    pub(super) runs: Vec<Vec<Run>>,
+    /// Per cell, its blocks in order ([`Block`]). A block is up to [`BLOCK`] consecutive runs.
+    pub(super) blocks: Vec<Vec<Block>>,
     pub(super) bounds: Vec<[f64; 6]>,
+    /// Per cell, the [`Slab`] of its samples.
+    pub(super) slabs: Vec<Slab>,
     pub(super) cbounds: Vec<[f64; 6]>,
+    /// Per coarse cell, the [`Slab`] of its samples.
+    pub(super) cslabs: Vec<Slab>,
     pub(super) ccount: Vec<u32>,
     /// Per coarse cell, its cells that hold samples ([`cell_bits`]' numbering).
     pub(super) cocc: Vec<u64>,
@@ -268,6 +270,50 @@ pub(super) fn grow_bounds(b: &mut [f64; 6], p: &Vector3<f64>) {
         b[k] = pipeslice_geom::fmin(p[k], b[k]);
         b[k + 3] = pipeslice_geom::fmax(p[k], b[k + 3]);
     }
+}
+
+/// A bound on how high a group's samples reach along any direction, beside their box: a unit
+/// direction n (the nozzle axis when the group's first sample was laid down, the surface normal
+/// there) and the greatest n · p over the group's samples p, as [n.x, n.y, n.z, h]. For any
+/// direction u and p in the box of centre c and half extents e,
+/// u · p = n · p + (u − n) · p ≤ h + (u − n) · c + Σₖ |uₖ − nₖ| eₖ:
+/// with u the nozzle axis of a query near where the group was printed, u − n is small and the
+/// bound lies within a few hundredths of a millimetre of the samples' true top, where the
+/// box's corner along u lies up to half its diagonal over it (a 2 mm cell's tilted 45°: 0.8
+/// mm, four layers). The beads of the layers below the tip, and beside it on a curved surface,
+/// are what it rules out. Empty: h = −∞ (any n).
+pub(super) type Slab = [f64; 4];
+
+/// A run of a cell's samples: (first sample, sample count, bounds of its samples, their
+/// [`Slab`]).
+pub(super) type Run = (u32, u32, [f64; 6], Slab);
+
+/// A block of a cell's runs: (end in the cell's runs, bounds of its samples, their [`Slab`]).
+pub(super) type Block = (u32, [f64; 6], Slab);
+
+pub(super) const EMPTY_SLAB: Slab = [0.0, 0.0, 0.0, f64::NEG_INFINITY];
+
+/// Grows a [`Slab`] to hold `p`, laid down with the nozzle along the unit `up`: an empty slab
+/// takes `up` as its direction.
+#[inline]
+pub(super) fn grow_slab(s: &mut Slab, p: &Vector3<f64>, up: &Vector3<f64>) {
+    if s[3] == f64::NEG_INFINITY {
+        *s = [up.x, up.y, up.z, f64::NEG_INFINITY];
+    }
+    s[3] = pipeslice_geom::fmax(s[0] * p.x + s[1] * p.y + s[2] * p.z, s[3]);
+}
+
+/// Whether the samples of a group with box `bb` and [`Slab`] `s` may reach `floor` along the
+/// unit `u` (the bound of [`Slab`]; false only when none does, by the caller's margin on
+/// `floor`, far above the rounding of either side).
+#[inline]
+pub(super) fn slab_reaches(u: &Vector3<f64>, floor: f64, bb: &[f64; 6], s: &Slab) -> bool {
+    let mut v = s[3];
+    for k in 0..3 {
+        let d = u[k] - s[k];
+        v += d * (0.5 * (bb[k] + bb[k + 3])) + d.abs() * (0.5 * (bb[k + 3] - bb[k]));
+    }
+    v >= floor
 }
 
 impl Material {
@@ -302,7 +348,9 @@ impl Material {
             runs: vec![Vec::new(); nc],
             blocks: vec![Vec::new(); nc],
             bounds: vec![EMPTY_BOUNDS; nc],
+            slabs: vec![EMPTY_SLAB; nc],
             cbounds: vec![EMPTY_BOUNDS; ncc],
+            cslabs: vec![EMPTY_SLAB; ncc],
             ccount: vec![0; ncc],
             cocc: vec![0; ncc],
             all: EMPTY_BOUNDS,
@@ -322,7 +370,17 @@ impl Material {
         c
     }
 
-    pub(super) fn insert(&mut self, p: Vector3<f64>, path: u32, s: f64, line: usize) {
+    /// Adds sample `p` of path `path`, `s` mm along the program's extrusion, from G-code line
+    /// `line`, laid down with the nozzle along the unit part-frame direction `up` (its
+    /// [`Slab`]s'; any unit direction gives a sound bound, this one a tight one).
+    pub(super) fn insert(
+        &mut self,
+        p: Vector3<f64>,
+        up: &Vector3<f64>,
+        path: u32,
+        s: f64,
+        line: usize,
+    ) {
         let c = self.cell_of(&p);
         let i = c[0] + self.dims[0] * (c[1] + self.dims[1] * c[2]);
         let ci = c[0] / COARSE + self.cdims[0] * (c[1] / COARSE + self.cdims[1] * (c[2] / COARSE));
@@ -340,11 +398,14 @@ impl Material {
             Some(run) if extend => {
                 run.1 += 1;
                 grow_bounds(&mut run.2, &p);
+                grow_slab(&mut run.3, &p, up);
             }
             _ => {
                 let mut b = EMPTY_BOUNDS;
                 grow_bounds(&mut b, &p);
-                runs.push((idx, 1, b));
+                let mut sl = EMPTY_SLAB;
+                grow_slab(&mut sl, &p, up);
+                runs.push((idx, 1, b, sl));
                 let blocks = &mut self.blocks[i];
                 let block_start = blocks
                     .len()
@@ -352,15 +413,18 @@ impl Material {
                     .map_or(0, |k| blocks[k].0 as usize);
                 match blocks.last_mut() {
                     Some(block) if runs.len() - 1 - block_start < BLOCK => block.0 += 1,
-                    _ => blocks.push((runs.len() as u32, EMPTY_BOUNDS)),
+                    _ => blocks.push((runs.len() as u32, EMPTY_BOUNDS, EMPTY_SLAB)),
                 }
             }
         }
         if let Some(block) = self.blocks[i].last_mut() {
             grow_bounds(&mut block.1, &p);
+            grow_slab(&mut block.2, &p, up);
         }
         grow_bounds(&mut self.bounds[i], &p);
+        grow_slab(&mut self.slabs[i], &p, up);
         grow_bounds(&mut self.cbounds[ci], &p);
+        grow_slab(&mut self.cslabs[ci], &p, up);
         grow_bounds(&mut self.all, &p);
         self.ccount[ci] += 1;
         self.cocc[ci] |=
@@ -406,6 +470,9 @@ impl Material {
         let near = |bb: &[f64; 6]| -> bool {
             nz.x * bb[corner[0]] + nz.y * bb[corner[1]] + nz.z * bb[corner[2]] >= floor
         };
+        // the tighter test of a group's [`Slab`], after `near` (never contradicting it: each
+        // rules out only groups none of whose samples reach the floor)
+        let reaches = |bb: &[f64; 6], slab: &Slab| slab_reaches(&nz, floor, bb, slab);
         if !near(&self.all) {
             return None;
         }
@@ -442,7 +509,11 @@ impl Material {
                 for cx in a[0] / COARSE..=b[0] / COARSE {
                     let ci = cx + self.cdims[0] * (cy + self.cdims[1] * cz);
                     let cb = &self.cbounds[ci];
-                    if self.ccount[ci] == 0 || !near(cb) || !overlaps(cb) {
+                    if self.ccount[ci] == 0
+                        || !near(cb)
+                        || !reaches(cb, &self.cslabs[ci])
+                        || !overlaps(cb)
+                    {
                         continue;
                     }
                     // the cells of this coarse cell in the query's range that hold samples,
@@ -463,20 +534,20 @@ impl Material {
                         );
                         let i = x + self.dims[0] * (y + self.dims[1] * z);
                         let bb = &self.bounds[i];
-                        if !near(bb) || !overlaps(bb) {
+                        if !near(bb) || !reaches(bb, &self.slabs[i]) || !overlaps(bb) {
                             continue;
                         }
                         let runs = &self.runs[i];
                         let mut first_run = 0usize;
-                        for (block_end, block_bb) in &self.blocks[i] {
+                        for (block_end, block_bb, block_slab) in &self.blocks[i] {
                             let block_end = *block_end as usize;
                             let block = first_run..block_end;
                             first_run = block_end;
-                            if !near(block_bb) {
+                            if !near(block_bb) || !reaches(block_bb, block_slab) {
                                 continue;
                             }
-                            for &(first, len, ref bb) in &runs[block] {
-                                if !near(bb) {
+                            for &(first, len, ref bb, ref slab) in &runs[block] {
+                                if !near(bb) || !reaches(bb, slab) {
                                     continue;
                                 }
                                 for pi in first as usize..(first + len) as usize {
@@ -833,7 +904,8 @@ pub(super) fn collisions_with(
                 at.turn(kin, ax.a, ax.c);
                 let p = kin.inverse_at(&at.pose, &ax.xyz()).coords;
                 if p.iter().all(|v| v.is_finite()) {
-                    mat.insert(p, path_id, s_cum + len * t, m.line);
+                    let up = at.r.row(2).transpose();
+                    mat.insert(p, &up, path_id, s_cum + len * t, m.line);
                     if let Some(a) = active.as_mut() {
                         a.offer(&mat, mat.pts.len() - 1);
                     }

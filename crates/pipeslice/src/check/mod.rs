@@ -64,7 +64,10 @@
 //! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples; within a cell,
 //! runs of up to 8 consecutive samples of one stretch of path with theirs, and blocks of up to 8
 //! consecutive runs with theirs), so a query only looks at the few cells, blocks and runs near
-//! the head that reach above the tip plane. Two shortcuts decide "nothing here" faster and hand
+//! the head that reach above the tip plane. Each of them also keeps how high its samples reach
+//! along the nozzle axis its first was laid down with, which bounds their height along a nearby
+//! axis far more tightly than the box's tilted corner (a slab, `collide::Slab`): the beads below
+//! the tip and beside it on a curved layer are passed over without looking at their runs. Two shortcuts decide "nothing here" faster and hand
 //! every other position to that query, so the findings are the query's: consecutive positions
 //! at bitwise the same A and C whose tips stay within 4 mm across and 0.01 mm along the nozzle
 //! axis (a straight path, a support layer) test candidates gathered once per run (the samples

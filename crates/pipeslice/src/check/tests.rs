@@ -149,8 +149,13 @@ proptest::proptest! {
         for path in 0..12u32 {
             let mut p = Vector3::new(20.0 * next(), 20.0 * next(), 20.0 * next());
             let mut d = Vector3::new(next() - 0.5, next() - 0.5, 0.2 * (next() - 0.5));
+            // the nozzle axis each sample was laid down along: a direction per path, turned a
+            // little at each sample (the slabs' bound holds for any unit direction)
+            let mut up = Vector3::new(next() - 0.5, next() - 0.5, next() - 0.5);
             for k in 0..150 {
-                mat.insert(p, path, k as f64 * 0.45, 0);
+                up += 0.2 * Vector3::new(next() - 0.5, next() - 0.5, next() - 0.5);
+                let up_unit = up.try_normalize(1e-9).unwrap_or_else(Vector3::z);
+                mat.insert(p, &up_unit, path, k as f64 * 0.45, 0);
                 d += 0.3 * Vector3::new(next() - 0.5, next() - 0.5, 0.1 * (next() - 0.5));
                 p = (p + 0.45 * d.normalize()).map(|v| v.clamp(0.0, 20.0));
             }
