@@ -86,6 +86,32 @@ impl LastRotation {
     }
 }
 
+/// The right-handed rotation by `angle_rad` about world axis `axis` (0 x, 1 y, 2 z): the
+/// matrix `Rotation3::from_axis_angle` gives for that unit axis, to the bit, written out. Its
+/// general formula's terms in the other two axes' components are zeros (+0: each is +0 times a
+/// number plus or minus ±0), and its diagonal entry along the axis is 1 + 0·cos = 1, so only
+/// the sine and cosine are left to compute (the general formula was a third of a pose's cost
+/// beside them). At an angle of ±0 (the identity) and one that is not finite, the formula
+/// itself.
+#[inline]
+fn axis_rotation(axis: usize, angle_rad: f64) -> Rotation3<f64> {
+    if angle_rad == 0.0 || !angle_rad.is_finite() {
+        let unit = match axis {
+            0 => Vector3::x_axis(),
+            1 => Vector3::y_axis(),
+            _ => Vector3::z_axis(),
+        };
+        return Rotation3::from_axis_angle(&unit, angle_rad);
+    }
+    let (s, c) = angle_rad.sin_cos();
+    let m = match axis {
+        0 => nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
+        1 => nalgebra::Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
+        _ => nalgebra::Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
+    };
+    Rotation3::from_matrix_unchecked(m)
+}
+
 /// The table-tilting kinematics of one printer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Kinematics {
@@ -121,15 +147,15 @@ impl Kinematics {
     /// `R_a(a_sign·A)`.
     pub fn rotation_a(&self, a_deg: f64) -> Rotation3<f64> {
         let axis = match self.a_axis {
-            AAxis::X => Vector3::x_axis(),
-            AAxis::Y => Vector3::y_axis(),
+            AAxis::X => 0,
+            AAxis::Y => 1,
         };
-        Rotation3::from_axis_angle(&axis, (self.a_sign * a_deg).to_radians())
+        axis_rotation(axis, (self.a_sign * a_deg).to_radians())
     }
 
     /// `R_z(c_sign·C)`.
     pub fn rotation_c(&self, c_deg: f64) -> Rotation3<f64> {
-        Rotation3::from_axis_angle(&Vector3::z_axis(), (self.c_sign * c_deg).to_radians())
+        axis_rotation(2, (self.c_sign * c_deg).to_radians())
     }
 
     /// Part point → machine point (eq. 15–16, physical order).
@@ -457,6 +483,40 @@ mod tests {
             table_offset: 3.0,
             a_sign,
             c_sign,
+        }
+    }
+
+    /// `axis_rotation` is `Rotation3::from_axis_angle` about each world axis, to the bit
+    /// (signed zeros too): at angles of every size and sign, and at ±0, the right angles,
+    /// tiny, huge and non-finite ones.
+    #[test]
+    fn axis_rotations_are_the_general_formula_to_the_bit() {
+        let units = [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()];
+        let mut angles = vec![
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            -1e-300,
+            1e-9,
+            std::f64::consts::FRAC_PI_2,
+            -std::f64::consts::FRAC_PI_2,
+            std::f64::consts::PI,
+            1e300,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ];
+        let mut next = crate::unit_rng(7);
+        angles.extend((0..4000).map(|_| 14.0 * (next() - 0.5)));
+        angles.extend((0..1000).map(|_| (90.0 * (next() - 0.5).round()).to_radians()));
+        for angle in angles {
+            for (k, unit) in units.iter().enumerate() {
+                let want = Rotation3::from_axis_angle(unit, angle);
+                let got = axis_rotation(k, angle);
+                let bits =
+                    |r: &Rotation3<f64>| r.matrix().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "axis {k}, angle {angle:e}");
+            }
         }
     }
 
