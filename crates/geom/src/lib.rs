@@ -22,6 +22,7 @@ pub mod polygon;
 pub mod query;
 pub mod section;
 pub mod section_index;
+pub mod slab;
 
 pub use mesh::Mesh;
 

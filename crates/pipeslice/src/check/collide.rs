@@ -272,17 +272,10 @@ pub(super) fn grow_bounds(b: &mut [f64; 6], p: &Vector3<f64>) {
     }
 }
 
-/// A bound on how high a group's samples reach along any direction, beside their box: a unit
-/// direction n (the nozzle axis when the group's first sample was laid down, the surface normal
-/// there) and the greatest n · p over the group's samples p, as [n.x, n.y, n.z, h]. For any
-/// direction u and p in the box of centre c and half extents e,
-/// u · p = n · p + (u − n) · p ≤ h + (u − n) · c + Σₖ |uₖ − nₖ| eₖ:
-/// with u the nozzle axis of a query near where the group was printed, u − n is small and the
-/// bound lies within a few hundredths of a millimetre of the samples' true top, where the
-/// box's corner along u lies up to half its diagonal over it (a 2 mm cell's tilted 45°: 0.8
-/// mm, four layers). The beads of the layers below the tip, and beside it on a curved surface,
-/// are what it rules out. Empty: h = −∞ (any n).
-pub(super) type Slab = [f64; 4];
+/// A group's [`pipeslice_geom::slab::Slab`]: how high its samples reach along the nozzle axis
+/// its first was laid down with, which bounds their height along a nearby axis far more
+/// tightly than the corner of their tilted box.
+pub(super) use pipeslice_geom::slab::{grow_slab, Slab, EMPTY_SLAB};
 
 /// A run of a cell's samples: (first sample, sample count, bounds of its samples, their
 /// [`Slab`]).
@@ -291,29 +284,12 @@ pub(super) type Run = (u32, u32, [f64; 6], Slab);
 /// A block of a cell's runs: (end in the cell's runs, bounds of its samples, their [`Slab`]).
 pub(super) type Block = (u32, [f64; 6], Slab);
 
-pub(super) const EMPTY_SLAB: Slab = [0.0, 0.0, 0.0, f64::NEG_INFINITY];
-
-/// Grows a [`Slab`] to hold `p`, laid down with the nozzle along the unit `up`: an empty slab
-/// takes `up` as its direction.
-#[inline]
-pub(super) fn grow_slab(s: &mut Slab, p: &Vector3<f64>, up: &Vector3<f64>) {
-    if s[3] == f64::NEG_INFINITY {
-        *s = [up.x, up.y, up.z, f64::NEG_INFINITY];
-    }
-    s[3] = pipeslice_geom::fmax(s[0] * p.x + s[1] * p.y + s[2] * p.z, s[3]);
-}
-
 /// Whether the samples of a group with box `bb` and [`Slab`] `s` may reach `floor` along the
-/// unit `u` (the bound of [`Slab`]; false only when none does, by the caller's margin on
-/// `floor`, far above the rounding of either side).
+/// unit `u` ([`pipeslice_geom::slab::slab_top`]; false only when none does, by the caller's
+/// margin on `floor`, far above the rounding of either side).
 #[inline]
 pub(super) fn slab_reaches(u: &Vector3<f64>, floor: f64, bb: &[f64; 6], s: &Slab) -> bool {
-    let mut v = s[3];
-    for k in 0..3 {
-        let d = u[k] - s[k];
-        v += d * (0.5 * (bb[k] + bb[k + 3])) + d.abs() * (0.5 * (bb[k + 3] - bb[k]));
-    }
-    v >= floor
+    pipeslice_geom::slab::slab_top(s, u, [bb[0], bb[1], bb[2]], [bb[3], bb[4], bb[5]]) >= floor
 }
 
 impl Material {
@@ -753,6 +729,8 @@ pub(super) fn collisions_with(
     let mut first = true;
     // the rotations of the last rotary position seen (most samples share their move's A/C)
     let mut at = Turned::new(kin.pose(0.0, 0.0));
+    // the positions of the current move: (k, tip, nozzle axis), when its beads share them
+    let mut seen: Vec<(usize, Vector3<f64>, Vector3<f64>)> = Vec::new();
     for m in &replay.moves {
         let len = m.xyz_length();
         let is_extrude = m.kind == ReplayKind::Extrude;
@@ -767,6 +745,13 @@ pub(super) fn collisions_with(
         let moving = (len > 0.0 || m.turns()) && usable(m);
         let rot_disp = m.ac_length().to_radians() * r_far;
         let n = (((len.max(rot_disp)) / step).ceil() as usize).clamp(1, 4000);
+        // the beads of an extruding move whose beads fall where its positions do (as many
+        // steps: the same t, to the bit) take the positions' tips and nozzle axes instead of
+        // computing the pose again (on a bent path every position has its own A and C)
+        let nb =
+            is_extrude.then(|| ((len.max(rot_disp) / bead_step).ceil() as usize).clamp(1, 100_000));
+        let share = nb == Some(n);
+        seen.clear();
         if moving || first {
             let k0 = if m.from_known && !first { 1 } else { n };
             first = false;
@@ -782,6 +767,9 @@ pub(super) fn collisions_with(
                 let tp = kin.inverse_at(&at.pose, &ax.xyz()).coords;
                 if !tp.iter().all(|v| v.is_finite()) {
                     break;
+                }
+                if share {
+                    seen.push((k, tp, at.r.row(2).transpose()));
                 }
                 queries += 1;
                 if !hit_table {
@@ -894,17 +882,23 @@ pub(super) fn collisions_with(
                 }
             }
         }
-        if is_extrude && usable(m) {
-            let rot_disp_b = m.ac_length().to_radians() * r_far;
-            let nb = ((len.max(rot_disp_b) / bead_step).ceil() as usize).clamp(1, 100_000);
+        if let (Some(nb), true) = (nb, usable(m)) {
             let j0 = if path_start(m, &mat, path_id) { 0 } else { 1 };
+            // the positions' tips in order of k, from their first
+            let mut shared = seen.iter().peekable();
             for j in j0..=nb {
                 let t = j as f64 / nb as f64;
-                let ax = lerp_axes(&m.from, &m.to, t);
-                at.turn(kin, ax.a, ax.c);
-                let p = kin.inverse_at(&at.pose, &ax.xyz()).coords;
+                while shared.next_if(|s| s.0 < j).is_some() {}
+                let (p, up) = match shared.peek() {
+                    Some(&&(k, tp, up)) if k == j => (tp, up),
+                    _ => {
+                        let ax = lerp_axes(&m.from, &m.to, t);
+                        at.turn(kin, ax.a, ax.c);
+                        let p = kin.inverse_at(&at.pose, &ax.xyz()).coords;
+                        (p, at.r.row(2).transpose())
+                    }
+                };
                 if p.iter().all(|v| v.is_finite()) {
-                    let up = at.r.row(2).transpose();
                     mat.insert(p, &up, path_id, s_cum + len * t, m.line);
                     if let Some(a) = active.as_mut() {
                         a.offer(&mat, mat.pts.len() - 1);
