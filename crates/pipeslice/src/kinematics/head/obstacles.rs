@@ -4,6 +4,7 @@
 use super::*;
 #[allow(unused_imports)]
 use pipeslice_geom::grid::floor_i64;
+use pipeslice_geom::slab::{grow_slab, slab_top, Slab, EMPTY_SLAB};
 
 /// A bounding box with its centre, half extents and bounding sphere (a pose test reads them
 /// millions of times). An insert grows the box alone ([`Bounds::grow`]); the centre, half
@@ -37,6 +38,10 @@ pub(super) struct Group {
     pub(super) slot: u32,
     /// Its key in `Obstacles::index` (its cell coordinates at its level).
     key: [i64; 3],
+    /// A cell's [`Slab`] (its points' greatest height along the direction the first was laid
+    /// down along, [`Obstacles::insert_polyline_along`]; a direction of zero, the box's own
+    /// bound, for points given without one); empty for blocks and super-blocks.
+    pub(super) slab: Slab,
 }
 
 /// Room made for members in a new cell, block and super-block: a cell of a layer's grid holds
@@ -90,6 +95,13 @@ impl Bounds {
         self.rho = 0.5 * (self.hi - self.lo).norm();
     }
 
+    /// [`slab_top`] of `slab` over this box along `up`: a bound on up · p over the box's
+    /// points when `slab` is theirs.
+    #[inline]
+    pub(super) fn slab_top(&self, slab: &Slab, up: &Vector3<f64>) -> f64 {
+        slab_top(slab, up, self.lo.into(), self.hi.into())
+    }
+
     /// How far the box reaches from its centre along the unit direction `up`.
     #[inline]
     pub(super) fn reach_along(&self, up: &Vector3<f64>) -> f64 {
@@ -133,6 +145,7 @@ impl Group {
             runs: Vec::new(),
             slot,
             key,
+            slab: EMPTY_SLAB,
         }
     }
 }
@@ -256,15 +269,33 @@ impl Obstacles {
 
     /// Adds a table-frame point.
     pub fn insert(&mut self, p: Vector3<f64>, kind: ObstacleKind) {
-        self.push(p, kind);
+        self.insert_along(p, &Vector3::zeros(), kind);
+    }
+
+    /// Adds a table-frame point laid down along `up` (the nozzle axis or the surface normal
+    /// there, table frame): its cell's [`Slab`] takes that direction when it is the cell's
+    /// first point. Any direction gives the same answers; one near the nozzle axes of the
+    /// poses tested lets them pass over the cell without looking at its points.
+    pub fn insert_along(&mut self, p: Vector3<f64>, up: &Vector3<f64>, kind: ObstacleKind) {
+        self.push(p, up, kind);
         self.settle();
     }
 
     /// Adds table-frame points in order (as [`Obstacles::insert`] of each, the bounds settled
     /// once).
     pub fn extend(&mut self, pts: impl IntoIterator<Item = Vector3<f64>>, kind: ObstacleKind) {
-        for p in pts {
-            self.push(p, kind);
+        self.extend_along(pts.into_iter().map(|p| (p, Vector3::zeros())), kind);
+    }
+
+    /// [`Obstacles::extend`] of points each laid down along its direction (as
+    /// [`Obstacles::insert_along`]).
+    pub fn extend_along(
+        &mut self,
+        pts: impl IntoIterator<Item = (Vector3<f64>, Vector3<f64>)>,
+        kind: ObstacleKind,
+    ) {
+        for (p, up) in pts {
+            self.push(p, &up, kind);
         }
         self.settle();
     }
@@ -289,8 +320,9 @@ impl Obstacles {
         self.last = None;
     }
 
-    /// Adds a point, growing (not settling) its cell's box.
-    fn push(&mut self, p: Vector3<f64>, kind: ObstacleKind) {
+    /// Adds a point laid down along `up`, growing (not settling) its cell's box, and its
+    /// cell's [`Slab`].
+    fn push(&mut self, p: Vector3<f64>, up: &Vector3<f64>, kind: ObstacleKind) {
         if !p.iter().all(|v| v.is_finite()) {
             return;
         }
@@ -311,7 +343,9 @@ impl Obstacles {
                 at[0]
             }
         };
-        self.levels[0][at].bounds.grow(&p);
+        let cell = &mut self.levels[0][at];
+        cell.bounds.grow(&p);
+        grow_slab(&mut cell.slab, &p, up);
     }
 
     /// Puts point `idx` (if any) into the cell of key `key0`, making the cell, block and
@@ -366,13 +400,29 @@ impl Obstacles {
 
     /// Adds the points of a polyline, sampled at most `step` mm apart.
     pub fn insert_polyline(&mut self, pts: &[Vector3<f64>], step: f64, kind: ObstacleKind) {
+        self.insert_polyline_along(pts, &[], step, kind);
+    }
+
+    /// [`Obstacles::insert_polyline`] of a polyline whose vertex k was laid down along
+    /// `ups[k]` (as [`Obstacles::insert_along`]; a sample between two vertices along the
+    /// nearer one's, zero past the end of `ups`).
+    pub fn insert_polyline_along(
+        &mut self,
+        pts: &[Vector3<f64>],
+        ups: &[Vector3<f64>],
+        step: f64,
+        kind: ObstacleKind,
+    ) {
+        let up = |k: usize| ups.get(k).copied().unwrap_or_else(Vector3::zeros);
         if let Some(p0) = pts.first() {
-            self.push(*p0, kind);
+            self.push(*p0, &up(0), kind);
         }
-        for w in pts.windows(2) {
+        for (i, w) in pts.windows(2).enumerate() {
             let n = ((w[1] - w[0]).norm() / step).ceil().max(1.0) as usize;
+            let (u0, u1) = (up(i), up(i + 1));
             for k in 1..=n {
-                self.push(w[0] + (w[1] - w[0]) * (k as f64 / n as f64), kind);
+                let u = if 2 * k <= n { &u0 } else { &u1 };
+                self.push(w[0] + (w[1] - w[0]) * (k as f64 / n as f64), u, kind);
             }
         }
         self.settle();
@@ -394,10 +444,20 @@ impl Obstacles {
         self.last = None;
         for cell in &other.levels[0] {
             let at = self.link(cell.key, None);
-            self.levels[0][at[0]]
-                .members
-                .extend(cell.members.iter().map(|&m| m + off));
-            self.levels[0][at[0]].bounds.grow_box(&cell.bounds);
+            let here = &mut self.levels[0][at[0]];
+            here.members.extend(cell.members.iter().map(|&m| m + off));
+            here.bounds.grow_box(&cell.bounds);
+            // the slab its points, added one by one, would have grown it to: the other
+            // cell's own where this one is new (its first point's direction), else this one's
+            // direction over those points in order
+            if here.slab[3] == f64::NEG_INFINITY {
+                here.slab = cell.slab;
+            } else {
+                let n = Vector3::new(here.slab[0], here.slab[1], here.slab[2]);
+                for &m in &cell.members {
+                    grow_slab(&mut here.slab, &other.pts[m as usize], &n);
+                }
+            }
         }
         self.settle();
     }
@@ -480,7 +540,10 @@ impl Obstacles {
                 let holds = kept_runs(&b.members, &b.runs, &out_of).any(|ci| {
                     let cell = &self.levels[0][ci as usize];
                     let e = moved(&cell.bounds);
-                    !out_of(&cell.bounds)
+                    // its slab bounds up · p over its points: none rises over the level when
+                    // the bound, so raised, does not
+                    cell.bounds.slab_top(&cell.slab, up) + e > level
+                        && !out_of(&cell.bounds)
                         && cell
                             .members
                             .iter()
@@ -539,7 +602,11 @@ impl Obstacles {
         }
         for ci in unmissed_runs(&b.members, &b.runs, shape, r, up, tp) {
             let cell = &self.levels[0][ci as usize];
-            if cell.bounds.misses(shape, r, up, tp) {
+            // no point of the cell more than `shape.above` over the tip (by its slab, with the
+            // margin of `misses`' own plane test), or the head certainly misses its box
+            if cell.bounds.slab_top(&cell.slab, up) - up.dot(tp) + PLANE_SLACK_MM <= shape.above
+                || cell.bounds.misses(shape, r, up, tp)
+            {
                 continue;
             }
             for &pi in &cell.members {

@@ -32,9 +32,13 @@ proptest! {
             x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
             ((x >> 11) as f64 / (1u64 << 53) as f64) * 80.0 - 40.0
         };
+        let kin = plain_kin();
+        let r = *kin.rotation(a, c).matrix();
+        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
         for k in 0..1200 {
             // scattered points, and a polyline's worth of close ones (cells, blocks and runs of
-            // them with several members)
+            // them with several members); laid down along no direction, a random one, or one
+            // near the nozzle axis searched with (where the cells' slabs prune)
             let p = if k % 2 == 0 {
                 Vector3::new(rnd(), rnd(), rnd() + 20.0)
             } else {
@@ -42,7 +46,12 @@ proptest! {
                 Vector3::new(10.0 * t.cos(), 10.0 * t.sin(), t + rnd() * 0.05)
             };
             let kind = if k % 3 == 0 { ObstacleKind::Table } else { ObstacleKind::Support };
-            obs.insert(p, kind);
+            let along = match k % 3 {
+                0 => Vector3::zeros(),
+                1 => Vector3::new(rnd(), rnd(), rnd()) / 40.0,
+                _ => up + Vector3::new(rnd(), rnd(), rnd()) / 200.0,
+            };
+            obs.insert_along(p, &along, kind);
             pts.push(p);
         }
         // and a polyline whose consecutive points share cells, inserted as a batch (the bounds
@@ -53,17 +62,15 @@ proptest! {
                 Vector3::new(-15.0 + 8.0 * t.cos(), 8.0 * t.sin(), 5.0 + 2.0 * t + rnd() * 0.02)
             })
             .collect();
-        obs.extend(line.iter().copied(), ObstacleKind::EarlierPath);
+        let ups: Vec<Vector3<f64>> = line.iter().map(|_| up + Vector3::new(rnd(), rnd(), rnd()) / 400.0).collect();
+        obs.extend_along(line.iter().copied().zip(ups), ObstacleKind::EarlierPath);
         pts.extend(line);
-        let kin = plain_kin();
-        let r = *kin.rotation(a, c).matrix();
         let tp = Vector3::new(tx, ty, tz);
         let scan = pts.iter().any(|p| shape.hit(&(r * (p - tp))).is_some());
         let got = obs.first_hit(&shape, &r, &tp);
         prop_assert_eq!(got.is_some(), scan);
         // and it is the first hit in the grid's visiting order (super-blocks, blocks, cells,
         // points, each in insertion order): skipping runs and groups changes nothing
-        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
         let first = obs.roots.iter().flat_map(|&si| obs.levels[2][si as usize].members.iter())
             .flat_map(|&bi| obs.levels[1][bi as usize].members.iter())
             .flat_map(|&ci| obs.levels[0][ci as usize].members.iter())
@@ -92,7 +99,9 @@ proptest! {
             (x >> 11) as f64 / (1u64 << 53) as f64
         };
         // scattered points and polylines through shared cells, blocks and super-blocks
-        let pts: Vec<(Vector3<f64>, ObstacleKind)> = (0..900)
+        // (each laid down along a direction of its own: the cells' slabs are grown to the
+        // same bits either way too)
+        let pts: Vec<(Vector3<f64>, Vector3<f64>, ObstacleKind)> = (0..900)
             .map(|k| {
                 let kind = [ObstacleKind::Table, ObstacleKind::Support, ObstacleKind::EarlierPath][k % 3];
                 let p = if k % 4 == 0 {
@@ -101,21 +110,21 @@ proptest! {
                     let t = (k % 300) as f64 * 0.04 + (k / 300) as f64;
                     Vector3::new(12.0 * t.cos(), 12.0 * t.sin(), 3.0 * t + rnd() * 0.1)
                 };
-                (p, kind)
+                (p, Vector3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5), kind)
             })
             .collect();
         let mut all = Obstacles::new();
-        for &(p, kind) in &pts {
-            all.insert(p, kind);
+        for (p, up, kind) in &pts {
+            all.insert_along(*p, up, *kind);
         }
         let (head, tail) = pts.split_at(split);
         let mut a = Obstacles::new();
-        for &(p, kind) in head {
-            a.insert(p, kind);
+        for (p, up, kind) in head {
+            a.insert_along(*p, up, *kind);
         }
         let mut b = Obstacles::new();
-        for &(p, kind) in tail {
-            b.insert(p, kind);
+        for (p, up, kind) in tail {
+            b.insert_along(*p, up, *kind);
         }
         let kind = relabel.then_some(ObstacleKind::EarlierLayer);
         a.absorb(&b, kind);
@@ -396,7 +405,7 @@ fn a_path_meets_its_own_earlier_stretch() {
 /// Obstacles for the run tests: scattered points, a helix of close ones (cells, blocks and runs
 /// of several members), a flat disc like the table's, seeded, and `near` (beads beside the
 /// tips, just under and over the height where they start to count).
-fn scattered_obstacles(seed: u64, near: &[Vector3<f64>]) -> Obstacles {
+fn scattered_obstacles(seed: u64, near: &[Vector3<f64>], up: &Vector3<f64>) -> Obstacles {
     let mut x = seed
         .wrapping_mul(6364136223846793005)
         .wrapping_add(1442695040888963407);
@@ -422,7 +431,18 @@ fn scattered_obstacles(seed: u64, near: &[Vector3<f64>]) -> Obstacles {
         .filter(|p| p.x.hypot(p.y) < 60.0)
         .collect();
     obs.extend(disc, ObstacleKind::Table);
-    obs.extend(near.iter().copied(), ObstacleKind::EarlierPath);
+    // the beads beside the tips laid down along about the nozzle axis (their cells' slabs
+    // bound their heights within a few hundredths of a millimetre there)
+    let along: Vec<(Vector3<f64>, Vector3<f64>)> = near
+        .iter()
+        .map(|p| {
+            (
+                *p,
+                up + Vector3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5) / 100.0,
+            )
+        })
+        .collect();
+    obs.extend_along(along, ObstacleKind::EarlierPath);
     obs
 }
 
@@ -500,10 +520,12 @@ proptest! {
             let mut obs = Obstacles::new();
             let tp = tips[seed as usize % tips.len()];
             let off = up.cross(&Vector3::new(0.31, 0.57, 0.76)).normalize() * lateral;
-            obs.insert(tp + up * (shape.above + height) + off, ObstacleKind::EarlierPath);
+            // (laid down along the middle pose's nozzle axis: its cell's slab is its height
+            // there to the bit, so only the spread's allowance keeps it for the others)
+            obs.insert_along(tp + up * (shape.above + height) + off, &up, ObstacleKind::EarlierPath);
             obs
         } else {
-            scattered_obstacles(seed, &beside)
+            scattered_obstacles(seed, &beside, &up)
         };
         let mut blocks = Vec::new();
         obs.reachable_blocks(&shape, &r, spread, floor, &lo, &hi, &mut blocks);
@@ -554,7 +576,7 @@ fn the_rotation_spread_bounds_the_motion() {
 fn runs_meet_obstacles_and_the_search_prunes() {
     let profile = Profile::embedded_default();
     let shape = HeadShape::new(&profile);
-    let obs = scattered_obstacles(3, &[]);
+    let obs = scattered_obstacles(3, &[], &Vector3::z());
     let all_blocks = obs.levels[1].len();
     let (mut met, mut clear, mut pruned) = (0, 0, 0);
     for k in 0..200 {
@@ -699,6 +721,55 @@ fn turning_run(a: f64, c: f64, turn_deg: f64) -> (Vec<Vector3<f64>>, Vec<Matrix3
             )
         })
         .unzip()
+}
+
+/// A bead laid down along the middle pose's nozzle axis a hair under the height that counts
+/// there, beside the tip, in a run turning by 3°: its cell's slab puts it under the middle
+/// pose's level to the bit, yet turned poses see it rise into the cone. The run's search
+/// keeps its block (the slab's bound is raised by the spread's allowance as the box's is) and
+/// finds it wherever `first_hit` does.
+#[test]
+fn a_bead_under_the_middle_pose_rises_into_a_turned_one() {
+    let profile = Profile::embedded_default();
+    let shape = HeadShape::new(&profile);
+    let mut risen = 0;
+    for k in 0..48 {
+        let (a, c) = (-80.0 + 3.5 * k as f64, 17.0 * k as f64);
+        let (tips, rots) = turning_run(a, c, 3.0);
+        let r = rots[rots.len() / 2];
+        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+        let (lo, hi) = tips.iter().fold(
+            (
+                Vector3::repeat(f64::INFINITY),
+                Vector3::repeat(f64::NEG_INFINITY),
+            ),
+            |(lo, hi), t| (lo.inf(t), hi.sup(t)),
+        );
+        let floor = tips.iter().map(|t| up.dot(t)).fold(f64::INFINITY, f64::min);
+        let side = up.cross(&Vector3::new(0.31, 0.57, 0.76)).normalize();
+        let other = up.cross(&side);
+        let phi = 0.7 * k as f64;
+        let off = (side * phi.cos() + other * phi.sin()) * (0.3 + 0.3 * (k % 3) as f64 / 2.0);
+        let p = tips[2] + up * (shape.above - 0.004) + off;
+        let mut obs = Obstacles::new();
+        obs.insert_along(p, &up, ObstacleKind::EarlierPath);
+        let mut blocks = Vec::new();
+        obs.reachable_blocks(
+            &shape,
+            &r,
+            rotation_spread(&r, &rots),
+            floor,
+            &lo,
+            &hi,
+            &mut blocks,
+        );
+        for (tp, rk) in tips.iter().zip(&rots) {
+            let want = obs.first_hit(&shape, rk, tp);
+            risen += usize::from(want.is_some());
+            assert_eq!(obs.first_hit_in(&blocks, &shape, rk, tp), want, "case {k}");
+        }
+    }
+    assert!(risen > 0, "no turned pose met its bead");
 }
 
 /// A bead just inside a face of the carriage's grown box at the first pose of a run turning

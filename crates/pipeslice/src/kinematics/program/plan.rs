@@ -344,6 +344,12 @@ fn avoid_layer(
     let tips_of = |o: &[Oriented]| -> Vec<nalgebra::Vector3<f64>> {
         o.iter().map(|o| (o.tip + lift).coords).collect()
     };
+    // a path's tips into a grid, each along its surface normal (the direction its cell's slab
+    // bounds heights along: near the nozzle axes of the paths printed over and beside it)
+    let insert_path = |grid: &mut Obstacles, o: &[Oriented]| {
+        let normals: Vec<nalgebra::Vector3<f64>> = o.iter().map(|o| o.normal).collect();
+        grid.insert_polyline_along(&tips_of(o), &normals, 0.5, ObstacleKind::EarlierPath);
+    };
     // the paths `order[range]` in turn, from `grid`; `rev` is the direction before the first
     let run = |range: std::ops::Range<usize>,
                grid: &mut Obstacles,
@@ -370,12 +376,12 @@ fn avoid_layer(
                     }
                     Err(b) => Err(b),
                 };
-                let tips = match &step {
-                    Ok(Some((_, o))) => tips_of(o),
-                    _ => tips_of(&nominal[j]),
+                let laid = match &step {
+                    Ok(Some((_, o))) => &o[..],
+                    _ => &nominal[j][..],
                 };
                 let t1 = std::time::Instant::now();
-                grid.insert_polyline(&tips, 0.5, ObstacleKind::EarlierPath);
+                insert_path(grid, laid);
                 let (avoid, insert) = ((t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64());
                 costs.push((j, avoid, insert));
                 step
@@ -405,7 +411,7 @@ fn avoid_layer(
         || {
             let mut grid = Obstacles::new();
             for &j in &order[..cut] {
-                grid.insert_polyline(&tips_of(&nominal[j]), 0.5, ObstacleKind::EarlierPath);
+                insert_path(&mut grid, &nominal[j]);
             }
             let mut costs = Vec::with_capacity(n - cut);
             let steps = run(cut..n, &mut grid, &mut costs);
