@@ -86,24 +86,85 @@ impl LastRotation {
     }
 }
 
-/// The right-handed rotation by `angle_rad` about world axis `axis` (0 x, 1 y, 2 z): the
-/// matrix `Rotation3::from_axis_angle` gives for that unit axis, to the bit, written out. Its
-/// general formula's terms in the other two axes' components are zeros (+0: each is +0 times a
-/// number plus or minus ±0), and its diagonal entry along the axis is 1 + 0·cos = 1, so only
-/// the sine and cosine are left to compute (the general formula was a third of a pose's cost
-/// beside them). At an angle of ±0 (the identity) and one that is not finite, the formula
-/// itself.
+/// Sine and cosine of an angle in degrees, reduced exactly: x = 90°·q + r with q an integer
+/// and |r| ≤ 45° (x − 90q is exact: x and 90q lie within a factor of two of each other, or q
+/// is 0), r turned into radians (one rounding), and the sine and cosine of that by fdlibm's
+/// kernels (`__kernel_sin`, `__kernel_cos`, Sun Microsystems 1993, freely distributable; under
+/// one ulp on |y| ≤ π/4), swapped and negated by the quadrant q mod 4. Within a few 1e-16 of
+/// the library's `sin_cos` of `to_radians()`, and nearer the truth next to multiples of 90°,
+/// whose sines and cosines come out exact (0, ±1; a zero always +0), where the library's
+/// argument is off by up to an ulp of π/2 (cos 90° = 6.1e-17). Without the library's
+/// reduction it is half the cost, and every rotation of A and C takes two. `None` for angles
+/// of 1e15° or more and those that are not finite (the library's to take).
 #[inline]
-fn axis_rotation(axis: usize, angle_rad: f64) -> Rotation3<f64> {
-    if angle_rad == 0.0 || !angle_rad.is_finite() {
+#[allow(clippy::excessive_precision)] // fdlibm's coefficients as published
+pub(crate) fn sin_cos_deg(x: f64) -> Option<(f64, f64)> {
+    if !x.is_finite() || x.abs() >= 1e15 {
+        return None;
+    }
+    // round(x / 90) to an integer, ties to even (2⁵² + 2⁵¹: the sum's ulp is 1), exactly
+    const ROUND: f64 = 6_755_399_441_055_744.0;
+    let q = (x / 90.0 + ROUND) - ROUND;
+    let r = x - 90.0 * q;
+    let y = r * (std::f64::consts::PI / 180.0);
+    let z = y * y;
+    let sin = {
+        const S1: f64 = -1.666_666_666_666_663_24e-1;
+        const S2: f64 = 8.333_333_333_322_489_46e-3;
+        const S3: f64 = -1.984_126_982_985_794_93e-4;
+        const S4: f64 = 2.755_731_370_707_006_77e-6;
+        const S5: f64 = -2.505_076_025_340_686_34e-8;
+        const S6: f64 = 1.589_690_995_211_550_10e-10;
+        let v = z * y;
+        let rr = S2 + z * (S3 + z * (S4 + z * (S5 + z * S6)));
+        y + v * (S1 + z * rr)
+    };
+    let cos = {
+        const C1: f64 = 4.166_666_666_666_660_19e-2;
+        const C2: f64 = -1.388_888_888_887_410_96e-3;
+        const C3: f64 = 2.480_158_728_947_672_94e-5;
+        const C4: f64 = -2.755_731_435_139_066_33e-7;
+        const C5: f64 = 2.087_572_321_298_174_83e-9;
+        const C6: f64 = -1.135_964_755_778_819_48e-11;
+        let w = z * z;
+        let rr = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
+        let hz = 0.5 * z;
+        let one_m = 1.0 - hz;
+        one_m + (((1.0 - one_m) - hz) + z * rr)
+    };
+    // +0 for an exact zero (the sine of r = 0), whatever the quadrant's sign
+    let plus = |v: f64| if v == 0.0 { 0.0 } else { v };
+    // q mod 4 (q is an integer below 2⁵⁰ in size, so exact as an i64)
+    Some(match (q as i64).rem_euclid(4) {
+        0 => (plus(sin), cos),
+        1 => (cos, plus(-sin)),
+        2 => (plus(-sin), -cos),
+        _ => (-cos, plus(sin)),
+    })
+}
+
+/// The right-handed rotation by `angle_deg` about world axis `axis` (0 x, 1 y, 2 z): the
+/// matrix `Rotation3::from_axis_angle` gives for that unit axis and the angle in radians,
+/// written out with the sine and cosine of [`sin_cos_deg`]. The general formula's terms in
+/// the other two axes' components are zeros (+0) and its diagonal entry along the axis is 1,
+/// so only the sine and cosine are left to compute (the formula was a third of a pose's cost
+/// beside them). At an angle of ±0 (the identity) and one [`sin_cos_deg`] leaves alone, the
+/// formula itself.
+#[inline]
+fn axis_rotation(axis: usize, angle_deg: f64) -> Rotation3<f64> {
+    let sc = if angle_deg == 0.0 {
+        None
+    } else {
+        sin_cos_deg(angle_deg)
+    };
+    let Some((s, c)) = sc else {
         let unit = match axis {
             0 => Vector3::x_axis(),
             1 => Vector3::y_axis(),
             _ => Vector3::z_axis(),
         };
-        return Rotation3::from_axis_angle(&unit, angle_rad);
-    }
-    let (s, c) = angle_rad.sin_cos();
+        return Rotation3::from_axis_angle(&unit, angle_deg.to_radians());
+    };
     let m = match axis {
         0 => nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
         1 => nalgebra::Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
@@ -150,12 +211,12 @@ impl Kinematics {
             AAxis::X => 0,
             AAxis::Y => 1,
         };
-        axis_rotation(axis, (self.a_sign * a_deg).to_radians())
+        axis_rotation(axis, self.a_sign * a_deg)
     }
 
     /// `R_z(c_sign·C)`.
     pub fn rotation_c(&self, c_deg: f64) -> Rotation3<f64> {
-        axis_rotation(2, (self.c_sign * c_deg).to_radians())
+        axis_rotation(2, self.c_sign * c_deg)
     }
 
     /// Part point → machine point (eq. 15–16, physical order).
@@ -486,36 +547,90 @@ mod tests {
         }
     }
 
-    /// `axis_rotation` is `Rotation3::from_axis_angle` about each world axis, to the bit
-    /// (signed zeros too): at angles of every size and sign, and at ±0, the right angles,
-    /// tiny, huge and non-finite ones.
+    /// `sin_cos_deg` is the library's `sin_cos` of `to_radians()` within the rounding of the
+    /// library's own argument (an ulp of x·π/180) and a few ulps more; exact at multiples of
+    /// 90° (zeros +0); odd and even to the bit; on the unit circle within 4e-16.
     #[test]
-    fn axis_rotations_are_the_general_formula_to_the_bit() {
+    fn sin_cos_deg_is_the_library_within_its_rounding() {
+        let mut next = crate::unit_rng(11);
+        let mut angles: Vec<f64> = (0..20000).map(|_| 1440.0 * (next() - 0.5)).collect();
+        // next to the multiples of 45° and 90°, where the reduction's quadrant turns
+        for k in -16..=16 {
+            for d in [0.0, 1e-12, -1e-12, 1e-7, -1e-7, 0.3, -0.3] {
+                angles.push(45.0 * k as f64 + d);
+            }
+        }
+        angles.extend([1e-300, -1e-300, 5e-324, 1e14, -3.3e13, 0.0]);
+        for &x in &angles {
+            let Some((s, c)) = sin_cos_deg(x) else {
+                panic!("{x} left to the library");
+            };
+            let (ls, lc) = x.to_radians().sin_cos();
+            let tol = 3e-16 + 2.3e-16 * x.to_radians().abs();
+            assert!(
+                (s - ls).abs() <= tol && (c - lc).abs() <= tol,
+                "{x}: {s} {c} vs {ls} {lc}"
+            );
+            assert!((s * s + c * c - 1.0).abs() <= 4e-16, "{x}");
+            let (ns, nc) = sin_cos_deg(-x).unwrap_or_default();
+            if s != 0.0 {
+                assert_eq!(
+                    (ns.to_bits(), nc.to_bits()),
+                    ((-s).to_bits(), c.to_bits()),
+                    "{x}"
+                );
+            }
+        }
+        for k in -12i32..=12 {
+            let want: (f64, f64) =
+                [(0.0, 1.0), (1.0, 0.0), (0.0, -1.0), (-1.0, 0.0)][k.rem_euclid(4) as usize];
+            let (s, c) = sin_cos_deg(90.0 * f64::from(k)).unwrap_or_default();
+            assert_eq!(
+                (s.to_bits(), c.to_bits()),
+                (want.0.to_bits(), want.1.to_bits()),
+                "{k}·90°"
+            );
+        }
+        for x in [1e15, -2e15, f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            assert!(sin_cos_deg(x).is_none(), "{x}");
+        }
+    }
+
+    /// `axis_rotation` is `Rotation3::from_axis_angle` about each world axis: its sines and
+    /// cosines within the rounding of `sin_cos_deg`, its other entries the formula's to the
+    /// bit (+0 and 1), and ±0 and non-finite angles the formula itself.
+    #[test]
+    fn axis_rotations_are_the_general_formula() {
         let units = [Vector3::x_axis(), Vector3::y_axis(), Vector3::z_axis()];
         let mut angles = vec![
             0.0,
             -0.0,
-            f64::MIN_POSITIVE,
-            -1e-300,
-            1e-9,
-            std::f64::consts::FRAC_PI_2,
-            -std::f64::consts::FRAC_PI_2,
-            std::f64::consts::PI,
-            1e300,
+            1e-300,
+            90.0,
+            -90.0,
+            180.0,
+            1e20,
             f64::INFINITY,
-            f64::NEG_INFINITY,
             f64::NAN,
         ];
         let mut next = crate::unit_rng(7);
-        angles.extend((0..4000).map(|_| 14.0 * (next() - 0.5)));
-        angles.extend((0..1000).map(|_| (90.0 * (next() - 0.5).round()).to_radians()));
+        angles.extend((0..3000).map(|_| 800.0 * (next() - 0.5)));
         for angle in angles {
             for (k, unit) in units.iter().enumerate() {
-                let want = Rotation3::from_axis_angle(unit, angle);
+                let want = Rotation3::from_axis_angle(unit, angle.to_radians());
                 let got = axis_rotation(k, angle);
-                let bits =
-                    |r: &Rotation3<f64>| r.matrix().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&got), bits(&want), "axis {k}, angle {angle:e}");
+                let exact = angle == 0.0 || sin_cos_deg(angle).is_none();
+                for (g, w) in got.matrix().iter().zip(want.matrix().iter()) {
+                    if exact || *w == 0.0 || *w == 1.0 {
+                        assert_eq!(g.to_bits(), w.to_bits(), "axis {k}, angle {angle:e}");
+                    } else {
+                        let tol = 3e-16 + 2.3e-16 * angle.to_radians().abs();
+                        assert!(
+                            (g - w).abs() <= tol,
+                            "axis {k}, angle {angle:e}: {g} vs {w}"
+                        );
+                    }
+                }
             }
         }
     }
