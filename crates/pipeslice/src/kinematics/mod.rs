@@ -108,6 +108,10 @@ pub(crate) fn sin_cos_deg(x: f64) -> Option<(f64, f64)> {
     let r = x - 90.0 * q;
     let y = r * (std::f64::consts::PI / 180.0);
     let z = y * y;
+    // The kernels' coefficients are fdlibm's (k_sin.c, k_cos.c), under its notice:
+    // Copyright (C) 1993 by Sun Microsystems, Inc. All rights reserved. Developed at SunSoft,
+    // a Sun Microsystems, Inc. business. Permission to use, copy, modify, and distribute this
+    // software is freely granted, provided that this notice is preserved.
     let sin = {
         const S1: f64 = -1.666_666_666_666_663_24e-1;
         const S2: f64 = 8.333_333_333_322_489_46e-3;
