@@ -723,6 +723,47 @@ fn turning_run(a: f64, c: f64, turn_deg: f64) -> (Vec<Vector3<f64>>, Vec<Matrix3
         .unzip()
 }
 
+/// What a run's search takes from a [`turning_run`]: the middle pose's rotation and nozzle
+/// axis, the tips' box, and the lowest tip along that axis.
+fn run_frame(
+    tips: &[Vector3<f64>],
+    rots: &[Matrix3<f64>],
+) -> (Matrix3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, f64) {
+    let r = rots[rots.len() / 2];
+    let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
+    let (lo, hi) = tips.iter().fold(
+        (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        ),
+        |(lo, hi), t| (lo.inf(t), hi.sup(t)),
+    );
+    let floor = tips.iter().map(|t| up.dot(t)).fold(f64::INFINITY, f64::min);
+    (r, up, lo, hi, floor)
+}
+
+/// The blocks [`Obstacles::reachable_blocks`] keeps for a [`turning_run`], searched at its
+/// middle pose's rotation with the run's spread.
+fn spread_blocks(
+    obs: &Obstacles,
+    shape: &HeadShape,
+    tips: &[Vector3<f64>],
+    rots: &[Matrix3<f64>],
+) -> Vec<(u32, u32)> {
+    let (r, _, lo, hi, floor) = run_frame(tips, rots);
+    let mut blocks = Vec::new();
+    obs.reachable_blocks(
+        shape,
+        &r,
+        rotation_spread(&r, rots),
+        floor,
+        &lo,
+        &hi,
+        &mut blocks,
+    );
+    blocks
+}
+
 /// A bead laid down along the middle pose's nozzle axis a hair under the height that counts
 /// there, beside the tip, in a run turning by 3°: its cell's slab puts it under the middle
 /// pose's level to the bit, yet turned poses see it rise into the cone. The run's search
@@ -736,16 +777,7 @@ fn a_bead_under_the_middle_pose_rises_into_a_turned_one() {
     for k in 0..48 {
         let (a, c) = (-80.0 + 3.5 * k as f64, 17.0 * k as f64);
         let (tips, rots) = turning_run(a, c, 3.0);
-        let r = rots[rots.len() / 2];
-        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
-        let (lo, hi) = tips.iter().fold(
-            (
-                Vector3::repeat(f64::INFINITY),
-                Vector3::repeat(f64::NEG_INFINITY),
-            ),
-            |(lo, hi), t| (lo.inf(t), hi.sup(t)),
-        );
-        let floor = tips.iter().map(|t| up.dot(t)).fold(f64::INFINITY, f64::min);
+        let up = run_frame(&tips, &rots).1;
         let side = up.cross(&Vector3::new(0.31, 0.57, 0.76)).normalize();
         let other = up.cross(&side);
         let phi = 0.7 * k as f64;
@@ -753,16 +785,7 @@ fn a_bead_under_the_middle_pose_rises_into_a_turned_one() {
         let p = tips[2] + up * (shape.above - 0.004) + off;
         let mut obs = Obstacles::new();
         obs.insert_along(p, &up, ObstacleKind::EarlierPath);
-        let mut blocks = Vec::new();
-        obs.reachable_blocks(
-            &shape,
-            &r,
-            rotation_spread(&r, &rots),
-            floor,
-            &lo,
-            &hi,
-            &mut blocks,
-        );
+        let blocks = spread_blocks(&obs, &shape, &tips, &rots);
         for (tp, rk) in tips.iter().zip(&rots) {
             let want = obs.first_hit(&shape, rk, tp);
             risen += usize::from(want.is_some());
@@ -786,16 +809,7 @@ fn the_spread_keeps_a_bead_the_middle_rotation_misses() {
     for k in 0..60 {
         let (a, c) = (-90.0 + 3.0 * k as f64, 11.0 * k as f64);
         let (tips, rots) = turning_run(a, c, 3.0);
-        let r = rots[rots.len() / 2];
-        let up = Vector3::new(r[(2, 0)], r[(2, 1)], r[(2, 2)]);
-        let (lo, hi) = tips.iter().fold(
-            (
-                Vector3::repeat(f64::INFINITY),
-                Vector3::repeat(f64::NEG_INFINITY),
-            ),
-            |(lo, hi), t| (lo.inf(t), hi.sup(t)),
-        );
-        let floor = tips.iter().map(|t| up.dot(t)).fold(f64::INFINITY, f64::min);
+        let (r, _, lo, hi, floor) = run_frame(&tips, &rots);
         // inside the +x or −y face of the carriage, half way up it, at the first pose
         let q = if k % 2 == 0 {
             Vector3::new(
@@ -815,16 +829,7 @@ fn the_spread_keeps_a_bead_the_middle_rotation_misses() {
         obs.insert(p, ObstacleKind::EarlierPath);
         let want = obs.first_hit(&shape, &rots[0], &tips[0]);
         assert_eq!(want.map(|h| h.0), Some(HeadPart::Carriage));
-        let mut blocks = Vec::new();
-        obs.reachable_blocks(
-            &shape,
-            &r,
-            rotation_spread(&r, &rots),
-            floor,
-            &lo,
-            &hi,
-            &mut blocks,
-        );
+        let mut blocks = spread_blocks(&obs, &shape, &tips, &rots);
         assert_eq!(obs.first_hit_in(&blocks, &shape, &rots[0], &tips[0]), want);
         obs.reachable_blocks(&shape, &r, 0.0, floor, &lo, &hi, &mut blocks);
         cases += 1;
