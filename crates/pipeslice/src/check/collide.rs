@@ -729,9 +729,13 @@ pub(super) fn collisions_with(
     let mut first = true;
     // the rotations of the last rotary position seen (most samples share their move's A/C)
     let mut at = Turned::new(kin.pose(0.0, 0.0));
-    // the positions of the current move: (k, tip, nozzle axis), when its beads share them
-    let mut seen: Vec<(usize, Vector3<f64>, Vector3<f64>)> = Vec::new();
-    for m in &replay.moves {
+    // the positions of the current extruding move: (t's bits, tip, nozzle axis), for its beads
+    let mut seen: Vec<(u64, Vector3<f64>, Vector3<f64>)> = Vec::new();
+    // the motion (as `n` below measures it) along the current path since its last position
+    let mut carry: Option<f64> = None;
+    // where along the current move its positions lie (t in (0, 1])
+    let mut ts: Vec<f64> = Vec::new();
+    for (mi, m) in replay.moves.iter().enumerate() {
         let len = m.xyz_length();
         let is_extrude = m.kind == ReplayKind::Extrude;
         if is_extrude {
@@ -741,35 +745,67 @@ pub(super) fn collisions_with(
             }
         } else if len > 0.0 || m.turns() || m.kind == ReplayKind::Retract {
             in_path = false;
+            carry = None;
+        }
+        if !usable(m) {
+            carry = None;
         }
         let moving = (len > 0.0 || m.turns()) && usable(m);
         let rot_disp = m.ac_length().to_radians() * r_far;
-        let n = (((len.max(rot_disp)) / step).ceil() as usize).clamp(1, 4000);
-        // the beads of an extruding move whose beads fall where its positions do (as many
-        // steps: the same t, to the bit) take the positions' tips and nozzle axes instead of
-        // computing the pose again (on a bent path every position has its own A and C)
-        let nb =
-            is_extrude.then(|| ((len.max(rot_disp) / bead_step).ceil() as usize).clamp(1, 100_000));
-        let share = nb == Some(n);
+        let motion = len.max(rot_disp);
+        let n = ((motion / step).ceil() as usize).clamp(1, 4000);
+        // the beads of an extruding move take the tips and nozzle axes of the positions that
+        // fall where they do (the same t, to the bit) instead of computing the pose again (on
+        // a bent path every position has its own A and C)
+        let nb = is_extrude.then(|| ((motion / bead_step).ceil() as usize).clamp(1, 100_000));
         seen.clear();
         if moving || first {
             let k0 = if m.from_known && !first { 1 } else { n };
             first = false;
             let mut hit_table = false;
             let mut hit_mat = false;
-            for k in k0..=n {
+            // The positions: a path's first move (and any other move) at n equal steps, the
+            // path's later moves one every `step` of motion carried on from the path's last
+            // position (not n steps in each: an axial move of 1.0065 mm took three, 0.34 mm
+            // apart), and the path's last move ending on one.
+            ts.clear();
+            let ends_path = replay
+                .moves
+                .get(mi + 1)
+                .is_none_or(|next| next.kind != ReplayKind::Extrude);
+            match carry.filter(|_| is_extrude) {
+                Some(c) => {
+                    let mut last = None;
+                    for j in 1..=4000 {
+                        let s = j as f64 * step - c;
+                        if s >= motion {
+                            break;
+                        }
+                        ts.push(s / motion);
+                        last = Some(s);
+                    }
+                    if ends_path && ts.last() != Some(&1.0) {
+                        ts.push(1.0);
+                    }
+                    carry = (!ends_path).then(|| last.map_or(c + motion, |s| motion - s));
+                }
+                None => {
+                    ts.extend((k0..=n).map(|k| k as f64 / n as f64));
+                    carry = (is_extrude && !ends_path).then_some(0.0);
+                }
+            }
+            for &t in &ts {
                 if hit_table && hit_mat {
                     break;
                 }
-                let t = k as f64 / n as f64;
                 let ax = lerp_axes(&m.from, &m.to, t);
                 at.turn(kin, ax.a, ax.c);
                 let tp = kin.inverse_at(&at.pose, &ax.xyz()).coords;
                 if !tp.iter().all(|v| v.is_finite()) {
                     break;
                 }
-                if share {
-                    seen.push((k, tp, at.r.row(2).transpose()));
+                if is_extrude {
+                    seen.push((t.to_bits(), tp, at.r.row(2).transpose()));
                 }
                 queries += 1;
                 if !hit_table {
@@ -884,13 +920,13 @@ pub(super) fn collisions_with(
         }
         if let (Some(nb), true) = (nb, usable(m)) {
             let j0 = if path_start(m, &mat, path_id) { 0 } else { 1 };
-            // the positions' tips in order of k, from their first
+            // the positions' tips in order of t (positive: its bits are in the same order)
             let mut shared = seen.iter().peekable();
             for j in j0..=nb {
                 let t = j as f64 / nb as f64;
-                while shared.next_if(|s| s.0 < j).is_some() {}
+                while shared.next_if(|s| s.0 < t.to_bits()).is_some() {}
                 let (p, up) = match shared.peek() {
-                    Some(&&(k, tp, up)) if k == j => (tp, up),
+                    Some(&&(tb, tp, up)) if tb == t.to_bits() => (tp, up),
                     _ => {
                         let ax = lerp_axes(&m.from, &m.to, t);
                         at.turn(kin, ax.a, ax.c);

@@ -60,7 +60,9 @@
 //! being printed within its last `nozzle_diameter/2 + path_width` mm are ignored. The table is the
 //! disc `[table]` (top = table surface = part z 0, `thickness` below), a hit when any head solid
 //! reaches more than 0.05 mm into it. Positions are checked every 0.5 mm of tip motion and every
-//! 0.5 mm of motion of the farthest material point during rotations. Samples live in a two-level
+//! 0.5 mm of motion of the farthest material point during rotations: along an extruding path
+//! the motion is carried across its moves (a path of 1 mm moves is checked every 0.5 mm, not
+//! three times per move) and its last move ends on a position; other moves in equal steps. Samples live in a two-level
 //! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples; within a cell,
 //! runs of up to 8 consecutive samples of one stretch of path with theirs, and blocks of up to 8
 //! consecutive runs with theirs), so a query only looks at the few cells, blocks and runs near

@@ -333,3 +333,35 @@ proptest::proptest! {
         }
     }
 }
+
+/// The sweep's positions along a path lie one every 0.5 mm of motion across its moves, not
+/// ceil(length / 0.5) in each: a path of 50 straight moves of 1.0065 mm (an axial move's length
+/// on the arc fixtures) after one travel takes 1 (the travel's end, the program's first move) +
+/// 3 (the path's first move, in equal steps) + 98 (the 49 later moves' 49.3185 mm carried on in
+/// steps of 0.5 mm) + 1 (the path's end) positions, where each move in its own steps took 150.
+/// A path's end is a position wherever its last move stops: the same path one move shorter
+/// takes 1 + 3 + 96 (48.312 mm carried on) + 1.
+#[test]
+fn sweep_positions_follow_the_path_across_moves() {
+    use std::fmt::Write as _;
+    let profile = Profile::embedded_default();
+    let kin = Kinematics::from_config(&profile.kinematics);
+    let program = |moves: usize| {
+        let mut g = String::from("G21\nG90\nM83\n");
+        let at = |g: &mut String, x: f64, e: bool| {
+            let m = kin.forward(&Point3::new(x, 5.0, 20.0), 0.0, 0.0);
+            let _ = write!(g, "G1 X{:.4} Y{:.4} Z{:.4} A0 C0", m.x, m.y, m.z);
+            let _ = writeln!(g, "{} F1200", if e { " E0.05" } else { "" });
+        };
+        at(&mut g, 0.0, false);
+        for k in 1..=moves {
+            at(&mut g, 1.0065 * k as f64, true);
+        }
+        g
+    };
+    let (_, _, (samples, positions)) = sweep_findings(&program(50), true);
+    assert_eq!(positions, 1 + 3 + 98 + 1);
+    assert!(samples > 100, "{samples} bead samples");
+    let (_, _, (_, positions)) = sweep_findings(&program(49), true);
+    assert_eq!(positions, 1 + 3 + 96 + 1);
+}
