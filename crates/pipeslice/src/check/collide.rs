@@ -733,7 +733,8 @@ pub(super) fn collisions_with(
     let mut seen: Vec<(u64, Vector3<f64>, Vector3<f64>)> = Vec::new();
     // the motion (as `n` below measures it) along the current path since its last position
     let mut carry: Option<f64> = None;
-    // where along the current move its positions lie (t in (0, 1])
+    // where along the current move its positions lie (t in [0, 1]: 0 only when the motion
+    // carried on reaches a step exactly at the move's start, the last move's end)
     let mut ts: Vec<f64> = Vec::new();
     for (mi, m) in replay.moves.iter().enumerate() {
         let len = m.xyz_length();
