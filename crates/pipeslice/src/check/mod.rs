@@ -62,18 +62,20 @@
 //! reaches more than 0.05 mm into it. Positions are checked every 0.5 mm of tip motion and every
 //! 0.5 mm of motion of the farthest material point during rotations: along an extruding path
 //! the motion is carried across its moves (a path of 1 mm moves is checked every 0.5 mm, not
-//! three times per move) and its last move ends on a position; other moves in equal steps. Samples live in a two-level
-//! grid (2 mm cells inside 8 mm cells, each with the bounding box of its samples; within a cell,
-//! runs of up to 8 consecutive samples of one stretch of path with theirs, and blocks of up to 8
-//! consecutive runs with theirs), so a query only looks at the few cells, blocks and runs near
-//! the head that reach above the tip plane. Each of them also keeps how high its samples reach
-//! along the nozzle axis its first was laid down with, which bounds their height along a nearby
-//! axis far more tightly than the box's tilted corner (a slab, `collide::Slab`): the beads below
-//! the tip and beside it on a curved layer are passed over without looking at their runs. Two shortcuts decide "nothing here" faster and hand
-//! every other position to that query, so the findings are the query's: consecutive positions
-//! at bitwise the same A and C whose tips stay within 4 mm across and 0.01 mm along the nozzle
-//! axis (a straight path, a support layer) test candidates gathered once per run (the samples
-//! in each solid's box over the run's window, and the ones laid down during it); and the cone
+//! three times per move) and its last move ends on a position; other moves in equal steps.
+//! Samples live in a two-level grid (2 mm cells inside 8 mm cells, each with the bounding box
+//! of its samples; within a cell, runs of up to 8 consecutive samples of one stretch of path
+//! with theirs, and blocks of up to 8 consecutive runs with theirs), so a query only looks at
+//! the few cells, blocks and runs near the head that reach above the tip plane. Each of them
+//! also keeps how high its samples reach along the nozzle axis its first was laid down with,
+//! which bounds their height along a nearby axis far more tightly than the box's tilted corner
+//! (a slab, [`pipeslice_geom::slab`]): the beads below the tip and beside it on a curved layer
+//! are passed over without looking at their runs. Two shortcuts decide "nothing here" faster
+//! and hand every other position to that query, so the findings are the query's: consecutive
+//! positions at bitwise the same A and C whose tips stay within 4 mm across and 0.01 mm along
+//! the nozzle axis (a straight path, a support layer) test candidates gathered once per run
+//! (the samples in each solid's box over the run's window, and the ones laid down during it);
+//! and the cone
 //! is first queried in three stacked slices, each as wide as the cone at its top, since its
 //! whole box is as wide as its top down to the tip plane. The sweep, the
 //! support overhang's G-code measure and the time estimate each run on their own thread beside

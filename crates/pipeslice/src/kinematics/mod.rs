@@ -150,18 +150,14 @@ pub(crate) fn sin_cos_deg(x: f64) -> Option<(f64, f64)> {
 /// The right-handed rotation by `angle_deg` about world axis `axis` (0 x, 1 y, 2 z): the
 /// matrix `Rotation3::from_axis_angle` gives for that unit axis and the angle in radians,
 /// written out with the sine and cosine of [`sin_cos_deg`]. The general formula's terms in
-/// the other two axes' components are zeros (+0) and its diagonal entry along the axis is 1,
-/// so only the sine and cosine are left to compute (the formula was a third of a pose's cost
-/// beside them). At an angle of ±0 (the identity) and one [`sin_cos_deg`] leaves alone, the
-/// formula itself.
+/// the other two axes' components are zeros (+0), its diagonal entry along the axis is 1, and
+/// its −sin entry is +0 − sin (+0 where the sine is 0: the identity at 0°, and at 180° now
+/// that its sine is exact), so only the sine and cosine are left to compute (the formula was a
+/// third of a pose's cost beside them). At an angle [`sin_cos_deg`] leaves alone, the formula
+/// itself.
 #[inline]
 fn axis_rotation(axis: usize, angle_deg: f64) -> Rotation3<f64> {
-    let sc = if angle_deg == 0.0 {
-        None
-    } else {
-        sin_cos_deg(angle_deg)
-    };
-    let Some((s, c)) = sc else {
+    let Some((s, c)) = sin_cos_deg(angle_deg) else {
         let unit = match axis {
             0 => Vector3::x_axis(),
             1 => Vector3::y_axis(),
@@ -169,10 +165,11 @@ fn axis_rotation(axis: usize, angle_deg: f64) -> Rotation3<f64> {
         };
         return Rotation3::from_axis_angle(&unit, angle_deg.to_radians());
     };
+    let ms = 0.0 - s;
     let m = match axis {
-        0 => nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
-        1 => nalgebra::Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
-        _ => nalgebra::Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
+        0 => nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, c, ms, 0.0, s, c),
+        1 => nalgebra::Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, ms, 0.0, c),
+        _ => nalgebra::Matrix3::new(c, ms, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
     };
     Rotation3::from_matrix_unchecked(m)
 }

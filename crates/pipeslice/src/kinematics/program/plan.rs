@@ -341,14 +341,13 @@ fn avoid_layer(
     prior: &PathCosts,
 ) -> (Vec<AvoidStep>, Obstacles, PathCosts) {
     let side = test.side;
-    let tips_of = |o: &[Oriented]| -> Vec<nalgebra::Vector3<f64>> {
-        o.iter().map(|o| (o.tip + lift).coords).collect()
-    };
-    // a path's tips into a grid, each along its surface normal (the direction its cell's slab
-    // bounds heights along: near the nozzle axes of the paths printed over and beside it)
+    // a path's tips (table frame) into a grid, each along its surface normal (the direction
+    // its cell's slab bounds heights along: near the nozzle axes of the paths printed over and
+    // beside it)
     let insert_path = |grid: &mut Obstacles, o: &[Oriented]| {
+        let tips: Vec<nalgebra::Vector3<f64>> = o.iter().map(|o| (o.tip + lift).coords).collect();
         let normals: Vec<nalgebra::Vector3<f64>> = o.iter().map(|o| o.normal).collect();
-        grid.insert_polyline_along(&tips_of(o), &normals, 0.5, ObstacleKind::EarlierPath);
+        grid.insert_polyline_along(&tips, &normals, 0.5, ObstacleKind::EarlierPath);
     };
     // the paths `order[range]` in turn, from `grid`; `rev` is the direction before the first
     let run = |range: std::ops::Range<usize>,
